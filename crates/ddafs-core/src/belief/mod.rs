@@ -1,0 +1,16 @@
+//! The estimators: S1's grid over (x, y) and S2's particles over (x, y, yaw).
+//!
+//! Both hold log weights, evaluate their likelihoods in parallel with rayon, and are
+//! transactional: an update that fails (bad input, or every weight vanishing) returns an
+//! error and leaves the belief exactly as it was. For a given seed, results are
+//! bit-identical whatever the number of threads: per-element work is independent, and
+//! every floating-point reduction runs over fixed-size chunks in a fixed order.
+
+pub mod grid;
+pub mod particles;
+pub mod resample;
+pub mod weights;
+
+pub use grid::GridBelief;
+pub use particles::{ParticleBelief, UpdateSummary};
+pub use resample::ResampleConfig;

@@ -1,0 +1,566 @@
+//! S2's estimator: a particle filter over (x, y, yaw) with the polygon model.
+
+use std::f64::consts::TAU;
+
+use nalgebra::{Matrix2, Matrix3, SymmetricEigen};
+use rand::Rng;
+use rayon::prelude::*;
+
+use crate::belief::grid::GridBelief;
+use crate::belief::weights::{deterministic_sum, max_value, normalized, CHUNK};
+use crate::error::{check_positive, DdafsError, Result};
+use crate::geometry::{AreaScratch, ConvexPolygon, Sweep};
+use crate::math::{wrap_positive, wrap_to_period, Pose2, Real};
+use crate::models::contact::ContactModel;
+use crate::models::swept_area::{max_sweepable_area, SweptAreaModel};
+use crate::models::Contact;
+
+/// Log-weight gap below the maximum at which a particle's probability is zero in double
+/// precision (`exp(-745.2)` underflows); such particles are pruned, as the paper does.
+pub const PRUNE_LOG_GAP: Real = 745.0;
+
+/// What an update did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct UpdateSummary {
+    /// Particles whose likelihood was evaluated against the area model (within reach).
+    pub in_reach: usize,
+    /// Particles pruned for zero probability.
+    pub pruned: usize,
+    /// Particles left.
+    pub remaining: usize,
+}
+
+/// The posterior over `(x_Q, y_Q, γ_Q)` of S2 (paper, Section V-D), as weighted particles.
+///
+/// Particles are stored as a structure of arrays with log weights (maximum 0), with the
+/// cosine and sine of each yaw cached so that no likelihood evaluation calls a
+/// trigonometric function. Updates never resample; [`resample`](Self::resample) is an
+/// explicit call, guided by [`effective_sample_size`](Self::effective_sample_size).
+#[derive(Clone, Debug)]
+pub struct ParticleBelief {
+    shape: ConvexPolygon,
+    radius: Real,
+    contact_model: ContactModel,
+    pub(crate) x: Vec<Real>,
+    pub(crate) y: Vec<Real>,
+    pub(crate) yaw: Vec<Real>,
+    pub(crate) cos: Vec<Real>,
+    pub(crate) sin: Vec<Real>,
+    pub(crate) log_w: Vec<Real>,
+    scratch: Vec<Real>,
+    a_max_cache: Option<(Real, Real, Real)>,
+}
+
+impl ParticleBelief {
+    /// Particles at `poses` with optional (unnormalised, non-negative) `weights`, for the
+    /// object `shape`, a tip of radius `radius` and the contact noise of `contact_model`.
+    ///
+    /// Errors: no poses; a non-finite pose; weights of the wrong length, negative, non-finite
+    /// or all zero; a non-positive radius.
+    pub fn new(
+        shape: &ConvexPolygon,
+        poses: &[Pose2],
+        radius: Real,
+        weights: Option<&[Real]>,
+        contact_model: ContactModel,
+    ) -> Result<Self> {
+        check_positive("radius", radius)?;
+        if poses.is_empty() {
+            return Err(DdafsError::NoParticles);
+        }
+        for q in poses {
+            Pose2::new(q.x, q.y, q.yaw)?;
+        }
+        let log_w = match weights {
+            None => vec![0.0; poses.len()],
+            Some(w) => {
+                if w.len() != poses.len() {
+                    return Err(DdafsError::LengthMismatch {
+                        name: "weights",
+                        got: w.len(),
+                        expected: poses.len(),
+                    });
+                }
+                if let Some(&bad) = w.iter().find(|v| !v.is_finite() || **v < 0.0) {
+                    return Err(DdafsError::InvalidArgument {
+                        name: "weights",
+                        reason: format!("every weight must be finite and non-negative, got {bad}"),
+                    });
+                }
+                let m = w.iter().copied().fold(0.0, Real::max);
+                if m <= 0.0 {
+                    return Err(DdafsError::WeightsVanished {
+                        operation: "building a particle belief with all-zero weights",
+                    });
+                }
+                w.iter().map(|&v| (v / m).ln()).collect()
+            }
+        };
+        let mut b = Self {
+            shape: shape.clone(),
+            radius,
+            contact_model,
+            x: poses.iter().map(|q| q.x).collect(),
+            y: poses.iter().map(|q| q.y).collect(),
+            yaw: poses.iter().map(|q| wrap_positive(q.yaw, TAU)).collect(),
+            cos: Vec::new(),
+            sin: Vec::new(),
+            log_w,
+            scratch: Vec::new(),
+            a_max_cache: None,
+        };
+        b.refresh_trig();
+        b.prune();
+        Ok(b)
+    }
+
+    /// Draws `n` particles from S1's posterior (paper, V-D.1): a node by its probability,
+    /// (x, y) uniformly within its cell, and yaw uniformly over `[0, 2π)`. The shape and the
+    /// tip radius are the grid's.
+    pub fn from_grid<R: Rng + ?Sized>(
+        grid: &GridBelief,
+        n: usize,
+        contact_model: ContactModel,
+        rng: &mut R,
+    ) -> Result<Self> {
+        if n == 0 {
+            return Err(DdafsError::NoParticles);
+        }
+        let p = grid.probabilities();
+        let mut cdf = Vec::with_capacity(p.len());
+        let mut acc = 0.0;
+        for v in &p {
+            acc += v;
+            cdf.push(acc);
+        }
+        let total = acc;
+        let (dx, dy) = grid.cell_size();
+        let mut poses = Vec::with_capacity(n);
+        for _ in 0..n {
+            let u = rng.random::<Real>() * total;
+            let mut i = cdf.partition_point(|&c| c <= u).min(p.len() - 1);
+            while p[i] == 0.0 && i > 0 {
+                i -= 1;
+            }
+            let c = grid.center(i);
+            let x = c.x + (rng.random::<Real>() - 0.5) * dx;
+            let y = c.y + (rng.random::<Real>() - 0.5) * dy;
+            let yaw = rng.random::<Real>() * TAU;
+            poses.push(Pose2 { x, y, yaw });
+        }
+        Self::new(grid.shape(), &poses, grid.radius(), None, contact_model)
+    }
+
+    fn refresh_trig(&mut self) {
+        let (c, s): (Vec<Real>, Vec<Real>) =
+            self.yaw.par_iter().map(|a| (a.cos(), a.sin())).unzip();
+        self.cos = c;
+        self.sin = s;
+    }
+
+    /// The object shape.
+    pub fn shape(&self) -> &ConvexPolygon {
+        &self.shape
+    }
+
+    /// Tip radius r.
+    pub fn radius(&self) -> Real {
+        self.radius
+    }
+
+    /// The contact model (σ_P, σ_n).
+    pub fn contact_model(&self) -> ContactModel {
+        self.contact_model
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    /// Never true: a belief keeps at least one particle.
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    /// Particle `i` as a pose, yaw in `[0, 2π)`.
+    pub fn pose(&self, i: usize) -> Pose2 {
+        Pose2 {
+            x: self.x[i],
+            y: self.y[i],
+            yaw: self.yaw[i],
+        }
+    }
+
+    /// All particles as poses.
+    pub fn poses(&self) -> Vec<Pose2> {
+        (0..self.len()).map(|i| self.pose(i)).collect()
+    }
+
+    /// The x coordinates (structure of arrays).
+    pub fn xs(&self) -> &[Real] {
+        &self.x
+    }
+
+    /// The y coordinates.
+    pub fn ys(&self) -> &[Real] {
+        &self.y
+    }
+
+    /// The yaws, in `[0, 2π)`.
+    pub fn yaws(&self) -> &[Real] {
+        &self.yaw
+    }
+
+    /// Log weights, unnormalised (the maximum is 0).
+    pub fn log_weights(&self) -> &[Real] {
+        &self.log_w
+    }
+
+    /// Normalised weights, summing to 1.
+    pub fn weights(&self) -> Vec<Real> {
+        normalized(&self.log_w)
+    }
+
+    /// Effective sample size `1 / Σ w_i²`, between 1 and `len()`.
+    pub fn effective_sample_size(&self) -> Real {
+        let w = self.weights();
+        let sq: Vec<Real> = w.iter().map(|v| v * v).collect();
+        1.0 / deterministic_sum(&sq)
+    }
+
+    fn a_max(&mut self, sweep: &Sweep) -> Real {
+        let key = (sweep.length(), sweep.radius());
+        if let Some((l, r, a)) = self.a_max_cache {
+            if l == key.0 && r == key.1 {
+                return a;
+            }
+        }
+        let a = max_sweepable_area(&self.shape, sweep);
+        self.a_max_cache = Some((key.0, key.1, a));
+        a
+    }
+
+    /// Bayes update with one sweep from S to F (paper, V-D.2).
+    ///
+    /// Every particle is multiplied by `P(NC | A_int) = 1 − A_int / A_max` over the sweep
+    /// (Eq. 11, 13); with a contact, also by `P(C | q)` of Eq. 15 with the measured point and
+    /// normal. Particles whose probability becomes zero are pruned. Particles out of the
+    /// sweep's reach (centre farther than ρ + r) skip the area computation.
+    ///
+    /// Errors: a sweep radius that differs from the belief's; every weight vanishing
+    /// ([`DdafsError::WeightsVanished`]). On error the belief is unchanged.
+    pub fn update(&mut self, sweep: &Sweep, contact: Option<&Contact>) -> Result<UpdateSummary> {
+        let r = sweep.radius();
+        if (r - self.radius).abs() > 1e-9 * self.radius {
+            return Err(DdafsError::RadiusMismatch {
+                sweep: r,
+                belief: self.radius,
+            });
+        }
+        let a_max = self.a_max(sweep);
+        let model = SweptAreaModel::with_a_max(&self.shape, sweep, a_max);
+        let prepared = contact.map(|c| self.contact_model.prepare(c));
+        let n = self.len();
+        let mut out = std::mem::take(&mut self.scratch);
+        out.resize(n, 0.0);
+        let shape = &self.shape;
+        let (xs, ys, yaws, cs, ss, lw) = (
+            &self.x,
+            &self.y,
+            &self.yaw,
+            &self.cos,
+            &self.sin,
+            &self.log_w,
+        );
+        let in_reach: usize = out
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .map_init(AreaScratch::new, |scr, (ci, chunk)| {
+                let base = ci * CHUNK;
+                let mut reach = 0;
+                for (k, o) in chunk.iter_mut().enumerate() {
+                    let i = base + k;
+                    let (x, y, c, s) = (xs[i], ys[i], cs[i], ss[i]);
+                    let mut v = lw[i];
+                    if model.in_reach(x, y) {
+                        reach += 1;
+                        let l = model.no_contact_likelihood(x, y, c, s, scr);
+                        v += if l > 0.0 { l.ln() } else { Real::NEG_INFINITY };
+                    }
+                    if let Some(pc) = &prepared {
+                        v += ContactModel::log_likelihood_prepared(shape, pc, x, y, yaws[i], c, s);
+                    }
+                    *o = v;
+                }
+                reach
+            })
+            .sum();
+        let m = max_value(&out);
+        if !m.is_finite() {
+            self.scratch = out;
+            return Err(DdafsError::WeightsVanished {
+                operation: if contact.is_some() {
+                    "a contact particle update"
+                } else {
+                    "a no-contact particle update"
+                },
+            });
+        }
+        out.par_iter_mut().for_each(|v| *v -= m);
+        std::mem::swap(&mut self.log_w, &mut out);
+        self.scratch = out;
+        let pruned = self.prune();
+        Ok(UpdateSummary {
+            in_reach,
+            pruned,
+            remaining: self.len(),
+        })
+    }
+
+    /// Removes particles whose probability is zero in double precision; returns how many.
+    fn prune(&mut self) -> usize {
+        let m = max_value(&self.log_w);
+        let keep = |l: Real| l - m >= -PRUNE_LOG_GAP;
+        if self.log_w.iter().all(|&l| keep(l)) {
+            if m != 0.0 && m.is_finite() {
+                self.log_w.iter_mut().for_each(|v| *v -= m);
+            }
+            return 0;
+        }
+        let n = self.len();
+        let mut j = 0;
+        for i in 0..n {
+            if keep(self.log_w[i]) {
+                self.x[j] = self.x[i];
+                self.y[j] = self.y[i];
+                self.yaw[j] = self.yaw[i];
+                self.cos[j] = self.cos[i];
+                self.sin[j] = self.sin[i];
+                self.log_w[j] = self.log_w[i] - m;
+                j += 1;
+            }
+        }
+        for v in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.yaw,
+            &mut self.cos,
+            &mut self.sin,
+            &mut self.log_w,
+        ] {
+            v.truncate(j);
+        }
+        n - j
+    }
+
+    /// Replaces the particles (used by resampling); weights become uniform.
+    pub(crate) fn set_particles(&mut self, x: Vec<Real>, y: Vec<Real>, yaw: Vec<Real>) {
+        let n = x.len();
+        self.x = x;
+        self.y = y;
+        self.yaw = yaw.into_iter().map(|a| wrap_positive(a, TAU)).collect();
+        self.log_w = vec![0.0; n];
+        self.refresh_trig();
+    }
+
+    /// The weighted circular mean of yaw modulo the shape's symmetry period `2π / k`,
+    /// in `[0, 2π / k)`, from `Σ w e^{i k γ}`.
+    fn yaw_mean(&self, w: &[Real]) -> Real {
+        let k = self.shape.symmetry() as i32;
+        let (mut sc, mut ss) = (0.0, 0.0);
+        for i in 0..self.len() {
+            // (cos γ + i sin γ)^k without trigonometric calls.
+            let (mut c, mut s) = (1.0, 0.0);
+            for _ in 0..k {
+                (c, s) = (
+                    c * self.cos[i] - s * self.sin[i],
+                    c * self.sin[i] + s * self.cos[i],
+                );
+            }
+            sc += w[i] * c;
+            ss += w[i] * s;
+        }
+        let period = self.shape.yaw_period();
+        wrap_positive(ss.atan2(sc) / k as Real, period)
+    }
+
+    /// The weighted mean pose, the yaw mean taken modulo the shape's rotational symmetry
+    /// (a rectangle's yaw and yaw + π are the same object); yaw in `[0, 2π / k)`.
+    pub fn mean(&self) -> Pose2 {
+        let w = self.weights();
+        let (mut mx, mut my) = (0.0, 0.0);
+        for i in 0..self.len() {
+            mx += w[i] * self.x[i];
+            my += w[i] * self.y[i];
+        }
+        Pose2 {
+            x: mx,
+            y: my,
+            yaw: self.yaw_mean(&w),
+        }
+    }
+
+    /// The maximum-a-posteriori particle (highest weight; the first on ties).
+    pub fn map_estimate(&self) -> Pose2 {
+        let mut best = 0;
+        for i in 1..self.len() {
+            if self.log_w[i] > self.log_w[best] {
+                best = i;
+            }
+        }
+        self.pose(best)
+    }
+
+    /// Weighted covariance of (x, y, yaw), yaw deviations wrapped to the symmetry period
+    /// around the circular mean.
+    pub fn covariance(&self) -> Matrix3<Real> {
+        let w = self.weights();
+        let m = self.mean();
+        let period = self.shape.yaw_period();
+        let mut c = Matrix3::zeros();
+        for i in 0..self.len() {
+            let d = nalgebra::Vector3::new(
+                self.x[i] - m.x,
+                self.y[i] - m.y,
+                wrap_to_period(self.yaw[i] - m.yaw, period),
+            );
+            c += w[i] * d * d.transpose();
+        }
+        c
+    }
+
+    /// Whether the 1-σ spread is within the stop rule: the square root of the largest
+    /// eigenvalue of the (x, y) covariance at most `max_linear` (metres), and the yaw
+    /// standard deviation at most `max_angular` (radians). The paper's S2 target is
+    /// 5 mm and 5°.
+    pub fn is_converged(&self, max_linear: Real, max_angular: Real) -> bool {
+        let c = self.covariance();
+        let xy = Matrix2::new(c[(0, 0)], c[(0, 1)], c[(1, 0)], c[(1, 1)]);
+        let lmax = SymmetricEigen::new(xy).eigenvalues.max().max(0.0);
+        lmax.sqrt() <= max_linear && c[(2, 2)].max(0.0).sqrt() <= max_angular
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Bounds;
+    use crate::math::{Point2, Vector2};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn rect() -> ConvexPolygon {
+        ConvexPolygon::rectangle(0.25, 0.15).unwrap()
+    }
+
+    #[test]
+    fn construction_validates() {
+        let s = rect();
+        let q = [Pose2::new(0.0, 0.0, 0.0).unwrap()];
+        let m = ContactModel::PAPER;
+        assert!(matches!(
+            ParticleBelief::new(&s, &[], 0.01, None, m),
+            Err(DdafsError::NoParticles)
+        ));
+        assert!(ParticleBelief::new(&s, &q, 0.01, Some(&[0.0]), m).is_err());
+        assert!(ParticleBelief::new(&s, &q, 0.01, Some(&[1.0, 2.0]), m).is_err());
+        assert!(ParticleBelief::new(&s, &q, 0.01, Some(&[-1.0]), m).is_err());
+        let nan = [Pose2 {
+            x: f64::NAN,
+            y: 0.0,
+            yaw: 0.0,
+        }];
+        assert!(ParticleBelief::new(&s, &nan, 0.01, None, m).is_err());
+        let b = ParticleBelief::new(&s, &q, 0.01, Some(&[3.0]), m).unwrap();
+        assert_eq!(b.weights(), vec![1.0]);
+    }
+
+    #[test]
+    fn yaw_mean_is_modulo_symmetry() {
+        let s = rect();
+        let q = [
+            Pose2::new(0.0, 0.0, 0.1).unwrap(),
+            Pose2::new(0.0, 0.0, 0.1 + std::f64::consts::PI).unwrap(),
+        ];
+        let b = ParticleBelief::new(&s, &q, 0.01, None, ContactModel::PAPER).unwrap();
+        assert!((b.mean().yaw - 0.1).abs() < 1e-12);
+        assert!(b.covariance()[(2, 2)] < 1e-20);
+        let q2 = [
+            Pose2::new(0.0, 0.0, 3.1).unwrap(),
+            Pose2::new(0.0, 0.0, 0.05).unwrap(),
+        ];
+        let b2 = ParticleBelief::new(&s, &q2, 0.01, None, ContactModel::PAPER).unwrap();
+        let mean = b2.mean().yaw;
+        let expect = wrap_positive(
+            0.5 * (3.1 - std::f64::consts::PI + 0.05),
+            std::f64::consts::PI,
+        );
+        assert!((mean - expect).abs() < 1e-12, "{mean} vs {expect}");
+    }
+
+    #[test]
+    fn sweep_prunes_swept_particles_and_keeps_others() {
+        // A capsule covering a whole small square particle: A_int = A_max = area, P(NC) = 0.
+        let s = ConvexPolygon::rectangle(0.02, 0.02).unwrap();
+        let q = [
+            Pose2::new(0.5, 0.0, 0.3).unwrap(),
+            Pose2::new(0.5, 1.0, 0.0).unwrap(),
+        ];
+        let mut b = ParticleBelief::new(&s, &q, 0.05, None, ContactModel::PAPER).unwrap();
+        let sw = Sweep::new(Point2::new(0.0, 0.0), Point2::new(1.0, 0.0), 0.05).unwrap();
+        let u = b.update(&sw, None).unwrap();
+        assert_eq!(u.pruned, 1);
+        assert_eq!(b.len(), 1);
+        assert_eq!(b.pose(0).y, 1.0);
+        // Sweeping the last one away is refused and leaves the belief unchanged.
+        let sw2 = Sweep::new(Point2::new(0.0, 1.0), Point2::new(1.0, 1.0), 0.05).unwrap();
+        let before = b.poses();
+        assert!(matches!(
+            b.update(&sw2, None),
+            Err(DdafsError::WeightsVanished { .. })
+        ));
+        assert_eq!(b.poses(), before);
+        assert_eq!(b.log_weights(), &[0.0]);
+    }
+
+    #[test]
+    fn from_grid_respects_the_posterior() {
+        let s = rect();
+        let mut g =
+            GridBelief::new(Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap(), 0.02, &s, 0.0125).unwrap();
+        let sw = Sweep::new(Point2::new(0.3, 0.3), Point2::new(0.3, 0.3), 0.0125).unwrap();
+        g.update(
+            &sw,
+            Some(&Contact::new(Point2::new(0.3, 0.3), None).unwrap()),
+        )
+        .unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let b = ParticleBelief::from_grid(&g, 4000, ContactModel::PAPER, &mut rng).unwrap();
+        assert_eq!(b.len(), 4000);
+        let reach = g.rho() + g.radius() + 0.02;
+        for q in b.poses() {
+            assert!((q.x - 0.3).hypot(q.y - 0.3) < reach);
+            assert!((0.0..TAU).contains(&q.yaw));
+        }
+        let mut rng2 = ChaCha8Rng::seed_from_u64(7);
+        let b2 = ParticleBelief::from_grid(&g, 4000, ContactModel::PAPER, &mut rng2).unwrap();
+        assert_eq!(b.poses(), b2.poses());
+    }
+
+    #[test]
+    fn contact_update_prefers_consistent_poses() {
+        let s = rect();
+        let truth = Pose2::new(0.5, 0.5, 0.0).unwrap();
+        let wrong = Pose2::new(0.52, 0.5, 0.0).unwrap();
+        let mut b =
+            ParticleBelief::new(&s, &[truth, wrong], 0.0125, None, ContactModel::PAPER).unwrap();
+        // Approach the +x face along -x; contact at x = 0.625 + r.
+        let sw = Sweep::new(Point2::new(0.9, 0.5), Point2::new(0.6375, 0.5), 0.0125).unwrap();
+        let c = Contact::new(Point2::new(0.625, 0.5), Some(Vector2::new(1.0, 0.0))).unwrap();
+        b.update(&sw, Some(&c)).unwrap();
+        let w = b.weights();
+        assert!(w[0] > w[1], "{w:?}");
+        assert_eq!(b.map_estimate(), truth);
+    }
+}

@@ -1,0 +1,66 @@
+//! Log-weight helpers shared by the beliefs: deterministic reductions and normalisation.
+
+use rayon::prelude::*;
+
+use crate::math::Real;
+
+/// Chunk size of every parallel pass; fixed so that reductions do not depend on threads.
+pub const CHUNK: usize = 2048;
+
+/// Sum in a fixed order: partial sums over fixed chunks (in parallel), then in sequence.
+pub fn deterministic_sum(values: &[Real]) -> Real {
+    let partial: Vec<Real> = values
+        .par_chunks(CHUNK)
+        .map(|c| c.iter().sum::<Real>())
+        .collect();
+    partial.iter().sum()
+}
+
+/// Maximum of a slice (NaN-free input); `-inf` for an empty or all `-inf` slice.
+pub fn max_value(values: &[Real]) -> Real {
+    values
+        .par_chunks(CHUNK)
+        .map(|c| c.iter().copied().fold(Real::NEG_INFINITY, Real::max))
+        .reduce(|| Real::NEG_INFINITY, Real::max)
+}
+
+/// Normalised probabilities `exp(l_i) / Σ exp(l_j)` from log weights whose maximum is finite.
+pub fn normalized(log_weights: &[Real]) -> Vec<Real> {
+    let m = max_value(log_weights);
+    let mut w: Vec<Real> = log_weights.par_iter().map(|&l| (l - m).exp()).collect();
+    let total = deterministic_sum(&w);
+    w.par_iter_mut().for_each(|v| *v /= total);
+    w
+}
+
+/// Shannon entropy (nats) of normalised probabilities.
+pub fn entropy(p: &[Real]) -> Real {
+    let terms: Vec<Real> = p
+        .par_iter()
+        .map(|&v| if v > 0.0 { -v * v.ln() } else { 0.0 })
+        .collect();
+    deterministic_sum(&terms)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normalisation_and_entropy() {
+        let l = vec![
+            0.0,
+            0.0,
+            Real::NEG_INFINITY,
+            0.0f64.ln() - 1000.0,
+            2f64.ln(),
+        ];
+        let p = normalized(&l);
+        assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+        assert_eq!(p[2], 0.0);
+        assert!((p[4] - 0.5).abs() < 1e-15);
+        let h = entropy(&[0.25; 4]);
+        assert!((h - 4f64.ln()).abs() < 1e-15);
+        assert_eq!(max_value(&[]), Real::NEG_INFINITY);
+    }
+}

@@ -1,0 +1,134 @@
+//! The one error type of ddafs-core.
+
+use thiserror::Error;
+
+/// Every way a ddafs-core call can refuse its input. No call panics on user input.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum DdafsError {
+    /// A value that must be finite was NaN or infinite.
+    #[error("{name} must be finite, got {value}")]
+    NonFinite {
+        /// The argument's name.
+        name: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// A size, radius, spacing or standard deviation that must be positive was not.
+    #[error("{name} must be positive, got {value}")]
+    NonPositive {
+        /// The argument's name.
+        name: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// The grid spacing is not smaller than the object's short side (paper, Section V-C.1).
+    #[error("grid spacing {spacing} must be smaller than the object's short side {short_side}")]
+    SpacingTooLarge {
+        /// The requested spacing, in metres.
+        spacing: f64,
+        /// The object's short side (minimum width), in metres.
+        short_side: f64,
+    },
+    /// Table or region bounds that do not describe a rectangle of positive area.
+    #[error("invalid bounds ({x_min}, {y_min}, {x_max}, {y_max}): {reason}")]
+    InvalidBounds {
+        /// Lower x bound.
+        x_min: f64,
+        /// Lower y bound.
+        y_min: f64,
+        /// Upper x bound.
+        x_max: f64,
+        /// Upper y bound.
+        y_max: f64,
+        /// What is wrong with them.
+        reason: &'static str,
+    },
+    /// A polygon that is not a simple convex polygon of positive area.
+    #[error("degenerate polygon: {reason}")]
+    DegeneratePolygon {
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A particle belief with no particles.
+    #[error("a particle belief needs at least one particle, got 0")]
+    NoParticles,
+    /// A contact normal of zero length.
+    #[error("contact normal must have non-zero length, got ({x}, {y})")]
+    ZeroNormal {
+        /// x component.
+        x: f64,
+        /// y component.
+        y: f64,
+    },
+    /// Two inputs whose lengths must agree do not.
+    #[error("{name} has {got} entries, expected {expected}")]
+    LengthMismatch {
+        /// The argument's name.
+        name: &'static str,
+        /// Its length.
+        got: usize,
+        /// The expected length.
+        expected: usize,
+    },
+    /// The sweep's radius differs from the tip radius the belief was built for.
+    #[error("sweep radius {sweep} differs from the belief's tip radius {belief}")]
+    RadiusMismatch {
+        /// The sweep's radius.
+        sweep: f64,
+        /// The belief's radius.
+        belief: f64,
+    },
+    /// An update or construction after which every weight would be zero.
+    /// The belief is left exactly as it was.
+    #[error("every weight would vanish after {operation}; the belief is unchanged")]
+    WeightsVanished {
+        /// The operation that was refused.
+        operation: &'static str,
+    },
+    /// Any other invalid argument.
+    #[error("invalid {name}: {reason}")]
+    InvalidArgument {
+        /// The argument's name.
+        name: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
+}
+
+/// `Result` with [`DdafsError`].
+pub type Result<T> = std::result::Result<T, DdafsError>;
+
+/// Returns `value` if finite, else [`DdafsError::NonFinite`].
+pub fn check_finite(name: &'static str, value: f64) -> Result<f64> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(DdafsError::NonFinite { name, value })
+    }
+}
+
+/// Returns `value` if finite and strictly positive.
+pub fn check_positive(name: &'static str, value: f64) -> Result<f64> {
+    check_finite(name, value)?;
+    if value > 0.0 {
+        Ok(value)
+    } else {
+        Err(DdafsError::NonPositive { name, value })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checks_name_the_value() {
+        let e = check_positive("sigma_p", -1.0).unwrap_err();
+        assert_eq!(e.to_string(), "sigma_p must be positive, got -1");
+        let e = check_finite("x", f64::NAN).unwrap_err();
+        assert!(e.to_string().contains("x must be finite"));
+        assert_eq!(check_positive("r", 0.5), Ok(0.5));
+        assert!(check_positive("r", 0.0).is_err());
+        assert!(check_positive("r", f64::INFINITY).is_err());
+    }
+}

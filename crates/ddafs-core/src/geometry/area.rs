@@ -1,0 +1,298 @@
+//! Exact area of the intersection of a capsule (the sweep) and a convex polygon (the object).
+//!
+//! The capsule of radius r around the segment from (0, 0) to (L, 0) is split into three
+//! pieces with disjoint interiors: the rectangle `[0, L] × [−r, r]`, the half-disc of
+//! radius r at S on the side `x ≤ 0`, and the half-disc at F on the side `x ≥ L`. The
+//! polygon is clipped exactly against the rectangle (Sutherland–Hodgman, four half-planes)
+//! and against each half-disc's half-plane; the clipped pieces meet the discs in an area
+//! computed exactly, with the caps as circular arcs (the sum over the polygon's edges of
+//! the signed area of triangle ∩ disc). No arc is ever approximated by a polygon.
+
+use std::f64::consts::PI;
+
+use crate::geometry::sweep::Sweep;
+use crate::math::{cross, Point2, Real};
+
+/// Reusable buffers for the area kernel, so that the inner loop never allocates.
+#[derive(Clone, Debug, Default)]
+pub struct AreaScratch {
+    pub(crate) verts: Vec<[Real; 2]>,
+    a: Vec<[Real; 2]>,
+    b: Vec<[Real; 2]>,
+}
+
+impl AreaScratch {
+    /// Empty buffers; they grow to the polygon's size on first use.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// Area of the capsule of `sweep` intersected with the convex polygon whose vertices,
+/// counter-clockwise, are given in the table frame.
+pub fn capsule_polygon_area(sweep: &Sweep, polygon: &[Point2], scratch: &mut AreaScratch) -> Real {
+    let s = sweep.start();
+    let d = sweep.direction();
+    let mut verts = std::mem::take(&mut scratch.verts);
+    verts.clear();
+    verts.extend(polygon.iter().map(|p| {
+        let wx = p.x - s.x;
+        let wy = p.y - s.y;
+        [wx * d.x + wy * d.y, -wx * d.y + wy * d.x]
+    }));
+    let area = crate::geometry::polygon::signed_area(polygon);
+    let out = capsule_area_local(&verts, area, sweep.length(), sweep.radius(), scratch);
+    scratch.verts = verts;
+    out
+}
+
+/// The kernel in the sweep frame: S at the origin, F at `(length, 0)`.
+///
+/// `verts` are the polygon's vertices (counter-clockwise) in that frame and `poly_area`
+/// its area. Returns `area(capsule ∩ polygon)`, exact up to rounding.
+pub fn capsule_area_local(
+    verts: &[[Real; 2]],
+    poly_area: Real,
+    length: Real,
+    radius: Real,
+    scratch: &mut AreaScratch,
+) -> Real {
+    let r = radius;
+    let r2 = r * r;
+    let (mut minx, mut maxx, mut miny, mut maxy) = (Real::MAX, Real::MIN, Real::MAX, Real::MIN);
+    let mut all_inside = true;
+    for v in verts {
+        minx = minx.min(v[0]);
+        maxx = maxx.max(v[0]);
+        miny = miny.min(v[1]);
+        maxy = maxy.max(v[1]);
+        if all_inside {
+            let t = v[0].clamp(0.0, length);
+            let dx = v[0] - t;
+            all_inside = dx * dx + v[1] * v[1] <= r2;
+        }
+    }
+    if maxx <= -r || minx >= length + r || maxy <= -r || miny >= r {
+        return 0.0;
+    }
+    if all_inside {
+        // A convex capsule holding every vertex holds the polygon.
+        return poly_area;
+    }
+    let mut total = 0.0;
+    // Middle rectangle [0, L] x [-r, r].
+    if length > 0.0 && maxx > 0.0 && minx < length {
+        let AreaScratch { a, b, .. } = scratch;
+        a.clear();
+        a.extend_from_slice(verts);
+        if minx < 0.0 {
+            clip(a, b, 0, false, 0.0);
+            std::mem::swap(a, b);
+        }
+        if maxx > length {
+            clip(a, b, 0, true, length);
+            std::mem::swap(a, b);
+        }
+        if miny < -r {
+            clip(a, b, 1, false, -r);
+            std::mem::swap(a, b);
+        }
+        if maxy > r {
+            clip(a, b, 1, true, r);
+            std::mem::swap(a, b);
+        }
+        total += shoelace(a);
+    }
+    // Half-disc at S, x <= 0.
+    if minx < 0.0 {
+        let AreaScratch { a, b, .. } = scratch;
+        let src: &[[Real; 2]] = if maxx > 0.0 {
+            clip(verts, b, 0, true, 0.0);
+            &b[..]
+        } else {
+            verts
+        };
+        total += disc_polygon_area(src, 0.0, r2, a);
+    }
+    // Half-disc at F, x >= L.
+    if maxx > length {
+        let AreaScratch { a, b, .. } = scratch;
+        let src: &[[Real; 2]] = if minx < length {
+            clip(verts, b, 0, false, length);
+            &b[..]
+        } else {
+            verts
+        };
+        total += disc_polygon_area(src, length, r2, a);
+    }
+    total.clamp(0.0, poly_area.min(2.0 * r * length + PI * r2))
+}
+
+/// Sutherland–Hodgman against one axis-aligned half-plane:
+/// keeps `p[axis] <= bound` if `keep_le`, else `p[axis] >= bound`.
+fn clip(input: &[[Real; 2]], out: &mut Vec<[Real; 2]>, axis: usize, keep_le: bool, bound: Real) {
+    out.clear();
+    let n = input.len();
+    if n == 0 {
+        return;
+    }
+    let side = |p: &[Real; 2]| {
+        if keep_le {
+            bound - p[axis]
+        } else {
+            p[axis] - bound
+        }
+    };
+    let mut prev = input[n - 1];
+    let mut sp = side(&prev);
+    for &cur in input {
+        let sc = side(&cur);
+        if sc >= 0.0 {
+            if sp < 0.0 {
+                out.push(intersect(prev, cur, sp, sc));
+            }
+            out.push(cur);
+        } else if sp >= 0.0 {
+            out.push(intersect(prev, cur, sp, sc));
+        }
+        prev = cur;
+        sp = sc;
+    }
+}
+
+#[inline]
+fn intersect(p: [Real; 2], q: [Real; 2], sp: Real, sq: Real) -> [Real; 2] {
+    let t = sp / (sp - sq);
+    [p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])]
+}
+
+fn shoelace(vs: &[[Real; 2]]) -> Real {
+    let n = vs.len();
+    if n < 3 {
+        return 0.0;
+    }
+    let mut s = 0.0;
+    let mut prev = vs[n - 1];
+    for &v in vs {
+        s += cross(prev[0], prev[1], v[0], v[1]);
+        prev = v;
+    }
+    0.5 * s
+}
+
+/// Area of (disc of radius √r2 centred at (cx, 0)) ∩ (convex polygon `vs`), exact:
+/// the sum over edges of the signed area of triangle(centre, a, b) ∩ disc.
+fn disc_polygon_area(vs: &[[Real; 2]], cx: Real, r2: Real, tmp: &mut Vec<[Real; 2]>) -> Real {
+    let n = vs.len();
+    if n < 3 {
+        return 0.0;
+    }
+    tmp.clear();
+    tmp.extend(vs.iter().map(|v| [v[0] - cx, v[1]]));
+    let mut s = 0.0;
+    let mut prev = tmp[n - 1];
+    for &v in tmp.iter() {
+        s += triangle_disc_signed_area(prev, v, r2);
+        prev = v;
+    }
+    s.max(0.0)
+}
+
+/// Signed area of triangle(origin, a, b) ∩ disc(origin, √r2).
+#[inline]
+fn triangle_disc_signed_area(a: [Real; 2], b: [Real; 2], r2: Real) -> Real {
+    let dx = b[0] - a[0];
+    let dy = b[1] - a[1];
+    let qa = dx * dx + dy * dy;
+    if qa == 0.0 {
+        return 0.0;
+    }
+    let qb = a[0] * dx + a[1] * dy;
+    let qc = a[0] * a[0] + a[1] * a[1] - r2;
+    let disc = qb * qb - qa * qc;
+    if disc <= 0.0 {
+        return sector(a, b, r2);
+    }
+    let sq = disc.sqrt();
+    let t1 = (-qb - sq) / qa;
+    let t2 = (-qb + sq) / qa;
+    if t1 >= 1.0 || t2 <= 0.0 {
+        return sector(a, b, r2);
+    }
+    let t1c = t1.max(0.0);
+    let t2c = t2.min(1.0);
+    let p1 = [a[0] + t1c * dx, a[1] + t1c * dy];
+    let p2 = [a[0] + t2c * dx, a[1] + t2c * dy];
+    let mut s = 0.5 * cross(p1[0], p1[1], p2[0], p2[1]);
+    if t1 > 0.0 {
+        s += sector(a, p1, r2);
+    }
+    if t2 < 1.0 {
+        s += sector(p2, b, r2);
+    }
+    s
+}
+
+#[inline]
+fn sector(u: [Real; 2], v: [Real; 2], r2: Real) -> Real {
+    let c = cross(u[0], u[1], v[0], v[1]);
+    let d = u[0] * v[0] + u[1] * v[1];
+    0.5 * r2 * c.atan2(d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square(cx: Real, cy: Real, h: Real) -> Vec<[Real; 2]> {
+        vec![
+            [cx - h, cy - h],
+            [cx + h, cy - h],
+            [cx + h, cy + h],
+            [cx - h, cy + h],
+        ]
+    }
+
+    #[test]
+    fn disc_inside_square_is_disc_area() {
+        let mut s = AreaScratch::new();
+        let a = capsule_area_local(&square(0.0, 0.0, 1.0), 4.0, 0.0, 0.5, &mut s);
+        assert!((a - PI * 0.25).abs() < 1e-15);
+        let a = capsule_area_local(&square(1.0, 0.0, 2.0), 16.0, 2.0, 0.5, &mut s);
+        assert!((a - (2.0 + PI * 0.25)).abs() < 1e-14, "{a}");
+    }
+
+    #[test]
+    fn half_plane_cuts() {
+        let mut s = AreaScratch::new();
+        // Square covering x >= 0 half of a disc: half the disc.
+        let a = capsule_area_local(&square(1.0, 0.0, 1.0), 4.0, 0.0, 0.5, &mut s);
+        assert!((a - PI * 0.125).abs() < 1e-15, "{a}");
+        // Square above the axis covers the upper half of the capsule.
+        let a = capsule_area_local(&square(0.5, 1.0, 1.0), 4.0, 1.0, 0.5, &mut s);
+        assert!((a - (0.5 + PI * 0.125)).abs() < 1e-14, "{a}");
+    }
+
+    #[test]
+    fn far_and_contained() {
+        let mut s = AreaScratch::new();
+        assert_eq!(
+            capsule_area_local(&square(5.0, 5.0, 1.0), 4.0, 1.0, 0.5, &mut s),
+            0.0
+        );
+        let small = square(0.5, 0.0, 0.1);
+        let a = capsule_area_local(&small, 0.04, 1.0, 0.5, &mut s);
+        assert_eq!(a, 0.04);
+    }
+
+    #[test]
+    fn circular_segment() {
+        // Disc radius 1 at origin cut by the half-plane y >= 0.5 (a big square above it).
+        let mut s = AreaScratch::new();
+        let poly = vec![[-3.0, 0.5], [3.0, 0.5], [3.0, 5.0], [-3.0, 5.0]];
+        let a = capsule_area_local(&poly, 27.0, 0.0, 1.0, &mut s);
+        let theta = 2.0 * (0.5f64).acos();
+        let exact = 0.5 * (theta - theta.sin());
+        assert!((a - exact).abs() < 1e-15, "{a} vs {exact}");
+    }
+}

@@ -1,0 +1,315 @@
+//! S2's no-contact model: the intersected area of the sweep and the object (Eq. 10–13).
+
+use std::f64::consts::PI;
+
+use crate::geometry::area::{capsule_area_local, AreaScratch};
+use crate::geometry::{ConvexPolygon, Sweep};
+use crate::math::{point_segment_distance_sq, Pose2, Real};
+
+/// The sweep's data, precomputed once, for evaluating `A_int(q; τ)` at many poses.
+///
+/// Holds the sweep frame (S at the origin, SF along +x), the reach `ρ + r` beyond which
+/// a pose cannot touch the sweep, and `A_max(τ)` (Eq. 13).
+#[derive(Clone, Debug)]
+pub struct SweptAreaModel<'a> {
+    shape: &'a ConvexPolygon,
+    sx: Real,
+    sy: Real,
+    fx: Real,
+    fy: Real,
+    c: Real,
+    s: Real,
+    length: Real,
+    radius: Real,
+    reach_sq: Real,
+    a_max: Real,
+}
+
+impl<'a> SweptAreaModel<'a> {
+    /// Precomputes the sweep frame and `A_max` for `shape` and `sweep`.
+    pub fn new(shape: &'a ConvexPolygon, sweep: &Sweep) -> Self {
+        Self::with_a_max(shape, sweep, max_sweepable_area(shape, sweep))
+    }
+
+    /// As [`new`](Self::new) with a known `A_max` (e.g. cached for sweeps of equal length).
+    pub fn with_a_max(shape: &'a ConvexPolygon, sweep: &Sweep, a_max: Real) -> Self {
+        let d = sweep.direction();
+        let reach = shape.bounding_radius() + sweep.radius();
+        Self {
+            shape,
+            sx: sweep.start().x,
+            sy: sweep.start().y,
+            fx: sweep.end().x,
+            fy: sweep.end().y,
+            c: d.x,
+            s: d.y,
+            length: sweep.length(),
+            radius: sweep.radius(),
+            reach_sq: reach * reach,
+            a_max,
+        }
+    }
+
+    /// `A_max(τ)`, the maximum sweepable area (Eq. 13).
+    pub fn a_max(&self) -> Real {
+        self.a_max
+    }
+
+    /// Whether a pose at `(x, y)` can touch the sweep at all (centre within `ρ + r`).
+    #[inline]
+    pub fn in_reach(&self, x: Real, y: Real) -> bool {
+        point_segment_distance_sq(x, y, self.sx, self.sy, self.fx, self.fy) < self.reach_sq
+    }
+
+    /// `A_int` for the pose `(x, y, yaw)` given by `cos(yaw)`, `sin(yaw)`.
+    #[inline]
+    pub fn area(
+        &self,
+        x: Real,
+        y: Real,
+        cos_yaw: Real,
+        sin_yaw: Real,
+        scr: &mut AreaScratch,
+    ) -> Real {
+        if !self.in_reach(x, y) {
+            return 0.0;
+        }
+        self.area_in_reach(x, y, cos_yaw, sin_yaw, scr)
+    }
+
+    #[inline]
+    fn area_in_reach(&self, x: Real, y: Real, cy: Real, sy: Real, scr: &mut AreaScratch) -> Real {
+        // Rotation of the object frame relative to the sweep frame, and its origin there.
+        let cp = cy * self.c + sy * self.s;
+        let sp = sy * self.c - cy * self.s;
+        let wx = x - self.sx;
+        let wy = y - self.sy;
+        let tx = wx * self.c + wy * self.s;
+        let ty = -wx * self.s + wy * self.c;
+        let mut verts = std::mem::take(&mut scr.verts);
+        verts.clear();
+        verts.extend(
+            self.shape
+                .vertices()
+                .iter()
+                .map(|v| [tx + cp * v.x - sp * v.y, ty + sp * v.x + cp * v.y]),
+        );
+        let a = capsule_area_local(&verts, self.shape.area(), self.length, self.radius, scr);
+        scr.verts = verts;
+        a
+    }
+
+    /// The no-contact likelihood `P(NC | A_int) = 1 − A_int / A_max` (Eq. 11, 13), in `[0, 1]`.
+    #[inline]
+    pub fn no_contact_likelihood(
+        &self,
+        x: Real,
+        y: Real,
+        cos_yaw: Real,
+        sin_yaw: Real,
+        scr: &mut AreaScratch,
+    ) -> Real {
+        if !self.in_reach(x, y) || self.a_max <= 0.0 {
+            return 1.0;
+        }
+        let a = self.area_in_reach(x, y, cos_yaw, sin_yaw, scr);
+        (1.0 - a / self.a_max).clamp(0.0, 1.0)
+    }
+}
+
+/// `A_int(q; τ)`: the exact area of the sweep's capsule intersected with `shape` at `pose`.
+pub fn intersected_area(shape: &ConvexPolygon, sweep: &Sweep, pose: &Pose2) -> Real {
+    let m = SweptAreaModel::with_a_max(shape, sweep, 0.0);
+    let (s, c) = pose.yaw.sin_cos();
+    m.area(pose.x, pose.y, c, s, &mut AreaScratch::new())
+}
+
+/// Area of the shape at yaw `(c, s)` with its centroid at `(tx, ty)`, in the sweep frame.
+fn local_area(
+    shape: &ConvexPolygon,
+    length: Real,
+    r: Real,
+    (c, s): (Real, Real),
+    (tx, ty): (Real, Real),
+    scr: &mut AreaScratch,
+) -> Real {
+    let g = shape.centroid();
+    let ox = tx - (c * g.x - s * g.y);
+    let oy = ty - (s * g.x + c * g.y);
+    let mut verts = std::mem::take(&mut scr.verts);
+    verts.clear();
+    verts.extend(
+        shape
+            .vertices()
+            .iter()
+            .map(|v| [ox + c * v.x - s * v.y, oy + s * v.x + c * v.y]),
+    );
+    let a = capsule_area_local(&verts, shape.area(), length, r, scr);
+    scr.verts = verts;
+    a
+}
+
+/// `A_max(τ)`, the maximum of `A_int(q; τ)` over all object poses q (Eq. 13).
+///
+/// By rigid invariance it depends only on the sweep's length L and radius r, so it is
+/// computed in the sweep frame. Method:
+///
+/// 1. **Translation.** For a fixed yaw, `t ↦ √A(t)` is concave where positive
+///    (Brunn–Minkowski: both the capsule and the polygon are convex), so a local maximum is
+///    global. If the polygon is point-symmetric about its centroid (rectangles), `A(t)` is
+///    also even about the capsule's centre, so the maximum is at the centroid on the centre.
+///    Otherwise a compass (pattern) search on `t`, started there, converges to it.
+/// 2. **Yaw.** The capsule is point-symmetric, so yaw has period π. A(yaw) is sampled at 48
+///    yaws over `[0, π)`, and the three best samples are refined by golden-section search
+///    within one sample spacing.
+///
+/// The result is clamped to `min(area(Q), area(capsule))`; it is exact when the polygon
+/// fits inside the capsule. Tests check it against a dense brute-force search (within 0.5%).
+pub fn max_sweepable_area(shape: &ConvexPolygon, sweep: &Sweep) -> Real {
+    let length = sweep.length();
+    let r = sweep.radius();
+    let upper = shape.area().min(2.0 * r * length + PI * r * r);
+    let mut scr = AreaScratch::new();
+    let symmetric = shape.is_centrally_symmetric();
+    let scale = shape.bounding_radius() + 0.5 * length + r;
+    let mut at_yaw = |yaw: Real| -> Real {
+        let cs = (yaw.cos(), yaw.sin());
+        let centre = (0.5 * length, 0.0);
+        if symmetric {
+            return local_area(shape, length, r, cs, centre, &mut scr);
+        }
+        let mut best = local_area(shape, length, r, cs, centre, &mut scr);
+        let (mut tx, mut ty) = centre;
+        let mut step = 0.25 * scale;
+        const DIRS: [(Real, Real); 8] = [
+            (1.0, 0.0),
+            (-1.0, 0.0),
+            (0.0, 1.0),
+            (0.0, -1.0),
+            (0.7071067811865476, 0.7071067811865476),
+            (-0.7071067811865476, 0.7071067811865476),
+            (0.7071067811865476, -0.7071067811865476),
+            (-0.7071067811865476, -0.7071067811865476),
+        ];
+        while step > 1e-6 * scale {
+            let mut moved = false;
+            for (dx, dy) in DIRS {
+                let cand = (tx + step * dx, ty + step * dy);
+                let a = local_area(shape, length, r, cs, cand, &mut scr);
+                if a > best {
+                    best = a;
+                    (tx, ty) = cand;
+                    moved = true;
+                    break;
+                }
+            }
+            if !moved {
+                step *= 0.5;
+            }
+            if best >= upper {
+                break;
+            }
+        }
+        best
+    };
+    const SAMPLES: usize = 48;
+    let h = PI / SAMPLES as Real;
+    let mut samples: Vec<(Real, Real)> = (0..SAMPLES)
+        .map(|i| {
+            let yaw = i as Real * h;
+            (at_yaw(yaw), yaw)
+        })
+        .collect();
+    samples.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut best = samples[0].0;
+    if best < upper {
+        for &(_, yaw0) in samples.iter().take(3) {
+            best = best.max(golden_max(&mut at_yaw, yaw0 - h, yaw0 + h, 1e-7));
+            if best >= upper {
+                break;
+            }
+        }
+    }
+    best.min(upper)
+}
+
+/// Golden-section search for the maximum of `f` on `[a, b]` (assumed unimodal there).
+fn golden_max(f: &mut impl FnMut(Real) -> Real, mut a: Real, mut b: Real, tol: Real) -> Real {
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    let mut x1 = b - g * (b - a);
+    let mut x2 = a + g * (b - a);
+    let mut f1 = f(x1);
+    let mut f2 = f(x2);
+    let mut best = f1.max(f2);
+    while b - a > tol {
+        if f1 < f2 {
+            a = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = a + g * (b - a);
+            f2 = f(x2);
+        } else {
+            b = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = b - g * (b - a);
+            f1 = f(x1);
+        }
+        best = best.max(f1).max(f2);
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::Point2;
+
+    #[test]
+    fn long_thin_sweep_over_rectangle() {
+        // A long sweep of radius r through a rectangle along its diagonal.
+        let rect = ConvexPolygon::rectangle(0.25, 0.15).unwrap();
+        let sweep = Sweep::new(Point2::new(-1.0, 0.0), Point2::new(1.0, 0.0), 0.0125).unwrap();
+        let a_max = max_sweepable_area(&rect, &sweep);
+        // Strip of width 2r through a rectangle: max is near the diagonal, roughly 2r · diag.
+        let diag = 0.25f64.hypot(0.15);
+        assert!(
+            a_max > 2.0 * 0.0125 * 0.25 && a_max < 2.0 * 0.0125 * diag * 1.05,
+            "{a_max}"
+        );
+        // Axis-aligned through the centre: exactly 2r · 0.25.
+        let a = intersected_area(&rect, &sweep, &Pose2::new(0.0, 0.0, 0.0).unwrap());
+        assert!((a - 2.0 * 0.0125 * 0.25).abs() < 1e-15);
+        assert!(a_max >= a);
+    }
+
+    #[test]
+    fn contained_polygon_gives_its_area() {
+        let rect = ConvexPolygon::rectangle(0.05, 0.02).unwrap();
+        let sweep = Sweep::new(Point2::new(0.0, 0.0), Point2::new(1.0, 0.0), 0.05).unwrap();
+        assert_eq!(max_sweepable_area(&rect, &sweep), rect.area());
+    }
+
+    #[test]
+    fn disc_sweep_over_small_triangle_search() {
+        let tri = ConvexPolygon::new(vec![
+            Point2::new(0.0, 0.0),
+            Point2::new(0.2, 0.0),
+            Point2::new(0.0, 0.1),
+        ])
+        .unwrap();
+        let sweep = Sweep::disc(Point2::new(0.0, 0.0), 0.04).unwrap();
+        let a_max = max_sweepable_area(&tri, &sweep);
+        // Brute force over translations (yaw irrelevant for a disc).
+        let mut scr = AreaScratch::new();
+        let mut brute: f64 = 0.0;
+        for i in 0..120 {
+            for j in 0..120 {
+                let p = (-0.2 + i as f64 * 0.2 / 119.0, -0.1 + j as f64 * 0.2 / 119.0);
+                brute = brute.max(local_area(&tri, 0.0, 0.04, (1.0, 0.0), p, &mut scr));
+            }
+        }
+        assert!(a_max >= brute * 0.999, "{a_max} < {brute}");
+        assert!(a_max <= PI * 0.04 * 0.04);
+    }
+}
