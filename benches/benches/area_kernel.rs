@@ -1,1 +1,42 @@
-fn main() {}
+//! `area-kernel`: the exact capsule–polygon area and A_max, per evaluation.
+#![allow(missing_docs)] // criterion_group! generates undocumented functions.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use ddafs_benches::{paper_rectangle, TIP_RADIUS};
+use ddafs_core::models::batch;
+use ddafs_core::models::max_sweepable_area;
+use ddafs_core::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn area_kernel(c: &mut Criterion) {
+    let mut g = c.benchmark_group("area-kernel");
+    let shape = paper_rectangle();
+    let sweep = Sweep::new(Point2::new(0.0, 0.5), Point2::new(1.0, 0.5), TIP_RADIUS).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let n = 16_000;
+    // Every pose within reach of the sweep, so every evaluation runs the full kernel.
+    let reach = shape.bounding_radius() + TIP_RADIUS;
+    let poses: Vec<Pose2> = (0..n)
+        .map(|_| Pose2 {
+            x: 0.1 + 0.8 * rng.random::<f64>(),
+            y: 0.5 + (2.0 * rng.random::<f64>() - 1.0) * reach * 0.9,
+            yaw: rng.random::<f64>() * std::f64::consts::TAU,
+        })
+        .collect();
+    g.throughput(Throughput::Elements(n as u64));
+    g.bench_function(BenchmarkId::new("intersected-area", "in-reach-16k"), |b| {
+        b.iter(|| batch::intersected_areas(&shape, &sweep, &poses))
+    });
+    g.throughput(Throughput::Elements(1));
+    for &len in &[0.0, 0.1, 1.0] {
+        let s = Sweep::new(Point2::new(0.0, 0.0), Point2::new(len, 0.0), TIP_RADIUS).unwrap();
+        g.bench_with_input(BenchmarkId::new("a-max", format!("L={len}")), &s, |b, s| {
+            b.iter(|| max_sweepable_area(&shape, s))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, area_kernel);
+criterion_main!(benches);

@@ -1,1 +1,26 @@
-//! placeholder
+//! Python bindings for ddafs (`import ddafs`): thin pyo3 wrappers over ddafs-core.
+//!
+//! Inputs are extracted and validated first; the heavy work then runs in `py.detach`
+//! with the GIL released. Every core error becomes a `ddafs.DdafsError`, a subclass of
+//! `ValueError`.
+
+use pyo3::prelude::*;
+
+mod belief;
+mod convert;
+mod error;
+mod models;
+mod shapes;
+
+pub use error::DdafsError;
+
+/// The native module `ddafs._ddafs`.
+#[pymodule]
+fn _ddafs(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("DdafsError", m.py().get_type::<DdafsError>())?;
+    shapes::register(m)?;
+    models::register(m)?;
+    belief::register(m)?;
+    Ok(())
+}

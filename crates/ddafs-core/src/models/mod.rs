@@ -4,6 +4,7 @@
 //! - [`swept_area`]: S2 without contact; intersected area (Eq. 10–13).
 //! - [`contact`]: S2 with contact; point and normal likelihood (Eq. 14–15).
 
+pub mod batch;
 pub mod circle;
 pub mod contact;
 pub mod swept_area;

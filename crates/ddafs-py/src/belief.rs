@@ -1,0 +1,319 @@
+//! The estimators: `GridBelief` (S1) and `ParticleBelief` (S2).
+
+use ddafs_core::{Bounds, ContactModel, GridBelief, ParticleBelief, ResampleConfig};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::convert;
+use crate::error::{to_py, PyRes};
+use crate::models::depth_model;
+use crate::shapes::{PyContact, PyConvexPolygon, PySweep};
+
+fn matrix<'py, const R: usize, const C: usize>(
+    py: Python<'py>,
+    m: impl Fn(usize, usize) -> f64,
+) -> Bound<'py, PyArray2<f64>> {
+    let flat: Vec<f64> = (0..R)
+        .flat_map(|i| (0..C).map(move |j| (i, j)))
+        .map(|(i, j)| m(i, j))
+        .collect();
+    PyArray1::from_vec(py, flat)
+        .reshape([R, C])
+        .expect("R x C reshape")
+}
+
+/// S1's estimator: a uniform grid over the table of the bounding circle's centre.
+#[pyclass(name = "GridBelief", module = "ddafs")]
+pub struct PyGridBelief {
+    pub inner: GridBelief,
+}
+
+#[pymethods]
+impl PyGridBelief {
+    #[new]
+    #[pyo3(signature = (bounds, spacing, shape, radius, model="linear"))]
+    fn new(
+        bounds: (f64, f64, f64, f64),
+        spacing: f64,
+        shape: &PyConvexPolygon,
+        radius: f64,
+        model: &str,
+    ) -> PyRes<Self> {
+        let b = Bounds::new(bounds.0, bounds.1, bounds.2, bounds.3).map_err(to_py)?;
+        let m = depth_model(model, &shape.inner)?;
+        let inner = GridBelief::new(b, spacing, &shape.inner, radius)
+            .map_err(to_py)?
+            .with_depth_model(m);
+        Ok(Self { inner })
+    }
+
+    /// Bayes update with one sweep: Eq. 6 over the sweep and, with a contact, Eq. 7 at its end.
+    #[pyo3(signature = (sweep, contact=None))]
+    fn update(
+        &mut self,
+        py: Python<'_>,
+        sweep: &PySweep,
+        contact: Option<&PyContact>,
+    ) -> PyRes<()> {
+        let s = sweep.inner;
+        let c = contact.map(|c| c.inner);
+        let inner = &mut self.inner;
+        py.detach(|| inner.update(&s, c.as_ref())).map_err(to_py)
+    }
+
+    /// Node centres, shape (N, 2); index = iy * nx + ix.
+    #[getter]
+    fn centers<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let flat: Vec<f64> = self
+            .inner
+            .centers()
+            .iter()
+            .flat_map(|c| [c.x, c.y])
+            .collect();
+        PyArray1::from_vec(py, flat)
+            .reshape([self.inner.len(), 2])
+            .expect("N x 2 reshape")
+    }
+
+    /// Node probabilities, shape (N,), summing to 1.
+    #[getter]
+    fn probabilities<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let g = &self.inner;
+        py.detach(|| g.probabilities()).into_pyarray(py)
+    }
+
+    /// Unnormalised log weights (max 0; -inf for ruled-out nodes).
+    #[getter]
+    fn log_weights<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.log_weights())
+    }
+
+    /// Nodes along x.
+    #[getter]
+    fn nx(&self) -> usize {
+        self.inner.nx()
+    }
+
+    /// Nodes along y.
+    #[getter]
+    fn ny(&self) -> usize {
+        self.inner.ny()
+    }
+
+    /// Actual node spacing (dx, dy).
+    #[getter]
+    fn cell_size(&self) -> (f64, f64) {
+        self.inner.cell_size()
+    }
+
+    /// (x_min, y_min, x_max, y_max).
+    #[getter]
+    fn bounds(&self) -> (f64, f64, f64, f64) {
+        let b = self.inner.bounds().to_array();
+        (b[0], b[1], b[2], b[3])
+    }
+
+    /// Tip radius r.
+    #[getter]
+    fn radius(&self) -> f64 {
+        self.inner.radius()
+    }
+
+    /// Bounding-circle radius ρ.
+    #[getter]
+    fn rho(&self) -> f64 {
+        self.inner.rho()
+    }
+
+    /// Posterior mean (x, y).
+    fn mean(&self) -> (f64, f64) {
+        let m = self.inner.mean();
+        (m.x, m.y)
+    }
+
+    /// Posterior covariance, shape (2, 2).
+    fn covariance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let c = self.inner.covariance();
+        matrix::<2, 2>(py, |i, j| c[(i, j)])
+    }
+
+    /// Shannon entropy of the node probabilities, nats.
+    fn entropy(&self) -> f64 {
+        self.inner.entropy()
+    }
+
+    fn __len__(&self) -> usize {
+        self.inner.len()
+    }
+
+    fn __repr__(&self) -> String {
+        format!("GridBelief(nx={}, ny={})", self.inner.nx(), self.inner.ny())
+    }
+}
+
+/// S2's estimator: weighted particles over (x, y, yaw).
+#[pyclass(name = "ParticleBelief", module = "ddafs")]
+pub struct PyParticleBelief {
+    pub inner: ParticleBelief,
+}
+
+#[pymethods]
+impl PyParticleBelief {
+    #[new]
+    #[pyo3(signature = (shape, poses, radius, weights=None, sigma_p=0.005, sigma_n=6.0_f64.to_radians()))]
+    fn new(
+        shape: &PyConvexPolygon,
+        poses: &Bound<'_, PyAny>,
+        radius: f64,
+        weights: Option<&Bound<'_, PyAny>>,
+        sigma_p: f64,
+        sigma_n: f64,
+    ) -> PyRes<Self> {
+        let q = convert::poses(poses, "poses")?;
+        let w = weights.map(|w| convert::vector(w, "weights")).transpose()?;
+        let model = ContactModel::new(sigma_p, sigma_n).map_err(to_py)?;
+        let inner =
+            ParticleBelief::new(&shape.inner, &q, radius, w.as_deref(), model).map_err(to_py)?;
+        Ok(Self { inner })
+    }
+
+    /// n particles drawn from a grid posterior: (x, y) by node probability, uniformly within
+    /// the cell; yaw uniform over [0, 2π).
+    #[staticmethod]
+    #[pyo3(signature = (grid, n, seed, sigma_p=0.005, sigma_n=6.0_f64.to_radians()))]
+    fn from_grid(
+        py: Python<'_>,
+        grid: &PyGridBelief,
+        n: usize,
+        seed: &Bound<'_, PyAny>,
+        sigma_p: f64,
+        sigma_n: f64,
+    ) -> PyRes<Self> {
+        let seed = convert::seed(seed)?;
+        let model = ContactModel::new(sigma_p, sigma_n).map_err(to_py)?;
+        let g = &grid.inner;
+        let inner = py
+            .detach(|| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                ParticleBelief::from_grid(g, n, model, &mut rng)
+            })
+            .map_err(to_py)?;
+        Ok(Self { inner })
+    }
+
+    /// Bayes update with one sweep: Eq. 11–13 over the sweep and, with a contact, Eq. 15.
+    /// Prunes zero-probability particles; returns {"in_reach", "pruned", "remaining"}.
+    #[pyo3(signature = (sweep, contact=None))]
+    fn update<'py>(
+        &mut self,
+        py: Python<'py>,
+        sweep: &PySweep,
+        contact: Option<&PyContact>,
+    ) -> PyRes<Bound<'py, PyDict>> {
+        let s = sweep.inner;
+        let c = contact.map(|c| c.inner);
+        let inner = &mut self.inner;
+        let u = py.detach(|| inner.update(&s, c.as_ref())).map_err(to_py)?;
+        let d = PyDict::new(py);
+        d.set_item("in_reach", u.in_reach)?;
+        d.set_item("pruned", u.pruned)?;
+        d.set_item("remaining", u.remaining)?;
+        Ok(d)
+    }
+
+    /// Particles, shape (N, 3): x, y, yaw in [0, 2π).
+    #[getter]
+    fn poses<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let b = &self.inner;
+        let flat: Vec<f64> = (0..b.len())
+            .flat_map(|i| [b.xs()[i], b.ys()[i], b.yaws()[i]])
+            .collect();
+        PyArray1::from_vec(py, flat)
+            .reshape([b.len(), 3])
+            .expect("N x 3 reshape")
+    }
+
+    /// Normalised weights, shape (N,).
+    #[getter]
+    fn weights<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.inner.weights().into_pyarray(py)
+    }
+
+    /// Unnormalised log weights (max 0).
+    #[getter]
+    fn log_weights<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.log_weights())
+    }
+
+    /// Tip radius r.
+    #[getter]
+    fn radius(&self) -> f64 {
+        self.inner.radius()
+    }
+
+    /// 1 / Σ w².
+    fn effective_sample_size(&self) -> f64 {
+        self.inner.effective_sample_size()
+    }
+
+    /// Systematic resampling with regularisation jitter (bandwidth × jitter_scale; 0 for none).
+    #[pyo3(signature = (seed, jitter_scale=1.0))]
+    fn resample(
+        &mut self,
+        py: Python<'_>,
+        seed: &Bound<'_, PyAny>,
+        jitter_scale: f64,
+    ) -> PyRes<()> {
+        let seed = convert::seed(seed)?;
+        let cfg = ResampleConfig {
+            jitter_scale,
+            ..ResampleConfig::default()
+        };
+        let inner = &mut self.inner;
+        py.detach(|| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            inner.resample_with(&cfg, &mut rng)
+        })
+        .map_err(to_py)
+    }
+
+    /// Weighted mean (x, y, yaw), yaw modulo the shape's symmetry, in [0, 2π/k).
+    fn estimate(&self) -> (f64, f64, f64) {
+        let m = self.inner.mean();
+        (m.x, m.y, m.yaw)
+    }
+
+    /// The highest-weight particle (x, y, yaw).
+    fn map_estimate(&self) -> (f64, f64, f64) {
+        let m = self.inner.map_estimate();
+        (m.x, m.y, m.yaw)
+    }
+
+    /// Weighted covariance of (x, y, yaw), shape (3, 3).
+    fn covariance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let c = self.inner.covariance();
+        matrix::<3, 3>(py, |i, j| c[(i, j)])
+    }
+
+    /// Whether the 1-σ spread is within max_linear (m) and max_angular (rad).
+    fn is_converged(&self, max_linear: f64, max_angular: f64) -> bool {
+        self.inner.is_converged(max_linear, max_angular)
+    }
+
+    fn __len__(&self) -> usize {
+        self.inner.len()
+    }
+
+    fn __repr__(&self) -> String {
+        format!("ParticleBelief(n={})", self.inner.len())
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyGridBelief>()?;
+    m.add_class::<PyParticleBelief>()?;
+    Ok(())
+}

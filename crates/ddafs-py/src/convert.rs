@@ -1,0 +1,145 @@
+//! Conversions between Python objects and core types.
+
+use ddafs_core::{Point2, Pose2, Vector2};
+use numpy::{PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyAnyMethods;
+
+use crate::error::{invalid, PyRes};
+
+/// Any array-like as a float64 numpy array (no copy when it already is one).
+fn as_float_array<'py>(obj: &Bound<'py, PyAny>) -> PyRes<Bound<'py, PyAny>> {
+    let np = obj.py().import("numpy")?;
+    np.call_method1("asarray", (obj, "float64"))
+        .map_err(|e| invalid(format!("expected a float array: {e}")))
+}
+
+/// An (N, k) float64 array as rows, validated finite.
+pub fn rows<const K: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyRes<Vec<[f64; K]>> {
+    let arr = as_float_array(obj)?;
+    let arr: PyReadonlyArray2<'_, f64> = match arr.extract() {
+        Ok(a) => a,
+        Err(_) => {
+            let ndim: usize = arr.getattr("ndim")?.extract()?;
+            if ndim == 1 && K > 1 {
+                let len: usize = arr.len()?;
+                if len == K {
+                    let one: PyReadonlyArray1<'_, f64> = arr.extract()?;
+                    let v = one.as_array();
+                    let mut row = [0.0; K];
+                    for (k, r) in row.iter_mut().enumerate() {
+                        *r = v[k];
+                    }
+                    return check_rows(vec![row], name);
+                }
+            }
+            return Err(invalid(format!(
+                "{name} must be an array of shape (N, {K}), got {ndim} dimension(s)"
+            )));
+        }
+    };
+    let view = arr.as_array();
+    if view.ncols() != K {
+        return Err(invalid(format!(
+            "{name} must have shape (N, {K}), got ({}, {})",
+            view.nrows(),
+            view.ncols()
+        )));
+    }
+    let out: Vec<[f64; K]> = view
+        .rows()
+        .into_iter()
+        .map(|r| {
+            let mut row = [0.0; K];
+            for (k, v) in row.iter_mut().enumerate() {
+                *v = r[k];
+            }
+            row
+        })
+        .collect();
+    check_rows(out, name)
+}
+
+fn check_rows<const K: usize>(out: Vec<[f64; K]>, name: &str) -> PyRes<Vec<[f64; K]>> {
+    if let Some((i, r)) = out
+        .iter()
+        .enumerate()
+        .find(|(_, r)| r.iter().any(|v| !v.is_finite()))
+    {
+        return Err(invalid(format!("{name}[{i}] is not finite: {r:?}")));
+    }
+    Ok(out)
+}
+
+/// A 1-D float array, validated finite.
+pub fn vector(obj: &Bound<'_, PyAny>, name: &str) -> PyRes<Vec<f64>> {
+    let arr = as_float_array(obj)?;
+    let arr: PyReadonlyArray1<'_, f64> = arr
+        .extract()
+        .map_err(|_| invalid(format!("{name} must be a 1-D array")))?;
+    let v = arr.as_array().to_vec();
+    if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+        return Err(invalid(format!("{name}[{i}] is not finite: {x}")));
+    }
+    Ok(v)
+}
+
+/// A point from any length-2 sequence of numbers.
+pub fn point(obj: &Bound<'_, PyAny>, name: &str) -> PyRes<Point2> {
+    let v = vector(obj, name)?;
+    if v.len() != 2 {
+        return Err(invalid(format!(
+            "{name} must have 2 coordinates, got {}",
+            v.len()
+        )));
+    }
+    Ok(Point2::new(v[0], v[1]))
+}
+
+/// A vector from any length-2 sequence of numbers.
+pub fn vector2(obj: &Bound<'_, PyAny>, name: &str) -> PyRes<Vector2> {
+    point(obj, name).map(|p| p.coords)
+}
+
+/// (N, 3) poses.
+pub fn poses(obj: &Bound<'_, PyAny>, name: &str) -> PyRes<Vec<Pose2>> {
+    Ok(rows::<3>(obj, name)?
+        .into_iter()
+        .map(|r| Pose2 {
+            x: r[0],
+            y: r[1],
+            yaw: r[2],
+        })
+        .collect())
+}
+
+/// (N, 2) points.
+pub fn points(obj: &Bound<'_, PyAny>, name: &str) -> PyRes<Vec<Point2>> {
+    Ok(rows::<2>(obj, name)?
+        .into_iter()
+        .map(|r| Point2::new(r[0], r[1]))
+        .collect())
+}
+
+/// A seed: a non-negative int, or a `numpy.random.Generator` (SPEC 7) from which one
+/// 63-bit integer is drawn.
+pub fn seed(obj: &Bound<'_, PyAny>) -> PyRes<u64> {
+    if let Ok(v) = obj.extract::<i128>() {
+        if v < 0 || v > u64::MAX as i128 {
+            return Err(invalid(format!(
+                "seed must be a non-negative 64-bit integer, got {v}"
+            )));
+        }
+        return Ok(v as u64);
+    }
+    if obj.hasattr("integers")? {
+        let v: u64 = obj
+            .call_method1("integers", (0u64, 1u64 << 63))?
+            .extract()?;
+        return Ok(v);
+    }
+    Err(invalid(format!(
+        "seed must be an int or a numpy.random.Generator, got {}",
+        obj.get_type().name()?
+    )))
+}
