@@ -3,8 +3,9 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use ddafs_benches::{paper_rectangle, TIP_RADIUS};
+use ddafs_core::geometry::AreaScratch;
 use ddafs_core::models::batch;
-use ddafs_core::models::max_sweepable_area;
+use ddafs_core::models::{max_sweepable_area, SweptAreaModel};
 use ddafs_core::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -25,7 +26,21 @@ fn area_kernel(c: &mut Criterion) {
         })
         .collect();
     g.throughput(Throughput::Elements(n as u64));
-    g.bench_function(BenchmarkId::new("intersected-area", "in-reach-16k"), |b| {
+    // The kernel as the particle filter runs it: cos/sin cached, one core.
+    let trig: Vec<(f64, f64)> = poses.iter().map(|q| (q.yaw.cos(), q.yaw.sin())).collect();
+    let model = SweptAreaModel::with_a_max(&shape, &sweep, 1.0);
+    g.bench_function(BenchmarkId::new("kernel-1-core", "in-reach-16k"), |b| {
+        let mut scr = AreaScratch::new();
+        b.iter(|| {
+            let mut acc = 0.0;
+            for (q, &(c, s)) in poses.iter().zip(&trig) {
+                acc += model.area(q.x, q.y, c, s, &mut scr);
+            }
+            acc
+        })
+    });
+    // The batch API from (x, y, yaw) poses, on all cores.
+    g.bench_function(BenchmarkId::new("batch-api", "in-reach-16k"), |b| {
         b.iter(|| batch::intersected_areas(&shape, &sweep, &poses))
     });
     g.throughput(Throughput::Elements(1));

@@ -68,6 +68,24 @@ pub fn wrap_angle(a: Real) -> Real {
     wrap_to_period(a, std::f64::consts::TAU)
 }
 
+/// Wraps an angle that is already within a few turns of zero to `(-π, π]` by adding or
+/// subtracting whole turns; cheaper than [`wrap_angle`] in inner loops.
+#[inline(always)]
+pub fn wrap_angle_near(mut a: Real) -> Real {
+    const TAU: Real = std::f64::consts::TAU;
+    const PI: Real = std::f64::consts::PI;
+    if !a.is_finite() {
+        return a;
+    }
+    while a > PI {
+        a -= TAU;
+    }
+    while a <= -PI {
+        a += TAU;
+    }
+    a
+}
+
 /// Wraps `a` to `(-period/2, period/2]`.
 pub fn wrap_to_period(a: Real, period: Real) -> Real {
     let mut r = a - period * (a / period).round();
@@ -137,6 +155,14 @@ mod tests {
         assert!((wrap_angle(-PI) - PI).abs() < 1e-12);
         assert!((wrap_angle(0.5) - 0.5).abs() < 1e-15);
         assert!((wrap_angle(-0.5 - 4.0 * PI) + 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn wrap_near_agrees_with_wrap() {
+        for k in -200..200 {
+            let a = k as f64 * 0.0777;
+            assert!((wrap_angle_near(a) - wrap_angle(a)).abs() < 1e-12, "{a}");
+        }
     }
 
     #[test]

@@ -419,11 +419,10 @@ proptest! {
 }
 
 /// A case found by `area_zero_iff_parry_disjoint`: the rectangle is 7.9 mm from the
-/// capsule, yet `A_int` is 2⁻⁶⁴ ≈ 5.4e-20 m², not 0. Harmless for the likelihood
-/// (`1 − A_int / A_max` rounds to 1), but not the exact zero of a disjoint pair.
-/// Ignored until the kernel returns an exact 0 (run with `--ignored`).
+/// capsule, once gave `A_int` = 2⁻⁶⁴ ≈ 5.4e-20 m² of rounding noise
+/// instead of the exact zero of a disjoint pair.
+/// The kernel snaps such rounding noise to an exact 0.
 #[test]
-#[ignore = "ddafs-core returns rounding noise (5.4e-20 m²) instead of 0 for a disjoint pair"]
 fn disjoint_area_is_exactly_zero() {
     let shape =
         ConvexPolygon::rectangle(2.0 * 0.13025558228997944, 2.0 * 0.04761044200846705).unwrap();

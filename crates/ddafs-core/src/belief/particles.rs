@@ -285,8 +285,10 @@ impl ParticleBelief {
                     let mut v = lw[i];
                     if model.in_reach(x, y) {
                         reach += 1;
-                        let l = model.no_contact_likelihood(x, y, c, s, scr);
-                        v += if l > 0.0 { l.ln() } else { Real::NEG_INFINITY };
+                        let l = model.no_contact_likelihood_in_reach(x, y, c, s, scr);
+                        if l < 1.0 {
+                            v += if l > 0.0 { l.ln() } else { Real::NEG_INFINITY };
+                        }
                     }
                     if let Some(pc) = &prepared {
                         v += ContactModel::log_likelihood_prepared(shape, pc, x, y, yaws[i], c, s);
@@ -369,17 +371,14 @@ impl ParticleBelief {
     fn yaw_mean(&self, w: &[Real]) -> Real {
         let k = self.shape.symmetry() as i32;
         let (mut sc, mut ss) = (0.0, 0.0);
-        for i in 0..self.len() {
+        for ((&wi, &ci), &si) in w.iter().zip(&self.cos).zip(&self.sin) {
             // (cos γ + i sin γ)^k without trigonometric calls.
             let (mut c, mut s) = (1.0, 0.0);
             for _ in 0..k {
-                (c, s) = (
-                    c * self.cos[i] - s * self.sin[i],
-                    c * self.sin[i] + s * self.cos[i],
-                );
+                (c, s) = (c * ci - s * si, c * si + s * ci);
             }
-            sc += w[i] * c;
-            ss += w[i] * s;
+            sc += wi * c;
+            ss += wi * s;
         }
         let period = self.shape.yaw_period();
         wrap_positive(ss.atan2(sc) / k as Real, period)
@@ -390,9 +389,9 @@ impl ParticleBelief {
     pub fn mean(&self) -> Pose2 {
         let w = self.weights();
         let (mut mx, mut my) = (0.0, 0.0);
-        for i in 0..self.len() {
-            mx += w[i] * self.x[i];
-            my += w[i] * self.y[i];
+        for ((&wi, &x), &y) in w.iter().zip(&self.x).zip(&self.y) {
+            mx += wi * x;
+            my += wi * y;
         }
         Pose2 {
             x: mx,
@@ -419,13 +418,13 @@ impl ParticleBelief {
         let m = self.mean();
         let period = self.shape.yaw_period();
         let mut c = Matrix3::zeros();
-        for i in 0..self.len() {
+        for (i, &wi) in w.iter().enumerate() {
             let d = nalgebra::Vector3::new(
                 self.x[i] - m.x,
                 self.y[i] - m.y,
                 wrap_to_period(self.yaw[i] - m.yaw, period),
             );
-            c += w[i] * d * d.transpose();
+            c += wi * d * d.transpose();
         }
         c
     }

@@ -13,7 +13,8 @@ use std::f64::consts::PI;
 use crate::geometry::sweep::Sweep;
 use crate::math::{cross, Point2, Real};
 
-/// Reusable buffers for the area kernel, so that the inner loop never allocates.
+/// Reusable buffers for the area kernel, so that the inner loop never allocates: they
+/// grow to the polygon's size on first use and are then only overwritten.
 #[derive(Clone, Debug, Default)]
 pub struct AreaScratch {
     pub(crate) verts: Vec<[Real; 2]>,
@@ -57,7 +58,51 @@ pub fn capsule_area_local(
     radius: Real,
     scratch: &mut AreaScratch,
 ) -> Real {
-    let r = radius;
+    let n = verts.len();
+    let AreaScratch { a, b, .. } = scratch;
+    if a.len() < n + 6 {
+        a.resize(n + 6, [0.0; 2]);
+        b.resize(n + 6, [0.0; 2]);
+    }
+    kernel(verts, poly_area, length, radius, a, b)
+}
+
+/// The kernel for a polygon given in its own frame and placed in the sweep frame by the
+/// rotation `(c, s)` (cosine and sine) and translation `(tx, ty)`.
+#[inline]
+pub fn capsule_area_posed(
+    vertices: &[Point2],
+    (c, s): (Real, Real),
+    (tx, ty): (Real, Real),
+    poly_area: Real,
+    length: Real,
+    radius: Real,
+    scratch: &mut AreaScratch,
+) -> Real {
+    let n = vertices.len();
+    let AreaScratch { verts, a, b } = scratch;
+    if verts.len() < n {
+        verts.resize(n, [0.0; 2]);
+    }
+    if a.len() < n + 6 {
+        a.resize(n + 6, [0.0; 2]);
+        b.resize(n + 6, [0.0; 2]);
+    }
+    for (o, v) in verts.iter_mut().zip(vertices) {
+        *o = [tx + c * v.x - s * v.y, ty + s * v.x + c * v.y];
+    }
+    kernel(&verts[..n], poly_area, length, radius, a, b)
+}
+
+#[inline(always)]
+fn kernel(
+    verts: &[[Real; 2]],
+    poly_area: Real,
+    length: Real,
+    r: Real,
+    a: &mut [[Real; 2]],
+    b: &mut [[Real; 2]],
+) -> Real {
     let r2 = r * r;
     let (mut minx, mut maxx, mut miny, mut maxy) = (Real::MAX, Real::MIN, Real::MAX, Real::MIN);
     let mut all_inside = true;
@@ -66,11 +111,9 @@ pub fn capsule_area_local(
         maxx = maxx.max(v[0]);
         miny = miny.min(v[1]);
         maxy = maxy.max(v[1]);
-        if all_inside {
-            let t = v[0].clamp(0.0, length);
-            let dx = v[0] - t;
-            all_inside = dx * dx + v[1] * v[1] <= r2;
-        }
+        let t = v[0].clamp(0.0, length);
+        let dx = v[0] - t;
+        all_inside &= dx * dx + v[1] * v[1] <= r2;
     }
     if maxx <= -r || minx >= length + r || maxy <= -r || miny >= r {
         return 0.0;
@@ -80,84 +123,117 @@ pub fn capsule_area_local(
         return poly_area;
     }
     let mut total = 0.0;
-    // Middle rectangle [0, L] x [-r, r].
+    // Middle rectangle [0, L] x [-r, r]: clip to 0 <= x <= L where needed, then the
+    // strip |y| <= r in closed form.
     if length > 0.0 && maxx > 0.0 && minx < length {
-        let AreaScratch { a, b, .. } = scratch;
-        a.clear();
-        a.extend_from_slice(verts);
-        if minx < 0.0 {
-            clip(a, b, 0, false, 0.0);
-            std::mem::swap(a, b);
-        }
-        if maxx > length {
-            clip(a, b, 0, true, length);
-            std::mem::swap(a, b);
-        }
-        if miny < -r {
-            clip(a, b, 1, false, -r);
-            std::mem::swap(a, b);
-        }
-        if maxy > r {
-            clip(a, b, 1, true, r);
-            std::mem::swap(a, b);
-        }
-        total += shoelace(a);
+        total += if minx >= 0.0 && maxx <= length {
+            strip_area(verts, r)
+        } else if minx >= 0.0 {
+            let m = clip(verts, a, 0, true, length);
+            strip_area(&a[..m], r)
+        } else if maxx <= length {
+            let m = clip(verts, a, 0, false, 0.0);
+            strip_area(&a[..m], r)
+        } else {
+            let m = clip(verts, b, 0, false, 0.0);
+            let m = clip(&b[..m], a, 0, true, length);
+            strip_area(&a[..m], r)
+        };
     }
     // Half-disc at S, x <= 0.
     if minx < 0.0 {
-        let AreaScratch { a, b, .. } = scratch;
         let src: &[[Real; 2]] = if maxx > 0.0 {
-            clip(verts, b, 0, true, 0.0);
-            &b[..]
+            let m = clip(verts, b, 0, true, 0.0);
+            &b[..m]
         } else {
             verts
         };
-        total += disc_polygon_area(src, 0.0, r2, a);
+        total += disc_polygon_area(src, 0.0, r2);
     }
     // Half-disc at F, x >= L.
     if maxx > length {
-        let AreaScratch { a, b, .. } = scratch;
         let src: &[[Real; 2]] = if minx < length {
-            clip(verts, b, 0, false, length);
-            &b[..]
+            let m = clip(verts, b, 0, false, length);
+            &b[..m]
         } else {
             verts
         };
-        total += disc_polygon_area(src, length, r2, a);
+        total += disc_polygon_area(src, length, r2);
     }
-    total.clamp(0.0, poly_area.min(2.0 * r * length + PI * r2))
+    // Rounding leaves areas of order ε·r² where the shapes only nearly touch; snap them to
+    // zero so that A_int = 0 exactly when the capsule and the polygon are disjoint.
+    let cap = poly_area.min(2.0 * r * length + PI * r2);
+    if total <= 64.0 * Real::EPSILON * cap {
+        return 0.0;
+    }
+    total.min(cap)
+}
+
+/// Area of the convex polygon `vs` (counter-clockwise) within the strip `|y| <= r`.
+///
+/// Green's theorem, `area = ∮ x dy`: the boundary of the clipped polygon is the polygon's
+/// edges with y clamped to `[-r, r]` (moving along each edge's line) plus horizontal pieces
+/// on `y = ±r`, which contribute nothing since `dy = 0`. Branch-light and exact.
+#[inline(always)]
+fn strip_area(vs: &[[Real; 2]], r: Real) -> Real {
+    let n = vs.len();
+    if n < 3 {
+        return 0.0;
+    }
+    let mut s = 0.0;
+    let mut p = vs[n - 1];
+    for &q in vs {
+        let dy = q[1] - p[1];
+        if dy != 0.0 {
+            let ya = p[1].clamp(-r, r);
+            let yb = q[1].clamp(-r, r);
+            let k = (q[0] - p[0]) / dy;
+            let xa = p[0] + (ya - p[1]) * k;
+            let xb = p[0] + (yb - p[1]) * k;
+            s += 0.5 * (xa + xb) * (yb - ya);
+        }
+        p = q;
+    }
+    s
 }
 
 /// Sutherland–Hodgman against one axis-aligned half-plane:
-/// keeps `p[axis] <= bound` if `keep_le`, else `p[axis] >= bound`.
-fn clip(input: &[[Real; 2]], out: &mut Vec<[Real; 2]>, axis: usize, keep_le: bool, bound: Real) {
-    out.clear();
+/// keeps `p[axis] <= bound` if `keep_le`, else `p[axis] >= bound`. Writes the clipped
+/// polygon to `out` (which must hold `input.len() + 1` vertices) and returns its length.
+#[inline(always)]
+fn clip(
+    input: &[[Real; 2]],
+    out: &mut [[Real; 2]],
+    axis: usize,
+    keep_le: bool,
+    bound: Real,
+) -> usize {
     let n = input.len();
     if n == 0 {
-        return;
+        return 0;
     }
-    let side = |p: &[Real; 2]| {
-        if keep_le {
-            bound - p[axis]
-        } else {
-            p[axis] - bound
-        }
-    };
+    let sign = if keep_le { -1.0 } else { 1.0 };
+    let side = |p: &[Real; 2]| sign * (p[axis] - bound);
+    let mut m = 0;
     let mut prev = input[n - 1];
     let mut sp = side(&prev);
     for &cur in input {
         let sc = side(&cur);
         if sc >= 0.0 {
             if sp < 0.0 {
-                out.push(intersect(prev, cur, sp, sc));
+                out[m] = intersect(prev, cur, sp, sc);
+                m += 1;
             }
-            out.push(cur);
+            out[m] = cur;
+            m += 1;
         } else if sp >= 0.0 {
-            out.push(intersect(prev, cur, sp, sc));
+            out[m] = intersect(prev, cur, sp, sc);
+            m += 1;
         }
         prev = cur;
         sp = sc;
     }
+    m
 }
 
 #[inline]
@@ -166,34 +242,20 @@ fn intersect(p: [Real; 2], q: [Real; 2], sp: Real, sq: Real) -> [Real; 2] {
     [p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])]
 }
 
-fn shoelace(vs: &[[Real; 2]]) -> Real {
-    let n = vs.len();
-    if n < 3 {
-        return 0.0;
-    }
-    let mut s = 0.0;
-    let mut prev = vs[n - 1];
-    for &v in vs {
-        s += cross(prev[0], prev[1], v[0], v[1]);
-        prev = v;
-    }
-    0.5 * s
-}
-
 /// Area of (disc of radius √r2 centred at (cx, 0)) ∩ (convex polygon `vs`), exact:
 /// the sum over edges of the signed area of triangle(centre, a, b) ∩ disc.
-fn disc_polygon_area(vs: &[[Real; 2]], cx: Real, r2: Real, tmp: &mut Vec<[Real; 2]>) -> Real {
+fn disc_polygon_area(vs: &[[Real; 2]], cx: Real, r2: Real) -> Real {
     let n = vs.len();
     if n < 3 {
         return 0.0;
     }
-    tmp.clear();
-    tmp.extend(vs.iter().map(|v| [v[0] - cx, v[1]]));
     let mut s = 0.0;
-    let mut prev = tmp[n - 1];
-    for &v in tmp.iter() {
-        s += triangle_disc_signed_area(prev, v, r2);
-        prev = v;
+    let last = vs[n - 1];
+    let mut prev = [last[0] - cx, last[1]];
+    for v in vs {
+        let cur = [v[0] - cx, v[1]];
+        s += triangle_disc_signed_area(prev, cur, r2);
+        prev = cur;
     }
     s.max(0.0)
 }
@@ -283,6 +345,43 @@ mod tests {
         let small = square(0.5, 0.0, 0.1);
         let a = capsule_area_local(&small, 0.04, 1.0, 0.5, &mut s);
         assert_eq!(a, 0.04);
+    }
+
+    fn shoelace(vs: &[[Real; 2]]) -> Real {
+        let n = vs.len();
+        if n < 3 {
+            return 0.0;
+        }
+        let mut s = 0.0;
+        let mut prev = vs[n - 1];
+        for &v in vs {
+            s += cross(prev[0], prev[1], v[0], v[1]);
+            prev = v;
+        }
+        0.5 * s
+    }
+
+    #[test]
+    fn strip_formula_equals_clipping() {
+        let mut a = vec![[0.0; 2]; 16];
+        let mut b = vec![[0.0; 2]; 16];
+        for k in 0..200 {
+            let t = k as f64 * 0.37;
+            let poly: Vec<[f64; 2]> = (0..5)
+                .map(|i| {
+                    let ang = t + i as f64 * std::f64::consts::TAU / 5.0;
+                    [
+                        0.3 * t.sin() + 0.2 * ang.cos(),
+                        0.1 * t.cos() + 0.15 * ang.sin(),
+                    ]
+                })
+                .collect();
+            let r = 0.02 + 0.05 * (t * 1.3).sin().abs();
+            let m = clip(&poly, &mut a, 1, false, -r);
+            let m = clip(&a[..m], &mut b, 1, true, r);
+            let reference = shoelace(&b[..m]);
+            assert!((strip_area(&poly, r) - reference).abs() < 1e-15, "case {k}");
+        }
     }
 
     #[test]

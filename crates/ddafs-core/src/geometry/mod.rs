@@ -5,7 +5,7 @@ pub mod bounds;
 pub mod polygon;
 pub mod sweep;
 
-pub use area::{capsule_polygon_area, AreaScratch};
+pub use area::{capsule_area_posed, capsule_polygon_area, AreaScratch};
 pub use bounds::Bounds;
 pub use polygon::{ConvexPolygon, Face};
 pub use sweep::Sweep;

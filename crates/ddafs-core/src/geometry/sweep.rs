@@ -26,6 +26,7 @@ impl Sweep {
         check_finite("sweep.end.x", end.x)?;
         check_finite("sweep.end.y", end.y)?;
         check_positive("sweep.radius", radius)?;
+        check_finite("sweep.length", (end - start).norm())?;
         Ok(Self { start, end, radius })
     }
 
@@ -103,5 +104,7 @@ mod tests {
         assert!(Sweep::new(Point2::origin(), Point2::origin(), 0.0).is_err());
         assert!(Sweep::new(Point2::new(f64::NAN, 0.0), Point2::origin(), 1.0).is_err());
         assert_eq!(s.to_parry().radius, 0.5);
+        let huge = Sweep::new(Point2::new(-1e308, 0.0), Point2::new(1e308, 0.0), 0.1);
+        assert!(huge.unwrap_err().to_string().contains("sweep.length"));
     }
 }

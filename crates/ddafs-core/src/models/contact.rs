@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{check_finite, check_positive, DdafsError, Result};
 use crate::geometry::ConvexPolygon;
-use crate::math::{wrap_angle, Point2, Pose2, Real, Vector2};
+use crate::math::{wrap_angle_near, Point2, Pose2, Real, Vector2};
 
 /// A measured contact: the point p_C and, if the sensor gives one, the unit normal n_C.
 ///
@@ -28,11 +28,13 @@ impl Contact {
             Some(n) => {
                 check_finite("contact.normal.x", n.x)?;
                 check_finite("contact.normal.y", n.y)?;
-                let l = n.norm();
-                if !(l > 1e-300) || !l.is_finite() {
+                // Scale first so that huge components do not overflow the norm.
+                let m = n.x.abs().max(n.y.abs());
+                if m <= 0.0 {
                     return Err(DdafsError::ZeroNormal { x: n.x, y: n.y });
                 }
-                Some(n / l)
+                let u = n / m;
+                Some(u / u.norm())
             }
         };
         Ok(Self { point, normal })
@@ -132,6 +134,7 @@ impl ContactModel {
         let dy = pc.py - y;
         let lx = cos_yaw * dx + sin_yaw * dy;
         let ly = -sin_yaw * dx + cos_yaw * dy;
+        let local_normal = pc.normal_angle.map(|phi| phi - yaw);
         let mut best = Real::NEG_INFINITY;
         for f in shape.faces() {
             let wx = lx - f.a.x;
@@ -140,15 +143,16 @@ impl ContactModel {
             let ex = wx - t * f.direction.x;
             let ey = wy - t * f.direction.y;
             let mut e = -(ex * ex + ey * ey) * pc.inv_2sp2;
-            if let Some(phi) = pc.normal_angle {
-                let dn = wrap_angle(phi - yaw - f.normal_angle);
+            if let Some(phi) = local_normal {
+                let dn = wrap_angle_near(phi - f.normal_angle);
                 e -= dn * dn * pc.inv_2sn2;
             }
             if e > best {
                 best = e;
             }
         }
-        best + pc.log_norm
+        // Squared distances beyond ~1e154 m overflow; keep the log form finite.
+        best.max(-Real::MAX) + pc.log_norm
     }
 
     /// `ln P(C | q)` for one pose (log of Eq. 15).
@@ -210,6 +214,15 @@ mod tests {
     #[test]
     fn rejects_bad_input() {
         assert!(Contact::new(Point2::origin(), Some(Vector2::zeros())).is_err());
+        let big = Contact::new(Point2::origin(), Some(Vector2::new(1e300, 1e300))).unwrap();
+        let n = big.normal().unwrap();
+        assert!((n.x - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-15);
+        let tiny = Contact::new(Point2::origin(), Some(Vector2::new(0.0, -1e-310))).unwrap();
+        assert_eq!(tiny.normal().unwrap(), Vector2::new(0.0, -1.0));
+        let r = ConvexPolygon::rectangle(0.2, 0.1).unwrap();
+        let far = Contact::new(Point2::new(1e200, 0.0), None).unwrap();
+        let q = Pose2::new(0.0, 0.0, 0.0).unwrap();
+        assert!(ContactModel::PAPER.log_likelihood(&r, &q, &far).is_finite());
         assert!(Contact::new(Point2::new(f64::NAN, 0.0), None).is_err());
         assert!(ContactModel::new(0.0, 0.1).is_err());
         assert!(ContactModel::new(0.1, f64::NAN).is_err());

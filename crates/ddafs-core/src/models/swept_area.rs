@@ -2,7 +2,7 @@
 
 use std::f64::consts::PI;
 
-use crate::geometry::area::{capsule_area_local, AreaScratch};
+use crate::geometry::area::{capsule_area_posed, AreaScratch};
 use crate::geometry::{ConvexPolygon, Sweep};
 use crate::math::{point_segment_distance_sq, Pose2, Real};
 
@@ -86,17 +86,15 @@ impl<'a> SweptAreaModel<'a> {
         let wy = y - self.sy;
         let tx = wx * self.c + wy * self.s;
         let ty = -wx * self.s + wy * self.c;
-        let mut verts = std::mem::take(&mut scr.verts);
-        verts.clear();
-        verts.extend(
-            self.shape
-                .vertices()
-                .iter()
-                .map(|v| [tx + cp * v.x - sp * v.y, ty + sp * v.x + cp * v.y]),
-        );
-        let a = capsule_area_local(&verts, self.shape.area(), self.length, self.radius, scr);
-        scr.verts = verts;
-        a
+        capsule_area_posed(
+            self.shape.vertices(),
+            (cp, sp),
+            (tx, ty),
+            self.shape.area(),
+            self.length,
+            self.radius,
+            scr,
+        )
     }
 
     /// The no-contact likelihood `P(NC | A_int) = 1 − A_int / A_max` (Eq. 11, 13), in `[0, 1]`.
@@ -109,7 +107,24 @@ impl<'a> SweptAreaModel<'a> {
         sin_yaw: Real,
         scr: &mut AreaScratch,
     ) -> Real {
-        if !self.in_reach(x, y) || self.a_max <= 0.0 {
+        if !self.in_reach(x, y) {
+            return 1.0;
+        }
+        self.no_contact_likelihood_in_reach(x, y, cos_yaw, sin_yaw, scr)
+    }
+
+    /// As [`no_contact_likelihood`](Self::no_contact_likelihood) for a pose already known to
+    /// be in reach ([`in_reach`](Self::in_reach)).
+    #[inline]
+    pub fn no_contact_likelihood_in_reach(
+        &self,
+        x: Real,
+        y: Real,
+        cos_yaw: Real,
+        sin_yaw: Real,
+        scr: &mut AreaScratch,
+    ) -> Real {
+        if self.a_max <= 0.0 {
             return 1.0;
         }
         let a = self.area_in_reach(x, y, cos_yaw, sin_yaw, scr);
@@ -136,17 +151,15 @@ fn local_area(
     let g = shape.centroid();
     let ox = tx - (c * g.x - s * g.y);
     let oy = ty - (s * g.x + c * g.y);
-    let mut verts = std::mem::take(&mut scr.verts);
-    verts.clear();
-    verts.extend(
-        shape
-            .vertices()
-            .iter()
-            .map(|v| [ox + c * v.x - s * v.y, oy + s * v.x + c * v.y]),
-    );
-    let a = capsule_area_local(&verts, shape.area(), length, r, scr);
-    scr.verts = verts;
-    a
+    capsule_area_posed(
+        shape.vertices(),
+        (c, s),
+        (ox, oy),
+        shape.area(),
+        length,
+        r,
+        scr,
+    )
 }
 
 /// `A_max(τ)`, the maximum of `A_int(q; τ)` over all object poses q (Eq. 13).
@@ -181,15 +194,16 @@ pub fn max_sweepable_area(shape: &ConvexPolygon, sweep: &Sweep) -> Real {
         let mut best = local_area(shape, length, r, cs, centre, &mut scr);
         let (mut tx, mut ty) = centre;
         let mut step = 0.25 * scale;
+        const H: Real = std::f64::consts::FRAC_1_SQRT_2;
         const DIRS: [(Real, Real); 8] = [
             (1.0, 0.0),
             (-1.0, 0.0),
             (0.0, 1.0),
             (0.0, -1.0),
-            (0.7071067811865476, 0.7071067811865476),
-            (-0.7071067811865476, 0.7071067811865476),
-            (0.7071067811865476, -0.7071067811865476),
-            (-0.7071067811865476, -0.7071067811865476),
+            (H, H),
+            (-H, H),
+            (H, -H),
+            (-H, -H),
         ];
         while step > 1e-6 * scale {
             let mut moved = false;
