@@ -24,6 +24,9 @@ pub struct ResampleConfig {
     pub min_std_linear: Real,
     /// Floor on the yaw standard deviation used for the jitter, radians.
     pub min_std_angular: Real,
+    /// Number of particles after resampling; `None` keeps the current number. Setting it to
+    /// the initial count lets a belief recover the particles that pruning removed.
+    pub particles: Option<usize>,
 }
 
 impl Default for ResampleConfig {
@@ -32,6 +35,7 @@ impl Default for ResampleConfig {
             jitter_scale: 1.0,
             min_std_linear: 1e-4,
             min_std_angular: 1e-3,
+            particles: None,
         }
     }
 }
@@ -43,6 +47,7 @@ impl ResampleConfig {
             jitter_scale: 0.0,
             min_std_linear: 0.0,
             min_std_angular: 0.0,
+            particles: None,
         }
     }
 
@@ -60,6 +65,9 @@ impl ResampleConfig {
                 });
             }
         }
+        if self.particles == Some(0) {
+            return Err(DdafsError::NoParticles);
+        }
         Ok(())
     }
 }
@@ -71,7 +79,8 @@ impl ParticleBelief {
             .expect("the default resampling configuration is valid");
     }
 
-    /// Systematic (low-variance) resampling to the same number of particles, then the
+    /// Systematic (low-variance) resampling to `config.particles` (default: the current
+    /// number), then the
     /// regularisation jitter of `config`. Weights become uniform. Draws one uniform and,
     /// with jitter, three normals per particle, in particle order, so the result depends
     /// only on the RNG's state.
@@ -81,7 +90,8 @@ impl ParticleBelief {
         rng: &mut R,
     ) -> Result<()> {
         config.validate()?;
-        let n = self.len();
+        let len = self.len();
+        let n = config.particles.unwrap_or(len);
         let w = self.weights();
         let cov = self.covariance();
         let step = 1.0 / n as Real;
@@ -91,7 +101,7 @@ impl ParticleBelief {
         let mut i = 0;
         for k in 0..n {
             let u = u0 + k as Real * step;
-            while u > acc && i + 1 < n {
+            while u > acc && i + 1 < len {
                 i += 1;
                 acc += w[i];
             }
