@@ -122,13 +122,17 @@ def penetration_depth(rho: float, start, end, radius: float, centers) -> np.ndar
     return np.clip(rho + radius - dist, 0.0, rho)
 
 
-def point_polygon_distance(point, vertices) -> float:
-    """Distance of a point from a convex polygon (0 inside)."""
-    p = np.asarray(point, dtype=float)
+def points_polygon_distance(points, vertices) -> np.ndarray:
+    """Distance of each point (N, 2) from a counter-clockwise convex polygon (0 inside)."""
+    p = np.atleast_2d(np.asarray(points, dtype=float))
     v = np.asarray(vertices, dtype=float)
-    if point_in_convex(p[None, :], v)[0]:
-        return 0.0
-    return float(min(point_segment_distance(p, v[i], v[(i + 1) % len(v)])[0] for i in range(len(v))))
+    d = np.min([point_segment_distance(p, v[i], v[(i + 1) % len(v)]) for i in range(len(v))], axis=0)
+    return np.where(point_in_convex(p, v), 0.0, d)
+
+
+def point_polygon_distance(point, vertices) -> float:
+    """Distance of a point from a counter-clockwise convex polygon (0 inside)."""
+    return float(points_polygon_distance(np.asarray(point, dtype=float)[None, :], vertices)[0])
 
 
 def closest_boundary_point(point, vertices) -> np.ndarray:
@@ -371,7 +375,7 @@ def first_touch(start, end, vertices, radius: float):
     length = math.hypot(*(e - s))
     n = max(2, int(math.ceil(length / 5e-4)) + 1)
     ts = np.linspace(0.0, 1.0, n)
-    gap = np.array([point_polygon_distance(s + t * (e - s), vertices) - radius for t in ts])
+    gap = points_polygon_distance(s + ts[:, None] * (e - s), vertices) - radius
     hit = np.nonzero(gap <= 0.0)[0]
     if len(hit) == 0:
         return None

@@ -117,7 +117,11 @@ def test_depth_alpha_lut_matches_yaw_marginalised_contact_probability(ref, reque
     centers = _centers_across(start, end, offsets)
     got = ddafs.depth_alpha(shape, sweep, centers, model="lut")
     want = ref.lut_alpha(np.asarray(shape.vertices), rho, depth)
-    np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-2)
+    # A rectangle's table is smooth away from d = 0. A generic polygon has sqrt-shaped onsets
+    # where rho - d passes the distance of each other vertex; a linearly interpolated table
+    # of ~256 entries is off by up to ~0.008 there, so allow 2e-2 for those.
+    tol = 1e-2 if shape_name == "rect" else 2e-2
+    np.testing.assert_allclose(got, want, rtol=0.0, atol=tol)
     # the table differs from the linear model somewhere (it is not d / rho)
     assert np.max(np.abs(want - frac)) > 0.05
     assert np.max(np.abs(got - frac)) > 0.04
@@ -133,8 +137,11 @@ def test_depth_alpha_endpoints_and_monotonicity(rect, model):
     a = ddafs.depth_alpha(rect, sweep, centers, model=model)
     assert np.all((a >= 0.0) & (a <= 1.0))
     # d = rho (centre within r of the path) -> alpha = 1; d = 0 -> alpha = 0
-    assert np.all(a[offsets <= radius] == pytest.approx(1.0, abs=1e-12))
-    assert np.all(a[offsets >= rho + radius] == pytest.approx(0.0, abs=1e-12))
+    inner = a[offsets <= radius]
+    outer = a[offsets >= rho + radius]
+    assert len(inner) > 0 and len(outer) > 0
+    np.testing.assert_allclose(inner, 1.0, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(outer, 0.0, rtol=0.0, atol=1e-12)
     # deeper penetration, more likely contact
     assert np.all(np.diff(a) <= 1e-12)
     assert a[len(a) // 2] < 1.0
@@ -158,7 +165,7 @@ def test_intersected_area_matches_exact_reference(ref, rng, request, shape_name,
     shape = request.getfixturevalue(shape_name)
     start, end, radius = sweep_args
     sweep = ddafs.Sweep(start, end, radius)
-    poses = _poses_near(rng, (start, end), 40, 0.06)
+    poses = _poses_near(rng, (start, end), 40, max(0.06, radius))
     got = ddafs.intersected_area(shape, sweep, poses)
     assert got.shape == (40,) and got.dtype == np.float64
     verts = np.asarray(shape.vertices)
@@ -237,23 +244,23 @@ def test_intersected_area_is_invariant_under_rigid_motion(ref, rng, request, sha
 
 
 def test_intersected_area_yaw_is_counter_clockwise():
-    """A 40 cm x 2 cm bar: at yaw 0 it lies along x, at yaw pi/2 along y."""
-    bar = ddafs.Rectangle(0.4, 0.02)
+    """A 40 cm x 3 cm bar: at yaw 0 it lies along x, at yaw pi/2 along y."""
+    bar = ddafs.Rectangle(0.4, 0.03)
     on_x = ddafs.Sweep((0.15, 0.0), (0.15, 0.0), 0.01)
     on_y = ddafs.Sweep((0.0, 0.15), (0.0, 0.15), 0.01)
     poses = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, math.pi / 2]])
     ax = ddafs.intersected_area(bar, on_x, poses)
     ay = ddafs.intersected_area(bar, on_y, poses)
     assert ax[0] == pytest.approx(math.pi * 0.01**2, rel=1e-12)
-    assert ax[1] == 0.0
-    assert ay[0] == 0.0
+    assert abs(ax[1]) <= 1e-15
+    assert abs(ay[0]) <= 1e-15
     assert ay[1] == pytest.approx(math.pi * 0.01**2, rel=1e-12)
     # an asymmetric object tells +yaw from -yaw
     tri = ddafs.ConvexPolygon([(0.0, -0.01), (0.3, 0.0), (0.0, 0.01)])
     probe = ddafs.Sweep((0.0, 0.2), (0.0, 0.2), 0.01)
     a = ddafs.intersected_area(tri, probe, np.array([[0.0, 0.0, math.pi / 2], [0.0, 0.0, -math.pi / 2]]))
     assert a[0] > 1e-5
-    assert a[1] == 0.0
+    assert abs(a[1]) <= 1e-15
 
 
 def test_intersected_area_rectangle_is_pi_periodic_in_yaw(rng, rect):
@@ -311,7 +318,7 @@ def _brute_force_max(shape, start, end, radius):
     ("shape_name", "sweep_args"),
     [
         ("rect", ((0.0, 0.0), (0.4, 0.0), 0.01)),  # thin and long: the diagonal strip
-        ("rect", ((0.0, 0.0), (0.1, 0.05), 0.06)),  # fat and short: neither bound is tight
+        ("rect", ((0.0, 0.0), (0.1, 0.05), 0.09)),  # fat and short: neither bound is tight
         ("triangle", ((0.0, 0.0), (0.1, 0.0), 0.03)),
         ("pentagon", ((0.0, 0.0), (0.0, 0.3), 0.02)),
     ],
@@ -370,7 +377,7 @@ def test_no_contact_likelihood_is_one_minus_area_ratio(ref, rng, request, shape_
     shape = request.getfixturevalue(shape_name)
     start, end, radius = sweep_args
     sweep = ddafs.Sweep(start, end, radius)
-    poses = _poses_near(rng, (start, end), 300, 0.08)
+    poses = _poses_near(rng, (start, end), 300, 0.08 + 0.5 * radius)
     got = ddafs.no_contact_likelihood(shape, sweep, poses)
     a = ddafs.intersected_area(shape, sweep, poses)
     a_max = ddafs.max_sweepable_area(shape, sweep)

@@ -243,26 +243,78 @@ fn intersect(p: [Real; 2], q: [Real; 2], sp: Real, sq: Real) -> [Real; 2] {
 }
 
 /// Area of (disc of radius √r2 centred at (cx, 0)) ∩ (convex polygon `vs`), exact:
-/// the sum over edges of the signed area of triangle(centre, a, b) ∩ disc.
+/// the sum over edges of the signed area of triangle(centre, a, b) ∩ disc. Each such piece
+/// is a triangle (inside the disc) or a circular sector (outside); the sector angles are
+/// summed as the argument of a running complex product, so that the whole polygon costs
+/// one `atan2`, whatever its number of edges.
 fn disc_polygon_area(vs: &[[Real; 2]], cx: Real, r2: Real) -> Real {
     let n = vs.len();
     if n < 3 {
         return 0.0;
     }
-    let mut s = 0.0;
+    let mut tri = 0.0;
+    let mut angle = AngleSum::new();
     let last = vs[n - 1];
     let mut prev = [last[0] - cx, last[1]];
     for v in vs {
         let cur = [v[0] - cx, v[1]];
-        s += triangle_disc_signed_area(prev, cur, r2);
+        tri += triangle_disc_piece(prev, cur, r2, &mut angle);
         prev = cur;
     }
-    s.max(0.0)
+    (tri + 0.5 * r2 * angle.total()).max(0.0)
 }
 
-/// Signed area of triangle(origin, a, b) ∩ disc(origin, √r2).
+/// A sum of angles `Σ arg(z_k)`, each in `(-π, π)`, kept as the product `Π z_k` (rescaled)
+/// and a count of its crossings of the negative real axis.
+struct AngleSum {
+    re: Real,
+    im: Real,
+    turns: i32,
+    used: bool,
+}
+
+impl AngleSum {
+    fn new() -> Self {
+        Self {
+            re: 1.0,
+            im: 0.0,
+            turns: 0,
+            used: false,
+        }
+    }
+
+    /// Adds the signed angle from `u` to `v`.
+    #[inline(always)]
+    fn add(&mut self, u: [Real; 2], v: [Real; 2]) {
+        let zr = u[0] * v[0] + u[1] * v[1];
+        let zi = cross(u[0], u[1], v[0], v[1]);
+        let nr = self.re * zr - self.im * zi;
+        let ni = self.re * zi + self.im * zr;
+        if self.im >= 0.0 && ni < 0.0 && zi > 0.0 {
+            self.turns += 1;
+        } else if self.im < 0.0 && ni >= 0.0 && zi < 0.0 {
+            self.turns -= 1;
+        }
+        let m = nr.abs().max(ni.abs());
+        if m > 0.0 {
+            self.re = nr / m;
+            self.im = ni / m;
+        }
+        self.used = true;
+    }
+
+    fn total(&self) -> Real {
+        if !self.used {
+            return 0.0;
+        }
+        self.im.atan2(self.re) + std::f64::consts::TAU * self.turns as Real
+    }
+}
+
+/// Signed area of triangle(origin, a, b) ∩ disc(origin, √r2): returns the triangle parts
+/// and adds the sector parts' angles to `angle`.
 #[inline]
-fn triangle_disc_signed_area(a: [Real; 2], b: [Real; 2], r2: Real) -> Real {
+fn triangle_disc_piece(a: [Real; 2], b: [Real; 2], r2: Real, angle: &mut AngleSum) -> Real {
     let dx = b[0] - a[0];
     let dy = b[1] - a[1];
     let qa = dx * dx + dy * dy;
@@ -273,33 +325,35 @@ fn triangle_disc_signed_area(a: [Real; 2], b: [Real; 2], r2: Real) -> Real {
     let qc = a[0] * a[0] + a[1] * a[1] - r2;
     let disc = qb * qb - qa * qc;
     if disc <= 0.0 {
-        return sector(a, b, r2);
+        angle.add(a, b);
+        return 0.0;
     }
     let sq = disc.sqrt();
     let t1 = (-qb - sq) / qa;
     let t2 = (-qb + sq) / qa;
     if t1 >= 1.0 || t2 <= 0.0 {
-        return sector(a, b, r2);
+        angle.add(a, b);
+        return 0.0;
     }
     let t1c = t1.max(0.0);
     let t2c = t2.min(1.0);
     let p1 = [a[0] + t1c * dx, a[1] + t1c * dy];
     let p2 = [a[0] + t2c * dx, a[1] + t2c * dy];
-    let mut s = 0.5 * cross(p1[0], p1[1], p2[0], p2[1]);
     if t1 > 0.0 {
-        s += sector(a, p1, r2);
+        angle.add(a, p1);
     }
     if t2 < 1.0 {
-        s += sector(p2, b, r2);
+        angle.add(p2, b);
     }
-    s
+    0.5 * cross(p1[0], p1[1], p2[0], p2[1])
 }
 
-#[inline]
-fn sector(u: [Real; 2], v: [Real; 2], r2: Real) -> Real {
-    let c = cross(u[0], u[1], v[0], v[1]);
-    let d = u[0] * v[0] + u[1] * v[1];
-    0.5 * r2 * c.atan2(d)
+/// Reference for the tests: the same piece with one `atan2` per sector.
+#[cfg(test)]
+fn triangle_disc_signed_area(a: [Real; 2], b: [Real; 2], r2: Real) -> Real {
+    let mut angle = AngleSum::new();
+    let t = triangle_disc_piece(a, b, r2, &mut angle);
+    t + 0.5 * r2 * angle.total()
 }
 
 #[cfg(test)]
@@ -382,6 +436,34 @@ mod tests {
             let reference = shoelace(&b[..m]);
             assert!((strip_area(&poly, r) - reference).abs() < 1e-15, "case {k}");
         }
+    }
+
+    #[test]
+    fn one_atan2_equals_per_edge_sectors() {
+        // Polygons around, across and beside the disc, with many edges outside it.
+        for k in 0..400 {
+            let t = k as f64 * 0.731;
+            let n = 3 + k % 9;
+            let (ox, oy) = (0.8 * (t * 0.37).sin(), 0.8 * (t * 0.53).cos());
+            let rad = 0.2 + 1.5 * (t * 0.91).sin().abs();
+            let poly: Vec<[f64; 2]> = (0..n)
+                .map(|i| {
+                    let a = t + i as f64 * std::f64::consts::TAU / n as f64;
+                    [ox + rad * a.cos(), oy + rad * a.sin()]
+                })
+                .collect();
+            let r2 = 0.25;
+            let fast = disc_polygon_area(&poly, 0.0, r2);
+            let mut slow = 0.0;
+            for i in 0..n {
+                slow += triangle_disc_signed_area(poly[i], poly[(i + 1) % n], r2);
+            }
+            assert!((fast - slow.max(0.0)).abs() < 1e-13, "case {k}: {fast} vs {slow}");
+            assert!(fast <= std::f64::consts::PI * r2 + 1e-15);
+        }
+        // The disc inside a large polygon: the angles sum to a full turn.
+        let big = vec![[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]];
+        assert!((disc_polygon_area(&big, 0.0, 1.0) - std::f64::consts::PI).abs() < 1e-14);
     }
 
     #[test]

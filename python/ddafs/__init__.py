@@ -1,0 +1,53 @@
+"""ddafs: touch-based object localisation with D-DAFS.
+
+A robot arm with a wrist force-torque sensor and a spherical tip makes guarded sweeps over a
+table. Every sweep is evidence about the object's planar pose (x, y, yaw): a sweep that ends
+in a contact says where a face is, a sweep without contact says where the object is not.
+D-DAFS splits the estimate by degrees of freedom:
+
+* S1, :class:`GridBelief`: a grid over (x, y) with the object as its bounding circle and the
+  penetration-depth model (paper Eq. 5-9);
+* S2, :class:`ParticleBelief`: particles over (x, y, yaw) with the object as a convex polygon,
+  the swept-area no-contact model (Eq. 10-13) and the contact model (Eq. 14-15).
+
+The measurement-model kernels (:func:`penetration_depth`, :func:`depth_alpha`,
+:func:`intersected_area`, :func:`max_sweepable_area`, :func:`no_contact_likelihood`,
+:func:`contact_likelihood`) are exposed as vectorised functions over float64 numpy arrays.
+
+Units are SI (metres, radians); yaw is counter-clockwise. Invalid input raises
+:class:`DdafsError`, a subclass of :class:`ValueError`.
+"""
+
+from ._ddafs import (
+    Contact,
+    ConvexPolygon,
+    DdafsError,
+    GridBelief,
+    ParticleBelief,
+    Rectangle,
+    Sweep,
+    __version__,
+    contact_likelihood,
+    depth_alpha,
+    intersected_area,
+    max_sweepable_area,
+    no_contact_likelihood,
+    penetration_depth,
+)
+
+__all__ = [
+    "DdafsError",
+    "Rectangle",
+    "ConvexPolygon",
+    "Sweep",
+    "Contact",
+    "penetration_depth",
+    "intersected_area",
+    "max_sweepable_area",
+    "no_contact_likelihood",
+    "contact_likelihood",
+    "depth_alpha",
+    "GridBelief",
+    "ParticleBelief",
+    "__version__",
+]
