@@ -2,10 +2,28 @@
 
 from typing import Optional, Sequence, Union
 
+from typing_extensions import disjoint_base, final
+
 import numpy as np
 import numpy.typing as npt
 
 __version__: str
+__all__ = [
+    "Contact",
+    "ConvexPolygon",
+    "DdafsError",
+    "GridBelief",
+    "ParticleBelief",
+    "Rectangle",
+    "Sweep",
+    "__version__",
+    "contact_likelihood",
+    "depth_alpha",
+    "intersected_area",
+    "max_sweepable_area",
+    "no_contact_likelihood",
+    "penetration_depth",
+]
 
 _ArrayLike = npt.ArrayLike
 _F64Array = npt.NDArray[np.float64]
@@ -14,6 +32,7 @@ _Seed = Union[int, np.random.Generator]
 class DdafsError(ValueError):
     """Raised for invalid input to ddafs; a subclass of ValueError."""
 
+@disjoint_base
 class ConvexPolygon:
     """A convex polygon in its own frame (the origin is the tracked reference point)."""
 
@@ -32,6 +51,7 @@ class ConvexPolygon:
     def centroid(self) -> tuple[float, float]: ...
     def __len__(self) -> int: ...
 
+@final
 class Rectangle(ConvexPolygon):
     """A rectangle centred at the origin: ``length`` along local x, ``width`` along local y."""
 
@@ -41,6 +61,7 @@ class Rectangle(ConvexPolygon):
     @property
     def width(self) -> float: ...
 
+@final
 class Sweep:
     """The capsule of radius ``radius`` swept by the tip from ``start`` to ``end``."""
 
@@ -54,6 +75,7 @@ class Sweep:
     @property
     def length(self) -> float: ...
 
+@final
 class Contact:
     """A measured contact point with an optional outward normal (normalised)."""
 
@@ -83,6 +105,7 @@ def contact_likelihood(
     log: bool = False,
 ) -> _F64Array: ...
 
+@final
 class GridBelief:
     """S1's estimator: a uniform grid over the table of the bounding circle's centre."""
 
@@ -118,6 +141,7 @@ class GridBelief:
     def entropy(self) -> float: ...
     def __len__(self) -> int: ...
 
+@final
 class ParticleBelief:
     """S2's estimator: weighted particles over (x, y, yaw)."""
 
@@ -133,6 +157,15 @@ class ParticleBelief:
     @staticmethod
     def from_grid(
         grid: GridBelief,
+        n: int,
+        seed: _Seed,
+        sigma_p: float = 0.005,
+        sigma_n: float = ...,
+    ) -> "ParticleBelief": ...
+    @staticmethod
+    def from_grid_and_contact(
+        grid: GridBelief,
+        contact: Contact,
         n: int,
         seed: _Seed,
         sigma_p: float = 0.005,

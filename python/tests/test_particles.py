@@ -209,6 +209,21 @@ def test_resample_is_deterministic_per_seed(rng, rect):
     assert not np.array_equal(np.asarray(a.poses), np.asarray(c.poses))
 
 
+def test_resample_to_a_chosen_count_recovers_pruned_particles(rng, rect):
+    poses, weights = _heavy_and_light(rng)
+    pb = ddafs.ParticleBelief(rect, poses, R, weights=weights)
+    pb.resample(5, particles=1000)
+    assert len(pb) == 1000
+    np.testing.assert_allclose(np.asarray(pb.weights), np.full(1000, 1e-3), rtol=1e-12)
+    p = np.asarray(pb.poses)
+    assert np.all(np.hypot(p[:, 0] - 0.3, p[:, 1] - 0.4) < 0.05)
+    with pytest.raises(ddafs.DdafsError):
+        pb.resample(5, particles=0)
+    assert len(pb) == 1000
+    with pytest.raises(ddafs.DdafsError, match="jitter_scale"):
+        pb.resample(5, jitter_scale=-1.0)
+
+
 # --------------------------------------------------------------------------- hand-off from S1
 
 
@@ -442,3 +457,24 @@ def test_results_do_not_depend_on_the_thread_count(tmp_path):
     for key in one:
         assert one[key].shape == two[key].shape, key
         assert one[key].tobytes() == two[key].tobytes(), key
+
+
+def test_from_grid_and_contact_samples_the_contact_set(rect):
+    """Every particle drawn from a contact explains it: a face within a few σ_P, normal within σ_n."""
+    grid = ddafs.GridBelief((0.0, 0.0, 1.0, 1.0), 0.1, rect, R)
+    truth = np.array([0.5, 0.5, 0.3])
+    n = np.array([math.cos(truth[2]), math.sin(truth[2])])
+    point = truth[:2] + n * rect.length / 2
+    end = point + n * R
+    sweep = ddafs.Sweep(end + 0.1 * n, end, R)
+    contact = ddafs.Contact(point, n)
+    grid.update(sweep, contact)
+    pb = ddafs.ParticleBelief.from_grid_and_contact(grid, contact, 3000, 7)
+    assert len(pb) == 3000
+    like = ddafs.contact_likelihood(rect, pb.poses, contact, 0.005, math.radians(6), log=True)
+    peak = ddafs.contact_likelihood(rect, truth[None, :], contact, 0.005, math.radians(6), log=True)[0]
+    assert np.all(like > peak - 30.0)
+    again = ddafs.ParticleBelief.from_grid_and_contact(grid, contact, 3000, 7)
+    np.testing.assert_array_equal(np.asarray(pb.poses), np.asarray(again.poses))
+    with pytest.raises(ddafs.DdafsError):
+        ddafs.ParticleBelief.from_grid_and_contact(grid, ddafs.Contact((5.0, 5.0)), 100, 7)

@@ -204,6 +204,33 @@ impl PyParticleBelief {
         Ok(Self { inner })
     }
 
+    /// n particles drawn where a contact says the object is, weighted by the grid
+    /// posterior (importance sampling; see the Rust docs of `from_grid_and_contact`).
+    /// Apply the contact sweep's no-contact part with `update(sweep)` afterwards.
+    #[staticmethod]
+    #[pyo3(signature = (grid, contact, n, seed, sigma_p=0.005, sigma_n=6.0_f64.to_radians()))]
+    fn from_grid_and_contact(
+        py: Python<'_>,
+        grid: &PyGridBelief,
+        contact: &PyContact,
+        n: usize,
+        seed: &Bound<'_, PyAny>,
+        sigma_p: f64,
+        sigma_n: f64,
+    ) -> PyRes<Self> {
+        let seed = convert::seed(seed)?;
+        let model = ContactModel::new(sigma_p, sigma_n).map_err(to_py)?;
+        let g = &grid.inner;
+        let c = contact.inner;
+        let inner = py
+            .detach(|| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                ParticleBelief::from_grid_and_contact(g, &c, n, model, &mut rng)
+            })
+            .map_err(to_py)?;
+        Ok(Self { inner })
+    }
+
     /// Bayes update with one sweep: Eq. 11–13 over the sweep and, with a contact, Eq. 15.
     /// Prunes zero-probability particles; returns {"in_reach", "pruned", "remaining"}.
     #[pyo3(signature = (sweep, contact=None))]
@@ -259,17 +286,20 @@ impl PyParticleBelief {
         self.inner.effective_sample_size()
     }
 
-    /// Systematic resampling with regularisation jitter (bandwidth × jitter_scale; 0 for none).
-    #[pyo3(signature = (seed, jitter_scale=1.0))]
+    /// Systematic resampling with regularisation jitter (bandwidth × jitter_scale; 0 for
+    /// none), to `particles` particles (default: the current number).
+    #[pyo3(signature = (seed, jitter_scale=1.0, particles=None))]
     fn resample(
         &mut self,
         py: Python<'_>,
         seed: &Bound<'_, PyAny>,
         jitter_scale: f64,
+        particles: Option<usize>,
     ) -> PyRes<()> {
         let seed = convert::seed(seed)?;
         let cfg = ResampleConfig {
             jitter_scale,
+            particles,
             ..ResampleConfig::default()
         };
         let inner = &mut self.inner;

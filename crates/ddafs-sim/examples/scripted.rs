@@ -79,63 +79,62 @@ fn main() -> Result<()> {
         return Ok(());
     };
 
-    // S2: particles from the grid, the open-loop face sequence.
+    // S2: particles from the grid, then the open-loop face sequence.
     let n = 16_000;
-    let mut belief = ParticleBelief::from_grid(&grid, n, ContactModel::PAPER, &mut rng)?;
-    // The first contact's point and normal are S2 evidence too (S1 only used its presence).
-    if std::env::var("FIRST").is_ok() {
-        belief.update(&first.travelled, first.contact.as_ref())?;
-    }
-    let js: f64 = std::env::var("JS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1.0);
-    let cfg = ResampleConfig {
-        jitter_scale: js,
-        ..Default::default()
+    let first_contact = first.contact.expect("S1 ended in a contact");
+    let mut belief = if std::env::var_os("DDAFS_PAPER_HANDOFF").is_some() {
+        // The paper's hand-off (V-D.1): the grid posterior with uniform yaw, then the contact.
+        let mut b = ParticleBelief::from_grid(&grid, n, ContactModel::PAPER, &mut rng)?;
+        b.update(&first.travelled, Some(&first_contact))?;
+        b
+    } else {
+        // ddafs: sample where the first contact says the object is, then the sweep's
+        // no-contact part.
+        let mut b = ParticleBelief::from_grid_and_contact(
+            &grid,
+            &first_contact,
+            n,
+            ContactModel::PAPER,
+            &mut rng,
+        )?;
+        b.update(&first.travelled, None)?;
+        b
     };
-    let first_on = std::env::var("FIRST").is_ok();
-    if first_on {
-        belief.resample_with(&cfg, &mut rng)?;
-    }
+    let regularised = ResampleConfig {
+        particles: Some(n),
+        ..ResampleConfig::default()
+    };
+    belief.resample_with(&regularised, &mut rng)?;
+    // Each approach starts 10 cm outside a face of the current estimate and runs along the
+    // face's inward normal to the far side of the estimated object, so that it still finds
+    // the object when the estimate is rotated or shifted.
     let standoff = 0.1;
+    let depth = 2.0 * shape.bounding_radius();
     let mut contacts = 0;
-    let mut history = vec![first];
-    let mut attempts = 0;
-    let max_contacts: usize = std::env::var("NC")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(4);
-    while contacts < max_contacts && attempts < 3 * max_contacts {
+    let mut sweeps = 0;
+    while contacts < 4 && sweeps < 8 {
         let est = belief.mean();
-        let face = shape.faces()[attempts % shape.faces().len()];
-        attempts += 1;
+        let k = sweeps % shape.faces().len();
+        let face = shape.faces()[k];
+        sweeps += 1;
         let mid = est.transform_point(&nalgebra::center(&face.a, &face.b));
         let (s, c) = est.yaw.sin_cos();
         let normal = Vector2::new(
             c * face.normal.x - s * face.normal.y,
             s * face.normal.x + c * face.normal.y,
         );
-        let start = mid + normal * (standoff + r);
-        let end = mid - normal * standoff;
-        let planned = Sweep::new(start, end, r)?;
+        let planned = Sweep::new(mid + normal * (standoff + r), mid - normal * depth, r)?;
         let obs = sensor.execute(&world, &planned, &mut rng)?;
         let summary = belief.update(&obs.travelled, obs.contact.as_ref())?;
-        history.push(obs);
         if obs.contact.is_some() {
             contacts += 1;
         }
-        let ess = belief.effective_sample_size();
-        eprintln!("  ess {ess:.0}");
-        if ess < 0.5 * belief.len() as f64 {
-            if js >= 0.0 {
-                belief.resample_with(&cfg, &mut rng)?;
-            }
+        if belief.effective_sample_size() < 0.5 * n as f64 {
+            belief.resample_with(&regularised, &mut rng)?;
         }
         let m = belief.mean();
         println!(
-            "S2 sweep {attempts}: face {} {}  {} particles ({} pruned)  estimate ({:.4}, {:.4}, {:.2}°)",
-            (attempts - 1) % shape.faces().len(),
+            "S2 sweep {sweeps}: face {k} {:10}  {} particles ({} pruned)  estimate ({:.4}, {:.4}, {:.2}°)",
             if obs.contact.is_some() { "CONTACT" } else { "no contact" },
             summary.remaining,
             summary.pruned,
@@ -145,23 +144,6 @@ fn main() -> Result<()> {
         );
     }
     let est = belief.mean();
-    {
-        let mut two = ParticleBelief::new(
-            &shape,
-            &[truth, est, belief.map_estimate()],
-            r,
-            None,
-            ContactModel::PAPER,
-        )?;
-        for o in &history {
-            let _ = two.update(&o.travelled, o.contact.as_ref());
-        }
-        eprintln!(
-            "replay log w truth/mean/map: {:?} n={}",
-            two.log_weights(),
-            two.len()
-        );
-    }
     let e_t = (est.x - truth.x).hypot(est.y - truth.y);
     let e_yaw = wrap_to_period(est.yaw - truth.yaw, shape.yaw_period()).abs();
     println!(

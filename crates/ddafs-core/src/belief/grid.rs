@@ -152,6 +152,16 @@ impl GridBelief {
         self.bounds.y_min() + (iy as Real + 0.5) * self.dy
     }
 
+    /// Index of the cell that contains `p`, or `None` off the grid.
+    pub fn cell_index(&self, p: &Point2) -> Option<usize> {
+        if !self.bounds.contains(p) {
+            return None;
+        }
+        let ix = (((p.x - self.bounds.x_min()) / self.dx) as usize).min(self.nx - 1);
+        let iy = (((p.y - self.bounds.y_min()) / self.dy) as usize).min(self.ny - 1);
+        Some(iy * self.nx + ix)
+    }
+
     /// Log weights, unnormalised (the maximum is 0); `-inf` marks a node ruled out.
     pub fn log_weights(&self) -> &[Real] {
         &self.log_w

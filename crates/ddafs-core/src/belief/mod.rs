@@ -8,6 +8,7 @@
 
 pub mod grid;
 pub mod particles;
+pub mod proposal;
 pub mod resample;
 pub mod weights;
 

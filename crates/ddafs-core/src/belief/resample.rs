@@ -24,6 +24,11 @@ pub struct ResampleConfig {
     pub min_std_linear: Real,
     /// Floor on the yaw standard deviation used for the jitter, radians.
     pub min_std_angular: Real,
+    /// Cap on each jitter standard deviation, as a multiple of the contact model's noise
+    /// (σ_P for x and y, σ_n for yaw); `None` leaves the jitter uncapped. A global kernel on
+    /// a multi-modal or thin posterior (right after a contact) would otherwise blur the
+    /// particles far beyond what one measurement resolves.
+    pub max_std_noise_scale: Option<Real>,
     /// Number of particles after resampling; `None` keeps the current number. Setting it to
     /// the initial count lets a belief recover the particles that pruning removed.
     pub particles: Option<usize>,
@@ -35,6 +40,7 @@ impl Default for ResampleConfig {
             jitter_scale: 1.0,
             min_std_linear: 1e-4,
             min_std_angular: 1e-3,
+            max_std_noise_scale: Some(0.5),
             particles: None,
         }
     }
@@ -47,6 +53,7 @@ impl ResampleConfig {
             jitter_scale: 0.0,
             min_std_linear: 0.0,
             min_std_angular: 0.0,
+            max_std_noise_scale: None,
             particles: None,
         }
     }
@@ -62,6 +69,15 @@ impl ResampleConfig {
                 return Err(DdafsError::InvalidArgument {
                     name,
                     reason: format!("must be non-negative, got {v}"),
+                });
+            }
+        }
+        if let Some(v) = self.max_std_noise_scale {
+            check_finite("max_std_noise_scale", v)?;
+            if v <= 0.0 {
+                return Err(DdafsError::InvalidArgument {
+                    name: "max_std_noise_scale",
+                    reason: format!("must be positive, got {v}"),
                 });
             }
         }
@@ -125,7 +141,17 @@ impl ParticleBelief {
             let l = Cholesky::new(c).map(|ch| ch.l()).unwrap_or_else(|| {
                 Matrix3::from_diagonal(&c.diagonal().map(|v| v.max(0.0).sqrt()))
             });
-            let l = l * h;
+            let mut l = l * h;
+            if let Some(k) = config.max_std_noise_scale {
+                let m = self.contact_model();
+                let cap = [k * m.sigma_p(), k * m.sigma_p(), k * m.sigma_n()];
+                for (i, &c) in cap.iter().enumerate() {
+                    let sd = l.row(i).norm();
+                    if sd > c {
+                        l.row_mut(i).scale_mut(c / sd);
+                    }
+                }
+            }
             for k in 0..n {
                 let z = Vector3::new(
                     rng.sample::<Real, _>(StandardNormal),

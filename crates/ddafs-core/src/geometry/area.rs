@@ -458,7 +458,10 @@ mod tests {
             for i in 0..n {
                 slow += triangle_disc_signed_area(poly[i], poly[(i + 1) % n], r2);
             }
-            assert!((fast - slow.max(0.0)).abs() < 1e-13, "case {k}: {fast} vs {slow}");
+            assert!(
+                (fast - slow.max(0.0)).abs() < 1e-13,
+                "case {k}: {fast} vs {slow}"
+            );
             assert!(fast <= std::f64::consts::PI * r2 + 1e-15);
         }
         // The disc inside a large polygon: the angles sum to a full turn.

@@ -1,0 +1,217 @@
+//! Drawing S2's particles where the first contact says the object is.
+//!
+//! The paper draws S2's particles from S1's grid with uniform yaw (V-D.1), then applies the
+//! measurements. After one contact the posterior lives near a thin set: poses for which
+//! some face passes within σ_P of the contact point with its normal within σ_n of the
+//! measured one. Few of the paper's particles land there, and the filter is left with a
+//! handful of distinct poses. [`ParticleBelief::from_grid_and_contact`] instead samples that
+//! set directly and corrects by importance weights, so that every particle is spent where
+//! the contact allows the object to be.
+
+use std::f64::consts::TAU;
+
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::belief::grid::GridBelief;
+use crate::belief::particles::ParticleBelief;
+use crate::error::{DdafsError, Result};
+use crate::math::{wrap_angle, Point2, Pose2, Real};
+use crate::models::contact::ContactModel;
+use crate::models::Contact;
+
+impl ParticleBelief {
+    /// `n` particles from the posterior after S1's grid and one contact (point and, if
+    /// given, normal), by importance sampling.
+    ///
+    /// Proposal: a point on the perimeter uniformly (face f, offset t), a signed offset
+    /// δ ~ N(0, σ_P²) of the contact along that face's normal, and yaw ~ N(φ − β_f, σ_n²)
+    /// where φ is the measured normal's angle and β_f the face normal's (uniform yaw
+    /// without a normal); the centre follows rigidly. Weight: grid prior density at the
+    /// centre × Eq. 15 / proposal density, the proposal density summed over every face
+    /// that could have generated the pose. Draws whose centre the grid rules out are drawn
+    /// again (at most 64 n draws in all). The result has these weights; resample it to
+    /// equalise them. The sweep that ended in the contact must still be applied as a
+    /// no-contact update over its travelled part.
+    ///
+    /// Errors: `n == 0`; fewer than `n` draws inside the grid's support after 64 n draws
+    /// (the contact is inconsistent with the grid).
+    pub fn from_grid_and_contact<R: Rng + ?Sized>(
+        grid: &GridBelief,
+        contact: &Contact,
+        n: usize,
+        model: ContactModel,
+        rng: &mut R,
+    ) -> Result<Self> {
+        if n == 0 {
+            return Err(DdafsError::NoParticles);
+        }
+        let shape = grid.shape();
+        let faces = shape.faces();
+        let perimeter: Real = faces.iter().map(|f| f.length).sum();
+        let prior = grid.probabilities();
+        let (dx, dy) = grid.cell_size();
+        let cell_area = dx * dy;
+        let sp = model.sigma_p();
+        let sn = model.sigma_n();
+        let normal_angle = contact.normal().map(|v| v.y.atan2(v.x));
+        let nd = Normal::new(0.0, sp).expect("sigma_p is positive");
+        let na = Normal::new(0.0, sn).expect("sigma_n is positive");
+        let pc = contact.point();
+        let ln_norm_p = -0.5 * (TAU).ln() - sp.ln();
+        let ln_norm_n = -0.5 * (TAU).ln() - sn.ln();
+        let mut poses = Vec::with_capacity(n);
+        let mut log_w = Vec::with_capacity(n);
+        // Draws whose centre falls where the grid rules the object out are rejected and
+        // drawn again (the proposal restricted to the prior's support); bounded, so that a
+        // contact the grid cannot explain ends in an error rather than a long loop.
+        let max_draws = 64 * n;
+        let mut draws = 0;
+        while poses.len() < n && draws < max_draws {
+            draws += 1;
+            // Face and offset: uniform on the perimeter.
+            let mut u = rng.random::<Real>() * perimeter;
+            let mut k = 0;
+            while k + 1 < faces.len() && u > faces[k].length {
+                u -= faces[k].length;
+                k += 1;
+            }
+            let f = faces[k];
+            let t = u.min(f.length);
+            let q = f.a + f.direction * t;
+            let yaw = match normal_angle {
+                Some(phi) => phi - f.normal_angle + na.sample(rng),
+                None => rng.random::<Real>() * TAU,
+            };
+            let delta = nd.sample(rng);
+            let (s, c) = yaw.sin_cos();
+            let nw = (
+                c * f.normal.x - s * f.normal.y,
+                s * f.normal.x + c * f.normal.y,
+            );
+            let px = pc.x + delta * nw.0;
+            let py = pc.y + delta * nw.1;
+            let cx = px - (c * q.x - s * q.y);
+            let cy = py - (s * q.x + c * q.y);
+            let pose = Pose2 {
+                x: cx,
+                y: cy,
+                yaw: crate::math::wrap_positive(yaw, TAU),
+            };
+            let lp = match grid.cell_index(&Point2::new(cx, cy)) {
+                Some(i) if prior[i] > 0.0 => (prior[i] / cell_area).ln(),
+                _ => Real::NEG_INFINITY,
+            };
+            let lw = if lp.is_finite() {
+                // Proposal density: every face that could have produced this pose.
+                let lx = c * (pc.x - cx) + s * (pc.y - cy);
+                let ly = -s * (pc.x - cx) + c * (pc.y - cy);
+                let mut g = 0.0;
+                for h in faces {
+                    let th = (lx - h.a.x) * h.direction.x + (ly - h.a.y) * h.direction.y;
+                    if th < 0.0 || th > h.length {
+                        continue;
+                    }
+                    let dh = (lx - h.a.x) * h.normal.x + (ly - h.a.y) * h.normal.y;
+                    let mut e = ln_norm_p - 0.5 * (dh / sp).powi(2);
+                    e += match normal_angle {
+                        Some(phi) => {
+                            let dn = wrap_angle(phi - yaw - h.normal_angle);
+                            ln_norm_n - 0.5 * (dn / sn).powi(2)
+                        }
+                        None => -TAU.ln(),
+                    };
+                    g += e.exp();
+                }
+                let ll = model.log_likelihood(shape, &pose, contact);
+                let lg = (g / perimeter).ln();
+                if lg.is_finite() {
+                    lp + ll - lg
+                } else {
+                    Real::NEG_INFINITY
+                }
+            } else {
+                Real::NEG_INFINITY
+            };
+            if lw.is_finite() {
+                poses.push(pose);
+                log_w.push(lw);
+            }
+        }
+        let m = log_w.iter().copied().fold(Real::NEG_INFINITY, Real::max);
+        if poses.len() < n || !m.is_finite() {
+            return Err(DdafsError::WeightsVanished {
+                operation: "drawing particles from a grid and a contact",
+            });
+        }
+        let weights: Vec<Real> = log_w.iter().map(|l| (l - m).exp()).collect();
+        Self::new(shape, &poses, grid.radius(), Some(&weights), model)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Bounds, ConvexPolygon, Sweep};
+    use crate::math::{wrap_to_period, Vector2};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn particles_lie_on_the_contact_set() {
+        let shape = ConvexPolygon::rectangle(0.25, 0.15).unwrap();
+        let b = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
+        let mut g = GridBelief::new(b, 0.1, &shape, 0.0125).unwrap();
+        let truth = Pose2::new(0.5, 0.5, 0.3).unwrap();
+        // Contact on the truth's +x face, at its middle.
+        let (s, c) = truth.yaw.sin_cos();
+        let n = Vector2::new(c, s);
+        let p = truth.position() + n * 0.125;
+        let f = p + n * 0.0125;
+        let sweep = Sweep::new(f + n * 0.1, f, 0.0125).unwrap();
+        let contact = Contact::new(p, Some(n)).unwrap();
+        g.update(&sweep, Some(&contact)).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let model = ContactModel::PAPER;
+        let belief =
+            ParticleBelief::from_grid_and_contact(&g, &contact, 4000, model, &mut rng).unwrap();
+        assert_eq!(belief.len(), 4000);
+        let w = belief.weights();
+        // Every weighted particle explains the contact: some face within a few σ_P.
+        let mut near_truth = 0.0;
+        for (i, q) in belief.poses().iter().enumerate() {
+            let ll = model.log_likelihood(&shape, q, &contact);
+            let peak = model.log_likelihood(&shape, &truth, &contact);
+            assert!(
+                ll > peak - 30.0,
+                "particle {i} does not explain the contact"
+            );
+            let dyaw = wrap_to_period(q.yaw - truth.yaw, std::f64::consts::PI).abs();
+            if (q.x - truth.x).hypot(q.y - truth.y) < 0.01 && dyaw < 0.1 {
+                near_truth += w[i];
+            }
+        }
+        // The truth's neighbourhood holds a fair share: one of four faces, spread along it.
+        assert!(near_truth > 0.005, "{near_truth}");
+        // The same seed gives the same particles.
+        let mut rng2 = ChaCha8Rng::seed_from_u64(11);
+        let again =
+            ParticleBelief::from_grid_and_contact(&g, &contact, 4000, model, &mut rng2).unwrap();
+        assert_eq!(again.poses(), belief.poses());
+    }
+
+    #[test]
+    fn inconsistent_contact_is_refused() {
+        let shape = ConvexPolygon::rectangle(0.25, 0.15).unwrap();
+        let b = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
+        let g = GridBelief::new(b, 0.1, &shape, 0.0125).unwrap();
+        let far = Contact::new(Point2::new(5.0, 5.0), None).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let r = ParticleBelief::from_grid_and_contact(&g, &far, 100, ContactModel::PAPER, &mut rng);
+        assert!(matches!(r, Err(DdafsError::WeightsVanished { .. })));
+        assert!(matches!(
+            ParticleBelief::from_grid_and_contact(&g, &far, 0, ContactModel::PAPER, &mut rng),
+            Err(DdafsError::NoParticles)
+        ));
+    }
+}
