@@ -478,3 +478,40 @@ def test_from_grid_and_contact_samples_the_contact_set(rect):
     np.testing.assert_array_equal(np.asarray(pb.poses), np.asarray(again.poses))
     with pytest.raises(ddafs.DdafsError):
         ddafs.ParticleBelief.from_grid_and_contact(grid, ddafs.Contact((5.0, 5.0)), 100, 7)
+
+
+def test_resample_move_pulls_a_depleted_cloud_to_the_evidence(rect):
+    """A cloud around a pose 2 cm off, with contacts on the truth's faces as evidence."""
+    truth = np.array([0.5, 0.5, 0.0])
+    gen = np.random.default_rng(5)
+    off = np.array([0.52, 0.49, 0.05]) + gen.normal(0.0, [0.01, 0.01, 0.03], (1000, 3))
+    pb = ddafs.ParticleBelief(rect, off, R)
+    half = np.array([rect.length / 2, rect.width / 2])
+    for axis, sign in [(0, 1), (0, -1), (1, 1), (1, -1)]:
+        n = np.zeros(2)
+        n[axis] = sign
+        p = truth[:2] + n * half[axis]
+        f = p + n * R
+        pb.add_evidence(ddafs.Sweep(f + 0.1 * n, f, R), ddafs.Contact(p, n))
+    assert pb.history_len == 4
+    direct = sum(
+        ddafs.contact_likelihood(rect, off[:1], c, 0.005, math.radians(6), log=True)[0]
+        for c in [ddafs.Contact(truth[:2] + n * h, n) for n, h in [
+            (np.array([1.0, 0.0]), half[0]), (np.array([-1.0, 0.0]), half[0]),
+            (np.array([0.0, 1.0]), half[1]), (np.array([0.0, -1.0]), half[1])]]
+    )
+    # The approach sweeps stop short of the off pose's faces or overlap them a little;
+    # the contact terms dominate and match the model's own evaluation.
+    assert np.asarray(pb.log_likelihoods)[0] <= direct + 1e-9
+    np.testing.assert_allclose(np.asarray(pb.weights), np.full(1000, 1e-3), rtol=1e-12)
+    before = pb.estimate()
+    pb.resample(3, move_steps=30)
+    x, y, _ = pb.estimate()
+    assert math.hypot(x - truth[0], y - truth[1]) < 0.5 * math.hypot(before[0] - 0.5, before[1] - 0.5)
+    # Plain jitter, with its likelihoods recomputed, does not pull the cloud the same way.
+    plain = ddafs.ParticleBelief(rect, off, R)
+    plain.resample(3)
+    xp, yp, _ = plain.estimate()
+    assert math.hypot(xp - truth[0], yp - truth[1]) > math.hypot(x - truth[0], y - truth[1])
+    again = ddafs.ParticleBelief(rect, off, R)
+    assert again.history_len == 0

@@ -251,6 +251,34 @@ impl PyParticleBelief {
         Ok(d)
     }
 
+    /// Records evidence the particles already reflect (e.g. S1's sweeps) without
+    /// reweighting, for later resample-move steps.
+    #[pyo3(signature = (sweep, contact=None))]
+    fn add_evidence(
+        &mut self,
+        py: Python<'_>,
+        sweep: &PySweep,
+        contact: Option<&PyContact>,
+    ) -> PyRes<()> {
+        let s = sweep.inner;
+        let c = contact.map(|c| c.inner);
+        let inner = &mut self.inner;
+        py.detach(|| inner.add_evidence(&s, c.as_ref()))
+            .map_err(to_py)
+    }
+
+    /// Number of pieces of evidence incorporated (updates and add_evidence).
+    #[getter]
+    fn history_len(&self) -> usize {
+        self.inner.history().len()
+    }
+
+    /// Per particle, the log-likelihood of all evidence so far, shape (N,).
+    #[getter]
+    fn log_likelihoods<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.log_likelihoods())
+    }
+
     /// Particles, shape (N, 3): x, y, yaw in [0, 2π).
     #[getter]
     fn poses<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
@@ -286,20 +314,23 @@ impl PyParticleBelief {
         self.inner.effective_sample_size()
     }
 
-    /// Systematic resampling with regularisation jitter (bandwidth × jitter_scale; 0 for
-    /// none), to `particles` particles (default: the current number).
-    #[pyo3(signature = (seed, jitter_scale=1.0, particles=None))]
+    /// Systematic resampling to `particles` particles (default: the current number), then
+    /// regularisation: plain jitter (bandwidth × jitter_scale; 0 for none), or with
+    /// move_steps > 0, that many Metropolis–Hastings moves against the whole history.
+    #[pyo3(signature = (seed, jitter_scale=1.0, particles=None, move_steps=0))]
     fn resample(
         &mut self,
         py: Python<'_>,
         seed: &Bound<'_, PyAny>,
         jitter_scale: f64,
         particles: Option<usize>,
+        move_steps: usize,
     ) -> PyRes<()> {
         let seed = convert::seed(seed)?;
         let cfg = ResampleConfig {
             jitter_scale,
             particles,
+            move_steps,
             ..ResampleConfig::default()
         };
         let inner = &mut self.inner;

@@ -16,6 +16,10 @@ pub struct Observation {
     pub travelled: Sweep,
     /// The contact at the stop, if the sweep ended in one.
     pub contact: Option<Contact>,
+    /// The tip was already touching or inside the object at the sweep's start, so it could
+    /// not move: a real arm would have met the object on its way to the start. No contact
+    /// is reported; plan the sweep again from farther out.
+    pub blocked: bool,
 }
 
 /// A contact sensor with exact stops and Gaussian point (σ_P, per axis) and normal (σ_n,
@@ -63,8 +67,16 @@ impl IdealSensor {
             return Ok(Observation {
                 travelled: *planned,
                 contact: None,
+                blocked: false,
             });
         };
+        if hit.time_of_impact <= 0.0 {
+            return Ok(Observation {
+                travelled: Sweep::disc(s, planned.radius())?,
+                contact: None,
+                blocked: true,
+            });
+        }
         let stop = s + vel * hit.time_of_impact;
         let point = obj * hit.witness2;
         let normal = obj * hit.normal2.into_inner();
@@ -76,6 +88,7 @@ impl IdealSensor {
         Ok(Observation {
             travelled: planned.with_end(stop)?,
             contact: Some(contact),
+            blocked: false,
         })
     }
 }
@@ -113,7 +126,11 @@ mod tests {
         let miss = Sweep::new(Point2::new(0.9, 0.9), Point2::new(0.1, 0.9), 0.01).unwrap();
         let obs = sensor.execute(&world, &miss, &mut rng).unwrap();
         assert!(obs.contact.is_none());
+        assert!(!obs.blocked);
         assert_eq!(obs.travelled, miss);
+        let inside = Sweep::new(Point2::new(0.55, 0.5), Point2::new(0.9, 0.5), 0.01).unwrap();
+        let obs = sensor.execute(&world, &inside, &mut rng).unwrap();
+        assert!(obs.blocked && obs.contact.is_none());
     }
 
     #[test]

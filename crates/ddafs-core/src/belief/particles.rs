@@ -19,6 +19,45 @@ use crate::models::Contact;
 /// precision (`exp(-745.2)` underflows); such particles are pruned, as the paper does.
 pub const PRUNE_LOG_GAP: Real = 745.0;
 
+/// One measurement the belief has incorporated: a sweep as travelled, its contact if any,
+/// and its `A_max` (Eq. 13).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Evidence {
+    /// The sweep as travelled.
+    pub sweep: Sweep,
+    /// The contact at its end, if any.
+    pub contact: Option<Contact>,
+    /// `A_max(τ)` of the sweep.
+    pub a_max: Real,
+}
+
+impl Evidence {
+    /// `ln P(m | q)` of this evidence (Eq. 11–13 and 15) for the pose `(x, y, yaw)` with
+    /// `cos(yaw)` and `sin(yaw)`.
+    #[inline]
+    pub fn log_likelihood(
+        &self,
+        shape: &ConvexPolygon,
+        model: &ContactModel,
+        (x, y, yaw, c, s): (Real, Real, Real, Real, Real),
+        scr: &mut AreaScratch,
+    ) -> Real {
+        let m = SweptAreaModel::with_a_max(shape, &self.sweep, self.a_max);
+        let mut v = 0.0;
+        if m.in_reach(x, y) {
+            let l = m.no_contact_likelihood_in_reach(x, y, c, s, scr);
+            if l < 1.0 {
+                v += if l > 0.0 { l.ln() } else { Real::NEG_INFINITY };
+            }
+        }
+        if let Some(contact) = &self.contact {
+            let pc = model.prepare(contact);
+            v += ContactModel::log_likelihood_prepared(shape, &pc, x, y, yaw, c, s);
+        }
+        v
+    }
+}
+
 /// What an update did.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct UpdateSummary {
@@ -47,7 +86,12 @@ pub struct ParticleBelief {
     pub(crate) cos: Vec<Real>,
     pub(crate) sin: Vec<Real>,
     pub(crate) log_w: Vec<Real>,
+    /// Per particle: the log-likelihood of every piece of evidence in `history`.
+    pub(crate) log_lik: Vec<Real>,
+    /// The evidence this belief has seen, for resample-move steps.
+    pub(crate) history: Vec<Evidence>,
     scratch: Vec<Real>,
+    scratch_ll: Vec<Real>,
     a_max_cache: Option<(Real, Real, Real)>,
 }
 
@@ -108,6 +152,9 @@ impl ParticleBelief {
             log_w,
             scratch: Vec::new(),
             a_max_cache: None,
+            log_lik: vec![0.0; poses.len()],
+            history: Vec::new(),
+            scratch_ll: Vec::new(),
         };
         b.refresh_trig();
         b.prune();
@@ -264,6 +311,8 @@ impl ParticleBelief {
         let n = self.len();
         let mut out = std::mem::take(&mut self.scratch);
         out.resize(n, 0.0);
+        let mut out_ll = std::mem::take(&mut self.scratch_ll);
+        out_ll.resize(n, 0.0);
         let shape = &self.shape;
         let (xs, ys, yaws, cs, ss, lw) = (
             &self.x,
@@ -273,16 +322,17 @@ impl ParticleBelief {
             &self.sin,
             &self.log_w,
         );
-        let in_reach: usize = out
+        let in_reach: usize = out_ll
             .par_chunks_mut(CHUNK)
+            .zip(out.par_chunks_mut(CHUNK))
             .enumerate()
-            .map_init(AreaScratch::new, |scr, (ci, chunk)| {
+            .map_init(AreaScratch::new, |scr, (ci, (chunk_ll, chunk))| {
                 let base = ci * CHUNK;
                 let mut reach = 0;
-                for (k, o) in chunk.iter_mut().enumerate() {
+                for (k, (o, oll)) in chunk.iter_mut().zip(chunk_ll.iter_mut()).enumerate() {
                     let i = base + k;
                     let (x, y, c, s) = (xs[i], ys[i], cs[i], ss[i]);
-                    let mut v = lw[i];
+                    let mut v = 0.0;
                     if model.in_reach(x, y) {
                         reach += 1;
                         let l = model.no_contact_likelihood_in_reach(x, y, c, s, scr);
@@ -293,7 +343,8 @@ impl ParticleBelief {
                     if let Some(pc) = &prepared {
                         v += ContactModel::log_likelihood_prepared(shape, pc, x, y, yaws[i], c, s);
                     }
-                    *o = v;
+                    *oll = v;
+                    *o = lw[i] + v;
                 }
                 reach
             })
@@ -301,6 +352,7 @@ impl ParticleBelief {
         let m = max_value(&out);
         if !m.is_finite() {
             self.scratch = out;
+            self.scratch_ll = out_ll;
             return Err(DdafsError::WeightsVanished {
                 operation: if contact.is_some() {
                     "a contact particle update"
@@ -312,12 +364,66 @@ impl ParticleBelief {
         out.par_iter_mut().for_each(|v| *v -= m);
         std::mem::swap(&mut self.log_w, &mut out);
         self.scratch = out;
+        self.log_lik
+            .par_iter_mut()
+            .zip(out_ll.par_iter())
+            .for_each(|(a, b)| *a += b);
+        self.scratch_ll = out_ll;
+        self.history.push(Evidence {
+            sweep: *sweep,
+            contact: contact.copied(),
+            a_max,
+        });
         let pruned = self.prune();
         Ok(UpdateSummary {
             in_reach,
             pruned,
             remaining: self.len(),
         })
+    }
+
+    /// The evidence incorporated so far: every update, and what
+    /// [`add_evidence`](Self::add_evidence) recorded.
+    pub fn history(&self) -> &[Evidence] {
+        &self.history
+    }
+
+    /// Per particle, the log-likelihood of all the evidence in [`history`](Self::history).
+    pub fn log_likelihoods(&self) -> &[Real] {
+        &self.log_lik
+    }
+
+    /// Records evidence that the particles already reflect (for example S1's sweeps, which
+    /// shaped the grid they were drawn from) without reweighting them, so that
+    /// resample-move steps ([`ResampleConfig::move_steps`](crate::belief::ResampleConfig))
+    /// keep particles out of regions that evidence rules out.
+    pub fn add_evidence(&mut self, sweep: &Sweep, contact: Option<&Contact>) -> Result<()> {
+        let r = sweep.radius();
+        if (r - self.radius).abs() > 1e-9 * self.radius {
+            return Err(DdafsError::RadiusMismatch {
+                sweep: r,
+                belief: self.radius,
+            });
+        }
+        let a_max = self.a_max(sweep);
+        let e = Evidence {
+            sweep: *sweep,
+            contact: contact.copied(),
+            a_max,
+        };
+        let shape = &self.shape;
+        let model = self.contact_model;
+        let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
+        let add: Vec<Real> = (0..xs.len())
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .map_init(AreaScratch::new, |scr, i| {
+                e.log_likelihood(shape, &model, (xs[i], ys[i], yaws[i], cs[i], ss[i]), scr)
+            })
+            .collect();
+        self.log_lik.iter_mut().zip(&add).for_each(|(a, b)| *a += b);
+        self.history.push(e);
+        Ok(())
     }
 
     /// Removes particles whose probability is zero in double precision; returns how many.
@@ -340,6 +446,7 @@ impl ParticleBelief {
                 self.cos[j] = self.cos[i];
                 self.sin[j] = self.sin[i];
                 self.log_w[j] = self.log_w[i] - m;
+                self.log_lik[j] = self.log_lik[i];
                 j += 1;
             }
         }
@@ -350,6 +457,7 @@ impl ParticleBelief {
             &mut self.cos,
             &mut self.sin,
             &mut self.log_w,
+            &mut self.log_lik,
         ] {
             v.truncate(j);
         }
@@ -357,8 +465,15 @@ impl ParticleBelief {
     }
 
     /// Replaces the particles (used by resampling); weights become uniform.
-    pub(crate) fn set_particles(&mut self, x: Vec<Real>, y: Vec<Real>, yaw: Vec<Real>) {
+    pub(crate) fn set_particles(
+        &mut self,
+        x: Vec<Real>,
+        y: Vec<Real>,
+        yaw: Vec<Real>,
+        log_lik: Vec<Real>,
+    ) {
         let n = x.len();
+        self.log_lik = log_lik;
         self.x = x;
         self.y = y;
         self.yaw = yaw.into_iter().map(|a| wrap_positive(a, TAU)).collect();

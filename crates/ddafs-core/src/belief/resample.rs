@@ -7,7 +7,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::belief::particles::ParticleBelief;
 use crate::error::{check_finite, DdafsError, Result};
-use crate::math::Real;
+use std::f64::consts::TAU;
+
+use rayon::prelude::*;
+
+use crate::belief::weights::CHUNK;
+use crate::geometry::AreaScratch;
+use crate::math::{wrap_positive, Real};
 
 /// How [`ParticleBelief::resample_with`] regularises.
 ///
@@ -29,6 +35,13 @@ pub struct ResampleConfig {
     /// a multi-modal or thin posterior (right after a contact) would otherwise blur the
     /// particles far beyond what one measurement resolves.
     pub max_std_noise_scale: Option<Real>,
+    /// Metropolis–Hastings move steps after resampling (resample-move). With `0`, the
+    /// kernel below is applied once as plain jitter (a regularised particle filter). With
+    /// `k > 0`, the resampled particles are not jittered; instead each makes `k` random-walk
+    /// proposals with that kernel, accepted by the likelihood of the whole
+    /// [`history`](ParticleBelief::history), which leaves the posterior invariant and lets a
+    /// depleted cloud spread over it again.
+    pub move_steps: usize,
     /// Number of particles after resampling; `None` keeps the current number. Setting it to
     /// the initial count lets a belief recover the particles that pruning removed.
     pub particles: Option<usize>,
@@ -41,6 +54,7 @@ impl Default for ResampleConfig {
             min_std_linear: 1e-4,
             min_std_angular: 1e-3,
             max_std_noise_scale: Some(0.5),
+            move_steps: 0,
             particles: None,
         }
     }
@@ -54,6 +68,7 @@ impl ResampleConfig {
             min_std_linear: 0.0,
             min_std_angular: 0.0,
             max_std_noise_scale: None,
+            move_steps: 0,
             particles: None,
         }
     }
@@ -126,6 +141,7 @@ impl ParticleBelief {
         let mut x: Vec<Real> = idx.iter().map(|&i| self.x[i]).collect();
         let mut y: Vec<Real> = idx.iter().map(|&i| self.y[i]).collect();
         let mut yaw: Vec<Real> = idx.iter().map(|&i| self.yaw[i]).collect();
+        let log_lik: Vec<Real> = idx.iter().map(|&i| self.log_lik[i]).collect();
         if config.jitter_scale > 0.0 {
             let d = 3.0;
             let h = config.jitter_scale * (4.0 / ((d + 2.0) * n as Real)).powf(1.0 / (d + 4.0));
@@ -152,6 +168,14 @@ impl ParticleBelief {
                     }
                 }
             }
+            if config.move_steps > 0 {
+                self.set_particles(x, y, yaw, log_lik);
+                for _ in 0..config.move_steps {
+                    let seed = rng.random::<u64>();
+                    self.move_step(&l, seed);
+                }
+                return Ok(());
+            }
             for k in 0..n {
                 let z = Vector3::new(
                     rng.sample::<Real, _>(StandardNormal),
@@ -164,8 +188,111 @@ impl ParticleBelief {
                 yaw[k] += j[2];
             }
         }
-        self.set_particles(x, y, yaw);
+        // Plain jitter moved the particles away from where their likelihoods were
+        // evaluated: recompute them against the history.
+        self.set_particles(x, y, yaw, log_lik);
+        if config.jitter_scale > 0.0 && !self.history.is_empty() {
+            self.refresh_log_likelihoods();
+        }
         Ok(())
+    }
+
+    /// Recomputes every particle's log-likelihood of the whole history.
+    fn refresh_log_likelihoods(&mut self) {
+        let shape = self.shape().clone();
+        let model = self.contact_model();
+        let history = &self.history;
+        let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
+        let ll: Vec<Real> = (0..xs.len())
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .map_init(AreaScratch::new, |scr, i| {
+                let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
+                history
+                    .iter()
+                    .map(|e| e.log_likelihood(&shape, &model, q, scr))
+                    .sum()
+            })
+            .collect();
+        self.log_lik = ll;
+    }
+
+    /// One Metropolis–Hastings random-walk step per particle with proposal `L z`, z standard
+    /// normal, targeting the likelihood of the history (flat prior). Per-particle random
+    /// numbers come from `seed` and the particle's index, so the result does not depend on
+    /// the number of threads. Returns the acceptance rate.
+    fn move_step(&mut self, l: &Matrix3<Real>, seed: u64) -> Real {
+        let shape = self.shape().clone();
+        let model = self.contact_model();
+        let history = &self.history;
+        let (xs, ys, yaws, lls) = (&self.x, &self.y, &self.yaw, &self.log_lik);
+        let moved: Vec<Option<(Real, Real, Real, Real)>> = (0..xs.len())
+            .into_par_iter()
+            .with_min_len(CHUNK / 4)
+            .map_init(AreaScratch::new, |scr, i| {
+                let mut r = CounterRng::new(seed, i as u64);
+                let z = Vector3::new(r.normal(), r.normal(), r.normal());
+                let d = l * z;
+                let (x, y, yaw) = (xs[i] + d[0], ys[i] + d[1], yaws[i] + d[2]);
+                let (s, c) = yaw.sin_cos();
+                let mut ll = 0.0;
+                for e in history {
+                    ll += e.log_likelihood(&shape, &model, (x, y, yaw, c, s), scr);
+                    if ll == Real::NEG_INFINITY {
+                        return None;
+                    }
+                }
+                let u = r.uniform();
+                (u.ln() < ll - lls[i]).then_some((x, y, yaw, ll))
+            })
+            .collect();
+        let mut accepted = 0;
+        for (i, m) in moved.into_iter().enumerate() {
+            if let Some((x, y, yaw, ll)) = m {
+                self.x[i] = x;
+                self.y[i] = y;
+                self.yaw[i] = wrap_positive(yaw, TAU);
+                self.cos[i] = self.yaw[i].cos();
+                self.sin[i] = self.yaw[i].sin();
+                self.log_lik[i] = ll;
+                accepted += 1;
+            }
+        }
+        accepted as Real / self.len().max(1) as Real
+    }
+}
+
+/// A counter-based generator (SplitMix64 over `seed`, particle index and draw count): each
+/// particle's stream is fixed by its index, whatever thread runs it.
+struct CounterRng {
+    state: u64,
+}
+
+impl CounterRng {
+    fn new(seed: u64, index: u64) -> Self {
+        Self {
+            state: seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03),
+        }
+    }
+
+    fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform on (0, 1).
+    fn uniform(&mut self) -> Real {
+        ((self.next_u64() >> 11) as Real + 0.5) * (1.0 / (1u64 << 53) as Real)
+    }
+
+    /// Standard normal (Box–Muller, one of the pair).
+    fn normal(&mut self) -> Real {
+        let u1 = self.uniform();
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (TAU * u2).cos()
     }
 }
 
@@ -221,5 +348,114 @@ mod tests {
         }
         .validate()
         .is_err());
+    }
+
+    /// A depleted cloud: every particle a copy of one pose 2 cm off the truth, with the
+    /// evidence of contacts on the truth's four faces in its history.
+    fn depleted() -> (ParticleBelief, Pose2) {
+        use crate::geometry::Sweep;
+        use crate::math::{Point2, Vector2};
+        use crate::models::Contact;
+        let s = ConvexPolygon::rectangle(0.2, 0.1).unwrap();
+        let truth = Pose2::new(0.5, 0.5, 0.0).unwrap();
+        let off = Pose2::new(0.52, 0.49, 0.05).unwrap();
+        let mut b =
+            ParticleBelief::new(&s, &vec![off; 2000], 0.01, None, ContactModel::PAPER).unwrap();
+        for (p, n) in [
+            (Point2::new(0.6, 0.5), Vector2::new(1.0, 0.0)),
+            (Point2::new(0.4, 0.5), Vector2::new(-1.0, 0.0)),
+            (Point2::new(0.5, 0.55), Vector2::new(0.0, 1.0)),
+            (Point2::new(0.5, 0.45), Vector2::new(0.0, -1.0)),
+        ] {
+            let f = p + n * 0.01;
+            let sweep = Sweep::new(f + n * 0.1, f, 0.01).unwrap();
+            b.add_evidence(&sweep, Some(&Contact::new(p, Some(n)).unwrap()))
+                .unwrap();
+        }
+        (b, truth)
+    }
+
+    #[test]
+    fn evidence_log_likelihoods_are_kept_per_particle() {
+        let (b, _) = depleted();
+        assert_eq!(b.history().len(), 4);
+        let q = b.pose(0);
+        let (sn, cs) = q.yaw.sin_cos();
+        let mut scr = crate::geometry::AreaScratch::new();
+        let direct: f64 = b
+            .history()
+            .iter()
+            .map(|e| {
+                e.log_likelihood(
+                    b.shape(),
+                    &b.contact_model(),
+                    (q.x, q.y, q.yaw, cs, sn),
+                    &mut scr,
+                )
+            })
+            .sum();
+        assert!((b.log_likelihoods()[0] - direct).abs() < 1e-9);
+        // Adding evidence does not reweight.
+        assert!(b.weights().iter().all(|w| (w - 1.0 / 2000.0).abs() < 1e-15));
+    }
+
+    #[test]
+    fn resample_move_recovers_a_depleted_cloud() {
+        let (mut b, truth) = depleted();
+        let cfg = ResampleConfig {
+            move_steps: 30,
+            max_std_noise_scale: Some(1.0),
+            min_std_linear: 0.005,
+            min_std_angular: 0.05,
+            ..ResampleConfig::default()
+        };
+        b.resample_with(&cfg, &mut ChaCha8Rng::seed_from_u64(9))
+            .unwrap();
+        let m = b.mean();
+        let before = (0.52f64 - truth.x).hypot(0.49 - truth.y);
+        let after = (m.x - truth.x).hypot(m.y - truth.y);
+        assert!(
+            after < 0.5 * before,
+            "mean {m:?} did not move toward the truth"
+        );
+        assert!(b.covariance()[(0, 0)] > 0.0);
+        // The moves keep every particle's likelihood consistent with its pose.
+        let q = b.pose(7);
+        let (sn, cs) = q.yaw.sin_cos();
+        let mut scr = crate::geometry::AreaScratch::new();
+        let direct: f64 = b
+            .history()
+            .iter()
+            .map(|e| {
+                e.log_likelihood(
+                    b.shape(),
+                    &b.contact_model(),
+                    (q.x, q.y, q.yaw, cs, sn),
+                    &mut scr,
+                )
+            })
+            .sum();
+        assert!((b.log_likelihoods()[7] - direct).abs() < 1e-9);
+    }
+
+    #[test]
+    fn resample_move_is_identical_on_one_and_two_threads() {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let (mut b, _) = depleted();
+                let cfg = ResampleConfig {
+                    move_steps: 3,
+                    ..ResampleConfig::default()
+                };
+                b.resample_with(&cfg, &mut ChaCha8Rng::seed_from_u64(4))
+                    .unwrap();
+                (b.poses(), b.log_likelihoods().to_vec())
+            })
+        };
+        assert_eq!(run(1), run(2));
     }
 }
