@@ -30,12 +30,17 @@ pub mod error;
 pub mod geometry;
 pub mod math;
 pub mod models;
+pub mod observation;
+pub mod planning;
+pub mod task;
 
 pub use belief::{GridBelief, ParticleBelief, ResampleConfig};
 pub use error::{DdafsError, Result};
 pub use geometry::{Bounds, ConvexPolygon, Sweep};
 pub use math::{Point2, Pose2, Real, Vector2};
 pub use models::{Contact, ContactModel, DepthModel};
+pub use observation::{GuardedSweep, Observation};
+pub use task::{Estimate, Localizer, SubtaskState, TaskSpec};
 
 /// The types most programs need.
 pub mod prelude {
@@ -44,4 +49,6 @@ pub mod prelude {
     pub use crate::geometry::{Bounds, ConvexPolygon, Sweep};
     pub use crate::math::{Point2, Pose2, Real, Vector2};
     pub use crate::models::{Contact, ContactModel, DepthModel};
+    pub use crate::observation::{GuardedSweep, Observation};
+    pub use crate::task::{Estimate, Localizer, SubtaskState, TaskSpec};
 }

@@ -1,26 +1,13 @@
 //! The ideal sensor of the paper's Matlab study: a guarded sweep stops at the exact first
 //! contact, found with a parry shape cast; the reported point and normal carry Gaussian noise.
 
-use ddafs_core::{Contact, Point2, Result, Sweep, Vector2};
+use ddafs_core::{Contact, Observation, Point2, Result, Sweep, Vector2};
 use parry2d_f64::query::{cast_shapes, ShapeCastOptions};
 use parry2d_f64::shape::Ball;
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::world::World;
-
-/// What the robot reports after a guarded sweep.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Observation {
-    /// The sweep as travelled: from its start to where the tip stopped.
-    pub travelled: Sweep,
-    /// The contact at the stop, if the sweep ended in one.
-    pub contact: Option<Contact>,
-    /// The tip was already touching or inside the object at the sweep's start, so it could
-    /// not move: a real arm would have met the object on its way to the start. No contact
-    /// is reported; plan the sweep again from farther out.
-    pub blocked: bool,
-}
 
 /// A contact sensor with exact stops and Gaussian point (σ_P, per axis) and normal (σ_n,
 /// an angle) noise.

@@ -4,8 +4,17 @@
 //! execute the estimators' guarded sweeps. ddafs-core never depends on this crate; a real
 //! controller takes its place.
 
+pub mod campaign;
+pub mod episode;
 pub mod ideal;
+pub mod robot;
+pub mod scenario;
 pub mod world;
 
-pub use ideal::{IdealSensor, Observation};
+pub use campaign::{run_campaign, CampaignConfig, CampaignSummary, CellSummary};
+pub use ddafs_core::Observation;
+pub use episode::{run_episode, EpisodeRecord, SweepRecord};
+pub use ideal::IdealSensor;
+pub use robot::{IdealRobot, Robot};
+pub use scenario::{Scenario, SensorKind};
 pub use world::World;

@@ -361,12 +361,13 @@ impl ParticleBelief {
                 },
             });
         }
-        out.par_iter_mut().for_each(|v| *v -= m);
+        // Cheap passes on this thread: waking the pool would cost more than the work.
+        out.iter_mut().for_each(|v| *v -= m);
         std::mem::swap(&mut self.log_w, &mut out);
         self.scratch = out;
         self.log_lik
-            .par_iter_mut()
-            .zip(out_ll.par_iter())
+            .iter_mut()
+            .zip(out_ll.iter())
             .for_each(|(a, b)| *a += b);
         self.scratch_ll = out_ll;
         self.history.push(Evidence {

@@ -7,38 +7,59 @@ use crate::math::Real;
 /// Chunk size of every parallel pass; fixed so that reductions do not depend on threads.
 pub const CHUNK: usize = 2048;
 
-/// Sum in a fixed order: partial sums over fixed chunks (in parallel), then in sequence.
+/// Below this many elements, the cheap passes run on the calling thread: waking the pool
+/// costs more than the work.
+pub const PARALLEL_MIN: usize = 1 << 16;
+
+/// Sum in a fixed order: partial sums over fixed chunks (in parallel for long slices),
+/// then in sequence; the same result whatever the thread count.
 pub fn deterministic_sum(values: &[Real]) -> Real {
-    let partial: Vec<Real> = values
-        .par_chunks(CHUNK)
-        .map(|c| c.iter().sum::<Real>())
-        .collect();
+    let chunk_sum = |c: &[Real]| c.iter().sum::<Real>();
+    let partial: Vec<Real> = if values.len() < PARALLEL_MIN {
+        values.chunks(CHUNK).map(chunk_sum).collect()
+    } else {
+        values.par_chunks(CHUNK).map(chunk_sum).collect()
+    };
     partial.iter().sum()
 }
 
 /// Maximum of a slice (NaN-free input); `-inf` for an empty or all `-inf` slice.
 pub fn max_value(values: &[Real]) -> Real {
+    let chunk_max = |c: &[Real]| c.iter().copied().fold(Real::NEG_INFINITY, Real::max);
+    if values.len() < PARALLEL_MIN {
+        return chunk_max(values);
+    }
     values
         .par_chunks(CHUNK)
-        .map(|c| c.iter().copied().fold(Real::NEG_INFINITY, Real::max))
+        .map(chunk_max)
         .reduce(|| Real::NEG_INFINITY, Real::max)
 }
 
 /// Normalised probabilities `exp(l_i) / Σ exp(l_j)` from log weights whose maximum is finite.
 pub fn normalized(log_weights: &[Real]) -> Vec<Real> {
     let m = max_value(log_weights);
-    let mut w: Vec<Real> = log_weights.par_iter().map(|&l| (l - m).exp()).collect();
+    let mut w: Vec<Real> = if log_weights.len() < PARALLEL_MIN {
+        log_weights.iter().map(|&l| (l - m).exp()).collect()
+    } else {
+        log_weights.par_iter().map(|&l| (l - m).exp()).collect()
+    };
     let total = deterministic_sum(&w);
-    w.par_iter_mut().for_each(|v| *v /= total);
+    if w.len() < PARALLEL_MIN {
+        w.iter_mut().for_each(|v| *v /= total);
+    } else {
+        w.par_iter_mut().for_each(|v| *v /= total);
+    }
     w
 }
 
 /// Shannon entropy (nats) of normalised probabilities.
 pub fn entropy(p: &[Real]) -> Real {
-    let terms: Vec<Real> = p
-        .par_iter()
-        .map(|&v| if v > 0.0 { -v * v.ln() } else { 0.0 })
-        .collect();
+    let term = |&v: &Real| if v > 0.0 { -v * v.ln() } else { 0.0 };
+    let terms: Vec<Real> = if p.len() < PARALLEL_MIN {
+        p.iter().map(term).collect()
+    } else {
+        p.par_iter().map(term).collect()
+    };
     deterministic_sum(&terms)
 }
 

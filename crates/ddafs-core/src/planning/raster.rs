@@ -1,0 +1,83 @@
+//! S1's raster: a boustrophedon over the search region (paper, V-C.3).
+
+use crate::error::{check_positive, Result};
+use crate::geometry::{Bounds, Sweep};
+use crate::math::{Point2, Real};
+
+/// The paper's spanning movement: columns along y, stepped along x by `pitch` (the grid's
+/// node spacing, below the object's short side), swept up and down in turn, with the short
+/// steps between columns swept too. Each leg is one guarded sweep.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RasterPolicy {
+    waypoints: Vec<Point2>,
+    next: usize,
+}
+
+impl RasterPolicy {
+    /// The raster over `region` with column pitch `pitch`; the first column sits half a
+    /// pitch inside the region's lower-x edge.
+    pub fn new(region: Bounds, pitch: Real) -> Result<Self> {
+        check_positive("pitch", pitch)?;
+        let columns = ((region.width() / pitch).ceil() as usize).max(1);
+        let step = region.width() / columns as Real;
+        let mut waypoints = Vec::with_capacity(2 * columns);
+        for k in 0..columns {
+            let x = region.x_min() + (k as Real + 0.5) * step;
+            let (a, b) = if k % 2 == 0 {
+                (region.y_min(), region.y_max())
+            } else {
+                (region.y_max(), region.y_min())
+            };
+            waypoints.push(Point2::new(x, a));
+            waypoints.push(Point2::new(x, b));
+        }
+        Ok(Self { waypoints, next: 0 })
+    }
+
+    /// The legs' end points, in order.
+    pub fn waypoints(&self) -> &[Point2] {
+        &self.waypoints
+    }
+
+    /// The next leg, or `None` when the raster is complete.
+    pub fn peek(&self, radius: Real) -> Option<Sweep> {
+        let a = *self.waypoints.get(self.next)?;
+        let b = *self.waypoints.get(self.next + 1)?;
+        Sweep::new(a, b, radius).ok()
+    }
+
+    /// Marks the current leg as executed.
+    pub fn advance(&mut self) {
+        self.next += 1;
+    }
+
+    /// Number of legs in the whole raster.
+    pub fn legs(&self) -> usize {
+        self.waypoints.len().saturating_sub(1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn covers_the_region_in_columns() {
+        let b = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
+        let mut p = RasterPolicy::new(b, 0.148).unwrap();
+        assert_eq!(p.legs(), 2 * 7 - 1);
+        let first = p.peek(0.01).unwrap();
+        assert!((first.start().x - 1.0 / 14.0).abs() < 1e-12);
+        assert_eq!(first.start().y, 0.0);
+        assert_eq!(first.end().y, 1.0);
+        p.advance();
+        let step = p.peek(0.01).unwrap();
+        assert_eq!(step.start().y, 1.0);
+        assert!((step.end().x - step.start().x - 1.0 / 7.0).abs() < 1e-12);
+        for _ in 0..p.legs() {
+            p.advance();
+        }
+        assert!(p.peek(0.01).is_none());
+        assert!(RasterPolicy::new(b, 0.0).is_err());
+    }
+}

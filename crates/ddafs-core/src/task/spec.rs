@@ -1,0 +1,512 @@
+//! The task and subtask specifications of D-DAFS (paper, Section IV-B), loadable from TOML.
+//!
+//! A task names its uncertain DOFs, the contact-sensor noise it assumes, the tip, and a
+//! sequence of subtasks. Each subtask gives its target DOFs, geometric model, estimator,
+//! motion mode, stop rule, policy and trigger to move on. The object's shape and the table
+//! are not part of the task: the caller supplies them, and lengths the paper ties to the
+//! object (grid spacing, raster pitch, standoff) are given relative to it.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DdafsError, Result};
+use crate::geometry::ConvexPolygon;
+use crate::math::Real;
+
+/// A degree of freedom of the object's planar pose.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Dof {
+    /// Position along the table's x axis.
+    X,
+    /// Position along the table's y axis.
+    Y,
+    /// Rotation about +z.
+    Yaw,
+}
+
+/// A length, absolute or relative to the object.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Length {
+    /// Metres.
+    Metres(Real),
+    /// A multiple of an object dimension.
+    Relative(RelativeLength),
+}
+
+/// A multiple of one of the object's dimensions.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "snake_case")]
+pub enum RelativeLength {
+    /// Times the object's short side (minimum width).
+    ShortSide(Real),
+    /// Times the object's bounding radius ρ.
+    BoundingRadius(Real),
+}
+
+impl Length {
+    /// The length in metres for `shape`.
+    pub fn resolve(&self, shape: &ConvexPolygon) -> Real {
+        match *self {
+            Length::Metres(m) => m,
+            Length::Relative(RelativeLength::ShortSide(k)) => k * shape.short_side(),
+            Length::Relative(RelativeLength::BoundingRadius(k)) => k * shape.bounding_radius(),
+        }
+    }
+
+    fn validate(&self, field: &str) -> Result<()> {
+        let v = match *self {
+            Length::Metres(m) => m,
+            Length::Relative(RelativeLength::ShortSide(k))
+            | Length::Relative(RelativeLength::BoundingRadius(k)) => k,
+        };
+        if !(v.is_finite() && v > 0.0) {
+            return Err(spec_error(
+                field,
+                format!("must be a positive length, got {v}"),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The object model a subtask's measurement model uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GeometricModel {
+    /// The bounding circle of radius ρ (S1; Eq. 5–9).
+    BoundingCircle,
+    /// The convex polygon itself (S2; Eq. 10–15).
+    Polygon,
+}
+
+/// The α(d) of S1's circle model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum DepthModelSpec {
+    /// Eq. 9, α = d / ρ (the paper's).
+    #[default]
+    Linear,
+    /// Eq. 8 tabulated for the shape.
+    Lut,
+}
+
+/// How S2's particles are drawn when the subtask starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Handoff {
+    /// The paper's (V-D.1): from the grid posterior with uniform yaw; the triggering
+    /// contact is then applied as an ordinary update.
+    Grid,
+    /// ddafs: importance sampling on the triggering contact
+    /// ([`ParticleBelief::from_grid_and_contact`](crate::ParticleBelief::from_grid_and_contact)).
+    #[default]
+    Contact,
+}
+
+/// When and how a particle belief is resampled.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResamplingSpec {
+    /// Resample when the effective sample size falls below this fraction of the particle
+    /// count; 0 never resamples (the paper's `paper` mode: pruning only).
+    #[serde(default = "default_ess")]
+    pub ess_threshold: Real,
+    /// Metropolis–Hastings moves after each resampling (0: plain regularisation jitter).
+    #[serde(default = "default_moves")]
+    pub move_steps: usize,
+    /// Scale of the regularisation kernel (1 = the Gaussian-optimal bandwidth).
+    #[serde(default = "default_one")]
+    pub jitter_scale: Real,
+    /// Cap on the kernel, in multiples of the contact noise (σ_P, σ_n).
+    #[serde(default = "default_one")]
+    pub max_std_noise_scale: Real,
+}
+
+fn default_ess() -> Real {
+    0.5
+}
+fn default_moves() -> usize {
+    5
+}
+fn default_one() -> Real {
+    1.0
+}
+
+impl Default for ResamplingSpec {
+    fn default() -> Self {
+        Self {
+            ess_threshold: default_ess(),
+            move_steps: default_moves(),
+            jitter_scale: 1.0,
+            max_std_noise_scale: 1.0,
+        }
+    }
+}
+
+impl ResamplingSpec {
+    /// The paper's particle filter: prune zero-probability particles, never resample.
+    pub fn paper() -> Self {
+        Self {
+            ess_threshold: 0.0,
+            move_steps: 0,
+            jitter_scale: 0.0,
+            max_std_noise_scale: 1.0,
+        }
+    }
+}
+
+/// A subtask's estimator.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum EstimatorSpec {
+    /// S1's grid over (x, y).
+    Grid {
+        /// Node spacing; must come out smaller than the object's short side.
+        spacing: Length,
+        /// α(d).
+        #[serde(default)]
+        depth_model: DepthModelSpec,
+    },
+    /// S2's particles over (x, y, yaw).
+    Particles {
+        /// Number of particles.
+        count: usize,
+        /// How they are drawn at the hand-off.
+        #[serde(default)]
+        handoff: Handoff,
+        /// Resampling.
+        #[serde(default)]
+        resampling: ResamplingSpec,
+    },
+}
+
+/// The motion mode: a guarded point-to-point sweep (the only one the paper uses).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum MotionSpec {
+    /// Guarded point-to-point motion that stops at the first contact.
+    Guarded {
+        /// Commanded tip speed, metres per second.
+        speed: Real,
+    },
+}
+
+/// When a subtask has done its job.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopRule {
+    /// Maximum linear uncertainty, metres: `sigmas` standard deviations of the position
+    /// along its most uncertain direction must fall within it.
+    pub max_linear: Option<Real>,
+    /// Maximum angular uncertainty, radians, at `sigmas` standard deviations.
+    pub max_angular: Option<Real>,
+    /// The confidence, in standard deviations, at which the bounds must hold (1 if absent).
+    #[serde(default = "default_one")]
+    pub sigmas: Real,
+    /// Maximum number of sweeps.
+    pub max_sweeps: Option<usize>,
+    /// Maximum number of sweeps that end in a contact.
+    pub max_contacts: Option<usize>,
+}
+
+impl Default for StopRule {
+    fn default() -> Self {
+        Self {
+            max_linear: None,
+            max_angular: None,
+            sigmas: 1.0,
+            max_sweeps: None,
+            max_contacts: None,
+        }
+    }
+}
+
+/// How a subtask chooses its sweeps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum PolicySpec {
+    /// S1's spanning raster (paper V-C.3): columns along y, stepped along x by the pitch.
+    Raster {
+        /// Column pitch; defaults to the grid's node spacing, as in the paper.
+        pitch: Option<Length>,
+    },
+    /// S2's open-loop face sequence (paper V-D.3): the faces of the current estimate in
+    /// order, each approached along its inward normal from a standoff outside it.
+    OpenLoop {
+        /// Distance of the start outside the estimated face.
+        standoff: Length,
+        /// How far past the estimated face the sweep runs.
+        depth: Length,
+    },
+}
+
+/// What moves the task on to the next subtask.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Trigger {
+    /// The first sweep that ends in a contact.
+    FirstContact,
+    /// The stop rule's uncertainty bounds are met.
+    Converged,
+}
+
+/// One subtask (paper, Section IV-B).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubtaskSpec {
+    /// A name for logs.
+    pub name: String,
+    /// The DOFs whose uncertainty the subtask reduces.
+    pub target_dofs: Vec<Dof>,
+    /// The object model.
+    pub model: GeometricModel,
+    /// The estimator.
+    pub estimator: EstimatorSpec,
+    /// The motion mode.
+    pub motion: MotionSpec,
+    /// When the subtask is done.
+    #[serde(default)]
+    pub stop: StopRule,
+    /// How sweeps are chosen.
+    pub policy: PolicySpec,
+    /// What moves on to the next subtask (ignored for the last).
+    pub trigger: Trigger,
+}
+
+/// A localisation task (paper, Section IV-B).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    /// A name for logs.
+    pub name: String,
+    /// The uncertain DOFs.
+    pub dofs: Vec<Dof>,
+    /// Initial uncertainty region (x_min, y_min, x_max, y_max); the table if absent.
+    #[serde(default)]
+    pub initial_region: Option<[Real; 4]>,
+    /// Tip radius r, metres.
+    pub tip_radius: Real,
+    /// Assumed contact-point noise σ_P, metres.
+    pub sigma_p: Real,
+    /// Assumed contact-normal noise σ_n, degrees.
+    pub sigma_n_deg: Real,
+    /// The subtasks, in order.
+    pub subtasks: Vec<SubtaskSpec>,
+}
+
+/// A [`DdafsError::InvalidArgument`] naming a task field.
+pub(crate) fn spec_error(field: &str, reason: String) -> DdafsError {
+    DdafsError::InvalidArgument {
+        name: "task",
+        reason: format!("{field}: {reason}"),
+    }
+}
+
+/// The paper's rectangle task as TOML (also `examples/tasks/rectangle.toml`).
+pub const PAPER_RECTANGLE_TOML: &str = include_str!("../../../../examples/tasks/rectangle.toml");
+
+impl TaskSpec {
+    /// Parses and validates a task from TOML text. Errors name the field and the problem.
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        let spec: TaskSpec = toml::from_str(text).map_err(|e| DdafsError::InvalidArgument {
+            name: "task",
+            reason: e.to_string().trim().to_string(),
+        })?;
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// Serialises the task to TOML.
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).expect("a task spec serialises to TOML")
+    }
+
+    /// The paper's task (Section V): S1 a grid and raster until the first contact, then S2
+    /// with `particles` particles and the open-loop face sequence, stopping at 5 mm / 5° or
+    /// after four contacts. `paper_mode` selects the paper's hand-off and pruning-only
+    /// filter instead of ddafs's contact hand-off and resample-move.
+    pub fn paper_rectangle(particles: usize, paper_mode: bool) -> Result<Self> {
+        let mut spec = Self::from_toml_str(PAPER_RECTANGLE_TOML)?;
+        if let Some(s2) = spec.subtasks.get_mut(1) {
+            if let EstimatorSpec::Particles {
+                count,
+                handoff,
+                resampling,
+            } = &mut s2.estimator
+            {
+                *count = particles;
+                if paper_mode {
+                    *handoff = Handoff::Grid;
+                    *resampling = ResamplingSpec::paper();
+                }
+            }
+        }
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// σ_n in radians.
+    pub fn sigma_n(&self) -> Real {
+        self.sigma_n_deg.to_radians()
+    }
+
+    /// Checks the task for consistency; errors name the field.
+    pub fn validate(&self) -> Result<()> {
+        let pos = |field: &str, v: Real| -> Result<()> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(spec_error(field, format!("must be positive, got {v}")))
+            }
+        };
+        pos("tip_radius", self.tip_radius)?;
+        pos("sigma_p", self.sigma_p)?;
+        pos("sigma_n_deg", self.sigma_n_deg)?;
+        if self.dofs.is_empty() {
+            return Err(spec_error("dofs", "must name at least one DOF".into()));
+        }
+        if let Some(r) = self.initial_region {
+            crate::geometry::Bounds::new(r[0], r[1], r[2], r[3])
+                .map_err(|e| spec_error("initial_region", e.to_string()))?;
+        }
+        if self.subtasks.is_empty() {
+            return Err(spec_error(
+                "subtasks",
+                "must hold at least one subtask".into(),
+            ));
+        }
+        for (i, s) in self.subtasks.iter().enumerate() {
+            let f = |name: &str| format!("subtasks[{i}].{name}");
+            if let Some(d) = s.target_dofs.iter().find(|d| !self.dofs.contains(d)) {
+                return Err(spec_error(
+                    &f("target_dofs"),
+                    format!("{d:?} is not one of the task's dofs {:?}", self.dofs),
+                ));
+            }
+            match (&s.estimator, s.model) {
+                (EstimatorSpec::Grid { spacing, .. }, GeometricModel::BoundingCircle) => {
+                    spacing.validate(&f("estimator.spacing"))?;
+                    if i > 0 {
+                        return Err(spec_error(
+                            &f("estimator"),
+                            "a grid estimator can only be the first subtask".into(),
+                        ));
+                    }
+                }
+                (
+                    EstimatorSpec::Particles {
+                        count, resampling, ..
+                    },
+                    GeometricModel::Polygon,
+                ) => {
+                    if *count == 0 {
+                        return Err(spec_error(
+                            &f("estimator.count"),
+                            "must be at least 1".into(),
+                        ));
+                    }
+                    let r = resampling;
+                    if !(0.0..=1.0).contains(&r.ess_threshold) {
+                        return Err(spec_error(
+                            &f("estimator.resampling.ess_threshold"),
+                            format!("must be within [0, 1], got {}", r.ess_threshold),
+                        ));
+                    }
+                    if !(r.jitter_scale.is_finite() && r.jitter_scale >= 0.0) {
+                        return Err(spec_error(
+                            &f("estimator.resampling.jitter_scale"),
+                            format!("must be non-negative, got {}", r.jitter_scale),
+                        ));
+                    }
+                    pos(
+                        &f("estimator.resampling.max_std_noise_scale"),
+                        r.max_std_noise_scale,
+                    )?;
+                    if i == 0 {
+                        return Err(spec_error(
+                            &f("estimator"),
+                            "particles need a grid subtask before them to draw from".into(),
+                        ));
+                    }
+                }
+                (EstimatorSpec::Grid { .. }, m) | (EstimatorSpec::Particles { .. }, m) => {
+                    return Err(spec_error(
+                        &f("model"),
+                        format!("{m:?} does not fit the estimator (grid: bounding-circle, particles: polygon)"),
+                    ));
+                }
+            }
+            match (&s.policy, &s.estimator) {
+                (PolicySpec::Raster { pitch }, EstimatorSpec::Grid { .. }) => {
+                    if let Some(p) = pitch {
+                        p.validate(&f("policy.pitch"))?;
+                    }
+                }
+                (PolicySpec::OpenLoop { standoff, depth }, EstimatorSpec::Particles { .. }) => {
+                    standoff.validate(&f("policy.standoff"))?;
+                    depth.validate(&f("policy.depth"))?;
+                }
+                (p, _) => {
+                    return Err(spec_error(
+                        &f("policy"),
+                        format!(
+                            "{p:?} does not fit the estimator (grid: raster, particles: open-loop)"
+                        ),
+                    ));
+                }
+            }
+            let MotionSpec::Guarded { speed } = s.motion;
+            pos(&f("motion.speed"), speed)?;
+            if let Some(v) = s.stop.max_linear {
+                pos(&f("stop.max_linear"), v)?;
+            }
+            if let Some(v) = s.stop.max_angular {
+                pos(&f("stop.max_angular"), v)?;
+            }
+            pos(&f("stop.sigmas"), s.stop.sigmas)?;
+            if s.stop.max_sweeps == Some(0) {
+                return Err(spec_error(
+                    &f("stop.max_sweeps"),
+                    "must be at least 1".into(),
+                ));
+            }
+            if s.stop.max_contacts == Some(0) {
+                return Err(spec_error(
+                    &f("stop.max_contacts"),
+                    "must be at least 1".into(),
+                ));
+            }
+            if s.trigger == Trigger::Converged
+                && i + 1 < self.subtasks.len()
+                && s.stop.max_linear.is_none()
+                && s.stop.max_angular.is_none()
+            {
+                return Err(spec_error(
+                    &f("trigger"),
+                    "'converged' needs stop.max_linear or stop.max_angular".into(),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks that the task fits `shape` (the grid spacing below its short side).
+    pub fn validate_for(&self, shape: &ConvexPolygon) -> Result<()> {
+        for (i, s) in self.subtasks.iter().enumerate() {
+            if let EstimatorSpec::Grid { spacing, .. } = &s.estimator {
+                let h = spacing.resolve(shape);
+                if h >= shape.short_side() {
+                    return Err(spec_error(
+                        &format!("subtasks[{i}].estimator.spacing"),
+                        format!(
+                            "resolves to {h} m, not smaller than the object's short side {} m",
+                            shape.short_side()
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,298 @@
+//! Campaigns: many episodes per configuration, run in parallel, summarised.
+
+use ddafs_core::{Pose2, Result, TaskSpec};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::episode::{run_episode, EpisodeRecord};
+use crate::scenario::Scenario;
+
+/// One configuration of a campaign: a task on a scene family.
+#[derive(Clone, Debug)]
+pub struct Cell {
+    /// Side of the square table, metres.
+    pub table_m: f64,
+    /// S2 particle count (for the record).
+    pub particles: usize,
+    /// "paper" or "ddafs" (for the record).
+    pub mode: String,
+    /// Policy name (for the record).
+    pub policy: String,
+    /// The task to run.
+    pub task: TaskSpec,
+    /// The scene; its pose is replaced by a random one per episode.
+    pub scenario: Scenario,
+}
+
+/// How many episodes, from which seed, on how many threads.
+#[derive(Clone, Copy, Debug)]
+pub struct CampaignConfig {
+    /// Episodes per cell.
+    pub episodes: usize,
+    /// Base seed; episode `k` of cell `c` derives its own.
+    pub seed: u64,
+    /// Worker threads (`None`: rayon's default, one per core).
+    pub threads: Option<usize>,
+}
+
+/// Median, 90th percentile and maximum.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct Stats {
+    /// Median.
+    pub median: f64,
+    /// 90th percentile (nearest rank).
+    pub p90: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+impl Stats {
+    /// The statistics of `v` (zeros if empty).
+    pub fn of(v: &[f64]) -> Self {
+        if v.is_empty() {
+            return Self {
+                median: 0.0,
+                p90: 0.0,
+                max: 0.0,
+            };
+        }
+        let mut s = v.to_vec();
+        s.sort_by(|a, b| a.total_cmp(b));
+        let rank = |q: f64| s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
+        let median = if s.len() % 2 == 1 {
+            s[s.len() / 2]
+        } else {
+            0.5 * (s[s.len() / 2 - 1] + s[s.len() / 2])
+        };
+        Self {
+            median,
+            p90: rank(0.9),
+            max: *s.last().expect("non-empty"),
+        }
+    }
+}
+
+/// The summary of one cell.
+#[derive(Clone, Debug, Serialize)]
+pub struct CellSummary {
+    /// Table side, metres.
+    pub table_m: f64,
+    /// S2 particles.
+    pub particles: usize,
+    /// "paper" or "ddafs".
+    pub mode: String,
+    /// Policy name.
+    pub policy: String,
+    /// Episodes run.
+    pub episodes: usize,
+    /// Episodes within 5 mm and 5°.
+    pub successes: usize,
+    /// Episodes in which S1 found the object.
+    pub found: usize,
+    /// Translation error, metres.
+    pub error_translation_m: Stats,
+    /// Yaw error, radians.
+    pub error_yaw_rad: Stats,
+    /// Sweeps per episode.
+    pub sweeps: Stats,
+    /// S2 sweeps per episode.
+    pub s2_sweeps: Stats,
+    /// Path length per episode, metres.
+    pub path_length_m: Stats,
+    /// Estimator time per S2 sweep, milliseconds.
+    pub sweep_compute_ms: Stats,
+    /// Estimator time per S1 sweep, milliseconds.
+    pub s1_sweep_compute_ms: Stats,
+}
+
+/// A whole campaign.
+#[derive(Clone, Debug, Serialize)]
+pub struct CampaignSummary {
+    /// The preset's name.
+    pub preset: String,
+    /// One summary per cell.
+    pub cells: Vec<CellSummary>,
+}
+
+/// Draws a pose with the whole object on the table and yaw uniform over `[0, π)`.
+pub fn random_pose<R: Rng + ?Sized>(scenario: &Scenario, rng: &mut R) -> Pose2 {
+    let t = scenario.table;
+    loop {
+        let q = Pose2 {
+            x: t.x_min() + rng.random::<f64>() * t.width(),
+            y: t.y_min() + rng.random::<f64>() * t.height(),
+            yaw: rng.random::<f64>() * std::f64::consts::PI,
+        };
+        let mut s = scenario.clone();
+        s.pose = q;
+        if s.validate().is_ok() {
+            return q;
+        }
+    }
+}
+
+/// Runs every cell's episodes (in parallel over episodes) and summarises them.
+/// `progress` is called once per finished episode.
+pub fn run_campaign(
+    preset: &str,
+    cells: &[Cell],
+    config: &CampaignConfig,
+    progress: &(dyn Fn() + Sync),
+) -> Result<CampaignSummary> {
+    let pool = {
+        let mut b = rayon::ThreadPoolBuilder::new();
+        if let Some(t) = config.threads {
+            b = b.num_threads(t.max(1));
+        }
+        b.build()
+            .map_err(|e| ddafs_core::DdafsError::InvalidArgument {
+                name: "threads",
+                reason: e.to_string(),
+            })?
+    };
+    pool.install(|| {
+        let mut out = Vec::with_capacity(cells.len());
+        for (ci, cell) in cells.iter().enumerate() {
+            let records: Vec<Result<EpisodeRecord>> = (0..config.episodes)
+                .into_par_iter()
+                .map(|k| {
+                    // The pose depends on the table and episode only, so that cells that
+                    // differ in particles or mode face the same scenes.
+                    let mut prng = ChaCha8Rng::seed_from_u64(
+                        config.seed
+                            ^ (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                            ^ cell.table_m.to_bits(),
+                    );
+                    let mut s = cell.scenario.clone();
+                    s.pose = random_pose(&s, &mut prng);
+                    let seed = config.seed.wrapping_add(1_000_003 * k as u64);
+                    let r = run_episode(&cell.task, &s, seed);
+                    progress();
+                    r
+                })
+                .collect();
+            let records: Vec<EpisodeRecord> = records.into_iter().collect::<Result<_>>()?;
+            let _ = ci;
+            out.push(summarise(cell, &records));
+        }
+        Ok(CampaignSummary {
+            preset: preset.to_string(),
+            cells: out,
+        })
+    })
+}
+
+/// The summary of a cell's records.
+pub fn summarise(cell: &Cell, records: &[EpisodeRecord]) -> CellSummary {
+    let et: Vec<f64> = records.iter().map(|r| r.error_translation).collect();
+    let ey: Vec<f64> = records.iter().map(|r| r.error_yaw).collect();
+    let sw: Vec<f64> = records.iter().map(|r| r.sweeps.len() as f64).collect();
+    let s2: Vec<f64> = records
+        .iter()
+        .map(|r| r.sweeps_of(1).count() as f64)
+        .collect();
+    let pl: Vec<f64> = records.iter().map(|r| r.path_length).collect();
+    let c2: Vec<f64> = records
+        .iter()
+        .flat_map(|r| r.sweeps_of(1).map(|s| s.compute_s * 1e3))
+        .collect();
+    let c1: Vec<f64> = records
+        .iter()
+        .flat_map(|r| r.sweeps_of(0).map(|s| s.compute_s * 1e3))
+        .collect();
+    CellSummary {
+        table_m: cell.table_m,
+        particles: cell.particles,
+        mode: cell.mode.clone(),
+        policy: cell.policy.clone(),
+        episodes: records.len(),
+        successes: records.iter().filter(|r| r.success).count(),
+        found: records.iter().filter(|r| r.found).count(),
+        error_translation_m: Stats::of(&et),
+        error_yaw_rad: Stats::of(&ey),
+        sweeps: Stats::of(&sw),
+        s2_sweeps: Stats::of(&s2),
+        path_length_m: Stats::of(&pl),
+        sweep_compute_ms: Stats::of(&c2),
+        s1_sweep_compute_ms: Stats::of(&c1),
+    }
+}
+
+/// The cells of a named preset: `paper-fig8` (1 m table) or `paper-fig9` (1 m and 2 m),
+/// each with 2000–16 000 particles in `paper` and `ddafs` modes. `task` overrides the
+/// paper's task (its particle count and mode are still set per cell).
+pub fn preset_cells(preset: &str, policy: &str) -> Result<Vec<Cell>> {
+    let tables: &[f64] = match preset {
+        "paper-fig8" => &[1.0],
+        "paper-fig9" => &[1.0, 2.0],
+        other => {
+            return Err(ddafs_core::DdafsError::InvalidArgument {
+                name: "preset",
+                reason: format!("unknown preset {other:?}; expected paper-fig8 or paper-fig9"),
+            })
+        }
+    };
+    if policy != "open-loop" {
+        return Err(ddafs_core::DdafsError::InvalidArgument {
+            name: "policy",
+            reason: format!("unknown policy {policy:?}; available: open-loop"),
+        });
+    }
+    let mut cells = Vec::new();
+    for &table_m in tables {
+        for &particles in &[2000usize, 4000, 8000, 16000] {
+            for (mode, paper) in [("paper", true), ("ddafs", false)] {
+                cells.push(Cell {
+                    table_m,
+                    particles,
+                    mode: mode.into(),
+                    policy: policy.into(),
+                    task: TaskSpec::paper_rectangle(particles, paper)?,
+                    scenario: Scenario::paper(
+                        table_m,
+                        Pose2 {
+                            x: table_m / 2.0,
+                            y: table_m / 2.0,
+                            yaw: 0.0,
+                        },
+                    )?,
+                });
+            }
+        }
+    }
+    Ok(cells)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stats_and_a_tiny_campaign() {
+        let s = Stats::of(&[3.0, 1.0, 2.0, 10.0]);
+        assert_eq!(s.median, 2.5);
+        assert_eq!(s.p90, 10.0);
+        assert_eq!(s.max, 10.0);
+        let mut cells = preset_cells("paper-fig8", "open-loop").unwrap();
+        cells.retain(|c| c.particles == 2000);
+        let cfg = CampaignConfig {
+            episodes: 2,
+            seed: 3,
+            threads: Some(2),
+        };
+        let a = run_campaign("paper-fig8", &cells, &cfg, &|| {}).unwrap();
+        assert_eq!(a.cells.len(), 2);
+        assert!(a.cells.iter().all(|c| c.episodes == 2 && c.found == 2));
+        let cfg1 = CampaignConfig {
+            threads: Some(1),
+            ..cfg
+        };
+        let b = run_campaign("paper-fig8", &cells, &cfg1, &|| {}).unwrap();
+        for (x, y) in a.cells.iter().zip(&b.cells) {
+            assert_eq!(x.error_translation_m, y.error_translation_m);
+        }
+        assert!(preset_cells("nope", "open-loop").is_err());
+    }
+}

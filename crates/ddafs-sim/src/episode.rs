@@ -1,0 +1,217 @@
+//! One localisation episode: a task, a scenario and a seed, run to the end.
+
+use std::time::Instant;
+
+use ddafs_core::math::wrap_to_period;
+use ddafs_core::task::{Estimate, Event};
+use ddafs_core::{Contact, DdafsError, Localizer, Pose2, Result, SubtaskState, Sweep, TaskSpec};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::ideal::IdealSensor;
+use crate::robot::{IdealRobot, Robot};
+use crate::scenario::{Scenario, SensorKind};
+use crate::world::World;
+
+/// Success threshold on the translation error (paper: 5 mm).
+pub const SUCCESS_LINEAR: f64 = 0.005;
+/// Success threshold on the yaw error (paper: 5°).
+pub const SUCCESS_ANGULAR: f64 = 5.0 * std::f64::consts::PI / 180.0;
+/// Upper bound on the sweeps of one episode, against a policy that never ends.
+pub const MAX_SWEEPS: usize = 2000;
+
+/// One sweep of an episode.
+#[derive(Clone, Debug, Serialize)]
+pub struct SweepRecord {
+    /// Index of the subtask that planned it.
+    pub subtask: usize,
+    /// The sweep as planned.
+    pub planned: Sweep,
+    /// The sweep as executed (to the stop).
+    pub executed: Sweep,
+    /// The contact it ended in, if any.
+    pub contact: Option<Contact>,
+    /// Whether the tip was blocked at the start.
+    pub blocked: bool,
+    /// Wall-clock time the estimator spent on it (planning and update), seconds.
+    pub compute_s: f64,
+    /// Simulated execution time, seconds.
+    pub duration_s: f64,
+}
+
+/// The record of one episode.
+#[derive(Clone, Debug, Serialize)]
+pub struct EpisodeRecord {
+    /// The seed it ran with.
+    pub seed: u64,
+    /// The true pose.
+    pub truth: Pose2,
+    /// Every sweep, in order.
+    pub sweeps: Vec<SweepRecord>,
+    /// Subtask switches and other events.
+    #[serde(skip)]
+    pub events: Vec<Event>,
+    /// Event messages, for serialisation.
+    pub event_log: Vec<(usize, String)>,
+    /// The final estimate.
+    #[serde(skip)]
+    pub estimate: Estimate,
+    /// The final estimate as (x, y, yaw); yaw 0 if the task ended before estimating it.
+    pub estimate_pose: Pose2,
+    /// Translation error, metres.
+    pub error_translation: f64,
+    /// Yaw error modulo the shape's symmetry, radians (half the period if never estimated).
+    pub error_yaw: f64,
+    /// Error within 5 mm and 5°.
+    pub success: bool,
+    /// Tip path: sweeps as executed plus straight transfers between them, metres.
+    pub path_length: f64,
+    /// Total estimator time, seconds.
+    pub compute_time_s: f64,
+    /// How the task ended.
+    #[serde(skip)]
+    pub state: SubtaskState,
+    /// Whether S1 found the object.
+    pub found: bool,
+}
+
+impl EpisodeRecord {
+    /// Sweeps planned by subtask `index`.
+    pub fn sweeps_of(&self, index: usize) -> impl Iterator<Item = &SweepRecord> {
+        self.sweeps.iter().filter(move |s| s.subtask == index)
+    }
+}
+
+/// Runs one episode of `task` in `scenario`, reproducibly from `seed`: the estimator's and
+/// the sensor's random streams both derive from it.
+pub fn run_episode(task: &TaskSpec, scenario: &Scenario, seed: u64) -> Result<EpisodeRecord> {
+    scenario.validate()?;
+    if (task.tip_radius - scenario.tip_radius).abs() > 1e-12 {
+        return Err(DdafsError::RadiusMismatch {
+            sweep: scenario.tip_radius,
+            belief: task.tip_radius,
+        });
+    }
+    let world = World::new(scenario.table, scenario.shape.clone(), scenario.pose)?;
+    let mut robot: Box<dyn Robot> = match scenario.sensor {
+        SensorKind::Ideal => Box::new(IdealRobot::new(
+            world,
+            IdealSensor {
+                sigma_p: scenario.sigma_p,
+                sigma_n: scenario.sigma_n,
+            },
+            ChaCha8Rng::seed_from_u64(seed ^ 0x05EE_D0F5_E450_u64),
+        )),
+    };
+    let mut loc = Localizer::new(task, &scenario.shape, scenario.table, seed)?;
+    let mut sweeps = Vec::new();
+    let mut path = 0.0;
+    let mut tip: Option<ddafs_core::Point2> = None;
+    let mut compute = 0.0;
+    while sweeps.len() < MAX_SWEEPS {
+        let t0 = Instant::now();
+        let subtask = match loc.subtask() {
+            SubtaskState::Running { index } => index,
+            _ => break,
+        };
+        let Some(action) = loc.next_action() else {
+            break;
+        };
+        let plan_s = t0.elapsed().as_secs_f64();
+        let obs = robot.execute(&action)?;
+        let t1 = Instant::now();
+        let observed = loc.observe(&obs);
+        let update_s = t1.elapsed().as_secs_f64();
+        if let Err(e) = observed {
+            // An observation the belief cannot take (every hypothesis ruled out): the
+            // estimator is lost; end the episode with what it has.
+            sweeps.push(SweepRecord {
+                subtask,
+                planned: action.sweep,
+                executed: obs.travelled,
+                contact: obs.contact,
+                blocked: obs.blocked,
+                compute_s: plan_s + update_s,
+                duration_s: robot.last_duration(),
+            });
+            compute += plan_s + update_s;
+            let _ = e;
+            break;
+        }
+        if let Some(t) = tip {
+            path += (action.sweep.start() - t).norm();
+        }
+        path += obs.travelled.length();
+        tip = Some(obs.travelled.end());
+        compute += plan_s + update_s;
+        sweeps.push(SweepRecord {
+            subtask,
+            planned: action.sweep,
+            executed: obs.travelled,
+            contact: obs.contact,
+            blocked: obs.blocked,
+            compute_s: plan_s + update_s,
+            duration_s: robot.last_duration(),
+        });
+    }
+    let estimate = loc.estimate();
+    let truth = scenario.pose;
+    let period = scenario.shape.yaw_period();
+    let error_translation = (estimate.x - truth.x).hypot(estimate.y - truth.y);
+    let error_yaw = match estimate.yaw {
+        Some(y) => wrap_to_period(y - truth.yaw, period).abs(),
+        None => 0.5 * period,
+    };
+    let found = loc.subtask() != SubtaskState::NotFound;
+    let success = found
+        && estimate.yaw.is_some()
+        && error_translation <= SUCCESS_LINEAR
+        && error_yaw <= SUCCESS_ANGULAR;
+    let events = loc.events().to_vec();
+    Ok(EpisodeRecord {
+        seed,
+        truth,
+        event_log: events
+            .iter()
+            .map(|e| (e.sweep, e.message.clone()))
+            .collect(),
+        events,
+        estimate_pose: estimate.pose(),
+        estimate,
+        sweeps,
+        error_translation,
+        error_yaw,
+        success,
+        path_length: path,
+        compute_time_s: compute,
+        state: loc.subtask(),
+        found,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_task_localises_a_rectangle() {
+        let task = TaskSpec::paper_rectangle(4000, false).unwrap();
+        let scenario = Scenario::paper(1.0, Pose2::new(0.62, 0.41, 0.7).unwrap()).unwrap();
+        let rec = run_episode(&task, &scenario, 1).unwrap();
+        assert!(rec.found);
+        assert!(rec.sweeps.iter().any(|s| s.subtask == 1));
+        assert!(rec.error_translation < 0.02, "{}", rec.error_translation);
+        assert!(rec.path_length > 1.0);
+        let again = run_episode(&task, &scenario, 1).unwrap();
+        assert_eq!(again.estimate_pose, rec.estimate_pose);
+        assert_eq!(again.sweeps.len(), rec.sweeps.len());
+    }
+
+    #[test]
+    fn object_off_the_table_is_refused() {
+        let r = Scenario::paper(1.0, Pose2::new(0.98, 0.5, 0.0).unwrap());
+        let e = r.unwrap_err().to_string();
+        assert!(e.contains("off the table"), "{e}");
+    }
+}

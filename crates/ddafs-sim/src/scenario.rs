@@ -1,0 +1,94 @@
+//! A simulation scenario: object, pose, table and sensor.
+
+use ddafs_core::{Bounds, ConvexPolygon, DdafsError, Pose2, Result};
+
+/// Which sensor model executes the sweeps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SensorKind {
+    /// The paper's ideal sensor: exact stops, Gaussian point and normal noise.
+    Ideal,
+}
+
+impl std::str::FromStr for SensorKind {
+    type Err = DdafsError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "ideal" => Ok(Self::Ideal),
+            other => Err(DdafsError::InvalidArgument {
+                name: "sensor",
+                reason: format!("unknown sensor {other:?}; expected \"ideal\""),
+            }),
+        }
+    }
+}
+
+/// Everything the simulator needs besides the task and the seed.
+#[derive(Clone, Debug)]
+pub struct Scenario {
+    /// The object's shape.
+    pub shape: ConvexPolygon,
+    /// Its true pose.
+    pub pose: Pose2,
+    /// The table.
+    pub table: Bounds,
+    /// The sensor model.
+    pub sensor: SensorKind,
+    /// Contact point noise of the simulated sensor, metres.
+    pub sigma_p: f64,
+    /// Contact normal noise of the simulated sensor, radians.
+    pub sigma_n: f64,
+    /// Tip radius, metres (must match the task's).
+    pub tip_radius: f64,
+    /// Object height, metres (for 3-D sensors and records).
+    pub height: f64,
+}
+
+impl Scenario {
+    /// The paper's simulation scene: a 0.25 × 0.15 m rectangle on a `table_m` square table,
+    /// σ_P = 5 mm, σ_n = 6°, a 12.5 mm tip.
+    pub fn paper(table_m: f64, pose: Pose2) -> Result<Self> {
+        let s = Self {
+            shape: ConvexPolygon::rectangle(0.25, 0.15)?,
+            pose,
+            table: Bounds::new(0.0, 0.0, table_m, table_m)?,
+            sensor: SensorKind::Ideal,
+            sigma_p: 0.005,
+            sigma_n: 6f64.to_radians(),
+            tip_radius: 0.0125,
+            height: 0.1,
+        };
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Checks the scenario: positive noise and sizes, and the whole object on the table.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("sigma_p", self.sigma_p),
+            ("sigma_n", self.sigma_n),
+            ("tip_radius", self.tip_radius),
+            ("height", self.height),
+        ] {
+            ddafs_core::error::check_positive(name, v)?;
+        }
+        Pose2::new(self.pose.x, self.pose.y, self.pose.yaw)?;
+        for v in self.shape.vertices() {
+            let w = self.pose.transform_point(v);
+            if !self.table.contains(&w) {
+                return Err(DdafsError::InvalidArgument {
+                    name: "pose",
+                    reason: format!(
+                        "the object at ({}, {}, {} rad) is off the table {:?}: vertex ({:.4}, {:.4}) lies outside",
+                        self.pose.x,
+                        self.pose.y,
+                        self.pose.yaw,
+                        self.table.to_array(),
+                        w.x,
+                        w.y
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+}
