@@ -10,6 +10,12 @@ D-DAFS splits the estimate by degrees of freedom:
 * S2, :class:`ParticleBelief`: particles over (x, y, yaw) with the object as a convex polygon,
   the swept-area no-contact model (Eq. 10-13) and the contact model (Eq. 14-15).
 
+The loop itself: a :class:`TaskSpec` (the paper's task, :meth:`TaskSpec.paper_rectangle`, or
+one loaded with :meth:`TaskSpec.from_toml`) drives a :class:`Localizer`, which plans
+:class:`GuardedSweep` actions and takes their outcomes from any robot, real or scripted. In
+simulation, :func:`run_episode` runs a task against a :class:`Scenario` (object, true pose,
+table, ideal sensor) and returns an :class:`Episode` with one :class:`SweepRecord` per sweep.
+
 The measurement-model kernels (:func:`penetration_depth`, :func:`depth_alpha`,
 :func:`intersected_area`, :func:`max_sweepable_area`, :func:`no_contact_likelihood`,
 :func:`contact_likelihood`) are exposed as vectorised functions over float64 numpy arrays.
@@ -22,10 +28,16 @@ from ._ddafs import (
     Contact,
     ConvexPolygon,
     DdafsError,
+    Episode,
     GridBelief,
+    GuardedSweep,
+    Localizer,
     ParticleBelief,
     Rectangle,
+    Scenario,
     Sweep,
+    SweepRecord,
+    TaskSpec,
     __version__,
     contact_likelihood,
     depth_alpha,
@@ -33,6 +45,7 @@ from ._ddafs import (
     max_sweepable_area,
     no_contact_likelihood,
     penetration_depth,
+    run_episode,
 )
 
 __all__ = [
@@ -49,5 +62,12 @@ __all__ = [
     "depth_alpha",
     "GridBelief",
     "ParticleBelief",
+    "TaskSpec",
+    "GuardedSweep",
+    "Localizer",
+    "Scenario",
+    "Episode",
+    "SweepRecord",
+    "run_episode",
     "__version__",
 ]

@@ -1,6 +1,7 @@
 """Type stubs for the native module ``ddafs._ddafs`` (checked with ``mypy.stubtest``)."""
 
-from typing import Optional, Sequence, Union
+import os
+from typing import Literal, Optional, Union
 
 from typing_extensions import disjoint_base, final
 
@@ -12,10 +13,16 @@ __all__ = [
     "Contact",
     "ConvexPolygon",
     "DdafsError",
+    "Episode",
     "GridBelief",
+    "GuardedSweep",
+    "Localizer",
     "ParticleBelief",
     "Rectangle",
+    "Scenario",
     "Sweep",
+    "SweepRecord",
+    "TaskSpec",
     "__version__",
     "contact_likelihood",
     "depth_alpha",
@@ -23,11 +30,13 @@ __all__ = [
     "max_sweepable_area",
     "no_contact_likelihood",
     "penetration_depth",
+    "run_episode",
 ]
 
 _ArrayLike = npt.ArrayLike
 _F64Array = npt.NDArray[np.float64]
 _Seed = Union[int, np.random.Generator]
+_Bounds = tuple[float, float, float, float]
 
 class DdafsError(ValueError):
     """Raised for invalid input to ddafs; a subclass of ValueError."""
@@ -65,7 +74,7 @@ class Rectangle(ConvexPolygon):
 class Sweep:
     """The capsule of radius ``radius`` swept by the tip from ``start`` to ``end``."""
 
-    def __new__(cls, start: Sequence[float], end: Sequence[float], radius: float) -> "Sweep": ...
+    def __new__(cls, start: _ArrayLike, end: _ArrayLike, radius: float) -> "Sweep": ...
     @property
     def start(self) -> tuple[float, float]: ...
     @property
@@ -80,7 +89,7 @@ class Contact:
     """A measured contact point with an optional outward normal (normalised)."""
 
     def __new__(
-        cls, point: Sequence[float], normal: Optional[Sequence[float]] = None
+        cls, point: _ArrayLike, normal: Optional[_ArrayLike] = None
     ) -> "Contact": ...
     @property
     def point(self) -> tuple[float, float]: ...
@@ -198,3 +207,179 @@ class ParticleBelief:
     def covariance(self) -> _F64Array: ...
     def is_converged(self, max_linear: float, max_angular: float) -> bool: ...
     def __len__(self) -> int: ...
+
+@final
+class TaskSpec:
+    """A localisation task (paper, Section IV-B): uncertain DOFs, assumed sensor noise, the tip
+    and the subtasks. The object's shape and the table are not part of it."""
+
+    @staticmethod
+    def paper_rectangle(
+        particles: int = 16000, policy: str = "open-loop", mode: str = "ddafs"
+    ) -> "TaskSpec":
+        """The paper's task: S1 grid + raster until the first contact, then S2 with
+        ``particles`` particles and the open-loop face sequence. ``policy``: only
+        "open-loop"; ``mode``: "ddafs" (contact hand-off, resample-move) or "paper" (grid
+        hand-off, pruning only). Other values raise DdafsError."""
+    @staticmethod
+    def from_toml(text_or_path: Union[str, "os.PathLike[str]"]) -> "TaskSpec":
+        """A str naming an existing file (or a path-like) is read; any other str is parsed
+        as TOML text. Errors raise DdafsError naming the field and the problem."""
+    def to_toml(self) -> str: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def particles(self) -> Optional[int]:
+        """The particle count of the first particle subtask (S2), or None."""
+    @property
+    def subtasks(self) -> list[str]:
+        """The subtasks' names, in order."""
+    @property
+    def tip_radius(self) -> float: ...
+    @property
+    def sigma_p(self) -> float: ...
+    @property
+    def sigma_n(self) -> float:
+        """Assumed contact-normal noise, radians."""
+
+@final
+class GuardedSweep:
+    """What ``Localizer.next_action()`` returns: move the tip from ``sweep.start`` towards
+    ``sweep.end`` at ``speed`` (m/s), stopping at the first contact."""
+
+    def __new__(cls, sweep: Sweep, speed: float) -> "GuardedSweep": ...
+    @property
+    def sweep(self) -> Sweep: ...
+    @property
+    def speed(self) -> float: ...
+
+@final
+class Localizer:
+    """Runs a TaskSpec for one object on one table, driven by any robot::
+
+        while (action := loc.next_action()) is not None:
+            travelled, contact, blocked = robot.execute(action.sweep, action.speed)
+            loc.observe(travelled, contact, blocked=blocked)
+
+    ``seed`` (default 0) is an int or a numpy Generator."""
+
+    def __new__(
+        cls, task: TaskSpec, shape: ConvexPolygon, table: _Bounds, seed: _Seed = ...
+    ) -> "Localizer": ...
+    def next_action(self) -> Optional[GuardedSweep]:
+        """The next guarded sweep (the same one until observed), or None once done."""
+    def observe(
+        self, travelled: Sweep, contact: Optional[Contact] = None, blocked: bool = False
+    ) -> None:
+        """The outcome of the last planned sweep: ``travelled`` from its start to the stop;
+        ``contact`` if it stopped on one; ``blocked`` if the tip could not start."""
+    def estimate(self) -> tuple[float, float, Optional[float]]:
+        """(x, y, yaw); yaw is None until a subtask estimates it (S2)."""
+    def covariance(self) -> _F64Array:
+        """Covariance of (x, y, yaw), shape (3, 3); yaw row/column zero while unknown."""
+    def subtask(self) -> Union[int, Literal["finished", "not-found"]]:
+        """The running subtask's index, or "finished" / "not-found"."""
+    def is_done(self) -> bool: ...
+    @property
+    def events(self) -> list[tuple[int, str]]:
+        """(observations before it, message) for each event so far."""
+    @property
+    def total_sweeps(self) -> int: ...
+    @property
+    def task(self) -> TaskSpec: ...
+    @property
+    def shape(self) -> ConvexPolygon: ...
+    @property
+    def region(self) -> _Bounds: ...
+    def grid(self) -> Optional[GridBelief]:
+        """A copy of S1's grid while S1 runs, else None."""
+    def particles(self) -> Optional[ParticleBelief]:
+        """A copy of S2's particles while S2 runs or after it finished, else None."""
+
+@final
+class Scenario:
+    """A simulated scene: the object's shape and true pose (x, y, yaw), the table, and the
+    sensor ("ideal"). The whole object must lie on the table."""
+
+    def __new__(
+        cls,
+        shape: ConvexPolygon,
+        pose: _ArrayLike,
+        table: _Bounds,
+        sensor: str = "ideal",
+        sigma_p: float = 0.005,
+        sigma_n: float = ...,
+        tip_radius: float = 0.0125,
+        height: float = 0.1,
+    ) -> "Scenario": ...
+    @property
+    def shape(self) -> ConvexPolygon: ...
+    @property
+    def pose(self) -> tuple[float, float, float]: ...
+    @property
+    def table(self) -> _Bounds: ...
+    @property
+    def sensor(self) -> str: ...
+    @property
+    def sigma_p(self) -> float: ...
+    @property
+    def sigma_n(self) -> float: ...
+    @property
+    def tip_radius(self) -> float: ...
+    @property
+    def height(self) -> float: ...
+
+@final
+class SweepRecord:
+    """One sweep of an episode."""
+
+    @property
+    def subtask(self) -> int: ...
+    @property
+    def planned(self) -> Sweep: ...
+    @property
+    def executed(self) -> Sweep: ...
+    @property
+    def contact(self) -> Optional[Contact]: ...
+    @property
+    def blocked(self) -> bool: ...
+    @property
+    def compute_s(self) -> float: ...
+    @property
+    def duration_s(self) -> float: ...
+
+@final
+class Episode:
+    """The record of one ``run_episode``."""
+
+    @property
+    def estimate(self) -> tuple[float, float, float]:
+        """Final (x, y, yaw); yaw 0.0 if the task ended before estimating it."""
+    @property
+    def covariance(self) -> _F64Array: ...
+    @property
+    def truth(self) -> tuple[float, float, float]: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def error_translation(self) -> float: ...
+    @property
+    def error_yaw(self) -> float: ...
+    @property
+    def success(self) -> bool: ...
+    @property
+    def sweeps(self) -> int: ...
+    @property
+    def compute_time_s(self) -> float: ...
+    @property
+    def path_length(self) -> float: ...
+    @property
+    def found(self) -> bool: ...
+    @property
+    def state(self) -> Union[int, Literal["finished", "not-found"]]: ...
+    @property
+    def events(self) -> list[tuple[int, str]]: ...
+    @property
+    def sweep_records(self) -> list[SweepRecord]: ...
+
+def run_episode(task: TaskSpec, scenario: Scenario, seed: _Seed) -> Episode: ...

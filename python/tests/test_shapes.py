@@ -12,6 +12,13 @@ import ddafs
 
 def test_package_exports_exactly_the_documented_names():
     expected = {
+        "TaskSpec",
+        "GuardedSweep",
+        "Localizer",
+        "Scenario",
+        "Episode",
+        "SweepRecord",
+        "run_episode",
         "DdafsError",
         "Rectangle",
         "ConvexPolygon",

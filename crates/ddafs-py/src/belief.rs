@@ -12,7 +12,7 @@ use crate::error::{to_py, PyRes};
 use crate::models::depth_model;
 use crate::shapes::{PyContact, PyConvexPolygon, PySweep};
 
-fn matrix<'py, const R: usize, const C: usize>(
+pub(crate) fn matrix<'py, const R: usize, const C: usize>(
     py: Python<'py>,
     m: impl Fn(usize, usize) -> f64,
 ) -> Bound<'py, PyArray2<f64>> {

@@ -143,3 +143,15 @@ pub fn seed(obj: &Bound<'_, PyAny>) -> PyRes<u64> {
         obj.get_type().name()?
     )))
 }
+
+/// A seed argument ([`seed`]) that can carry a Rust default in a `#[pyo3(signature)]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SeedArg(pub u64);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for SeedArg {
+    type Error = PyErr;
+
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyRes<Self> {
+        seed(&obj).map(SeedArg)
+    }
+}

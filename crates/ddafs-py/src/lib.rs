@@ -1,4 +1,5 @@
-//! Python bindings for ddafs (`import ddafs`): thin pyo3 wrappers over ddafs-core.
+//! Python bindings for ddafs (`import ddafs`): thin pyo3 wrappers over ddafs-core and
+//! ddafs-sim.
 //!
 //! Inputs are extracted and validated first; the heavy work then runs in `py.detach`
 //! with the GIL released. Every core error becomes a `ddafs.DdafsError`, a subclass of
@@ -11,6 +12,8 @@ mod convert;
 mod error;
 mod models;
 mod shapes;
+mod sim;
+mod task;
 
 pub use error::DdafsError;
 
@@ -22,5 +25,7 @@ fn _ddafs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     shapes::register(m)?;
     models::register(m)?;
     belief::register(m)?;
+    task::register(m)?;
+    sim::register(m)?;
     Ok(())
 }

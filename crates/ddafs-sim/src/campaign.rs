@@ -105,6 +105,21 @@ pub struct CellSummary {
     pub sweep_compute_ms: Stats,
     /// Estimator time per S1 sweep, milliseconds.
     pub s1_sweep_compute_ms: Stats,
+    /// The worst episodes by translation error (up to five), to rerun with `ddafs demo`.
+    pub worst: Vec<EpisodeBrief>,
+}
+
+/// Enough of an episode to rerun it: `ddafs demo --seed SEED --pose X Y YAW_DEG`.
+#[derive(Clone, Debug, Serialize)]
+pub struct EpisodeBrief {
+    /// The episode's seed.
+    pub seed: u64,
+    /// The true pose (x, y, yaw in degrees).
+    pub pose_deg: [f64; 3],
+    /// Translation error, metres.
+    pub error_translation_m: f64,
+    /// Yaw error, degrees.
+    pub error_yaw_deg: f64,
 }
 
 /// A whole campaign.
@@ -217,6 +232,19 @@ pub fn summarise(cell: &Cell, records: &[EpisodeRecord]) -> CellSummary {
         path_length_m: Stats::of(&pl),
         sweep_compute_ms: Stats::of(&c2),
         s1_sweep_compute_ms: Stats::of(&c1),
+        worst: {
+            let mut v: Vec<&EpisodeRecord> = records.iter().collect();
+            v.sort_by(|a, b| b.error_translation.total_cmp(&a.error_translation));
+            v.iter()
+                .take(5)
+                .map(|r| EpisodeBrief {
+                    seed: r.seed,
+                    pose_deg: [r.truth.x, r.truth.y, r.truth.yaw.to_degrees()],
+                    error_translation_m: r.error_translation,
+                    error_yaw_deg: r.error_yaw.to_degrees(),
+                })
+                .collect()
+        },
     }
 }
 

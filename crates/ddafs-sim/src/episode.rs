@@ -74,6 +74,9 @@ pub struct EpisodeRecord {
     pub state: SubtaskState,
     /// Whether S1 found the object.
     pub found: bool,
+    /// The estimator refused an observation (every hypothesis would have been ruled out)
+    /// and the episode ended there; the message says why.
+    pub lost: Option<String>,
 }
 
 impl EpisodeRecord {
@@ -109,6 +112,7 @@ pub fn run_episode(task: &TaskSpec, scenario: &Scenario, seed: u64) -> Result<Ep
     let mut path = 0.0;
     let mut tip: Option<ddafs_core::Point2> = None;
     let mut compute = 0.0;
+    let mut lost = None;
     while sweeps.len() < MAX_SWEEPS {
         let t0 = Instant::now();
         let subtask = match loc.subtask() {
@@ -136,7 +140,7 @@ pub fn run_episode(task: &TaskSpec, scenario: &Scenario, seed: u64) -> Result<Ep
                 duration_s: robot.last_duration(),
             });
             compute += plan_s + update_s;
-            let _ = e;
+            lost = Some(e.to_string());
             break;
         }
         if let Some(t) = tip {
@@ -168,7 +172,13 @@ pub fn run_episode(task: &TaskSpec, scenario: &Scenario, seed: u64) -> Result<Ep
         && estimate.yaw.is_some()
         && error_translation <= SUCCESS_LINEAR
         && error_yaw <= SUCCESS_ANGULAR;
-    let events = loc.events().to_vec();
+    let mut events = loc.events().to_vec();
+    if let Some(why) = &lost {
+        events.push(Event {
+            sweep: sweeps.len(),
+            message: format!("estimator lost: {why}"),
+        });
+    }
     Ok(EpisodeRecord {
         seed,
         truth,
@@ -187,6 +197,7 @@ pub fn run_episode(task: &TaskSpec, scenario: &Scenario, seed: u64) -> Result<Ep
         compute_time_s: compute,
         state: loc.subtask(),
         found,
+        lost,
     })
 }
 

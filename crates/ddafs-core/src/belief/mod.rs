@@ -13,5 +13,6 @@ pub mod resample;
 pub mod weights;
 
 pub use grid::GridBelief;
-pub use particles::{ParticleBelief, UpdateSummary};
+pub use particles::{Evidence, ParticleBelief, UpdateSummary};
+pub use proposal::GridPrior;
 pub use resample::ResampleConfig;

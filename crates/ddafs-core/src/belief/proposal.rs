@@ -20,6 +20,15 @@ use crate::math::{wrap_angle, Point2, Pose2, Real};
 use crate::models::contact::ContactModel;
 use crate::models::Contact;
 
+/// How a grid enters the weights of particles drawn from a contact.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GridPrior {
+    /// The grid posterior's density (S1's bounding-circle evidence).
+    Posterior,
+    /// Only the grid's support: uniform where it has not ruled the object out.
+    Support,
+}
+
 impl ParticleBelief {
     /// `n` particles from the posterior after S1's grid and one contact (point and, if
     /// given, normal), by importance sampling.
@@ -41,6 +50,22 @@ impl ParticleBelief {
         contact: &Contact,
         n: usize,
         model: ContactModel,
+        rng: &mut R,
+    ) -> Result<Self> {
+        Self::from_grid_and_contact_with(grid, contact, n, model, GridPrior::Posterior, rng)
+    }
+
+    /// As [`from_grid_and_contact`](Self::from_grid_and_contact), choosing how the grid
+    /// enters the weights: its posterior values, or only its support (nodes it has not
+    /// ruled out). With [`GridPrior::Support`], the bounding circle's crude likelihoods are
+    /// left out; apply S1's sweeps near the contact as updates afterwards to weigh them with
+    /// the exact polygon model instead.
+    pub fn from_grid_and_contact_with<R: Rng + ?Sized>(
+        grid: &GridBelief,
+        contact: &Contact,
+        n: usize,
+        model: ContactModel,
+        prior_use: GridPrior,
         rng: &mut R,
     ) -> Result<Self> {
         if n == 0 {
@@ -99,7 +124,10 @@ impl ParticleBelief {
                 yaw: crate::math::wrap_positive(yaw, TAU),
             };
             let lp = match grid.cell_index(&Point2::new(cx, cy)) {
-                Some(i) if prior[i] > 0.0 => (prior[i] / cell_area).ln(),
+                Some(i) if prior[i] > 0.0 => match prior_use {
+                    GridPrior::Posterior => (prior[i] / cell_area).ln(),
+                    GridPrior::Support => 0.0,
+                },
                 _ => Real::NEG_INFINITY,
             };
             let lw = if lp.is_finite() {

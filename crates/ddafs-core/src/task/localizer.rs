@@ -9,7 +9,7 @@ use nalgebra::Matrix3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::belief::{GridBelief, ParticleBelief, ResampleConfig};
+use crate::belief::{GridBelief, GridPrior, ParticleBelief, ResampleConfig};
 use crate::error::{DdafsError, Result};
 use crate::geometry::{Bounds, ConvexPolygon, Sweep};
 use crate::math::{Point2, Pose2, Real};
@@ -328,6 +328,17 @@ impl Localizer {
                     return Ok(Stage::Grid { belief, policy });
                 }
                 if let Err(e) = belief.update(&obs.travelled, obs.contact.as_ref()) {
+                    if obs.contact.is_none() && matches!(e, DdafsError::WeightsVanished { .. }) {
+                        // The free sweeps have ruled out every node: the object is not in
+                        // the search region.
+                        self.pending = None;
+                        self.sweeps += 1;
+                        self.total_sweeps += 1;
+                        self.state = SubtaskState::NotFound;
+                        self.last_estimate = Some(grid_estimate(self.index, &belief));
+                        self.event("S1 ruled out the whole region: object not found".into());
+                        return Ok(Stage::Grid { belief, policy });
+                    }
                     return Err((Stage::Grid { belief, policy }, e));
                 }
                 policy.advance();
@@ -465,10 +476,35 @@ impl Localizer {
             });
         };
         let model = self.contact_model;
+        // A pose explaining the contact has its centre within ρ of the contact point, and a
+        // sweep touches it only if its axis passes within ρ + r of that centre.
+        let reach =
+            2.0 * self.shape.bounding_radius() + self.spec.tip_radius + 3.0 * self.spec.sigma_p;
+        let near: Vec<Sweep> = self
+            .s1_sweeps
+            .iter()
+            .filter(|s| s.distance_to_axis(&contact.point()) <= reach)
+            .copied()
+            .collect();
         let drawn = match handoff {
             Handoff::Contact => {
-                ParticleBelief::from_grid_and_contact(grid, contact, count, model, &mut self.rng)
-                    .and_then(|mut b| b.update(&obs.travelled, None).map(|_| b))
+                // Drawn on the contact set within the grid's support; S1's sweeps near the
+                // contact then weigh the particles with the exact polygon model.
+                ParticleBelief::from_grid_and_contact_with(
+                    grid,
+                    contact,
+                    count,
+                    model,
+                    GridPrior::Support,
+                    &mut self.rng,
+                )
+                .and_then(|mut b| {
+                    for s in &near {
+                        b.update(s, None)?;
+                    }
+                    b.update(&obs.travelled, None)?;
+                    Ok(b)
+                })
             }
             Handoff::Grid => Err(DdafsError::NoParticles),
         };
@@ -483,14 +519,11 @@ impl Localizer {
                 b
             }
         };
-        if resampling.move_steps > 0 {
+        if handoff == Handoff::Grid && resampling.move_steps > 0 {
             // Only S1 sweeps that can touch a pose explaining the contact matter to the
             // moves; the rest would only cost time (and make it grow with the table).
-            let reach = 2.0 * (self.shape.bounding_radius() + self.spec.tip_radius) + 0.05;
-            for s in &self.s1_sweeps {
-                if s.distance_to_axis(&contact.point()) <= reach {
-                    belief.add_evidence(s, None)?;
-                }
+            for s in &near {
+                belief.add_evidence(s, None)?;
             }
         }
         let (standoff, depth) = match &sub.policy {

@@ -1,0 +1,158 @@
+//! Task specs from TOML and the Localizer driven by a hand-written robot.
+
+use ddafs_core::prelude::*;
+use ddafs_core::task::{EstimatorSpec, Handoff, PAPER_RECTANGLE_TOML};
+use parry2d_f64::query::{cast_shapes, ShapeCastOptions};
+use parry2d_f64::shape::Ball;
+
+fn err_of(text: &str) -> String {
+    TaskSpec::from_toml_str(text).unwrap_err().to_string()
+}
+
+#[test]
+fn the_paper_task_parses_and_round_trips() {
+    let t = TaskSpec::from_toml_str(PAPER_RECTANGLE_TOML).unwrap();
+    assert_eq!(t.subtasks.len(), 2);
+    assert_eq!(t.subtasks[0].name, "S1");
+    let back = TaskSpec::from_toml_str(&t.to_toml_string()).unwrap();
+    assert_eq!(back, t);
+    let paper = TaskSpec::paper_rectangle(2000, true).unwrap();
+    match &paper.subtasks[1].estimator {
+        EstimatorSpec::Particles {
+            count,
+            handoff,
+            resampling,
+        } => {
+            assert_eq!(*count, 2000);
+            assert_eq!(*handoff, Handoff::Grid);
+            assert_eq!(resampling.ess_threshold, 0.0);
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn bad_task_files_name_the_field() {
+    let e = err_of(&PAPER_RECTANGLE_TOML.replace("tip_radius = 0.0125", "tip_radius = -1.0"));
+    assert!(e.contains("tip_radius") && e.contains("positive"), "{e}");
+    let e = err_of(&PAPER_RECTANGLE_TOML.replace("sigma_p = 0.005", "sigma_p = 0.005\nbogus = 1"));
+    assert!(e.contains("bogus"), "{e}");
+    let e = err_of(&PAPER_RECTANGLE_TOML.replace("count = 16000", "count = 0"));
+    assert!(e.contains("subtasks[1].estimator.count"), "{e}");
+    let e =
+        err_of(&PAPER_RECTANGLE_TOML.replace("model = \"polygon\"", "model = \"bounding-circle\""));
+    assert!(e.contains("subtasks[1].model"), "{e}");
+    let e = err_of(&PAPER_RECTANGLE_TOML.replace(
+        "target_dofs = [\"x\", \"y\", \"yaw\"]",
+        "target_dofs = [\"x\", \"z\"]",
+    ));
+    assert!(e.contains("target_dofs") || e.contains("z"), "{e}");
+    let e = err_of(&PAPER_RECTANGLE_TOML.replace("ess_threshold = 0.5", "ess_threshold = 1.5"));
+    assert!(e.contains("ess_threshold"), "{e}");
+    let e = err_of("name = 3");
+    assert!(e.contains("name") || e.contains("string"), "{e}");
+    // A spacing that does not fit the object is refused when the Localizer is built.
+    let t = TaskSpec::from_toml_str(
+        &PAPER_RECTANGLE_TOML.replace("short_side = 0.99", "short_side = 1.5"),
+    )
+    .unwrap();
+    let shape = ConvexPolygon::rectangle(0.25, 0.15).unwrap();
+    let table = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
+    let e = Localizer::new(&t, &shape, table, 0)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("subtasks[0].estimator.spacing"), "{e}");
+}
+
+/// An exact robot: stops at the first contact of the disc tip, reports it without noise.
+fn execute(action: &GuardedSweep, shape: &ConvexPolygon, truth: &Pose2) -> Observation {
+    let (s, f, r) = (
+        action.sweep.start(),
+        action.sweep.end(),
+        action.sweep.radius(),
+    );
+    let hit = cast_shapes(
+        &nalgebra::Isometry2::translation(s.x, s.y),
+        &(f - s),
+        &Ball::new(r),
+        &truth.to_isometry(),
+        &Vector2::zeros(),
+        shape.parry(),
+        ShapeCastOptions::with_max_time_of_impact(1.0),
+    )
+    .unwrap();
+    match hit {
+        None => Observation::free(action.sweep),
+        Some(h) if h.time_of_impact <= 0.0 => Observation {
+            travelled: Sweep::disc(s, r).unwrap(),
+            contact: None,
+            blocked: true,
+        },
+        Some(h) => {
+            let stop = s + (f - s) * h.time_of_impact;
+            let p = truth.to_isometry() * h.witness2;
+            let n = truth.to_isometry() * h.normal2.into_inner();
+            Observation::contact(
+                action.sweep.with_end(stop).unwrap(),
+                Contact::new(p, Some(n)).unwrap(),
+            )
+        }
+    }
+}
+
+fn run(truth: Pose2, seed: u64, particles: usize) -> (Localizer, usize) {
+    let shape = ConvexPolygon::rectangle(0.25, 0.15).unwrap();
+    let table = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
+    let task = TaskSpec::paper_rectangle(particles, false).unwrap();
+    let mut loc = Localizer::new(&task, &shape, table, seed).unwrap();
+    let mut n = 0;
+    while let Some(a) = loc.next_action() {
+        // The same action until observed.
+        assert_eq!(loc.next_action(), Some(a));
+        let obs = execute(&a, &shape, &truth);
+        loc.observe(&obs).unwrap();
+        n += 1;
+        assert!(n < 200, "the loop does not end");
+    }
+    (loc, n)
+}
+
+#[test]
+fn the_localizer_runs_s1_then_s2_to_the_truth() {
+    let truth = Pose2::new(0.62, 0.41, 0.7).unwrap();
+    let (mut loc, n) = run(truth, 3, 3000);
+    assert_eq!(loc.subtask(), SubtaskState::Finished);
+    assert!(loc.events().iter().any(|e| e.message.contains("S1 -> S2")));
+    let e = loc.estimate();
+    assert_eq!(e.subtask, 1);
+    let yaw = e.yaw.unwrap();
+    assert!((e.x - truth.x).hypot(e.y - truth.y) < 0.005, "{e:?}");
+    assert!(ddafs_core::math::wrap_to_period(yaw - truth.yaw, std::f64::consts::PI).abs() < 0.09);
+    assert!(n > 4);
+    assert!(loc.next_action().is_none());
+    assert!(loc
+        .observe(&Observation::free(
+            Sweep::disc(Point2::new(0.1, 0.1), 0.0125).unwrap()
+        ))
+        .is_err());
+    // Reproducible from the seed.
+    let (again, _) = run(truth, 3, 3000);
+    assert_eq!(again.estimate(), e);
+}
+
+#[test]
+fn an_object_off_the_region_is_not_found() {
+    let shape = ConvexPolygon::rectangle(0.25, 0.15).unwrap();
+    let table = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
+    let task = TaskSpec::paper_rectangle(1000, false).unwrap();
+    let mut loc = Localizer::new(&task, &shape, table, 1).unwrap();
+    let mut n = 0;
+    while let Some(a) = loc.next_action() {
+        loc.observe(&Observation::free(a.sweep)).unwrap();
+        n += 1;
+    }
+    assert_eq!(loc.subtask(), SubtaskState::NotFound);
+    assert_eq!(n, 13);
+    assert!(loc.estimate().yaw.is_none());
+}
