@@ -162,6 +162,7 @@ class ParticleBelief:
         weights: Optional[_ArrayLike] = None,
         sigma_p: float = 0.005,
         sigma_n: float = ...,
+        no_contact_area: Optional[float] = None,
     ) -> "ParticleBelief": ...
     @staticmethod
     def from_grid(

@@ -515,3 +515,25 @@ def test_resample_move_pulls_a_depleted_cloud_to_the_evidence(rect):
     assert math.hypot(xp - truth[0], yp - truth[1]) > math.hypot(x - truth[0], y - truth[1])
     again = ddafs.ParticleBelief(rect, off, R)
     assert again.history_len == 0
+
+
+def test_exponential_no_contact_model_is_selectable(rect):
+    """no_contact_area selects exp(-A_int / A0) instead of Eq. 11's 1 - A_int / A_max."""
+    poses = np.array([[0.5, 0.5, 0.0], [0.5, 0.58, 0.0], [0.5, 0.8, 0.0]])
+    sweep = ddafs.Sweep((0.0, 0.65), (1.0, 0.65), R)
+    area = ddafs.intersected_area(rect, sweep, poses)
+    a0 = 2 * R * 0.005 * 0.1
+    exp_pb = ddafs.ParticleBelief(rect, poses, R, no_contact_area=a0)
+    exp_pb.update(sweep)
+    keep = np.exp(-area / a0)
+    keep = keep / keep.sum()
+    w = np.asarray(exp_pb.weights)
+    # The deep overlap (pose 1) is pruned outright (its weight underflows); the others match.
+    survivors = keep > 1e-300
+    assert len(exp_pb) == int(survivors.sum())
+    np.testing.assert_allclose(np.sort(w), np.sort(keep[survivors] / keep[survivors].sum()), rtol=1e-9)
+    lin_pb = ddafs.ParticleBelief(rect, poses, R)
+    lin_pb.update(sweep)
+    assert len(lin_pb) == 3  # the paper's model only scales the overlapping poses down
+    with pytest.raises(ddafs.DdafsError, match="no_contact.area"):
+        ddafs.ParticleBelief(rect, poses, R, no_contact_area=0.0)

@@ -16,13 +16,32 @@ fn the_paper_task_parses_and_round_trips() {
     assert_eq!(t.subtasks[0].name, "S1");
     let back = TaskSpec::from_toml_str(&t.to_toml_string()).unwrap();
     assert_eq!(back, t);
+    let ddafs = TaskSpec::paper_rectangle(3000, false).unwrap();
+    match &ddafs.subtasks[1].estimator {
+        EstimatorSpec::Particles {
+            count,
+            handoff,
+            no_contact,
+            ..
+        } => {
+            assert_eq!(*count, 3000);
+            assert_eq!(*handoff, Handoff::Contact);
+            assert!(matches!(
+                no_contact,
+                ddafs_core::task::NoContactSpec::Exponential(_)
+            ));
+        }
+        other => panic!("{other:?}"),
+    }
     let paper = TaskSpec::paper_rectangle(2000, true).unwrap();
     match &paper.subtasks[1].estimator {
         EstimatorSpec::Particles {
             count,
             handoff,
+            no_contact,
             resampling,
         } => {
+            assert_eq!(*no_contact, ddafs_core::task::NoContactSpec::Linear);
             assert_eq!(*count, 2000);
             assert_eq!(*handoff, Handoff::Grid);
             assert_eq!(resampling.ess_threshold, 0.0);

@@ -1,5 +1,6 @@
 //! The estimators: `GridBelief` (S1) and `ParticleBelief` (S2).
 
+use ddafs_core::models::NoContactModel;
 use ddafs_core::{Bounds, ContactModel, GridBelief, ParticleBelief, ResampleConfig};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
@@ -163,7 +164,7 @@ pub struct PyParticleBelief {
 #[pymethods]
 impl PyParticleBelief {
     #[new]
-    #[pyo3(signature = (shape, poses, radius, weights=None, sigma_p=0.005, sigma_n=6.0_f64.to_radians()))]
+    #[pyo3(signature = (shape, poses, radius, weights=None, sigma_p=0.005, sigma_n=6.0_f64.to_radians(), no_contact_area=None))]
     fn new(
         shape: &PyConvexPolygon,
         poses: &Bound<'_, PyAny>,
@@ -171,12 +172,18 @@ impl PyParticleBelief {
         weights: Option<&Bound<'_, PyAny>>,
         sigma_p: f64,
         sigma_n: f64,
+        no_contact_area: Option<f64>,
     ) -> PyRes<Self> {
         let q = convert::poses(poses, "poses")?;
         let w = weights.map(|w| convert::vector(w, "weights")).transpose()?;
         let model = ContactModel::new(sigma_p, sigma_n).map_err(to_py)?;
-        let inner =
-            ParticleBelief::new(&shape.inner, &q, radius, w.as_deref(), model).map_err(to_py)?;
+        let nc = match no_contact_area {
+            None => NoContactModel::Linear,
+            Some(area) => NoContactModel::Exponential { area },
+        };
+        let inner = ParticleBelief::new(&shape.inner, &q, radius, w.as_deref(), model)
+            .and_then(|b| b.with_no_contact_model(nc))
+            .map_err(to_py)?;
         Ok(Self { inner })
     }
 

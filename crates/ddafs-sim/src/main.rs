@@ -62,8 +62,8 @@ enum Command {
         /// S2 policy.
         #[arg(long, default_value = "open-loop")]
         policy: String,
-        /// A task file replacing the paper's task in every cell (particles and mode still
-        /// set per cell).
+        /// A task file replacing the paper's task in every cell; each cell still sets the
+        /// particle count, and `paper` cells switch its particle filter to the paper's.
         #[arg(long)]
         task: Option<std::path::PathBuf>,
         /// Print one JSON document instead of tables.
@@ -201,12 +201,8 @@ fn campaign(
         let base = load_task(&p)?;
         for c in &mut cells {
             let mut t = base.clone();
-            let paper = c.mode == "paper";
-            let reference =
-                TaskSpec::paper_rectangle(c.particles, paper).map_err(|e| e.to_string())?;
-            if let (Some(s2), Some(r2)) = (t.subtasks.get_mut(1), reference.subtasks.get(1)) {
-                s2.estimator = r2.estimator.clone();
-            }
+            t.set_particles(c.particles, c.mode == "paper")
+                .map_err(|e| e.to_string())?;
             c.task = t;
         }
     }

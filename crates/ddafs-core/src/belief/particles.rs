@@ -9,10 +9,10 @@ use rayon::prelude::*;
 use crate::belief::grid::GridBelief;
 use crate::belief::weights::{deterministic_sum, max_value, normalized, CHUNK};
 use crate::error::{check_positive, DdafsError, Result};
-use crate::geometry::{AreaScratch, ConvexPolygon, Sweep};
+use crate::geometry::{AreaScratch, Bounds, ConvexPolygon, Sweep};
 use crate::math::{wrap_positive, wrap_to_period, Pose2, Real};
 use crate::models::contact::ContactModel;
-use crate::models::swept_area::{max_sweepable_area, SweptAreaModel};
+use crate::models::swept_area::{max_sweepable_area, NoContactModel, SweptAreaModel};
 use crate::models::Contact;
 
 /// Log-weight gap below the maximum at which a particle's probability is zero in double
@@ -39,16 +39,14 @@ impl Evidence {
         &self,
         shape: &ConvexPolygon,
         model: &ContactModel,
+        nc: &NoContactModel,
         (x, y, yaw, c, s): (Real, Real, Real, Real, Real),
         scr: &mut AreaScratch,
     ) -> Real {
         let m = SweptAreaModel::with_a_max(shape, &self.sweep, self.a_max);
         let mut v = 0.0;
         if m.in_reach(x, y) {
-            let l = m.no_contact_likelihood_in_reach(x, y, c, s, scr);
-            if l < 1.0 {
-                v += if l > 0.0 { l.ln() } else { Real::NEG_INFINITY };
-            }
+            v += m.no_contact_log_likelihood_in_reach(nc, x, y, c, s, scr);
         }
         if let Some(contact) = &self.contact {
             let pc = model.prepare(contact);
@@ -80,6 +78,8 @@ pub struct ParticleBelief {
     shape: ConvexPolygon,
     radius: Real,
     contact_model: ContactModel,
+    no_contact: NoContactModel,
+    support: Option<Bounds>,
     pub(crate) x: Vec<Real>,
     pub(crate) y: Vec<Real>,
     pub(crate) yaw: Vec<Real>,
@@ -144,6 +144,8 @@ impl ParticleBelief {
             shape: shape.clone(),
             radius,
             contact_model,
+            no_contact: NoContactModel::Linear,
+            support: None,
             x: poses.iter().map(|q| q.x).collect(),
             y: poses.iter().map(|q| q.y).collect(),
             yaw: poses.iter().map(|q| wrap_positive(q.yaw, TAU)).collect(),
@@ -196,6 +198,7 @@ impl ParticleBelief {
             poses.push(Pose2 { x, y, yaw });
         }
         Self::new(grid.shape(), &poses, grid.radius(), None, contact_model)
+            .map(|b| b.with_support(grid.bounds()))
     }
 
     fn refresh_trig(&mut self) {
@@ -218,6 +221,38 @@ impl ParticleBelief {
     /// The contact model (σ_P, σ_n).
     pub fn contact_model(&self) -> ContactModel {
         self.contact_model
+    }
+
+    /// Restricts regularisation and resample-move steps to poses whose reference point
+    /// lies in `bounds` (the prior's support, e.g. the table): a move that would leave it
+    /// is not made. Beliefs drawn from a grid get the grid's bounds.
+    pub fn with_support(mut self, bounds: Bounds) -> Self {
+        self.support = Some(bounds);
+        self
+    }
+
+    /// The prior's support, if set.
+    pub fn support(&self) -> Option<Bounds> {
+        self.support
+    }
+
+    /// The no-contact model (the paper's linear one by default).
+    pub fn no_contact_model(&self) -> NoContactModel {
+        self.no_contact
+    }
+
+    /// Replaces the no-contact model for later updates. Errors on a non-positive area, and
+    /// once evidence has been incorporated (the history would mix two models).
+    pub fn with_no_contact_model(mut self, nc: NoContactModel) -> Result<Self> {
+        nc.validate()?;
+        if !self.history.is_empty() {
+            return Err(DdafsError::InvalidArgument {
+                name: "no_contact",
+                reason: "the model cannot change once evidence has been incorporated".into(),
+            });
+        }
+        self.no_contact = nc;
+        Ok(self)
     }
 
     /// Number of particles.
@@ -314,6 +349,7 @@ impl ParticleBelief {
         let mut out_ll = std::mem::take(&mut self.scratch_ll);
         out_ll.resize(n, 0.0);
         let shape = &self.shape;
+        let nc = &self.no_contact;
         let (xs, ys, yaws, cs, ss, lw) = (
             &self.x,
             &self.y,
@@ -335,10 +371,7 @@ impl ParticleBelief {
                     let mut v = 0.0;
                     if model.in_reach(x, y) {
                         reach += 1;
-                        let l = model.no_contact_likelihood_in_reach(x, y, c, s, scr);
-                        if l < 1.0 {
-                            v += if l > 0.0 { l.ln() } else { Real::NEG_INFINITY };
-                        }
+                        v += model.no_contact_log_likelihood_in_reach(nc, x, y, c, s, scr);
                     }
                     if let Some(pc) = &prepared {
                         v += ContactModel::log_likelihood_prepared(shape, pc, x, y, yaws[i], c, s);
@@ -413,13 +446,20 @@ impl ParticleBelief {
             a_max,
         };
         let shape = &self.shape;
+        let nc = &self.no_contact;
         let model = self.contact_model;
         let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
         let add: Vec<Real> = (0..xs.len())
             .into_par_iter()
             .with_min_len(CHUNK)
             .map_init(AreaScratch::new, |scr, i| {
-                e.log_likelihood(shape, &model, (xs[i], ys[i], yaws[i], cs[i], ss[i]), scr)
+                e.log_likelihood(
+                    shape,
+                    &model,
+                    nc,
+                    (xs[i], ys[i], yaws[i], cs[i], ss[i]),
+                    scr,
+                )
             })
             .collect();
         self.log_lik.iter_mut().zip(&add).for_each(|(a, b)| *a += b);

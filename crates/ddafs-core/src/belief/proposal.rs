@@ -174,6 +174,7 @@ impl ParticleBelief {
         }
         let weights: Vec<Real> = log_w.iter().map(|l| (l - m).exp()).collect();
         Self::new(shape, &poses, grid.radius(), Some(&weights), model)
+            .map(|b| b.with_support(grid.bounds()))
     }
 }
 

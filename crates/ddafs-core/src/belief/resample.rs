@@ -13,7 +13,7 @@ use rayon::prelude::*;
 
 use crate::belief::weights::CHUNK;
 use crate::geometry::AreaScratch;
-use crate::math::{wrap_positive, Real};
+use crate::math::{wrap_positive, Point2, Real};
 
 /// How [`ParticleBelief::resample_with`] regularises.
 ///
@@ -183,8 +183,12 @@ impl ParticleBelief {
                     rng.sample::<Real, _>(StandardNormal),
                 );
                 let j = l * z;
-                x[k] += j[0];
-                y[k] += j[1];
+                let moved = Point2::new(x[k] + j[0], y[k] + j[1]);
+                if self.support().is_some_and(|b| !b.contains(&moved)) {
+                    continue;
+                }
+                x[k] = moved.x;
+                y[k] = moved.y;
                 yaw[k] += j[2];
             }
         }
@@ -201,6 +205,7 @@ impl ParticleBelief {
     fn refresh_log_likelihoods(&mut self) {
         let shape = self.shape().clone();
         let model = self.contact_model();
+        let nc = self.no_contact_model();
         let history = &self.history;
         let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
         let ll: Vec<Real> = (0..xs.len())
@@ -210,7 +215,7 @@ impl ParticleBelief {
                 let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
                 history
                     .iter()
-                    .map(|e| e.log_likelihood(&shape, &model, q, scr))
+                    .map(|e| e.log_likelihood(&shape, &model, &nc, q, scr))
                     .sum()
             })
             .collect();
@@ -224,6 +229,8 @@ impl ParticleBelief {
     fn move_step(&mut self, l: &Matrix3<Real>, seed: u64) -> Real {
         let shape = self.shape().clone();
         let model = self.contact_model();
+        let nc = self.no_contact_model();
+        let support = self.support();
         let history = &self.history;
         let (xs, ys, yaws, lls) = (&self.x, &self.y, &self.yaw, &self.log_lik);
         let moved: Vec<Option<(Real, Real, Real, Real)>> = (0..xs.len())
@@ -234,10 +241,13 @@ impl ParticleBelief {
                 let z = Vector3::new(r.normal(), r.normal(), r.normal());
                 let d = l * z;
                 let (x, y, yaw) = (xs[i] + d[0], ys[i] + d[1], yaws[i] + d[2]);
+                if support.is_some_and(|b| !b.contains(&Point2::new(x, y))) {
+                    return None;
+                }
                 let (s, c) = yaw.sin_cos();
                 let mut ll = 0.0;
                 for e in history {
-                    ll += e.log_likelihood(&shape, &model, (x, y, yaw, c, s), scr);
+                    ll += e.log_likelihood(&shape, &model, &nc, (x, y, yaw, c, s), scr);
                     if ll == Real::NEG_INFINITY {
                         return None;
                     }
@@ -389,6 +399,7 @@ mod tests {
                 e.log_likelihood(
                     b.shape(),
                     &b.contact_model(),
+                    &b.no_contact_model(),
                     (q.x, q.y, q.yaw, cs, sn),
                     &mut scr,
                 )
@@ -430,12 +441,33 @@ mod tests {
                 e.log_likelihood(
                     b.shape(),
                     &b.contact_model(),
+                    &b.no_contact_model(),
                     (q.x, q.y, q.yaw, cs, sn),
                     &mut scr,
                 )
             })
             .sum();
         assert!((b.log_likelihoods()[7] - direct).abs() < 1e-9);
+    }
+
+    #[test]
+    fn moves_stay_in_the_support() {
+        let (b, _) = depleted();
+        let bounds = crate::geometry::Bounds::new(0.5, 0.0, 1.0, 1.0).unwrap();
+        let mut b = b.with_support(bounds);
+        let cfg = ResampleConfig {
+            move_steps: 20,
+            min_std_linear: 0.02,
+            max_std_noise_scale: None,
+            ..ResampleConfig::default()
+        };
+        b.resample_with(&cfg, &mut ChaCha8Rng::seed_from_u64(2))
+            .unwrap();
+        assert!(b.xs().iter().all(|&x| x >= 0.5), "a move left the support");
+        let mut c =
+            belief().with_support(crate::geometry::Bounds::new(0.0, -0.001, 1.0, 0.001).unwrap());
+        c.resample(&mut ChaCha8Rng::seed_from_u64(2));
+        assert!(c.ys().iter().all(|&y| y.abs() <= 0.001));
     }
 
     #[test]

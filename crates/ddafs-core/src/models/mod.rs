@@ -11,4 +11,4 @@ pub mod swept_area;
 
 pub use circle::{penetration_depth, AlphaTable, DepthModel};
 pub use contact::{Contact, ContactModel};
-pub use swept_area::{intersected_area, max_sweepable_area, SweptAreaModel};
+pub use swept_area::{intersected_area, max_sweepable_area, NoContactModel, SweptAreaModel};

@@ -113,6 +113,21 @@ impl<'a> SweptAreaModel<'a> {
         self.no_contact_likelihood_in_reach(x, y, cos_yaw, sin_yaw, scr)
     }
 
+    /// `ln P(NC | q)` under `nc` for a pose already known to be in reach.
+    #[inline]
+    pub fn no_contact_log_likelihood_in_reach(
+        &self,
+        nc: &NoContactModel,
+        x: Real,
+        y: Real,
+        cos_yaw: Real,
+        sin_yaw: Real,
+        scr: &mut AreaScratch,
+    ) -> Real {
+        let a = self.area_in_reach(x, y, cos_yaw, sin_yaw, scr);
+        nc.log_likelihood(a, self.a_max)
+    }
+
     /// As [`no_contact_likelihood`](Self::no_contact_likelihood) for a pose already known to
     /// be in reach ([`in_reach`](Self::in_reach)).
     #[inline]
@@ -129,6 +144,54 @@ impl<'a> SweptAreaModel<'a> {
         }
         let a = self.area_in_reach(x, y, cos_yaw, sin_yaw, scr);
         (1.0 - a / self.a_max).clamp(0.0, 1.0)
+    }
+}
+
+/// How the intersected area becomes the no-contact likelihood.
+#[derive(Clone, Copy, Debug, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub enum NoContactModel {
+    /// Eq. 11–13, the paper's: `P(NC | A_int) = 1 − A_int / A_max`. Soft: a sweep straight
+    /// through a hypothesis only scales it down unless it covers `A_max`.
+    #[default]
+    Linear,
+    /// `P(NC | A_int) = exp(−A_int / A₀)`: a guarded sweep that would have cut into the
+    /// object by much more than the sensing noise would have stopped, so the likelihood
+    /// falls fast with the overlap. `A₀` is the overlap area at which it drops by e.
+    Exponential {
+        /// `A₀`, square metres.
+        area: Real,
+    },
+}
+
+impl NoContactModel {
+    /// `ln P(NC | A_int)`; `-inf` where the linear model reaches zero.
+    #[inline]
+    pub fn log_likelihood(&self, a_int: Real, a_max: Real) -> Real {
+        if a_int <= 0.0 {
+            return 0.0;
+        }
+        match *self {
+            NoContactModel::Linear => {
+                if a_max <= 0.0 {
+                    return 0.0;
+                }
+                let l = 1.0 - a_int / a_max;
+                if l > 0.0 {
+                    l.ln()
+                } else {
+                    Real::NEG_INFINITY
+                }
+            }
+            NoContactModel::Exponential { area } => -a_int / area,
+        }
+    }
+
+    /// Checks the parameter.
+    pub fn validate(&self) -> crate::error::Result<()> {
+        if let NoContactModel::Exponential { area } = *self {
+            crate::error::check_positive("no_contact.area", area)?;
+        }
+        Ok(())
     }
 }
 
@@ -295,6 +358,21 @@ mod tests {
         let a = intersected_area(&rect, &sweep, &Pose2::new(0.0, 0.0, 0.0).unwrap());
         assert!((a - 2.0 * 0.0125 * 0.25).abs() < 1e-15);
         assert!(a_max >= a);
+    }
+
+    #[test]
+    fn no_contact_models() {
+        let lin = NoContactModel::Linear;
+        assert_eq!(lin.log_likelihood(0.0, 1.0), 0.0);
+        assert!((lin.log_likelihood(0.5, 1.0) - 0.5f64.ln()).abs() < 1e-15);
+        assert_eq!(lin.log_likelihood(1.0, 1.0), f64::NEG_INFINITY);
+        let exp = NoContactModel::Exponential { area: 0.01 };
+        assert!((exp.log_likelihood(0.02, 1.0) + 2.0).abs() < 1e-15);
+        assert_eq!(exp.log_likelihood(0.0, 1.0), 0.0);
+        assert!(NoContactModel::Exponential { area: 0.0 }
+            .validate()
+            .is_err());
+        assert!(exp.validate().is_ok());
     }
 
     #[test]

@@ -13,12 +13,12 @@ use crate::belief::{GridBelief, GridPrior, ParticleBelief, ResampleConfig};
 use crate::error::{DdafsError, Result};
 use crate::geometry::{Bounds, ConvexPolygon, Sweep};
 use crate::math::{Point2, Pose2, Real};
-use crate::models::{ContactModel, DepthModel};
+use crate::models::{ContactModel, DepthModel, NoContactModel};
 use crate::observation::{GuardedSweep, Observation};
 use crate::planning::{OpenLoopPolicy, RasterPolicy};
 use crate::task::spec::{
-    DepthModelSpec, EstimatorSpec, Handoff, MotionSpec, PolicySpec, ResamplingSpec, SubtaskSpec,
-    TaskSpec, Trigger,
+    DepthModelSpec, EstimatorSpec, Handoff, MotionSpec, NoContactSpec, PolicySpec, ResamplingSpec,
+    SubtaskSpec, TaskSpec, Trigger,
 };
 
 /// The current estimate of the object's pose.
@@ -71,6 +71,7 @@ pub enum SubtaskState {
     NotFound,
 }
 
+#[allow(clippy::large_enum_variant)] // one Stage per Localizer; boxing buys nothing
 enum Stage {
     Grid {
         belief: GridBelief,
@@ -409,6 +410,7 @@ impl Localizer {
                 let stop = &sub.stop;
                 let k = stop.sigmas;
                 let converged = (stop.max_linear.is_some() || stop.max_angular.is_some())
+                    && self.contacts >= stop.min_contacts
                     && belief.is_converged(
                         stop.max_linear.unwrap_or(Real::INFINITY) / k,
                         stop.max_angular.unwrap_or(Real::INFINITY) / k,
@@ -467,6 +469,7 @@ impl Localizer {
         let EstimatorSpec::Particles {
             count,
             handoff,
+            no_contact,
             resampling,
         } = sub.estimator
         else {
@@ -476,6 +479,12 @@ impl Localizer {
             });
         };
         let model = self.contact_model;
+        let nc = match no_contact {
+            NoContactSpec::Linear => NoContactModel::Linear,
+            NoContactSpec::Exponential(k) => NoContactModel::Exponential {
+                area: k * 2.0 * self.spec.tip_radius * self.spec.sigma_p,
+            },
+        };
         // A pose explaining the contact has its centre within ρ of the contact point, and a
         // sweep touches it only if its axis passes within ρ + r of that centre.
         let reach =
@@ -498,6 +507,7 @@ impl Localizer {
                     GridPrior::Support,
                     &mut self.rng,
                 )
+                .and_then(|b| b.with_no_contact_model(nc))
                 .and_then(|mut b| {
                     for s in &near {
                         b.update(s, None)?;
@@ -514,7 +524,8 @@ impl Localizer {
                 if handoff == Handoff::Contact {
                     self.event("contact hand-off failed; drawing from the grid".into());
                 }
-                let mut b = ParticleBelief::from_grid(grid, count, model, &mut self.rng)?;
+                let mut b = ParticleBelief::from_grid(grid, count, model, &mut self.rng)?
+                    .with_no_contact_model(nc)?;
                 b.update(&obs.travelled, Some(contact))?;
                 b
             }

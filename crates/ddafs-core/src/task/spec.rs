@@ -104,6 +104,18 @@ pub enum Handoff {
     Contact,
 }
 
+/// The no-contact model of a particle subtask.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub enum NoContactSpec {
+    /// Eq. 11–13, `1 − A_int / A_max` (the paper's).
+    #[default]
+    Linear,
+    /// `exp(−A_int / A₀)` with `A₀` this multiple of `2 r σ_P` (the tip's width times the
+    /// point noise): `no_contact = { exponential = 1.0 }`.
+    Exponential(Real),
+}
+
 /// When and how a particle belief is resampled.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -175,6 +187,9 @@ pub enum EstimatorSpec {
         /// How they are drawn at the hand-off.
         #[serde(default)]
         handoff: Handoff,
+        /// How a sweep without contact weighs them.
+        #[serde(default)]
+        no_contact: NoContactSpec,
         /// Resampling.
         #[serde(default)]
         resampling: ResamplingSpec,
@@ -204,6 +219,10 @@ pub struct StopRule {
     /// The confidence, in standard deviations, at which the bounds must hold (1 if absent).
     #[serde(default = "default_one")]
     pub sigmas: Real,
+    /// Contacts needed before the uncertainty bounds may end the subtask: a cloud that
+    /// collapsed on one or two contacts is not evidence of convergence.
+    #[serde(default)]
+    pub min_contacts: usize,
     /// Maximum number of sweeps.
     pub max_sweeps: Option<usize>,
     /// Maximum number of sweeps that end in a contact.
@@ -216,6 +235,7 @@ impl Default for StopRule {
             max_linear: None,
             max_angular: None,
             sigmas: 1.0,
+            min_contacts: 0,
             max_sweeps: None,
             max_contacts: None,
         }
@@ -328,22 +348,31 @@ impl TaskSpec {
     /// filter instead of ddafs's contact hand-off and resample-move.
     pub fn paper_rectangle(particles: usize, paper_mode: bool) -> Result<Self> {
         let mut spec = Self::from_toml_str(PAPER_RECTANGLE_TOML)?;
-        if let Some(s2) = spec.subtasks.get_mut(1) {
+        spec.set_particles(particles, paper_mode)?;
+        Ok(spec)
+    }
+
+    /// Sets the particle count of every particle subtask and, with `paper_mode`, switches
+    /// them to the paper's filter: hand-off from the grid, the linear no-contact model
+    /// (Eq. 11–13), pruning only.
+    pub fn set_particles(&mut self, particles: usize, paper_mode: bool) -> Result<()> {
+        for s in &mut self.subtasks {
             if let EstimatorSpec::Particles {
                 count,
                 handoff,
+                no_contact,
                 resampling,
-            } = &mut s2.estimator
+            } = &mut s.estimator
             {
                 *count = particles;
                 if paper_mode {
                     *handoff = Handoff::Grid;
+                    *no_contact = NoContactSpec::Linear;
                     *resampling = ResamplingSpec::paper();
                 }
             }
         }
-        spec.validate()?;
-        Ok(spec)
+        self.validate()
     }
 
     /// σ_n in radians.
@@ -396,10 +425,16 @@ impl TaskSpec {
                 }
                 (
                     EstimatorSpec::Particles {
-                        count, resampling, ..
+                        count,
+                        resampling,
+                        no_contact,
+                        ..
                     },
                     GeometricModel::Polygon,
                 ) => {
+                    if let NoContactSpec::Exponential(k) = no_contact {
+                        pos(&f("estimator.no_contact.exponential"), *k)?;
+                    }
                     if *count == 0 {
                         return Err(spec_error(
                             &f("estimator.count"),
