@@ -21,6 +21,19 @@ fn pf_update(c: &mut Criterion) {
             )
         });
         let (sweep, contact) = approach_sweep(center);
+        // Eq. 15 alone (the contact term of a contact update), for every particle.
+        let poses = base.poses();
+        let shape = base.shape().clone();
+        g.bench_with_input(BenchmarkId::new("contact-term-eq15", n), &n, |b, _| {
+            b.iter(|| {
+                ddafs_core::models::batch::contact_log_likelihoods(
+                    &shape,
+                    &ContactModel::PAPER,
+                    &contact,
+                    &poses,
+                )
+            })
+        });
         g.bench_with_input(BenchmarkId::new("contact", n), &n, |b, _| {
             b.iter_batched_ref(
                 || base.clone(),

@@ -89,6 +89,17 @@ impl EpisodeRecord {
 /// Runs one episode of `task` in `scenario`, reproducibly from `seed`: the estimator's and
 /// the sensor's random streams both derive from it.
 pub fn run_episode(task: &TaskSpec, scenario: &Scenario, seed: u64) -> Result<EpisodeRecord> {
+    run_episode_with(task, scenario, seed, &mut |_, _| {})
+}
+
+/// As [`run_episode`], calling `on_sweep` after every sweep with its record and the events
+/// it caused, as it happens.
+pub fn run_episode_with(
+    task: &TaskSpec,
+    scenario: &Scenario,
+    seed: u64,
+    on_sweep: &mut dyn FnMut(&SweepRecord, &[Event]),
+) -> Result<EpisodeRecord> {
     scenario.validate()?;
     if (task.tip_radius - scenario.tip_radius).abs() > 1e-12 {
         return Err(DdafsError::RadiusMismatch {
@@ -113,6 +124,7 @@ pub fn run_episode(task: &TaskSpec, scenario: &Scenario, seed: u64) -> Result<Ep
     let mut tip: Option<ddafs_core::Point2> = None;
     let mut compute = 0.0;
     let mut lost = None;
+    let mut seen_events = 0;
     while sweeps.len() < MAX_SWEEPS {
         let t0 = Instant::now();
         let subtask = match loc.subtask() {
@@ -149,7 +161,7 @@ pub fn run_episode(task: &TaskSpec, scenario: &Scenario, seed: u64) -> Result<Ep
         path += obs.travelled.length();
         tip = Some(obs.travelled.end());
         compute += plan_s + update_s;
-        sweeps.push(SweepRecord {
+        let record = SweepRecord {
             subtask,
             planned: action.sweep,
             executed: obs.travelled,
@@ -157,7 +169,11 @@ pub fn run_episode(task: &TaskSpec, scenario: &Scenario, seed: u64) -> Result<Ep
             blocked: obs.blocked,
             compute_s: plan_s + update_s,
             duration_s: robot.last_duration(),
-        });
+        };
+        let new_events: Vec<Event> = loc.events()[seen_events..].to_vec();
+        seen_events = loc.events().len();
+        on_sweep(&record, &new_events);
+        sweeps.push(record);
     }
     let estimate = loc.estimate();
     let truth = scenario.pose;

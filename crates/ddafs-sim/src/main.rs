@@ -11,7 +11,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use ddafs_core::{Pose2, TaskSpec};
 use ddafs_sim::campaign::{preset_cells, run_campaign, CampaignConfig, CampaignSummary};
-use ddafs_sim::{run_episode, Scenario};
+use ddafs_sim::{run_episode_with, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
@@ -105,12 +105,9 @@ fn demo(
         truth.y,
         truth.yaw.to_degrees()
     );
-    let rec = run_episode(&spec, &scenario, seed).map_err(|e| e.to_string())?;
-    let mut events = rec.event_log.iter().peekable();
-    while let Some((_, m)) = events.next_if(|(k, _)| *k == 0) {
-        println!("  -- {m}");
-    }
-    for (i, s) in rec.sweeps.iter().enumerate() {
+    println!("  -- start {}", spec.subtasks[0].name);
+    let mut i = 0;
+    let rec = run_episode_with(&spec, &scenario, seed, &mut |s, events| {
         let name = &spec.subtasks[s.subtask].name;
         let outcome = match (&s.contact, s.blocked) {
             (_, true) => "blocked at start".to_string(),
@@ -125,12 +122,14 @@ fn demo(
             s.executed.end().y,
             s.compute_s * 1e3
         );
-        while let Some((_, m)) = events.next_if(|(k, _)| *k <= i + 1) {
-            println!("  -- {m}");
+        for e in events {
+            println!("  -- {}", e.message);
         }
-    }
-    for (_, m) in events {
-        println!("  -- {m}");
+        i += 1;
+    })
+    .map_err(|e| e.to_string())?;
+    if let Some(why) = &rec.lost {
+        println!("  -- estimator lost: {why}");
     }
     let e = rec.estimate_pose;
     println!(

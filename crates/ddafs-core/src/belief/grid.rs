@@ -4,6 +4,9 @@ use nalgebra::Matrix2;
 use rayon::prelude::*;
 
 use crate::belief::weights::{entropy, max_value, normalized};
+
+/// Below this many touched nodes an update runs on the calling thread.
+const PARALLEL_NODES: usize = 16_384;
 use crate::error::{check_positive, DdafsError, Result};
 use crate::geometry::{Bounds, ConvexPolygon, Sweep};
 use crate::math::{point_segment_distance, Point2, Real};
@@ -278,46 +281,67 @@ impl GridBelief {
         let nx = self.nx;
         let mut scratch = std::mem::take(&mut self.scratch);
         let this = &*self;
-        let killed: usize = scratch
-            .par_chunks_mut(nx)
-            .zip(this.log_w.par_chunks(nx))
-            .enumerate()
-            .map(|(iy, (out, row))| {
-                let Some((lo, hi)) = ranges[iy] else { return 0 };
-                let y = this.node_y(iy);
-                let mut killed = 0;
-                for ix in lo..=hi {
-                    let dist = point_segment_distance(this.node_x(ix), y, s.x, s.y, f.x, f.y);
-                    let d = depth_from_distance(rho, r, dist);
-                    let l = 1.0 - this.model.alpha(d, rho);
-                    let v = if l > 0.0 {
-                        row[ix] + l.ln()
-                    } else {
-                        Real::NEG_INFINITY
-                    };
-                    if v == Real::NEG_INFINITY && row[ix] > Real::NEG_INFINITY {
-                        killed += 1;
-                    }
-                    out[ix] = v;
+        let touched: usize = ranges.iter().flatten().map(|(lo, hi)| hi - lo + 1).sum();
+        let row_fn = |(iy, (out, row)): (usize, (&mut [Real], &[Real]))| -> usize {
+            let Some((lo, hi)) = ranges[iy] else { return 0 };
+            let y = this.node_y(iy);
+            let mut killed = 0;
+            for ix in lo..=hi {
+                let dist = point_segment_distance(this.node_x(ix), y, s.x, s.y, f.x, f.y);
+                let d = depth_from_distance(rho, r, dist);
+                let l = 1.0 - this.model.alpha(d, rho);
+                let v = if l > 0.0 {
+                    row[ix] + l.ln()
+                } else {
+                    Real::NEG_INFINITY
+                };
+                if v == Real::NEG_INFINITY && row[ix] > Real::NEG_INFINITY {
+                    killed += 1;
                 }
-                killed
-            })
-            .sum();
+                out[ix] = v;
+            }
+            killed
+        };
+        // Small updates stay on this thread: waking the pool costs more than the work.
+        let killed: usize = if touched < PARALLEL_NODES {
+            scratch
+                .chunks_mut(nx)
+                .zip(this.log_w.chunks(nx))
+                .enumerate()
+                .map(row_fn)
+                .sum()
+        } else {
+            scratch
+                .par_chunks_mut(nx)
+                .zip(this.log_w.par_chunks(nx))
+                .enumerate()
+                .map(row_fn)
+                .sum()
+        };
         if killed >= self.alive {
             self.scratch = scratch;
             return Err(DdafsError::WeightsVanished {
                 operation: "a no-contact grid update",
             });
         }
-        self.log_w
-            .par_chunks_mut(nx)
-            .zip(scratch.par_chunks(nx))
-            .enumerate()
-            .for_each(|(iy, (row, src))| {
-                if let Some((lo, hi)) = ranges[iy] {
-                    row[lo..=hi].copy_from_slice(&src[lo..=hi]);
-                }
-            });
+        let commit = |(iy, (row, src)): (usize, (&mut [Real], &[Real]))| {
+            if let Some((lo, hi)) = ranges[iy] {
+                row[lo..=hi].copy_from_slice(&src[lo..=hi]);
+            }
+        };
+        if touched < PARALLEL_NODES {
+            self.log_w
+                .chunks_mut(nx)
+                .zip(scratch.chunks(nx))
+                .enumerate()
+                .for_each(commit);
+        } else {
+            self.log_w
+                .par_chunks_mut(nx)
+                .zip(scratch.par_chunks(nx))
+                .enumerate()
+                .for_each(commit);
+        }
         self.scratch = scratch;
         self.alive -= killed;
         self.renormalize();
@@ -332,55 +356,73 @@ impl GridBelief {
         let nx = self.nx;
         let mut scratch = std::mem::take(&mut self.scratch);
         let this = &*self;
-        let alive: usize = scratch
-            .par_chunks_mut(nx)
-            .zip(this.log_w.par_chunks(nx))
-            .enumerate()
-            .map(|(iy, (out, row))| {
-                let Some((lo, hi)) = ranges[iy] else { return 0 };
-                let y = this.node_y(iy);
-                let mut alive = 0;
-                for ix in lo..=hi {
-                    let x = this.node_x(ix);
-                    let d_sweep = depth_from_distance(
-                        rho,
-                        r,
-                        point_segment_distance(x, y, s.x, s.y, f.x, f.y),
-                    );
-                    let d_f = depth_from_distance(rho, r, (x - f.x).hypot(y - f.y));
-                    let l_nc = 1.0 - this.model.alpha(d_sweep, rho);
-                    let l_c = this.model.alpha(d_f, rho);
-                    let v = if l_nc > 0.0 && l_c > 0.0 {
-                        row[ix] + l_nc.ln() + l_c.ln()
-                    } else {
-                        Real::NEG_INFINITY
-                    };
-                    if v > Real::NEG_INFINITY {
-                        alive += 1;
-                    }
-                    out[ix] = v;
+        let touched: usize = ranges.iter().flatten().map(|(lo, hi)| hi - lo + 1).sum();
+        let row_fn = |(iy, (out, row)): (usize, (&mut [Real], &[Real]))| -> usize {
+            let Some((lo, hi)) = ranges[iy] else { return 0 };
+            let y = this.node_y(iy);
+            let mut alive = 0;
+            for ix in lo..=hi {
+                let x = this.node_x(ix);
+                let d_sweep =
+                    depth_from_distance(rho, r, point_segment_distance(x, y, s.x, s.y, f.x, f.y));
+                let d_f = depth_from_distance(rho, r, (x - f.x).hypot(y - f.y));
+                let l_nc = 1.0 - this.model.alpha(d_sweep, rho);
+                let l_c = this.model.alpha(d_f, rho);
+                let v = if l_nc > 0.0 && l_c > 0.0 {
+                    row[ix] + l_nc.ln() + l_c.ln()
+                } else {
+                    Real::NEG_INFINITY
+                };
+                if v > Real::NEG_INFINITY {
+                    alive += 1;
                 }
-                alive
-            })
-            .sum();
+                out[ix] = v;
+            }
+            alive
+        };
+        // Small updates stay on this thread: waking the pool costs more than the work.
+        let alive: usize = if touched < PARALLEL_NODES {
+            scratch
+                .chunks_mut(nx)
+                .zip(this.log_w.chunks(nx))
+                .enumerate()
+                .map(row_fn)
+                .sum()
+        } else {
+            scratch
+                .par_chunks_mut(nx)
+                .zip(this.log_w.par_chunks(nx))
+                .enumerate()
+                .map(row_fn)
+                .sum()
+        };
         if alive == 0 {
             self.scratch = scratch;
             return Err(DdafsError::WeightsVanished {
                 operation: "a contact grid update",
             });
         }
-        self.log_w
-            .par_chunks_mut(nx)
-            .zip(scratch.par_chunks(nx))
-            .enumerate()
-            .for_each(|(iy, (row, src))| match ranges[iy] {
-                Some((lo, hi)) => {
-                    row[..lo].fill(Real::NEG_INFINITY);
-                    row[lo..=hi].copy_from_slice(&src[lo..=hi]);
-                    row[hi + 1..].fill(Real::NEG_INFINITY);
-                }
-                None => row.fill(Real::NEG_INFINITY),
-            });
+        let commit = |(iy, (row, src)): (usize, (&mut [Real], &[Real]))| match ranges[iy] {
+            Some((lo, hi)) => {
+                row[..lo].fill(Real::NEG_INFINITY);
+                row[lo..=hi].copy_from_slice(&src[lo..=hi]);
+                row[hi + 1..].fill(Real::NEG_INFINITY);
+            }
+            None => row.fill(Real::NEG_INFINITY),
+        };
+        if touched < PARALLEL_NODES {
+            self.log_w
+                .chunks_mut(nx)
+                .zip(scratch.chunks(nx))
+                .enumerate()
+                .for_each(commit);
+        } else {
+            self.log_w
+                .par_chunks_mut(nx)
+                .zip(scratch.par_chunks(nx))
+                .enumerate()
+                .for_each(commit);
+        }
         self.scratch = scratch;
         self.alive = alive;
         self.renormalize();
@@ -390,7 +432,11 @@ impl GridBelief {
     fn renormalize(&mut self) {
         let m = max_value(&self.log_w);
         if m.is_finite() && m != 0.0 {
-            self.log_w.par_iter_mut().for_each(|v| *v -= m);
+            if self.log_w.len() < crate::belief::weights::PARALLEL_MIN {
+                self.log_w.iter_mut().for_each(|v| *v -= m);
+            } else {
+                self.log_w.par_iter_mut().for_each(|v| *v -= m);
+            }
         }
     }
 }

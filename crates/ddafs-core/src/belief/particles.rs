@@ -358,30 +358,44 @@ impl ParticleBelief {
             &self.sin,
             &self.log_w,
         );
-        let in_reach: usize = out_ll
-            .par_chunks_mut(CHUNK)
-            .zip(out.par_chunks_mut(CHUNK))
-            .enumerate()
-            .map_init(AreaScratch::new, |scr, (ci, (chunk_ll, chunk))| {
-                let base = ci * CHUNK;
-                let mut reach = 0;
-                for (k, (o, oll)) in chunk.iter_mut().zip(chunk_ll.iter_mut()).enumerate() {
-                    let i = base + k;
-                    let (x, y, c, s) = (xs[i], ys[i], cs[i], ss[i]);
-                    let mut v = 0.0;
-                    if model.in_reach(x, y) {
-                        reach += 1;
-                        v += model.no_contact_log_likelihood_in_reach(nc, x, y, c, s, scr);
-                    }
-                    if let Some(pc) = &prepared {
-                        v += ContactModel::log_likelihood_prepared(shape, pc, x, y, yaws[i], c, s);
-                    }
-                    *oll = v;
-                    *o = lw[i] + v;
+        let work = |scr: &mut AreaScratch,
+                    (ci, (chunk_ll, chunk)): (usize, (&mut [Real], &mut [Real]))|
+         -> usize {
+            let base = ci * CHUNK;
+            let mut reach = 0;
+            for (k, (o, oll)) in chunk.iter_mut().zip(chunk_ll.iter_mut()).enumerate() {
+                let i = base + k;
+                let (x, y, c, s) = (xs[i], ys[i], cs[i], ss[i]);
+                let mut v = 0.0;
+                if model.in_reach(x, y) {
+                    reach += 1;
+                    v += model.no_contact_log_likelihood_in_reach(nc, x, y, c, s, scr);
                 }
-                reach
-            })
-            .sum();
+                if let Some(pc) = &prepared {
+                    v += ContactModel::log_likelihood_prepared(shape, pc, x, y, yaws[i], c, s);
+                }
+                *oll = v;
+                *o = lw[i] + v;
+            }
+            reach
+        };
+        // A single chunk stays on this thread: waking the pool costs more than the work.
+        let in_reach: usize = if n <= CHUNK {
+            let mut scr = AreaScratch::new();
+            out_ll
+                .chunks_mut(CHUNK)
+                .zip(out.chunks_mut(CHUNK))
+                .enumerate()
+                .map(|x| work(&mut scr, x))
+                .sum()
+        } else {
+            out_ll
+                .par_chunks_mut(CHUNK)
+                .zip(out.par_chunks_mut(CHUNK))
+                .enumerate()
+                .map_init(AreaScratch::new, work)
+                .sum()
+        };
         let m = max_value(&out);
         if !m.is_finite() {
             self.scratch = out;
