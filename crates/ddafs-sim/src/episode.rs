@@ -139,27 +139,6 @@ pub fn run_episode_with(
         let t1 = Instant::now();
         let observed = loc.observe(&obs);
         let update_s = t1.elapsed().as_secs_f64();
-        if let Err(e) = observed {
-            // An observation the belief cannot take (every hypothesis ruled out): the
-            // estimator is lost; end the episode with what it has.
-            sweeps.push(SweepRecord {
-                subtask,
-                planned: action.sweep,
-                executed: obs.travelled,
-                contact: obs.contact,
-                blocked: obs.blocked,
-                compute_s: plan_s + update_s,
-                duration_s: robot.last_duration(),
-            });
-            compute += plan_s + update_s;
-            lost = Some(e.to_string());
-            break;
-        }
-        if let Some(t) = tip {
-            path += (action.sweep.start() - t).norm();
-        }
-        path += obs.travelled.length();
-        tip = Some(obs.travelled.end());
         compute += plan_s + update_s;
         let record = SweepRecord {
             subtask,
@@ -170,6 +149,18 @@ pub fn run_episode_with(
             compute_s: plan_s + update_s,
             duration_s: robot.last_duration(),
         };
+        if let Err(e) = observed {
+            // An observation the belief cannot take (every hypothesis ruled out): the
+            // estimator is lost; end the episode with what it has.
+            sweeps.push(record);
+            lost = Some(e.to_string());
+            break;
+        }
+        if let Some(t) = tip {
+            path += (action.sweep.start() - t).norm();
+        }
+        path += obs.travelled.length();
+        tip = Some(obs.travelled.end());
         let new_events: Vec<Event> = loc.events()[seen_events..].to_vec();
         seen_events = loc.events().len();
         on_sweep(&record, &new_events);

@@ -333,13 +333,7 @@ impl ParticleBelief {
     /// Errors: a sweep radius that differs from the belief's; every weight vanishing
     /// ([`DdafsError::WeightsVanished`]). On error the belief is unchanged.
     pub fn update(&mut self, sweep: &Sweep, contact: Option<&Contact>) -> Result<UpdateSummary> {
-        let r = sweep.radius();
-        if (r - self.radius).abs() > 1e-9 * self.radius {
-            return Err(DdafsError::RadiusMismatch {
-                sweep: r,
-                belief: self.radius,
-            });
-        }
+        self.check_radius(sweep)?;
         let a_max = self.a_max(sweep);
         let model = SweptAreaModel::with_a_max(&self.shape, sweep, a_max);
         let prepared = contact.map(|c| self.contact_model.prepare(c));
@@ -430,6 +424,17 @@ impl ParticleBelief {
         })
     }
 
+    fn check_radius(&self, sweep: &Sweep) -> Result<()> {
+        let r = sweep.radius();
+        if (r - self.radius).abs() > 1e-9 * self.radius {
+            return Err(DdafsError::RadiusMismatch {
+                sweep: r,
+                belief: self.radius,
+            });
+        }
+        Ok(())
+    }
+
     /// The evidence incorporated so far: every update, and what
     /// [`add_evidence`](Self::add_evidence) recorded.
     pub fn history(&self) -> &[Evidence] {
@@ -446,13 +451,7 @@ impl ParticleBelief {
     /// resample-move steps ([`ResampleConfig::move_steps`](crate::belief::ResampleConfig))
     /// keep particles out of regions that evidence rules out.
     pub fn add_evidence(&mut self, sweep: &Sweep, contact: Option<&Contact>) -> Result<()> {
-        let r = sweep.radius();
-        if (r - self.radius).abs() > 1e-9 * self.radius {
-            return Err(DdafsError::RadiusMismatch {
-                sweep: r,
-                belief: self.radius,
-            });
-        }
+        self.check_radius(sweep)?;
         let a_max = self.a_max(sweep);
         let e = Evidence {
             sweep: *sweep,

@@ -385,26 +385,31 @@ mod tests {
         (b, truth)
     }
 
+    /// The log-likelihood of a belief's whole history at `q`, evaluated directly.
+    fn history_log_likelihood(b: &ParticleBelief, q: &Pose2) -> f64 {
+        let (sn, cs) = q.yaw.sin_cos();
+        let mut scr = crate::geometry::AreaScratch::new();
+        b.history()
+            .iter()
+            .map(|e| {
+                let qq = (q.x, q.y, q.yaw, cs, sn);
+                e.log_likelihood(
+                    b.shape(),
+                    &b.contact_model(),
+                    &b.no_contact_model(),
+                    qq,
+                    &mut scr,
+                )
+            })
+            .sum()
+    }
+
     #[test]
     fn evidence_log_likelihoods_are_kept_per_particle() {
         let (b, _) = depleted();
         assert_eq!(b.history().len(), 4);
         let q = b.pose(0);
-        let (sn, cs) = q.yaw.sin_cos();
-        let mut scr = crate::geometry::AreaScratch::new();
-        let direct: f64 = b
-            .history()
-            .iter()
-            .map(|e| {
-                e.log_likelihood(
-                    b.shape(),
-                    &b.contact_model(),
-                    &b.no_contact_model(),
-                    (q.x, q.y, q.yaw, cs, sn),
-                    &mut scr,
-                )
-            })
-            .sum();
+        let direct = history_log_likelihood(&b, &q);
         assert!((b.log_likelihoods()[0] - direct).abs() < 1e-9);
         // Adding evidence does not reweight.
         assert!(b.weights().iter().all(|w| (w - 1.0 / 2000.0).abs() < 1e-15));
@@ -432,21 +437,7 @@ mod tests {
         assert!(b.covariance()[(0, 0)] > 0.0);
         // The moves keep every particle's likelihood consistent with its pose.
         let q = b.pose(7);
-        let (sn, cs) = q.yaw.sin_cos();
-        let mut scr = crate::geometry::AreaScratch::new();
-        let direct: f64 = b
-            .history()
-            .iter()
-            .map(|e| {
-                e.log_likelihood(
-                    b.shape(),
-                    &b.contact_model(),
-                    &b.no_contact_model(),
-                    (q.x, q.y, q.yaw, cs, sn),
-                    &mut scr,
-                )
-            })
-            .sum();
+        let direct = history_log_likelihood(&b, &q);
         assert!((b.log_likelihoods()[7] - direct).abs() < 1e-9);
     }
 
