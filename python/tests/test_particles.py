@@ -537,3 +537,17 @@ def test_exponential_no_contact_model_is_selectable(rect):
     assert len(lin_pb) == 3  # the paper's model only scales the overlapping poses down
     with pytest.raises(ddafs.DdafsError, match="no_contact.area"):
         ddafs.ParticleBelief(rect, poses, R, no_contact_area=0.0)
+
+
+def test_update_blocked_keeps_poses_touching_the_start(rect):
+    near = [0.5, 0.5, 0.0]
+    far = [0.5, 0.9, 0.0]
+    pb = ddafs.ParticleBelief(rect, np.array([near, far]), R)
+    start = (0.5 + rect.length / 2 + 0.5 * R, 0.5)
+    summary = pb.update_blocked(start)
+    assert summary["pruned"] == 1
+    np.testing.assert_array_equal(np.asarray(pb.poses), np.array([near]))
+    assert pb.history_len == 1
+    with pytest.raises(ddafs.DdafsError):
+        pb.update_blocked((0.05, 0.05))
+    assert len(pb) == 1 and pb.history_len == 1

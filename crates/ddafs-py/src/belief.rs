@@ -258,6 +258,23 @@ impl PyParticleBelief {
         Ok(d)
     }
 
+    /// Bayes update with a sweep blocked at its start (the tip already touched the object
+    /// there): keeps the poses whose object meets the tip's disc at `start`.
+    fn update_blocked<'py>(
+        &mut self,
+        py: Python<'py>,
+        start: &Bound<'py, PyAny>,
+    ) -> PyRes<Bound<'py, PyDict>> {
+        let p = convert::point(start, "start")?;
+        let inner = &mut self.inner;
+        let u = py.detach(|| inner.update_blocked(p)).map_err(to_py)?;
+        let d = PyDict::new(py);
+        d.set_item("in_reach", u.in_reach)?;
+        d.set_item("pruned", u.pruned)?;
+        d.set_item("remaining", u.remaining)?;
+        Ok(d)
+    }
+
     /// Records evidence the particles already reflect (e.g. S1's sweeps) without
     /// reweighting, for later resample-move steps.
     #[pyo3(signature = (sweep, contact=None))]

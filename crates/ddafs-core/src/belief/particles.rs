@@ -10,8 +10,8 @@ use crate::belief::grid::GridBelief;
 use crate::belief::weights::{deterministic_sum, max_value, normalized, CHUNK};
 use crate::error::{check_positive, DdafsError, Result};
 use crate::geometry::{AreaScratch, Bounds, ConvexPolygon, Sweep};
-use crate::math::{wrap_positive, wrap_to_period, Pose2, Real};
-use crate::models::contact::ContactModel;
+use crate::math::{wrap_positive, wrap_to_period, Point2, Pose2, Real};
+use crate::models::contact::{ContactModel, PreparedContact};
 use crate::models::swept_area::{max_sweepable_area, NoContactModel, SweptAreaModel};
 use crate::models::Contact;
 
@@ -29,28 +29,54 @@ pub struct Evidence {
     pub contact: Option<Contact>,
     /// `A_max(τ)` of the sweep.
     pub a_max: Real,
+    /// The tip was blocked at the start: the disc `sweep` touches the object.
+    pub blocked: bool,
+    prepared: Option<PreparedContact>,
 }
 
 impl Evidence {
+    /// Evidence of a sweep, its contact (if any) and whether it was blocked at its start.
+    pub fn new(
+        sweep: Sweep,
+        contact: Option<Contact>,
+        a_max: Real,
+        blocked: bool,
+        model: &ContactModel,
+    ) -> Self {
+        Self {
+            sweep,
+            contact,
+            a_max,
+            blocked,
+            prepared: contact.map(|c| model.prepare(&c)),
+        }
+    }
+
     /// `ln P(m | q)` of this evidence (Eq. 11–13 and 15) for the pose `(x, y, yaw)` with
-    /// `cos(yaw)` and `sin(yaw)`.
+    /// `cos(yaw)` and `sin(yaw)`. A blocked start counts as a contact of the disc at the
+    /// start (Eq. 12, `P(C | A_int)`), with no point or normal.
     #[inline]
     pub fn log_likelihood(
         &self,
         shape: &ConvexPolygon,
-        model: &ContactModel,
         nc: &NoContactModel,
         (x, y, yaw, c, s): (Real, Real, Real, Real, Real),
         scr: &mut AreaScratch,
     ) -> Real {
         let m = SweptAreaModel::with_a_max(shape, &self.sweep, self.a_max);
+        if self.blocked {
+            if !m.in_reach(x, y) {
+                return Real::NEG_INFINITY;
+            }
+            let a = m.area(x, y, c, s, scr);
+            return nc.contact_log_likelihood(a, self.a_max);
+        }
         let mut v = 0.0;
         if m.in_reach(x, y) {
             v += m.no_contact_log_likelihood_in_reach(nc, x, y, c, s, scr);
         }
-        if let Some(contact) = &self.contact {
-            let pc = model.prepare(contact);
-            v += ContactModel::log_likelihood_prepared(shape, &pc, x, y, yaw, c, s);
+        if let Some(pc) = &self.prepared {
+            v += ContactModel::log_likelihood_prepared(shape, pc, x, y, yaw, c, s);
         }
         v
     }
@@ -335,15 +361,40 @@ impl ParticleBelief {
     pub fn update(&mut self, sweep: &Sweep, contact: Option<&Contact>) -> Result<UpdateSummary> {
         self.check_radius(sweep)?;
         let a_max = self.a_max(sweep);
-        let model = SweptAreaModel::with_a_max(&self.shape, sweep, a_max);
-        let prepared = contact.map(|c| self.contact_model.prepare(c));
+        let evidence = Evidence::new(*sweep, contact.copied(), a_max, false, &self.contact_model);
+        let operation = if contact.is_some() {
+            "a contact particle update"
+        } else {
+            "a no-contact particle update"
+        };
+        self.incorporate(evidence, operation)
+    }
+
+    /// Bayes update with a sweep that was blocked at its start (the tip already touched the
+    /// object there): the disc at the start must meet the object, weighed as a contact of
+    /// that disc (Eq. 12 under the linear model). Errors and atomicity as for
+    /// [`update`](Self::update).
+    pub fn update_blocked(&mut self, start: Point2) -> Result<UpdateSummary> {
+        let disc = Sweep::disc(start, self.radius)?;
+        let a_max = self.a_max(&disc);
+        let evidence = Evidence::new(disc, None, a_max, true, &self.contact_model);
+        self.incorporate(evidence, "a blocked-start particle update")
+    }
+
+    fn incorporate(
+        &mut self,
+        evidence: Evidence,
+        operation: &'static str,
+    ) -> Result<UpdateSummary> {
         let n = self.len();
+        let model = SweptAreaModel::with_a_max(&self.shape, &evidence.sweep, evidence.a_max);
         let mut out = std::mem::take(&mut self.scratch);
         out.resize(n, 0.0);
         let mut out_ll = std::mem::take(&mut self.scratch_ll);
         out_ll.resize(n, 0.0);
         let shape = &self.shape;
         let nc = &self.no_contact;
+        let e = &evidence;
         let (xs, ys, yaws, cs, ss, lw) = (
             &self.x,
             &self.y,
@@ -360,14 +411,10 @@ impl ParticleBelief {
             for (k, (o, oll)) in chunk.iter_mut().zip(chunk_ll.iter_mut()).enumerate() {
                 let i = base + k;
                 let (x, y, c, s) = (xs[i], ys[i], cs[i], ss[i]);
-                let mut v = 0.0;
                 if model.in_reach(x, y) {
                     reach += 1;
-                    v += model.no_contact_log_likelihood_in_reach(nc, x, y, c, s, scr);
                 }
-                if let Some(pc) = &prepared {
-                    v += ContactModel::log_likelihood_prepared(shape, pc, x, y, yaws[i], c, s);
-                }
+                let v = e.log_likelihood(shape, nc, (x, y, yaws[i], c, s), scr);
                 *oll = v;
                 *o = lw[i] + v;
             }
@@ -394,13 +441,7 @@ impl ParticleBelief {
         if !m.is_finite() {
             self.scratch = out;
             self.scratch_ll = out_ll;
-            return Err(DdafsError::WeightsVanished {
-                operation: if contact.is_some() {
-                    "a contact particle update"
-                } else {
-                    "a no-contact particle update"
-                },
-            });
+            return Err(DdafsError::WeightsVanished { operation });
         }
         // Cheap passes on this thread: waking the pool would cost more than the work.
         out.iter_mut().for_each(|v| *v -= m);
@@ -411,11 +452,7 @@ impl ParticleBelief {
             .zip(out_ll.iter())
             .for_each(|(a, b)| *a += b);
         self.scratch_ll = out_ll;
-        self.history.push(Evidence {
-            sweep: *sweep,
-            contact: contact.copied(),
-            a_max,
-        });
+        self.history.push(evidence);
         let pruned = self.prune();
         Ok(UpdateSummary {
             in_reach,
@@ -453,26 +490,16 @@ impl ParticleBelief {
     pub fn add_evidence(&mut self, sweep: &Sweep, contact: Option<&Contact>) -> Result<()> {
         self.check_radius(sweep)?;
         let a_max = self.a_max(sweep);
-        let e = Evidence {
-            sweep: *sweep,
-            contact: contact.copied(),
-            a_max,
-        };
+        let e = Evidence::new(*sweep, contact.copied(), a_max, false, &self.contact_model);
         let shape = &self.shape;
         let nc = &self.no_contact;
-        let model = self.contact_model;
+
         let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
         let add: Vec<Real> = (0..xs.len())
             .into_par_iter()
             .with_min_len(CHUNK)
             .map_init(AreaScratch::new, |scr, i| {
-                e.log_likelihood(
-                    shape,
-                    &model,
-                    nc,
-                    (xs[i], ys[i], yaws[i], cs[i], ss[i]),
-                    scr,
-                )
+                e.log_likelihood(shape, nc, (xs[i], ys[i], yaws[i], cs[i], ss[i]), scr)
             })
             .collect();
         self.log_lik.iter_mut().zip(&add).for_each(|(a, b)| *a += b);
@@ -690,6 +717,22 @@ mod tests {
         ));
         assert_eq!(b.poses(), before);
         assert_eq!(b.log_weights(), &[0.0]);
+    }
+
+    #[test]
+    fn a_blocked_start_keeps_only_poses_that_touch_it() {
+        let s = ConvexPolygon::rectangle(0.2, 0.1).unwrap();
+        let near = Pose2::new(0.5, 0.5, 0.0).unwrap();
+        let far = Pose2::new(0.5, 0.9, 0.0).unwrap();
+        let mut b = ParticleBelief::new(&s, &[near, far], 0.01, None, ContactModel::PAPER).unwrap();
+        let u = b.update_blocked(Point2::new(0.59, 0.5)).unwrap();
+        assert_eq!(u.pruned, 1);
+        assert_eq!(b.poses(), vec![near]);
+        assert!(b.history()[0].blocked);
+        // A start no particle touches is refused, and nothing changes.
+        assert!(b.update_blocked(Point2::new(0.1, 0.1)).is_err());
+        assert_eq!(b.len(), 1);
+        assert_eq!(b.history().len(), 1);
     }
 
     #[test]

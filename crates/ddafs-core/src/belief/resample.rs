@@ -204,7 +204,6 @@ impl ParticleBelief {
     /// Recomputes every particle's log-likelihood of the whole history.
     fn refresh_log_likelihoods(&mut self) {
         let shape = self.shape().clone();
-        let model = self.contact_model();
         let nc = self.no_contact_model();
         let history = &self.history;
         let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
@@ -215,7 +214,7 @@ impl ParticleBelief {
                 let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
                 history
                     .iter()
-                    .map(|e| e.log_likelihood(&shape, &model, &nc, q, scr))
+                    .map(|e| e.log_likelihood(&shape, &nc, q, scr))
                     .sum()
             })
             .collect();
@@ -228,7 +227,6 @@ impl ParticleBelief {
     /// the number of threads. Returns the acceptance rate.
     fn move_step(&mut self, l: &Matrix3<Real>, seed: u64) -> Real {
         let shape = self.shape().clone();
-        let model = self.contact_model();
         let nc = self.no_contact_model();
         let support = self.support();
         let history = &self.history;
@@ -247,7 +245,7 @@ impl ParticleBelief {
                 let (s, c) = yaw.sin_cos();
                 let mut ll = 0.0;
                 for e in history {
-                    ll += e.log_likelihood(&shape, &model, &nc, (x, y, yaw, c, s), scr);
+                    ll += e.log_likelihood(&shape, &nc, (x, y, yaw, c, s), scr);
                     if ll == Real::NEG_INFINITY {
                         return None;
                     }
@@ -393,13 +391,7 @@ mod tests {
             .iter()
             .map(|e| {
                 let qq = (q.x, q.y, q.yaw, cs, sn);
-                e.log_likelihood(
-                    b.shape(),
-                    &b.contact_model(),
-                    &b.no_contact_model(),
-                    qq,
-                    &mut scr,
-                )
+                e.log_likelihood(b.shape(), &b.no_contact_model(), qq, &mut scr)
             })
             .sum()
     }

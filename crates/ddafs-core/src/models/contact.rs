@@ -64,7 +64,7 @@ pub struct ContactModel {
 }
 
 /// A contact prepared for fast evaluation against many particles.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PreparedContact {
     px: Real,
     py: Real,

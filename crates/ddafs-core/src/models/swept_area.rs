@@ -186,6 +186,25 @@ impl NoContactModel {
         }
     }
 
+    /// `ln P(C | A_int)` of a contact of the sweep (Eq. 12 under the linear model,
+    /// `1 − exp(−A_int / A₀)` under the exponential one); `-inf` without overlap.
+    #[inline]
+    pub fn contact_log_likelihood(&self, a_int: Real, a_max: Real) -> Real {
+        if a_int <= 0.0 {
+            return Real::NEG_INFINITY;
+        }
+        match *self {
+            NoContactModel::Linear => {
+                if a_max <= 0.0 {
+                    0.0
+                } else {
+                    (a_int / a_max).min(1.0).ln()
+                }
+            }
+            NoContactModel::Exponential { area } => (-(-a_int / area).exp_m1()).ln(),
+        }
+    }
+
     /// Checks the parameter.
     pub fn validate(&self) -> crate::error::Result<()> {
         if let NoContactModel::Exponential { area } = *self {
@@ -373,6 +392,10 @@ mod tests {
             .validate()
             .is_err());
         assert!(exp.validate().is_ok());
+        assert_eq!(lin.contact_log_likelihood(0.0, 1.0), f64::NEG_INFINITY);
+        assert!((lin.contact_log_likelihood(0.25, 1.0) - 0.25f64.ln()).abs() < 1e-15);
+        let e = exp.contact_log_likelihood(0.01, 1.0);
+        assert!((e - (1.0 - (-1.0f64).exp()).ln()).abs() < 1e-15);
     }
 
     #[test]

@@ -374,6 +374,14 @@ impl Localizer {
             } => {
                 if obs.blocked {
                     self.pending = None;
+                    // The tip met the object at the start: that is evidence too. If no
+                    // particle can explain it, it is dropped (the belief is unchanged).
+                    if belief.update_blocked(obs.travelled.start()).is_err() {
+                        self.event(
+                            "blocked start inconsistent with every particle; ignored".into(),
+                        );
+                    }
+                    self.maybe_resample(&mut belief, count, &resampling);
                     if !policy.back_off() {
                         policy.advance();
                     }
