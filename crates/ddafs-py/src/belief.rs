@@ -1,5 +1,6 @@
 //! The estimators: `GridBelief` (S1) and `ParticleBelief` (S2).
 
+use ddafs_core::belief::UpdateSummary;
 use ddafs_core::models::NoContactModel;
 use ddafs_core::{Bounds, ContactModel, GridBelief, ParticleBelief, ResampleConfig};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
@@ -24,6 +25,15 @@ pub(crate) fn matrix<'py, const R: usize, const C: usize>(
     PyArray1::from_vec(py, flat)
         .reshape([R, C])
         .expect("R x C reshape")
+}
+
+/// An update summary as `{"in_reach", "pruned", "remaining"}`.
+fn summary_dict<'py>(py: Python<'py>, u: &UpdateSummary) -> PyRes<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("in_reach", u.in_reach)?;
+    d.set_item("pruned", u.pruned)?;
+    d.set_item("remaining", u.remaining)?;
+    Ok(d)
 }
 
 /// S1's estimator: a uniform grid over the table of the bounding circle's centre.
@@ -251,11 +261,7 @@ impl PyParticleBelief {
         let c = contact.map(|c| c.inner);
         let inner = &mut self.inner;
         let u = py.detach(|| inner.update(&s, c.as_ref())).map_err(to_py)?;
-        let d = PyDict::new(py);
-        d.set_item("in_reach", u.in_reach)?;
-        d.set_item("pruned", u.pruned)?;
-        d.set_item("remaining", u.remaining)?;
-        Ok(d)
+        summary_dict(py, &u)
     }
 
     /// Bayes update with a sweep blocked at its start (the tip already touched the object
@@ -268,11 +274,7 @@ impl PyParticleBelief {
         let p = convert::point(start, "start")?;
         let inner = &mut self.inner;
         let u = py.detach(|| inner.update_blocked(p)).map_err(to_py)?;
-        let d = PyDict::new(py);
-        d.set_item("in_reach", u.in_reach)?;
-        d.set_item("pruned", u.pruned)?;
-        d.set_item("remaining", u.remaining)?;
-        Ok(d)
+        summary_dict(py, &u)
     }
 
     /// Records evidence the particles already reflect (e.g. S1's sweeps) without

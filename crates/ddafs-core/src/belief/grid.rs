@@ -214,14 +214,7 @@ impl GridBelief {
     }
 
     fn check_radius(&self, sweep: &Sweep) -> Result<()> {
-        let r = sweep.radius();
-        if (r - self.radius).abs() > 1e-9 * self.radius {
-            return Err(DdafsError::RadiusMismatch {
-                sweep: r,
-                belief: self.radius,
-            });
-        }
-        Ok(())
+        crate::belief::weights::check_radius(sweep, self.radius)
     }
 
     /// Bayes update with one sweep (paper, V-C.2).

@@ -462,14 +462,7 @@ impl ParticleBelief {
     }
 
     fn check_radius(&self, sweep: &Sweep) -> Result<()> {
-        let r = sweep.radius();
-        if (r - self.radius).abs() > 1e-9 * self.radius {
-            return Err(DdafsError::RadiusMismatch {
-                sweep: r,
-                belief: self.radius,
-            });
-        }
-        Ok(())
+        crate::belief::weights::check_radius(sweep, self.radius)
     }
 
     /// The evidence incorporated so far: every update, and what

@@ -52,6 +52,18 @@ pub fn normalized(log_weights: &[Real]) -> Vec<Real> {
     w
 }
 
+/// Refuses a sweep whose radius differs from the belief's tip radius (relative 1e-9).
+pub fn check_radius(sweep: &crate::geometry::Sweep, radius: Real) -> crate::error::Result<()> {
+    let r = sweep.radius();
+    if (r - radius).abs() > 1e-9 * radius {
+        return Err(crate::error::DdafsError::RadiusMismatch {
+            sweep: r,
+            belief: radius,
+        });
+    }
+    Ok(())
+}
+
 /// Shannon entropy (nats) of normalised probabilities.
 pub fn entropy(p: &[Real]) -> Real {
     let term = |&v: &Real| if v > 0.0 { -v * v.ln() } else { 0.0 };
