@@ -112,6 +112,7 @@ def contact_likelihood(
     sigma_p: float,
     sigma_n: float,
     log: bool = False,
+    vertex_normals: bool = False,
 ) -> _F64Array: ...
 
 @final
@@ -163,6 +164,7 @@ class ParticleBelief:
         sigma_p: float = 0.005,
         sigma_n: float = ...,
         no_contact_area: Optional[float] = None,
+        vertex_normals: bool = False,
     ) -> "ParticleBelief": ...
     @staticmethod
     def from_grid(

@@ -465,3 +465,20 @@ def test_contact_likelihood_uses_the_pose(ref, rect):
     assert got[0] == pytest.approx(peak, rel=1e-9)
     assert got[1] == pytest.approx(peak, rel=1e-9)  # the rectangle is pi-symmetric
     assert got[2] < 1e-3 * peak
+
+
+def test_contact_likelihood_vertex_normals_accept_the_corner_cone():
+    """At a corner, vertex_normals compares the normal with the cone between the two faces."""
+    rect = ddafs.Rectangle(0.2, 0.1)
+    poses = np.array([[0.0, 0.0, 0.0]])
+    corner = ddafs.Contact((0.1, 0.05), (1.0, 1.0))
+    sp, sn = 0.005, math.radians(6)
+    peak = 1.0 / (2 * math.pi * sp * sn)
+    with_v = ddafs.contact_likelihood(rect, poses, corner, sp, sn, vertex_normals=True)[0]
+    faces = ddafs.contact_likelihood(rect, poses, corner, sp, sn)[0]
+    assert with_v == pytest.approx(peak, rel=1e-9)
+    assert faces == pytest.approx(peak * math.exp(-math.radians(45) ** 2 / (2 * sn**2)), rel=1e-9)
+    on_face = ddafs.Contact((0.1, 0.0), (1.0, 0.2))
+    a = ddafs.contact_likelihood(rect, poses, on_face, sp, sn, vertex_normals=True)
+    b = ddafs.contact_likelihood(rect, poses, on_face, sp, sn)
+    np.testing.assert_array_equal(a, b)

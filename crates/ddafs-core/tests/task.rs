@@ -39,8 +39,10 @@ fn the_paper_task_parses_and_round_trips() {
             count,
             handoff,
             no_contact,
+            vertex_normals,
             resampling,
         } => {
+            assert!(!vertex_normals);
             assert_eq!(*no_contact, ddafs_core::task::NoContactSpec::Linear);
             assert_eq!(*count, 2000);
             assert_eq!(*handoff, Handoff::Grid);

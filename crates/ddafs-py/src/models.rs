@@ -99,9 +99,11 @@ fn no_contact_likelihood<'py>(
 }
 
 /// P(C | q) of Eq. 15 (densities, normalising constants included) at each pose; with
-/// log=True, its logarithm.
+/// log=True, its logarithm; with vertex_normals=True, normals at a vertex are compared with
+/// the vertex's cone of normals.
 #[pyfunction]
-#[pyo3(signature = (shape, poses, contact, sigma_p, sigma_n, log=false))]
+#[pyo3(signature = (shape, poses, contact, sigma_p, sigma_n, log=false, vertex_normals=false))]
+#[allow(clippy::too_many_arguments)]
 fn contact_likelihood<'py>(
     py: Python<'py>,
     shape: &PyConvexPolygon,
@@ -110,8 +112,11 @@ fn contact_likelihood<'py>(
     sigma_p: f64,
     sigma_n: f64,
     log: bool,
+    vertex_normals: bool,
 ) -> PyRes<Bound<'py, PyArray1<f64>>> {
-    let model = ContactModel::new(sigma_p, sigma_n).map_err(to_py)?;
+    let model = ContactModel::new(sigma_p, sigma_n)
+        .map_err(to_py)?
+        .with_vertex_normals(vertex_normals);
     let q = convert::poses(poses, "poses")?;
     let c = contact.inner;
     let v = py.detach(|| {

@@ -85,6 +85,13 @@ impl ParticleBelief {
         let pc = contact.point();
         let ln_norm_p = -0.5 * (TAU).ln() - sp.ln();
         let ln_norm_n = -0.5 * (TAU).ln() - sn.ln();
+        let nv = faces.len();
+        // With vertex-aware normals, half the draws explain the contact by a vertex.
+        let vertex_mix = if model.vertex_normals() && normal_angle.is_some() {
+            0.5
+        } else {
+            0.0
+        };
         let mut poses = Vec::with_capacity(n);
         let mut log_w = Vec::with_capacity(n);
         // Draws whose centre falls where the grid rules the object out are rejected and
@@ -94,30 +101,45 @@ impl ParticleBelief {
         let mut draws = 0;
         while poses.len() < n && draws < max_draws {
             draws += 1;
-            // Face and offset: uniform on the perimeter.
-            let mut u = rng.random::<Real>() * perimeter;
-            let mut k = 0;
-            while k + 1 < faces.len() && u > faces[k].length {
-                u -= faces[k].length;
-                k += 1;
-            }
-            let f = faces[k];
-            let t = u.min(f.length);
-            let q = f.a + f.direction * t;
-            let yaw = match normal_angle {
-                Some(phi) => phi - f.normal_angle + na.sample(rng),
-                None => rng.random::<Real>() * TAU,
+            // A vertex (when vertex normals are on and a normal was measured), or a face
+            // and an offset along it, uniform on the perimeter.
+            let use_vertex = vertex_mix > 0.0 && rng.random::<Real>() < vertex_mix;
+            let (cx, cy, yaw) = if use_vertex {
+                let i = ((rng.random::<Real>() * nv as Real) as usize).min(nv - 1);
+                let prev = faces[(i + nv - 1) % nv];
+                let v = faces[i].a;
+                let phi = normal_angle.expect("vertex draws need a normal");
+                // The measured normal lies in the vertex's cone of normals.
+                let yaw = phi - prev.normal_angle - rng.random::<Real>() * prev.exterior;
+                let (s, c) = yaw.sin_cos();
+                let px = pc.x + nd.sample(rng);
+                let py = pc.y + nd.sample(rng);
+                (px - (c * v.x - s * v.y), py - (s * v.x + c * v.y), yaw)
+            } else {
+                let mut u = rng.random::<Real>() * perimeter;
+                let mut k = 0;
+                while k + 1 < faces.len() && u > faces[k].length {
+                    u -= faces[k].length;
+                    k += 1;
+                }
+                let f = faces[k];
+                let t = u.min(f.length);
+                let q = f.a + f.direction * t;
+                let yaw = match normal_angle {
+                    Some(phi) => phi - f.normal_angle + na.sample(rng),
+                    None => rng.random::<Real>() * TAU,
+                };
+                let delta = nd.sample(rng);
+                let (s, c) = yaw.sin_cos();
+                let nw = (
+                    c * f.normal.x - s * f.normal.y,
+                    s * f.normal.x + c * f.normal.y,
+                );
+                let px = pc.x + delta * nw.0;
+                let py = pc.y + delta * nw.1;
+                (px - (c * q.x - s * q.y), py - (s * q.x + c * q.y), yaw)
             };
-            let delta = nd.sample(rng);
             let (s, c) = yaw.sin_cos();
-            let nw = (
-                c * f.normal.x - s * f.normal.y,
-                s * f.normal.x + c * f.normal.y,
-            );
-            let px = pc.x + delta * nw.0;
-            let py = pc.y + delta * nw.1;
-            let cx = px - (c * q.x - s * q.y);
-            let cy = py - (s * q.x + c * q.y);
             let pose = Pose2 {
                 x: cx,
                 y: cy,
@@ -151,8 +173,29 @@ impl ParticleBelief {
                     };
                     g += e.exp();
                 }
+                let mut g = (1.0 - vertex_mix) * g / perimeter;
+                if vertex_mix > 0.0 {
+                    // Vertex components: the point offset (2-D Gaussian) and a yaw uniform
+                    // over the vertex's cone.
+                    let phi = normal_angle.expect("vertex draws need a normal");
+                    let mut gv = 0.0;
+                    for i in 0..nv {
+                        let prev = faces[(i + nv - 1) % nv];
+                        let v = faces[i].a;
+                        let mut d = phi - yaw - prev.normal_angle;
+                        d = crate::math::wrap_positive(d, TAU);
+                        if d > prev.exterior {
+                            continue;
+                        }
+                        let ex = lx - v.x;
+                        let ey = ly - v.y;
+                        let r2 = ex * ex + ey * ey;
+                        gv += (-0.5 * r2 / (sp * sp)).exp() / (TAU * sp * sp) / prev.exterior;
+                    }
+                    g += vertex_mix * gv / nv as Real;
+                }
                 let ll = model.log_likelihood(shape, &pose, contact);
-                let lg = (g / perimeter).ln();
+                let lg = g.ln();
                 if lg.is_finite() {
                     lp + ll - lg
                 } else {

@@ -22,6 +22,9 @@ pub struct Face {
     pub normal: Vector2,
     /// Angle of the outward normal, `atan2(normal.y, normal.x)`.
     pub normal_angle: Real,
+    /// The exterior angle at the face's end vertex `b`: the turn from this face's normal to
+    /// the next face's, in `(0, π)`. A sphere touching that vertex sees normals in between.
+    pub exterior: Real,
 }
 
 /// A simple convex polygon of positive area, given in its own (object) frame.
@@ -160,9 +163,15 @@ impl ConvexPolygon {
                     length,
                     normal,
                     normal_angle: normal.y.atan2(normal.x),
+                    exterior: 0.0,
                 }
             })
             .collect();
+        let mut faces = faces;
+        for i in 0..n {
+            let next = faces[(i + 1) % n].normal_angle;
+            faces[i].exterior = crate::math::wrap_positive(next - faces[i].normal_angle, TAU);
+        }
         let area = signed_area(&vertices);
         let centroid = centroid(&vertices, area);
         let bounding_radius = vertices.iter().map(|v| v.coords.norm()).fold(0.0, f64::max);

@@ -61,6 +61,9 @@ impl Contact {
 pub struct ContactModel {
     sigma_p: Real,
     sigma_n: Real,
+    /// Vertex-aware normals: at a vertex, any normal between the two faces' normals fits.
+    #[serde(default)]
+    vertex_normals: bool,
 }
 
 /// A contact prepared for fast evaluation against many particles.
@@ -72,6 +75,7 @@ pub struct PreparedContact {
     inv_2sp2: Real,
     inv_2sn2: Real,
     log_norm: Real,
+    vertex_normals: bool,
 }
 
 impl ContactModel {
@@ -79,6 +83,7 @@ impl ContactModel {
     pub const PAPER: ContactModel = ContactModel {
         sigma_p: 0.005,
         sigma_n: 6.0 * PI / 180.0,
+        vertex_normals: false,
     };
 
     /// A model with point noise `sigma_p` (metres) and normal noise `sigma_n` (radians).
@@ -86,7 +91,26 @@ impl ContactModel {
         Ok(Self {
             sigma_p: check_positive("sigma_p", sigma_p)?,
             sigma_n: check_positive("sigma_n", sigma_n)?,
+            vertex_normals: false,
         })
+    }
+
+    /// The same model with vertex-aware normals (`true`) or the paper's face normals.
+    ///
+    /// Eq. 15 compares the measured normal with the normal of the face nearest the point.
+    /// A spherical tip that touches a vertex, which is where a straight sweep first meets a
+    /// rotated polygon, measures a normal between the two faces' normals, which Eq. 15
+    /// penalises by up to half the exterior angle. With vertex normals, when the point's
+    /// nearest place on the face is its end vertex, the angular deviation is measured to
+    /// the cone of normals at that vertex instead (zero inside it).
+    pub fn with_vertex_normals(mut self, on: bool) -> Self {
+        self.vertex_normals = on;
+        self
+    }
+
+    /// Whether normals are vertex-aware.
+    pub fn vertex_normals(&self) -> bool {
+        self.vertex_normals
     }
 
     /// σ_P, metres.
@@ -114,6 +138,7 @@ impl ContactModel {
             inv_2sp2: 0.5 / (self.sigma_p * self.sigma_p),
             inv_2sn2: 0.5 / (self.sigma_n * self.sigma_n),
             log_norm,
+            vertex_normals: self.vertex_normals,
         }
     }
 
@@ -136,15 +161,25 @@ impl ContactModel {
         let ly = -sin_yaw * dx + cos_yaw * dy;
         let local_normal = pc.normal_angle.map(|phi| phi - yaw);
         let mut best = Real::NEG_INFINITY;
-        for f in shape.faces() {
+        let faces = shape.faces();
+        let m = faces.len();
+        for (k, f) in faces.iter().enumerate() {
             let wx = lx - f.a.x;
             let wy = ly - f.a.y;
-            let t = (wx * f.direction.x + wy * f.direction.y).clamp(0.0, f.length);
+            let t_raw = wx * f.direction.x + wy * f.direction.y;
+            let t = t_raw.clamp(0.0, f.length);
             let ex = wx - t * f.direction.x;
             let ey = wy - t * f.direction.y;
             let mut e = -(ex * ex + ey * ey) * pc.inv_2sp2;
             if let Some(phi) = local_normal {
-                let dn = wrap_angle_near(phi - f.normal_angle);
+                let dn = if pc.vertex_normals && t_raw >= f.length {
+                    cone_deviation(phi, f.normal_angle, f.exterior)
+                } else if pc.vertex_normals && t_raw <= 0.0 {
+                    let g = &faces[(k + m - 1) % m];
+                    cone_deviation(phi, g.normal_angle, g.exterior)
+                } else {
+                    wrap_angle_near(phi - f.normal_angle)
+                };
                 e -= dn * dn * pc.inv_2sn2;
             }
             if e > best {
@@ -165,6 +200,23 @@ impl ContactModel {
     /// `P(C | q)`, the density of Eq. 15 for one pose.
     pub fn likelihood(&self, shape: &ConvexPolygon, pose: &Pose2, contact: &Contact) -> Real {
         self.log_likelihood(shape, pose, contact).exp()
+    }
+}
+
+/// Angular distance from `phi` to the arc of normals `[start, start + width]` (zero inside).
+#[inline]
+fn cone_deviation(phi: Real, start: Real, width: Real) -> Real {
+    let mut d = phi - start;
+    while d < 0.0 {
+        d += std::f64::consts::TAU;
+    }
+    while d >= std::f64::consts::TAU {
+        d -= std::f64::consts::TAU;
+    }
+    if d <= width {
+        0.0
+    } else {
+        (d - width).min(std::f64::consts::TAU - d)
     }
 }
 
@@ -209,6 +261,44 @@ mod tests {
         let c = Contact::new(Point2::new(0.0, 0.1), Some(Vector2::new(0.0, 1.0))).unwrap();
         let peak = 1.0 / (2.0 * PI * m.sigma_p() * m.sigma_n());
         assert!((m.likelihood(&r, &q, &c) / peak - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn vertex_normals_accept_the_normals_between_two_faces() {
+        let r = ConvexPolygon::rectangle(0.2, 0.1).unwrap();
+        let q = Pose2::new(0.0, 0.0, 0.0).unwrap();
+        // A tip touching the (+x, +y) corner from the diagonal measures a 45° normal.
+        let n = Vector2::new(1.0, 1.0);
+        let c = Contact::new(Point2::new(0.1, 0.05), Some(n)).unwrap();
+        let faces_only = ContactModel::PAPER;
+        let vertex = ContactModel::PAPER.with_vertex_normals(true);
+        let peak = 1.0 / (2.0 * PI * faces_only.sigma_p() * faces_only.sigma_n());
+        assert!((vertex.likelihood(&r, &q, &c) / peak - 1.0).abs() < 1e-9);
+        // Eq. 15 as published sees a 45° deviation.
+        let dev: f64 = 45f64.to_radians();
+        let expect = (-(dev * dev) / (2.0 * faces_only.sigma_n().powi(2))).exp();
+        assert!((faces_only.likelihood(&r, &q, &c) / peak - expect).abs() < 1e-9);
+        // Off the cone, the deviation is to its nearer edge: a -30° normal at that corner
+        // is 30° from the +x face's normal.
+        let c2 = Contact::new(
+            Point2::new(0.1, 0.05),
+            Some(Vector2::new(
+                30f64.to_radians().cos(),
+                -(30f64.to_radians().sin()),
+            )),
+        )
+        .unwrap();
+        let dev2: f64 = 30f64.to_radians();
+        let expect2 = (-(dev2 * dev2) / (2.0 * faces_only.sigma_n().powi(2))).exp();
+        assert!((vertex.likelihood(&r, &q, &c2) / peak - expect2).abs() < 1e-9);
+        // On a face the two agree.
+        let c3 = Contact::new(Point2::new(0.1, 0.0), Some(Vector2::new(1.0, 0.1))).unwrap();
+        assert_eq!(
+            vertex.log_likelihood(&r, &q, &c3),
+            faces_only.log_likelihood(&r, &q, &c3)
+        );
+        assert!(cone_deviation(0.1, 0.0, 0.2) == 0.0);
+        assert!((cone_deviation(-0.1, 0.0, 0.2) - 0.1).abs() < 1e-12);
     }
 
     #[test]

@@ -478,6 +478,7 @@ impl Localizer {
             count,
             handoff,
             no_contact,
+            vertex_normals,
             resampling,
         } = sub.estimator
         else {
@@ -486,7 +487,7 @@ impl Localizer {
                 reason: format!("subtasks[{next}].estimator: expected particles after the grid"),
             });
         };
-        let model = self.contact_model;
+        let model = self.contact_model.with_vertex_normals(vertex_normals);
         let nc = match no_contact {
             NoContactSpec::Linear => NoContactModel::Linear,
             NoContactSpec::Exponential(k) => NoContactModel::Exponential {

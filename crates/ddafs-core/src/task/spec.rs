@@ -190,6 +190,10 @@ pub enum EstimatorSpec {
         /// How a sweep without contact weighs them.
         #[serde(default)]
         no_contact: NoContactSpec,
+        /// Vertex-aware contact normals ([`ContactModel::with_vertex_normals`](crate::ContactModel::with_vertex_normals));
+        /// the paper's Eq. 15 compares with face normals only.
+        #[serde(default)]
+        vertex_normals: bool,
         /// Resampling.
         #[serde(default)]
         resampling: ResamplingSpec,
@@ -361,6 +365,7 @@ impl TaskSpec {
                 count,
                 handoff,
                 no_contact,
+                vertex_normals,
                 resampling,
             } = &mut s.estimator
             {
@@ -368,6 +373,7 @@ impl TaskSpec {
                 if paper_mode {
                     *handoff = Handoff::Grid;
                     *no_contact = NoContactSpec::Linear;
+                    *vertex_normals = false;
                     *resampling = ResamplingSpec::paper();
                 }
             }
