@@ -64,6 +64,21 @@ impl Evidence {
         scr: &mut AreaScratch,
     ) -> Real {
         let m = SweptAreaModel::with_a_max(shape, &self.sweep, self.a_max);
+        self.log_likelihood_in(&m, shape, nc, (x, y, yaw, c, s), scr)
+    }
+
+    /// As [`log_likelihood`](Self::log_likelihood) with the sweep's area model built once
+    /// by the caller (`SweptAreaModel::with_a_max(shape, &self.sweep, self.a_max)`), for
+    /// loops over many poses.
+    #[inline]
+    pub fn log_likelihood_in(
+        &self,
+        m: &SweptAreaModel<'_>,
+        shape: &ConvexPolygon,
+        nc: &NoContactModel,
+        (x, y, yaw, c, s): (Real, Real, Real, Real, Real),
+        scr: &mut AreaScratch,
+    ) -> Real {
         if self.blocked {
             if !m.in_reach(x, y) {
                 return Real::NEG_INFINITY;
@@ -411,10 +426,14 @@ impl ParticleBelief {
             for (k, (o, oll)) in chunk.iter_mut().zip(chunk_ll.iter_mut()).enumerate() {
                 let i = base + k;
                 let (x, y, c, s) = (xs[i], ys[i], cs[i], ss[i]);
-                if model.in_reach(x, y) {
-                    reach += 1;
-                }
-                let v = e.log_likelihood(shape, nc, (x, y, yaws[i], c, s), scr);
+                let in_reach = model.in_reach(x, y);
+                reach += usize::from(in_reach);
+                // Out of reach, a free sweep says nothing: skip the evaluation.
+                let v = if in_reach || e.prepared.is_some() || e.blocked {
+                    e.log_likelihood_in(&model, shape, nc, (x, y, yaws[i], c, s), scr)
+                } else {
+                    0.0
+                };
                 *oll = v;
                 *o = lw[i] + v;
             }

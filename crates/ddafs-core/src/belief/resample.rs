@@ -5,8 +5,10 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::belief::particles::ParticleBelief;
+use crate::belief::particles::{Evidence, ParticleBelief};
 use crate::error::{check_finite, DdafsError, Result};
+use crate::geometry::ConvexPolygon;
+use crate::models::SweptAreaModel;
 use std::f64::consts::TAU;
 
 use rayon::prelude::*;
@@ -206,6 +208,7 @@ impl ParticleBelief {
         let shape = self.shape().clone();
         let nc = self.no_contact_model();
         let history = &self.history;
+        let models = area_models(&shape, history);
         let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
         let ll: Vec<Real> = (0..xs.len())
             .into_par_iter()
@@ -214,7 +217,8 @@ impl ParticleBelief {
                 let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
                 history
                     .iter()
-                    .map(|e| e.log_likelihood(&shape, &nc, q, scr))
+                    .zip(&models)
+                    .map(|(e, m)| e.log_likelihood_in(m, &shape, &nc, q, scr))
                     .sum()
             })
             .collect();
@@ -230,6 +234,7 @@ impl ParticleBelief {
         let nc = self.no_contact_model();
         let support = self.support();
         let history = &self.history;
+        let models = area_models(&shape, history);
         let (xs, ys, yaws, lls) = (&self.x, &self.y, &self.yaw, &self.log_lik);
         let moved: Vec<Option<(Real, Real, Real, Real)>> = (0..xs.len())
             .into_par_iter()
@@ -244,8 +249,8 @@ impl ParticleBelief {
                 }
                 let (s, c) = yaw.sin_cos();
                 let mut ll = 0.0;
-                for e in history {
-                    ll += e.log_likelihood(&shape, &nc, (x, y, yaw, c, s), scr);
+                for (e, m) in history.iter().zip(&models) {
+                    ll += e.log_likelihood_in(m, &shape, &nc, (x, y, yaw, c, s), scr);
                     if ll == Real::NEG_INFINITY {
                         return None;
                     }
@@ -268,6 +273,14 @@ impl ParticleBelief {
         }
         accepted as Real / self.len().max(1) as Real
     }
+}
+
+/// Each piece of evidence's area model, built once per pass over the particles.
+fn area_models<'a>(shape: &'a ConvexPolygon, history: &[Evidence]) -> Vec<SweptAreaModel<'a>> {
+    history
+        .iter()
+        .map(|e| SweptAreaModel::with_a_max(shape, &e.sweep, e.a_max))
+        .collect()
 }
 
 /// A counter-based generator (SplitMix64 over `seed`, particle index and draw count): each
