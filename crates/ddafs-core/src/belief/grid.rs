@@ -295,22 +295,7 @@ impl GridBelief {
             }
             killed
         };
-        // Small updates stay on this thread: waking the pool costs more than the work.
-        let killed: usize = if touched < PARALLEL_NODES {
-            scratch
-                .chunks_mut(nx)
-                .zip(this.log_w.chunks(nx))
-                .enumerate()
-                .map(row_fn)
-                .sum()
-        } else {
-            scratch
-                .par_chunks_mut(nx)
-                .zip(this.log_w.par_chunks(nx))
-                .enumerate()
-                .map(row_fn)
-                .sum()
-        };
+        let killed = map_rows(&mut scratch, &this.log_w, nx, touched, row_fn);
         if killed >= self.alive {
             self.scratch = scratch;
             return Err(DdafsError::WeightsVanished {
@@ -322,19 +307,10 @@ impl GridBelief {
                 row[lo..=hi].copy_from_slice(&src[lo..=hi]);
             }
         };
-        if touched < PARALLEL_NODES {
-            self.log_w
-                .chunks_mut(nx)
-                .zip(scratch.chunks(nx))
-                .enumerate()
-                .for_each(commit);
-        } else {
-            self.log_w
-                .par_chunks_mut(nx)
-                .zip(scratch.par_chunks(nx))
-                .enumerate()
-                .for_each(commit);
-        }
+        map_rows(&mut self.log_w, &scratch, nx, touched, |r| {
+            commit(r);
+            0
+        });
         self.scratch = scratch;
         self.alive -= killed;
         self.renormalize();
@@ -373,22 +349,7 @@ impl GridBelief {
             }
             alive
         };
-        // Small updates stay on this thread: waking the pool costs more than the work.
-        let alive: usize = if touched < PARALLEL_NODES {
-            scratch
-                .chunks_mut(nx)
-                .zip(this.log_w.chunks(nx))
-                .enumerate()
-                .map(row_fn)
-                .sum()
-        } else {
-            scratch
-                .par_chunks_mut(nx)
-                .zip(this.log_w.par_chunks(nx))
-                .enumerate()
-                .map(row_fn)
-                .sum()
-        };
+        let alive = map_rows(&mut scratch, &this.log_w, nx, touched, row_fn);
         if alive == 0 {
             self.scratch = scratch;
             return Err(DdafsError::WeightsVanished {
@@ -403,19 +364,10 @@ impl GridBelief {
             }
             None => row.fill(Real::NEG_INFINITY),
         };
-        if touched < PARALLEL_NODES {
-            self.log_w
-                .chunks_mut(nx)
-                .zip(scratch.chunks(nx))
-                .enumerate()
-                .for_each(commit);
-        } else {
-            self.log_w
-                .par_chunks_mut(nx)
-                .zip(scratch.par_chunks(nx))
-                .enumerate()
-                .for_each(commit);
-        }
+        map_rows(&mut self.log_w, &scratch, nx, touched, |r| {
+            commit(r);
+            0
+        });
         self.scratch = scratch;
         self.alive = alive;
         self.renormalize();
@@ -431,6 +383,28 @@ impl GridBelief {
                 self.log_w.par_iter_mut().for_each(|v| *v -= m);
             }
         }
+    }
+}
+
+/// Applies `f` to every row `(index, (row of out, row of src))` and sums what it returns, on
+/// this thread for small updates (waking the pool costs more than the work) and in parallel
+/// otherwise; integer sums, so the result does not depend on the thread count.
+fn map_rows<F>(out: &mut [Real], src: &[Real], nx: usize, touched: usize, f: F) -> usize
+where
+    F: Fn((usize, (&mut [Real], &[Real]))) -> usize + Sync + Send,
+{
+    if touched < PARALLEL_NODES {
+        out.chunks_mut(nx)
+            .zip(src.chunks(nx))
+            .enumerate()
+            .map(f)
+            .sum()
+    } else {
+        out.par_chunks_mut(nx)
+            .zip(src.par_chunks(nx))
+            .enumerate()
+            .map(f)
+            .sum()
     }
 }
 

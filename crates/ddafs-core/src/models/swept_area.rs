@@ -107,10 +107,11 @@ impl<'a> SweptAreaModel<'a> {
         sin_yaw: Real,
         scr: &mut AreaScratch,
     ) -> Real {
-        if !self.in_reach(x, y) {
+        if !self.in_reach(x, y) || self.a_max <= 0.0 {
             return 1.0;
         }
-        self.no_contact_likelihood_in_reach(x, y, cos_yaw, sin_yaw, scr)
+        let a = self.area_in_reach(x, y, cos_yaw, sin_yaw, scr);
+        (1.0 - a / self.a_max).clamp(0.0, 1.0)
     }
 
     /// `ln P(NC | q)` under `nc` for a pose already known to be in reach.
@@ -126,24 +127,6 @@ impl<'a> SweptAreaModel<'a> {
     ) -> Real {
         let a = self.area_in_reach(x, y, cos_yaw, sin_yaw, scr);
         nc.log_likelihood(a, self.a_max)
-    }
-
-    /// As [`no_contact_likelihood`](Self::no_contact_likelihood) for a pose already known to
-    /// be in reach ([`in_reach`](Self::in_reach)).
-    #[inline]
-    pub fn no_contact_likelihood_in_reach(
-        &self,
-        x: Real,
-        y: Real,
-        cos_yaw: Real,
-        sin_yaw: Real,
-        scr: &mut AreaScratch,
-    ) -> Real {
-        if self.a_max <= 0.0 {
-            return 1.0;
-        }
-        let a = self.area_in_reach(x, y, cos_yaw, sin_yaw, scr);
-        (1.0 - a / self.a_max).clamp(0.0, 1.0)
     }
 }
 

@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::belief::{GridBelief, GridPrior, ParticleBelief, ResampleConfig};
 use crate::error::{DdafsError, Result};
 use crate::geometry::{Bounds, ConvexPolygon, Sweep};
-use crate::math::{Point2, Pose2, Real};
+use crate::math::{Pose2, Real};
 use crate::models::{ContactModel, DepthModel, NoContactModel};
 use crate::observation::{GuardedSweep, Observation};
 use crate::planning::{OpenLoopPolicy, RasterPolicy};
@@ -609,11 +609,6 @@ impl Localizer {
     /// The search region.
     pub fn region(&self) -> Bounds {
         self.region
-    }
-
-    /// Where the tip is expected to start its next sweep, if one is planned.
-    pub fn pending_start(&self) -> Option<Point2> {
-        self.pending.map(|p| p.sweep.start())
     }
 }
 
