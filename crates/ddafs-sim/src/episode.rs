@@ -77,6 +77,24 @@ pub struct EpisodeRecord {
     /// The estimator refused an observation (every hypothesis would have been ruled out)
     /// and the episode ended there; the message says why.
     pub lost: Option<String>,
+    /// The simulated wrist wrench stream with the tip positions, at the control rate, when
+    /// the sensor produces one (the arm); empty for the ideal sensor.
+    pub wrenches: Vec<WrenchSample>,
+}
+
+/// One sample of the simulated wrist force-torque stream.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct WrenchSample {
+    /// Simulated time since the episode began, seconds.
+    pub t: f64,
+    /// Index of the sweep it belongs to.
+    pub sweep: usize,
+    /// Force at the wrist, sensor frame, newtons (as measured: with noise and bias).
+    pub force: [f64; 3],
+    /// Torque at the wrist, sensor frame, newton metres (as measured).
+    pub torque: [f64; 3],
+    /// The tip centre in the table frame, metres.
+    pub tip: [f64; 3],
 }
 
 impl EpisodeRecord {
@@ -205,6 +223,7 @@ pub fn run_episode_with(
         state: loc.subtask(),
         found,
         lost,
+        wrenches: robot.take_wrenches(),
     })
 }
 

@@ -13,7 +13,7 @@ pub mod world;
 
 pub use campaign::{run_campaign, CampaignConfig, CampaignSummary, CellSummary};
 pub use ddafs_core::Observation;
-pub use episode::{run_episode, run_episode_with, EpisodeRecord, SweepRecord};
+pub use episode::{run_episode, run_episode_with, EpisodeRecord, SweepRecord, WrenchSample};
 pub use ideal::IdealSensor;
 pub use robot::{IdealRobot, Robot};
 pub use scenario::{Scenario, SensorKind};

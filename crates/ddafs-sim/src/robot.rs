@@ -3,6 +3,7 @@
 use ddafs_core::{GuardedSweep, Observation, Result};
 use rand_chacha::ChaCha8Rng;
 
+use crate::episode::WrenchSample;
 use crate::ideal::IdealSensor;
 use crate::world::World;
 
@@ -15,6 +16,12 @@ pub trait Robot {
     /// Simulated time the sweep took, seconds (for records); 0 if unknown.
     fn last_duration(&self) -> f64 {
         0.0
+    }
+
+    /// Hands over the wrench stream recorded so far (the arm's FT samples); empty for
+    /// sensors without one.
+    fn take_wrenches(&mut self) -> Vec<WrenchSample> {
+        Vec::new()
     }
 }
 
