@@ -165,6 +165,7 @@ class ParticleBelief:
         sigma_n: float = ...,
         no_contact_area: Optional[float] = None,
         vertex_normals: bool = False,
+        stop_sigma: Optional[float] = None,
     ) -> "ParticleBelief": ...
     @staticmethod
     def from_grid(

@@ -551,3 +551,43 @@ def test_update_blocked_keeps_poses_touching_the_start(rect):
     with pytest.raises(ddafs.DdafsError):
         pb.update_blocked((0.05, 0.05))
     assert len(pb) == 1 and pb.history_len == 1
+
+
+def _box_signed_distance(local, half):
+    """Signed distance from object-frame points to a centred box (negative inside)."""
+    q = np.abs(local) - half
+    outside = np.hypot(np.maximum(q[:, 0], 0.0), np.maximum(q[:, 1], 0.0))
+    inside = np.minimum(np.maximum(q[:, 0], q[:, 1]), 0.0)
+    return outside + inside
+
+
+def test_stop_sigma_weighs_how_far_the_stopped_tip_is_from_touching(ref, rng, rect):
+    """With stop_sigma, a contact also multiplies by N(d(stop, object) - r; 0, stop_sigma^2)."""
+    sigma_p, sigma_n, sigma_s = 0.02, 0.3, 0.002
+    truth = np.array([0.4, 0.3, 0.5])
+    rot = ref.rotation(truth[2])
+    point = truth[:2] + rot @ np.array([0.03, 0.075])  # on the +y face
+    normal = rot @ np.array([0.0, 1.0])
+    start = point + 0.1 * normal
+    stop = point + R * normal
+    sweep = ddafs.Sweep(tuple(start), tuple(stop), R)
+    contact = ddafs.Contact(tuple(point), tuple(normal))
+    poses = _cluster(rng, 2000, truth, (0.01, 0.01, 0.1))
+    plain = ddafs.ParticleBelief(rect, poses, R, sigma_p=sigma_p, sigma_n=sigma_n)
+    with_stop = ddafs.ParticleBelief(rect, poses, R, sigma_p=sigma_p, sigma_n=sigma_n, stop_sigma=sigma_s)
+    plain.update(sweep, contact)
+    with_stop.update(sweep, contact)
+    p_plain, w_plain = ref.sort_particles(np.asarray(plain.poses), np.asarray(plain.weights))
+    p_stop, w_stop = ref.sort_particles(np.asarray(with_stop.poses), np.asarray(with_stop.weights))
+    np.testing.assert_array_equal(p_plain, p_stop)
+    # Reference: the stop's signed distance to each pose's box, in its frame.
+    d = np.asarray(stop)[None, :] - p_plain[:, :2]
+    c, s = np.cos(p_plain[:, 2]), np.sin(p_plain[:, 2])
+    local = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+    sd = _box_signed_distance(local, np.array([0.125, 0.075]))
+    want = w_plain * np.exp(-0.5 * ((sd - R) / sigma_s) ** 2)
+    np.testing.assert_allclose(w_stop, want / want.sum(), rtol=1e-7, atol=1e-300)
+    # The term sharpens the belief along the contact normal.
+    assert with_stop.effective_sample_size() < plain.effective_sample_size()
+    with pytest.raises(ddafs.DdafsError, match="stop_sigma"):
+        ddafs.ParticleBelief(rect, poses, R, stop_sigma=-1.0)

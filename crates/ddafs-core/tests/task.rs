@@ -40,9 +40,11 @@ fn the_paper_task_parses_and_round_trips() {
             handoff,
             no_contact,
             vertex_normals,
+            stop_sigma,
             resampling,
         } => {
             assert!(!vertex_normals);
+            assert_eq!(*stop_sigma, None);
             assert_eq!(*no_contact, ddafs_core::task::NoContactSpec::Linear);
             assert_eq!(*count, 2000);
             assert_eq!(*handoff, Handoff::Grid);

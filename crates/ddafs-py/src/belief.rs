@@ -174,7 +174,7 @@ pub struct PyParticleBelief {
 #[pymethods]
 impl PyParticleBelief {
     #[new]
-    #[pyo3(signature = (shape, poses, radius, weights=None, sigma_p=0.005, sigma_n=6.0_f64.to_radians(), no_contact_area=None, vertex_normals=false))]
+    #[pyo3(signature = (shape, poses, radius, weights=None, sigma_p=0.005, sigma_n=6.0_f64.to_radians(), no_contact_area=None, vertex_normals=false, stop_sigma=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         shape: &PyConvexPolygon,
@@ -185,12 +185,15 @@ impl PyParticleBelief {
         sigma_n: f64,
         no_contact_area: Option<f64>,
         vertex_normals: bool,
+        stop_sigma: Option<f64>,
     ) -> PyRes<Self> {
         let q = convert::poses(poses, "poses")?;
         let w = weights.map(|w| convert::vector(w, "weights")).transpose()?;
         let model = ContactModel::new(sigma_p, sigma_n)
             .map_err(to_py)?
-            .with_vertex_normals(vertex_normals);
+            .with_vertex_normals(vertex_normals)
+            .with_stop_sigma(stop_sigma)
+            .map_err(to_py)?;
         let nc = match no_contact_area {
             None => NoContactModel::Linear,
             Some(area) => NoContactModel::Exponential { area },

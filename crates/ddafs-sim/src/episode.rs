@@ -246,6 +246,24 @@ mod tests {
     }
 
     #[test]
+    fn handoff_keeps_a_pose_whose_grid_node_was_ruled_out() {
+        // The paper's grid spacing is nearly the short side, so the node of the cell that
+        // holds this centre is ruled out by the first raster row although the object
+        // itself is not touched by it. The hand-off must still find it, and the first
+        // contact must stay in the history that resample-move targets.
+        let task = TaskSpec::paper_rectangle(2000, false).unwrap();
+        let truth = Pose2::new(0.18333, 0.52389, 87.75f64.to_radians()).unwrap();
+        let scenario = Scenario::paper(1.0, truth).unwrap();
+        let rec = run_episode(&task, &scenario, 1).unwrap();
+        assert!(
+            rec.success,
+            "error {:.1} mm, {:.1}°",
+            rec.error_translation * 1e3,
+            rec.error_yaw.to_degrees()
+        );
+    }
+
+    #[test]
     fn object_off_the_table_is_refused() {
         let r = Scenario::paper(1.0, Pose2::new(0.98, 0.5, 0.0).unwrap());
         let e = r.unwrap_err().to_string();

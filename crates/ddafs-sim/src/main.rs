@@ -69,6 +69,12 @@ enum Command {
         /// Print one JSON document instead of tables.
         #[arg(long)]
         json: bool,
+        /// Run only the cells with these particle counts (comma-separated).
+        #[arg(long, value_delimiter = ',')]
+        particles: Vec<usize>,
+        /// Run only the cells of this mode (paper or ddafs).
+        #[arg(long)]
+        mode: Option<String>,
     },
 }
 
@@ -194,8 +200,24 @@ fn campaign(
     policy: &str,
     task: Option<std::path::PathBuf>,
     json: bool,
+    particles: &[usize],
+    mode: Option<&str>,
 ) -> Result<(), String> {
     let mut cells = preset_cells(preset, policy).map_err(|e| e.to_string())?;
+    if let Some(m) = mode {
+        if m != "paper" && m != "ddafs" {
+            return Err(format!("--mode {m:?}: expected paper or ddafs"));
+        }
+        cells.retain(|c| c.mode == m);
+    }
+    if !particles.is_empty() {
+        cells.retain(|c| particles.contains(&c.particles));
+        if cells.is_empty() {
+            return Err(format!(
+                "--particles {particles:?}: no cell of preset {preset} has these counts"
+            ));
+        }
+    }
     if let Some(p) = task {
         let base = load_task(&p)?;
         for c in &mut cells {
@@ -249,7 +271,19 @@ fn main() -> ExitCode {
             policy,
             task,
             json,
-        } => campaign(&preset, episodes, seed, threads, &policy, task, json),
+            particles,
+            mode,
+        } => campaign(
+            &preset,
+            episodes,
+            seed,
+            threads,
+            &policy,
+            task,
+            json,
+            &particles,
+            mode.as_deref(),
+        ),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -48,7 +48,7 @@ impl Evidence {
             contact,
             a_max,
             blocked,
-            prepared: contact.map(|c| model.prepare(&c)),
+            prepared: contact.map(|c| model.prepare_at_stop(&c, sweep.end(), sweep.radius())),
         }
     }
 

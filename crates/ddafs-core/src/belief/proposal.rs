@@ -26,7 +26,14 @@ pub enum GridPrior {
     /// The grid posterior's density (S1's bounding-circle evidence).
     Posterior,
     /// Only the grid's support: uniform where it has not ruled the object out.
+    ///
+    /// The support is judged at the nodes: a coarse grid (the paper's spacing is nearly
+    /// the short side) can rule out a node whose cell still holds the true centre.
     Support,
+    /// Only the grid's region (the initial uncertainty): the node values are ignored. Exact
+    /// when every sweep the grid saw near the contact is then applied with the polygon
+    /// model, since a sweep far from the contact says nothing about poses that explain it.
+    Region,
 }
 
 impl ParticleBelief {
@@ -66,6 +73,22 @@ impl ParticleBelief {
         n: usize,
         model: ContactModel,
         prior_use: GridPrior,
+        rng: &mut R,
+    ) -> Result<Self> {
+        Self::draw_on_contact(grid, contact, n, model, prior_use, true, rng)
+    }
+
+    /// The proposal of [`from_grid_and_contact_with`](Self::from_grid_and_contact_with);
+    /// without `weigh_contact`, the weights leave out the contact's likelihood, for a
+    /// caller that then applies the contact as an update (which also records it in the
+    /// history that resample-move targets).
+    pub(crate) fn draw_on_contact<R: Rng + ?Sized>(
+        grid: &GridBelief,
+        contact: &Contact,
+        n: usize,
+        model: ContactModel,
+        prior_use: GridPrior,
+        weigh_contact: bool,
         rng: &mut R,
     ) -> Result<Self> {
         if n == 0 {
@@ -146,9 +169,10 @@ impl ParticleBelief {
                 yaw: crate::math::wrap_positive(yaw, TAU),
             };
             let lp = match grid.cell_index(&Point2::new(cx, cy)) {
+                Some(_) if prior_use == GridPrior::Region => 0.0,
                 Some(i) if prior[i] > 0.0 => match prior_use {
                     GridPrior::Posterior => (prior[i] / cell_area).ln(),
-                    GridPrior::Support => 0.0,
+                    GridPrior::Support | GridPrior::Region => 0.0,
                 },
                 _ => Real::NEG_INFINITY,
             };
@@ -194,7 +218,11 @@ impl ParticleBelief {
                     }
                     g += vertex_mix * gv / nv as Real;
                 }
-                let ll = model.log_likelihood(shape, &pose, contact);
+                let ll = if weigh_contact {
+                    model.log_likelihood(shape, &pose, contact)
+                } else {
+                    0.0
+                };
                 let lg = g.ln();
                 if lg.is_finite() {
                     lp + ll - lg

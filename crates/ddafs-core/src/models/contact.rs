@@ -64,6 +64,19 @@ pub struct ContactModel {
     /// Vertex-aware normals: at a vertex, any normal between the two faces' normals fits.
     #[serde(default)]
     vertex_normals: bool,
+    /// Noise of the stop position, metres: with it, the tip's centre where the sweep
+    /// stopped must lie one tip radius from the object (see [`ContactModel::with_stop_sigma`]).
+    #[serde(default)]
+    stop_sigma: Option<Real>,
+}
+
+/// The stop-position term of a contact, prepared.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct PreparedStop {
+    sx: Real,
+    sy: Real,
+    radius: Real,
+    inv_2ss2: Real,
 }
 
 /// A contact prepared for fast evaluation against many particles.
@@ -76,6 +89,7 @@ pub struct PreparedContact {
     inv_2sn2: Real,
     log_norm: Real,
     vertex_normals: bool,
+    stop: Option<PreparedStop>,
 }
 
 impl ContactModel {
@@ -84,6 +98,7 @@ impl ContactModel {
         sigma_p: 0.005,
         sigma_n: 6.0 * PI / 180.0,
         vertex_normals: false,
+        stop_sigma: None,
     };
 
     /// A model with point noise `sigma_p` (metres) and normal noise `sigma_n` (radians).
@@ -92,7 +107,32 @@ impl ContactModel {
             sigma_p: check_positive("sigma_p", sigma_p)?,
             sigma_n: check_positive("sigma_n", sigma_n)?,
             vertex_normals: false,
+            stop_sigma: None,
         })
+    }
+
+    /// The same model with stop-position evidence of noise `sigma` (metres), or without it
+    /// (`None`, the paper's Eq. 15 alone).
+    ///
+    /// A guarded sweep stops where the tip first touches the object, and the robot knows
+    /// where its tip stopped far better than the contact point it infers from a wrench: the
+    /// stop position comes from the joint encoders, the contact point from the direction
+    /// of a noisy force. With this term, a contact at the end of a sweep whose tip stopped
+    /// with its centre at s multiplies Eq. 15 by `N(d(s, O(q)) − r; 0, σ_s²)`, where
+    /// `d(s, O(q))` is the signed distance from s to the object at pose q (negative inside)
+    /// and r the tip radius: the stopped tip touches the object. σ_s covers the stop's
+    /// overshoot and the arm's positioning error.
+    pub fn with_stop_sigma(mut self, sigma: Option<Real>) -> Result<Self> {
+        if let Some(v) = sigma {
+            check_positive("stop_sigma", v)?;
+        }
+        self.stop_sigma = sigma;
+        Ok(self)
+    }
+
+    /// σ_s of the stop-position term, if it is on.
+    pub fn stop_sigma(&self) -> Option<Real> {
+        self.stop_sigma
     }
 
     /// The same model with vertex-aware normals (`true`) or the paper's face normals.
@@ -123,6 +163,28 @@ impl ContactModel {
         self.sigma_n
     }
 
+    /// As [`prepare`](Self::prepare), for a contact at the end of a sweep whose tip (of
+    /// radius `radius`) stopped with its centre at `stop`: with a stop σ set, the
+    /// stop-position term is included ([`with_stop_sigma`](Self::with_stop_sigma)).
+    pub fn prepare_at_stop(
+        &self,
+        contact: &Contact,
+        stop: Point2,
+        radius: Real,
+    ) -> PreparedContact {
+        let mut pc = self.prepare(contact);
+        if let Some(ss) = self.stop_sigma {
+            pc.stop = Some(PreparedStop {
+                sx: stop.x,
+                sy: stop.y,
+                radius,
+                inv_2ss2: 0.5 / (ss * ss),
+            });
+            pc.log_norm += -0.5 * (2.0 * PI).ln() - ss.ln();
+        }
+        pc
+    }
+
     /// Precomputes what does not depend on the particle (one `atan2` per contact).
     pub fn prepare(&self, contact: &Contact) -> PreparedContact {
         let ln_sqrt_2pi = 0.5 * (2.0 * PI).ln();
@@ -139,6 +201,7 @@ impl ContactModel {
             inv_2sn2: 0.5 / (self.sigma_n * self.sigma_n),
             log_norm,
             vertex_normals: self.vertex_normals,
+            stop: None,
         }
     }
 
@@ -186,6 +249,14 @@ impl ContactModel {
                 best = e;
             }
         }
+        if let Some(st) = &pc.stop {
+            let dx = st.sx - x;
+            let dy = st.sy - y;
+            let lx = cos_yaw * dx + sin_yaw * dy;
+            let ly = -sin_yaw * dx + cos_yaw * dy;
+            let e = signed_distance(faces, lx, ly) - st.radius;
+            best -= e * e * st.inv_2ss2;
+        }
         // Squared distances beyond ~1e154 m overflow; keep the log form finite.
         best.max(-Real::MAX) + pc.log_norm
     }
@@ -200,6 +271,29 @@ impl ContactModel {
     /// `P(C | q)`, the density of Eq. 15 for one pose.
     pub fn likelihood(&self, shape: &ConvexPolygon, pose: &Pose2, contact: &Contact) -> Real {
         self.log_likelihood(shape, pose, contact).exp()
+    }
+}
+
+/// Signed distance from the object-frame point `(lx, ly)` to a convex polygon given by its
+/// faces: the distance to the boundary outside, minus the depth inside.
+#[inline]
+fn signed_distance(faces: &[crate::geometry::Face], lx: Real, ly: Real) -> Real {
+    let mut max_h = Real::NEG_INFINITY;
+    let mut min_d2 = Real::INFINITY;
+    for f in faces {
+        let wx = lx - f.a.x;
+        let wy = ly - f.a.y;
+        let h = wx * f.normal.x + wy * f.normal.y;
+        max_h = max_h.max(h);
+        let t = (wx * f.direction.x + wy * f.direction.y).clamp(0.0, f.length);
+        let ex = wx - t * f.direction.x;
+        let ey = wy - t * f.direction.y;
+        min_d2 = min_d2.min(ex * ex + ey * ey);
+    }
+    if max_h <= 0.0 {
+        max_h
+    } else {
+        min_d2.sqrt()
     }
 }
 
@@ -299,6 +393,47 @@ mod tests {
         );
         assert!(cone_deviation(0.1, 0.0, 0.2) == 0.0);
         assert!((cone_deviation(-0.1, 0.0, 0.2) - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn stop_term_wants_the_stopped_tip_to_touch_the_object() {
+        let r = ConvexPolygon::rectangle(0.2, 0.1).unwrap();
+        let q = Pose2::new(0.0, 0.0, 0.0).unwrap();
+        let radius = 0.0125;
+        let c = Contact::new(Point2::new(0.1, 0.0), Some(Vector2::new(1.0, 0.0))).unwrap();
+        let plain = ContactModel::PAPER;
+        let stop = plain.with_stop_sigma(Some(0.002)).unwrap();
+        assert_eq!(stop.stop_sigma(), Some(0.002));
+        let eval = |m: &ContactModel, s: Point2| {
+            let pc = m.prepare_at_stop(&c, s, radius);
+            ContactModel::log_likelihood_prepared(&r, &pc, 0.0, 0.0, 0.0, 1.0, 0.0)
+        };
+        // Without the term the stop position is ignored.
+        let touching = Point2::new(0.1 + radius, 0.0);
+        assert_eq!(eval(&plain, touching), plain.log_likelihood(&r, &q, &c));
+        assert_eq!(eval(&plain, Point2::new(0.5, 0.0)), eval(&plain, touching));
+        // With it, a touching stop costs only the normalising constant.
+        let norm = -0.5 * (2.0 * PI).ln() - 0.002f64.ln();
+        let base = plain.log_likelihood(&r, &q, &c);
+        assert!((eval(&stop, touching) - base - norm).abs() < 1e-9);
+        // 2 mm short of touching (outside) and 2 mm too deep (penetrating): one σ each.
+        for s in [
+            Point2::new(0.1 + radius + 0.002, 0.0),
+            Point2::new(0.1 + radius - 0.002, 0.0),
+        ] {
+            assert!((eval(&stop, s) - base - norm + 0.5).abs() < 1e-9, "{s:?}");
+        }
+        // A stop inside the object: the signed distance is negative (depth to the nearest
+        // face, 0.05 - 0.01 from the +y face), far from touching.
+        let inside = eval(&stop, Point2::new(0.0, 0.01));
+        let d: f64 = -0.04 - radius;
+        assert!((inside - base - norm + 0.5 * (d / 0.002).powi(2)).abs() < 1e-6);
+        // Beyond a corner, the distance is to the vertex.
+        let corner = Point2::new(0.1 + 0.009, 0.05 + 0.012);
+        let d = 0.015 - radius;
+        assert!((eval(&stop, corner) - base - norm + 0.5 * (d / 0.002).powi(2)).abs() < 1e-9);
+        assert!(plain.with_stop_sigma(Some(0.0)).is_err());
+        assert!(plain.with_stop_sigma(Some(f64::NAN)).is_err());
     }
 
     #[test]

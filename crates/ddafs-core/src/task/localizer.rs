@@ -479,6 +479,7 @@ impl Localizer {
             handoff,
             no_contact,
             vertex_normals,
+            stop_sigma,
             resampling,
         } = sub.estimator
         else {
@@ -487,7 +488,10 @@ impl Localizer {
                 reason: format!("subtasks[{next}].estimator: expected particles after the grid"),
             });
         };
-        let model = self.contact_model.with_vertex_normals(vertex_normals);
+        let model = self
+            .contact_model
+            .with_vertex_normals(vertex_normals)
+            .with_stop_sigma(stop_sigma)?;
         let nc = match no_contact {
             NoContactSpec::Linear => NoContactModel::Linear,
             NoContactSpec::Exponential(k) => NoContactModel::Exponential {
@@ -508,12 +512,15 @@ impl Localizer {
             Handoff::Contact => {
                 // Drawn on the contact set within the grid's support; S1's sweeps near the
                 // contact then weigh the particles with the exact polygon model.
-                ParticleBelief::from_grid_and_contact_with(
+                // The contact is applied as an update rather than in the proposal weights,
+                // so that it enters the history that resample-move targets.
+                ParticleBelief::draw_on_contact(
                     grid,
                     contact,
                     count,
                     model,
-                    GridPrior::Support,
+                    GridPrior::Region,
+                    false,
                     &mut self.rng,
                 )
                 .and_then(|b| b.with_no_contact_model(nc))
@@ -521,7 +528,7 @@ impl Localizer {
                     for s in &near {
                         b.update(s, None)?;
                     }
-                    b.update(&obs.travelled, None)?;
+                    b.update(&obs.travelled, Some(contact))?;
                     Ok(b)
                 })
             }

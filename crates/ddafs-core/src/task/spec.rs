@@ -194,6 +194,11 @@ pub enum EstimatorSpec {
         /// the paper's Eq. 15 compares with face normals only.
         #[serde(default)]
         vertex_normals: bool,
+        /// Stop-position evidence: the noise, metres, of where the tip stopped at a contact
+        /// ([`ContactModel::with_stop_sigma`](crate::ContactModel::with_stop_sigma)); absent
+        /// in the paper, whose Eq. 15 uses the measured contact point only.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        stop_sigma: Option<Real>,
         /// Resampling.
         #[serde(default)]
         resampling: ResamplingSpec,
@@ -366,6 +371,7 @@ impl TaskSpec {
                 handoff,
                 no_contact,
                 vertex_normals,
+                stop_sigma,
                 resampling,
             } = &mut s.estimator
             {
@@ -374,6 +380,7 @@ impl TaskSpec {
                     *handoff = Handoff::Grid;
                     *no_contact = NoContactSpec::Linear;
                     *vertex_normals = false;
+                    *stop_sigma = None;
                     *resampling = ResamplingSpec::paper();
                 }
             }
@@ -434,12 +441,16 @@ impl TaskSpec {
                         count,
                         resampling,
                         no_contact,
+                        stop_sigma,
                         ..
                     },
                     GeometricModel::Polygon,
                 ) => {
                     if let NoContactSpec::Exponential(k) = no_contact {
                         pos(&f("estimator.no_contact.exponential"), *k)?;
+                    }
+                    if let Some(v) = stop_sigma {
+                        pos(&f("estimator.stop_sigma"), *v)?;
                     }
                     if *count == 0 {
                         return Err(spec_error(
