@@ -125,9 +125,14 @@ fn execute(action: &GuardedSweep, shape: &ConvexPolygon, truth: &Pose2) -> Obser
 }
 
 fn run(truth: Pose2, seed: u64, particles: usize) -> (Localizer, usize) {
+    run_policy(truth, seed, particles, "open-loop")
+}
+
+fn run_policy(truth: Pose2, seed: u64, particles: usize, policy: &str) -> (Localizer, usize) {
     let shape = ConvexPolygon::rectangle(0.25, 0.15).unwrap();
     let table = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
-    let task = TaskSpec::paper_rectangle(particles, false).unwrap();
+    let mut task = TaskSpec::paper_rectangle(particles, false).unwrap();
+    task.set_policy(policy).unwrap();
     let mut loc = Localizer::new(&task, &shape, table, seed).unwrap();
     let mut n = 0;
     while let Some(a) = loc.next_action() {
@@ -178,4 +183,55 @@ fn an_object_off_the_region_is_not_found() {
     assert_eq!(loc.subtask(), SubtaskState::NotFound);
     assert_eq!(n, 13);
     assert!(loc.estimate().yaw.is_none());
+}
+
+#[test]
+fn the_info_policy_localises_and_reports_its_reward_terms() {
+    let truth = Pose2::new(0.38, 0.57, 2.1).unwrap();
+    let (loc, n) = run_policy(truth, 5, 2000, "info");
+    assert_eq!(loc.subtask(), SubtaskState::Finished);
+    let e = loc.estimate();
+    assert!((e.x - truth.x).hypot(e.y - truth.y) < 0.005, "{e:?}");
+    let yaw = e.yaw.unwrap();
+    assert!(ddafs_core::math::wrap_to_period(yaw - truth.yaw, std::f64::consts::PI).abs() < 0.09);
+    let t = loc.last_choice().expect("the info policy chose a sweep");
+    assert!(t.information > 0.0 && t.reward.is_finite(), "{t:?}");
+    assert!(n < 40);
+    let (again, _) = run_policy(truth, 5, 2000, "info");
+    assert_eq!(again.estimate(), e);
+}
+
+#[test]
+fn info_policy_settings_are_validated_by_name() {
+    let info = PAPER_RECTANGLE_TOML.replace(
+        "policy = { kind = \"open-loop\", standoff = { short_side = 0.7 }, depth = { bounding_radius = 2.0 } }",
+        "policy = { kind = \"info\", standoff = { short_side = 0.7 }, depth = { bounding_radius = 2.0 }, offsets = [-0.25, 0.0, 0.25], angles_deg = [-20.0, 0.0, 20.0], weights = { information = 1.0, motion = 0.3, computation = 0.0 }, motion_cost = { kind = \"time\", speed = 0.1, acceleration = 0.5 } }",
+    );
+    assert_ne!(info, PAPER_RECTANGLE_TOML, "the policy line was replaced");
+    let t = TaskSpec::from_toml_str(&info).unwrap();
+    match &t.subtasks[1].policy {
+        ddafs_core::task::PolicySpec::Info(p) => {
+            assert_eq!(p.offsets.len(), 3);
+            assert_eq!(p.weights.motion, 0.3);
+        }
+        other => panic!("{other:?}"),
+    }
+    let e = err_of(&info.replace("motion = 0.3", "motion = -0.3"));
+    assert!(
+        e.contains("subtasks[1].policy") && e.contains("weights.motion"),
+        "{e}"
+    );
+    let e = err_of(&info.replace("angles_deg = [-20.0", "angles_deg = [-95.0"));
+    assert!(e.contains("angles"), "{e}");
+    let e = err_of(&info.replace("speed = 0.1", "speed = 0.0"));
+    assert!(e.contains("motion_cost.speed"), "{e}");
+    let e = err_of(&info.replace("offsets = [", "bogus = 1, offsets = ["));
+    assert!(e.contains("bogus"), "{e}");
+    let mut t = TaskSpec::paper_rectangle(1000, false).unwrap();
+    t.set_policy("info").unwrap();
+    assert_eq!(t.subtasks[1].policy.name(), "info");
+    t.set_policy("open-loop").unwrap();
+    assert_eq!(t.subtasks[1].policy.name(), "open-loop");
+    let e = t.set_policy("random").unwrap_err().to_string();
+    assert!(e.contains("random"), "{e}");
 }

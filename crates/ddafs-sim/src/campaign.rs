@@ -262,10 +262,10 @@ pub fn preset_cells(preset: &str, policy: &str) -> Result<Vec<Cell>> {
             })
         }
     };
-    if policy != "open-loop" {
+    if policy != "open-loop" && policy != "info" {
         return Err(ddafs_core::DdafsError::InvalidArgument {
             name: "policy",
-            reason: format!("unknown policy {policy:?}; available: open-loop"),
+            reason: format!("unknown policy {policy:?}; available: open-loop, info"),
         });
     }
     let mut cells = Vec::new();
@@ -277,7 +277,11 @@ pub fn preset_cells(preset: &str, policy: &str) -> Result<Vec<Cell>> {
                     particles,
                     mode: mode.into(),
                     policy: policy.into(),
-                    task: TaskSpec::paper_rectangle(particles, paper)?,
+                    task: {
+                        let mut t = TaskSpec::paper_rectangle(particles, paper)?;
+                        t.set_policy(policy)?;
+                        t
+                    },
                     scenario: Scenario::paper(
                         table_m,
                         Pose2 {

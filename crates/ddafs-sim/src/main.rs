@@ -1,9 +1,9 @@
 //! `ddafs`: run a localisation episode you can watch, or the paper's simulation study.
 //!
 //! ```text
-//! ddafs demo [--seed S] [--task FILE] [--particles N] [--paper]
+//! ddafs demo [--seed S] [--task FILE] [--particles N] [--paper] [--policy open-loop|info]
 //! ddafs campaign --preset paper-fig8|paper-fig9 [--episodes N] [--seed S] [--threads T]
-//!                [--policy open-loop] [--task FILE] [--json]
+//!                [--policy open-loop|info] [--task FILE] [--json] [--particles N,..] [--mode M]
 //! ```
 
 use std::process::ExitCode;
@@ -41,6 +41,10 @@ enum Command {
         /// The paper's hand-off and pruning-only filter instead of ddafs's defaults.
         #[arg(long)]
         paper: bool,
+        /// S2 policy: open-loop (the paper's face sequence) or info (Eq. 1); the task's own
+        /// if not given.
+        #[arg(long)]
+        policy: Option<String>,
         /// True object pose x y yaw_deg.
         #[arg(long, num_args = 3, value_names = ["X", "Y", "YAW_DEG"], allow_negative_numbers = true)]
         pose: Option<Vec<f64>>,
@@ -59,9 +63,10 @@ enum Command {
         /// Worker threads (default: one per core).
         #[arg(long)]
         threads: Option<usize>,
-        /// S2 policy.
-        #[arg(long, default_value = "open-loop")]
-        policy: String,
+        /// S2 policy: open-loop (the paper's face sequence) or info (Eq. 1). With --task,
+        /// the task file's own policy unless given.
+        #[arg(long)]
+        policy: Option<String>,
         /// A task file replacing the paper's task in every cell; each cell still sets the
         /// particle count, and `paper` cells switch its particle filter to the paper's.
         #[arg(long)]
@@ -88,12 +93,16 @@ fn demo(
     task: Option<std::path::PathBuf>,
     particles: usize,
     paper: bool,
+    policy: Option<String>,
     pose: Option<Vec<f64>>,
 ) -> Result<(), String> {
-    let spec = match task {
+    let mut spec = match task {
         Some(p) => load_task(&p)?,
         None => TaskSpec::paper_rectangle(particles, paper).map_err(|e| e.to_string())?,
     };
+    if let Some(p) = &policy {
+        spec.set_policy(p).map_err(|e| e.to_string())?;
+    }
     let truth = match pose {
         Some(v) => Pose2::new(v[0], v[1], v[2].to_radians()).map_err(|e| e.to_string())?,
         None => Pose2 {
@@ -197,12 +206,14 @@ fn campaign(
     episodes: usize,
     seed: u64,
     threads: Option<usize>,
-    policy: &str,
+    policy: Option<&str>,
     task: Option<std::path::PathBuf>,
     json: bool,
     particles: &[usize],
     mode: Option<&str>,
 ) -> Result<(), String> {
+    let policy_given = policy;
+    let policy = policy.unwrap_or("open-loop");
     let mut cells = preset_cells(preset, policy).map_err(|e| e.to_string())?;
     if let Some(m) = mode {
         if m != "paper" && m != "ddafs" {
@@ -224,6 +235,12 @@ fn campaign(
             let mut t = base.clone();
             t.set_particles(c.particles, c.mode == "paper")
                 .map_err(|e| e.to_string())?;
+            if let Some(p) = policy_given {
+                t.set_policy(p).map_err(|e| e.to_string())?;
+            }
+            if let Some(last) = t.subtasks.last() {
+                c.policy = last.policy.name().into();
+            }
             c.task = t;
         }
     }
@@ -261,8 +278,9 @@ fn main() -> ExitCode {
             task,
             particles,
             paper,
+            policy,
             pose,
-        } => demo(seed, task, particles, paper, pose),
+        } => demo(seed, task, particles, paper, policy, pose),
         Command::Campaign {
             preset,
             episodes,
@@ -278,7 +296,7 @@ fn main() -> ExitCode {
             episodes,
             seed,
             threads,
-            &policy,
+            policy.as_deref(),
             task,
             json,
             &particles,

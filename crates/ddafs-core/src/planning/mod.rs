@@ -1,10 +1,27 @@
-//! Where to sweep next: the paper's pre-programmed policies.
+//! Where to sweep next: the paper's pre-programmed policies and the information-driven one.
 //!
 //! - [`raster`]: S1's spanning movement over the table (paper V-C.3).
 //! - [`open_loop`]: S2's face sequence relative to the current estimate (paper V-D.3).
+//! - [`impact`]: where a sweep would stop against one hypothesis (time of impact).
+//! - [`info_gain`]: the expected information gain of a sweep (Eq. 2).
+//! - [`candidates`]: the face-aimed candidate sweeps (Fig. 7).
+//! - [`reward`]: the greedy reward of Eq. 1 and its motion and computation costs.
+//! - [`info_policy`]: S2's information-driven policy (Eq. 1, horizon 1).
 
+pub mod candidates;
+pub mod impact;
+pub mod info_gain;
+pub mod info_policy;
 pub mod open_loop;
 pub mod raster;
+pub mod reward;
 
+pub use candidates::{Candidate, CandidateSet};
+pub use impact::{Impact, ImpactMethod, PreparedSweep};
+pub use info_gain::{
+    expected_information_gain, expected_information_gain_grid, GainConfig, GainReport,
+};
+pub use info_policy::{Choice, InfoPolicy};
 pub use open_loop::OpenLoopPolicy;
 pub use raster::RasterPolicy;
+pub use reward::{score, MotionCost, RewardTerms, RewardWeights};

@@ -12,10 +12,10 @@ use rand_chacha::ChaCha8Rng;
 use crate::belief::{GridBelief, GridPrior, ParticleBelief, ResampleConfig};
 use crate::error::{DdafsError, Result};
 use crate::geometry::{Bounds, ConvexPolygon, Sweep};
-use crate::math::{Pose2, Real};
+use crate::math::{Point2, Pose2, Real};
 use crate::models::{ContactModel, DepthModel, NoContactModel};
 use crate::observation::{GuardedSweep, Observation};
-use crate::planning::{OpenLoopPolicy, RasterPolicy};
+use crate::planning::{InfoPolicy, OpenLoopPolicy, RasterPolicy, RewardTerms};
 use crate::task::spec::{
     DepthModelSpec, EstimatorSpec, Handoff, MotionSpec, NoContactSpec, PolicySpec, ResamplingSpec,
     SubtaskSpec, TaskSpec, Trigger,
@@ -79,11 +79,38 @@ enum Stage {
     },
     Particles {
         belief: ParticleBelief,
-        policy: OpenLoopPolicy,
+        policy: S2Policy,
         count: usize,
         resampling: ResamplingSpec,
     },
     Done,
+}
+
+/// S2's policy: the paper's open-loop face sequence, or the information-driven choice.
+#[allow(clippy::large_enum_variant)]
+enum S2Policy {
+    OpenLoop(OpenLoopPolicy),
+    Info { policy: InfoPolicy, min_gain: Real },
+}
+
+impl S2Policy {
+    /// A sweep ran: the open-loop policy moves to its next face; the info policy resets
+    /// its standoff.
+    fn advance(&mut self) {
+        match self {
+            S2Policy::OpenLoop(p) => p.advance(),
+            S2Policy::Info { policy, .. } => policy.reset(),
+        }
+    }
+
+    /// The sweep was blocked at its start: plan again from farther out. False once the
+    /// standoff has grown past its limit.
+    fn back_off(&mut self) -> bool {
+        match self {
+            S2Policy::OpenLoop(p) => p.back_off(),
+            S2Policy::Info { policy, .. } => policy.back_off(),
+        }
+    }
 }
 
 /// Runs a [`TaskSpec`] for one object on one table: plans sweeps, takes their outcomes, and
@@ -103,6 +130,8 @@ pub struct Localizer {
     observations: usize,
     s1_sweeps: Vec<Sweep>,
     pending: Option<GuardedSweep>,
+    tip: Option<Point2>,
+    last_choice: Option<RewardTerms>,
     events: Vec<Event>,
     last_estimate: Option<Estimate>,
 }
@@ -135,6 +164,8 @@ impl Localizer {
             observations: 0,
             s1_sweeps: Vec::new(),
             pending: None,
+            tip: None,
+            last_choice: None,
             events: Vec::new(),
             last_estimate: None,
         };
@@ -218,6 +249,12 @@ impl Localizer {
         self.total_sweeps
     }
 
+    /// The reward terms (Eq. 1) of the sweep the information-driven policy chose last, if
+    /// it has chosen one.
+    pub fn last_choice(&self) -> Option<RewardTerms> {
+        self.last_choice
+    }
+
     /// S1's grid, while S1 runs.
     pub fn grid(&self) -> Option<&GridBelief> {
         match &self.stage {
@@ -251,9 +288,35 @@ impl Localizer {
         let r = self.spec.tip_radius;
         let sweep = match &self.stage {
             Stage::Grid { policy, .. } => policy.peek(r),
-            Stage::Particles { belief, policy, .. } => {
-                policy.plan(&self.shape, &belief.mean(), r).ok()
-            }
+            Stage::Particles { belief, policy, .. } => match policy {
+                S2Policy::OpenLoop(p) => p.plan(&self.shape, &belief.mean(), r).ok(),
+                S2Policy::Info { policy, min_gain } => {
+                    match policy.choose(belief, Some(&self.region), self.tip) {
+                        Ok(c) if c.terms.information >= *min_gain => {
+                            self.last_choice = Some(c.terms);
+                            Some(c.candidate.sweep)
+                        }
+                        Ok(c) => {
+                            let msg = format!(
+                                "no candidate sweep is expected to gain information (best {:.2e} nats)",
+                                c.terms.information
+                            );
+                            self.events.push(Event {
+                                sweep: self.total_sweeps,
+                                message: msg,
+                            });
+                            None
+                        }
+                        Err(e) => {
+                            self.events.push(Event {
+                                sweep: self.total_sweeps,
+                                message: format!("info policy: {e}"),
+                            });
+                            None
+                        }
+                    }
+                }
+            },
             Stage::Done => None,
         };
         match sweep {
@@ -292,11 +355,18 @@ impl Localizer {
         let sub = self.spec.subtasks[self.index].clone();
         let last = self.index + 1 == self.spec.subtasks.len();
         self.observations += 1;
+        // Where the tip is now, for the next sweep's motion cost.
+        let tip = if obs.blocked {
+            obs.travelled.start()
+        } else {
+            obs.travelled.end()
+        };
         let stage = std::mem::replace(&mut self.stage, Stage::Done);
         let result = self.observe_in(stage, &sub, last, obs);
         match result {
             Ok(stage) => {
                 self.stage = stage;
+                self.tip = Some(tip);
                 Ok(())
             }
             Err((stage, e)) => {
@@ -385,10 +455,11 @@ impl Localizer {
                     if !policy.back_off() {
                         policy.advance();
                     }
-                    self.event(format!(
-                        "S2 sweep towards face {} blocked: backing off",
-                        policy.face()
-                    ));
+                    let what = match &policy {
+                        S2Policy::OpenLoop(p) => format!("towards face {}", p.face()),
+                        S2Policy::Info { .. } => "chosen by information gain".into(),
+                    };
+                    self.event(format!("S2 sweep {what} blocked: backing off"));
                     return Ok(Stage::Particles {
                         belief,
                         policy,
@@ -557,6 +628,10 @@ impl Localizer {
             PolicySpec::OpenLoop { standoff, depth } => {
                 (standoff.resolve(&self.shape), depth.resolve(&self.shape))
             }
+            PolicySpec::Info(p) => (
+                p.standoff.resolve(&self.shape),
+                p.depth.resolve(&self.shape),
+            ),
             _ => (self.shape.short_side(), 2.0 * self.shape.bounding_radius()),
         };
         let from = self.spec.subtasks[next - 1].name.clone();
@@ -581,9 +656,16 @@ impl Localizer {
         self.sweeps = 0;
         self.contacts = 0;
         self.state = SubtaskState::Running { index: next };
+        let policy = match &sub.policy {
+            PolicySpec::Info(p) => S2Policy::Info {
+                policy: p.build(&self.shape, self.spec.sigma_p)?,
+                min_gain: p.min_gain,
+            },
+            _ => S2Policy::OpenLoop(OpenLoopPolicy::new(standoff, depth)),
+        };
         Ok(Stage::Particles {
             belief,
-            policy: OpenLoopPolicy::new(standoff, depth),
+            policy,
             count,
             resampling,
         })

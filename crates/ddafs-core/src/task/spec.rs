@@ -268,6 +268,128 @@ pub enum PolicySpec {
         /// How far past the estimated face the sweep runs.
         depth: Length,
     },
+    /// S2's information-driven policy (Eq. 1–3): among face-aimed candidates, the sweep
+    /// with the best expected information gain against motion and computation cost.
+    Info(InfoPolicySpec),
+}
+
+impl PolicySpec {
+    /// The policy's kind as written in task files: `raster`, `open-loop` or `info`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            PolicySpec::Raster { .. } => "raster",
+            PolicySpec::OpenLoop { .. } => "open-loop",
+            PolicySpec::Info(_) => "info",
+        }
+    }
+}
+
+/// Settings of the information-driven policy ([`crate::planning::InfoPolicy`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InfoPolicySpec {
+    /// Distance of a candidate's start outside the aimed face.
+    pub standoff: Length,
+    /// How far past the face a candidate runs.
+    pub depth: Length,
+    /// Aim points along each face, fractions of its length from the midpoint (paper: `[0]`).
+    #[serde(default = "default_offsets")]
+    pub offsets: Vec<Real>,
+    /// Approach angles from the inward normal, degrees (paper: `[0]`).
+    #[serde(default = "default_offsets")]
+    pub angles_deg: Vec<Real>,
+    /// The weights of Eq. 1.
+    #[serde(default)]
+    pub weights: crate::planning::RewardWeights,
+    /// How motion is costed: `{ kind = "length" }` or `{ kind = "time", speed, acceleration }`.
+    #[serde(default)]
+    pub motion_cost: crate::planning::MotionCost,
+    /// Width of the outcome bins along a sweep, metres; σ_P if absent.
+    #[serde(default)]
+    pub resolution: Option<Real>,
+    /// Noise of the observed contact position along a sweep, metres; σ_P if absent.
+    #[serde(default)]
+    pub noise: Option<Real>,
+    /// Candidates more likely than this to start inside the object are dropped.
+    #[serde(default = "default_max_blocked")]
+    pub max_blocked: Real,
+    /// Update cost per particle in reach, nanoseconds (for `C_c`; measured by the
+    /// `pf-update` bench).
+    #[serde(default = "default_per_element_ns")]
+    pub per_element_ns: Real,
+    /// Estimate the gain from at most this many particles (systematic sub-sample).
+    #[serde(default)]
+    pub max_hypotheses: Option<usize>,
+    /// How the time of impact is computed (`analytic` or `parry`).
+    #[serde(default)]
+    pub impact: crate::planning::ImpactMethod,
+    /// The subtask ends when no candidate is expected to gain this many nats.
+    #[serde(default = "default_min_gain")]
+    pub min_gain: Real,
+}
+
+fn default_offsets() -> Vec<Real> {
+    vec![0.0]
+}
+
+fn default_max_blocked() -> Real {
+    0.05
+}
+
+fn default_per_element_ns() -> Real {
+    90.0
+}
+
+fn default_min_gain() -> Real {
+    1e-3
+}
+
+impl InfoPolicySpec {
+    /// The paper's candidate set with ddafs's default weights, at `standoff` and `depth`.
+    pub fn paper(standoff: Length, depth: Length) -> Self {
+        Self {
+            standoff,
+            depth,
+            offsets: default_offsets(),
+            angles_deg: default_offsets(),
+            weights: Default::default(),
+            motion_cost: Default::default(),
+            resolution: None,
+            noise: None,
+            max_blocked: default_max_blocked(),
+            per_element_ns: default_per_element_ns(),
+            max_hypotheses: None,
+            impact: Default::default(),
+            min_gain: default_min_gain(),
+        }
+    }
+
+    /// The policy for `shape` with contact noise `sigma_p`. Errors name the bad field.
+    pub fn build(
+        &self,
+        shape: &ConvexPolygon,
+        sigma_p: Real,
+    ) -> Result<crate::planning::InfoPolicy> {
+        let gain = crate::planning::GainConfig {
+            resolution: self.resolution.unwrap_or(sigma_p),
+            noise: self.noise.unwrap_or(sigma_p),
+            method: self.impact,
+            max_hypotheses: self.max_hypotheses,
+        };
+        crate::planning::InfoPolicy::new(
+            crate::planning::CandidateSet {
+                standoff: self.standoff.resolve(shape),
+                depth: self.depth.resolve(shape),
+                offsets: self.offsets.clone(),
+                angles: self.angles_deg.iter().map(|a| a.to_radians()).collect(),
+            },
+            gain,
+            self.weights,
+            self.motion_cost,
+            self.max_blocked,
+            self.per_element_ns * 1e-9,
+        )
+    }
 }
 
 /// What moves the task on to the next subtask.
@@ -359,6 +481,36 @@ impl TaskSpec {
         let mut spec = Self::from_toml_str(PAPER_RECTANGLE_TOML)?;
         spec.set_particles(particles, paper_mode)?;
         Ok(spec)
+    }
+
+    /// Sets the policy of every particle subtask: `"open-loop"` (the paper's face sequence,
+    /// V-D.3) or `"info"` (Eq. 1, with the paper's candidate set and default weights),
+    /// keeping its standoff and depth. A policy already of that kind is kept as it is.
+    pub fn set_policy(&mut self, policy: &str) -> Result<()> {
+        for (i, s) in self.subtasks.iter_mut().enumerate() {
+            if !matches!(s.estimator, EstimatorSpec::Particles { .. }) {
+                continue;
+            }
+            let (standoff, depth) = match &s.policy {
+                PolicySpec::OpenLoop { standoff, depth } => (*standoff, *depth),
+                PolicySpec::Info(p) => (p.standoff, p.depth),
+                PolicySpec::Raster { .. } => continue,
+            };
+            s.policy = match (policy, &s.policy) {
+                ("open-loop", PolicySpec::OpenLoop { .. }) | ("info", PolicySpec::Info(_)) => {
+                    continue
+                }
+                ("open-loop", _) => PolicySpec::OpenLoop { standoff, depth },
+                ("info", _) => PolicySpec::Info(InfoPolicySpec::paper(standoff, depth)),
+                (other, _) => {
+                    return Err(spec_error(
+                        &format!("subtasks[{i}].policy"),
+                        format!("unknown policy {other:?}; expected \"open-loop\" or \"info\""),
+                    ))
+                }
+            };
+        }
+        self.validate()
     }
 
     /// Sets the particle count of every particle subtask and, with `paper_mode`, switches
@@ -499,11 +651,25 @@ impl TaskSpec {
                     standoff.validate(&f("policy.standoff"))?;
                     depth.validate(&f("policy.depth"))?;
                 }
+                (PolicySpec::Info(p), EstimatorSpec::Particles { .. }) => {
+                    p.standoff.validate(&f("policy.standoff"))?;
+                    p.depth.validate(&f("policy.depth"))?;
+                    if !(p.min_gain.is_finite() && p.min_gain >= 0.0) {
+                        return Err(spec_error(
+                            &f("policy.min_gain"),
+                            format!("must be non-negative, got {}", p.min_gain),
+                        ));
+                    }
+                    // Everything else is checked by building the policy for a unit shape.
+                    let unit = ConvexPolygon::rectangle(1.0, 1.0)?;
+                    p.build(&unit, self.sigma_p)
+                        .map_err(|e| spec_error(&f("policy"), e.to_string()))?;
+                }
                 (p, _) => {
                     return Err(spec_error(
                         &f("policy"),
                         format!(
-                            "{p:?} does not fit the estimator (grid: raster, particles: open-loop)"
+                            "{p:?} does not fit the estimator (grid: raster, particles: open-loop or info)"
                         ),
                     ));
                 }

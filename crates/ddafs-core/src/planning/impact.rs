@@ -1,0 +1,308 @@
+//! Where a guarded sweep would stop against one hypothesis of the object: the time of
+//! impact of the spherical tip moving along the sweep.
+//!
+//! The expected information gain (Eq. 2) needs, for every particle, the outcome the sweep
+//! would have if that particle were the truth. The tip (a disc of radius r) moving along the
+//! sweep first touches the object where its centre enters the polygon inflated by r. The
+//! analytic form here ray-casts the centre against the inflated polygon: each face offset by
+//! r along its outward normal and each vertex's circle of radius r. It agrees with parry's
+//! shape cast to rounding (tested), and costs a few tens of nanoseconds per particle.
+
+use parry2d_f64::query::{cast_shapes, ShapeCastOptions};
+use parry2d_f64::shape::Ball;
+
+use crate::geometry::{ConvexPolygon, Face, Sweep};
+use crate::math::{Real, Vector2};
+
+/// The outcome a guarded sweep would have against one pose of the object.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Impact {
+    /// The tip already touches the object at the start: the robot reports it blocked.
+    Blocked,
+    /// The tip first touches the object after travelling this distance (metres).
+    Contact(Real),
+    /// The sweep runs its whole length without contact.
+    Free,
+}
+
+/// How the time of impact is computed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ImpactMethod {
+    /// Ray cast of the tip's centre against the polygon inflated by the tip radius (exact,
+    /// fast).
+    #[default]
+    Analytic,
+    /// parry's `cast_shapes` of a ball against the polygon (the reference).
+    Parry,
+}
+
+/// A sweep prepared for many impact queries: start, unit direction and length.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PreparedSweep {
+    sx: Real,
+    sy: Real,
+    ux: Real,
+    uy: Real,
+    length: Real,
+    radius: Real,
+    sweep: Sweep,
+}
+
+impl PreparedSweep {
+    /// Prepares `sweep`.
+    pub fn new(sweep: &Sweep) -> Self {
+        let u = sweep.direction();
+        Self {
+            sx: sweep.start().x,
+            sy: sweep.start().y,
+            ux: u.x,
+            uy: u.y,
+            length: sweep.length(),
+            radius: sweep.radius(),
+            sweep: *sweep,
+        }
+    }
+
+    /// The sweep's length, metres.
+    pub fn length(&self) -> Real {
+        self.length
+    }
+
+    /// The outcome of the sweep against `shape` at the pose `(x, y)` with `cos(yaw)`,
+    /// `sin(yaw)`, computed by `method`.
+    #[inline]
+    pub fn impact(
+        &self,
+        shape: &ConvexPolygon,
+        method: ImpactMethod,
+        (x, y, c, s): (Real, Real, Real, Real),
+    ) -> Impact {
+        match method {
+            ImpactMethod::Analytic => self.impact_analytic(shape.faces(), (x, y, c, s)),
+            ImpactMethod::Parry => self.impact_parry(shape, (x, y, c, s)),
+        }
+    }
+
+    /// The analytic time of impact (see the module docs).
+    #[inline]
+    pub fn impact_analytic(
+        &self,
+        faces: &[Face],
+        (x, y, c, s): (Real, Real, Real, Real),
+    ) -> Impact {
+        // Start and direction in the object frame.
+        let dx = self.sx - x;
+        let dy = self.sy - y;
+        let ox = c * dx + s * dy;
+        let oy = -s * dx + c * dy;
+        let vx = c * self.ux + s * self.uy;
+        let vy = -s * self.ux + c * self.uy;
+        let r = self.radius;
+        // Blocked: the start disc touches the polygon (signed distance ≤ r).
+        let mut max_h = Real::NEG_INFINITY;
+        let mut min_d2 = Real::INFINITY;
+        for f in faces {
+            let wx = ox - f.a.x;
+            let wy = oy - f.a.y;
+            let h = wx * f.normal.x + wy * f.normal.y;
+            max_h = max_h.max(h);
+            if h > 0.0 {
+                let t = (wx * f.direction.x + wy * f.direction.y).clamp(0.0, f.length);
+                let ex = wx - t * f.direction.x;
+                let ey = wy - t * f.direction.y;
+                min_d2 = min_d2.min(ex * ex + ey * ey);
+            }
+        }
+        if max_h <= 0.0 || min_d2 <= r * r {
+            return Impact::Blocked;
+        }
+        if self.length <= 0.0 {
+            return Impact::Free;
+        }
+        // A hit of an offset face with the ray moving against its normal is the entry into
+        // the inflated (convex) polygon: return it at once.
+        for f in faces {
+            let dn = vx * f.normal.x + vy * f.normal.y;
+            if dn >= 0.0 {
+                continue;
+            }
+            let wx = ox - f.a.x;
+            let wy = oy - f.a.y;
+            let h = wx * f.normal.x + wy * f.normal.y;
+            if h <= r {
+                continue;
+            }
+            let t = (h - r) / -dn;
+            if t > self.length {
+                continue;
+            }
+            let along = (wx + t * vx) * f.direction.x + (wy + t * vy) * f.direction.y;
+            if (0.0..=f.length).contains(&along) {
+                return Impact::Contact(t);
+            }
+        }
+        // Otherwise the entry, if any, is on a vertex's circle.
+        let mut best = Real::INFINITY;
+        for f in faces {
+            let wx = ox - f.a.x;
+            let wy = oy - f.a.y;
+            // |w + t v|² = r², with |v| = 1: t² + 2 b t + c = 0.
+            let b = wx * vx + wy * vy;
+            if b >= 0.0 {
+                continue; // moving away from this vertex
+            }
+            let cc = wx * wx + wy * wy - r * r;
+            let disc = b * b - cc;
+            if disc < 0.0 {
+                continue;
+            }
+            let t = -b - disc.sqrt();
+            if t >= 0.0 && t < best {
+                best = t;
+            }
+        }
+        if best <= self.length {
+            Impact::Contact(best)
+        } else {
+            Impact::Free
+        }
+    }
+
+    /// The time of impact from parry's shape cast of a ball against the polygon.
+    pub fn impact_parry(
+        &self,
+        shape: &ConvexPolygon,
+        (x, y, c, s): (Real, Real, Real, Real),
+    ) -> Impact {
+        let ball = Ball::new(self.radius);
+        let tip = nalgebra::Isometry2::translation(self.sx, self.sy);
+        let obj = nalgebra::Isometry2::from_parts(
+            nalgebra::Translation2::new(x, y),
+            nalgebra::UnitComplex::from_cos_sin_unchecked(c, s),
+        );
+        let vel = self.sweep.end() - self.sweep.start();
+        let hit = cast_shapes(
+            &tip,
+            &vel,
+            &ball,
+            &obj,
+            &Vector2::zeros(),
+            shape.parry(),
+            ShapeCastOptions {
+                max_time_of_impact: 1.0,
+                target_distance: 0.0,
+                stop_at_penetration: true,
+                compute_impact_geometry_on_penetration: false,
+            },
+        )
+        .ok()
+        .flatten();
+        match hit {
+            None => Impact::Free,
+            Some(h) if h.time_of_impact <= 0.0 => Impact::Blocked,
+            Some(h) => Impact::Contact(h.time_of_impact * self.length),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{Point2, Pose2};
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn at(p: &Pose2) -> (Real, Real, Real, Real) {
+        let (s, c) = p.yaw.sin_cos();
+        (p.x, p.y, c, s)
+    }
+
+    #[test]
+    fn face_vertex_blocked_and_free() {
+        let shape = ConvexPolygon::rectangle(0.2, 0.1).unwrap();
+        let q = Pose2::new(0.0, 0.0, 0.0).unwrap();
+        let r = 0.01;
+        // Straight at the +x face from x = 0.5: touches when the centre reaches 0.11.
+        let sw = Sweep::new(Point2::new(0.5, 0.0), Point2::new(-0.5, 0.0), r).unwrap();
+        let p = PreparedSweep::new(&sw);
+        match p.impact(&shape, ImpactMethod::Analytic, at(&q)) {
+            Impact::Contact(t) => assert!((t - 0.39).abs() < 1e-12, "{t}"),
+            other => panic!("{other:?}"),
+        }
+        // Past the corner (0.1, 0.05) at y = 0.055: only the vertex's circle is met.
+        let sw = Sweep::new(Point2::new(0.5, 0.055), Point2::new(-0.5, 0.055), r).unwrap();
+        let p = PreparedSweep::new(&sw);
+        let expect = 0.5 - (0.1 + (r * r - 0.005f64 * 0.005).sqrt());
+        match p.impact(&shape, ImpactMethod::Analytic, at(&q)) {
+            Impact::Contact(t) => assert!((t - expect).abs() < 1e-12, "{t} vs {expect}"),
+            other => panic!("{other:?}"),
+        }
+        // Passing 1 mm clear of the corner: free.
+        let sw = Sweep::new(Point2::new(0.5, 0.061), Point2::new(-0.5, 0.061), r).unwrap();
+        assert_eq!(
+            PreparedSweep::new(&sw).impact(&shape, ImpactMethod::Analytic, at(&q)),
+            Impact::Free
+        );
+        // Stopping short of the face: free.
+        let sw = Sweep::new(Point2::new(0.5, 0.0), Point2::new(0.2, 0.0), r).unwrap();
+        assert_eq!(
+            PreparedSweep::new(&sw).impact(&shape, ImpactMethod::Analytic, at(&q)),
+            Impact::Free
+        );
+        // Starting inside, or touching: blocked.
+        for s in [Point2::new(0.0, 0.0), Point2::new(0.105, 0.0)] {
+            let sw = Sweep::new(s, Point2::new(0.5, 0.5), r).unwrap();
+            assert_eq!(
+                PreparedSweep::new(&sw).impact(&shape, ImpactMethod::Analytic, at(&q)),
+                Impact::Blocked
+            );
+        }
+    }
+
+    #[test]
+    fn analytic_agrees_with_parry() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let shapes = [
+            ConvexPolygon::rectangle(0.25, 0.15).unwrap(),
+            ConvexPolygon::new(vec![
+                Point2::new(0.1, 0.0),
+                Point2::new(0.03, 0.09),
+                Point2::new(-0.08, 0.05),
+                Point2::new(-0.07, -0.06),
+                Point2::new(0.04, -0.08),
+            ])
+            .unwrap(),
+        ];
+        let mut kinds = [0usize; 3];
+        let mut grazing = 0;
+        for shape in &shapes {
+            for _ in 0..4000 {
+                let q = Pose2::new(
+                    rng.random_range(-0.2..0.2),
+                    rng.random_range(-0.2..0.2),
+                    rng.random_range(0.0..std::f64::consts::TAU),
+                )
+                .unwrap();
+                let a = Point2::new(rng.random_range(-0.4..0.4), rng.random_range(-0.4..0.4));
+                let b = Point2::new(rng.random_range(-0.4..0.4), rng.random_range(-0.4..0.4));
+                let sw = Sweep::new(a, b, rng.random_range(0.005..0.03)).unwrap();
+                let p = PreparedSweep::new(&sw);
+                let x = p.impact(shape, ImpactMethod::Analytic, at(&q));
+                let y = p.impact(shape, ImpactMethod::Parry, at(&q));
+                match (x, y) {
+                    (Impact::Contact(t), Impact::Contact(u)) => {
+                        kinds[0] += 1;
+                        assert!((t - u).abs() < 1e-6, "{t} vs {u}");
+                    }
+                    (Impact::Free, Impact::Free) => kinds[1] += 1,
+                    (Impact::Blocked, Impact::Blocked) => kinds[2] += 1,
+                    // A grazing pass may fall either way at rounding level.
+                    _ => grazing += 1,
+                }
+            }
+        }
+        assert!(grazing <= 4, "{grazing} disagreements");
+        assert!(kinds.iter().all(|&k| k > 200), "{kinds:?}");
+    }
+}

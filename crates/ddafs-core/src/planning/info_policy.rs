@@ -1,0 +1,254 @@
+//! S2's information-driven policy: the greedy choice of Eq. 1 among face-aimed candidates.
+//!
+//! Each step builds the candidate set ([`CandidateSet`]) around the belief's mean and, when
+//! it differs, its best particle (MAP): a multimodal belief's mean may sit between its
+//! modes. For every candidate it computes the expected information gain (Eq. 2), the
+//! motion cost from the tip's position and the computation cost, drops candidates likely
+//! to start inside the object, and returns the one with the highest reward (Eq. 1). A face
+//! whose position the belief already knows yields outcomes every particle agrees on, so its
+//! gain is near zero: the policy does not keep touching it, which is the open-loop failure
+//! the paper reports.
+
+use serde::Serialize;
+
+use crate::belief::ParticleBelief;
+use crate::error::{check_positive, DdafsError, Result};
+use crate::geometry::Bounds;
+use crate::math::{wrap_to_period, Point2, Real};
+use crate::planning::candidates::{Candidate, CandidateSet};
+use crate::planning::info_gain::{expected_information_gain, GainConfig};
+use crate::planning::reward::{score, MotionCost, RewardTerms, RewardWeights};
+
+/// The information-driven policy's settings and state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InfoPolicy {
+    /// How candidates are built.
+    pub candidates: CandidateSet,
+    /// How the gain is estimated.
+    pub gain: GainConfig,
+    /// The weights of Eq. 1.
+    pub weights: RewardWeights,
+    /// How motion is costed.
+    pub motion: MotionCost,
+    /// Candidates whose probability of starting inside the object exceeds this are dropped.
+    pub max_blocked: Real,
+    /// Measured update cost per hypothesis in reach, seconds (for `C_c`).
+    pub per_element_s: Real,
+    back_off: Real,
+}
+
+/// What the policy chose, with every candidate it scored.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Choice {
+    /// The chosen candidate.
+    pub candidate: Candidate,
+    /// Its reward terms.
+    pub terms: RewardTerms,
+    /// Every candidate scored, in order, with its terms (dropped ones included, with
+    /// their `p_blocked` above the limit).
+    pub scored: Vec<(Candidate, RewardTerms)>,
+}
+
+impl InfoPolicy {
+    /// A policy with these settings. Errors on invalid ones.
+    pub fn new(
+        candidates: CandidateSet,
+        gain: GainConfig,
+        weights: RewardWeights,
+        motion: MotionCost,
+        max_blocked: Real,
+        per_element_s: Real,
+    ) -> Result<Self> {
+        candidates.validate()?;
+        gain.validate()?;
+        weights.validate()?;
+        motion.validate()?;
+        if !(0.0..=1.0).contains(&max_blocked) {
+            return Err(DdafsError::InvalidArgument {
+                name: "max_blocked",
+                reason: format!("must be within [0, 1], got {max_blocked}"),
+            });
+        }
+        check_positive("per_element_s", per_element_s)?;
+        Ok(Self {
+            candidates,
+            gain,
+            weights,
+            motion,
+            max_blocked,
+            per_element_s,
+            back_off: 1.0,
+        })
+    }
+
+    /// The reward terms of given candidates for `belief`, with the tip at `tip`, scored
+    /// (normalised against the costliest of them).
+    pub fn evaluate(
+        &self,
+        belief: &ParticleBelief,
+        candidates: &[Candidate],
+        tip: Option<Point2>,
+    ) -> Result<Vec<RewardTerms>> {
+        let mut terms = Vec::with_capacity(candidates.len());
+        for c in candidates {
+            let g = expected_information_gain(belief, &c.sweep, &self.gain)?;
+            terms.push(RewardTerms {
+                information: g.gain,
+                motion: 0.0,
+                computation: 0.0,
+                motion_raw: self.motion.of(tip, &c.sweep),
+                computation_s: g.in_reach as Real * self.per_element_s,
+                p_blocked: g.p_blocked,
+                p_contact: g.p_contact,
+                reward: 0.0,
+            });
+        }
+        score(&mut terms, &self.weights);
+        Ok(terms)
+    }
+
+    /// The candidate set for `belief`: around its mean and, if it differs, its MAP.
+    pub fn candidate_set(
+        &self,
+        belief: &ParticleBelief,
+        table: Option<&Bounds>,
+    ) -> Result<Vec<Candidate>> {
+        let shape = belief.shape();
+        let set = CandidateSet {
+            standoff: self.candidates.standoff * self.back_off,
+            ..self.candidates.clone()
+        };
+        let mean = belief.mean();
+        let mut out = set.generate(shape, &mean, belief.radius(), table)?;
+        let map = belief.map_estimate();
+        let dyaw = wrap_to_period(map.yaw - mean.yaw, shape.yaw_period()).abs();
+        if (map.x - mean.x).hypot(map.y - mean.y) > self.gain.resolution || dyaw > 2f64.to_radians()
+        {
+            out.extend(set.generate(shape, &map, belief.radius(), table)?);
+        }
+        Ok(out)
+    }
+
+    /// Chooses the next sweep (Eq. 1, horizon 1). Candidates likely to start inside the
+    /// object are dropped; if every candidate is, the least likely one is taken.
+    ///
+    /// Errors: no candidate at all (every start off the table).
+    pub fn choose(
+        &self,
+        belief: &ParticleBelief,
+        table: Option<&Bounds>,
+        tip: Option<Point2>,
+    ) -> Result<Choice> {
+        let cands = self.candidate_set(belief, table)?;
+        if cands.is_empty() {
+            return Err(DdafsError::InvalidArgument {
+                name: "candidates",
+                reason: "every candidate sweep starts off the table".into(),
+            });
+        }
+        let all = self.evaluate(belief, &cands, tip)?;
+        let keep: Vec<usize> = (0..cands.len())
+            .filter(|&i| all[i].p_blocked <= self.max_blocked)
+            .collect();
+        let pick = if keep.is_empty() {
+            (0..cands.len())
+                .min_by(|&a, &b| all[a].p_blocked.total_cmp(&all[b].p_blocked))
+                .expect("non-empty")
+        } else {
+            // Score the kept ones among themselves.
+            let kept: Vec<Candidate> = keep.iter().map(|&i| cands[i]).collect();
+            let mut t: Vec<RewardTerms> = keep.iter().map(|&i| all[i]).collect();
+            let b = score(&mut t, &self.weights).expect("non-empty");
+            let i = keep[b];
+            debug_assert_eq!(kept[b], cands[i]);
+            i
+        };
+        let terms = all[pick];
+        Ok(Choice {
+            candidate: cands[pick],
+            terms,
+            scored: cands.into_iter().zip(all).collect(),
+        })
+    }
+
+    /// The last sweep was blocked at its start: plan from twice the standoff. Returns
+    /// false once it has grown past 64 times its base.
+    pub fn back_off(&mut self) -> bool {
+        self.back_off *= 2.0;
+        self.back_off <= 64.0
+    }
+
+    /// A sweep ran: back to the base standoff.
+    pub fn reset(&mut self) {
+        self.back_off = 1.0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::ConvexPolygon;
+    use crate::math::Pose2;
+    use crate::models::ContactModel;
+
+    fn policy(weights: RewardWeights) -> InfoPolicy {
+        InfoPolicy::new(
+            CandidateSet::paper(0.1, 0.3),
+            GainConfig::new(0.005).unwrap(),
+            weights,
+            MotionCost::Length,
+            0.05,
+            90e-9,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn aims_at_the_faces_whose_position_is_unknown() {
+        // x uncertain by ±3 cm, y and yaw known: only the ±x faces are informative.
+        let shape = ConvexPolygon::rectangle(0.2, 0.1).unwrap();
+        let poses: Vec<Pose2> = (0..2000)
+            .map(|i| Pose2::new(0.47 + 0.06 * (i as Real / 2000.0), 0.5, 0.0).unwrap())
+            .collect();
+        let b = ParticleBelief::new(&shape, &poses, 0.01, None, ContactModel::PAPER).unwrap();
+        let p = policy(RewardWeights {
+            information: 1.0,
+            motion: 0.0,
+            computation: 0.0,
+        });
+        let c = p.choose(&b, None, None).unwrap();
+        // Faces 1 and 3 of the rectangle are its ±x faces.
+        assert!(c.candidate.face == 1 || c.candidate.face == 3, "{c:?}");
+        assert!(c.terms.information > 1.0);
+        for (cand, t) in &c.scored {
+            if cand.face == 0 || cand.face == 2 {
+                assert!(t.information < 1e-9, "{cand:?} {t:?}");
+            }
+        }
+        // With the tip beside the -x face and motion weighed in, it takes the near one.
+        let near_minus_x = Some(Point2::new(0.2, 0.5));
+        let p = policy(RewardWeights {
+            information: 1.0,
+            motion: 1.0,
+            computation: 0.0,
+        });
+        let c = p.choose(&b, None, near_minus_x).unwrap();
+        assert_eq!(c.candidate.face, 3, "{c:?}");
+        let near_plus_x = Some(Point2::new(0.8, 0.5));
+        let c = p.choose(&b, None, near_plus_x).unwrap();
+        assert_eq!(c.candidate.face, 1, "{c:?}");
+    }
+
+    #[test]
+    fn rejects_bad_settings() {
+        let bad = InfoPolicy::new(
+            CandidateSet::paper(0.1, 0.3),
+            GainConfig::new(0.005).unwrap(),
+            RewardWeights::default(),
+            MotionCost::Length,
+            1.5,
+            90e-9,
+        );
+        assert!(bad.unwrap_err().to_string().contains("max_blocked"));
+    }
+}
