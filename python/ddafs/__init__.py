@@ -20,6 +20,11 @@ The measurement-model kernels (:func:`penetration_depth`, :func:`depth_alpha`,
 :func:`intersected_area`, :func:`max_sweepable_area`, :func:`no_contact_likelihood`,
 :func:`contact_likelihood`) are exposed as vectorised functions over float64 numpy arrays.
 
+Where to sense next: :func:`expected_information_gain` (Eq. 2) of a sweep for either belief,
+:func:`reward_terms` (Eq. 1: information gain against motion and computation cost) over
+candidate sweeps from :func:`face_candidates` (Fig. 7), and :func:`motion_cost`. The
+information-driven S2 policy is ``TaskSpec.paper_rectangle(policy="info")``.
+
 Units are SI (metres, radians); yaw is counter-clockwise. Invalid input raises
 :class:`DdafsError`, a subclass of :class:`ValueError`.
 """
@@ -41,10 +46,14 @@ from ._ddafs import (
     __version__,
     contact_likelihood,
     depth_alpha,
+    expected_information_gain,
+    face_candidates,
     intersected_area,
     max_sweepable_area,
+    motion_cost,
     no_contact_likelihood,
     penetration_depth,
+    reward_terms,
     run_episode,
 )
 
@@ -69,5 +78,9 @@ __all__ = [
     "Episode",
     "SweepRecord",
     "run_episode",
+    "expected_information_gain",
+    "reward_terms",
+    "face_candidates",
+    "motion_cost",
     "__version__",
 ]

@@ -1,7 +1,7 @@
 """Type stubs for the native module ``ddafs._ddafs`` (checked with ``mypy.stubtest``)."""
 
 import os
-from typing import Literal, Optional, Union
+from typing import Any, Literal, Optional, Sequence, Union
 
 from typing_extensions import disjoint_base, final
 
@@ -31,6 +31,10 @@ __all__ = [
     "no_contact_likelihood",
     "penetration_depth",
     "run_episode",
+    "expected_information_gain",
+    "face_candidates",
+    "motion_cost",
+    "reward_terms",
 ]
 
 _ArrayLike = npt.ArrayLike
@@ -388,3 +392,42 @@ class Episode:
     def sweep_records(self) -> list[SweepRecord]: ...
 
 def run_episode(task: TaskSpec, scenario: Scenario, seed: _Seed) -> Episode: ...
+
+# ----------------------------------------------------------------------------- planning
+
+def expected_information_gain(
+    belief: Union[ParticleBelief, GridBelief],
+    sweep: Sweep,
+    resolution: Optional[float] = None,
+    noise: Optional[float] = None,
+    method: str = "analytic",
+    max_hypotheses: Optional[int] = None,
+) -> float: ...
+def reward_terms(
+    belief: ParticleBelief,
+    sweeps: Union[Sweep, Sequence[Sweep]],
+    tip: Optional[tuple[float, float]] = None,
+    weights: tuple[float, float, float] = ...,
+    speed: Optional[float] = None,
+    acceleration: Optional[float] = None,
+    per_element_ns: float = 90.0,
+    resolution: Optional[float] = None,
+    noise: Optional[float] = None,
+    max_hypotheses: Optional[int] = None,
+) -> dict[str, Any]: ...
+def face_candidates(
+    shape: ConvexPolygon,
+    estimate: tuple[float, float, float],
+    radius: float,
+    standoff: float,
+    depth: float,
+    offsets: Sequence[float] = ...,
+    angles_deg: Sequence[float] = ...,
+    table: Optional[tuple[float, float, float, float]] = None,
+) -> list[tuple[Sweep, int]]: ...
+def motion_cost(
+    sweep: Sweep,
+    tip: Optional[tuple[float, float]] = None,
+    speed: Optional[float] = None,
+    acceleration: Optional[float] = None,
+) -> float: ...

@@ -32,6 +32,10 @@ def test_package_exports_exactly_the_documented_names():
         "depth_alpha",
         "GridBelief",
         "ParticleBelief",
+        "expected_information_gain",
+        "reward_terms",
+        "face_candidates",
+        "motion_cost",
         "__version__",
     }
     assert set(ddafs.__all__) == expected

@@ -11,6 +11,7 @@ mod belief;
 mod convert;
 mod error;
 mod models;
+mod planning;
 mod shapes;
 mod sim;
 mod task;
@@ -25,6 +26,7 @@ fn _ddafs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     shapes::register(m)?;
     models::register(m)?;
     belief::register(m)?;
+    planning::register(m)?;
     task::register(m)?;
     sim::register(m)?;
     Ok(())

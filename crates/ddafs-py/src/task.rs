@@ -57,11 +57,6 @@ impl PyTaskSpec {
     #[staticmethod]
     #[pyo3(signature = (particles=16000, policy="open-loop", mode="ddafs"))]
     fn paper_rectangle(particles: usize, policy: &str, mode: &str) -> PyRes<Self> {
-        if policy != "open-loop" {
-            return Err(invalid(format!(
-                "unknown S2 policy {policy:?}; expected \"open-loop\""
-            )));
-        }
         let paper_mode = match mode {
             "paper" => true,
             "ddafs" => false,
@@ -71,9 +66,9 @@ impl PyTaskSpec {
                 )))
             }
         };
-        Ok(Self {
-            inner: TaskSpec::paper_rectangle(particles, paper_mode).map_err(to_py)?,
-        })
+        let mut inner = TaskSpec::paper_rectangle(particles, paper_mode).map_err(to_py)?;
+        inner.set_policy(policy).map_err(to_py)?;
+        Ok(Self { inner })
     }
 
     /// A task from TOML: a str that names an existing file (or an os.PathLike) is read,

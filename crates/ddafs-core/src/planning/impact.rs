@@ -46,6 +46,7 @@ pub struct PreparedSweep {
     uy: Real,
     length: Real,
     radius: Real,
+    block_reach2: Real,
     sweep: Sweep,
 }
 
@@ -60,7 +61,18 @@ impl PreparedSweep {
             uy: u.y,
             length: sweep.length(),
             radius: sweep.radius(),
+            block_reach2: Real::INFINITY,
             sweep: *sweep,
+        }
+    }
+
+    /// Prepares `sweep` for queries against `shape`: starts farther than ρ + r from a
+    /// pose's centre skip the blocked test.
+    pub fn for_shape(sweep: &Sweep, shape: &ConvexPolygon) -> Self {
+        let reach = shape.bounding_radius() + sweep.radius();
+        Self {
+            block_reach2: reach * reach * (1.0 + 1e-9),
+            ..Self::new(sweep)
         }
     }
 
@@ -99,19 +111,24 @@ impl PreparedSweep {
         let vx = c * self.ux + s * self.uy;
         let vy = -s * self.ux + c * self.uy;
         let r = self.radius;
-        // Blocked: the start disc touches the polygon (signed distance ≤ r).
+        // Blocked: the start disc touches the polygon (signed distance ≤ r); impossible
+        // beyond ρ + r of the centre.
         let mut max_h = Real::NEG_INFINITY;
         let mut min_d2 = Real::INFINITY;
-        for f in faces {
-            let wx = ox - f.a.x;
-            let wy = oy - f.a.y;
-            let h = wx * f.normal.x + wy * f.normal.y;
-            max_h = max_h.max(h);
-            if h > 0.0 {
-                let t = (wx * f.direction.x + wy * f.direction.y).clamp(0.0, f.length);
-                let ex = wx - t * f.direction.x;
-                let ey = wy - t * f.direction.y;
-                min_d2 = min_d2.min(ex * ex + ey * ey);
+        if ox * ox + oy * oy > self.block_reach2 {
+            max_h = Real::INFINITY;
+        } else {
+            for f in faces {
+                let wx = ox - f.a.x;
+                let wy = oy - f.a.y;
+                let h = wx * f.normal.x + wy * f.normal.y;
+                max_h = max_h.max(h);
+                if h > 0.0 {
+                    let t = (wx * f.direction.x + wy * f.direction.y).clamp(0.0, f.length);
+                    let ex = wx - t * f.direction.x;
+                    let ey = wy - t * f.direction.y;
+                    min_d2 = min_d2.min(ex * ex + ey * ey);
+                }
             }
         }
         if max_h <= 0.0 || min_d2 <= r * r {

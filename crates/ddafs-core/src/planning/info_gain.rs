@@ -29,7 +29,7 @@ use crate::belief::weights::CHUNK;
 use crate::belief::{GridBelief, ParticleBelief};
 use crate::error::{check_positive, DdafsError, Result};
 use crate::geometry::Sweep;
-use crate::math::{point_segment_distance, Real};
+use crate::math::{point_segment_distance, point_segment_distance_sq, Real};
 use crate::planning::impact::{Impact, ImpactMethod, PreparedSweep};
 
 /// Below this many hypotheses the pass stays on the calling thread.
@@ -196,28 +196,31 @@ fn gain_from(
     (gain, p_contact, hist.free / total, hist.blocked / total)
 }
 
-/// Runs `eval(i, hist)` for every hypothesis in fixed chunks, in parallel for many, and
-/// sums the chunk histograms in order.
-fn accumulate<F>(n: usize, bins: usize, eval: F) -> Histogram
+/// Runs `eval(i, hists)` for every hypothesis in fixed chunks, in parallel for many, and
+/// sums the chunk histograms in order (so the sum does not depend on the thread count).
+fn accumulate<N, F>(n: usize, new_set: &N, eval: F) -> Vec<Histogram>
 where
-    F: Fn(usize, &mut Histogram) + Sync,
+    N: Fn() -> Vec<Histogram> + Sync,
+    F: Fn(usize, &mut [Histogram]) + Sync,
 {
     let chunk = |c: usize| {
-        let mut h = Histogram::new(bins);
+        let mut h = new_set();
         for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
             eval(i, &mut h);
         }
         h
     };
     let chunks = n.div_ceil(CHUNK);
-    let parts: Vec<Histogram> = if n < PARALLEL_MIN {
+    let parts: Vec<Vec<Histogram>> = if n < PARALLEL_MIN {
         (0..chunks).map(chunk).collect()
     } else {
         (0..chunks).into_par_iter().map(chunk).collect()
     };
-    let mut total = Histogram::new(bins);
+    let mut total = new_set();
     for p in &parts {
-        total.add(p);
+        for (t, h) in total.iter_mut().zip(p) {
+            t.add(h);
+        }
     }
     total
 }
@@ -262,53 +265,94 @@ pub fn expected_information_gain(
     sweep: &Sweep,
     config: &GainConfig,
 ) -> Result<GainReport> {
+    Ok(expected_information_gains(belief, std::slice::from_ref(sweep), config)?[0])
+}
+
+/// The expected information gain of each of `sweeps` for S2's particle belief (Eq. 2), in
+/// one pass over the particles (each particle is loaded once for all sweeps).
+///
+/// Errors: a sweep whose radius differs from the belief's tip, or a bad `config`.
+pub fn expected_information_gains(
+    belief: &ParticleBelief,
+    sweeps: &[Sweep],
+    config: &GainConfig,
+) -> Result<Vec<GainReport>> {
     config.validate()?;
-    if (sweep.radius() - belief.radius()).abs() > 1e-12 {
-        return Err(DdafsError::RadiusMismatch {
-            sweep: sweep.radius(),
-            belief: belief.radius(),
-        });
+    for sweep in sweeps {
+        if (sweep.radius() - belief.radius()).abs() > 1e-12 {
+            return Err(DdafsError::RadiusMismatch {
+                sweep: sweep.radius(),
+                belief: belief.radius(),
+            });
+        }
     }
-    let bins = bins_for(sweep, config.resolution)?;
-    let ps = PreparedSweep::new(sweep);
+    let bins: Vec<usize> = sweeps
+        .iter()
+        .map(|s| bins_for(s, config.resolution))
+        .collect::<Result<_>>()?;
+    let prepared: Vec<PreparedSweep> = sweeps
+        .iter()
+        .map(|s| PreparedSweep::for_shape(s, belief.shape()))
+        .collect();
     let shape = belief.shape();
-    let reach = shape.bounding_radius() + sweep.radius();
-    let (xs, ys, yaws) = (belief.xs(), belief.ys(), belief.yaws());
+    let faces = shape.faces();
+    let reach = shape.bounding_radius() + belief.radius();
+    let reach2 = reach * reach;
+    let (xs, ys, cs, ss) = (&belief.x, &belief.y, &belief.cos, &belief.sin);
     let weights = belief.weights();
-    let (a, b) = (sweep.start(), sweep.end());
     let method = config.method;
     let res = config.resolution;
-    let one = |i: usize, w: Real, h: &mut Histogram| {
+    let k = sweeps.len();
+    // Per sweep: start, end, and whether a particle's centre can be within reach.
+    let ends: Vec<(Real, Real, Real, Real)> = sweeps
+        .iter()
+        .map(|s| (s.start().x, s.start().y, s.end().x, s.end().y))
+        .collect();
+    let one = |i: usize, w: Real, hs: &mut [Histogram]| {
         let (x, y) = (xs[i], ys[i]);
-        if point_segment_distance(x, y, a.x, a.y, b.x, b.y) > reach {
-            h.free += w;
-            return;
+        for j in 0..k {
+            let h = &mut hs[j];
+            let (ax, ay, bx, by) = ends[j];
+            if point_segment_distance_sq(x, y, ax, ay, bx, by) > reach2 {
+                h.free += w;
+                continue;
+            }
+            h.in_reach += 1;
+            let q = (x, y, cs[i], ss[i]);
+            let impact = match method {
+                ImpactMethod::Analytic => prepared[j].impact_analytic(faces, q),
+                ImpactMethod::Parry => prepared[j].impact_parry(shape, q),
+            };
+            h.record(w, impact, res);
         }
-        h.in_reach += 1;
-        let (s, c) = yaws[i].sin_cos();
-        h.record(w, ps.impact(shape, method, (x, y, c, s)), res);
     };
-    let (hist, total, n) = match config.max_hypotheses {
+    let new_set = || -> Vec<Histogram> { bins.iter().map(|&b| Histogram::new(b)).collect() };
+    let (hists, total, n) = match config.max_hypotheses {
         Some(m) if m < weights.len() => {
             let idx = subsample(&weights, m);
             let w = 1.0 / idx.len() as Real;
-            let h = accumulate(idx.len(), bins, |k, h| one(idx[k], w, h));
+            let h = accumulate(idx.len(), &new_set, |t, h| one(idx[t], w, h));
             (h, 1.0, idx.len())
         }
         _ => {
-            let h = accumulate(weights.len(), bins, |i, h| one(i, weights[i], h));
+            let h = accumulate(weights.len(), &new_set, |i, h| one(i, weights[i], h));
             (h, weights.iter().sum::<Real>(), weights.len())
         }
     };
-    let (gain, p_contact, p_free, p_blocked) = gain_from(&hist, total, res, config.noise);
-    Ok(GainReport {
-        gain,
-        p_contact,
-        p_blocked,
-        p_free,
-        in_reach: hist.in_reach,
-        hypotheses: n,
-    })
+    Ok(hists
+        .iter()
+        .map(|hist| {
+            let (gain, p_contact, p_free, p_blocked) = gain_from(hist, total, res, config.noise);
+            GainReport {
+                gain,
+                p_contact,
+                p_blocked,
+                p_free,
+                in_reach: hist.in_reach,
+                hypotheses: n,
+            }
+        })
+        .collect())
 }
 
 /// The expected information gain of `sweep` for S1's grid belief, with S1's model: the
@@ -336,7 +380,9 @@ pub fn expected_information_gain_grid(
     let u = sweep.direction();
     let len = sweep.length();
     let res = config.resolution;
-    let hist = accumulate(p.len(), bins, |i, h| {
+    let new_set = || vec![Histogram::new(bins)];
+    let hists = accumulate(p.len(), &new_set, |i, hs| {
+        let h = &mut hs[0];
         let w = p[i];
         if w <= 0.0 {
             return;
@@ -362,8 +408,9 @@ pub fn expected_information_gain_grid(
             h.free += w;
         }
     });
+    let hist = &hists[0];
     let total: Real = p.iter().sum();
-    let (gain, p_contact, p_free, p_blocked) = gain_from(&hist, total, res, config.noise);
+    let (gain, p_contact, p_free, p_blocked) = gain_from(hist, total, res, config.noise);
     Ok(GainReport {
         gain,
         p_contact,

@@ -16,7 +16,7 @@ use crate::error::{check_positive, DdafsError, Result};
 use crate::geometry::Bounds;
 use crate::math::{wrap_to_period, Point2, Real};
 use crate::planning::candidates::{Candidate, CandidateSet};
-use crate::planning::info_gain::{expected_information_gain, GainConfig};
+use crate::planning::info_gain::{expected_information_gains, GainConfig};
 use crate::planning::reward::{score, MotionCost, RewardTerms, RewardWeights};
 
 /// The information-driven policy's settings and state.
@@ -89,9 +89,10 @@ impl InfoPolicy {
         candidates: &[Candidate],
         tip: Option<Point2>,
     ) -> Result<Vec<RewardTerms>> {
+        let sweeps: Vec<_> = candidates.iter().map(|c| c.sweep).collect();
+        let gains = expected_information_gains(belief, &sweeps, &self.gain)?;
         let mut terms = Vec::with_capacity(candidates.len());
-        for c in candidates {
-            let g = expected_information_gain(belief, &c.sweep, &self.gain)?;
+        for (c, g) in candidates.iter().zip(gains) {
             terms.push(RewardTerms {
                 information: g.gain,
                 motion: 0.0,

@@ -19,7 +19,8 @@ pub mod reward;
 pub use candidates::{Candidate, CandidateSet};
 pub use impact::{Impact, ImpactMethod, PreparedSweep};
 pub use info_gain::{
-    expected_information_gain, expected_information_gain_grid, GainConfig, GainReport,
+    expected_information_gain, expected_information_gain_grid, expected_information_gains,
+    GainConfig, GainReport,
 };
 pub use info_policy::{Choice, InfoPolicy};
 pub use open_loop::OpenLoopPolicy;
