@@ -103,10 +103,14 @@ def test_candidates_with_offsets_angles_and_a_table(rect):
         rect, (0.5, 0.5, 0.3), R, 0.1, 0.3, offsets=[-0.25, 0.0, 0.25], angles_deg=[-20.0, 0.0, 20.0]
     )
     assert len(c) == 36
-    # On a table cut just right of the object, the +x face's candidates start off it.
+    # On a table cut just right of the object, the +x face's start moves in to the edge.
     cut = ddafs.face_candidates(rect, (0.5, 0.5, 0.0), R, 0.1, 0.3, table=(0.0, 0.0, 0.66, 1.0))
-    assert [f for _, f in cut] == [0, 2, 3]
+    assert [f for _, f in cut] == [0, 1, 2, 3]
+    assert cut[1][0].start[0] == pytest.approx(0.66)
     assert all(s.end[0] <= 0.66 + 1e-12 for s, _ in cut)
+    # Cut inside the object, the +x face is off the table: its candidate is dropped.
+    cut = ddafs.face_candidates(rect, (0.5, 0.5, 0.0), R, 0.1, 0.3, table=(0.0, 0.0, 0.62, 1.0))
+    assert [f for _, f in cut] == [0, 2, 3]
     with pytest.raises(ddafs.DdafsError, match="offsets"):
         ddafs.face_candidates(rect, (0.5, 0.5, 0.0), R, 0.1, 0.3, offsets=[0.9])
 

@@ -2,8 +2,9 @@
 //!
 //! The paper's set: one sweep aimed at each face of the best estimate, starting from a
 //! standoff outside the face and moving along its inward normal. Configurable additions:
-//! offsets along the face and other approach angles. Candidates whose start lies off the
-//! table are discarded and their ends are clipped to it; the policy also discards those
+//! offsets along the face and other approach angles. On a table, a candidate whose aim
+//! point lies off it is discarded, and its start and end are clipped to it (a start off the
+//! table moves in along the sweep: a shorter standoff); the policy also discards those
 //! likely to start inside the object ([`InfoPolicy`](super::InfoPolicy)).
 
 use serde::{Deserialize, Serialize};
@@ -83,7 +84,7 @@ impl CandidateSet {
     }
 
     /// The candidates around `estimate` for `shape` and a tip of radius `radius`. With a
-    /// `table`, candidates whose start lies off it are dropped and ends are clipped to it.
+    /// `table`, candidates aimed off it are dropped, and starts and ends are clipped to it.
     pub fn generate(
         &self,
         shape: &ConvexPolygon,
@@ -105,11 +106,16 @@ impl CandidateSet {
                     let (sa, ca) = a.sin_cos();
                     // Inward normal turned by a.
                     let inward = -n * ca + dir * sa;
-                    let start = aim - inward * ((self.standoff + radius) / ca);
+                    let mut start = aim - inward * ((self.standoff + radius) / ca);
                     let mut end = aim + inward * self.depth;
                     if let Some(t) = table {
-                        if !t.contains(&start) {
+                        if !t.contains(&aim) {
                             continue;
+                        }
+                        // A start off the table moves in along the sweep to its edge (a
+                        // shorter standoff); the end stops at the edge.
+                        if !t.contains(&start) {
+                            start = clip_to(t, aim, start);
                         }
                         end = clip_to(t, start, end);
                     }
@@ -187,15 +193,22 @@ mod tests {
             let cross = w.x * d.y - w.y * d.x;
             assert!(cross.abs() < 1e-12, "{c:?}");
         }
-        // On a table that ends just right of the object, starts off it are dropped and ends
-        // clipped.
+        // On a table that ends just right of the object, the +x face's starts move in to
+        // the edge; ends are clipped.
         let t = Bounds::new(0.0, 0.0, 0.65, 1.0).unwrap();
         let on = set.generate(&shape, &est, 0.01, Some(&t)).unwrap();
-        assert!(on.len() < all.len());
+        assert_eq!(on.len(), all.len());
         assert!(on
             .iter()
             .all(|c| t.contains(&c.sweep.start()) && c.sweep.end().x <= 0.65 + 1e-12));
+        for c in on.iter().filter(|c| c.face == 1 && c.angle == 0.0) {
+            assert!((c.sweep.start().x - 0.65).abs() < 1e-12, "{c:?}");
+        }
+        // A table that ends at the object's +x face: aims off it are dropped.
+        let t = Bounds::new(0.0, 0.0, 0.59, 1.0).unwrap();
+        let on = set.generate(&shape, &est, 0.01, Some(&t)).unwrap();
         assert!(on.iter().all(|c| c.face != 1));
+        assert!(on.len() < all.len());
         let bad = CandidateSet {
             offsets: vec![0.7],
             ..set.clone()

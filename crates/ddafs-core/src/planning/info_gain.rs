@@ -241,7 +241,7 @@ fn bins_for(sweep: &Sweep, resolution: Real) -> Result<usize> {
 
 /// Indices of at most `m` particles by systematic sampling on the weights, with equal
 /// weights (deterministic: the comb starts half a tooth in).
-fn subsample(weights: &[Real], m: usize) -> Vec<usize> {
+pub(crate) fn subsample(weights: &[Real], m: usize) -> Vec<usize> {
     let total: Real = weights.iter().sum();
     let step = total / m as Real;
     let mut out = Vec::with_capacity(m);

@@ -14,9 +14,9 @@ use serde::Serialize;
 use crate::belief::ParticleBelief;
 use crate::error::{check_positive, DdafsError, Result};
 use crate::geometry::Bounds;
-use crate::math::{wrap_to_period, Point2, Real};
+use crate::math::{wrap_to_period, Point2, Pose2, Real};
 use crate::planning::candidates::{Candidate, CandidateSet};
-use crate::planning::info_gain::{expected_information_gains, GainConfig};
+use crate::planning::info_gain::{expected_information_gains, subsample, GainConfig};
 use crate::planning::reward::{score, MotionCost, RewardTerms, RewardWeights};
 
 /// The information-driven policy's settings and state.
@@ -34,6 +34,9 @@ pub struct InfoPolicy {
     pub max_blocked: Real,
     /// Measured update cost per hypothesis in reach, seconds (for `C_c`).
     pub per_element_s: Real,
+    /// Candidates are built around the mean and up to this many distinct modes of the
+    /// belief (0: the mean alone, the paper's set).
+    pub modes: usize,
     back_off: Real,
 }
 
@@ -77,6 +80,7 @@ impl InfoPolicy {
             motion,
             max_blocked,
             per_element_s,
+            modes: 3,
             back_off: 1.0,
         })
     }
@@ -108,7 +112,55 @@ impl InfoPolicy {
         Ok(terms)
     }
 
-    /// The candidate set for `belief`: around its mean and, if it differs, its MAP.
+    /// The same policy building candidates around the mean and up to `modes` modes.
+    pub fn with_modes(mut self, modes: usize) -> Self {
+        self.modes = modes;
+        self
+    }
+
+    /// The poses candidates are built around: the belief's mean, then up to `modes`
+    /// distinct modes, heaviest first. A mode is a cluster of a deterministic systematic
+    /// sample of 64 particles (same cluster: within 4 bins in position and 10° in yaw,
+    /// modulo the shape's symmetry); clusters that hold less than 5% of the sample or lie
+    /// at the mean are left out. The mean of a multimodal belief lies between its modes;
+    /// candidates aimed at each mode's faces are those that can tell them apart.
+    pub fn anchors(&self, belief: &ParticleBelief) -> Vec<Pose2> {
+        let mean = belief.mean();
+        let mut out = vec![mean];
+        if self.modes == 0 {
+            return out;
+        }
+        let period = belief.shape().yaw_period();
+        let near_pos = 4.0 * self.gain.resolution;
+        let near_yaw = 10f64.to_radians();
+        let close = |a: &Pose2, b: &Pose2| {
+            (a.x - b.x).hypot(a.y - b.y) < near_pos
+                && wrap_to_period(a.yaw - b.yaw, period).abs() < near_yaw
+        };
+        let w = belief.weights();
+        let sample = subsample(&w, 64);
+        let mut clusters: Vec<(Pose2, usize)> = Vec::new();
+        for &i in &sample {
+            let p = belief.pose(i);
+            match clusters.iter_mut().find(|(c, _)| close(c, &p)) {
+                Some(c) => c.1 += 1,
+                None => clusters.push((p, 1)),
+            }
+        }
+        // Heaviest first; ties keep sample order (deterministic).
+        clusters.sort_by(|a, b| b.1.cmp(&a.1));
+        for (p, n) in clusters {
+            if out.len() > self.modes {
+                break;
+            }
+            if n * 20 >= sample.len() && !out.iter().any(|a| close(a, &p)) {
+                out.push(p);
+            }
+        }
+        out
+    }
+
+    /// The candidate set for `belief`: the faces of each of its [`anchors`](Self::anchors).
     pub fn candidate_set(
         &self,
         belief: &ParticleBelief,
@@ -119,13 +171,9 @@ impl InfoPolicy {
             standoff: self.candidates.standoff * self.back_off,
             ..self.candidates.clone()
         };
-        let mean = belief.mean();
-        let mut out = set.generate(shape, &mean, belief.radius(), table)?;
-        let map = belief.map_estimate();
-        let dyaw = wrap_to_period(map.yaw - mean.yaw, shape.yaw_period()).abs();
-        if (map.x - mean.x).hypot(map.y - mean.y) > self.gain.resolution || dyaw > 2f64.to_radians()
-        {
-            out.extend(set.generate(shape, &map, belief.radius(), table)?);
+        let mut out = Vec::new();
+        for a in self.anchors(belief) {
+            out.extend(set.generate(shape, &a, belief.radius(), table)?);
         }
         Ok(out)
     }

@@ -326,6 +326,15 @@ pub struct InfoPolicySpec {
     /// The subtask ends when no candidate is expected to gain this many nats.
     #[serde(default = "default_min_gain")]
     pub min_gain: Real,
+    /// Candidates are aimed at the faces of the mean and of up to this many distinct modes
+    /// of the belief ([`InfoPolicy::anchors`](crate::planning::InfoPolicy::anchors)); 0 is
+    /// the paper's set around the best estimate alone.
+    #[serde(default = "default_modes")]
+    pub modes: usize,
+}
+
+fn default_modes() -> usize {
+    3
 }
 
 fn default_offsets() -> Vec<Real> {
@@ -361,6 +370,7 @@ impl InfoPolicySpec {
             max_hypotheses: None,
             impact: Default::default(),
             min_gain: default_min_gain(),
+            modes: default_modes(),
         }
     }
 
@@ -389,6 +399,7 @@ impl InfoPolicySpec {
             self.max_blocked,
             self.per_element_ns * 1e-9,
         )
+        .map(|p| p.with_modes(self.modes))
     }
 }
 
