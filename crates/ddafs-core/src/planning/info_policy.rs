@@ -148,7 +148,7 @@ impl InfoPolicy {
             }
         }
         // Heaviest first; ties keep sample order (deterministic).
-        clusters.sort_by(|a, b| b.1.cmp(&a.1));
+        clusters.sort_by_key(|c| std::cmp::Reverse(c.1));
         for (p, n) in clusters {
             if out.len() > self.modes {
                 break;
