@@ -289,6 +289,32 @@ mod tests {
     }
 
     #[test]
+    fn candidates_aim_at_each_mode_of_a_bimodal_belief() {
+        // Two modes a quarter turn apart at the same place: the mean's yaw lies between
+        // them and aims at neither.
+        let shape = ConvexPolygon::rectangle(0.2, 0.1).unwrap();
+        let mut poses = vec![Pose2::new(0.5, 0.5, 0.0).unwrap(); 500];
+        poses.extend(vec![Pose2::new(0.5, 0.5, 1.2).unwrap(); 500]);
+        let b = ParticleBelief::new(&shape, &poses, 0.01, None, ContactModel::PAPER).unwrap();
+        let p = policy(RewardWeights::default());
+        let a = p.anchors(&b);
+        assert_eq!(a.len(), 3, "{a:?}");
+        assert!((a[0].yaw - 0.6).abs() < 1e-9, "{a:?}");
+        assert!(
+            a[1].yaw.abs() < 1e-12 && (a[2].yaw - 1.2).abs() < 1e-12,
+            "{a:?}"
+        );
+        assert_eq!(p.candidate_set(&b, None).unwrap().len(), 12);
+        let paper = policy(RewardWeights::default()).with_modes(0);
+        assert_eq!(paper.anchors(&b).len(), 1);
+        assert_eq!(paper.candidate_set(&b, None).unwrap().len(), 4);
+        // A belief with one mode adds nothing beside its mean.
+        let one =
+            ParticleBelief::new(&shape, &poses[..500], 0.01, None, ContactModel::PAPER).unwrap();
+        assert_eq!(p.anchors(&one).len(), 1);
+    }
+
+    #[test]
     fn rejects_bad_settings() {
         let bad = InfoPolicy::new(
             CandidateSet::paper(0.1, 0.3),
