@@ -10,6 +10,7 @@
 //! - [`models`]: the paper's measurement models: penetration depth for S1 (Eq. 5–9),
 //!   intersected area for S2 without contact (Eq. 10–13), and the contact point/normal
 //!   likelihood (Eq. 14–15).
+//! - [`sensing`]: a wrist wrench and a spherical tip's pose turned into a [`Contact`].
 //! - [`belief`]: S1's [`GridBelief`] over (x, y) and S2's [`ParticleBelief`] over (x, y, yaw).
 //!
 //! ```
@@ -32,6 +33,7 @@ pub mod math;
 pub mod models;
 pub mod observation;
 pub mod planning;
+pub mod sensing;
 pub mod task;
 
 pub use belief::{GridBelief, ParticleBelief, ResampleConfig};

@@ -9,6 +9,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use crate::arm::ArmRobot;
 use crate::ideal::IdealSensor;
 use crate::robot::{IdealRobot, Robot};
 use crate::scenario::{Scenario, SensorKind};
@@ -135,6 +136,13 @@ pub fn run_episode_with(
             },
             ChaCha8Rng::seed_from_u64(seed ^ 0x05EE_D0F5_E450_u64),
         )),
+        SensorKind::Arm(cfg) => Box::new(ArmRobot::new(
+            &world,
+            scenario.height,
+            scenario.tip_radius,
+            cfg,
+            ChaCha8Rng::seed_from_u64(seed ^ 0x0A57_F0CE_7042_u64),
+        )?),
     };
     let mut loc = Localizer::new(task, &scenario.shape, scenario.table, seed)?;
     let mut sweeps = Vec::new();

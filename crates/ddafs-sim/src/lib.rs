@@ -4,6 +4,7 @@
 //! execute the estimators' guarded sweeps. ddafs-core never depends on this crate; a real
 //! controller takes its place.
 
+pub mod arm;
 pub mod campaign;
 pub mod episode;
 pub mod ideal;
@@ -11,6 +12,7 @@ pub mod robot;
 pub mod scenario;
 pub mod world;
 
+pub use arm::{ArmConfig, ArmRobot};
 pub use campaign::{run_campaign, CampaignConfig, CampaignSummary, CellSummary};
 pub use ddafs_core::Observation;
 pub use episode::{run_episode, run_episode_with, EpisodeRecord, SweepRecord, WrenchSample};

@@ -2,11 +2,16 @@
 
 use ddafs_core::{Bounds, ConvexPolygon, DdafsError, Pose2, Result};
 
+use crate::arm::ArmConfig;
+
 /// Which sensor model executes the sweeps.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SensorKind {
     /// The paper's ideal sensor: exact stops, Gaussian point and normal noise.
     Ideal,
+    /// The guarded-motion arm with a wrist FT sensor ([`crate::arm`]); the scenario's
+    /// `sigma_p`/`sigma_n` are unused, the contact noise is what the sensor produces.
+    Arm(ArmConfig),
 }
 
 impl std::str::FromStr for SensorKind {
@@ -14,9 +19,10 @@ impl std::str::FromStr for SensorKind {
     fn from_str(s: &str) -> Result<Self> {
         match s {
             "ideal" => Ok(Self::Ideal),
+            "arm" => Ok(Self::Arm(ArmConfig::default())),
             other => Err(DdafsError::InvalidArgument {
                 name: "sensor",
-                reason: format!("unknown sensor {other:?}; expected \"ideal\""),
+                reason: format!("unknown sensor {other:?}; expected \"ideal\" or \"arm\""),
             }),
         }
     }
@@ -72,6 +78,9 @@ impl Scenario {
             ddafs_core::error::check_positive(name, v)?;
         }
         Pose2::new(self.pose.x, self.pose.y, self.pose.yaw)?;
+        if let SensorKind::Arm(cfg) = &self.sensor {
+            cfg.validate_for(self.tip_radius, self.height)?;
+        }
         for v in self.shape.vertices() {
             let w = self.pose.transform_point(v);
             if !self.table.contains(&w) {

@@ -1,0 +1,643 @@
+//! A guarded-motion arm with a spherical tip and a wrist force-torque sensor, in 3-D.
+//!
+//! The paper's robot trials (Section V-F) used a Staubli RX90 with a wrist FT sensor and a
+//! spherical tip, making guarded motions that stop at a 50 N threshold. This simulates that
+//! robot, stepped at the control rate (1 kHz by default):
+//!
+//! - **Motion**: the tip centre moves in a straight line at `tip_height` over the table from
+//!   the sweep's start towards its end, with a trapezoidal speed profile (the commanded
+//!   speed, an acceleration limit). The arm is position-controlled and stiff: contact forces
+//!   do not deflect the motion.
+//! - **Contact**: the object is the polygon extruded to the scenario's height standing on
+//!   the table (a parry3d `Cuboid` for rectangles, a `ConvexPolyhedron` otherwise). A parry
+//!   contact query gives the tip–object penetration δ and the normal n; the normal force is
+//!   the penalty `k δ + c δ̇` (never pulling), plus Coulomb friction `μ F_n` against the
+//!   tangential sliding velocity (regularised below 0.1 mm/s).
+//! - **FT sensor**: the wrench at the wrist, `sensor_offset` above the tip centre with its
+//!   z axis pointing down the tool, plus Gaussian noise per sample and a bias drawn once per
+//!   episode.
+//! - **Guarded stop**: when the measured |F| exceeds `threshold`, the arm decelerates at its
+//!   acceleration limit; the tip overshoots into the contact by about `v² / 2a`.
+//! - **Contact estimate**: [`ddafs_core::sensing::contact_from_wrench`] applied to the mean
+//!   of the last `average_samples` measured wrenches up to the one that fired the stop, with
+//!   the tip pose the controller believes. The arm's kinematic error (`kinematic_sigma`, a
+//!   horizontal offset of the real tip from the reported one, drawn per sweep, standing for
+//!   the configuration-dependent absolute accuracy of the arm and tool calibration) is in
+//!   the physics but not in what the controller knows.
+//!
+//! The observation's `travelled` ends where the controller believes the tip stopped, after
+//! the overshoot. A reading whose force line passes farther than `max_line_distance` from
+//! the tip centre (the torque check) is reported as a contact without a normal.
+
+use ddafs_core::sensing::{contact_from_wrench, SphereTip, Wrench};
+use ddafs_core::{
+    ConvexPolygon, DdafsError, GuardedSweep, Observation, Point2, Pose2, Result, Sweep,
+};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use parry3d_f64::query::contact;
+use parry3d_f64::shape::{Ball, ConvexPolyhedron, Cuboid, Shape};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::Serialize;
+
+use crate::episode::WrenchSample;
+use crate::robot::Robot;
+use crate::world::World;
+
+/// The arm's parameters. Every field has a documented default ([`ArmConfig::default`]);
+/// [`ArmConfig::validate`] names a bad field.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ArmConfig {
+    /// Guarded-stop force threshold on the measured |F|, newtons (paper: 50).
+    pub threshold: f64,
+    /// Contact stiffness of the penalty model, N/m (default 50 000: 1 mm per 50 N, the
+    /// compliance of the sensor, tool and arm in series).
+    pub stiffness: f64,
+    /// Contact damping, N·s/m (default 100).
+    pub damping: f64,
+    /// Coulomb friction coefficient μ between tip and object (default 0.1; 0 for none).
+    pub friction: f64,
+    /// Force noise, standard deviation per axis and sample, newtons (default 1.0).
+    pub force_noise: f64,
+    /// Torque noise, standard deviation per axis and sample, N·m (default 0.02).
+    pub torque_noise: f64,
+    /// Force bias: standard deviation per axis of the offset drawn once per episode, N
+    /// (default 0.5).
+    pub force_bias: f64,
+    /// Torque bias: standard deviation per axis of the per-episode offset, N·m (default
+    /// 0.01).
+    pub torque_bias: f64,
+    /// Commanded tip speed, m/s; `None` (default) uses each sweep's own speed from the task.
+    pub speed: Option<f64>,
+    /// Acceleration limit, m/s², for starting, arriving and the guarded stop (default 1.0).
+    pub acceleration: f64,
+    /// Control and FT sampling rate, Hz (default 1000).
+    pub control_rate: f64,
+    /// Distance of the FT sensor's origin above the tip centre, metres (default 0.2).
+    pub sensor_offset: f64,
+    /// Height of the tip centre over the table, metres (default 0.05); must be below the
+    /// object's height.
+    pub tip_height: f64,
+    /// Kinematic error: standard deviation per horizontal axis of the real tip's offset from
+    /// the reported one, drawn per sweep, metres (default 0.003).
+    pub kinematic_sigma: f64,
+    /// Wrenches averaged for the contact estimate, ending at the one that fired the stop
+    /// (default 5, i.e. 5 ms at 1 kHz).
+    pub average_samples: usize,
+    /// Readings whose force line misses the tip centre by more than this (metres) give a
+    /// contact without a normal (default 0.01).
+    pub max_line_distance: f64,
+    /// Keep the wrench stream in the episode record (default true; campaigns turn it off
+    /// to bound memory).
+    pub record_wrenches: bool,
+}
+
+impl Default for ArmConfig {
+    fn default() -> Self {
+        Self {
+            threshold: 50.0,
+            stiffness: 50_000.0,
+            damping: 100.0,
+            friction: 0.1,
+            force_noise: 1.0,
+            torque_noise: 0.02,
+            force_bias: 0.5,
+            torque_bias: 0.01,
+            speed: None,
+            acceleration: 1.0,
+            control_rate: 1000.0,
+            sensor_offset: 0.2,
+            tip_height: 0.05,
+            kinematic_sigma: 0.003,
+            average_samples: 5,
+            max_line_distance: 0.01,
+            record_wrenches: true,
+        }
+    }
+}
+
+fn check_non_negative(name: &'static str, v: f64) -> Result<()> {
+    ddafs_core::error::check_finite(name, v)?;
+    if v < 0.0 {
+        return Err(DdafsError::InvalidArgument {
+            name,
+            reason: format!("must not be negative, got {v}"),
+        });
+    }
+    Ok(())
+}
+
+impl ArmConfig {
+    /// Checks every field: positive rates, sizes and threshold, non-negative noise and
+    /// friction, at least one averaged sample. Errors name the field (`arm.<field>`).
+    pub fn validate(&self) -> Result<()> {
+        use ddafs_core::error::check_positive;
+        check_positive("arm.threshold", self.threshold)?;
+        check_positive("arm.stiffness", self.stiffness)?;
+        check_non_negative("arm.damping", self.damping)?;
+        check_non_negative("arm.friction", self.friction)?;
+        check_non_negative("arm.force_noise", self.force_noise)?;
+        check_non_negative("arm.torque_noise", self.torque_noise)?;
+        check_non_negative("arm.force_bias", self.force_bias)?;
+        check_non_negative("arm.torque_bias", self.torque_bias)?;
+        if let Some(v) = self.speed {
+            check_positive("arm.speed", v)?;
+        }
+        check_positive("arm.acceleration", self.acceleration)?;
+        check_positive("arm.control_rate", self.control_rate)?;
+        check_positive("arm.sensor_offset", self.sensor_offset)?;
+        check_positive("arm.tip_height", self.tip_height)?;
+        check_non_negative("arm.kinematic_sigma", self.kinematic_sigma)?;
+        check_positive("arm.max_line_distance", self.max_line_distance)?;
+        if self.average_samples == 0 {
+            return Err(DdafsError::InvalidArgument {
+                name: "arm.average_samples",
+                reason: "must be at least 1, got 0".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Checks the config against a scene: the tip centre must be above the tip's radius
+    /// (off the table) and below the object's top.
+    pub fn validate_for(&self, tip_radius: f64, height: f64) -> Result<()> {
+        self.validate()?;
+        if self.tip_height < tip_radius || self.tip_height >= height {
+            return Err(DdafsError::InvalidArgument {
+                name: "arm.tip_height",
+                reason: format!(
+                    "the tip centre at {} m must be at least the tip radius {tip_radius} m over the table and below the object's height {height} m",
+                    self.tip_height
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The object as a parry3d shape standing on the table.
+enum Prism {
+    Cuboid(Cuboid, Isometry3<f64>),
+    Poly(ConvexPolyhedron),
+}
+
+impl Prism {
+    fn new(shape: &ConvexPolygon, height: f64) -> Result<Self> {
+        let v = shape.vertices();
+        if v.len() == 4 {
+            let e0 = v[1] - v[0];
+            let e1 = v[2] - v[1];
+            let e2 = v[3] - v[2];
+            let right = e0.dot(&e1).abs() <= 1e-9 * e0.norm() * e1.norm()
+                && (e0 + e2).norm() <= 1e-9 * e0.norm();
+            if right {
+                let c = Point2::from((v[0].coords + v[2].coords) * 0.5);
+                let yaw = e0.y.atan2(e0.x);
+                let half = Vector3::new(0.5 * e0.norm(), 0.5 * e1.norm(), 0.5 * height);
+                let local = Isometry3::from_parts(
+                    Translation3::new(c.x, c.y, 0.5 * height),
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+                );
+                return Ok(Prism::Cuboid(Cuboid::new(half), local));
+            }
+        }
+        let pts: Vec<Point3<f64>> = v
+            .iter()
+            .flat_map(|p| [Point3::new(p.x, p.y, 0.0), Point3::new(p.x, p.y, height)])
+            .collect();
+        ConvexPolyhedron::from_convex_hull(&pts)
+            .map(Prism::Poly)
+            .ok_or_else(|| DdafsError::DegeneratePolygon {
+                reason: "its prism has no convex hull".into(),
+            })
+    }
+
+    fn shape_and_local(&self) -> (&dyn Shape, Isometry3<f64>) {
+        match self {
+            Prism::Cuboid(c, l) => (c, *l),
+            Prism::Poly(p) => (p, Isometry3::identity()),
+        }
+    }
+}
+
+/// What the contact physics gives at one tip position.
+#[derive(Clone, Copy, Debug)]
+struct Touch {
+    /// Force on the tip, table frame.
+    force: Vector3<f64>,
+    /// Where it acts, table frame.
+    point: Point3<f64>,
+    /// The object's witness point and outward normal (ground truth).
+    witness: Point3<f64>,
+    normal: Vector3<f64>,
+}
+
+/// The simulated arm: a [`Robot`] whose sweeps are stepped at the control rate with a
+/// penalty contact and a noisy wrist FT sensor.
+pub struct ArmRobot {
+    config: ArmConfig,
+    radius_max: f64,
+    centre: Point2,
+    prism: Prism,
+    object: Isometry3<f64>,
+    sensor_rot: UnitQuaternion<f64>,
+    force_bias: Vector3<f64>,
+    torque_bias: Vector3<f64>,
+    rng: ChaCha8Rng,
+    last: f64,
+    elapsed: f64,
+    sweeps: usize,
+    wrenches: Vec<WrenchSample>,
+    last_truth: Option<(Point3<f64>, Vector3<f64>)>,
+}
+
+fn gauss3(rng: &mut ChaCha8Rng, sigma: f64) -> Vector3<f64> {
+    let x: f64 = StandardNormal.sample(rng);
+    let y: f64 = StandardNormal.sample(rng);
+    let z: f64 = StandardNormal.sample(rng);
+    Vector3::new(x, y, z) * sigma
+}
+
+impl ArmRobot {
+    /// An arm acting in `world` on an object of `height`, with `config`; its sensor bias is
+    /// drawn from `rng` now, its noise as it runs. Errors on a bad config.
+    pub fn new(
+        world: &World,
+        height: f64,
+        tip_radius: f64,
+        config: ArmConfig,
+        mut rng: ChaCha8Rng,
+    ) -> Result<Self> {
+        config.validate_for(tip_radius, height)?;
+        let prism = Prism::new(world.shape(), height)?;
+        let pose = world.pose();
+        let radius_max = world
+            .shape()
+            .vertices()
+            .iter()
+            .map(|v| v.coords.norm())
+            .fold(0.0, f64::max);
+        let object = Isometry3::from_parts(
+            Translation3::new(pose.x, pose.y, 0.0),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), pose.yaw),
+        );
+        let force_bias = gauss3(&mut rng, config.force_bias);
+        let torque_bias = gauss3(&mut rng, config.torque_bias);
+        Ok(Self {
+            config,
+            radius_max,
+            centre: pose.position(),
+            prism,
+            object,
+            // The tool points down: sensor x along table x, sensor z along table −z.
+            sensor_rot: UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+            force_bias,
+            torque_bias,
+            rng,
+            last: 0.0,
+            elapsed: 0.0,
+            sweeps: 0,
+            wrenches: Vec::new(),
+            last_truth: None,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ArmConfig {
+        &self.config
+    }
+
+    /// The true contact (object witness point and outward normal, table frame) at the
+    /// moment the last sweep's guarded stop fired, if it did: ground truth for measuring
+    /// the sensing error.
+    pub fn last_true_contact(&self) -> Option<(Point3<f64>, Vector3<f64>)> {
+        self.last_truth
+    }
+
+    /// The contact physics for a tip centred at `c` moving at `vel` (table frame).
+    fn touch(&self, c: &Point3<f64>, vel: &Vector3<f64>, radius: f64) -> Option<Touch> {
+        let dx = c.x - self.centre.x;
+        let dy = c.y - self.centre.y;
+        let reach = self.radius_max + radius + 1e-3;
+        if dx * dx + dy * dy > reach * reach {
+            return None;
+        }
+        let (shape, local) = self.prism.shape_and_local();
+        let ball = Ball::new(radius);
+        let tip = Isometry3::translation(c.x, c.y, c.z);
+        let hit = contact(&tip, &ball, &(self.object * local), shape, 0.0)
+            .ok()
+            .flatten()?;
+        if hit.dist >= 0.0 {
+            return None;
+        }
+        let depth = -hit.dist;
+        let n = hit.normal2.into_inner();
+        let rate = -vel.dot(&n);
+        let fn_ = (self.config.stiffness * depth + self.config.damping * rate).max(0.0);
+        let vt = vel - n * vel.dot(&n);
+        let eps = 1e-4;
+        let ft = -vt * (self.config.friction * fn_ / (vt.norm_squared() + eps * eps).sqrt());
+        Some(Touch {
+            force: n * fn_ + ft,
+            point: c - n * radius,
+            witness: hit.point2,
+            normal: n,
+        })
+    }
+
+    fn sensor_pose(&self, reported: &Point3<f64>) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(
+                reported.x,
+                reported.y,
+                reported.z + self.config.sensor_offset,
+            ),
+            self.sensor_rot,
+        )
+    }
+
+    fn measure(&mut self, touch: Option<&Touch>, true_c: &Point3<f64>) -> Wrench {
+        let pose = self.sensor_pose(true_c);
+        let clean = match touch {
+            Some(t) => ddafs_core::sensing::wrench_from_point_force(&t.force, &t.point, &pose),
+            None => Wrench::new(Vector3::zeros(), Vector3::zeros()),
+        };
+        let nf = gauss3(&mut self.rng, self.config.force_noise);
+        let nt = gauss3(&mut self.rng, self.config.torque_noise);
+        Wrench::new(
+            clean.force + self.force_bias + nf,
+            clean.torque + self.torque_bias + nt,
+        )
+    }
+}
+
+impl Robot for ArmRobot {
+    fn execute(&mut self, action: &GuardedSweep) -> Result<Observation> {
+        let planned = action.sweep;
+        let index = self.sweeps;
+        self.sweeps += 1;
+        self.last = 0.0;
+        self.last_truth = None;
+        let r = planned.radius();
+        let z = self.config.tip_height;
+        let vmax = match self.config.speed {
+            Some(v) => v,
+            None => ddafs_core::error::check_positive("action.speed", action.speed)?,
+        };
+        let a = self.config.acceleration;
+        let dt = 1.0 / self.config.control_rate;
+        let kin = if self.config.kinematic_sigma > 0.0 {
+            let x: f64 = StandardNormal.sample(&mut self.rng);
+            let y: f64 = StandardNormal.sample(&mut self.rng);
+            Vector3::new(x, y, 0.0) * self.config.kinematic_sigma
+        } else {
+            Vector3::zeros()
+        };
+        let s0 = planned.start();
+        let len = planned.length();
+        let u = if len > 0.0 {
+            let d = planned.direction();
+            Vector3::new(d.x, d.y, 0.0)
+        } else {
+            Vector3::zeros()
+        };
+        let start = Point3::new(s0.x, s0.y, z);
+        if self.touch(&(start + kin), &Vector3::zeros(), r).is_some() {
+            return Ok(Observation {
+                travelled: Sweep::disc(s0, r)?,
+                contact: None,
+                blocked: true,
+            });
+        }
+        let window = self.config.average_samples;
+        let mut recent: Vec<Wrench> = Vec::with_capacity(window);
+        let mut s = 0.0_f64;
+        let mut v = 0.0_f64;
+        let mut steps = 0usize;
+        let mut fired: Option<(Wrench, Point3<f64>)> = None;
+        // A generous cap against a profile that never arrives (it always does).
+        let cap = ((len / vmax + 4.0 * vmax / a + 1.0) * self.config.control_rate * 4.0) as usize
+            + 10_000;
+        while steps < cap {
+            let remaining = len - s;
+            let acc = if fired.is_some() || v * v / (2.0 * a) >= remaining {
+                -a
+            } else if v < vmax {
+                a
+            } else {
+                0.0
+            };
+            let vn = (v + acc * dt).clamp(0.0, vmax);
+            s += 0.5 * (v + vn) * dt;
+            v = vn;
+            steps += 1;
+            let arrived = fired.is_none() && (s >= len || (v == 0.0 && remaining <= 1e-9));
+            if arrived {
+                s = len;
+                v = 0.0;
+            }
+            let reported = start + u * s;
+            let true_c = reported + kin;
+            let vel = u * v;
+            let touch = self.touch(&true_c, &vel, r);
+            let w = self.measure(touch.as_ref(), &true_c);
+            if self.config.record_wrenches {
+                self.wrenches.push(WrenchSample {
+                    t: self.elapsed + steps as f64 * dt,
+                    sweep: index,
+                    force: [w.force.x, w.force.y, w.force.z],
+                    torque: [w.torque.x, w.torque.y, w.torque.z],
+                    tip: [reported.x, reported.y, reported.z],
+                });
+            }
+            if recent.len() == window {
+                recent.remove(0);
+            }
+            recent.push(w);
+            if fired.is_none() && w.force.norm() > self.config.threshold {
+                let mean = Wrench::mean(&recent).unwrap_or(w);
+                fired = Some((mean, reported));
+                self.last_truth = touch.map(|t| (t.witness, t.normal));
+            }
+            if arrived || (fired.is_some() && v <= 0.0) {
+                break;
+            }
+        }
+        let duration = steps as f64 * dt;
+        self.last = duration;
+        self.elapsed += duration;
+        let stop = Point2::new(s0.x + u.x * s, s0.y + u.y * s);
+        let travelled = planned.with_end(stop)?;
+        let Some((mean, at)) = fired else {
+            return Ok(Observation::free(travelled));
+        };
+        let tip = SphereTip::new(Point3::new(0.0, 0.0, self.config.sensor_offset), r)?;
+        let pose = self.sensor_pose(&at);
+        let min_force = 0.1 * self.config.threshold;
+        let est = match contact_from_wrench(&mean, &tip, &pose, min_force) {
+            Ok(c) => c,
+            Err(_) => {
+                // The window's mean was weaker than the sample that fired: use that sample.
+                let last = *recent.last().expect("at least the firing sample");
+                contact_from_wrench(&last, &tip, &pose, min_force)?
+            }
+        };
+        let contact = if est.plausible(self.config.max_line_distance) {
+            est.contact
+        } else {
+            ddafs_core::Contact::new(est.contact.point(), None)?
+        };
+        Ok(Observation::contact(travelled, contact))
+    }
+
+    fn last_duration(&self) -> f64 {
+        self.last
+    }
+
+    fn take_wrenches(&mut self) -> Vec<WrenchSample> {
+        std::mem::take(&mut self.wrenches)
+    }
+}
+
+/// Point and normal error statistics of the arm's contact estimates.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct SensingErrors {
+    /// Contacts measured.
+    pub contacts: usize,
+    /// RMS of the planar point error per axis, metres (compare σ_P).
+    pub point_rms_per_axis: f64,
+    /// Mean signed distance of the reported point outside the true face, metres
+    /// (negative: inside the object, from the penetration at the stop).
+    pub point_normal_mean: f64,
+    /// Standard deviation of that distance, metres.
+    pub point_normal_std: f64,
+    /// RMS of the planar normal's angle error, radians (compare σ_n).
+    pub normal_rms: f64,
+    /// 90th percentile of the absolute normal angle error, radians.
+    pub normal_p90: f64,
+    /// Contacts whose true contact was on a vertical edge (a polygon vertex).
+    pub edge_contacts: usize,
+    /// RMS normal error of the edge contacts, radians (0 if none).
+    pub edge_normal_rms: f64,
+    /// RMS normal error of the face contacts, radians.
+    pub face_normal_rms: f64,
+    /// Mean distance the tip travelled past its first touch of a face (the penetration at
+    /// the threshold plus the stopping overshoot), metres; face contacts only.
+    pub mean_stop_depth: f64,
+}
+
+/// Measures the arm's contact estimates against the truth on `contacts` random sweeps at
+/// the faces of `shape` (standing `height` tall): a random face, a point uniform along it
+/// (so some sweeps meet an edge first), and an approach at up to ±60° from the face's
+/// inward normal, each in a fresh arm from `seed`. The command `ddafs sensing-stats`
+/// prints these figures.
+pub fn sensing_errors(
+    config: &ArmConfig,
+    shape: &ConvexPolygon,
+    height: f64,
+    tip_radius: f64,
+    contacts: usize,
+    seed: u64,
+) -> Result<SensingErrors> {
+    use rand::SeedableRng;
+    let table = ddafs_core::Bounds::new(-1.0, -1.0, 1.0, 1.0)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut d_axis = Vec::new();
+    let mut d_norm = Vec::new();
+    let mut ang = Vec::new();
+    let mut edge = Vec::new();
+    let mut face = Vec::new();
+    let mut depth = Vec::new();
+    let mut attempts = 0;
+    while ang.len() < contacts && attempts < 10 * contacts + 10 {
+        attempts += 1;
+        let yaw = rng.random::<f64>() * std::f64::consts::TAU;
+        let world = World::new(table, shape.clone(), Pose2::new(0.0, 0.0, yaw)?)?;
+        let mut arm = ArmRobot::new(
+            &world,
+            height,
+            tip_radius,
+            *config,
+            ChaCha8Rng::seed_from_u64(rng.random()),
+        )?;
+        let faces = shape.vertices().len();
+        let f = rng.random_range(0..faces);
+        let v0 = world.pose().transform_point(&shape.vertices()[f]);
+        let v1 = world
+            .pose()
+            .transform_point(&shape.vertices()[(f + 1) % faces]);
+        let along = v1 - v0;
+        let out = nalgebra::Vector2::new(along.y, -along.x).normalize();
+        let q = v0 + along * rng.random::<f64>();
+        let th = (rng.random::<f64>() - 0.5) * 2.0 * 60f64.to_radians();
+        let (sn, cs) = th.sin_cos();
+        let inward = -out;
+        let d =
+            nalgebra::Vector2::new(cs * inward.x - sn * inward.y, sn * inward.x + cs * inward.y);
+        let start = q - d * (tip_radius + 0.05) / cs.max(0.2);
+        let end = q + d * 0.05;
+        let sweep = Sweep::new(start, end, tip_radius)?;
+        let obs = arm.execute(&GuardedSweep { sweep, speed: 0.02 })?;
+        let (Some(c), Some((wp, wn))) = (obs.contact, arm.last_true_contact()) else {
+            continue;
+        };
+        let p = c.point();
+        d_axis.push((p.x - wp.x).powi(2));
+        d_axis.push((p.y - wp.y).powi(2));
+        let n2 = nalgebra::Vector2::new(wn.x, wn.y).normalize();
+        d_norm.push((p - Point2::new(wp.x, wp.y)).dot(&n2));
+        let e = match c.normal() {
+            Some(n) => n.angle(&n2),
+            None => std::f64::consts::FRAC_PI_2,
+        };
+        ang.push(e);
+        let at_vertex = shape.vertices().iter().any(|v| {
+            let w = world.pose().transform_point(v);
+            (w - Point2::new(wp.x, wp.y)).norm() < 1e-4
+        });
+        if at_vertex {
+            edge.push(e);
+        } else {
+            face.push(e);
+            // The centre first touches the face's line r / cos θ before q.
+            let first = (q - start).dot(&d) - tip_radius / cs;
+            depth.push(obs.travelled.length() - first);
+        }
+    }
+    if ang.is_empty() {
+        return Err(DdafsError::InvalidArgument {
+            name: "contacts",
+            reason: "no sweep ended in a contact".into(),
+        });
+    }
+    let rms = |v: &[f64]| {
+        if v.is_empty() {
+            0.0
+        } else {
+            (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
+        }
+    };
+    let mean = d_norm.iter().sum::<f64>() / d_norm.len() as f64;
+    let var = d_norm.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / d_norm.len() as f64;
+    let mut sorted = ang.clone();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let p90 = sorted[((0.9 * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1];
+    Ok(SensingErrors {
+        contacts: ang.len(),
+        point_rms_per_axis: (d_axis.iter().sum::<f64>() / d_axis.len() as f64).sqrt(),
+        point_normal_mean: mean,
+        point_normal_std: var.sqrt(),
+        normal_rms: rms(&ang),
+        normal_p90: p90,
+        edge_contacts: edge.len(),
+        edge_normal_rms: rms(&edge),
+        face_normal_rms: rms(&face),
+        mean_stop_depth: if depth.is_empty() {
+            0.0
+        } else {
+            depth.iter().sum::<f64>() / depth.len() as f64
+        },
+    })
+}
