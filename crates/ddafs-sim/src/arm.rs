@@ -159,6 +159,91 @@ impl ArmConfig {
         Ok(())
     }
 
+    /// The names [`ArmConfig::set`] takes, one per field.
+    pub const FIELDS: [&'static str; 17] = [
+        "threshold",
+        "stiffness",
+        "damping",
+        "friction",
+        "force_noise",
+        "torque_noise",
+        "force_bias",
+        "torque_bias",
+        "speed",
+        "acceleration",
+        "control_rate",
+        "sensor_offset",
+        "tip_height",
+        "kinematic_sigma",
+        "average_samples",
+        "max_line_distance",
+        "record_wrenches",
+    ];
+
+    /// Sets the field `name` (one of [`ArmConfig::FIELDS`]) from a number (`average_samples`
+    /// rounds it, `record_wrenches` is true when non-zero, `speed` 0 means the task's) and
+    /// validates the result.
+    pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
+        let mut c = *self;
+        match name {
+            "threshold" => c.threshold = value,
+            "stiffness" => c.stiffness = value,
+            "damping" => c.damping = value,
+            "friction" => c.friction = value,
+            "force_noise" => c.force_noise = value,
+            "torque_noise" => c.torque_noise = value,
+            "force_bias" => c.force_bias = value,
+            "torque_bias" => c.torque_bias = value,
+            "speed" => c.speed = if value == 0.0 { None } else { Some(value) },
+            "acceleration" => c.acceleration = value,
+            "control_rate" => c.control_rate = value,
+            "sensor_offset" => c.sensor_offset = value,
+            "tip_height" => c.tip_height = value,
+            "kinematic_sigma" => c.kinematic_sigma = value,
+            "average_samples" => {
+                if !(value.is_finite() && (1.0..=1e6).contains(&value)) {
+                    return Err(DdafsError::InvalidArgument {
+                        name: "arm.average_samples",
+                        reason: format!("must be a count from 1 to 1e6, got {value}"),
+                    });
+                }
+                c.average_samples = value.round() as usize
+            }
+            "max_line_distance" => c.max_line_distance = value,
+            "record_wrenches" => c.record_wrenches = value != 0.0,
+            other => {
+                return Err(DdafsError::InvalidArgument {
+                    name: "arm",
+                    reason: format!(
+                        "unknown arm parameter {other:?}; expected one of {}",
+                        Self::FIELDS.join(", ")
+                    ),
+                })
+            }
+        }
+        c.validate()?;
+        *self = c;
+        Ok(())
+    }
+
+    /// Applies `key=value` settings (as on the command line) with [`ArmConfig::set`].
+    pub fn apply(&mut self, settings: &[String]) -> Result<()> {
+        for kv in settings {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| DdafsError::InvalidArgument {
+                    name: "arm",
+                    reason: format!("expected key=value, got {kv:?}"),
+                })?;
+            let v: f64 = v.trim().parse().map_err(|_| DdafsError::InvalidArgument {
+                name: "arm",
+                reason: format!("{k}: {v:?} is not a number"),
+            })?;
+            self.set(k.trim(), v)?;
+        }
+        Ok(())
+    }
+
     /// Checks the config against a scene: the tip centre must be above the tip's radius
     /// (off the table) and below the object's top.
     pub fn validate_for(&self, tip_radius: f64, height: f64) -> Result<()> {

@@ -10,6 +10,7 @@ pub mod episode;
 pub mod ideal;
 pub mod robot;
 pub mod scenario;
+pub mod trials;
 pub mod world;
 
 pub use arm::{ArmConfig, ArmRobot};

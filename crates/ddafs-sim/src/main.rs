@@ -1,16 +1,20 @@
 //! `ddafs`: run a localisation episode you can watch, or the paper's simulation study.
 //!
 //! ```text
-//! ddafs demo [--seed S] [--task FILE] [--particles N] [--paper]
+//! ddafs demo [--seed S] [--task FILE] [--particles N] [--paper] [--sensor ideal|arm]
 //! ddafs campaign --preset paper-fig8|paper-fig9 [--episodes N] [--seed S] [--threads T]
-//!                [--policy open-loop] [--task FILE] [--json]
+//!                [--policy open-loop] [--task FILE] [--json] [--sensor ideal|arm]
+//! ddafs campaign --preset paper-robot|robot-heldout [--runs R] [--episodes N] [--sensor ideal|arm|both]
+//! ddafs sensing-stats [--contacts N] [--seed S] [--json]
 //! ```
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use ddafs_core::{Pose2, TaskSpec};
+use ddafs_sim::arm::{sensing_errors, ArmConfig};
 use ddafs_sim::campaign::{preset_cells, run_campaign, CampaignConfig, CampaignSummary};
+use ddafs_sim::trials::{is_trial_preset, run_trials, trial_cells, trial_sensor, TrialSummary};
 use ddafs_sim::{run_episode_with, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -44,15 +48,50 @@ enum Command {
         /// True object pose x y yaw_deg.
         #[arg(long, num_args = 3, value_names = ["X", "Y", "YAW_DEG"], allow_negative_numbers = true)]
         pose: Option<Vec<f64>>,
+        /// Sensor: `ideal` (exact stops) or `arm` (1 kHz guarded motion, 50 N stop, wrist FT
+        /// sensor at its defaults).
+        #[arg(long, default_value = "ideal")]
+        sensor: String,
+        /// An arm parameter, key=value (repeatable), with `--sensor arm`.
+        #[arg(long = "arm", value_name = "KEY=VALUE")]
+        arm: Vec<String>,
+    },
+    /// The arm's contact-estimate errors against the truth over many random contacts with
+    /// the paper-robot box, at the arm's default settings.
+    SensingStats {
+        /// An arm parameter, key=value (repeatable).
+        #[arg(long = "arm", value_name = "KEY=VALUE")]
+        arm: Vec<String>,
+        /// Contacts to measure.
+        #[arg(long, default_value_t = 2000)]
+        contacts: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
     },
     /// Many episodes per configuration, summarised (the paper's Fig. 8/9 study).
     Campaign {
-        /// paper-fig8 (1 m table) or paper-fig9 (1 m and 2 m).
+        /// paper-fig8 (1 m table), paper-fig9 (1 m and 2 m), paper-robot (the robot trials:
+        /// 9 poses × 3 runs on a 0.5 × 0.8 m table) or robot-heldout (other prisms).
         #[arg(long)]
         preset: String,
-        /// Episodes per cell.
+        /// Episodes per cell (paper-robot: ignored, 9 poses × --runs).
         #[arg(long, default_value_t = 100)]
         episodes: usize,
+        /// Runs per pose (paper-robot).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// Sensor: ideal, arm, or both (robot presets); default ideal for paper-fig*, arm
+        /// for paper-robot, both for robot-heldout.
+        #[arg(long)]
+        sensor: Option<String>,
+        /// An arm parameter, key=value (repeatable), e.g. `--arm friction=0.3`; see
+        /// `ArmConfig` for the names and defaults.
+        #[arg(long = "arm", value_name = "KEY=VALUE")]
+        arm: Vec<String>,
         /// Base seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -83,6 +122,8 @@ fn demo(
     particles: usize,
     paper: bool,
     pose: Option<Vec<f64>>,
+    sensor: &str,
+    arm: &[String],
 ) -> Result<(), String> {
     let spec = match task {
         Some(p) => load_task(&p)?,
@@ -96,9 +137,18 @@ fn demo(
             yaw: 40f64.to_radians(),
         },
     };
-    let scenario = Scenario::paper(1.0, truth).map_err(|e| e.to_string())?;
+    let mut scenario = Scenario::paper(1.0, truth).map_err(|e| e.to_string())?;
+    scenario.sensor = sensor
+        .parse()
+        .map_err(|e: ddafs_core::DdafsError| e.to_string())?;
+    if let ddafs_sim::SensorKind::Arm(cfg) = &mut scenario.sensor {
+        cfg.apply(arm).map_err(|e| e.to_string())?;
+    } else if !arm.is_empty() {
+        return Err("--arm needs --sensor arm".into());
+    }
+    scenario.validate().map_err(|e| e.to_string())?;
     println!(
-        "task {:?}: a 0.25 × 0.15 m rectangle on a {:.1} m table, truth ({:.4}, {:.4}, {:.1}°), seed {seed}",
+        "task {:?}: a 0.25 × 0.15 m rectangle on a {:.1} m table, truth ({:.4}, {:.4}, {:.1}°), seed {seed}, sensor {sensor}",
         spec.name,
         scenario.table.width(),
         truth.x,
@@ -144,6 +194,20 @@ fn demo(
         e.y,
         e.yaw.to_degrees()
     );
+    if !rec.wrenches.is_empty() {
+        let peak = rec
+            .wrenches
+            .iter()
+            .map(|w| (w.force[0].powi(2) + w.force[1].powi(2) + w.force[2].powi(2)).sqrt())
+            .fold(0.0, f64::max);
+        let t: f64 = rec.sweeps.iter().map(|s| s.duration_s).sum();
+        println!(
+            "arm      {} FT samples over {:.1} s of motion, peak |F| {:.1} N",
+            rec.wrenches.len(),
+            t,
+            peak
+        );
+    }
     println!(
         "error    {:.2} mm, {:.2}°  -> {}  ({} sweeps, path {:.2} m, compute {:.1} ms)",
         rec.error_translation * 1e3,
@@ -185,6 +249,138 @@ fn print_table(s: &CampaignSummary) {
     }
 }
 
+fn sensing_stats(arm: &[String], contacts: usize, seed: u64, json: bool) -> Result<(), String> {
+    let mut cfg = ArmConfig::default();
+    cfg.apply(arm).map_err(|e| e.to_string())?;
+    let shape = ddafs_core::ConvexPolygon::rectangle(0.18, 0.10).map_err(|e| e.to_string())?;
+    let s =
+        sensing_errors(&cfg, &shape, 0.10, 0.0125, contacts, seed).map_err(|e| e.to_string())?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?
+        );
+        return Ok(());
+    }
+    println!(
+        "arm (threshold {} N, k {} N/m, μ {}, force noise {} N, kinematic σ {} mm), 0.18 × 0.10 × 0.10 m box, {} contacts (seed {seed})",
+        cfg.threshold, cfg.stiffness, cfg.friction, cfg.force_noise, cfg.kinematic_sigma * 1e3, s.contacts
+    );
+    println!(
+        "point  RMS per axis {:.2} mm; along the normal mean {:+.2} mm, std {:.2} mm",
+        s.point_rms_per_axis * 1e3,
+        s.point_normal_mean * 1e3,
+        s.point_normal_std * 1e3
+    );
+    println!(
+        "normal RMS {:.2}°, p90 {:.2}°; faces {:.2}° RMS, edges ({} contacts) {:.2}° RMS",
+        s.normal_rms.to_degrees(),
+        s.normal_p90.to_degrees(),
+        s.face_normal_rms.to_degrees(),
+        s.edge_contacts,
+        s.edge_normal_rms.to_degrees()
+    );
+    println!(
+        "stop   {:.2} mm past the first touch of a face (mean)",
+        s.mean_stop_depth * 1e3
+    );
+    Ok(())
+}
+
+fn print_trials(s: &TrialSummary) {
+    println!("preset {}", s.preset);
+    if !s.poses_deg.is_empty() {
+        let p: Vec<String> = s
+            .poses_deg
+            .iter()
+            .map(|p| format!("({:.3}, {:.3}, {:.0}°)", p[0], p[1], p[2]))
+            .collect();
+        println!("poses  {}", p.join(" "));
+    }
+    println!(
+        "{:>20} {:>6} {:>6} {:>8} | {:>8} {:>8} {:>8} | {:>7} {:>7} | {:>6}",
+        "object",
+        "sensor",
+        "mode",
+        "success",
+        "e med mm",
+        "e p90",
+        "e max",
+        "yaw med",
+        "p90",
+        "sweeps"
+    );
+    for c in &s.cells {
+        let m = &c.summary;
+        println!(
+            "{:>20} {:>6} {:>6} {:>4}/{:<3} | {:>8.2} {:>8.2} {:>8.1} | {:>6.2}° {:>6.2}° | {:>6.1}",
+            c.label,
+            c.sensor,
+            m.mode,
+            m.successes,
+            m.episodes,
+            m.error_translation_m.median * 1e3,
+            m.error_translation_m.p90 * 1e3,
+            m.error_translation_m.max * 1e3,
+            m.error_yaw_rad.median.to_degrees(),
+            m.error_yaw_rad.p90.to_degrees(),
+            m.sweeps.median
+        );
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn trials(
+    preset: &str,
+    episodes: usize,
+    runs: usize,
+    sensor: Option<String>,
+    arm: &[String],
+    seed: u64,
+    threads: Option<usize>,
+    policy: &str,
+    json: bool,
+) -> Result<(), String> {
+    let sensor = sensor.unwrap_or_else(|| {
+        if preset == "paper-robot" {
+            "arm".into()
+        } else {
+            "both".into()
+        }
+    });
+    let sensors: Vec<&str> = match sensor.as_str() {
+        "both" => vec!["ideal", "arm"],
+        s => vec![s],
+    };
+    let cells = trial_cells(preset, policy, &sensors, arm).map_err(|e| e.to_string())?;
+    let n = if preset == "paper-robot" {
+        9 * runs
+    } else {
+        episodes
+    };
+    let bar = ProgressBar::new((cells.len() * n) as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} episodes  {elapsed_precise} (eta {eta})",
+        )
+        .map_err(|e| e.to_string())?,
+    );
+    let summary = run_trials(preset, &cells, episodes, runs, seed, threads, &|| {
+        bar.inc(1)
+    })
+    .map_err(|e| e.to_string())?;
+    bar.finish_and_clear();
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?
+        );
+    } else {
+        print_trials(&summary);
+    }
+    Ok(())
+}
+
 #[allow(clippy::too_many_arguments)]
 fn campaign(
     preset: &str,
@@ -194,8 +390,17 @@ fn campaign(
     policy: &str,
     task: Option<std::path::PathBuf>,
     json: bool,
+    sensor: Option<String>,
+    arm: &[String],
 ) -> Result<(), String> {
     let mut cells = preset_cells(preset, policy).map_err(|e| e.to_string())?;
+    if let Some(name) = sensor {
+        let kind = trial_sensor(&name, arm).map_err(|e| e.to_string())?;
+        for c in &mut cells {
+            c.scenario.sensor = kind;
+            c.scenario.validate().map_err(|e| e.to_string())?;
+        }
+    }
     if let Some(p) = task {
         let base = load_task(&p)?;
         for c in &mut cells {
@@ -240,16 +445,41 @@ fn main() -> ExitCode {
             particles,
             paper,
             pose,
-        } => demo(seed, task, particles, paper, pose),
+            sensor,
+            arm,
+        } => demo(seed, task, particles, paper, pose, &sensor, &arm),
+        Command::SensingStats {
+            arm,
+            contacts,
+            seed,
+            json,
+        } => sensing_stats(&arm, contacts, seed, json),
         Command::Campaign {
             preset,
             episodes,
+            runs,
+            sensor,
+            arm,
             seed,
             threads,
             policy,
             task,
             json,
-        } => campaign(&preset, episodes, seed, threads, &policy, task, json),
+        } => {
+            if is_trial_preset(&preset) {
+                if task.is_some() {
+                    Err("--task is not available with the robot presets".to_string())
+                } else {
+                    trials(
+                        &preset, episodes, runs, sensor, &arm, seed, threads, &policy, json,
+                    )
+                }
+            } else {
+                campaign(
+                    &preset, episodes, seed, threads, &policy, task, json, sensor, &arm,
+                )
+            }
+        }
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
