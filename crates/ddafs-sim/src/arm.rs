@@ -726,3 +726,301 @@ pub fn sensing_errors(
         },
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ddafs_core::Bounds;
+    use rand::SeedableRng;
+
+    fn world(yaw: f64) -> World {
+        World::new(
+            Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap(),
+            ConvexPolygon::rectangle(0.2, 0.1).unwrap(),
+            Pose2::new(0.5, 0.5, yaw).unwrap(),
+        )
+        .unwrap()
+    }
+
+    fn quiet() -> ArmConfig {
+        ArmConfig {
+            force_noise: 0.0,
+            torque_noise: 0.0,
+            force_bias: 0.0,
+            torque_bias: 0.0,
+            kinematic_sigma: 0.0,
+            friction: 0.0,
+            ..ArmConfig::default()
+        }
+    }
+
+    fn arm(cfg: ArmConfig, seed: u64) -> ArmRobot {
+        ArmRobot::new(
+            &world(0.0),
+            0.1,
+            0.0125,
+            cfg,
+            ChaCha8Rng::seed_from_u64(seed),
+        )
+        .unwrap()
+    }
+
+    fn towards_face(speed: f64) -> GuardedSweep {
+        GuardedSweep {
+            sweep: Sweep::new(Point2::new(0.9, 0.52), Point2::new(0.3, 0.52), 0.0125).unwrap(),
+            speed,
+        }
+    }
+
+    #[test]
+    fn stops_at_the_face_with_the_expected_overshoot() {
+        let cfg = quiet();
+        for speed in [0.02, 0.05] {
+            let mut a = arm(cfg, 0);
+            let obs = a.execute(&towards_face(speed)).unwrap();
+            let c = obs.contact.expect("a contact");
+            // First touch at x = 0.6 + r = 0.6125; the threshold needs 1 mm of spring (minus
+            // the damping's share), then the stop overshoots by v² / 2a.
+            let past = 0.6125 - obs.travelled.end().x;
+            let expected = (50.0 - 100.0 * speed) / 50_000.0 + speed * speed / 2.0;
+            assert!(
+                (past - expected).abs() < 2.5e-4,
+                "{speed}: {past} vs {expected}"
+            );
+            assert!(
+                (c.point() - Point2::new(0.6, 0.52)).norm() < 2e-3,
+                "{:?}",
+                c.point()
+            );
+            assert!((c.normal().unwrap() - nalgebra::Vector2::x()).norm() < 1e-6);
+            let w = a.take_wrenches();
+            assert!(a.take_wrenches().is_empty());
+            let peak = w
+                .iter()
+                .map(|s| Vector3::from(s.force).norm())
+                .fold(0.0, f64::max);
+            // The force at the stop exceeds the threshold by the overshoot's spring force.
+            let last = Vector3::from(w.last().unwrap().force).norm();
+            assert!(last > 50.0 && peak >= last, "{last} {peak}");
+            let over = 50_000.0 * speed * speed / 2.0;
+            assert!(
+                (last - 50.0 - over).abs() < 0.25 * over + 2.0,
+                "{last} vs {over}"
+            );
+            // One sample per control period, times from 1 ms, all of sweep 0, the tip at
+            // the table height.
+            assert!((w[0].t - 1e-3).abs() < 1e-12 && w.iter().all(|s| s.sweep == 0));
+            assert!((a.last_duration() - w.len() as f64 * 1e-3).abs() < 1e-9);
+            assert!(w.iter().all(|s| (s.tip[2] - 0.05).abs() < 1e-12));
+        }
+    }
+
+    #[test]
+    fn free_sweeps_run_their_full_length_and_times_accumulate() {
+        let mut a = arm(ArmConfig::default(), 3);
+        let miss = GuardedSweep {
+            sweep: Sweep::new(Point2::new(0.9, 0.9), Point2::new(0.1, 0.9), 0.0125).unwrap(),
+            speed: 0.05,
+        };
+        let obs = a.execute(&miss).unwrap();
+        assert!(obs.contact.is_none() && !obs.blocked);
+        assert!((obs.travelled.end() - miss.sweep.end()).norm() < 1e-12);
+        // 0.8 m at 0.05 m/s with 1 m/s² ramps: 16 s plus v / a.
+        assert!(
+            (a.last_duration() - 16.05).abs() < 0.01,
+            "{}",
+            a.last_duration()
+        );
+        let d0 = a.last_duration();
+        let obs = a.execute(&towards_face(0.02)).unwrap();
+        assert!(obs.contact.is_some());
+        let w = a.take_wrenches();
+        let first_of_1 = w.iter().find(|s| s.sweep == 1).unwrap();
+        assert!((first_of_1.t - d0 - 1e-3).abs() < 1e-9);
+        // Without contact the sensor reads only its noise and bias.
+        assert!(w
+            .iter()
+            .filter(|s| s.sweep == 0)
+            .all(|s| Vector3::from(s.force).norm() < 10.0));
+    }
+
+    #[test]
+    fn blocked_at_the_start() {
+        let mut a = arm(quiet(), 0);
+        let inside = GuardedSweep {
+            sweep: Sweep::new(Point2::new(0.55, 0.5), Point2::new(0.9, 0.5), 0.0125).unwrap(),
+            speed: 0.02,
+        };
+        let obs = a.execute(&inside).unwrap();
+        assert!(obs.blocked && obs.contact.is_none());
+        assert_eq!(obs.travelled.length(), 0.0);
+    }
+
+    #[test]
+    fn reproducible_from_the_seed_and_noisy() {
+        let run = |seed| {
+            let mut a = arm(ArmConfig::default(), seed);
+            let o = a.execute(&towards_face(0.02)).unwrap();
+            (o, a.take_wrenches())
+        };
+        let (o1, w1) = run(5);
+        let (o2, w2) = run(5);
+        let (o3, w3) = run(6);
+        assert_eq!(o1, o2);
+        assert_eq!(w1, w2);
+        assert_ne!(o1.contact, o3.contact);
+        assert_ne!(w1[0].force, w3[0].force);
+        // Turning the record off changes nothing else.
+        let mut a = arm(
+            ArmConfig {
+                record_wrenches: false,
+                ..ArmConfig::default()
+            },
+            5,
+        );
+        assert_eq!(a.execute(&towards_face(0.02)).unwrap(), o1);
+        assert!(a.take_wrenches().is_empty());
+    }
+
+    #[test]
+    fn corners_give_normals_between_the_faces() {
+        // A sweep straight down −x at the height of the +x,+y corner's vertical edge meets
+        // the edge, not a face: the normal leans towards +y.
+        let mut a = arm(quiet(), 0);
+        let at_corner = GuardedSweep {
+            sweep: Sweep::new(Point2::new(0.9, 0.555), Point2::new(0.4, 0.555), 0.0125).unwrap(),
+            speed: 0.02,
+        };
+        let c = a.execute(&at_corner).unwrap().contact.expect("contact");
+        let n = c.normal().unwrap();
+        let ang = n.y.atan2(n.x).to_degrees();
+        assert!(ang > 10.0 && ang < 80.0, "{ang}");
+        let (p, tn) = a.last_true_contact().unwrap();
+        assert!((p.x - 0.6).abs() < 1e-9 && (p.y - 0.55).abs() < 1e-9);
+        assert!((tn.y.atan2(tn.x).to_degrees() - ang).abs() < 1.0);
+    }
+
+    #[test]
+    fn friction_tilts_the_normal_against_the_slide() {
+        // An oblique approach slides along the face: Coulomb friction tilts the force, and
+        // so the frictionless estimate of the normal, by atan μ.
+        let cfg = ArmConfig {
+            friction: 0.2,
+            ..quiet()
+        };
+        let mut a = arm(cfg, 0);
+        let oblique = GuardedSweep {
+            sweep: Sweep::new(Point2::new(0.8, 0.4), Point2::new(0.5, 0.55), 0.0125).unwrap(),
+            speed: 0.02,
+        };
+        let c = a.execute(&oblique).unwrap().contact.expect("contact");
+        let n = c.normal().unwrap();
+        let tilt = n.y.atan2(n.x);
+        assert!((tilt + 0.2f64.atan()).abs() < 0.01, "{}", tilt.to_degrees());
+    }
+
+    #[test]
+    fn bad_configs_are_refused() {
+        let w = world(0.0);
+        let rng = || ChaCha8Rng::seed_from_u64(0);
+        for (cfg, field) in [
+            (
+                ArmConfig {
+                    threshold: 0.0,
+                    ..ArmConfig::default()
+                },
+                "arm.threshold",
+            ),
+            (
+                ArmConfig {
+                    stiffness: -1.0,
+                    ..ArmConfig::default()
+                },
+                "arm.stiffness",
+            ),
+            (
+                ArmConfig {
+                    friction: -0.1,
+                    ..ArmConfig::default()
+                },
+                "arm.friction",
+            ),
+            (
+                ArmConfig {
+                    force_noise: f64::NAN,
+                    ..ArmConfig::default()
+                },
+                "arm.force_noise",
+            ),
+            (
+                ArmConfig {
+                    control_rate: 0.0,
+                    ..ArmConfig::default()
+                },
+                "arm.control_rate",
+            ),
+            (
+                ArmConfig {
+                    speed: Some(0.0),
+                    ..ArmConfig::default()
+                },
+                "arm.speed",
+            ),
+            (
+                ArmConfig {
+                    average_samples: 0,
+                    ..ArmConfig::default()
+                },
+                "arm.average_samples",
+            ),
+            (
+                ArmConfig {
+                    tip_height: 0.2,
+                    ..ArmConfig::default()
+                },
+                "arm.tip_height",
+            ),
+            (
+                ArmConfig {
+                    tip_height: 0.005,
+                    ..ArmConfig::default()
+                },
+                "arm.tip_height",
+            ),
+        ] {
+            let e = ArmRobot::new(&w, 0.1, 0.0125, cfg, rng())
+                .err()
+                .expect(field);
+            assert!(e.to_string().contains(field), "{field}: {e}");
+        }
+        let mut c = ArmConfig::default();
+        assert!(c.set("friction", -1.0).is_err());
+        assert_eq!(c, ArmConfig::default());
+        c.apply(&[
+            "friction=0.3".into(),
+            "average_samples=2".into(),
+            "speed=0".into(),
+        ])
+        .unwrap();
+        assert_eq!((c.friction, c.average_samples, c.speed), (0.3, 2, None));
+        assert!(c.apply(&["nope=1".into()]).is_err());
+        assert!(c.apply(&["friction".into()]).is_err());
+        assert!(c.apply(&["friction=x".into()]).is_err());
+    }
+
+    #[test]
+    fn sensing_errors_at_defaults_are_near_the_papers() {
+        let shape = ConvexPolygon::rectangle(0.18, 0.10).unwrap();
+        let s = sensing_errors(&ArmConfig::default(), &shape, 0.1, 0.0125, 200, 1).unwrap();
+        assert_eq!(s.contacts, 200);
+        assert!(s.point_rms_per_axis > 0.002 && s.point_rms_per_axis < 0.006);
+        let deg = s.normal_rms.to_degrees();
+        assert!(deg > 4.0 && deg < 8.0, "{deg}");
+        assert!(s.point_normal_mean < 0.0 && s.mean_stop_depth > 0.0);
+        // Without friction and noise the estimate is exact up to the stop's penetration (and
+        // at an edge, the normal turning within the averaged window).
+        let s = sensing_errors(&quiet(), &shape, 0.1, 0.0125, 50, 2).unwrap();
+        assert!(s.normal_rms < 0.01, "{}", s.normal_rms);
+        assert!(s.point_normal_std < 5e-4);
+    }
+}
