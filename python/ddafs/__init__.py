@@ -14,7 +14,12 @@ The loop itself: a :class:`TaskSpec` (the paper's task, :meth:`TaskSpec.paper_re
 one loaded with :meth:`TaskSpec.from_toml`) drives a :class:`Localizer`, which plans
 :class:`GuardedSweep` actions and takes their outcomes from any robot, real or scripted. In
 simulation, :func:`run_episode` runs a task against a :class:`Scenario` (object, true pose,
-table, ideal sensor) and returns an :class:`Episode` with one :class:`SweepRecord` per sweep.
+table, sensor: ``"ideal"`` or ``"arm"``, a 1 kHz guarded-motion arm with a wrist FT
+sensor) and returns an :class:`Episode` with one :class:`SweepRecord` per sweep.
+
+A real controller turns its FT reading into a :class:`Contact` with
+:func:`contact_from_wrench` (a frictionless point contact on the spherical tip, with a torque
+check in :class:`WrenchContact`).
 
 The measurement-model kernels (:func:`penetration_depth`, :func:`depth_alpha`,
 :func:`intersected_area`, :func:`max_sweepable_area`, :func:`no_contact_likelihood`,
@@ -38,7 +43,9 @@ from ._ddafs import (
     Sweep,
     SweepRecord,
     TaskSpec,
+    WrenchContact,
     __version__,
+    contact_from_wrench,
     contact_likelihood,
     depth_alpha,
     intersected_area,
@@ -69,5 +76,7 @@ __all__ = [
     "Episode",
     "SweepRecord",
     "run_episode",
+    "WrenchContact",
+    "contact_from_wrench",
     "__version__",
 ]

@@ -23,7 +23,9 @@ __all__ = [
     "Sweep",
     "SweepRecord",
     "TaskSpec",
+    "WrenchContact",
     "__version__",
+    "contact_from_wrench",
     "contact_likelihood",
     "depth_alpha",
     "intersected_area",
@@ -303,7 +305,9 @@ class Localizer:
 @final
 class Scenario:
     """A simulated scene: the object's shape and true pose (x, y, yaw), the table, and the
-    sensor ("ideal"). The whole object must lie on the table."""
+    sensor ("ideal", or "arm": the 1 kHz guarded-motion arm with a wrist FT sensor, whose
+    keyword-only parameters default to None for the documented defaults). The whole object
+    must lie on the table."""
 
     def __new__(
         cls,
@@ -315,7 +319,28 @@ class Scenario:
         sigma_n: float = ...,
         tip_radius: float = 0.0125,
         height: float = 0.1,
+        *,
+        threshold: Optional[float] = None,
+        stiffness: Optional[float] = None,
+        damping: Optional[float] = None,
+        friction: Optional[float] = None,
+        force_noise: Optional[float] = None,
+        torque_noise: Optional[float] = None,
+        force_bias: Optional[float] = None,
+        torque_bias: Optional[float] = None,
+        speed: Optional[float] = None,
+        acceleration: Optional[float] = None,
+        control_rate: Optional[float] = None,
+        sensor_offset: Optional[float] = None,
+        tip_height: Optional[float] = None,
+        kinematic_sigma: Optional[float] = None,
+        average_samples: Optional[int] = None,
+        max_line_distance: Optional[float] = None,
+        record_wrenches: Optional[bool] = None,
     ) -> "Scenario": ...
+    @property
+    def arm(self) -> Optional[dict[str, Union[float, int, bool, None]]]:
+        """The arm's parameters (sensor "arm"), else None."""
     @property
     def shape(self) -> ConvexPolygon: ...
     @property
@@ -385,5 +410,37 @@ class Episode:
     def events(self) -> list[tuple[int, str]]: ...
     @property
     def sweep_records(self) -> list[SweepRecord]: ...
+    @property
+    def wrenches(self) -> _F64Array:
+        """The arm's FT stream, shape (N, 11): t, sweep, force (3), torque (3), tip (3)."""
 
 def run_episode(task: TaskSpec, scenario: Scenario, seed: _Seed) -> Episode: ...
+@final
+class WrenchContact:
+    """A contact estimated from a wrist wrench by ``contact_from_wrench``."""
+
+    @property
+    def point(self) -> tuple[float, float, float]: ...
+    @property
+    def normal(self) -> tuple[float, float, float]: ...
+    @property
+    def contact(self) -> Contact: ...
+    @property
+    def force(self) -> float: ...
+    @property
+    def torque_residual(self) -> float: ...
+    @property
+    def line_distance(self) -> float: ...
+    def plausible(self, max_line_distance: float) -> bool: ...
+
+def contact_from_wrench(
+    force: _ArrayLike,
+    torque: _ArrayLike,
+    tip_centre: _ArrayLike,
+    tip_radius: float,
+    sensor_position: Optional[_ArrayLike] = None,
+    sensor_rotation: Optional[_ArrayLike] = None,
+    min_force: float = 1.0,
+) -> WrenchContact:
+    """Contact point and normal from a wrist wrench, for a frictionless contact on a
+    spherical tip, with the torque check."""

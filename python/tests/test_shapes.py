@@ -32,6 +32,8 @@ def test_package_exports_exactly_the_documented_names():
         "depth_alpha",
         "GridBelief",
         "ParticleBelief",
+        "WrenchContact",
+        "contact_from_wrench",
         "__version__",
     }
     assert set(ddafs.__all__) == expected

@@ -1,9 +1,10 @@
 //! The simulator: `Scenario`, `run_episode`, and its record (`Episode`, `SweepRecord`).
 
 use ddafs_core::Pose2;
-use ddafs_sim::{EpisodeRecord, Scenario, SensorKind, SweepRecord};
-use numpy::PyArray2;
+use ddafs_sim::{ArmConfig, EpisodeRecord, Scenario, SensorKind, SweepRecord};
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use crate::belief::matrix;
 use crate::convert;
@@ -14,13 +15,81 @@ use crate::task::{bounds, bounds_tuple, py_sweep, state_to_py, PyTaskSpec};
 fn sensor_name(s: SensorKind) -> &'static str {
     match s {
         SensorKind::Ideal => "ideal",
+        SensorKind::Arm(_) => "arm",
     }
+}
+
+/// The arm parameters given to `Scenario(...)`, each `None` for its default.
+#[derive(Default)]
+struct ArmArgs {
+    f: Vec<(&'static str, Option<f64>)>,
+    average_samples: Option<usize>,
+    record_wrenches: Option<bool>,
+}
+
+impl ArmArgs {
+    fn any(&self) -> bool {
+        self.f.iter().any(|(_, v)| v.is_some())
+            || self.average_samples.is_some()
+            || self.record_wrenches.is_some()
+    }
+
+    fn config(&self) -> PyRes<ArmConfig> {
+        let mut c = ArmConfig::default();
+        for (name, v) in &self.f {
+            if let Some(v) = v {
+                if *name == "speed" && *v == 0.0 {
+                    return Err(invalid("arm.speed must be positive, got 0"));
+                }
+                c.set(name, *v).map_err(to_py)?;
+            }
+        }
+        if let Some(n) = self.average_samples {
+            if n == 0 {
+                return Err(invalid("invalid arm.average_samples: must be at least 1, got 0"));
+            }
+            c.average_samples = n;
+        }
+        if let Some(b) = self.record_wrenches {
+            c.record_wrenches = b;
+        }
+        c.validate().map_err(to_py)?;
+        Ok(c)
+    }
+}
+
+fn arm_dict<'py>(py: Python<'py>, c: &ArmConfig) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("threshold", c.threshold)?;
+    d.set_item("stiffness", c.stiffness)?;
+    d.set_item("damping", c.damping)?;
+    d.set_item("friction", c.friction)?;
+    d.set_item("force_noise", c.force_noise)?;
+    d.set_item("torque_noise", c.torque_noise)?;
+    d.set_item("force_bias", c.force_bias)?;
+    d.set_item("torque_bias", c.torque_bias)?;
+    d.set_item("speed", c.speed)?;
+    d.set_item("acceleration", c.acceleration)?;
+    d.set_item("control_rate", c.control_rate)?;
+    d.set_item("sensor_offset", c.sensor_offset)?;
+    d.set_item("tip_height", c.tip_height)?;
+    d.set_item("kinematic_sigma", c.kinematic_sigma)?;
+    d.set_item("average_samples", c.average_samples)?;
+    d.set_item("max_line_distance", c.max_line_distance)?;
+    d.set_item("record_wrenches", c.record_wrenches)?;
+    Ok(d)
 }
 
 /// A simulation scenario: the object's shape and true pose (x, y, yaw), the table
 /// (x_min, y_min, x_max, y_max), and the simulated sensor ("ideal": exact stops, Gaussian
-/// point noise sigma_p in metres and normal noise sigma_n in radians). The whole object
-/// must lie on the table.
+/// point noise sigma_p in metres and normal noise sigma_n in radians; "arm": a 1 kHz
+/// guarded-motion arm with a wrist force-torque sensor, whose keyword-only parameters
+/// threshold (50 N), stiffness (50 000 N/m), damping (100 N s/m), friction (0.1),
+/// force_noise (1 N), torque_noise (0.02 N m), force_bias (0.5 N), torque_bias
+/// (0.01 N m), speed (None: the task's), acceleration (1 m/s^2), control_rate (1000 Hz),
+/// sensor_offset (0.2 m), tip_height (0.05 m), kinematic_sigma (0.003 m),
+/// average_samples (5), max_line_distance (0.01 m) and record_wrenches (True) default as
+/// shown). The whole object must lie on the table.
 #[pyclass(name = "Scenario", module = "ddafs", frozen)]
 #[derive(Clone)]
 pub struct PyScenario {
@@ -30,7 +99,7 @@ pub struct PyScenario {
 #[pymethods]
 impl PyScenario {
     #[new]
-    #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1))]
+    #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1, *, threshold=None, stiffness=None, damping=None, friction=None, force_noise=None, torque_noise=None, force_bias=None, torque_bias=None, speed=None, acceleration=None, control_rate=None, sensor_offset=None, tip_height=None, kinematic_sigma=None, average_samples=None, max_line_distance=None, record_wrenches=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         shape: &PyConvexPolygon,
@@ -41,7 +110,56 @@ impl PyScenario {
         sigma_n: f64,
         tip_radius: f64,
         height: f64,
+        threshold: Option<f64>,
+        stiffness: Option<f64>,
+        damping: Option<f64>,
+        friction: Option<f64>,
+        force_noise: Option<f64>,
+        torque_noise: Option<f64>,
+        force_bias: Option<f64>,
+        torque_bias: Option<f64>,
+        speed: Option<f64>,
+        acceleration: Option<f64>,
+        control_rate: Option<f64>,
+        sensor_offset: Option<f64>,
+        tip_height: Option<f64>,
+        kinematic_sigma: Option<f64>,
+        average_samples: Option<usize>,
+        max_line_distance: Option<f64>,
+        record_wrenches: Option<bool>,
     ) -> PyRes<Self> {
+        let arm = ArmArgs {
+            f: vec![
+                ("threshold", threshold),
+                ("stiffness", stiffness),
+                ("damping", damping),
+                ("friction", friction),
+                ("force_noise", force_noise),
+                ("torque_noise", torque_noise),
+                ("force_bias", force_bias),
+                ("torque_bias", torque_bias),
+                ("speed", speed),
+                ("acceleration", acceleration),
+                ("control_rate", control_rate),
+                ("sensor_offset", sensor_offset),
+                ("tip_height", tip_height),
+                ("kinematic_sigma", kinematic_sigma),
+                ("max_line_distance", max_line_distance),
+            ],
+            average_samples,
+            record_wrenches,
+        };
+        let sensor: SensorKind = match sensor.parse().map_err(to_py)? {
+            SensorKind::Arm(_) => SensorKind::Arm(arm.config()?),
+            k => {
+                if arm.any() {
+                    return Err(invalid(format!(
+                        "arm parameters (threshold, stiffness, ...) need sensor=\"arm\", got sensor={sensor:?}"
+                    )));
+                }
+                k
+            }
+        };
         let q = convert::vector(pose, "pose")?;
         if q.len() != 3 {
             return Err(invalid(format!(
@@ -53,7 +171,7 @@ impl PyScenario {
             shape: shape.inner.clone(),
             pose: Pose2::new(q[0], q[1], q[2]).map_err(to_py)?,
             table: bounds(table)?,
-            sensor: sensor.parse().map_err(to_py)?,
+            sensor,
             sigma_p,
             sigma_n,
             tip_radius,
@@ -88,6 +206,15 @@ impl PyScenario {
     #[getter]
     fn sensor(&self) -> &'static str {
         sensor_name(self.inner.sensor)
+    }
+
+    /// The arm's parameters as a dict (sensor "arm"), else None.
+    #[getter]
+    fn arm<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        match &self.inner.sensor {
+            SensorKind::Arm(c) => Ok(Some(arm_dict(py, c)?)),
+            SensorKind::Ideal => Ok(None),
+        }
     }
 
     /// Contact point noise of the simulated sensor, metres.
@@ -290,6 +417,28 @@ impl PyEpisode {
     #[getter]
     fn events(&self) -> Vec<(usize, String)> {
         self.inner.event_log.clone()
+    }
+
+    /// The simulated wrist FT stream (sensor "arm"; empty for "ideal"), shape (N, 11): one
+    /// row per control period with t (simulated seconds of sweep motion since the episode
+    /// began), the sweep's index, the measured force (3, N) and torque (3, N m) in the
+    /// sensor frame, and the tip centre (3, m) in the table frame.
+    #[getter]
+    fn wrenches<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, PyArray2<f64>>> {
+        let w = &self.inner.wrenches;
+        let flat: Vec<f64> = w
+            .iter()
+            .flat_map(|s| {
+                let mut row = vec![s.t, s.sweep as f64];
+                row.extend_from_slice(&s.force);
+                row.extend_from_slice(&s.torque);
+                row.extend_from_slice(&s.tip);
+                row
+            })
+            .collect();
+        PyArray1::from_vec(py, flat)
+            .reshape([w.len(), 11])
+            .map_err(|e| invalid(e.to_string()))
     }
 
     /// Every sweep, in order.

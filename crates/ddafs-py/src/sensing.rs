@@ -1,0 +1,150 @@
+//! `contact_from_wrench`: a wrist FT reading and a spherical tip turned into a contact.
+
+use ddafs_core::sensing::{contact_from_wrench as core_contact, SphereTip, Wrench, WrenchContact};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use pyo3::prelude::*;
+
+use crate::convert;
+use crate::error::{invalid, to_py, PyRes};
+use crate::shapes::PyContact;
+
+fn vec3(obj: &Bound<'_, PyAny>, name: &str) -> PyRes<Vector3<f64>> {
+    let v = convert::vector(obj, name)?;
+    if v.len() != 3 {
+        return Err(invalid(format!(
+            "{name} must have 3 values, got {}",
+            v.len()
+        )));
+    }
+    Ok(Vector3::new(v[0], v[1], v[2]))
+}
+
+fn rotation(obj: &Bound<'_, PyAny>) -> PyRes<UnitQuaternion<f64>> {
+    let rows = convert::rows::<3>(obj, "sensor_rotation")?;
+    if rows.len() != 3 {
+        return Err(invalid(format!(
+            "sensor_rotation must be a 3 x 3 rotation matrix, got {} row(s)",
+            rows.len()
+        )));
+    }
+    let m = Matrix3::from_fn(|i, j| rows[i][j]);
+    if !m.iter().all(|v| v.is_finite()) {
+        return Err(invalid("sensor_rotation must be finite"));
+    }
+    let err = (m.transpose() * m - Matrix3::identity()).norm();
+    if err > 1e-6 || m.determinant() <= 0.0 {
+        return Err(invalid(format!(
+            "sensor_rotation must be a rotation matrix (orthonormal, determinant +1); |RᵀR − I| = {err:.3e}, det = {:.6}",
+            m.determinant()
+        )));
+    }
+    Ok(UnitQuaternion::from_rotation_matrix(
+        &Rotation3::from_matrix_unchecked(m),
+    ))
+}
+
+/// A contact estimated from a wrist wrench (`contact_from_wrench`).
+#[pyclass(name = "WrenchContact", module = "ddafs", frozen)]
+pub struct PyWrenchContact {
+    inner: WrenchContact,
+}
+
+#[pymethods]
+impl PyWrenchContact {
+    /// The contact point (x, y, z), table frame, metres.
+    #[getter]
+    fn point(&self) -> (f64, f64, f64) {
+        let p = self.inner.point;
+        (p.x, p.y, p.z)
+    }
+
+    /// The unit normal (x, y, z), table frame, out of the object.
+    #[getter]
+    fn normal(&self) -> (f64, f64, f64) {
+        let n = self.inner.normal;
+        (n.x, n.y, n.z)
+    }
+
+    /// The planar contact for the estimators (no normal for a touch from above).
+    #[getter]
+    fn contact(&self) -> PyContact {
+        PyContact {
+            inner: self.inner.contact,
+        }
+    }
+
+    /// |F|, newtons.
+    #[getter]
+    fn force(&self) -> f64 {
+        self.inner.force
+    }
+
+    /// |τ − c × F|, N m: how far the torque is from a frictionless sphere contact's.
+    #[getter]
+    fn torque_residual(&self) -> f64 {
+        self.inner.torque_residual
+    }
+
+    /// Distance of the force's line of action from the sphere centre, metres.
+    #[getter]
+    fn line_distance(&self) -> f64 {
+        self.inner.line_distance
+    }
+
+    /// Whether the force line passes within `max_line_distance` metres of the centre.
+    fn plausible(&self, max_line_distance: f64) -> bool {
+        self.inner.plausible(max_line_distance)
+    }
+
+    fn __repr__(&self) -> String {
+        let (p, n) = (self.inner.point, self.inner.normal);
+        format!(
+            "WrenchContact(point=({:.4}, {:.4}, {:.4}), normal=({:.4}, {:.4}, {:.4}), force={:.3}, torque_residual={:.4}, line_distance={:.5})",
+            p.x, p.y, p.z, n.x, n.y, n.z, self.inner.force, self.inner.torque_residual, self.inner.line_distance
+        )
+    }
+}
+
+/// Estimates the contact point and normal from a wrist wrench, modelling the touch as a
+/// frictionless point contact on a spherical tip: the normal is the force's direction
+/// (the force the object exerts on the tool) and the point lies on the sphere opposite it;
+/// the torque is checked against that model (`torque_residual`, `line_distance`).
+///
+/// `force` (N) and `torque` (N m, about the sensor origin) are in the sensor frame;
+/// `tip_centre` is the sphere's centre in the sensor frame and `tip_radius` its radius; the
+/// sensor frame's pose in the table frame is `sensor_position` and `sensor_rotation` (a
+/// 3 x 3 rotation matrix, sensor to table; identity if None). A force below `min_force`
+/// newtons raises `DdafsError`.
+#[pyfunction]
+#[pyo3(signature = (force, torque, tip_centre, tip_radius, sensor_position=None, sensor_rotation=None, min_force=1.0))]
+#[allow(clippy::too_many_arguments)]
+fn contact_from_wrench(
+    force: &Bound<'_, PyAny>,
+    torque: &Bound<'_, PyAny>,
+    tip_centre: &Bound<'_, PyAny>,
+    tip_radius: f64,
+    sensor_position: Option<&Bound<'_, PyAny>>,
+    sensor_rotation: Option<&Bound<'_, PyAny>>,
+    min_force: f64,
+) -> PyRes<PyWrenchContact> {
+    let w = Wrench::new(vec3(force, "force")?, vec3(torque, "torque")?);
+    let c = vec3(tip_centre, "tip_centre")?;
+    let tip = SphereTip::new(Point3::from(c), tip_radius).map_err(to_py)?;
+    let t = match sensor_position {
+        Some(p) => vec3(p, "sensor_position")?,
+        None => Vector3::zeros(),
+    };
+    let r = match sensor_rotation {
+        Some(m) => rotation(m)?,
+        None => UnitQuaternion::identity(),
+    };
+    let pose = Isometry3::from_parts(Translation3::from(t), r);
+    let inner = core_contact(&w, &tip, &pose, min_force).map_err(to_py)?;
+    Ok(PyWrenchContact { inner })
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyWrenchContact>()?;
+    m.add_function(wrap_pyfunction!(contact_from_wrench, m)?)?;
+    Ok(())
+}
