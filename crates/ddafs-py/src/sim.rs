@@ -46,7 +46,9 @@ impl ArmArgs {
         }
         if let Some(n) = self.average_samples {
             if n == 0 {
-                return Err(invalid("invalid arm.average_samples: must be at least 1, got 0"));
+                return Err(invalid(
+                    "invalid arm.average_samples: must be at least 1, got 0",
+                ));
             }
             c.average_samples = n;
         }
