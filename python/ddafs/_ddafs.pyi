@@ -337,6 +337,7 @@ class Scenario:
         average_samples: Optional[int] = None,
         max_line_distance: Optional[float] = None,
         record_wrenches: Optional[bool] = None,
+        line_of_action: Optional[bool] = None,
     ) -> "Scenario": ...
     @property
     def arm(self) -> Optional[dict[str, Union[float, int, bool, None]]]:
@@ -441,6 +442,7 @@ def contact_from_wrench(
     sensor_position: Optional[_ArrayLike] = None,
     sensor_rotation: Optional[_ArrayLike] = None,
     min_force: float = 1.0,
+    model: str = "frictionless",
 ) -> WrenchContact:
     """Contact point and normal from a wrist wrench, for a frictionless contact on a
     spherical tip, with the torque check."""

@@ -50,6 +50,22 @@ def test_known_contacts_are_recovered():
     assert 0.004 < rms < 0.03
 
 
+def test_line_model_undoes_friction():
+    r = 0.0125
+    n = np.array([0.6, 0.8, 0.0])
+    t = np.array([-0.8, 0.6, 0.0])
+    centre = np.array([0.0, 0.0, 0.2])
+    p = centre - r * n
+    f = 50.0 * n + 10.0 * t  # mu = 0.2
+    tq = np.cross(p, f)
+    plain = ddafs.contact_from_wrench(f, tq, centre, r)
+    line = ddafs.contact_from_wrench(f, tq, centre, r, model="line")
+    assert math.acos(float(np.dot(plain.normal, n))) == pytest.approx(math.atan(0.2))
+    assert np.allclose(line.normal, n, atol=1e-9) and np.allclose(line.point, p)
+    with pytest.raises(DdafsError, match="unknown model"):
+        ddafs.contact_from_wrench(f, tq, centre, r, model="magic")
+
+
 def test_impossible_wrench_is_flagged_and_bad_input_refused():
     # The force line 5 cm from the tip centre: no contact on a 12.5 mm sphere makes that.
     f = np.array([50.0, 0.0, 0.0])
@@ -111,6 +127,7 @@ def test_ideal_episode_has_no_wrenches_and_arm_parameters_are_checked():
         shape, TRUTH, table=TABLE, sensor="arm", friction=0.0, record_wrenches=False
     )
     assert quiet.arm["friction"] == 0.0 and quiet.arm["record_wrenches"] is False
+    assert quiet.arm["line_of_action"] is False
     task = ddafs.TaskSpec.paper_rectangle(2000)
     assert ddafs.run_episode(task, quiet, 1).wrenches.shape == (0, 11)
     with pytest.raises(DdafsError, match="sensor=\"arm\""):

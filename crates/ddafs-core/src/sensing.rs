@@ -210,6 +210,53 @@ pub fn contact_from_wrench(
     })
 }
 
+/// As [`contact_from_wrench`], but placing the contact where the force's measured line of
+/// action enters the sphere instead of assuming it passes through the centre, with the
+/// normal the sphere's at that point: the classic "intrinsic contact sensing" of a known
+/// surface. A point contact with friction tilts the force away from the normal, so the
+/// frictionless estimate's normal is off by up to atan μ; the line of action still passes
+/// through the contact point, so this one is not, at the price of the torque's (and the
+/// force's, through the lever arm to the sensor) noise moving the line. A line that misses
+/// the sphere takes the sphere point nearest it. `torque_residual` and `line_distance`
+/// are the same as [`contact_from_wrench`]'s.
+pub fn contact_from_wrench_on_line(
+    wrench: &Wrench,
+    tip: &SphereTip,
+    sensor_pose: &Isometry3<Real>,
+    min_force: Real,
+) -> Result<WrenchContact> {
+    let base = contact_from_wrench(wrench, tip, sensor_pose, min_force)?;
+    let f = wrench.force;
+    let n = f / f.norm();
+    let c = tip.centre.coords;
+    // The line of action: x × F = τ⊥; its point nearest the centre is q.
+    let tau_perp = wrench.torque - n * wrench.torque.dot(&n);
+    let p0 = f.cross(&tau_perp) / f.norm_squared();
+    let q = p0 + n * (c - p0).dot(&n);
+    let d = (q - c).norm();
+    let r = tip.radius;
+    let p = if d < r {
+        q - n * (r * r - d * d).sqrt()
+    } else {
+        c + (q - c) * (r / d)
+    };
+    let normal_s = (c - p) / r;
+    let point = sensor_pose * Point3::from(p);
+    let normal = sensor_pose.rotation * normal_s;
+    let h = Vector2::new(normal.x, normal.y);
+    let planar_normal = if h.norm() >= MIN_HORIZONTAL_NORMAL {
+        Some(h)
+    } else {
+        None
+    };
+    Ok(WrenchContact {
+        point,
+        normal,
+        contact: Contact::new(Point2::new(point.x, point.y), planar_normal)?,
+        ..base
+    })
+}
+
 /// The wrench that a point force `force` (table frame) applied at `point` (table frame)
 /// produces at a sensor at `sensor_pose`: force and torque about the sensor origin, in the
 /// sensor frame. The forward model of [`contact_from_wrench`], for simulators and tests.
@@ -317,6 +364,34 @@ mod tests {
         let c = contact_from_wrench(&twist, &tip, &pose, 1.0).unwrap();
         assert!((c.torque_residual - 1.0).abs() < 1e-9);
         assert!(c.line_distance < 1e-9);
+    }
+
+    #[test]
+    fn the_line_of_action_undoes_friction() {
+        let (pose, tip) = sensor();
+        let centre_w = pose * tip.centre;
+        let n = Vector3::new(0.6, 0.8, 0.0);
+        let t = Vector3::new(-0.8, 0.6, 0.0);
+        let p = centre_w - tip.radius * n;
+        // Coulomb friction μ = 0.3 along the face tilts the force by atan 0.3.
+        let w = wrench_from_point_force(&(50.0 * n + 15.0 * t), &p, &pose);
+        let plain = contact_from_wrench(&w, &tip, &pose, 1.0).unwrap();
+        assert!((plain.normal.angle(&n) - 0.3f64.atan()).abs() < 1e-9);
+        let line = contact_from_wrench_on_line(&w, &tip, &pose, 1.0).unwrap();
+        assert!(line.normal.angle(&n) < 1e-9, "{}", line.normal.angle(&n));
+        assert!((line.point - p).norm() < 1e-12);
+        assert_eq!(line.torque_residual, plain.torque_residual);
+        // The frictional line passes r sin φ from the centre.
+        assert!((plain.line_distance - tip.radius * 0.3f64.atan().sin()).abs() < 1e-9);
+        // Frictionless: the two agree.
+        let w = wrench_from_point_force(&(50.0 * n), &p, &pose);
+        let a = contact_from_wrench(&w, &tip, &pose, 1.0).unwrap();
+        let b = contact_from_wrench_on_line(&w, &tip, &pose, 1.0).unwrap();
+        assert!((a.point - b.point).norm() < 1e-12 && (a.normal - b.normal).norm() < 1e-12);
+        // A line that misses the sphere: the nearest sphere point, still on the sphere.
+        let far = wrench_from_point_force(&(50.0 * n), &(p + Vector3::new(0.0, 0.0, 0.05)), &pose);
+        let c = contact_from_wrench_on_line(&far, &tip, &pose, 1.0).unwrap();
+        assert!(((c.point - centre_w).norm() - tip.radius).abs() < 1e-12);
     }
 
     #[test]

@@ -1,6 +1,9 @@
 //! `contact_from_wrench`: a wrist FT reading and a spherical tip turned into a contact.
 
-use ddafs_core::sensing::{contact_from_wrench as core_contact, SphereTip, Wrench, WrenchContact};
+use ddafs_core::sensing::{
+    contact_from_wrench as core_contact, contact_from_wrench_on_line, SphereTip, Wrench,
+    WrenchContact,
+};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use pyo3::prelude::*;
 
@@ -114,9 +117,10 @@ impl PyWrenchContact {
 /// `tip_centre` is the sphere's centre in the sensor frame and `tip_radius` its radius; the
 /// sensor frame's pose in the table frame is `sensor_position` and `sensor_rotation` (a
 /// 3 x 3 rotation matrix, sensor to table; identity if None). A force below `min_force`
-/// newtons raises `DdafsError`.
+/// newtons raises `DdafsError`. `model="line"` instead places the contact where the force's
+/// line of action enters the sphere (friction-aware), with the sphere's normal there.
 #[pyfunction]
-#[pyo3(signature = (force, torque, tip_centre, tip_radius, sensor_position=None, sensor_rotation=None, min_force=1.0))]
+#[pyo3(signature = (force, torque, tip_centre, tip_radius, sensor_position=None, sensor_rotation=None, min_force=1.0, model="frictionless"))]
 #[allow(clippy::too_many_arguments)]
 fn contact_from_wrench(
     force: &Bound<'_, PyAny>,
@@ -126,7 +130,17 @@ fn contact_from_wrench(
     sensor_position: Option<&Bound<'_, PyAny>>,
     sensor_rotation: Option<&Bound<'_, PyAny>>,
     min_force: f64,
+    model: &str,
 ) -> PyRes<PyWrenchContact> {
+    let estimate = match model {
+        "frictionless" => core_contact,
+        "line" => contact_from_wrench_on_line,
+        other => {
+            return Err(invalid(format!(
+                "unknown model {other:?}; expected \"frictionless\" or \"line\""
+            )))
+        }
+    };
     let w = Wrench::new(vec3(force, "force")?, vec3(torque, "torque")?);
     let c = vec3(tip_centre, "tip_centre")?;
     let tip = SphereTip::new(Point3::from(c), tip_radius).map_err(to_py)?;
@@ -139,7 +153,7 @@ fn contact_from_wrench(
         None => UnitQuaternion::identity(),
     };
     let pose = Isometry3::from_parts(Translation3::from(t), r);
-    let inner = core_contact(&w, &tip, &pose, min_force).map_err(to_py)?;
+    let inner = estimate(&w, &tip, &pose, min_force).map_err(to_py)?;
     Ok(PyWrenchContact { inner })
 }
 

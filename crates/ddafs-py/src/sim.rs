@@ -25,6 +25,7 @@ struct ArmArgs {
     f: Vec<(&'static str, Option<f64>)>,
     average_samples: Option<usize>,
     record_wrenches: Option<bool>,
+    line_of_action: Option<bool>,
 }
 
 impl ArmArgs {
@@ -32,6 +33,7 @@ impl ArmArgs {
         self.f.iter().any(|(_, v)| v.is_some())
             || self.average_samples.is_some()
             || self.record_wrenches.is_some()
+            || self.line_of_action.is_some()
     }
 
     fn config(&self) -> PyRes<ArmConfig> {
@@ -54,6 +56,9 @@ impl ArmArgs {
         }
         if let Some(b) = self.record_wrenches {
             c.record_wrenches = b;
+        }
+        if let Some(b) = self.line_of_action {
+            c.line_of_action = b;
         }
         c.validate().map_err(to_py)?;
         Ok(c)
@@ -79,6 +84,7 @@ fn arm_dict<'py>(py: Python<'py>, c: &ArmConfig) -> PyResult<Bound<'py, PyDict>>
     d.set_item("average_samples", c.average_samples)?;
     d.set_item("max_line_distance", c.max_line_distance)?;
     d.set_item("record_wrenches", c.record_wrenches)?;
+    d.set_item("line_of_action", c.line_of_action)?;
     Ok(d)
 }
 
@@ -90,8 +96,8 @@ fn arm_dict<'py>(py: Python<'py>, c: &ArmConfig) -> PyResult<Bound<'py, PyDict>>
 /// force_noise (1 N), torque_noise (0.02 N m), force_bias (0.5 N), torque_bias
 /// (0.01 N m), speed (None: the task's), acceleration (1 m/s^2), control_rate (1000 Hz),
 /// sensor_offset (0.2 m), tip_height (0.05 m), kinematic_sigma (0.003 m),
-/// average_samples (5), max_line_distance (0.01 m) and record_wrenches (True) default as
-/// shown). The whole object must lie on the table.
+/// average_samples (5), max_line_distance (0.01 m), record_wrenches (True) and
+/// line_of_action (False: the frictionless contact estimate) default as shown). The whole object must lie on the table.
 #[pyclass(name = "Scenario", module = "ddafs", frozen)]
 #[derive(Clone)]
 pub struct PyScenario {
@@ -101,7 +107,7 @@ pub struct PyScenario {
 #[pymethods]
 impl PyScenario {
     #[new]
-    #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1, *, threshold=None, stiffness=None, damping=None, friction=None, force_noise=None, torque_noise=None, force_bias=None, torque_bias=None, speed=None, acceleration=None, control_rate=None, sensor_offset=None, tip_height=None, kinematic_sigma=None, average_samples=None, max_line_distance=None, record_wrenches=None))]
+    #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1, *, threshold=None, stiffness=None, damping=None, friction=None, force_noise=None, torque_noise=None, force_bias=None, torque_bias=None, speed=None, acceleration=None, control_rate=None, sensor_offset=None, tip_height=None, kinematic_sigma=None, average_samples=None, max_line_distance=None, record_wrenches=None, line_of_action=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         shape: &PyConvexPolygon,
@@ -129,6 +135,7 @@ impl PyScenario {
         average_samples: Option<usize>,
         max_line_distance: Option<f64>,
         record_wrenches: Option<bool>,
+        line_of_action: Option<bool>,
     ) -> PyRes<Self> {
         let arm = ArmArgs {
             f: vec![
@@ -150,6 +157,7 @@ impl PyScenario {
             ],
             average_samples,
             record_wrenches,
+            line_of_action,
         };
         let sensor: SensorKind = match sensor.parse().map_err(to_py)? {
             SensorKind::Arm(_) => SensorKind::Arm(arm.config()?),

@@ -29,7 +29,7 @@
 //! the overshoot. A reading whose force line passes farther than `max_line_distance` from
 //! the tip centre (the torque check) is reported as a contact without a normal.
 
-use ddafs_core::sensing::{contact_from_wrench, SphereTip, Wrench};
+use ddafs_core::sensing::{contact_from_wrench, contact_from_wrench_on_line, SphereTip, Wrench};
 use ddafs_core::{
     ConvexPolygon, DdafsError, GuardedSweep, Observation, Point2, Pose2, Result, Sweep,
 };
@@ -91,6 +91,10 @@ pub struct ArmConfig {
     /// Keep the wrench stream in the episode record (default true; campaigns turn it off
     /// to bound memory).
     pub record_wrenches: bool,
+    /// Estimate the contact from the force's line of action
+    /// ([`ddafs_core::sensing::contact_from_wrench_on_line`], friction-aware) instead of
+    /// the frictionless model (default false).
+    pub line_of_action: bool,
 }
 
 impl Default for ArmConfig {
@@ -113,6 +117,7 @@ impl Default for ArmConfig {
             average_samples: 5,
             max_line_distance: 0.01,
             record_wrenches: true,
+            line_of_action: false,
         }
     }
 }
@@ -160,7 +165,7 @@ impl ArmConfig {
     }
 
     /// The names [`ArmConfig::set`] takes, one per field.
-    pub const FIELDS: [&'static str; 17] = [
+    pub const FIELDS: [&'static str; 18] = [
         "threshold",
         "stiffness",
         "damping",
@@ -178,10 +183,12 @@ impl ArmConfig {
         "average_samples",
         "max_line_distance",
         "record_wrenches",
+        "line_of_action",
     ];
 
     /// Sets the field `name` (one of [`ArmConfig::FIELDS`]) from a number (`average_samples`
-    /// rounds it, `record_wrenches` is true when non-zero, `speed` 0 means the task's) and
+    /// rounds it, `record_wrenches` and `line_of_action` are true when non-zero, `speed` 0
+    /// means the task's) and
     /// validates the result.
     pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
         let mut c = *self;
@@ -211,6 +218,7 @@ impl ArmConfig {
             }
             "max_line_distance" => c.max_line_distance = value,
             "record_wrenches" => c.record_wrenches = value != 0.0,
+            "line_of_action" => c.line_of_action = value != 0.0,
             other => {
                 return Err(DdafsError::InvalidArgument {
                     name: "arm",
@@ -561,12 +569,17 @@ impl Robot for ArmRobot {
         let tip = SphereTip::new(Point3::new(0.0, 0.0, self.config.sensor_offset), r)?;
         let pose = self.sensor_pose(&at);
         let min_force = 0.1 * self.config.threshold;
-        let est = match contact_from_wrench(&mean, &tip, &pose, min_force) {
+        let estimate = if self.config.line_of_action {
+            contact_from_wrench_on_line
+        } else {
+            contact_from_wrench
+        };
+        let est = match estimate(&mean, &tip, &pose, min_force) {
             Ok(c) => c,
             Err(_) => {
                 // The window's mean was weaker than the sample that fired: use that sample.
                 let last = *recent.last().expect("at least the firing sample");
-                contact_from_wrench(&last, &tip, &pose, min_force)?
+                estimate(&last, &tip, &pose, min_force)?
             }
         };
         let contact = if est.plausible(self.config.max_line_distance) {
@@ -917,6 +930,26 @@ mod tests {
         let n = c.normal().unwrap();
         let tilt = n.y.atan2(n.x);
         assert!((tilt + 0.2f64.atan()).abs() < 0.01, "{}", tilt.to_degrees());
+        // The friction-aware estimate from the line of action does not tilt.
+        let mut a = arm(
+            ArmConfig {
+                line_of_action: true,
+                ..cfg
+            },
+            0,
+        );
+        let n = a
+            .execute(&oblique)
+            .unwrap()
+            .contact
+            .unwrap()
+            .normal()
+            .unwrap();
+        assert!(
+            n.y.atan2(n.x).abs() < 0.01,
+            "{}",
+            n.y.atan2(n.x).to_degrees()
+        );
     }
 
     #[test]
