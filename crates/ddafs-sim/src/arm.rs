@@ -621,6 +621,10 @@ pub struct SensingErrors {
     pub edge_normal_rms: f64,
     /// RMS normal error of the face contacts, radians.
     pub face_normal_rms: f64,
+    /// For the edge contacts, RMS angle between the measured normal and the nearest face's
+    /// normal, radians: the deviation the paper's Eq. 15 (face normals only) sees, which is
+    /// there however good the sensor (the ambiguous normals at corners).
+    pub edge_face_deviation_rms: f64,
     /// Mean distance the tip travelled past its first touch of a face (the penetration at
     /// the threshold plus the stopping overshoot), metres; face contacts only.
     pub mean_stop_depth: f64,
@@ -647,6 +651,7 @@ pub fn sensing_errors(
     let mut ang = Vec::new();
     let mut edge = Vec::new();
     let mut face = Vec::new();
+    let mut edge_dev = Vec::new();
     let mut depth = Vec::new();
     let mut attempts = 0;
     while ang.len() < contacts && attempts < 10 * contacts + 10 {
@@ -697,6 +702,19 @@ pub fn sensing_errors(
         });
         if at_vertex {
             edge.push(e);
+            if let Some(n) = c.normal() {
+                let dev = (0..faces)
+                    .map(|k| {
+                        let a = world.pose().transform_point(&shape.vertices()[k]);
+                        let b = world
+                            .pose()
+                            .transform_point(&shape.vertices()[(k + 1) % faces]);
+                        let fo = nalgebra::Vector2::new(b.y - a.y, a.x - b.x).normalize();
+                        n.angle(&fo)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                edge_dev.push(dev);
+            }
         } else {
             face.push(e);
             // The centre first touches the face's line r / cos θ before q.
@@ -732,6 +750,7 @@ pub fn sensing_errors(
         edge_contacts: edge.len(),
         edge_normal_rms: rms(&edge),
         face_normal_rms: rms(&face),
+        edge_face_deviation_rms: rms(&edge_dev),
         mean_stop_depth: if depth.is_empty() {
             0.0
         } else {
@@ -1050,6 +1069,8 @@ mod tests {
         let deg = s.normal_rms.to_degrees();
         assert!(deg > 4.0 && deg < 8.0, "{deg}");
         assert!(s.point_normal_mean < 0.0 && s.mean_stop_depth > 0.0);
+        // Edge contacts measure normals between the faces'.
+        assert!(s.edge_contacts > 0 && s.edge_face_deviation_rms > 10f64.to_radians());
         // Without friction and noise the estimate is exact up to the stop's penetration (and
         // at an edge, the normal turning within the averaged window).
         let s = sensing_errors(&quiet(), &shape, 0.1, 0.0125, 50, 2).unwrap();

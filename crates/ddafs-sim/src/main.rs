@@ -281,6 +281,10 @@ fn sensing_stats(arm: &[String], contacts: usize, seed: u64, json: bool) -> Resu
         s.edge_normal_rms.to_degrees()
     );
     println!(
+        "edges  measured normal vs the nearest face's normal: {:.1}° RMS (what Eq. 15's face normals see)",
+        s.edge_face_deviation_rms.to_degrees()
+    );
+    println!(
         "stop   {:.2} mm past the first touch of a face (mean)",
         s.mean_stop_depth * 1e3
     );
