@@ -25,6 +25,9 @@
 //!   the configuration-dependent absolute accuracy of the arm and tool calibration) is in
 //!   the physics but not in what the controller knows.
 //!
+//! With `line_of_action`, the friction-aware
+//! [`ddafs_core::sensing::contact_from_wrench_on_line`] replaces the frictionless estimate.
+//!
 //! The observation's `travelled` ends where the controller believes the tip stopped, after
 //! the overshoot. A reading whose force line passes farther than `max_line_distance` from
 //! the tip centre (the torque check) is reported as a contact without a normal.

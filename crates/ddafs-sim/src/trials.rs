@@ -30,7 +30,7 @@ pub struct TrialCell {
     pub label: String,
     /// "ideal" or "arm".
     pub sensor: String,
-    /// The task and scene.
+    /// The task and scene (its `table_m` is the table's longer side, 0.8 m).
     pub cell: Cell,
 }
 
@@ -99,14 +99,18 @@ fn sensor_name(k: &SensorKind) -> &'static str {
     }
 }
 
-fn check_policy(policy: &str) -> Result<()> {
-    if policy != "open-loop" {
-        return Err(DdafsError::InvalidArgument {
-            name: "policy",
-            reason: format!("unknown policy {policy:?}; available: open-loop"),
-        });
-    }
-    Ok(())
+/// The task of the `paper-fig8` cell with 16 000 particles in `mode`, for `policy`: the
+/// robot trials run the same task as the simulation study, so that every policy the
+/// presets know (and its validation) applies here too.
+fn preset_task(policy: &str, mode: &str) -> Result<TaskSpec> {
+    crate::campaign::preset_cells("paper-fig8", policy)?
+        .into_iter()
+        .find(|c| c.particles == 16_000 && c.mode == mode)
+        .map(|c| c.task)
+        .ok_or_else(|| DdafsError::InvalidArgument {
+            name: "preset",
+            reason: format!("paper-fig8 has no 16 000-particle {mode} cell"),
+        })
 }
 
 /// The cells of a robot-trial preset with `policy` and the sensors named in `sensors`
@@ -118,9 +122,8 @@ pub fn trial_cells(
     sensors: &[&str],
     arm: &[String],
 ) -> Result<Vec<TrialCell>> {
-    check_policy(policy)?;
     let mut objects: Vec<(String, ConvexPolygon, f64)> = Vec::new();
-    let mut modes: Vec<(&str, bool)> = vec![("ddafs", false)];
+    let mut modes: Vec<&str> = vec!["ddafs"];
     match preset {
         "paper-robot" => {
             objects.push((
@@ -128,7 +131,7 @@ pub fn trial_cells(
                 ConvexPolygon::rectangle(0.18, 0.10)?,
                 0.10,
             ));
-            modes.insert(0, ("paper", true));
+            modes.insert(0, "paper");
         }
         "robot-heldout" => {
             objects.push((
@@ -163,20 +166,24 @@ pub fn trial_cells(
             })
         }
     }
+    let tasks: Vec<(&str, TaskSpec)> = modes
+        .iter()
+        .map(|&m| Ok((m, preset_task(policy, m)?)))
+        .collect::<Result<_>>()?;
     let mut cells = Vec::new();
     for (label, shape, height) in &objects {
         for &sensor in sensors {
             let kind = trial_sensor(sensor, arm)?;
-            for &(mode, paper) in &modes {
+            for (mode, task) in &tasks {
                 cells.push(TrialCell {
                     label: label.clone(),
                     sensor: sensor_name(&kind).into(),
                     cell: Cell {
                         table_m: ROBOT_TABLE[2].max(ROBOT_TABLE[3]),
                         particles: 16_000,
-                        mode: mode.into(),
+                        mode: (*mode).into(),
                         policy: policy.into(),
-                        task: TaskSpec::paper_rectangle(16_000, paper)?,
+                        task: task.clone(),
                         scenario: prism_scene(shape.clone(), *height, kind)?,
                     },
                 });
