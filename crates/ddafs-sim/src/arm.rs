@@ -1064,6 +1064,36 @@ mod tests {
     }
 
     #[test]
+    fn episodes_with_the_arm_keep_the_stream_on_the_agreed_clock() {
+        use crate::{run_episode, Scenario, SensorKind};
+        let task = ddafs_core::TaskSpec::paper_rectangle(1000, false).unwrap();
+        let mut scene = Scenario::paper(1.0, Pose2::new(0.62, 0.41, 0.7).unwrap()).unwrap();
+        scene.sensor = SensorKind::Arm(ArmConfig::default());
+        let rec = run_episode(&task, &scene, 3).unwrap();
+        assert!(rec.found && !rec.wrenches.is_empty());
+        // Sweep k's samples run from the sum of the durations of sweeps 0..k, 1 ms apart.
+        let mut start = 0.0;
+        for (k, s) in rec.sweeps.iter().enumerate() {
+            let mine: Vec<_> = rec.wrenches.iter().filter(|w| w.sweep == k).collect();
+            assert_eq!(mine.len() as f64, (s.duration_s * 1000.0).round());
+            if let (Some(a), Some(b)) = (mine.first(), mine.last()) {
+                assert!((a.t - start - 1e-3).abs() < 1e-9);
+                assert!((b.t - start - s.duration_s).abs() < 1e-9);
+            }
+            start += s.duration_s;
+        }
+        let again = run_episode(&task, &scene, 3).unwrap();
+        assert_eq!(again.wrenches, rec.wrenches);
+        assert_eq!(again.estimate_pose, rec.estimate_pose);
+        scene.sensor = SensorKind::Arm(ArmConfig {
+            tip_height: 0.2,
+            ..ArmConfig::default()
+        });
+        let e = run_episode(&task, &scene, 3).unwrap_err().to_string();
+        assert!(e.contains("arm.tip_height"), "{e}");
+    }
+
+    #[test]
     fn sensing_errors_at_defaults_are_near_the_papers() {
         let shape = ConvexPolygon::rectangle(0.18, 0.10).unwrap();
         let s = sensing_errors(&ArmConfig::default(), &shape, 0.1, 0.0125, 200, 1).unwrap();
