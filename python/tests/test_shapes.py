@@ -36,6 +36,8 @@ def test_package_exports_exactly_the_documented_names():
         "reward_terms",
         "face_candidates",
         "motion_cost",
+        "WrenchContact",
+        "contact_from_wrench",
         "__version__",
     }
     assert set(ddafs.__all__) == expected

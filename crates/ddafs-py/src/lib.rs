@@ -12,6 +12,7 @@ mod convert;
 mod error;
 mod models;
 mod planning;
+mod sensing;
 mod shapes;
 mod sim;
 mod task;
@@ -29,5 +30,6 @@ fn _ddafs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     planning::register(m)?;
     task::register(m)?;
     sim::register(m)?;
+    sensing::register(m)?;
     Ok(())
 }
