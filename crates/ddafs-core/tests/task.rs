@@ -235,3 +235,14 @@ fn info_policy_settings_are_validated_by_name() {
     let e = t.set_policy("random").unwrap_err().to_string();
     assert!(e.contains("random"), "{e}");
 }
+
+#[test]
+fn the_info_task_file_spells_out_the_defaults() {
+    let text = include_str!("../../../examples/tasks/rectangle-info.toml");
+    let t = TaskSpec::from_toml_str(text).unwrap();
+    let mut d = TaskSpec::paper_rectangle(16000, false).unwrap();
+    d.set_policy("info").unwrap();
+    // The file's policy is exactly what --policy info builds.
+    assert_eq!(t.subtasks[1].policy, d.subtasks[1].policy);
+    assert_eq!(t.subtasks[1].estimator, d.subtasks[1].estimator);
+}

@@ -83,7 +83,9 @@ pub struct ArmConfig {
     /// object's height.
     pub tip_height: f64,
     /// Kinematic error: standard deviation per horizontal axis of the real tip's offset from
-    /// the reported one, drawn per sweep, metres (default 0.003).
+    /// the reported one, drawn per sweep, metres (default 0.001: an industrial arm repeats
+    /// to a few hundredths of a millimetre, and the tool and sensor-mount calibration adds
+    /// about a millimetre).
     pub kinematic_sigma: f64,
     /// Wrenches averaged for the contact estimate, ending at the one that fired the stop
     /// (default 5, i.e. 5 ms at 1 kHz).
@@ -116,7 +118,7 @@ impl Default for ArmConfig {
             control_rate: 1000.0,
             sensor_offset: 0.2,
             tip_height: 0.05,
-            kinematic_sigma: 0.003,
+            kinematic_sigma: 0.001,
             average_samples: 5,
             max_line_distance: 0.01,
             record_wrenches: true,
@@ -1094,11 +1096,17 @@ mod tests {
     }
 
     #[test]
-    fn sensing_errors_at_defaults_are_near_the_papers() {
+    fn sensing_errors_at_defaults() {
         let shape = ConvexPolygon::rectangle(0.18, 0.10).unwrap();
         let s = sensing_errors(&ArmConfig::default(), &shape, 0.1, 0.0125, 200, 1).unwrap();
         assert_eq!(s.contacts, 200);
-        assert!(s.point_rms_per_axis > 0.002 && s.point_rms_per_axis < 0.006);
+        // 1 mm of kinematic error per axis and the stop's ~1 mm penetration.
+        assert!(
+            s.point_rms_per_axis > 0.001 && s.point_rms_per_axis < 0.0025,
+            "{}",
+            s.point_rms_per_axis
+        );
+        // The normal's error is the friction tilt, near the paper's σ_n = 6°.
         let deg = s.normal_rms.to_degrees();
         assert!(deg > 4.0 && deg < 8.0, "{deg}");
         assert!(s.point_normal_mean < 0.0 && s.mean_stop_depth > 0.0);

@@ -46,6 +46,8 @@ pub struct Stats {
     pub p90: f64,
     /// Maximum.
     pub max: f64,
+    /// Mean.
+    pub mean: f64,
 }
 
 impl Stats {
@@ -56,6 +58,7 @@ impl Stats {
                 median: 0.0,
                 p90: 0.0,
                 max: 0.0,
+                mean: 0.0,
             };
         }
         let mut s = v.to_vec();
@@ -70,6 +73,7 @@ impl Stats {
             median,
             p90: rank(0.9),
             max: *s.last().expect("non-empty"),
+            mean: s.iter().sum::<f64>() / s.len() as f64,
         }
     }
 }
@@ -300,6 +304,14 @@ pub fn preset_cells(preset: &str, policy: &str) -> Result<Vec<Cell>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stats_have_median_p90_max_and_mean() {
+        let s = Stats::of(&[4.0, 1.0, 3.0, 2.0]);
+        assert_eq!((s.median, s.p90, s.max, s.mean), (2.5, 4.0, 4.0, 2.5));
+        let e = Stats::of(&[]);
+        assert_eq!((e.median, e.mean), (0.0, 0.0));
+    }
 
     #[test]
     fn stats_and_a_tiny_campaign() {

@@ -6,7 +6,7 @@
 //! ddafs campaign --preset paper-fig8|paper-fig9 [--episodes N] [--seed S] [--threads T]
 //!                [--policy open-loop|info] [--task FILE] [--json] [--particles N,..] [--mode M]
 //!                [--sensor ideal|arm]
-//! ddafs campaign --preset paper-robot|robot-heldout [--runs R] [--episodes N] [--sensor ideal|arm|both]
+//! ddafs campaign --preset paper-robot|paper-robot-random|robot-heldout [--runs R] [--episodes N] [--sensor ideal|arm|both]
 //!                [--policy open-loop|info]
 //! ddafs sensing-stats [--contacts N] [--seed S] [--json]
 //! ```
@@ -82,7 +82,8 @@ enum Command {
     /// Many episodes per configuration, summarised (the paper's Fig. 8/9 study).
     Campaign {
         /// paper-fig8 (1 m table), paper-fig9 (1 m and 2 m), paper-robot (the robot trials:
-        /// 9 poses × 3 runs on a 0.5 × 0.8 m table) or robot-heldout (other prisms).
+        /// 9 poses × 3 runs on a 0.5 × 0.8 m table), paper-robot-random (the same box at
+        /// --episodes random poses) or robot-heldout (other prisms).
         #[arg(long)]
         preset: String,
         /// Episodes per cell (paper-robot: ignored, 9 poses × --runs).
@@ -92,7 +93,7 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         runs: usize,
         /// Sensor: ideal, arm, or both (robot presets); default ideal for paper-fig*, arm
-        /// for paper-robot, both for robot-heldout.
+        /// for paper-robot and paper-robot-random, both for robot-heldout.
         #[arg(long)]
         sensor: Option<String>,
         /// An arm parameter, key=value (repeatable), e.g. `--arm friction=0.3`; see
@@ -130,6 +131,7 @@ fn load_task(path: &std::path::Path) -> Result<TaskSpec, String> {
     TaskSpec::from_toml_str(&text).map_err(|e| format!("{}: {e}", path.display()))
 }
 
+#[allow(clippy::too_many_arguments)]
 fn demo(
     seed: u64,
     task: Option<std::path::PathBuf>,
@@ -241,12 +243,12 @@ fn demo(
 fn print_table(s: &CampaignSummary) {
     println!("preset {}", s.preset);
     println!(
-        "{:>6} {:>9} {:>6} {:>9} {:>8} | {:>8} {:>8} {:>8} | {:>7} {:>7} {:>7} | {:>6} {:>9} {:>9} {:>9}",
-        "table", "particles", "mode", "policy", "success", "e med mm", "e p90", "e max", "yaw med", "p90", "max", "sweeps", "S2 ms med", "S2 ms p90", "S1 ms med"
+        "{:>6} {:>9} {:>6} {:>9} {:>8} | {:>8} {:>8} {:>8} | {:>7} {:>7} {:>7} | {:>6} {:>7} {:>9} {:>9} {:>9}",
+        "table", "particles", "mode", "policy", "success", "e med mm", "e p90", "e max", "yaw med", "p90", "max", "sweeps", "S2 mean", "S2 ms med", "S2 ms p90", "S1 ms med"
     );
     for c in &s.cells {
         println!(
-            "{:>5.1}m {:>9} {:>6} {:>9} {:>4}/{:<3} | {:>8.2} {:>8.2} {:>8.1} | {:>6.2}° {:>6.2}° {:>6.1}° | {:>6.1} {:>9.2} {:>9.2} {:>9.3}",
+            "{:>5.1}m {:>9} {:>6} {:>9} {:>4}/{:<3} | {:>8.2} {:>8.2} {:>8.1} | {:>6.2}° {:>6.2}° {:>6.1}° | {:>6.1} {:>7.2} {:>9.2} {:>9.2} {:>9.3}",
             c.table_m,
             c.particles,
             c.mode,
@@ -260,6 +262,7 @@ fn print_table(s: &CampaignSummary) {
             c.error_yaw_rad.p90.to_degrees(),
             c.error_yaw_rad.max.to_degrees(),
             c.sweeps.median,
+            c.s2_sweeps.mean,
             c.sweep_compute_ms.median,
             c.sweep_compute_ms.p90,
             c.s1_sweep_compute_ms.median
@@ -320,25 +323,28 @@ fn print_trials(s: &TrialSummary) {
         println!("poses  {}", p.join(" "));
     }
     println!(
-        "{:>20} {:>6} {:>6} {:>8} | {:>8} {:>8} {:>8} | {:>7} {:>7} | {:>6}",
+        "{:>20} {:>6} {:>6} {:>9} {:>8} | {:>8} {:>8} {:>8} | {:>7} {:>7} | {:>6} {:>7}",
         "object",
         "sensor",
         "mode",
+        "policy",
         "success",
         "e med mm",
         "e p90",
         "e max",
         "yaw med",
         "p90",
-        "sweeps"
+        "sweeps",
+        "S2 mean"
     );
     for c in &s.cells {
         let m = &c.summary;
         println!(
-            "{:>20} {:>6} {:>6} {:>4}/{:<3} | {:>8.2} {:>8.2} {:>8.1} | {:>6.2}° {:>6.2}° | {:>6.1}",
+            "{:>20} {:>6} {:>6} {:>9} {:>4}/{:<3} | {:>8.2} {:>8.2} {:>8.1} | {:>6.2}° {:>6.2}° | {:>6.1} {:>7.2}",
             c.label,
             c.sensor,
             m.mode,
+            m.policy,
             m.successes,
             m.episodes,
             m.error_translation_m.median * 1e3,
@@ -346,7 +352,8 @@ fn print_trials(s: &TrialSummary) {
             m.error_translation_m.max * 1e3,
             m.error_yaw_rad.median.to_degrees(),
             m.error_yaw_rad.p90.to_degrees(),
-            m.sweeps.median
+            m.sweeps.median,
+            m.s2_sweeps.mean
         );
     }
 }
@@ -360,11 +367,14 @@ fn trials(
     arm: &[String],
     seed: u64,
     threads: Option<usize>,
-    policy: &str,
+    policy: Option<&str>,
+    task: Option<std::path::PathBuf>,
     json: bool,
 ) -> Result<(), String> {
+    let policy_given = policy;
+    let policy = policy.unwrap_or("open-loop");
     let sensor = sensor.unwrap_or_else(|| {
-        if preset == "paper-robot" {
+        if preset == "paper-robot" || preset == "paper-robot-random" {
             "arm".into()
         } else {
             "both".into()
@@ -374,7 +384,24 @@ fn trials(
         "both" => vec!["ideal", "arm"],
         s => vec![s],
     };
-    let cells = trial_cells(preset, policy, &sensors, arm).map_err(|e| e.to_string())?;
+    let mut cells = trial_cells(preset, policy, &sensors, arm).map_err(|e| e.to_string())?;
+    if let Some(p) = task {
+        // The task file replaces the preset's task; paper cells switch its particle filter
+        // to the paper's, and --policy (if given) replaces its S2 policy.
+        let base = load_task(&p)?;
+        for c in &mut cells {
+            let mut t = base.clone();
+            t.set_particles(c.cell.particles, c.cell.mode == "paper")
+                .map_err(|e| e.to_string())?;
+            if let Some(p) = policy_given {
+                t.set_policy(p).map_err(|e| e.to_string())?;
+            }
+            if let Some(last) = t.subtasks.last() {
+                c.cell.policy = last.policy.name().into();
+            }
+            c.cell.task = t;
+        }
+    }
     let n = if preset == "paper-robot" {
         9 * runs
     } else {
@@ -516,21 +543,18 @@ fn main() -> ExitCode {
             mode,
         } => {
             if is_trial_preset(&preset) {
-                if task.is_some() {
-                    Err("--task is not available with the robot presets".to_string())
-                } else {
-                    trials(
-                        &preset,
-                        episodes,
-                        runs,
-                        sensor,
-                        &arm,
-                        seed,
-                        threads,
-                        policy.as_deref().unwrap_or("open-loop"),
-                        json,
-                    )
-                }
+                trials(
+                    &preset,
+                    episodes,
+                    runs,
+                    sensor,
+                    &arm,
+                    seed,
+                    threads,
+                    policy.as_deref(),
+                    task,
+                    json,
+                )
             } else {
                 campaign(
                     &preset,

@@ -4,6 +4,8 @@
 //!   uncertainty 0.5 m × 0.8 m × 180°), 16 000 particles, σ_P = 5 mm, σ_n = 6°, a 50 N
 //!   guarded stop; 9 poses (3 random positions × 3 random yaws, drawn from the seed) × 3
 //!   runs = 27 episodes per cell, one cell per mode (`paper`, `ddafs`).
+//! - `paper-robot-random`: the same box on the same table at `--episodes` random poses
+//!   (200 by default from the CLI), ddafs mode only.
 //! - `robot-heldout`: other prisms on the same table at random poses, each with the ideal
 //!   sensor and the arm, so that the two sensors face the same scenes.
 //!
@@ -59,7 +61,10 @@ pub struct TrialSummary {
 
 /// Whether `preset` is one of this module's.
 pub fn is_trial_preset(preset: &str) -> bool {
-    matches!(preset, "paper-robot" | "robot-heldout")
+    matches!(
+        preset,
+        "paper-robot" | "paper-robot-random" | "robot-heldout"
+    )
 }
 
 /// The sensor of a robot trial: the arm at its defaults changed by `arm` (`key=value`
@@ -133,6 +138,13 @@ pub fn trial_cells(
             ));
             modes.insert(0, "paper");
         }
+        "paper-robot-random" => {
+            objects.push((
+                "box 0.18x0.10x0.10".into(),
+                ConvexPolygon::rectangle(0.18, 0.10)?,
+                0.10,
+            ));
+        }
         "robot-heldout" => {
             objects.push((
                 "box 0.22x0.12x0.10".into(),
@@ -161,7 +173,7 @@ pub fn trial_cells(
             return Err(DdafsError::InvalidArgument {
                 name: "preset",
                 reason: format!(
-                    "unknown robot preset {other:?}; expected paper-robot or robot-heldout"
+                    "unknown robot preset {other:?}; expected paper-robot, paper-robot-random or robot-heldout"
                 ),
             })
         }
@@ -316,6 +328,12 @@ mod tests {
         assert!(trial_cells("paper-robot", "open-loop", &["laser"], &[]).is_err());
         let held = trial_cells("robot-heldout", "open-loop", &["ideal", "arm"], &[]).unwrap();
         assert_eq!(held.len(), 8);
+        // The same box at random poses: ddafs mode only, with the policy asked for.
+        let random = trial_cells("paper-robot-random", "info", &["arm"], &[]).unwrap();
+        assert_eq!(random.len(), 1);
+        assert_eq!(random[0].cell.mode, "ddafs");
+        assert_eq!(random[0].cell.task.subtasks[1].policy.name(), "info");
+        assert!(is_trial_preset("paper-robot-random"));
         let soft = trial_cells(
             "paper-robot",
             "open-loop",

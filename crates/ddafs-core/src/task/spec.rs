@@ -292,11 +292,13 @@ pub struct InfoPolicySpec {
     pub standoff: Length,
     /// How far past the face a candidate runs.
     pub depth: Length,
-    /// Aim points along each face, fractions of its length from the midpoint (paper: `[0]`).
+    /// Aim points along each face, fractions of its length from the midpoint. The paper's
+    /// set is `[0]`; the default `[-0.3, 0, 0.3]` also offers two contacts on one face,
+    /// whose positions fix the yaw without relying on the measured normal.
     #[serde(default = "default_offsets")]
     pub offsets: Vec<Real>,
-    /// Approach angles from the inward normal, degrees (paper: `[0]`).
-    #[serde(default = "default_offsets")]
+    /// Approach angles from the inward normal, degrees (paper: `[0]`, the default).
+    #[serde(default = "default_angles")]
     pub angles_deg: Vec<Real>,
     /// The weights of Eq. 1.
     #[serde(default)]
@@ -338,6 +340,10 @@ fn default_modes() -> usize {
 }
 
 fn default_offsets() -> Vec<Real> {
+    vec![-0.3, 0.0, 0.3]
+}
+
+fn default_angles() -> Vec<Real> {
     vec![0.0]
 }
 
@@ -354,13 +360,15 @@ fn default_min_gain() -> Real {
 }
 
 impl InfoPolicySpec {
-    /// The paper's candidate set with ddafs's default weights, at `standoff` and `depth`.
-    pub fn paper(standoff: Length, depth: Length) -> Self {
+    /// ddafs's default settings at `standoff` and `depth`: offsets `[-0.3, 0, 0.3]` along
+    /// each face of the mean and of up to three modes, default weights. The paper's set is
+    /// this with `offsets = [0]` and `modes = 0`.
+    pub fn with_lengths(standoff: Length, depth: Length) -> Self {
         Self {
             standoff,
             depth,
             offsets: default_offsets(),
-            angles_deg: default_offsets(),
+            angles_deg: default_angles(),
             weights: Default::default(),
             motion_cost: Default::default(),
             resolution: None,
@@ -495,7 +503,7 @@ impl TaskSpec {
     }
 
     /// Sets the policy of every particle subtask: `"open-loop"` (the paper's face sequence,
-    /// V-D.3) or `"info"` (Eq. 1, with the paper's candidate set and default weights),
+    /// V-D.3) or `"info"` (Eq. 1, with [`InfoPolicySpec::with_lengths`]'s defaults),
     /// keeping its standoff and depth. A policy already of that kind is kept as it is.
     pub fn set_policy(&mut self, policy: &str) -> Result<()> {
         for (i, s) in self.subtasks.iter_mut().enumerate() {
@@ -512,7 +520,7 @@ impl TaskSpec {
                     continue
                 }
                 ("open-loop", _) => PolicySpec::OpenLoop { standoff, depth },
-                ("info", _) => PolicySpec::Info(InfoPolicySpec::paper(standoff, depth)),
+                ("info", _) => PolicySpec::Info(InfoPolicySpec::with_lengths(standoff, depth)),
                 (other, _) => {
                     return Err(spec_error(
                         &format!("subtasks[{i}].policy"),
