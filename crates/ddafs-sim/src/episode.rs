@@ -272,6 +272,34 @@ mod tests {
     }
 
     #[test]
+    fn a_round_object_whose_contact_no_grid_node_explains_is_still_found() {
+        // A hexagon of circumradius 7 cm: the paper's spacing (99% of its 12 cm short side)
+        // leaves points farther than ρ + r from every node, so S1's contact update has no
+        // node to keep; the contact hand-off goes on from the contact alone.
+        let hex: Vec<ddafs_core::Point2> = (0..6)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::FRAC_PI_3;
+                ddafs_core::Point2::new(0.07 * a.cos(), 0.07 * a.sin())
+            })
+            .collect();
+        let mut scenario = Scenario::paper(1.0, Pose2::new(0.5, 0.5, 0.0).unwrap()).unwrap();
+        scenario.shape = ddafs_core::ConvexPolygon::new(hex).unwrap();
+        scenario.table = ddafs_core::Bounds::new(0.0, 0.0, 0.5, 0.8).unwrap();
+        scenario.pose = Pose2::new(0.10912, 0.23156, 2.51728).unwrap();
+        let task = TaskSpec::paper_rectangle(2000, false).unwrap();
+        let rec = run_episode(&task, &scenario, 0).unwrap();
+        assert!(rec.lost.is_none(), "{:?}", rec.lost);
+        assert!(rec
+            .event_log
+            .iter()
+            .any(|(_, m)| m.contains("handing off on the contact alone")));
+        assert!(rec.success, "{:.1} mm", rec.error_translation * 1e3);
+        // The paper's hand-off needs the grid: there the estimator is lost.
+        let paper = TaskSpec::paper_rectangle(2000, true).unwrap();
+        assert!(run_episode(&paper, &scenario, 0).unwrap().lost.is_some());
+    }
+
+    #[test]
     fn object_off_the_table_is_refused() {
         let r = Scenario::paper(1.0, Pose2::new(0.98, 0.5, 0.0).unwrap());
         let e = r.unwrap_err().to_string();

@@ -410,7 +410,28 @@ impl Localizer {
                         self.event("S1 ruled out the whole region: object not found".into());
                         return Ok(Stage::Grid { belief, policy });
                     }
-                    return Err((Stage::Grid { belief, policy }, e));
+                    let contact_handoff = obs.contact.is_some()
+                        && matches!(e, DdafsError::WeightsVanished { .. })
+                        && sub.trigger == Trigger::FirstContact
+                        && !last
+                        && matches!(
+                            self.spec.subtasks[self.index + 1].estimator,
+                            EstimatorSpec::Particles {
+                                handoff: Handoff::Contact,
+                                ..
+                            }
+                        );
+                    if !contact_handoff {
+                        return Err((Stage::Grid { belief, policy }, e));
+                    }
+                    // No node explains the contact: the grid is coarser than the object's
+                    // bounding circle (a round object whose ρ + r is below the nodes'
+                    // half-diagonal). The contact hand-off draws from the grid's region,
+                    // not its nodes, so it can go on from the contact alone.
+                    self.event(
+                        "no grid node explains the contact (the grid is coarser than the bounding circle); handing off on the contact alone"
+                            .into(),
+                    );
                 }
                 policy.advance();
                 self.pending = None;
