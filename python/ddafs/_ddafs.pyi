@@ -306,6 +306,8 @@ class Localizer:
         """A copy of S1's grid while S1 runs, else None."""
     def particles(self) -> Optional[ParticleBelief]:
         """A copy of S2's particles while S2 runs or after it finished, else None."""
+    def last_choice(self) -> Optional[dict[str, float]]:
+        """The reward terms of the information-driven policy's last choice, or None."""
 
 @final
 class Scenario:

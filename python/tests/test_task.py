@@ -380,3 +380,23 @@ def test_localizer_rejects_bad_arguments(task, rect):
     coarse = ddafs.TaskSpec.from_toml(_edited("spacing = { short_side = 0.99 }", "spacing = 0.2"))
     with pytest.raises(DdafsError, match=r"subtasks\[0\]\.estimator\.spacing"):
         ddafs.Localizer(coarse, rect, TABLE)
+
+
+def test_localizer_with_the_info_policy_reports_its_choices(rect):
+    info = ddafs.TaskSpec.paper_rectangle(particles=PARTICLES, policy="info")
+    loc = ddafs.Localizer(info, rect, TABLE, seed=11)
+    assert loc.last_choice() is None
+    seen = drive(loc, Robot(0.25, 0.15, TRUTH))
+    assert 1 in seen
+    terms = loc.last_choice()
+    assert terms is not None
+    assert set(terms) == {
+        "information", "motion", "computation", "motion_raw", "computation_s", "p_blocked", "p_contact", "reward",
+    }
+    assert terms["information"] > 0.0
+    assert 0.0 <= terms["motion"] <= 1.0 and 0.0 <= terms["computation"] <= 1.0
+    # Eq. 1 with the default weights.
+    expect = terms["information"] - 0.1 * terms["motion"] - 0.05 * terms["computation"]
+    assert terms["reward"] == pytest.approx(expect)
+    x, y, _ = loc.estimate()
+    assert math.hypot(x - TRUTH[0], y - TRUTH[1]) < 0.01

@@ -339,6 +339,24 @@ impl PyLocalizer {
             .map(|p| PyParticleBelief { inner: p.clone() })
     }
 
+    /// The reward terms (Eq. 1) of the sweep the information-driven policy chose last, as a
+    /// dict (information, motion, computation, motion_raw, computation_s, p_blocked,
+    /// p_contact, reward), or None if it has not chosen one.
+    fn last_choice(&self) -> Option<std::collections::HashMap<&'static str, f64>> {
+        self.inner.last_choice().map(|t| {
+            std::collections::HashMap::from([
+                ("information", t.information),
+                ("motion", t.motion),
+                ("computation", t.computation),
+                ("motion_raw", t.motion_raw),
+                ("computation_s", t.computation_s),
+                ("p_blocked", t.p_blocked),
+                ("p_contact", t.p_contact),
+                ("reward", t.reward),
+            ])
+        })
+    }
+
     fn __repr__(&self) -> String {
         let state = match self.inner.subtask() {
             SubtaskState::Running { index } => index.to_string(),
