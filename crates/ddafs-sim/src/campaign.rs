@@ -107,6 +107,10 @@ pub struct CellSummary {
     pub s1_sweep_compute_ms: Stats,
     /// The worst episodes by translation error (up to five), to rerun with `ddafs demo`.
     pub worst: Vec<EpisodeBrief>,
+    /// Every episode's (translation error m, yaw error rad), in episode order, for
+    /// histograms (not serialised).
+    #[serde(skip)]
+    pub error_samples: Vec<[f64; 2]>,
 }
 
 /// Enough of an episode to rerun it: `ddafs demo --seed SEED --pose X Y YAW_DEG`.
@@ -245,6 +249,10 @@ pub fn summarise(cell: &Cell, records: &[EpisodeRecord]) -> CellSummary {
                 })
                 .collect()
         },
+        error_samples: records
+            .iter()
+            .map(|r| [r.error_translation, r.error_yaw])
+            .collect(),
     }
 }
 

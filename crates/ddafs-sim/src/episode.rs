@@ -118,6 +118,43 @@ pub fn run_episode_with(
     seed: u64,
     on_sweep: &mut dyn FnMut(&SweepRecord, &[Event]),
 ) -> Result<EpisodeRecord> {
+    run_episode_observed(task, scenario, seed, &mut |step| {
+        if step.lost.is_none() {
+            on_sweep(step.record, step.events)
+        }
+    })
+}
+
+/// What an observer of the loop sees after one sweep (see [`run_episode_observed`]).
+pub struct SweepStep<'a> {
+    /// Index of the sweep in the episode, from 0.
+    pub index: usize,
+    /// Simulated time at which the sweep started, seconds: the sum of the durations of the
+    /// sweeps before it (transfers between sweeps are not simulated).
+    pub t_start: f64,
+    /// The sweep's record.
+    pub record: &'a SweepRecord,
+    /// The commanded tip speed, metres per second.
+    pub speed: f64,
+    /// Events the sweep caused.
+    pub events: &'a [Event],
+    /// The estimator after it took the sweep's observation.
+    pub localizer: &'a Localizer,
+    /// The wrench samples the sensor produced during the sweep (empty for the ideal sensor).
+    pub wrenches: &'a [WrenchSample],
+    /// `Some(reason)` if the estimator refused this observation and the episode ends here.
+    pub lost: Option<&'a str>,
+}
+
+/// As [`run_episode`], calling `on_step` after every sweep, including one the estimator
+/// refused, with the sweep, its events, its wrench samples and the estimator itself.
+/// Recording ([`crate::record`]) listens to the loop through it.
+pub fn run_episode_observed(
+    task: &TaskSpec,
+    scenario: &Scenario,
+    seed: u64,
+    on_step: &mut dyn FnMut(&SweepStep<'_>),
+) -> Result<EpisodeRecord> {
     scenario.validate()?;
     if (task.tip_radius - scenario.tip_radius).abs() > 1e-12 {
         return Err(DdafsError::RadiusMismatch {
@@ -143,6 +180,8 @@ pub fn run_episode_with(
     let mut compute = 0.0;
     let mut lost = None;
     let mut seen_events = 0;
+    let mut wrenches: Vec<WrenchSample> = Vec::new();
+    let mut t_sim = 0.0;
     while sweeps.len() < MAX_SWEEPS {
         let t0 = Instant::now();
         let subtask = match loc.subtask() {
@@ -167,11 +206,26 @@ pub fn run_episode_with(
             compute_s: plan_s + update_s,
             duration_s: robot.last_duration(),
         };
+        let new_wrenches = robot.take_wrenches();
+        let t_start = t_sim;
+        t_sim += record.duration_s;
         if let Err(e) = observed {
             // An observation the belief cannot take (every hypothesis ruled out): the
             // estimator is lost; end the episode with what it has.
+            let why = e.to_string();
+            on_step(&SweepStep {
+                index: sweeps.len(),
+                t_start,
+                record: &record,
+                speed: action.speed,
+                events: &[],
+                localizer: &loc,
+                wrenches: &new_wrenches,
+                lost: Some(&why),
+            });
+            wrenches.extend(new_wrenches);
             sweeps.push(record);
-            lost = Some(e.to_string());
+            lost = Some(why);
             break;
         }
         if let Some(t) = tip {
@@ -181,7 +235,17 @@ pub fn run_episode_with(
         tip = Some(obs.travelled.end());
         let new_events: Vec<Event> = loc.events()[seen_events..].to_vec();
         seen_events = loc.events().len();
-        on_sweep(&record, &new_events);
+        on_step(&SweepStep {
+            index: sweeps.len(),
+            t_start,
+            record: &record,
+            speed: action.speed,
+            events: &new_events,
+            localizer: &loc,
+            wrenches: &new_wrenches,
+            lost: None,
+        });
+        wrenches.extend(new_wrenches);
         sweeps.push(record);
     }
     let estimate = loc.estimate();
@@ -223,7 +287,10 @@ pub fn run_episode_with(
         state: loc.subtask(),
         found,
         lost,
-        wrenches: robot.take_wrenches(),
+        wrenches: {
+            wrenches.extend(robot.take_wrenches());
+            wrenches
+        },
     })
 }
 

@@ -7,13 +7,17 @@
 pub mod campaign;
 pub mod episode;
 pub mod ideal;
+pub mod record;
 pub mod robot;
 pub mod scenario;
 pub mod world;
 
 pub use campaign::{run_campaign, CampaignConfig, CampaignSummary, CellSummary};
 pub use ddafs_core::Observation;
-pub use episode::{run_episode, run_episode_with, EpisodeRecord, SweepRecord, WrenchSample};
+pub use episode::{
+    run_episode, run_episode_observed, run_episode_with, EpisodeRecord, SweepRecord, SweepStep,
+    WrenchSample,
+};
 pub use ideal::IdealSensor;
 pub use robot::{IdealRobot, Robot};
 pub use scenario::{Scenario, SensorKind};

@@ -1,0 +1,177 @@
+//! Episodes as MCAP files, for Foxglove, and MCAP logs replayed through the estimator.
+//!
+//! # Recording
+//!
+//! [`record_episode`] (and `ddafs demo --record out.mcap`) runs an episode and writes one MCAP
+//! file, zstd-compressed, ending a chunk after every sweep so that a process killed
+//! mid-episode leaves a file whose completed chunks every MCAP reader reads. Log times are
+//! simulated time: sweep `k` starts at the sum of the durations of sweeps `0..k` (transfers
+//! between sweeps are not simulated) and its messages are stamped with its end.
+//!
+//! | topic | schema | what |
+//! |---|---|---|
+//! | `/tf` | `foxglove.FrameTransforms` | `world→table`, `table→object_true`, `table→tip`, `table→object_estimate`, per sweep (and `table→tip` per wrench sample) |
+//! | `/scene` | `foxglove.SceneUpdate` | table, true object, estimate, planned and executed sweeps (lines), contacts (spheres) and normals (arrows) |
+//! | `/belief/particles` | `foxglove.PointCloud` | S2's particles: float32 fields `x y z yaw weight` (subsampled by a fixed stride above [`RecordOptions::max_cloud_points`]) |
+//! | `/belief/grid` | `foxglove.Grid` | S1's node probabilities after each S1 sweep (on the hand-off sweep, the posterior S1 handed to S2), float32 field `probability`, row-major from the region's lower-left corner |
+//! | `/estimate` | `foxglove.PoseInFrame` | the estimate after each sweep (yaw 0 while unknown) |
+//! | `/events` | `foxglove.Log` | subtask starts and switches, back-offs, resamplings |
+//! | `/wrench` | JSON [`topics::WrenchMsg`] | the FT stream at the control rate, when the sensor produces one |
+//! | `/ddafs/setup` | JSON [`topics::SetupMsg`] | task (serde and TOML), object polygon, table, tip radius, seed, truth; also an MCAP metadata record `ddafs` |
+//! | `/ddafs/observation` | JSON [`topics::ObservationMsg`] | per sweep: planned and travelled sweep, contact point and normal, blocked, subtask |
+//! | `/ddafs/estimate` | JSON [`topics::EstimateMsg`] | the estimate after each sweep with its 3 × 3 covariance |
+//! | `/ddafs/summary` | JSON [`topics::SummaryMsg`] | how the episode ended |
+//!
+//! # Replay, and logs from a real robot
+//!
+//! [`replay_file`] (and `ddafs replay log.mcap`) reads the observations and runs a
+//! [`ddafs_core::Localizer`] on them, calling `next_action()` and `observe()` in order. With
+//! the recording's own task it reproduces the recorded estimate bit for bit.
+//!
+//! A log from a real robot needs one topic only: **`/ddafs/observation`**, message encoding
+//! `json`, one message per guarded sweep in execution order, each an object with
+//!
+//! - `travelled`: `{"start": [x, y], "end": [x, y]}` (table frame, metres; optional
+//!   `"radius"`, which must equal the task's tip radius): where the tip went, from the
+//!   sweep's start to where it stopped;
+//! - `contact`: `{"point": [x, y], "normal": [nx, ny] | null}` or `null` for a free sweep
+//!   (the normal points out of the object and is normalised on reading);
+//! - `blocked`: `true` if the tip could not leave its start (optional, default `false`).
+//!
+//! The sweeps should be the ones the estimator plans (run the same task live), since
+//! [`ddafs_core::Localizer::observe`] takes them as the outcome of its last plan. Without a
+//! `/ddafs/setup` message the task, the object polygon and the table come from the caller
+//! (`--task`, `--rectangle`/`--polygon`, `--table`, `--seed`). Wrench samples and tip poses
+//! are read back when present but the estimator does not use them: it takes contacts.
+//!
+//! # Bad files
+//!
+//! Reading never panics: a missing file, one that is not MCAP, a truncated one (replay with
+//! `lenient` to use its complete chunks), a corrupt one (chunk CRCs are checked), or one
+//! without `/ddafs/observation` each give a [`RecordError`] that names the file and the
+//! problem.
+
+mod plot;
+mod replay;
+pub mod topics;
+mod writer;
+
+use std::path::PathBuf;
+
+use ddafs_core::DdafsError;
+use thiserror::Error;
+
+pub use plot::{
+    plot_campaign_histograms, plot_episode, plot_grid, plot_particles, PlotScene, PLOT_FONT,
+};
+pub use replay::{
+    read_log, replay, replay_file, CloudFrame, GridFrame, LogContents, LogEvent, ReplayOptions,
+    ReplayResult,
+};
+pub use writer::{record_episode, record_episode_with, RecordOptions, Recorder};
+
+/// Every way recording, reading, replaying or plotting can fail. Each names the file.
+#[derive(Debug, Error)]
+pub enum RecordError {
+    /// The file could not be opened, read or created.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file does not start with the MCAP magic bytes.
+    #[error("{}: not an MCAP file ({reason})", path.display())]
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+        /// What was found instead.
+        reason: String,
+    },
+    /// The file ends in the middle of the data section: a recording that was interrupted.
+    #[error("{}: truncated MCAP file: {reason} after {messages} complete messages (replay with --lenient, or lenient=True, to use its complete chunks)", path.display())]
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// Messages read before the end.
+        messages: usize,
+        /// What the reader met.
+        reason: String,
+    },
+    /// The file is damaged: a CRC mismatch or a record that does not parse.
+    #[error("{}: corrupt MCAP file: {reason} (after {messages} messages)", path.display())]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// Messages read before the damage.
+        messages: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A topic replay needs has no messages.
+    #[error("{}: no messages on topic {topic}: {reason}", path.display())]
+    MissingTopic {
+        /// The file.
+        path: PathBuf,
+        /// The topic.
+        topic: &'static str,
+        /// Why it is needed.
+        reason: &'static str,
+    },
+    /// A message that does not decode or has invalid values.
+    #[error("{}: message {index} on {topic}: {reason}", path.display())]
+    BadMessage {
+        /// The file.
+        path: PathBuf,
+        /// Its topic.
+        topic: String,
+        /// Its index on the topic, from 0.
+        index: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Replay needs something the log does not carry and the caller did not give.
+    #[error("{}: {what} is not in the log (no /ddafs/setup); give it explicitly", path.display())]
+    MissingSetup {
+        /// The file.
+        path: PathBuf,
+        /// What is missing.
+        what: &'static str,
+    },
+    /// The estimator refused the task or the setup read from the log.
+    #[error("{}: {source}", path.display())]
+    Estimator {
+        /// The file.
+        path: PathBuf,
+        /// The estimator's error.
+        source: DdafsError,
+    },
+    /// Writing the recording failed.
+    #[error("{}: writing the recording failed: {reason}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        reason: String,
+    },
+    /// Drawing or encoding a picture failed.
+    #[error("{}: plotting failed: {reason}", path.display())]
+    Plot {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        reason: String,
+    },
+    /// The episode itself refused its inputs.
+    #[error(transparent)]
+    Episode(DdafsError),
+    /// An option out of range.
+    #[error("{name}: {reason}")]
+    InvalidOption {
+        /// The option.
+        name: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+}

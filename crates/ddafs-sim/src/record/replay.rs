@@ -1,0 +1,557 @@
+//! Reads MCAP logs back and replays their observations through the estimator.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use ddafs_core::task::Estimate;
+use ddafs_core::{
+    Bounds, Contact, ConvexPolygon, Localizer, Observation, Point2, SubtaskState, Sweep, TaskSpec,
+    Vector2,
+};
+use foxglove::messages::{Grid, Log, PointCloud};
+use foxglove::Decode;
+use mcap::records::Record;
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::McapError;
+
+use super::topics::*;
+use super::RecordError;
+
+const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+/// The particle cloud of one `/belief/particles` message.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CloudFrame {
+    /// Log time, nanoseconds of simulated time.
+    pub t_ns: u64,
+    /// (x, y, yaw, weight) per point.
+    pub points: Vec<[f32; 4]>,
+}
+
+/// The grid of one `/belief/grid` message.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GridFrame {
+    /// Log time, nanoseconds.
+    pub t_ns: u64,
+    /// Columns (x).
+    pub nx: usize,
+    /// Rows (y).
+    pub ny: usize,
+    /// Lower-left corner (x, y), metres.
+    pub origin: [f64; 2],
+    /// Cell size (dx, dy), metres.
+    pub cell: [f64; 2],
+    /// Probabilities, row-major (x fastest).
+    pub probabilities: Vec<f32>,
+}
+
+/// One `/events` line.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LogEvent {
+    /// Log time, nanoseconds.
+    pub t_ns: u64,
+    /// The message.
+    pub message: String,
+}
+
+/// What [`read_log`] found in a file.
+#[derive(Clone, Debug, Default)]
+pub struct LogContents {
+    /// The file.
+    pub path: PathBuf,
+    /// The setup, if recorded.
+    pub setup: Option<SetupMsg>,
+    /// `/ddafs/observation`, in order, with their log times.
+    pub observations: Vec<(u64, ObservationMsg)>,
+    /// `/ddafs/estimate`, in order.
+    pub estimates: Vec<(u64, EstimateMsg)>,
+    /// `/wrench`, in order.
+    pub wrenches: Vec<WrenchMsg>,
+    /// `/belief/particles`, in order.
+    pub clouds: Vec<CloudFrame>,
+    /// `/belief/grid`, in order.
+    pub grids: Vec<GridFrame>,
+    /// `/events`, in order.
+    pub events: Vec<LogEvent>,
+    /// The summary, if the recording finished.
+    pub summary: Option<SummaryMsg>,
+    /// Messages per topic, every topic.
+    pub counts: BTreeMap<String, usize>,
+    /// `None` if the whole file read cleanly; otherwise why reading stopped early (lenient
+    /// reads only).
+    pub incomplete: Option<String>,
+}
+
+fn bad(path: &Path, topic: &str, index: usize, reason: impl ToString) -> RecordError {
+    RecordError::BadMessage {
+        path: path.to_path_buf(),
+        topic: topic.to_string(),
+        index,
+        reason: reason.to_string(),
+    }
+}
+
+fn classify(path: &Path, messages: usize, e: &McapError) -> RecordError {
+    let reason = e.to_string();
+    let truncated = match e {
+        McapError::UnexpectedEof | McapError::BadFooter => true,
+        McapError::Parse(inner) => {
+            let s = format!("{inner:?}");
+            s.contains("UnexpectedEof") || s.contains("failed to fill whole buffer")
+        }
+        McapError::Io(io) => io.kind() == std::io::ErrorKind::UnexpectedEof,
+        _ => false,
+    };
+    if truncated {
+        RecordError::Truncated {
+            path: path.to_path_buf(),
+            messages,
+            reason,
+        }
+    } else {
+        RecordError::Corrupt {
+            path: path.to_path_buf(),
+            messages,
+            reason,
+        }
+    }
+}
+
+/// Raw messages of a file: (topic, schema name, encoding, log time, data).
+type Raw = (String, String, String, u64, Vec<u8>);
+
+fn raw_messages(path: &Path, buf: &[u8], lenient: bool) -> Result<(Vec<Raw>, Option<String>), RecordError> {
+    if buf.len() < MAGIC.len() || &buf[..MAGIC.len()] != MAGIC {
+        let head: Vec<String> = buf.iter().take(8).map(|b| format!("{b:02x}")).collect();
+        return Err(RecordError::NotMcap {
+            path: path.to_path_buf(),
+            reason: if buf.is_empty() {
+                "the file is empty".into()
+            } else {
+                format!("it starts with bytes {}", head.join(" "))
+            },
+        });
+    }
+    let run = || -> Result<(Vec<Raw>, Option<String>), RecordError> {
+        // The reader refuses records longer than this instead of allocating for a corrupt
+        // length field; chunks of real recordings are far smaller.
+        let limit = buf.len().saturating_mul(64).clamp(16 << 20, 1 << 30);
+        let options = LinearReaderOptions::default()
+            .with_validate_chunk_crcs(true)
+            .with_validate_data_section_crc(true)
+            .with_validate_summary_section_crc(true)
+            .with_record_length_limit(limit);
+        let mut reader = LinearReader::new_with_options(options);
+        let mut rest = buf;
+        let mut schemas: HashMap<u16, String> = HashMap::new();
+        let mut channels: HashMap<u16, (String, String, String)> = HashMap::new();
+        let mut out = Vec::new();
+        let mut stop = None;
+        let mut fail = |e: RecordError| -> Result<(), RecordError> {
+            if lenient {
+                stop = Some(e.to_string());
+                Ok(())
+            } else {
+                Err(e)
+            }
+        };
+        while let Some(event) = reader.next_event() {
+            match event {
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    let n = need.min(rest.len());
+                    reader.insert(n).copy_from_slice(&rest[..n]);
+                    reader.notify_read(n);
+                    rest = &rest[n..];
+                }
+                Ok(LinearReadEvent::Record { data, opcode }) => match mcap::parse_record(opcode, data) {
+                    Ok(Record::Schema { header, .. }) => {
+                        schemas.insert(header.id, header.name);
+                    }
+                    Ok(Record::Channel(c)) => {
+                        let schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                        channels.insert(c.id, (c.topic, schema, c.message_encoding));
+                    }
+                    Ok(Record::Message { header, data }) => {
+                        let Some((topic, schema, enc)) = channels.get(&header.channel_id) else {
+                            let e = RecordError::Corrupt {
+                                path: path.to_path_buf(),
+                                messages: out.len(),
+                                reason: format!("a message on unknown channel {}", header.channel_id),
+                            };
+                            fail(e)?;
+                            break;
+                        };
+                        out.push((topic.clone(), schema.clone(), enc.clone(), header.log_time, data.into_owned()));
+                    }
+                    Ok(_) => {}
+                    Err(e) => {
+                        let e = classify(path, out.len(), &e);
+                        fail(e)?;
+                        break;
+                    }
+                },
+                Err(e) => {
+                    let e = classify(path, out.len(), &e);
+                    fail(e)?;
+                    break;
+                }
+            }
+        }
+        // A recording killed mid-episode has no data-end record: the stream just ends.
+        if stop.is_none() && !buf.ends_with(MAGIC) {
+            let err = RecordError::Truncated {
+                path: path.to_path_buf(),
+                messages: out.len(),
+                reason: "the file has no footer (it does not end with the MCAP magic)".into(),
+            };
+            if !lenient {
+                return Err(err);
+            }
+            stop = Some(err.to_string());
+        }
+        Ok((out, stop))
+    };
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(run)) {
+        Ok(r) => r,
+        Err(_) => Err(RecordError::Corrupt {
+            path: path.to_path_buf(),
+            messages: 0,
+            reason: "the MCAP reader failed on a malformed record".into(),
+        }),
+    }
+}
+
+fn f32_at(d: &[u8], off: usize) -> Option<f32> {
+    d.get(off..off + 4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+}
+
+fn cloud(path: &Path, index: usize, t_ns: u64, pc: &PointCloud) -> Result<CloudFrame, RecordError> {
+    let off = |name: &str| {
+        pc.fields
+            .iter()
+            .find(|f| f.name == name && f.r#type == 7)
+            .map(|f| f.offset as usize)
+    };
+    let (Some(x), Some(y), Some(yaw), Some(w)) = (off("x"), off("y"), off("yaw"), off("weight"))
+    else {
+        return Err(bad(path, PARTICLES, index, "needs float32 fields x, y, yaw, weight"));
+    };
+    let stride = pc.point_stride as usize;
+    if stride == 0 || pc.data.len() % stride != 0 {
+        return Err(bad(path, PARTICLES, index, "data is not a whole number of points"));
+    }
+    let mut points = Vec::with_capacity(pc.data.len() / stride);
+    for p in pc.data.chunks(stride) {
+        match (f32_at(p, x), f32_at(p, y), f32_at(p, yaw), f32_at(p, w)) {
+            (Some(a), Some(b), Some(c), Some(d)) => points.push([a, b, c, d]),
+            _ => return Err(bad(path, PARTICLES, index, "field offset beyond the point stride")),
+        }
+    }
+    Ok(CloudFrame { t_ns, points })
+}
+
+fn grid(path: &Path, index: usize, t_ns: u64, g: &Grid) -> Result<GridFrame, RecordError> {
+    let nx = g.column_count as usize;
+    let rs = g.row_stride as usize;
+    let cs = g.cell_stride as usize;
+    let off = g
+        .fields
+        .iter()
+        .find(|f| f.name == "probability" && f.r#type == 7)
+        .map(|f| f.offset as usize);
+    let Some(off) = off else {
+        return Err(bad(path, GRID, index, "needs a float32 field probability"));
+    };
+    if nx == 0 || rs == 0 || cs == 0 || g.data.len() % rs != 0 {
+        return Err(bad(path, GRID, index, "inconsistent grid size and strides"));
+    }
+    let ny = g.data.len() / rs;
+    let mut probabilities = Vec::with_capacity(nx * ny);
+    for iy in 0..ny {
+        for ix in 0..nx {
+            let Some(v) = f32_at(&g.data, iy * rs + ix * cs + off) else {
+                return Err(bad(path, GRID, index, "cell beyond the data"));
+            };
+            probabilities.push(v);
+        }
+    }
+    let p = g.pose.and_then(|p| p.position).unwrap_or_default();
+    let c = g.cell_size.unwrap_or_default();
+    Ok(GridFrame {
+        t_ns,
+        nx,
+        ny,
+        origin: [p.x, p.y],
+        cell: [c.x, c.y],
+        probabilities,
+    })
+}
+
+/// Reads every message of an MCAP file that ddafs knows, checking chunk CRCs.
+///
+/// With `lenient`, a truncated or damaged file yields what was read before the damage
+/// (every complete chunk of an interrupted recording) and says why in
+/// [`LogContents::incomplete`]; otherwise it is an error. Messages that do not decode are
+/// errors either way.
+pub fn read_log(path: &Path, lenient: bool) -> Result<LogContents, RecordError> {
+    let buf = std::fs::read(path).map_err(|source| RecordError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let (raw, incomplete) = raw_messages(path, &buf, lenient)?;
+    let mut log = LogContents {
+        path: path.to_path_buf(),
+        incomplete,
+        ..Default::default()
+    };
+    for (topic, schema, encoding, t, data) in raw {
+        let index = {
+            let c = log.counts.entry(topic.clone()).or_insert(0);
+            *c += 1;
+            *c - 1
+        };
+        macro_rules! json {
+            () => {{
+                if encoding != "json" {
+                    return Err(bad(path, &topic, index, format!("message encoding {encoding:?}, expected \"json\"")));
+                }
+                serde_json::from_slice(&data).map_err(|e| bad(path, &topic, index, e))?
+            }};
+        }
+        macro_rules! proto {
+            ($t:ty, $name:expr) => {{
+                if encoding != "protobuf" || schema != $name {
+                    return Err(bad(path, &topic, index, format!("expected protobuf {}, got {encoding} {schema}", $name)));
+                }
+                <$t>::decode(&data[..]).map_err(|e| bad(path, &topic, index, e))?
+            }};
+        }
+        match topic.as_str() {
+            SETUP => log.setup = Some(json!()),
+            OBSERVATION => log.observations.push((t, json!())),
+            ESTIMATE_JSON => log.estimates.push((t, json!())),
+            WRENCH => log.wrenches.push(json!()),
+            SUMMARY => log.summary = Some(json!()),
+            PARTICLES => {
+                let pc = proto!(PointCloud, "foxglove.PointCloud");
+                log.clouds.push(cloud(path, index, t, &pc)?);
+            }
+            GRID => {
+                let g = proto!(Grid, "foxglove.Grid");
+                log.grids.push(grid(path, index, t, &g)?);
+            }
+            EVENTS => {
+                let l = proto!(Log, "foxglove.Log");
+                log.events.push(LogEvent {
+                    t_ns: t,
+                    message: l.message,
+                });
+            }
+            _ => {}
+        }
+    }
+    Ok(log)
+}
+
+/// What replay uses besides the log; each `None` is taken from the log's `/ddafs/setup`.
+#[derive(Clone, Debug, Default)]
+pub struct ReplayOptions {
+    /// The task to run (e.g. another particle count).
+    pub task: Option<TaskSpec>,
+    /// The object polygon.
+    pub shape: Option<ConvexPolygon>,
+    /// The table.
+    pub table: Option<Bounds>,
+    /// The estimator's seed (0 when neither given nor recorded).
+    pub seed: Option<u64>,
+    /// Use the complete chunks of a truncated or damaged file instead of failing.
+    pub lenient: bool,
+}
+
+/// The outcome of a replay.
+#[derive(Clone, Debug)]
+pub struct ReplayResult {
+    /// The estimate after the last observation replayed.
+    pub estimate: Estimate,
+    /// Observations the estimator took (or refused, once).
+    pub observations_used: usize,
+    /// Observations in the log.
+    pub observations_in_log: usize,
+    /// Where the task stands at the end.
+    pub state: SubtaskState,
+    /// Whether the estimator wanted more sweeps than the log has.
+    pub log_exhausted: bool,
+    /// The estimator refused an observation (every hypothesis ruled out), with why.
+    pub lost: Option<String>,
+    /// Observations whose recorded planned sweep differs from the one the estimator planned
+    /// (0 when replaying a recording with its own task).
+    pub plan_mismatches: usize,
+    /// The recorded final estimate, if the log has one.
+    pub recorded: Option<EstimateMsg>,
+    /// Whether the replayed estimate equals the recorded one bit for bit (position, yaw,
+    /// covariance); `None` without a recorded estimate.
+    pub matches_recording: Option<bool>,
+    /// The seed the estimator ran with.
+    pub seed: u64,
+    /// The task's name.
+    pub task_name: String,
+}
+
+fn sweep_of(path: &Path, i: usize, s: &SweepMsg, radius: f64) -> Result<Sweep, RecordError> {
+    let r = s.radius.unwrap_or(radius);
+    Sweep::new(
+        Point2::new(s.start[0], s.start[1]),
+        Point2::new(s.end[0], s.end[1]),
+        r,
+    )
+    .map_err(|e| bad(path, OBSERVATION, i, e))
+}
+
+fn observation_of(path: &Path, i: usize, o: &ObservationMsg, radius: f64) -> Result<Observation, RecordError> {
+    let travelled = sweep_of(path, i, &o.travelled, radius)?;
+    let contact = match &o.contact {
+        None => None,
+        Some(c) => {
+            let p = Point2::new(c.point[0], c.point[1]);
+            let n = c.normal.map(|n| Vector2::new(n[0], n[1]));
+            let checked = Contact::new(p, n).map_err(|e| bad(path, OBSERVATION, i, e))?;
+            // A recorded normal is already the unit vector the estimator saw: keep its bits
+            // (normalising again could move the last one). Others are normalised.
+            match n {
+                Some(v) if (v.norm() - 1.0).abs() <= 1e-12 => Some(
+                    serde_json::from_value::<Contact>(serde_json::json!({
+                        "point": [p.x, p.y],
+                        "normal": [v.x, v.y],
+                    }))
+                    .unwrap_or(checked),
+                ),
+                _ => Some(checked),
+            }
+        }
+    };
+    Ok(Observation {
+        travelled,
+        contact,
+        blocked: o.blocked,
+    })
+}
+
+fn same(a: f64, b: f64) -> bool {
+    a.to_bits() == b.to_bits()
+}
+
+/// Replays `log` through a fresh [`Localizer`]: for each observation in order,
+/// `next_action()` then `observe()`, until the log or the task ends.
+pub fn replay(log: &LogContents, opts: &ReplayOptions) -> Result<ReplayResult, RecordError> {
+    let path = log.path.as_path();
+    let setup = log.setup.as_ref();
+    let task = match (&opts.task, setup) {
+        (Some(t), _) => t.clone(),
+        (None, Some(s)) => s.task.clone(),
+        (None, None) => {
+            return Err(RecordError::MissingSetup {
+                path: path.to_path_buf(),
+                what: "the task (--task FILE)",
+            })
+        }
+    };
+    let est_err = |source| RecordError::Estimator {
+        path: path.to_path_buf(),
+        source,
+    };
+    let shape = match (&opts.shape, setup) {
+        (Some(s), _) => s.clone(),
+        (None, Some(s)) => ConvexPolygon::new(s.shape.iter().map(|v| Point2::new(v[0], v[1])).collect())
+            .map_err(est_err)?,
+        (None, None) => {
+            return Err(RecordError::MissingSetup {
+                path: path.to_path_buf(),
+                what: "the object polygon (--rectangle or --polygon)",
+            })
+        }
+    };
+    let table = match (opts.table, setup) {
+        (Some(t), _) => t,
+        (None, Some(s)) => Bounds::new(s.table[0], s.table[1], s.table[2], s.table[3]).map_err(est_err)?,
+        (None, None) => {
+            return Err(RecordError::MissingSetup {
+                path: path.to_path_buf(),
+                what: "the table (--table X0 Y0 X1 Y1)",
+            })
+        }
+    };
+    let seed = opts.seed.or(setup.map(|s| s.seed)).unwrap_or(0);
+    if log.observations.is_empty() {
+        return Err(RecordError::MissingTopic {
+            path: path.to_path_buf(),
+            topic: OBSERVATION,
+            reason: "replay runs the estimator on these observations",
+        });
+    }
+    let mut loc = Localizer::new(&task, &shape, table, seed).map_err(est_err)?;
+    let radius = task.tip_radius;
+    let mut used = 0;
+    let mut lost = None;
+    let mut mismatches = 0;
+    let mut exhausted = true;
+    for (i, (_, o)) in log.observations.iter().enumerate() {
+        let Some(action) = loc.next_action() else {
+            exhausted = false;
+            break;
+        };
+        let obs = observation_of(path, i, o, radius)?;
+        if let Some(p) = &o.planned {
+            let planned = sweep_of(path, i, p, radius)?;
+            if planned != action.sweep {
+                mismatches += 1;
+            }
+        }
+        used += 1;
+        if let Err(e) = loc.observe(&obs) {
+            lost = Some(e.to_string());
+            exhausted = false;
+            break;
+        }
+    }
+    if exhausted {
+        exhausted = loc.next_action().is_some();
+    }
+    let estimate = loc.estimate();
+    let recorded = log
+        .summary
+        .as_ref()
+        .map(|s| s.estimate.clone())
+        .or_else(|| log.estimates.last().map(|(_, e)| e.clone()));
+    let matches_recording = recorded.as_ref().map(|r| {
+        let c = estimate.covariance;
+        same(r.x, estimate.x)
+            && same(r.y, estimate.y)
+            && match (r.yaw, estimate.yaw) {
+                (Some(a), Some(b)) => same(a, b),
+                (None, None) => true,
+                _ => false,
+            }
+            && (0..9).all(|k| same(r.covariance[k], c[(k / 3, k % 3)]))
+    });
+    Ok(ReplayResult {
+        estimate,
+        observations_used: used,
+        observations_in_log: log.observations.len(),
+        state: loc.subtask(),
+        log_exhausted: exhausted,
+        lost,
+        plan_mismatches: mismatches,
+        recorded,
+        matches_recording,
+        seed,
+        task_name: task.name.clone(),
+    })
+}
+
+/// [`read_log`] then [`replay`].
+pub fn replay_file(path: &Path, opts: &ReplayOptions) -> Result<(LogContents, ReplayResult), RecordError> {
+    let log = read_log(path, opts.lenient)?;
+    let r = replay(&log, opts)?;
+    Ok((log, r))
+}
