@@ -15,6 +15,9 @@ one loaded with :meth:`TaskSpec.from_toml`) drives a :class:`Localizer`, which p
 :class:`GuardedSweep` actions and takes their outcomes from any robot, real or scripted. In
 simulation, :func:`run_episode` runs a task against a :class:`Scenario` (object, true pose,
 table, ideal sensor) and returns an :class:`Episode` with one :class:`SweepRecord` per sweep.
+``run_episode(..., record="ep.mcap")`` also writes the episode as an MCAP file (Foxglove's
+schemas); :func:`read_episode` reads one back as numpy arrays, :func:`replay_log` re-runs the
+estimator on a log's observations, and :func:`plot_episode` draws the belief as PNGs.
 
 The measurement-model kernels (:func:`penetration_depth`, :func:`depth_alpha`,
 :func:`intersected_area`, :func:`max_sweepable_area`, :func:`no_contact_likelihood`,
@@ -45,6 +48,9 @@ from ._ddafs import (
     max_sweepable_area,
     no_contact_likelihood,
     penetration_depth,
+    plot_episode,
+    read_episode,
+    replay_log,
     run_episode,
 )
 
@@ -69,5 +75,8 @@ __all__ = [
     "Episode",
     "SweepRecord",
     "run_episode",
+    "read_episode",
+    "replay_log",
+    "plot_episode",
     "__version__",
 ]

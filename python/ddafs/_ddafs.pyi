@@ -1,7 +1,7 @@
 """Type stubs for the native module ``ddafs._ddafs`` (checked with ``mypy.stubtest``)."""
 
 import os
-from typing import Literal, Optional, Union
+from typing import Any, Literal, Optional, Union
 
 from typing_extensions import disjoint_base, final
 
@@ -30,6 +30,9 @@ __all__ = [
     "max_sweepable_area",
     "no_contact_likelihood",
     "penetration_depth",
+    "plot_episode",
+    "read_episode",
+    "replay_log",
     "run_episode",
 ]
 
@@ -386,4 +389,24 @@ class Episode:
     @property
     def sweep_records(self) -> list[SweepRecord]: ...
 
-def run_episode(task: TaskSpec, scenario: Scenario, seed: _Seed) -> Episode: ...
+def run_episode(
+    task: TaskSpec,
+    scenario: Scenario,
+    seed: _Seed,
+    record: Optional[Union[str, os.PathLike[str]]] = None,
+) -> Episode: ...
+def read_episode(path: Union[str, os.PathLike[str]], lenient: bool = False) -> dict[str, Any]:
+    """A recorded episode as a dict of numpy arrays (see the module docs)."""
+def replay_log(
+    path: Union[str, os.PathLike[str]],
+    task: Optional[TaskSpec] = None,
+    shape: Optional[ConvexPolygon] = None,
+    table: Optional[_Bounds] = None,
+    seed: Optional[_Seed] = None,
+    lenient: bool = False,
+) -> dict[str, Any]:
+    """Re-runs the estimator on a log's /ddafs/observation messages."""
+def plot_episode(
+    path: Union[str, os.PathLike[str]], out_dir: Union[str, os.PathLike[str]]
+) -> list[str]:
+    """Writes grid.png and particles.png of a recorded episode; returns their paths."""

@@ -11,6 +11,7 @@ mod belief;
 mod convert;
 mod error;
 mod models;
+mod record;
 mod shapes;
 mod sim;
 mod task;
@@ -27,5 +28,6 @@ fn _ddafs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     belief::register(m)?;
     task::register(m)?;
     sim::register(m)?;
+    record::register(m)?;
     Ok(())
 }

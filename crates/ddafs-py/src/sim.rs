@@ -315,19 +315,35 @@ impl PyEpisode {
 }
 
 /// Runs one episode of `task` in `scenario` with the simulated robot, reproducibly from
-/// `seed` (an int or a numpy Generator); the GIL is released while it runs.
+/// `seed` (an int or a numpy Generator); the GIL is released while it runs. With `record`
+/// (a path), the episode is also written there as an MCAP file (see `read_episode`).
 #[pyfunction]
+#[pyo3(signature = (task, scenario, seed, record=None))]
 fn run_episode(
     py: Python<'_>,
     task: &PyTaskSpec,
     scenario: &PyScenario,
     seed: &Bound<'_, PyAny>,
+    record: Option<std::path::PathBuf>,
 ) -> PyRes<PyEpisode> {
     let seed = convert::seed(seed)?;
     let (t, s) = (&task.inner, &scenario.inner);
-    let inner = py
-        .detach(|| ddafs_sim::run_episode(t, s, seed))
-        .map_err(to_py)?;
+    let inner = match record {
+        None => py
+            .detach(|| ddafs_sim::run_episode(t, s, seed))
+            .map_err(to_py)?,
+        Some(path) => py
+            .detach(|| {
+                ddafs_sim::record::record_episode(
+                    t,
+                    s,
+                    seed,
+                    &path,
+                    ddafs_sim::record::RecordOptions::default(),
+                )
+            })
+            .map_err(|e| invalid(e.to_string()))?,
+    };
     Ok(PyEpisode { inner })
 }
 

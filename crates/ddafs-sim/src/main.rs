@@ -13,8 +13,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use ddafs_core::{Bounds, ConvexPolygon, Point2, Pose2, TaskSpec};
-use ddafs_sim::record::{self, RecordOptions, ReplayOptions};
 use ddafs_sim::campaign::{preset_cells, run_campaign, CampaignConfig, CampaignSummary};
+use ddafs_sim::record::{self, RecordOptions, ReplayOptions};
 use ddafs_sim::{run_episode_with, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -69,7 +69,12 @@ enum Command {
         #[arg(long, num_args = 2, value_names = ["L", "W"])]
         rectangle: Option<Vec<f64>>,
         /// The object as a convex polygon x1,y1,x2,y2,... counter-clockwise, metres.
-        #[arg(long, value_delimiter = ',', allow_negative_numbers = true, conflicts_with = "rectangle")]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_negative_numbers = true,
+            conflicts_with = "rectangle"
+        )]
         polygon: Option<Vec<f64>>,
         /// The table bounds, metres (logs without a setup).
         #[arg(long, num_args = 4, value_names = ["X0", "Y0", "X1", "Y1"], allow_negative_numbers = true)]
@@ -300,7 +305,10 @@ fn replay(
             "matches_recording": r.matches_recording,
             "incomplete": contents.incomplete,
         });
-        println!("{}", serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())?
+        );
         return Ok(());
     }
     if let Some(why) = &contents.incomplete {
@@ -452,7 +460,16 @@ fn main() -> ExitCode {
             record,
             plot,
             abort_after,
-        } => demo(seed, task, particles, paper, pose, record, plot, abort_after),
+        } => demo(
+            seed,
+            task,
+            particles,
+            paper,
+            pose,
+            record,
+            plot,
+            abort_after,
+        ),
         Command::Replay {
             log,
             task,

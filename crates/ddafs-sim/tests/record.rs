@@ -8,7 +8,9 @@ use ddafs_sim::record::{
     self, plot_campaign_histograms, plot_episode, read_log, record_episode, record_episode_with,
     replay, replay_file, topics, RecordError, RecordOptions, Recorder, ReplayOptions,
 };
-use ddafs_sim::{run_episode, run_episode_observed, EpisodeRecord, Scenario, SweepStep, WrenchSample};
+use ddafs_sim::{
+    run_episode, run_episode_observed, EpisodeRecord, Scenario, SweepStep, WrenchSample,
+};
 
 const PARTICLES: usize = 2000;
 
@@ -59,10 +61,16 @@ fn a_recording_holds_every_topic_with_counts_that_match_the_episode() {
     assert_eq!(count(&log, topics::PARTICLES), s2 + 1);
     // The observations are the episode's sweeps, bit for bit.
     for ((_, o), s) in log.observations.iter().zip(&rec.sweeps) {
-        assert_eq!(o.travelled.start, [s.executed.start().x, s.executed.start().y]);
+        assert_eq!(
+            o.travelled.start,
+            [s.executed.start().x, s.executed.start().y]
+        );
         assert_eq!(o.travelled.end, [s.executed.end().x, s.executed.end().y]);
         assert_eq!(o.blocked, s.blocked);
-        assert_eq!(o.contact.map(|c| c.point), s.contact.map(|c| [c.point().x, c.point().y]));
+        assert_eq!(
+            o.contact.map(|c| c.point),
+            s.contact.map(|c| [c.point().x, c.point().y])
+        );
         assert_eq!(o.subtask, Some(s.subtask));
     }
     // Simulated time: each sweep is stamped with the sum of the durations so far.
@@ -113,7 +121,10 @@ fn the_cloud_is_subsampled_by_a_fixed_stride() {
     record_episode(&task, &scenario, 1, &path, opts).unwrap();
     let log = read_log(&path, false).unwrap();
     // ceil(2000 / 300) = 7: particles 0, 7, …, 1995.
-    assert!(log.clouds.iter().all(|c| c.points.len() == 2000usize.div_ceil(7)));
+    assert!(log
+        .clouds
+        .iter()
+        .all(|c| c.points.len() == 2000usize.div_ceil(7)));
     let e = record_episode(
         &task,
         &scenario,
@@ -131,7 +142,9 @@ fn bits_equal(a: &ddafs_core::task::Estimate, b: &ddafs_core::task::Estimate) ->
     a.x.to_bits() == b.x.to_bits()
         && a.y.to_bits() == b.y.to_bits()
         && a.yaw.map(f64::to_bits) == b.yaw.map(f64::to_bits)
-        && (0..9).all(|k| a.covariance[(k / 3, k % 3)].to_bits() == b.covariance[(k / 3, k % 3)].to_bits())
+        && (0..9).all(|k| {
+            a.covariance[(k / 3, k % 3)].to_bits() == b.covariance[(k / 3, k % 3)].to_bits()
+        })
 }
 
 #[test]
@@ -212,7 +225,10 @@ fn a_log_with_only_the_observation_topic_replays_given_task_shape_and_table() {
     let (task, scenario) = setup();
     let e = replay_file(&min, &ReplayOptions::default()).unwrap_err();
     assert!(matches!(e, RecordError::MissingSetup { .. }), "{e}");
-    assert!(e.to_string().contains("robot.mcap") && e.to_string().contains("--task"), "{e}");
+    assert!(
+        e.to_string().contains("robot.mcap") && e.to_string().contains("--task"),
+        "{e}"
+    );
     let opts = ReplayOptions {
         task: Some(task),
         shape: Some(scenario.shape.clone()),
@@ -230,7 +246,10 @@ fn a_log_with_only_the_observation_topic_replays_given_task_shape_and_table() {
     let e = replay_file(&bad, &opts).unwrap_err();
     let s = e.to_string();
     assert!(matches!(e, RecordError::BadMessage { .. }), "{s}");
-    assert!(s.contains("bad.mcap") && s.contains("/ddafs/observation") && s.contains("travelled"), "{s}");
+    assert!(
+        s.contains("bad.mcap") && s.contains("/ddafs/observation") && s.contains("travelled"),
+        "{s}"
+    );
 }
 
 #[test]
@@ -240,7 +259,16 @@ fn a_log_without_observations_is_refused() {
     let mut empty = full.clone();
     empty.observations.clear();
     let e = replay(&empty, &ReplayOptions::default()).unwrap_err();
-    assert!(matches!(e, RecordError::MissingTopic { topic: "/ddafs/observation", .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            RecordError::MissingTopic {
+                topic: "/ddafs/observation",
+                ..
+            }
+        ),
+        "{e}"
+    );
     assert!(e.to_string().contains("ep.mcap"), "{e}");
 }
 
@@ -252,11 +280,18 @@ fn an_interrupted_recording_keeps_its_completed_chunks() {
     let copy = d.join("killed.mcap");
     // Copy the file as it is on disk after sweep 5 has been written: what a process killed
     // then would leave.
-    let rec = record_episode_with(&task, &scenario, 1, &path, RecordOptions::default(), &mut |s| {
-        if s.index == 4 {
-            std::fs::copy(&path, &copy).unwrap();
-        }
-    })
+    let rec = record_episode_with(
+        &task,
+        &scenario,
+        1,
+        &path,
+        RecordOptions::default(),
+        &mut |s| {
+            if s.index == 4 {
+                std::fs::copy(&path, &copy).unwrap();
+            }
+        },
+    )
     .unwrap();
     let e = read_log(&copy, false).unwrap_err();
     assert!(matches!(e, RecordError::Truncated { .. }), "{e}");
@@ -292,24 +327,40 @@ fn truncated_corrupt_and_foreign_files_give_errors_that_name_the_file() {
             Err(e) => {
                 let s = e.to_string();
                 assert!(s.contains(p.file_name().unwrap().to_str().unwrap()), "{s}");
-                assert!(!s.contains("failed on a malformed record"), "the reader panicked: {s}");
+                assert!(
+                    !s.contains("failed on a malformed record"),
+                    "the reader panicked: {s}"
+                );
                 Some(e)
             }
         }
     };
     let p = write("half.mcap", &bytes[..bytes.len() / 2]);
-    assert!(matches!(check(&p, false), Some(RecordError::Truncated { .. })));
+    assert!(matches!(
+        check(&p, false),
+        Some(RecordError::Truncated { .. })
+    ));
     let p = write("text.mcap", b"hello, world\n");
-    assert!(matches!(check(&p, false), Some(RecordError::NotMcap { .. })));
+    assert!(matches!(
+        check(&p, false),
+        Some(RecordError::NotMcap { .. })
+    ));
     let p = write("empty.mcap", b"");
     assert!(matches!(check(&p, true), Some(RecordError::NotMcap { .. })));
-    assert!(matches!(check(&d.join("missing.mcap"), false), Some(RecordError::Io { .. })));
+    assert!(matches!(
+        check(&d.join("missing.mcap"), false),
+        Some(RecordError::Io { .. })
+    ));
     // A flipped byte in a chunk's compressed records: the chunk CRC catches it.
     let mut c = bytes.clone();
     let mid = c.len() / 2;
     c[mid] ^= 0x5a;
     let p = write("flipped.mcap", &c);
-    assert!(matches!(check(&p, false), Some(RecordError::Corrupt { .. })), "{:?}", check(&p, false));
+    assert!(
+        matches!(check(&p, false), Some(RecordError::Corrupt { .. })),
+        "{:?}",
+        check(&p, false)
+    );
     // Every truncation and many flips: errors, never a panic, in both modes.
     let step = bytes.len() / 150;
     for cut in (0..bytes.len()).step_by(step) {
@@ -356,7 +407,10 @@ fn the_wrench_stream_is_written_when_the_sensor_has_one() {
     let log = read_log(&path, false).unwrap();
     assert_eq!(log.wrenches.len(), all.len());
     for (m, w) in log.wrenches.iter().zip(&all) {
-        assert_eq!((m.t, m.sweep, m.force, m.torque, m.tip), (w.t, w.sweep, w.force, w.torque, w.tip));
+        assert_eq!(
+            (m.t, m.sweep, m.force, m.torque, m.tip),
+            (w.t, w.sweep, w.force, w.torque, w.tip)
+        );
     }
     assert_eq!(count(&log, topics::TF), 1 + rec.sweeps.len() + all.len());
     assert_eq!(log.summary.unwrap().wrenches, all.len());
@@ -377,7 +431,10 @@ fn plots_of_an_episode_and_of_a_campaign_are_pngs() {
     let log = read_log(&path, false).unwrap();
     let out = dir("plots").join("png");
     let files = plot_episode(&log, &out).unwrap();
-    let names: Vec<_> = files.iter().map(|f| f.file_name().unwrap().to_str().unwrap().to_string()).collect();
+    let names: Vec<_> = files
+        .iter()
+        .map(|f| f.file_name().unwrap().to_str().unwrap().to_string())
+        .collect();
     assert_eq!(names, ["grid.png", "particles.png"]);
     for f in &files {
         assert_eq!(png_size(f), (800, 800));
@@ -388,7 +445,9 @@ fn plots_of_an_episode_and_of_a_campaign_are_pngs() {
     for cell in cells.iter().take(2) {
         let mut t = cell.task.clone();
         t.set_particles(500, cell.mode == "paper").unwrap();
-        let recs: Vec<_> = (1..=3).map(|s| run_episode(&t, &scenario, s).unwrap()).collect();
+        let recs: Vec<_> = (1..=3)
+            .map(|s| run_episode(&t, &scenario, s).unwrap())
+            .collect();
         summaries.push(summarise(cell, &recs));
     }
     assert_eq!(summaries[0].error_samples.len(), 3);
@@ -404,8 +463,43 @@ fn plots_of_an_episode_and_of_a_campaign_are_pngs() {
         cells: vec![],
     };
     let e = plot_campaign_histograms(&out.join("none.png"), &empty).unwrap_err();
-    assert!(e.to_string().contains("none.png") && e.to_string().contains("no cells"), "{e}");
+    assert!(
+        e.to_string().contains("none.png") && e.to_string().contains("no cells"),
+        "{e}"
+    );
     let mut no_setup = log.clone();
     no_setup.setup = None;
-    assert!(matches!(plot_episode(&no_setup, &out), Err(RecordError::MissingSetup { .. })));
+    assert!(matches!(
+        plot_episode(&no_setup, &out),
+        Err(RecordError::MissingSetup { .. })
+    ));
+}
+
+#[test]
+fn a_killed_demo_leaves_a_file_with_its_completed_sweeps() {
+    // `ddafs demo --record` aborted after 5 sweeps: no destructor runs, as with a kill.
+    let path = dir("killed").join("killed.mcap");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_ddafs"))
+        .args(["demo", "--particles", "2000", "--record"])
+        .arg(&path)
+        .args(["--abort-after", "5"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(!status.success());
+    let e = read_log(&path, false).unwrap_err();
+    assert!(matches!(e, RecordError::Truncated { .. }), "{e}");
+    let log = read_log(&path, true).unwrap();
+    assert_eq!(log.observations.len(), 5);
+    assert!(log.setup.is_some() && log.summary.is_none());
+    let (_, r) = replay_file(
+        &path,
+        &ReplayOptions {
+            lenient: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(r.matches_recording, Some(true));
 }

@@ -20,9 +20,8 @@ const FONT: &str = "sans-serif";
 
 fn register(path: &Path) -> Result<(), RecordError> {
     static DONE: OnceLock<bool> = OnceLock::new();
-    let ok = *DONE.get_or_init(|| {
-        plotters::style::register_font(FONT, FontStyle::Normal, PLOT_FONT).is_ok()
-    });
+    let ok = *DONE
+        .get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, PLOT_FONT).is_ok());
     if ok {
         Ok(())
     } else {
@@ -65,8 +64,13 @@ impl PlotScene {
             path: log.path.clone(),
             source,
         };
-        let table = Bounds::new(setup.table[0], setup.table[1], setup.table[2], setup.table[3])
-            .map_err(err)?;
+        let table = Bounds::new(
+            setup.table[0],
+            setup.table[1],
+            setup.table[2],
+            setup.table[3],
+        )
+        .map_err(err)?;
         let shape = ConvexPolygon::new(
             setup
                 .shape
@@ -127,7 +131,11 @@ fn ramp(t: f64) -> RGBColor {
         (94.0, 201.0, 98.0),
         (253.0, 231.0, 37.0),
     ];
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let x = t * 4.0;
     let i = (x.floor() as usize).min(3);
     let f = x - i as f64;
@@ -168,7 +176,10 @@ fn draw_scene(chart: &mut Chart<'_, '_>, scene: &PlotScene) -> Result<(), String
     let e = |x: DrawingAreaErrorKind<_>| x.to_string();
     chart
         .draw_series(scene.sweeps.iter().map(|(a, b)| {
-            PathElement::new(vec![(a.x, a.y), (b.x, b.y)], RGBColor(40, 60, 200).mix(0.7).stroke_width(2))
+            PathElement::new(
+                vec![(a.x, a.y), (b.x, b.y)],
+                RGBColor(40, 60, 200).mix(0.7).stroke_width(2),
+            )
         }))
         .map_err(e)?;
     chart
@@ -199,7 +210,10 @@ fn draw_scene(chart: &mut Chart<'_, '_>, scene: &PlotScene) -> Result<(), String
                 .map_err(e)?
                 .label("estimate")
                 .legend(|(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(255, 140, 0).stroke_width(2))
+                    PathElement::new(
+                        vec![(x, y), (x + 20, y)],
+                        RGBColor(255, 140, 0).stroke_width(2),
+                    )
                 });
         } else {
             chart
@@ -255,17 +269,21 @@ pub fn plot_grid(path: &Path, grid: &GridFrame, scene: &PlotScene) -> Result<(),
         let [ox, oy] = grid.origin;
         let [dx, dy] = grid.cell;
         chart
-            .draw_series(grid.probabilities.iter().enumerate().filter(|(_, p)| **p > 0.0).map(
-                |(i, p)| {
-                    let (ix, iy) = ((i % grid.nx) as f64, (i / grid.nx) as f64);
-                    let x0 = ox + ix * dx;
-                    let y0 = oy + iy * dy;
-                    Rectangle::new(
-                        [(x0, y0), (x0 + dx, y0 + dy)],
-                        ramp((*p as f64 / max).sqrt()).filled(),
-                    )
-                },
-            ))
+            .draw_series(
+                grid.probabilities
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, p)| **p > 0.0)
+                    .map(|(i, p)| {
+                        let (ix, iy) = ((i % grid.nx) as f64, (i / grid.nx) as f64);
+                        let x0 = ox + ix * dx;
+                        let y0 = oy + iy * dy;
+                        Rectangle::new(
+                            [(x0, y0), (x0 + dx, y0 + dy)],
+                            ramp((*p as f64 / max).sqrt()).filled(),
+                        )
+                    }),
+            )
             .map_err(|e| e.to_string())?;
         draw_scene(&mut chart, scene)?;
         chart
@@ -402,7 +420,11 @@ pub fn plot_campaign_histograms(path: &Path, summary: &CampaignSummary) -> Resul
         const BINS: usize = 20;
         for (r, cell) in summary.cells.iter().enumerate() {
             let et: Vec<f64> = cell.error_samples.iter().map(|e| e[0] * 1e3).collect();
-            let ey: Vec<f64> = cell.error_samples.iter().map(|e| e[1].to_degrees()).collect();
+            let ey: Vec<f64> = cell
+                .error_samples
+                .iter()
+                .map(|e| e[1].to_degrees())
+                .collect();
             for (c, (vals, unit, thr, hi)) in [
                 (&et, "translation error (mm)", 5.0, 20.0),
                 (&ey, "yaw error (deg)", 5.0, 20.0),

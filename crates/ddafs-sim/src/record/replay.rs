@@ -120,7 +120,11 @@ fn classify(path: &Path, messages: usize, e: &McapError) -> RecordError {
 /// Raw messages of a file: (topic, schema name, encoding, log time, data).
 type Raw = (String, String, String, u64, Vec<u8>);
 
-fn raw_messages(path: &Path, buf: &[u8], lenient: bool) -> Result<(Vec<Raw>, Option<String>), RecordError> {
+fn raw_messages(
+    path: &Path,
+    buf: &[u8],
+    lenient: bool,
+) -> Result<(Vec<Raw>, Option<String>), RecordError> {
     if buf.len() < MAGIC.len() || &buf[..MAGIC.len()] != MAGIC {
         let head: Vec<String> = buf.iter().take(8).map(|b| format!("{b:02x}")).collect();
         return Err(RecordError::NotMcap {
@@ -163,33 +167,45 @@ fn raw_messages(path: &Path, buf: &[u8], lenient: bool) -> Result<(Vec<Raw>, Opt
                     reader.notify_read(n);
                     rest = &rest[n..];
                 }
-                Ok(LinearReadEvent::Record { data, opcode }) => match mcap::parse_record(opcode, data) {
-                    Ok(Record::Schema { header, .. }) => {
-                        schemas.insert(header.id, header.name);
-                    }
-                    Ok(Record::Channel(c)) => {
-                        let schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
-                        channels.insert(c.id, (c.topic, schema, c.message_encoding));
-                    }
-                    Ok(Record::Message { header, data }) => {
-                        let Some((topic, schema, enc)) = channels.get(&header.channel_id) else {
-                            let e = RecordError::Corrupt {
-                                path: path.to_path_buf(),
-                                messages: out.len(),
-                                reason: format!("a message on unknown channel {}", header.channel_id),
+                Ok(LinearReadEvent::Record { data, opcode }) => {
+                    match mcap::parse_record(opcode, data) {
+                        Ok(Record::Schema { header, .. }) => {
+                            schemas.insert(header.id, header.name);
+                        }
+                        Ok(Record::Channel(c)) => {
+                            let schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                            channels.insert(c.id, (c.topic, schema, c.message_encoding));
+                        }
+                        Ok(Record::Message { header, data }) => {
+                            let Some((topic, schema, enc)) = channels.get(&header.channel_id)
+                            else {
+                                let e = RecordError::Corrupt {
+                                    path: path.to_path_buf(),
+                                    messages: out.len(),
+                                    reason: format!(
+                                        "a message on unknown channel {}",
+                                        header.channel_id
+                                    ),
+                                };
+                                fail(e)?;
+                                break;
                             };
+                            out.push((
+                                topic.clone(),
+                                schema.clone(),
+                                enc.clone(),
+                                header.log_time,
+                                data.into_owned(),
+                            ));
+                        }
+                        Ok(_) => {}
+                        Err(e) => {
+                            let e = classify(path, out.len(), &e);
                             fail(e)?;
                             break;
-                        };
-                        out.push((topic.clone(), schema.clone(), enc.clone(), header.log_time, data.into_owned()));
+                        }
                     }
-                    Ok(_) => {}
-                    Err(e) => {
-                        let e = classify(path, out.len(), &e);
-                        fail(e)?;
-                        break;
-                    }
-                },
+                }
                 Err(e) => {
                     let e = classify(path, out.len(), &e);
                     fail(e)?;
@@ -235,17 +251,34 @@ fn cloud(path: &Path, index: usize, t_ns: u64, pc: &PointCloud) -> Result<CloudF
     };
     let (Some(x), Some(y), Some(yaw), Some(w)) = (off("x"), off("y"), off("yaw"), off("weight"))
     else {
-        return Err(bad(path, PARTICLES, index, "needs float32 fields x, y, yaw, weight"));
+        return Err(bad(
+            path,
+            PARTICLES,
+            index,
+            "needs float32 fields x, y, yaw, weight",
+        ));
     };
     let stride = pc.point_stride as usize;
     if stride == 0 || pc.data.len() % stride != 0 {
-        return Err(bad(path, PARTICLES, index, "data is not a whole number of points"));
+        return Err(bad(
+            path,
+            PARTICLES,
+            index,
+            "data is not a whole number of points",
+        ));
     }
     let mut points = Vec::with_capacity(pc.data.len() / stride);
     for p in pc.data.chunks(stride) {
         match (f32_at(p, x), f32_at(p, y), f32_at(p, yaw), f32_at(p, w)) {
             (Some(a), Some(b), Some(c), Some(d)) => points.push([a, b, c, d]),
-            _ => return Err(bad(path, PARTICLES, index, "field offset beyond the point stride")),
+            _ => {
+                return Err(bad(
+                    path,
+                    PARTICLES,
+                    index,
+                    "field offset beyond the point stride",
+                ))
+            }
         }
     }
     Ok(CloudFrame { t_ns, points })
@@ -314,7 +347,12 @@ pub fn read_log(path: &Path, lenient: bool) -> Result<LogContents, RecordError> 
         macro_rules! json {
             () => {{
                 if encoding != "json" {
-                    return Err(bad(path, &topic, index, format!("message encoding {encoding:?}, expected \"json\"")));
+                    return Err(bad(
+                        path,
+                        &topic,
+                        index,
+                        format!("message encoding {encoding:?}, expected \"json\""),
+                    ));
                 }
                 serde_json::from_slice(&data).map_err(|e| bad(path, &topic, index, e))?
             }};
@@ -322,7 +360,12 @@ pub fn read_log(path: &Path, lenient: bool) -> Result<LogContents, RecordError> 
         macro_rules! proto {
             ($t:ty, $name:expr) => {{
                 if encoding != "protobuf" || schema != $name {
-                    return Err(bad(path, &topic, index, format!("expected protobuf {}, got {encoding} {schema}", $name)));
+                    return Err(bad(
+                        path,
+                        &topic,
+                        index,
+                        format!("expected protobuf {}, got {encoding} {schema}", $name),
+                    ));
                 }
                 <$t>::decode(&data[..]).map_err(|e| bad(path, &topic, index, e))?
             }};
@@ -408,7 +451,12 @@ fn sweep_of(path: &Path, i: usize, s: &SweepMsg, radius: f64) -> Result<Sweep, R
     .map_err(|e| bad(path, OBSERVATION, i, e))
 }
 
-fn observation_of(path: &Path, i: usize, o: &ObservationMsg, radius: f64) -> Result<Observation, RecordError> {
+fn observation_of(
+    path: &Path,
+    i: usize,
+    o: &ObservationMsg,
+    radius: f64,
+) -> Result<Observation, RecordError> {
     let travelled = sweep_of(path, i, &o.travelled, radius)?;
     let contact = match &o.contact {
         None => None,
@@ -462,8 +510,10 @@ pub fn replay(log: &LogContents, opts: &ReplayOptions) -> Result<ReplayResult, R
     };
     let shape = match (&opts.shape, setup) {
         (Some(s), _) => s.clone(),
-        (None, Some(s)) => ConvexPolygon::new(s.shape.iter().map(|v| Point2::new(v[0], v[1])).collect())
-            .map_err(est_err)?,
+        (None, Some(s)) => {
+            ConvexPolygon::new(s.shape.iter().map(|v| Point2::new(v[0], v[1])).collect())
+                .map_err(est_err)?
+        }
         (None, None) => {
             return Err(RecordError::MissingSetup {
                 path: path.to_path_buf(),
@@ -473,7 +523,9 @@ pub fn replay(log: &LogContents, opts: &ReplayOptions) -> Result<ReplayResult, R
     };
     let table = match (opts.table, setup) {
         (Some(t), _) => t,
-        (None, Some(s)) => Bounds::new(s.table[0], s.table[1], s.table[2], s.table[3]).map_err(est_err)?,
+        (None, Some(s)) => {
+            Bounds::new(s.table[0], s.table[1], s.table[2], s.table[3]).map_err(est_err)?
+        }
         (None, None) => {
             return Err(RecordError::MissingSetup {
                 path: path.to_path_buf(),
@@ -550,7 +602,10 @@ pub fn replay(log: &LogContents, opts: &ReplayOptions) -> Result<ReplayResult, R
 }
 
 /// [`read_log`] then [`replay`].
-pub fn replay_file(path: &Path, opts: &ReplayOptions) -> Result<(LogContents, ReplayResult), RecordError> {
+pub fn replay_file(
+    path: &Path,
+    opts: &ReplayOptions,
+) -> Result<(LogContents, ReplayResult), RecordError> {
     let log = read_log(path, opts.lenient)?;
     let r = replay(&log, opts)?;
     Ok((log, r))

@@ -249,7 +249,12 @@ impl Recorder {
             format: FORMAT_VERSION,
             task: task.clone(),
             task_toml: task.to_toml_string(),
-            shape: scenario.shape.vertices().iter().map(|v| [v.x, v.y]).collect(),
+            shape: scenario
+                .shape
+                .vertices()
+                .iter()
+                .map(|v| [v.x, v.y])
+                .collect(),
             table: scenario.table.to_array(),
             tip_radius: task.tip_radius,
             seed,
@@ -463,15 +468,15 @@ impl Recorder {
             self.json(&self.ch.wrench, &msg, wns);
             let f = FrameTransforms {
                 transforms: vec![FrameTransform {
-                timestamp: stamp(wns),
-                parent_frame_id: "table".into(),
-                child_frame_id: "tip".into(),
-                translation: Some(Vector3 {
-                    x: w.tip[0],
-                    y: w.tip[1],
-                    z: w.tip[2],
-                }),
-                rotation: Some(yaw_q(0.0)),
+                    timestamp: stamp(wns),
+                    parent_frame_id: "table".into(),
+                    child_frame_id: "tip".into(),
+                    translation: Some(Vector3 {
+                        x: w.tip[0],
+                        y: w.tip[1],
+                        z: w.tip[2],
+                    }),
+                    rotation: Some(yaw_q(0.0)),
                 }],
             };
             self.ch.tf.log_with_meta(&f, at(wns));
@@ -536,9 +541,10 @@ impl Recorder {
             &self.frames(ns, Some(rec.executed.end()), Some(est.pose())),
             at(ns),
         );
-        self.ch
-            .scene
-            .log_with_meta(&self.scene(ns, Some((est.pose(), est.yaw.is_some()))), at(ns));
+        self.ch.scene.log_with_meta(
+            &self.scene(ns, Some((est.pose(), est.yaw.is_some()))),
+            at(ns),
+        );
         if let Some(g) = loc.grid() {
             self.ch.grid.log_with_meta(&grid_msg(g, ns), at(ns));
             self.last_grid = Some(g.clone());
@@ -553,10 +559,9 @@ impl Recorder {
             }
         }
         if let Some(p) = loc.particles() {
-            self.ch.particles.log_with_meta(
-                &cloud_msg(p, ns, self.opts.max_cloud_points),
-                at(ns),
-            );
+            self.ch
+                .particles
+                .log_with_meta(&cloud_msg(p, ns, self.opts.max_cloud_points), at(ns));
         }
         for e in step.events {
             let t = if e.sweep == 0 { 0 } else { ns };

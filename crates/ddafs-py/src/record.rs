@@ -1,0 +1,297 @@
+//! Recordings: `read_episode`, `replay_log` and `plot_episode` over MCAP files
+//! (`run_episode(..., record=path)` writes them; see `sim.rs`).
+
+use std::path::PathBuf;
+
+use ddafs_sim::record::{self, LogContents, ReplayOptions};
+use numpy::{PyArray1, PyArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use crate::convert;
+use crate::error::{invalid, PyRes};
+use crate::shapes::PyConvexPolygon;
+use crate::task::{bounds, PyTaskSpec};
+
+fn array<'py>(py: Python<'py>, flat: Vec<f64>, shape: &[usize]) -> PyRes<Bound<'py, PyAny>> {
+    let a = PyArray1::from_vec(py, flat);
+    Ok(match shape.len() {
+        1 => a.into_any(),
+        2 => a.reshape([shape[0], shape[1]])?.into_any(),
+        _ => a.reshape([shape[0], shape[1], shape[2]])?.into_any(),
+    })
+}
+
+fn json_obj<'py, T: serde::Serialize>(py: Python<'py>, v: &T) -> PyRes<Bound<'py, PyAny>> {
+    let s = serde_json::to_string(v).map_err(|e| invalid(e.to_string()))?;
+    py.import("json")?.call_method1("loads", (s,))
+}
+
+fn nan_or(v: Option<f64>) -> f64 {
+    v.unwrap_or(f64::NAN)
+}
+
+fn contents<'py>(py: Python<'py>, log: &LogContents) -> PyRes<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let n = log.observations.len();
+    let secs = |ns: u64| ns as f64 * 1e-9;
+    d.set_item("path", log.path.display().to_string())?;
+    d.set_item(
+        "setup",
+        match &log.setup {
+            Some(s) => json_obj(py, s)?,
+            None => py.None().into_bound(py),
+        },
+    )?;
+    d.set_item(
+        "summary",
+        match &log.summary {
+            Some(s) => json_obj(py, s)?,
+            None => py.None().into_bound(py),
+        },
+    )?;
+    d.set_item("counts", log.counts.clone())?;
+    d.set_item("incomplete", log.incomplete.clone())?;
+    let obs = &log.observations;
+    d.set_item(
+        "t",
+        array(py, obs.iter().map(|(t, _)| secs(*t)).collect(), &[n])?,
+    )?;
+    d.set_item(
+        "subtask",
+        PyArray1::from_vec(
+            py,
+            obs.iter()
+                .map(|(_, o)| o.subtask.map_or(-1, |s| s as i64))
+                .collect(),
+        ),
+    )?;
+    let seg = |s: Option<&record::topics::SweepMsg>| match s {
+        Some(s) => vec![s.start[0], s.start[1], s.end[0], s.end[1]],
+        None => vec![f64::NAN; 4],
+    };
+    d.set_item(
+        "planned",
+        array(
+            py,
+            obs.iter()
+                .flat_map(|(_, o)| seg(o.planned.as_ref()))
+                .collect(),
+            &[n, 2, 2],
+        )?,
+    )?;
+    d.set_item(
+        "travelled",
+        array(
+            py,
+            obs.iter()
+                .flat_map(|(_, o)| seg(Some(&o.travelled)))
+                .collect(),
+            &[n, 2, 2],
+        )?,
+    )?;
+    d.set_item(
+        "contact_point",
+        array(
+            py,
+            obs.iter()
+                .flat_map(|(_, o)| o.contact.map_or([f64::NAN; 2], |c| c.point))
+                .collect(),
+            &[n, 2],
+        )?,
+    )?;
+    d.set_item(
+        "contact_normal",
+        array(
+            py,
+            obs.iter()
+                .flat_map(|(_, o)| o.contact.and_then(|c| c.normal).unwrap_or([f64::NAN; 2]))
+                .collect(),
+            &[n, 2],
+        )?,
+    )?;
+    d.set_item(
+        "has_contact",
+        PyArray1::from_vec(py, obs.iter().map(|(_, o)| o.contact.is_some()).collect()),
+    )?;
+    d.set_item(
+        "blocked",
+        PyArray1::from_vec(py, obs.iter().map(|(_, o)| o.blocked).collect()),
+    )?;
+    let est = &log.estimates;
+    let m = est.len();
+    d.set_item(
+        "estimate_t",
+        array(py, est.iter().map(|(t, _)| secs(*t)).collect(), &[m])?,
+    )?;
+    d.set_item(
+        "estimates",
+        array(
+            py,
+            est.iter()
+                .flat_map(|(_, e)| [e.x, e.y, nan_or(e.yaw)])
+                .collect(),
+            &[m, 3],
+        )?,
+    )?;
+    d.set_item(
+        "covariances",
+        array(
+            py,
+            est.iter().flat_map(|(_, e)| e.covariance).collect(),
+            &[m, 3, 3],
+        )?,
+    )?;
+    d.set_item(
+        "particles_t",
+        array(
+            py,
+            log.clouds.iter().map(|c| secs(c.t_ns)).collect(),
+            &[log.clouds.len()],
+        )?,
+    )?;
+    let clouds = PyList::empty(py);
+    for c in &log.clouds {
+        let flat: Vec<f64> = c.points.iter().flat_map(|p| p.map(f64::from)).collect();
+        clouds.append(array(py, flat, &[c.points.len(), 4])?)?;
+    }
+    d.set_item("particles", clouds)?;
+    d.set_item(
+        "grids_t",
+        array(
+            py,
+            log.grids.iter().map(|g| secs(g.t_ns)).collect(),
+            &[log.grids.len()],
+        )?,
+    )?;
+    let grids = PyList::empty(py);
+    for g in &log.grids {
+        let flat: Vec<f64> = g.probabilities.iter().map(|p| f64::from(*p)).collect();
+        grids.append(array(py, flat, &[g.ny, g.nx])?)?;
+    }
+    d.set_item("grids", grids)?;
+    if let Some(g) = log.grids.first() {
+        d.set_item("grid_origin", (g.origin[0], g.origin[1]))?;
+        d.set_item("grid_cell", (g.cell[0], g.cell[1]))?;
+    } else {
+        d.set_item("grid_origin", py.None())?;
+        d.set_item("grid_cell", py.None())?;
+    }
+    let w = &log.wrenches;
+    let k = w.len();
+    d.set_item(
+        "wrench_t",
+        array(py, w.iter().map(|s| s.t).collect(), &[k])?,
+    )?;
+    d.set_item(
+        "wrench_sweep",
+        PyArray1::from_vec(py, w.iter().map(|s| s.sweep as i64).collect()),
+    )?;
+    d.set_item(
+        "force",
+        array(py, w.iter().flat_map(|s| s.force).collect(), &[k, 3])?,
+    )?;
+    d.set_item(
+        "torque",
+        array(py, w.iter().flat_map(|s| s.torque).collect(), &[k, 3])?,
+    )?;
+    d.set_item(
+        "tip",
+        array(py, w.iter().flat_map(|s| s.tip).collect(), &[k, 3])?,
+    )?;
+    d.set_item(
+        "events",
+        log.events
+            .iter()
+            .map(|e| (secs(e.t_ns), e.message.clone()))
+            .collect::<Vec<_>>(),
+    )?;
+    Ok(d)
+}
+
+/// Reads a recorded episode (or any MCAP log with ddafs's topics) into a dict of numpy
+/// arrays: per sweep `t` (end time, s), `subtask`, `planned` and `travelled` (N, 2, 2),
+/// `contact_point` and `contact_normal` (N, 2; NaN without), `has_contact`, `blocked`; the
+/// estimates over time `estimate_t`, `estimates` (M, 3; yaw NaN while unknown),
+/// `covariances` (M, 3, 3); `particles` (list of (K, 4): x, y, yaw, weight) at
+/// `particles_t`; `grids` (list of (ny, nx) probabilities) at `grids_t` with `grid_origin`
+/// and `grid_cell`; the wrench stream `wrench_t`, `wrench_sweep`, `force`, `torque`, `tip`;
+/// `events` as (t, message); `setup`, `summary` (dicts or None), `counts` (messages per
+/// topic) and `incomplete` (why a lenient read stopped early, or None). Chunk CRCs are
+/// checked; a truncated or damaged file raises DdafsError naming it unless `lenient`.
+#[pyfunction]
+#[pyo3(signature = (path, lenient=false))]
+fn read_episode<'py>(py: Python<'py>, path: PathBuf, lenient: bool) -> PyRes<Bound<'py, PyDict>> {
+    let log = py
+        .detach(|| record::read_log(&path, lenient))
+        .map_err(|e| invalid(e.to_string()))?;
+    contents(py, &log)
+}
+
+/// Replays the observations of an MCAP log through a fresh Localizer and returns
+/// `{"estimate": (x, y, yaw or None), "covariance": (3, 3), "observations_used",
+/// "observations_in_log", "matches_recording" (bitwise, or None without a recorded
+/// estimate), "plan_mismatches", "log_exhausted", "lost", "state", "seed", "task"}`.
+/// `task`, `shape`, `table` (x_min, y_min, x_max, y_max) and `seed` default to the log's
+/// /ddafs/setup; a log from a robot that only has /ddafs/observation needs them given.
+#[pyfunction]
+#[pyo3(signature = (path, task=None, shape=None, table=None, seed=None, lenient=false))]
+fn replay_log<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    task: Option<&PyTaskSpec>,
+    shape: Option<&PyConvexPolygon>,
+    table: Option<(f64, f64, f64, f64)>,
+    seed: Option<&Bound<'py, PyAny>>,
+    lenient: bool,
+) -> PyRes<Bound<'py, PyDict>> {
+    let opts = ReplayOptions {
+        task: task.map(|t| t.inner.clone()),
+        shape: shape.map(|s| s.inner.clone()),
+        table: table.map(bounds).transpose()?,
+        seed: seed.map(convert::seed).transpose()?,
+        lenient,
+    };
+    let (_, r) = py
+        .detach(|| record::replay_file(&path, &opts))
+        .map_err(|e| invalid(e.to_string()))?;
+    let d = PyDict::new(py);
+    let e = r.estimate;
+    d.set_item("estimate", (e.x, e.y, e.yaw))?;
+    d.set_item(
+        "covariance",
+        crate::belief::matrix::<3, 3>(py, |i, j| e.covariance[(i, j)]),
+    )?;
+    d.set_item("subtask", e.subtask)?;
+    d.set_item("observations_used", r.observations_used)?;
+    d.set_item("observations_in_log", r.observations_in_log)?;
+    d.set_item("matches_recording", r.matches_recording)?;
+    d.set_item("plan_mismatches", r.plan_mismatches)?;
+    d.set_item("log_exhausted", r.log_exhausted)?;
+    d.set_item("lost", r.lost)?;
+    d.set_item("state", crate::task::state_to_py(py, r.state)?)?;
+    d.set_item("seed", r.seed)?;
+    d.set_item("task", r.task_name)?;
+    Ok(d)
+}
+
+/// Writes `grid.png` (the last S1 grid posterior with the sweeps) and `particles.png` (the
+/// last S2 particles coloured by weight, with the true and estimated outlines) of a
+/// recorded episode into `out_dir`; returns the paths written.
+#[pyfunction]
+fn plot_episode(py: Python<'_>, path: PathBuf, out_dir: PathBuf) -> PyRes<Vec<String>> {
+    let files = py
+        .detach(|| {
+            let log = record::read_log(&path, false)?;
+            record::plot_episode(&log, &out_dir)
+        })
+        .map_err(|e| invalid(e.to_string()))?;
+    Ok(files.iter().map(|f| f.display().to_string()).collect())
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(read_episode, m)?)?;
+    m.add_function(wrap_pyfunction!(replay_log, m)?)?;
+    m.add_function(wrap_pyfunction!(plot_episode, m)?)?;
+    Ok(())
+}
