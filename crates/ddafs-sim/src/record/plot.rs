@@ -88,8 +88,7 @@ impl PlotScene {
         let est = log
             .estimates
             .iter()
-            .filter(|(t, _)| *t <= t_ns)
-            .next_back()
+            .rfind(|(t, _)| *t <= t_ns)
             .map(|(_, e)| e);
         Ok(Self {
             table,
@@ -399,7 +398,8 @@ pub fn plot_episode(log: &LogContents, dir: &Path) -> Result<Vec<PathBuf>, Recor
 
 /// The campaign's error histograms (the paper's Fig. 8/9): one row per cell (table,
 /// particle count, mode), translation error in mm on the left, yaw error in degrees on
-/// the right, with the 5 mm / 5° success thresholds dashed.
+/// the right, on common axes (0–30; larger errors in the last bin), with the 5 mm / 5°
+/// success thresholds in red.
 pub fn plot_campaign_histograms(path: &Path, summary: &CampaignSummary) -> Result<(), RecordError> {
     register(path)?;
     let err = plot_err(path);
@@ -426,14 +426,15 @@ pub fn plot_campaign_histograms(path: &Path, summary: &CampaignSummary) -> Resul
                 .map(|e| e[1].to_degrees())
                 .collect();
             for (c, (vals, unit, thr, hi)) in [
-                (&et, "translation error (mm)", 5.0, 20.0),
-                (&ey, "yaw error (deg)", 5.0, 20.0),
+                (&et, "translation error (mm; last bin: ≥ 28.5)", 5.0, 30.0),
+                (&ey, "yaw error (deg; last bin: ≥ 28.5)", 5.0, 30.0),
             ]
             .into_iter()
             .enumerate()
             {
                 let area = &areas[2 * r + c];
-                let max = vals.iter().copied().fold(hi, f64::max).min(1e6);
+                // A common axis for every row; larger errors go into the last bin.
+                let max = hi;
                 let w = max / BINS as f64;
                 let mut counts = [0usize; BINS];
                 for v in vals.iter() {
@@ -455,6 +456,7 @@ pub fn plot_campaign_histograms(path: &Path, summary: &CampaignSummary) -> Resul
                 chart
                     .configure_mesh()
                     .disable_x_mesh()
+                    .y_label_formatter(&|v| format!("{v:.0}"))
                     .label_style((FONT, 11))
                     .draw()
                     .map_err(|e| e.to_string())?;

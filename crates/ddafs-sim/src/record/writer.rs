@@ -328,7 +328,7 @@ impl Recorder {
         FrameTransforms { transforms }
     }
 
-    fn scene(&self, ns: u64, est: Option<(Pose2, bool)>) -> SceneUpdate {
+    fn scene(&self, ns: u64, est_yaw_known: Option<bool>) -> SceneUpdate {
         let t = stamp(ns);
         let b = self.table;
         let c = b.center();
@@ -358,7 +358,7 @@ impl Recorder {
             e.timestamp = t;
             entities.push(e);
         }
-        if let Some((p, yaw_known)) = est {
+        if let Some(yaw_known) = est_yaw_known {
             let mut e = if yaw_known {
                 prism(
                     "object_estimate",
@@ -384,7 +384,6 @@ impl Recorder {
                 }
             };
             e.timestamp = t;
-            let _ = p;
             entities.push(e);
         }
         let line = |id: &str, pts: &[Point3], th: f64, c: Option<Color>| SceneEntity {
@@ -541,10 +540,9 @@ impl Recorder {
             &self.frames(ns, Some(rec.executed.end()), Some(est.pose())),
             at(ns),
         );
-        self.ch.scene.log_with_meta(
-            &self.scene(ns, Some((est.pose(), est.yaw.is_some()))),
-            at(ns),
-        );
+        self.ch
+            .scene
+            .log_with_meta(&self.scene(ns, Some(est.yaw.is_some())), at(ns));
         if let Some(g) = loc.grid() {
             self.ch.grid.log_with_meta(&grid_msg(g, ns), at(ns));
             self.last_grid = Some(g.clone());
