@@ -503,3 +503,13 @@ fn a_killed_demo_leaves_a_file_with_its_completed_sweeps() {
     .unwrap();
     assert_eq!(r.matches_recording, Some(true));
 }
+
+#[test]
+fn bad_inputs_are_refused_before_a_file_is_created() {
+    let (task, mut scenario) = setup();
+    scenario.tip_radius = 0.02;
+    let path = dir("refused").join("never.mcap");
+    let e = record_episode(&task, &scenario, 1, &path, RecordOptions::default()).unwrap_err();
+    assert!(matches!(e, RecordError::Episode(_)), "{e}");
+    assert!(!path.exists());
+}

@@ -710,6 +710,17 @@ pub fn record_episode_with(
 ) -> Result<EpisodeRecord, RecordError> {
     // Check the inputs before creating a file.
     scenario.validate().map_err(RecordError::Episode)?;
+    task.validate().map_err(RecordError::Episode)?;
+    task.validate_for(&scenario.shape)
+        .map_err(RecordError::Episode)?;
+    if (task.tip_radius - scenario.tip_radius).abs() > 1e-12 {
+        return Err(RecordError::Episode(
+            ddafs_core::DdafsError::RadiusMismatch {
+                sweep: scenario.tip_radius,
+                belief: task.tip_radius,
+            },
+        ));
+    }
     let mut rec = Recorder::create(path, task, scenario, seed, opts)?;
     let record = run_episode_observed(task, scenario, seed, &mut |step| {
         rec.on_step(step);
