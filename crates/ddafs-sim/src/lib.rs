@@ -2,7 +2,8 @@
 //!
 //! The simulated robot side of ddafs: a table with an object on it, and sensors that
 //! execute the estimators' guarded sweeps. ddafs-core never depends on this crate; a real
-//! controller takes its place.
+//! controller takes its place. [`record`] writes episodes as MCAP files for Foxglove, reads
+//! logs back, replays them through the estimator and draws the belief as PNGs.
 
 pub mod campaign;
 pub mod episode;
