@@ -21,6 +21,10 @@ A real controller turns its FT reading into a :class:`Contact` with
 :func:`contact_from_wrench` (a frictionless point contact on the spherical tip, with a torque
 check in :class:`WrenchContact`).
 
+``run_episode(..., record="ep.mcap")`` also writes the episode as an MCAP file (Foxglove's
+schemas); :func:`read_episode` reads one back as numpy arrays, :func:`replay_log` re-runs the
+estimator on a log's observations, and :func:`plot_episode` draws the belief as PNGs.
+
 The measurement-model kernels (:func:`penetration_depth`, :func:`depth_alpha`,
 :func:`intersected_area`, :func:`max_sweepable_area`, :func:`no_contact_likelihood`,
 :func:`contact_likelihood`) are exposed as vectorised functions over float64 numpy arrays.
@@ -61,6 +65,9 @@ from ._ddafs import (
     no_contact_likelihood,
     penetration_depth,
     reward_terms,
+    plot_episode,
+    read_episode,
+    replay_log,
     run_episode,
 )
 
@@ -91,5 +98,8 @@ __all__ = [
     "motion_cost",
     "WrenchContact",
     "contact_from_wrench",
+    "read_episode",
+    "replay_log",
+    "plot_episode",
     "__version__",
 ]

@@ -2,6 +2,7 @@
 
 import os
 from typing import Any, Literal, Optional, Sequence, Union
+from typing import Any, Literal, Optional, Union
 
 from typing_extensions import disjoint_base, final
 
@@ -32,6 +33,9 @@ __all__ = [
     "max_sweepable_area",
     "no_contact_likelihood",
     "penetration_depth",
+    "plot_episode",
+    "read_episode",
+    "replay_log",
     "run_episode",
     "expected_information_gain",
     "face_candidates",
@@ -492,3 +496,24 @@ def contact_from_wrench(
 ) -> WrenchContact:
     """Contact point and normal from a wrist wrench, for a frictionless contact on a
     spherical tip, with the torque check."""
+def run_episode(
+    task: TaskSpec,
+    scenario: Scenario,
+    seed: _Seed,
+    record: Optional[Union[str, os.PathLike[str]]] = None,
+) -> Episode: ...
+def read_episode(path: Union[str, os.PathLike[str]], lenient: bool = False) -> dict[str, Any]:
+    """A recorded episode as a dict of numpy arrays (see the module docs)."""
+def replay_log(
+    path: Union[str, os.PathLike[str]],
+    task: Optional[TaskSpec] = None,
+    shape: Optional[ConvexPolygon] = None,
+    table: Optional[_Bounds] = None,
+    seed: Optional[_Seed] = None,
+    lenient: bool = False,
+) -> dict[str, Any]:
+    """Re-runs the estimator on a log's /ddafs/observation messages."""
+def plot_episode(
+    path: Union[str, os.PathLike[str]], out_dir: Union[str, os.PathLike[str]]
+) -> list[str]:
+    """Writes grid.png and particles.png of a recorded episode; returns their paths."""

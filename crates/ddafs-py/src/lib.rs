@@ -12,6 +12,7 @@ mod convert;
 mod error;
 mod models;
 mod planning;
+mod record;
 mod sensing;
 mod shapes;
 mod sim;
@@ -31,5 +32,6 @@ fn _ddafs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     task::register(m)?;
     sim::register(m)?;
     sensing::register(m)?;
+    record::register(m)?;
     Ok(())
 }

@@ -2,12 +2,14 @@
 //!
 //! The simulated robot side of ddafs: a table with an object on it, and sensors that
 //! execute the estimators' guarded sweeps. ddafs-core never depends on this crate; a real
-//! controller takes its place.
+//! controller takes its place. [`record`] writes episodes as MCAP files for Foxglove, reads
+//! logs back, replays them through the estimator and draws the belief as PNGs.
 
 pub mod arm;
 pub mod campaign;
 pub mod episode;
 pub mod ideal;
+pub mod record;
 pub mod robot;
 pub mod scenario;
 pub mod trials;
@@ -16,7 +18,10 @@ pub mod world;
 pub use arm::{ArmConfig, ArmRobot};
 pub use campaign::{run_campaign, CampaignConfig, CampaignSummary, CellSummary};
 pub use ddafs_core::Observation;
-pub use episode::{run_episode, run_episode_with, EpisodeRecord, SweepRecord, WrenchSample};
+pub use episode::{
+    run_episode, run_episode_observed, run_episode_with, EpisodeRecord, SweepRecord, SweepStep,
+    WrenchSample,
+};
 pub use ideal::IdealSensor;
 pub use robot::{IdealRobot, Robot};
 pub use scenario::{Scenario, SensorKind};

@@ -9,14 +9,20 @@
 //! ddafs campaign --preset paper-robot|paper-robot-random|robot-heldout [--runs R] [--episodes N] [--sensor ideal|arm|both]
 //!                [--policy open-loop|info]
 //! ddafs sensing-stats [--contacts N] [--seed S] [--json]
+//!            [--record OUT.mcap] [--plot DIR]
+//! ddafs replay LOG.mcap [--task FILE] [--rectangle L W | --polygon X,Y,...] [--table X0 Y0 X1 Y1]
+//!              [--seed S] [--lenient] [--json]
+//! ddafs plot LOG.mcap --out DIR
+//! (campaign also takes --plot DIR)
 //! ```
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use ddafs_core::{Pose2, TaskSpec};
+use ddafs_core::{Bounds, ConvexPolygon, Point2, Pose2, TaskSpec};
 use ddafs_sim::arm::{sensing_errors, ArmConfig};
 use ddafs_sim::campaign::{preset_cells, run_campaign, CampaignConfig, CampaignSummary};
+use ddafs_sim::record::{self, RecordOptions, ReplayOptions};
 use ddafs_sim::trials::{is_trial_preset, run_trials, trial_cells, trial_sensor, TrialSummary};
 use ddafs_sim::{run_episode_with, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -62,6 +68,15 @@ enum Command {
         /// An arm parameter, key=value (repeatable), with `--sensor arm`.
         #[arg(long = "arm", value_name = "KEY=VALUE")]
         arm: Vec<String>,
+        /// Record the episode to this MCAP file (Foxglove's schemas; see README).
+        #[arg(long, value_name = "OUT.mcap")]
+        record: Option<std::path::PathBuf>,
+        /// Write PNGs of the belief (grid.png, particles.png) into this directory.
+        #[arg(long, value_name = "DIR")]
+        plot: Option<std::path::PathBuf>,
+        /// Testing aid: abort the process after this many sweeps, as a kill would.
+        #[arg(long, hide = true)]
+        abort_after: Option<usize>,
     },
     /// The arm's contact-estimate errors against the truth over many random contacts with
     /// the paper-robot box, at the arm's default settings.
@@ -78,6 +93,45 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+    },
+    /// Re-run the estimator on the observations of an MCAP log and print the estimate.
+    Replay {
+        /// The log (a `ddafs demo --record` file, or a robot's log with /ddafs/observation).
+        log: std::path::PathBuf,
+        /// A task file (TOML) instead of the recorded task.
+        #[arg(long)]
+        task: Option<std::path::PathBuf>,
+        /// The object as a rectangle, length and width in metres (logs without a setup).
+        #[arg(long, num_args = 2, value_names = ["L", "W"])]
+        rectangle: Option<Vec<f64>>,
+        /// The object as a convex polygon x1,y1,x2,y2,... counter-clockwise, metres.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_negative_numbers = true,
+            conflicts_with = "rectangle"
+        )]
+        polygon: Option<Vec<f64>>,
+        /// The table bounds, metres (logs without a setup).
+        #[arg(long, num_args = 4, value_names = ["X0", "Y0", "X1", "Y1"], allow_negative_numbers = true)]
+        table: Option<Vec<f64>>,
+        /// The estimator's seed instead of the recorded one.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Use the complete chunks of a truncated or damaged file instead of failing.
+        #[arg(long)]
+        lenient: bool,
+        /// Print one JSON document.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Pictures of a recorded episode: grid.png and particles.png.
+    Plot {
+        /// The log.
+        log: std::path::PathBuf,
+        /// Output directory.
+        #[arg(long, default_value = ".")]
+        out: std::path::PathBuf,
     },
     /// Many episodes per configuration, summarised (the paper's Fig. 8/9 study).
     Campaign {
@@ -123,6 +177,9 @@ enum Command {
         /// Run only the cells of this mode (paper or ddafs).
         #[arg(long)]
         mode: Option<String>,
+        /// Write the error histograms per particle count (campaign_errors.png) here.
+        #[arg(long, value_name = "DIR")]
+        plot: Option<std::path::PathBuf>,
     },
 }
 
@@ -141,6 +198,9 @@ fn demo(
     pose: Option<Vec<f64>>,
     sensor: &str,
     arm: &[String],
+    record_to: Option<std::path::PathBuf>,
+    plot: Option<std::path::PathBuf>,
+    abort_after: Option<usize>,
 ) -> Result<(), String> {
     let mut spec = match task {
         Some(p) => load_task(&p)?,
@@ -177,7 +237,7 @@ fn demo(
     );
     println!("  -- start {}", spec.subtasks[0].name);
     let mut i = 0;
-    let rec = run_episode_with(&spec, &scenario, seed, &mut |s, events| {
+    let mut print = |s: &ddafs_sim::SweepRecord, events: &[ddafs_core::task::Event]| {
         let name = &spec.subtasks[s.subtask].name;
         let outcome = match (&s.contact, s.blocked) {
             (_, true) => "blocked at start".to_string(),
@@ -196,8 +256,35 @@ fn demo(
             println!("  -- {}", e.message);
         }
         i += 1;
-    })
-    .map_err(|e| e.to_string())?;
+    };
+    // Plots come from a recording: a temporary one in the plot directory if none was asked for.
+    let record_path = match (&record_to, &plot) {
+        (Some(p), _) => Some(p.clone()),
+        (None, Some(d)) => {
+            std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+            Some(d.join("episode.mcap"))
+        }
+        (None, None) => None,
+    };
+    let rec = match &record_path {
+        None => run_episode_with(&spec, &scenario, seed, &mut print).map_err(|e| e.to_string())?,
+        Some(path) => record::record_episode_with(
+            &spec,
+            &scenario,
+            seed,
+            path,
+            RecordOptions::default(),
+            &mut |step| {
+                if step.lost.is_none() {
+                    print(step.record, step.events);
+                }
+                if abort_after.is_some_and(|n| step.index + 1 >= n) {
+                    std::process::abort();
+                }
+            },
+        )
+        .map_err(|e| e.to_string())?,
+    };
     if let Some(why) = &rec.lost {
         println!("  -- estimator lost: {why}");
     }
@@ -237,6 +324,130 @@ fn demo(
         rec.path_length,
         rec.compute_time_s * 1e3
     );
+    if let Some(p) = &record_to {
+        println!("recorded {}", p.display());
+    }
+    if let (Some(dir), Some(path)) = (&plot, &record_path) {
+        let log = record::read_log(path, false).map_err(|e| e.to_string())?;
+        for f in record::plot_episode(&log, dir).map_err(|e| e.to_string())? {
+            println!("wrote {}", f.display());
+        }
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn replay(
+    log: &std::path::Path,
+    task: Option<std::path::PathBuf>,
+    rectangle: Option<Vec<f64>>,
+    polygon: Option<Vec<f64>>,
+    table: Option<Vec<f64>>,
+    seed: Option<u64>,
+    lenient: bool,
+    json: bool,
+) -> Result<(), String> {
+    let shape = match (rectangle, polygon) {
+        (Some(r), _) => Some(ConvexPolygon::rectangle(r[0], r[1]).map_err(|e| e.to_string())?),
+        (None, Some(p)) => {
+            if p.len() < 6 || p.len() % 2 != 0 {
+                return Err(format!(
+                    "--polygon needs at least three x,y pairs, got {} numbers",
+                    p.len()
+                ));
+            }
+            let v = p.chunks(2).map(|c| Point2::new(c[0], c[1])).collect();
+            Some(ConvexPolygon::new(v).map_err(|e| format!("--polygon: {e}"))?)
+        }
+        (None, None) => None,
+    };
+    let table = match table {
+        Some(t) => Some(Bounds::new(t[0], t[1], t[2], t[3]).map_err(|e| format!("--table: {e}"))?),
+        None => None,
+    };
+    let opts = ReplayOptions {
+        task: task.as_deref().map(load_task).transpose()?,
+        shape,
+        table,
+        seed,
+        lenient,
+    };
+    let (contents, r) = record::replay_file(log, &opts).map_err(|e| e.to_string())?;
+    let e = r.estimate;
+    if json {
+        let doc = serde_json::json!({
+            "log": log.display().to_string(),
+            "task": r.task_name,
+            "seed": r.seed,
+            "observations_in_log": r.observations_in_log,
+            "observations_used": r.observations_used,
+            "estimate": {"x": e.x, "y": e.y, "yaw": e.yaw, "subtask": e.subtask,
+                "covariance": (0..9).map(|k| e.covariance[(k / 3, k % 3)]).collect::<Vec<_>>()},
+            "state": format!("{:?}", r.state),
+            "log_exhausted": r.log_exhausted,
+            "lost": r.lost,
+            "plan_mismatches": r.plan_mismatches,
+            "matches_recording": r.matches_recording,
+            "incomplete": contents.incomplete,
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())?
+        );
+        return Ok(());
+    }
+    if let Some(why) = &contents.incomplete {
+        println!("warning: {why}");
+    }
+    println!(
+        "replayed {} of {} observations of {} with task {:?}, seed {}",
+        r.observations_used,
+        r.observations_in_log,
+        log.display(),
+        r.task_name,
+        r.seed
+    );
+    if let Some(why) = &r.lost {
+        println!("  -- estimator lost: {why}");
+    }
+    if r.log_exhausted {
+        println!("  -- the log ended before the task did");
+    }
+    if r.plan_mismatches > 0 {
+        println!(
+            "  -- {} recorded sweeps differ from the ones this task plans",
+            r.plan_mismatches
+        );
+    }
+    match e.yaw {
+        Some(y) => println!(
+            "estimate ({:.4}, {:.4}, {:.2}°)  σ = ({:.2} mm, {:.2} mm, {:.2}°)",
+            e.x,
+            e.y,
+            y.to_degrees(),
+            e.covariance[(0, 0)].sqrt() * 1e3,
+            e.covariance[(1, 1)].sqrt() * 1e3,
+            e.covariance[(2, 2)].sqrt().to_degrees()
+        ),
+        None => println!("estimate ({:.4}, {:.4}), yaw not estimated", e.x, e.y),
+    }
+    match r.matches_recording {
+        Some(true) => println!("identical to the recorded estimate"),
+        Some(false) => println!("differs from the recorded estimate"),
+        None => {}
+    }
+    Ok(())
+}
+
+fn plot(log: &std::path::Path, out: &std::path::Path) -> Result<(), String> {
+    let contents = record::read_log(log, false).map_err(|e| e.to_string())?;
+    let files = record::plot_episode(&contents, out).map_err(|e| e.to_string())?;
+    if files.is_empty() {
+        return Err(format!("{}: no belief recorded to plot", log.display()));
+    }
+    for f in files {
+        println!("wrote {}", f.display());
+    }
     Ok(())
 }
 
@@ -443,6 +654,7 @@ fn campaign(
     mode: Option<&str>,
     sensor: Option<String>,
     arm: &[String],
+    plot: Option<std::path::PathBuf>,
 ) -> Result<(), String> {
     let policy_given = policy;
     let policy = policy.unwrap_or("open-loop");
@@ -506,6 +718,12 @@ fn campaign(
     } else {
         print_table(&summary);
     }
+    if let Some(dir) = plot {
+        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let p = dir.join("campaign_errors.png");
+        record::plot_campaign_histograms(&p, &summary).map_err(|e| e.to_string())?;
+        eprintln!("wrote {}", p.display());
+    }
     Ok(())
 }
 
@@ -521,13 +739,39 @@ fn main() -> ExitCode {
             pose,
             sensor,
             arm,
-        } => demo(seed, task, particles, paper, policy, pose, &sensor, &arm),
+            record,
+            plot,
+            abort_after,
+        } => demo(
+            seed,
+            task,
+            particles,
+            paper,
+            policy,
+            pose,
+            &sensor,
+            &arm,
+            record,
+            plot,
+            abort_after,
+        ),
         Command::SensingStats {
             arm,
             contacts,
             seed,
             json,
         } => sensing_stats(&arm, contacts, seed, json),
+        Command::Replay {
+            log,
+            task,
+            rectangle,
+            polygon,
+            table,
+            seed,
+            lenient,
+            json,
+        } => replay(&log, task, rectangle, polygon, table, seed, lenient, json),
+        Command::Plot { log, out } => plot(&log, &out),
         Command::Campaign {
             preset,
             episodes,
@@ -541,6 +785,7 @@ fn main() -> ExitCode {
             json,
             particles,
             mode,
+            plot,
         } => {
             if is_trial_preset(&preset) {
                 trials(
@@ -568,6 +813,7 @@ fn main() -> ExitCode {
                     mode.as_deref(),
                     sensor,
                     &arm,
+                    plot,
                 )
             }
         }
