@@ -426,8 +426,6 @@ class Episode:
     def wrenches(self) -> _F64Array:
         """The arm's FT stream, shape (N, 11): t, sweep, force (3), torque (3), tip (3)."""
 
-def run_episode(task: TaskSpec, scenario: Scenario, seed: _Seed) -> Episode: ...
-
 # ----------------------------------------------------------------------------- planning
 
 def expected_information_gain(
@@ -496,6 +494,7 @@ def contact_from_wrench(
 ) -> WrenchContact:
     """Contact point and normal from a wrist wrench, for a frictionless contact on a
     spherical tip, with the torque check."""
+
 def run_episode(
     task: TaskSpec,
     scenario: Scenario,

@@ -79,7 +79,7 @@ fn first_contact(shape: &ConvexPolygon, q: &Pose2, s: Point2, f: Point2, r: f64)
     }) || verts.iter().all(|v| (s - v).norm() > r);
     let mut best: Option<(f64, Touch)> = None;
     let mut consider = |t: f64, touch: Touch| {
-        if (0.0..=1.0).contains(&t) && best.map_or(true, |(bt, _)| t < bt) {
+        if (0.0..=1.0).contains(&t) && best.is_none_or(|(bt, _)| t < bt) {
             best = Some((t, touch));
         }
     };

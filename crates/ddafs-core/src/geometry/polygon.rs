@@ -186,8 +186,8 @@ impl ConvexPolygon {
             .fold(f64::INFINITY, f64::min);
         let scale = bounding_radius.max(f64::MIN_POSITIVE);
         let symmetry = rotational_symmetry(&vertices, Point2::origin(), scale);
-        let centrally_symmetric =
-            n % 2 == 0 && rotational_symmetry(&vertices, centroid, scale) % 2 == 0;
+        let centrally_symmetric = n.is_multiple_of(2)
+            && rotational_symmetry(&vertices, centroid, scale).is_multiple_of(2);
         let parry = pshape::ConvexPolygon::from_convex_polyline_unmodified(vertices.clone())
             .expect("a validated convex polygon has at least three vertices");
         Self {
@@ -293,7 +293,7 @@ fn centroid(vs: &[Point2], area: Real) -> Point2 {
 fn rotational_symmetry(vs: &[Point2], center: Point2, scale: Real) -> u32 {
     let n = vs.len();
     for k in (2..=n).rev() {
-        if n % k != 0 {
+        if !n.is_multiple_of(k) {
             continue;
         }
         let (s, c) = (TAU / k as Real).sin_cos();

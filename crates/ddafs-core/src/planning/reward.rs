@@ -159,7 +159,7 @@ pub fn score(terms: &mut [RewardTerms], weights: &RewardWeights) -> Option<usize
     }
     let mut best: Option<usize> = None;
     for (i, t) in terms.iter().enumerate() {
-        if best.map_or(true, |b| t.reward > terms[b].reward) {
+        if best.is_none_or(|b| t.reward > terms[b].reward) {
             best = Some(i);
         }
     }

@@ -259,7 +259,7 @@ fn cloud(path: &Path, index: usize, t_ns: u64, pc: &PointCloud) -> Result<CloudF
         ));
     };
     let stride = pc.point_stride as usize;
-    if stride == 0 || pc.data.len() % stride != 0 {
+    if stride == 0 || !pc.data.len().is_multiple_of(stride) {
         return Err(bad(
             path,
             PARTICLES,
@@ -296,7 +296,7 @@ fn grid(path: &Path, index: usize, t_ns: u64, g: &Grid) -> Result<GridFrame, Rec
     let Some(off) = off else {
         return Err(bad(path, GRID, index, "needs a float32 field probability"));
     };
-    if nx == 0 || rs == 0 || cs == 0 || g.data.len() % rs != 0 {
+    if nx == 0 || rs == 0 || cs == 0 || !g.data.len().is_multiple_of(rs) {
         return Err(bad(path, GRID, index, "inconsistent grid size and strides"));
     }
     let ny = g.data.len() / rs;
