@@ -346,3 +346,26 @@ def test_a_robot_log_with_only_observations_replays(recorded, task, tmp_path):
     )
     assert r["matches_recording"] is None
     assert r["estimate"] == ep.estimate
+
+
+def test_an_arm_episode_records_its_wrench_stream(task, tmp_path):
+    """With the arm sensor, /wrench carries the 1 kHz FT stream: the official reader decodes
+    one message per sample (CRCs checked) and read_episode returns the same samples as the
+    episode's own record."""
+    sc = ddafs.Scenario(ddafs.Rectangle(0.25, 0.15), TRUTH, table=(0.0, 0.0, 1.0, 1.0), sensor="arm")
+    path = tmp_path / "arm.mcap"
+    ep = ddafs.run_episode(task, sc, 2, record=path)
+    w = np.asarray(ep.wrenches)
+    assert w.ndim == 2 and w.shape[1] == 11 and len(w) > 100
+    n = sum(topic == "/wrench" for topic, _, _, _ in decoded_messages(path))
+    assert n == len(w)
+    d = ddafs.read_episode(path)
+    np.testing.assert_array_equal(d["wrench_t"], w[:, 0])
+    np.testing.assert_array_equal(d["force"], w[:, 2:5])
+    np.testing.assert_array_equal(d["torque"], w[:, 5:8])
+    # The simulated clock runs forward, and the stop fires above the 50 N threshold.
+    assert np.all(np.diff(d["wrench_t"]) >= 0.0)
+    assert np.linalg.norm(d["force"], axis=1).max() > 50.0
+    r = ddafs.replay_log(path)
+    assert r["matches_recording"] is True
+    assert r["estimate"] == ep.estimate

@@ -513,3 +513,31 @@ fn bad_inputs_are_refused_before_a_file_is_created() {
     assert!(matches!(e, RecordError::Episode(_)), "{e}");
     assert!(!path.exists());
 }
+
+#[test]
+fn an_arm_episode_records_its_ft_stream_and_replays_exactly() {
+    // The arm sensor: its 1 kHz wrench stream goes to /wrench sample by sample, with the
+    // simulated clock, and replay reproduces the recorded estimate.
+    let (task, mut scenario) = setup();
+    scenario.sensor = "arm".parse().unwrap();
+    let path = dir("arm").join("ep.mcap");
+    let rec = record_episode(&task, &scenario, 2, &path, RecordOptions::default()).unwrap();
+    assert!(!rec.wrenches.is_empty());
+    let log = read_log(&path, false).unwrap();
+    assert_eq!(count(&log, topics::WRENCH), rec.wrenches.len());
+    assert_eq!(log.wrenches.len(), rec.wrenches.len());
+    for (m, w) in log.wrenches.iter().zip(&rec.wrenches) {
+        assert_eq!(
+            (m.t, m.sweep, m.force, m.torque),
+            (w.t, w.sweep, w.force, w.torque)
+        );
+    }
+    // Samples are in time order and belong to sweeps in order.
+    assert!(rec
+        .wrenches
+        .windows(2)
+        .all(|p| p[0].t <= p[1].t && p[0].sweep <= p[1].sweep));
+    let (_, again) = replay_file(&path, &ReplayOptions::default()).unwrap();
+    assert!(bits_equal(&again.estimate, &rec.estimate));
+    assert_eq!(again.matches_recording, Some(true));
+}
