@@ -42,6 +42,24 @@ fn gain_config(
     Ok(c)
 }
 
+/// C_m as a length, or as a time with both `speed` and `acceleration`.
+fn motion_model(speed: Option<f64>, acceleration: Option<f64>) -> PyRes<MotionCost> {
+    let m = match (speed, acceleration) {
+        (None, None) => MotionCost::Length,
+        (Some(speed), Some(acceleration)) => MotionCost::Time {
+            speed,
+            acceleration,
+        },
+        _ => {
+            return Err(invalid(
+                "give both speed and acceleration for a time cost, or neither",
+            ))
+        }
+    };
+    m.validate().map_err(to_py)?;
+    Ok(m)
+}
+
 fn sweeps_of(list: &Bound<'_, PyAny>) -> PyRes<Vec<Sweep>> {
     if let Ok(s) = list.extract::<PyRef<'_, PySweep>>() {
         return Ok(vec![s.inner]);
@@ -137,19 +155,7 @@ fn reward_terms<'py>(
         computation: weights.2,
     };
     w.validate().map_err(to_py)?;
-    let motion = match (speed, acceleration) {
-        (None, None) => MotionCost::Length,
-        (Some(speed), Some(acceleration)) => MotionCost::Time {
-            speed,
-            acceleration,
-        },
-        _ => {
-            return Err(invalid(
-                "give both speed and acceleration for a time cost, or neither",
-            ))
-        }
-    };
-    motion.validate().map_err(to_py)?;
+    let motion = motion_model(speed, acceleration)?;
     ddafs_core::error::check_positive("per_element_ns", per_element_ns).map_err(to_py)?;
     let cfg = gain_config(
         belief.inner.contact_model().sigma_p(),
@@ -259,19 +265,7 @@ fn motion_cost(
     acceleration: Option<f64>,
 ) -> PyRes<f64> {
     let tip = tip.map(|t| convert::point(t, "tip")).transpose()?;
-    let m = match (speed, acceleration) {
-        (None, None) => MotionCost::Length,
-        (Some(speed), Some(acceleration)) => MotionCost::Time {
-            speed,
-            acceleration,
-        },
-        _ => {
-            return Err(invalid(
-                "give both speed and acceleration for a time cost, or neither",
-            ))
-        }
-    };
-    m.validate().map_err(to_py)?;
+    let m = motion_model(speed, acceleration)?;
     Ok(m.of(tip, &sweep.inner))
 }
 
