@@ -510,8 +510,11 @@ def replay_log(
     table: Optional[_Bounds] = None,
     seed: Optional[_Seed] = None,
     lenient: bool = False,
+    contacts_from_wrenches: bool = False,
+    arm: Optional[dict[str, float]] = None,
 ) -> dict[str, Any]:
-    """Re-runs the estimator on a log's /ddafs/observation messages."""
+    """Re-runs the estimator on a log's /ddafs/observation messages (contacts from its
+    /wrench stream with contacts_from_wrenches)."""
 def plot_episode(
     path: Union[str, os.PathLike[str]], out_dir: Union[str, os.PathLike[str]]
 ) -> list[str]:

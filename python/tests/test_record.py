@@ -369,3 +369,24 @@ def test_an_arm_episode_records_its_wrench_stream(task, tmp_path):
     r = ddafs.replay_log(path)
     assert r["matches_recording"] is True
     assert r["estimate"] == ep.estimate
+
+
+def test_replay_can_compute_contacts_from_the_wrench_stream(task, tmp_path):
+    """An arm log replayed with contacts_from_wrenches=True recomputes every contact from
+    /wrench (force, torque, reported tip) and gets the recorded estimate; another threshold
+    reads the same stream differently; a log without an FT stream is refused by name."""
+    sc = ddafs.Scenario(ddafs.Rectangle(0.25, 0.15), TRUTH, table=(0.0, 0.0, 1.0, 1.0), sensor="arm")
+    path = tmp_path / "arm.mcap"
+    ep = ddafs.run_episode(task, sc, 3, record=path)
+    r = ddafs.replay_log(path, contacts_from_wrenches=True)
+    assert r["matches_recording"] is True and r["estimate"] == ep.estimate
+    low = ddafs.replay_log(path, contacts_from_wrenches=True, arm={"threshold": 20.0})
+    assert low["matches_recording"] is False
+    with pytest.raises(DdafsError, match="contacts_from_wrenches"):
+        ddafs.replay_log(path, arm={"threshold": 20.0})
+    with pytest.raises(DdafsError, match="threshold"):
+        ddafs.replay_log(path, contacts_from_wrenches=True, arm={"threshold": -1.0})
+    ideal = tmp_path / "ideal.mcap"
+    ddafs.run_episode(task, ddafs.Scenario(ddafs.Rectangle(0.25, 0.15), TRUTH, table=(0.0, 0.0, 1.0, 1.0)), 1, record=ideal)
+    with pytest.raises(DdafsError, match="/wrench"):
+        ddafs.replay_log(ideal, contacts_from_wrenches=True)

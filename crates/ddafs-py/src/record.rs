@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use crate::convert;
-use crate::error::{invalid, PyRes};
+use crate::error::{invalid, to_py, PyRes};
 use crate::shapes::PyConvexPolygon;
 use crate::task::{bounds, PyTaskSpec};
 
@@ -234,8 +234,12 @@ fn read_episode<'py>(py: Python<'py>, path: PathBuf, lenient: bool) -> PyRes<Bou
 /// estimate), "plan_mismatches", "log_exhausted", "lost", "state", "seed", "task"}`.
 /// `task`, `shape`, `table` (x_min, y_min, x_max, y_max) and `seed` default to the log's
 /// /ddafs/setup; a log from a robot that only has /ddafs/observation needs them given.
+/// With `contacts_from_wrenches`, each sweep's contact is computed from its /wrench samples
+/// with the arm's stop threshold, averaging window and sensor geometry (`arm`: a dict of
+/// ArmConfig settings, e.g. {"threshold": 40.0}) instead of taken from the log.
 #[pyfunction]
-#[pyo3(signature = (path, task=None, shape=None, table=None, seed=None, lenient=false))]
+#[pyo3(signature = (path, task=None, shape=None, table=None, seed=None, lenient=false, contacts_from_wrenches=false, arm=None))]
+#[allow(clippy::too_many_arguments)]
 fn replay_log<'py>(
     py: Python<'py>,
     path: PathBuf,
@@ -244,13 +248,30 @@ fn replay_log<'py>(
     table: Option<(f64, f64, f64, f64)>,
     seed: Option<&Bound<'py, PyAny>>,
     lenient: bool,
+    contacts_from_wrenches: bool,
+    arm: Option<std::collections::BTreeMap<String, f64>>,
 ) -> PyRes<Bound<'py, PyDict>> {
+    let from_wrenches = match (contacts_from_wrenches, arm) {
+        (false, Some(_)) => return Err(invalid("arm needs contacts_from_wrenches=True")),
+        (false, None) => None,
+        (true, arm) => {
+            let mut cfg = ddafs_sim::arm::ArmConfig::default();
+            let kv: Vec<String> = arm
+                .unwrap_or_default()
+                .iter()
+                .map(|(k, v)| format!("{k}={v}"))
+                .collect();
+            cfg.apply(&kv).map_err(to_py)?;
+            Some(cfg)
+        }
+    };
     let opts = ReplayOptions {
         task: task.map(|t| t.inner.clone()),
         shape: shape.map(|s| s.inner.clone()),
         table: table.map(bounds).transpose()?,
         seed: seed.map(convert::seed).transpose()?,
         lenient,
+        contacts_from_wrenches: from_wrenches,
     };
     let (_, r) = py
         .detach(|| record::replay_file(&path, &opts))

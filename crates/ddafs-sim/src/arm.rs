@@ -339,7 +339,6 @@ pub struct ArmRobot {
     centre: Point2,
     prism: Prism,
     object: Isometry3<f64>,
-    sensor_rot: UnitQuaternion<f64>,
     force_bias: Vector3<f64>,
     torque_bias: Vector3<f64>,
     rng: ChaCha8Rng,
@@ -389,7 +388,6 @@ impl ArmRobot {
             prism,
             object,
             // The tool points down: sensor x along table x, sensor z along table −z.
-            sensor_rot: UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
             force_bias,
             torque_bias,
             rng,
@@ -446,14 +444,7 @@ impl ArmRobot {
     }
 
     fn sensor_pose(&self, reported: &Point3<f64>) -> Isometry3<f64> {
-        Isometry3::from_parts(
-            Translation3::new(
-                reported.x,
-                reported.y,
-                reported.z + self.config.sensor_offset,
-            ),
-            self.sensor_rot,
-        )
+        self.config.sensor_pose(reported)
     }
 
     fn measure(&mut self, touch: Option<&Touch>, true_c: &Point3<f64>) -> Wrench {
@@ -514,7 +505,7 @@ impl Robot for ArmRobot {
         let mut s = 0.0_f64;
         let mut v = 0.0_f64;
         let mut steps = 0usize;
-        let mut fired: Option<(Wrench, Point3<f64>)> = None;
+        let mut fired: Option<(Wrench, Wrench, Point3<f64>)> = None;
         // A generous cap against a profile that never arrives (it always does).
         let cap = ((len / vmax + 4.0 * vmax / a + 1.0) * self.config.control_rate * 4.0) as usize
             + 10_000;
@@ -556,7 +547,7 @@ impl Robot for ArmRobot {
             recent.push(w);
             if fired.is_none() && w.force.norm() > self.config.threshold {
                 let mean = Wrench::mean(&recent).unwrap_or(w);
-                fired = Some((mean, reported));
+                fired = Some((mean, w, reported));
                 self.last_truth = touch.map(|t| (t.witness, t.normal));
             }
             if arrived || (fired.is_some() && v <= 0.0) {
@@ -568,30 +559,10 @@ impl Robot for ArmRobot {
         self.elapsed += duration;
         let stop = Point2::new(s0.x + u.x * s, s0.y + u.y * s);
         let travelled = planned.with_end(stop)?;
-        let Some((mean, at)) = fired else {
+        let Some((mean, firing, at)) = fired else {
             return Ok(Observation::free(travelled));
         };
-        let tip = SphereTip::new(Point3::new(0.0, 0.0, self.config.sensor_offset), r)?;
-        let pose = self.sensor_pose(&at);
-        let min_force = 0.1 * self.config.threshold;
-        let estimate = if self.config.line_of_action {
-            contact_from_wrench_on_line
-        } else {
-            contact_from_wrench
-        };
-        let est = match estimate(&mean, &tip, &pose, min_force) {
-            Ok(c) => c,
-            Err(_) => {
-                // The window's mean was weaker than the sample that fired: use that sample.
-                let last = *recent.last().expect("at least the firing sample");
-                estimate(&last, &tip, &pose, min_force)?
-            }
-        };
-        let contact = if est.plausible(self.config.max_line_distance) {
-            est.contact
-        } else {
-            ddafs_core::Contact::new(est.contact.point(), None)?
-        };
+        let contact = self.config.estimate_contact(&mean, &firing, &at, r)?;
         Ok(Observation::contact(travelled, contact))
     }
 
@@ -601,6 +572,80 @@ impl Robot for ArmRobot {
 
     fn take_wrenches(&mut self) -> Vec<WrenchSample> {
         std::mem::take(&mut self.wrenches)
+    }
+}
+
+impl ArmConfig {
+    /// The FT sensor's pose in the table frame when the controller reports the tip centre
+    /// at `reported`: `sensor_offset` up the tool, sensor x along table x and sensor z along
+    /// table −z (the tool points down).
+    pub fn sensor_pose(&self, reported: &Point3<f64>) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(reported.x, reported.y, reported.z + self.sensor_offset),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        )
+    }
+
+    /// The contact the arm reports when the guarded stop fires: `sensing` on `mean` (the
+    /// mean of the last `average_samples` wrenches up to the firing one), or on the firing
+    /// wrench itself if the mean is too weak, with the sensor at the reported tip `at`; the
+    /// normal is dropped when the force's line misses the tip centre by more than
+    /// `max_line_distance` (an implausible reading).
+    pub fn estimate_contact(
+        &self,
+        mean: &Wrench,
+        firing: &Wrench,
+        at: &Point3<f64>,
+        radius: f64,
+    ) -> Result<ddafs_core::Contact> {
+        let tip = SphereTip::new(Point3::new(0.0, 0.0, self.sensor_offset), radius)?;
+        let pose = self.sensor_pose(at);
+        let min_force = 0.1 * self.threshold;
+        let estimate = if self.line_of_action {
+            contact_from_wrench_on_line
+        } else {
+            contact_from_wrench
+        };
+        let est = match estimate(mean, &tip, &pose, min_force) {
+            Ok(c) => c,
+            // The window's mean was weaker than the sample that fired: use that sample.
+            Err(_) => estimate(firing, &tip, &pose, min_force)?,
+        };
+        if est.plausible(self.max_line_distance) {
+            Ok(est.contact)
+        } else {
+            ddafs_core::Contact::new(est.contact.point(), None)
+        }
+    }
+
+    /// The contact a recorded FT stream of one sweep implies, as the arm computed it live:
+    /// the first sample whose |F| exceeds `threshold` fires the stop, and
+    /// [`estimate_contact`](Self::estimate_contact) runs on the window ending there, with the
+    /// sample's reported tip. `None` if no sample exceeds the threshold (a free sweep).
+    /// This is how a log of raw wrenches and tip poses from a robot becomes contacts.
+    pub fn contact_from_stream(
+        &self,
+        samples: &[WrenchSample],
+        radius: f64,
+    ) -> Result<Option<ddafs_core::Contact>> {
+        let window = self.average_samples.max(1);
+        let mut recent: Vec<Wrench> = Vec::with_capacity(window);
+        for s in samples {
+            let w = Wrench::new(
+                Vector3::new(s.force[0], s.force[1], s.force[2]),
+                Vector3::new(s.torque[0], s.torque[1], s.torque[2]),
+            );
+            if recent.len() == window {
+                recent.remove(0);
+            }
+            recent.push(w);
+            if w.force.norm() > self.threshold {
+                let mean = Wrench::mean(&recent).unwrap_or(w);
+                let at = Point3::new(s.tip[0], s.tip[1], s.tip[2]);
+                return self.estimate_contact(&mean, &w, &at, radius).map(Some);
+            }
+        }
+        Ok(None)
     }
 }
 

@@ -11,7 +11,7 @@
 //! ddafs sensing-stats [--contacts N] [--seed S] [--json]
 //!            [--record OUT.mcap] [--plot DIR]
 //! ddafs replay LOG.mcap [--task FILE] [--rectangle L W | --polygon X,Y,...] [--table X0 Y0 X1 Y1]
-//!              [--seed S] [--lenient] [--json]
+//!              [--seed S] [--lenient] [--contacts-from-wrenches [--arm KEY=VALUE ...]] [--json]
 //! ddafs plot LOG.mcap --out DIR
 //! (campaign also takes --plot DIR)
 //! ```
@@ -121,6 +121,15 @@ enum Command {
         /// Use the complete chunks of a truncated or damaged file instead of failing.
         #[arg(long)]
         lenient: bool,
+        /// Compute each sweep's contact from its /wrench samples (stop threshold, averaging
+        /// window and sensor geometry of the arm, changed by --arm) instead of the logged
+        /// contact.
+        #[arg(long)]
+        contacts_from_wrenches: bool,
+        /// An arm parameter for --contacts-from-wrenches, key=value (repeatable), e.g.
+        /// `--arm threshold=40 --arm sensor_offset=0.15`.
+        #[arg(long = "arm", value_name = "KEY=VALUE")]
+        arm: Vec<String>,
         /// Print one JSON document.
         #[arg(long)]
         json: bool,
@@ -345,8 +354,20 @@ fn replay(
     table: Option<Vec<f64>>,
     seed: Option<u64>,
     lenient: bool,
+    contacts_from_wrenches: bool,
+    arm: &[String],
     json: bool,
 ) -> Result<(), String> {
+    if !arm.is_empty() && !contacts_from_wrenches {
+        return Err("--arm needs --contacts-from-wrenches".into());
+    }
+    let from_wrenches = if contacts_from_wrenches {
+        let mut cfg = ArmConfig::default();
+        cfg.apply(arm).map_err(|e| e.to_string())?;
+        Some(cfg)
+    } else {
+        None
+    };
     let shape = match (rectangle, polygon) {
         (Some(r), _) => Some(ConvexPolygon::rectangle(r[0], r[1]).map_err(|e| e.to_string())?),
         (None, Some(p)) => {
@@ -371,6 +392,7 @@ fn replay(
         table,
         seed,
         lenient,
+        contacts_from_wrenches: from_wrenches,
     };
     let (contents, r) = record::replay_file(log, &opts).map_err(|e| e.to_string())?;
     let e = r.estimate;
@@ -769,8 +791,21 @@ fn main() -> ExitCode {
             table,
             seed,
             lenient,
+            contacts_from_wrenches,
+            arm,
             json,
-        } => replay(&log, task, rectangle, polygon, table, seed, lenient, json),
+        } => replay(
+            &log,
+            task,
+            rectangle,
+            polygon,
+            table,
+            seed,
+            lenient,
+            contacts_from_wrenches,
+            &arm,
+            json,
+        ),
         Command::Plot { log, out } => plot(&log, &out),
         Command::Campaign {
             preset,

@@ -235,6 +235,7 @@ fn a_log_with_only_the_observation_topic_replays_given_task_shape_and_table() {
         table: Some(scenario.table),
         seed: Some(3),
         lenient: false,
+        contacts_from_wrenches: None,
     };
     let (log, r) = replay_file(&min, &opts).unwrap();
     assert!(log.setup.is_none() && log.summary.is_none());
@@ -540,4 +541,39 @@ fn an_arm_episode_records_its_ft_stream_and_replays_exactly() {
     let (_, again) = replay_file(&path, &ReplayOptions::default()).unwrap();
     assert!(bits_equal(&again.estimate, &rec.estimate));
     assert_eq!(again.matches_recording, Some(true));
+}
+
+#[test]
+fn contacts_computed_from_the_wrench_stream_reproduce_the_arm_episode() {
+    // The arm's contacts come from its wrenches; replay can recompute them from /wrench
+    // alone (as for a robot log of raw FT readings), and gets the same estimate.
+    let (task, mut scenario) = setup();
+    scenario.sensor = "arm".parse().unwrap();
+    let path = dir("from-wrenches").join("ep.mcap");
+    let rec = record_episode(&task, &scenario, 3, &path, RecordOptions::default()).unwrap();
+    let opts = ReplayOptions {
+        contacts_from_wrenches: Some(ddafs_sim::arm::ArmConfig::default()),
+        ..Default::default()
+    };
+    let (log, r) = replay_file(&path, &opts).unwrap();
+    assert!(bits_equal(&r.estimate, &rec.estimate));
+    assert_eq!(r.matches_recording, Some(true));
+    // A different stop threshold reads the same stream differently.
+    let low = ddafs_sim::arm::ArmConfig {
+        threshold: 20.0,
+        ..Default::default()
+    };
+    let r2 = replay(
+        &log,
+        &ReplayOptions {
+            contacts_from_wrenches: Some(low),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(r2.matches_recording, Some(false));
+    // The ideal sensor's log has no FT stream to compute contacts from.
+    let (ideal, _) = recorded("no-wrenches", 1);
+    let e = replay_file(&ideal, &opts).unwrap_err().to_string();
+    assert!(e.contains("/wrench") && e.contains("ep.mcap"), "{e}");
 }

@@ -410,6 +410,12 @@ pub struct ReplayOptions {
     pub seed: Option<u64>,
     /// Use the complete chunks of a truncated or damaged file instead of failing.
     pub lenient: bool,
+    /// Compute each sweep's contact from its `/wrench` samples (force, torque and reported
+    /// tip) with this arm's stop threshold, averaging window and sensor geometry
+    /// ([`ArmConfig::contact_from_stream`](crate::arm::ArmConfig::contact_from_stream)),
+    /// instead of taking the contact recorded in `/ddafs/observation`: a log of raw wrenches
+    /// from a robot then needs no contacts of its own.
+    pub contacts_from_wrenches: Option<crate::arm::ArmConfig>,
 }
 
 /// The outcome of a replay.
@@ -541,6 +547,16 @@ pub fn replay(log: &LogContents, opts: &ReplayOptions) -> Result<ReplayResult, R
             reason: "replay runs the estimator on these observations",
         });
     }
+    if let Some(cfg) = &opts.contacts_from_wrenches {
+        cfg.validate().map_err(est_err)?;
+        if log.wrenches.is_empty() {
+            return Err(RecordError::MissingTopic {
+                path: path.to_path_buf(),
+                topic: super::topics::WRENCH,
+                reason: "contacts from wrenches need the FT stream",
+            });
+        }
+    }
     let mut loc = Localizer::new(&task, &shape, table, seed).map_err(est_err)?;
     let radius = task.tip_radius;
     let mut used = 0;
@@ -552,7 +568,32 @@ pub fn replay(log: &LogContents, opts: &ReplayOptions) -> Result<ReplayResult, R
             exhausted = false;
             break;
         };
-        let obs = observation_of(path, i, o, radius)?;
+        let mut obs = observation_of(path, i, o, radius)?;
+        if let (Some(cfg), false) = (&opts.contacts_from_wrenches, obs.blocked) {
+            let samples: Vec<crate::episode::WrenchSample> = log
+                .wrenches
+                .iter()
+                .filter(|w| w.sweep == i)
+                .map(|w| crate::episode::WrenchSample {
+                    t: w.t,
+                    sweep: w.sweep,
+                    force: w.force,
+                    torque: w.torque,
+                    tip: w.tip,
+                })
+                .collect();
+            if samples.is_empty() {
+                return Err(bad(
+                    path,
+                    super::topics::WRENCH,
+                    i,
+                    format!("no samples for sweep {i}, so no contact can be computed for it"),
+                ));
+            }
+            obs.contact = cfg
+                .contact_from_stream(&samples, radius)
+                .map_err(|e| bad(path, super::topics::WRENCH, i, e))?;
+        }
         if let Some(p) = &o.planned {
             let planned = sweep_of(path, i, p, radius)?;
             if planned != action.sweep {
