@@ -4,8 +4,8 @@
 use std::collections::HashMap;
 
 use ddafs_core::planning::{
-    expected_information_gain_grid, expected_information_gains, score, CandidateSet, GainConfig,
-    ImpactMethod, MotionCost, RewardTerms, RewardWeights,
+    expected_information_gain_grid, expected_information_gains, raw_terms, score, CandidateSet,
+    GainConfig, ImpactMethod, MotionCost, RewardTerms, RewardWeights,
 };
 use ddafs_core::{Bounds, Pose2, Sweep};
 use numpy::IntoPyArray;
@@ -168,21 +168,7 @@ fn reward_terms<'py>(
     let (terms, best) = py
         .detach(
             || -> ddafs_core::Result<(Vec<RewardTerms>, Option<usize>)> {
-                let gains = expected_information_gains(inner, &sw, &cfg)?;
-                let mut t: Vec<RewardTerms> = sw
-                    .iter()
-                    .zip(gains)
-                    .map(|(s, g)| RewardTerms {
-                        information: g.gain,
-                        motion: 0.0,
-                        computation: 0.0,
-                        motion_raw: motion.of(tip, s),
-                        computation_s: g.in_reach as f64 * per_element_ns * 1e-9,
-                        p_blocked: g.p_blocked,
-                        p_contact: g.p_contact,
-                        reward: 0.0,
-                    })
-                    .collect();
+                let mut t = raw_terms(inner, &sw, tip, &cfg, &motion, per_element_ns * 1e-9)?;
                 let best = score(&mut t, &w);
                 Ok((t, best))
             },

@@ -26,6 +26,24 @@ pub struct Cell {
     pub scenario: Scenario,
 }
 
+impl Cell {
+    /// Runs `base` in this cell instead of the preset's task: with the cell's particle
+    /// count, the paper's particle filter in `paper` cells, and `policy` (if given) as its
+    /// S2 policy; the cell's policy name follows the task's.
+    pub fn use_task(&mut self, base: &TaskSpec, policy: Option<&str>) -> Result<()> {
+        let mut t = base.clone();
+        t.set_particles(self.particles, self.mode == "paper")?;
+        if let Some(p) = policy {
+            t.set_policy(p)?;
+        }
+        if let Some(last) = t.subtasks.last() {
+            self.policy = last.policy.name().into();
+        }
+        self.task = t;
+        Ok(())
+    }
+}
+
 /// How many episodes, from which seed, on how many threads.
 #[derive(Clone, Copy, Debug)]
 pub struct CampaignConfig {
@@ -312,6 +330,24 @@ pub fn preset_cells(preset: &str, policy: &str) -> Result<Vec<Cell>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_task_file_replaces_a_cells_task_with_its_count_mode_and_policy() {
+        let mut cells = preset_cells("paper-fig8", "open-loop").unwrap();
+        let mut base = TaskSpec::paper_rectangle(100, false).unwrap();
+        base.name = "mine".into();
+        base.set_policy("info").unwrap();
+        for c in &mut cells {
+            c.use_task(&base, None).unwrap();
+            assert_eq!(c.task.name, "mine");
+            assert_eq!(c.policy, "info");
+            let paper = TaskSpec::paper_rectangle(c.particles, c.mode == "paper").unwrap();
+            assert_eq!(c.task.subtasks[1].estimator, paper.subtasks[1].estimator);
+        }
+        cells[0].use_task(&base, Some("open-loop")).unwrap();
+        assert_eq!(cells[0].policy, "open-loop");
+        assert!(cells[0].use_task(&base, Some("guess")).is_err());
+    }
 
     #[test]
     fn stats_have_median_p90_max_and_mean() {

@@ -623,16 +623,9 @@ fn trials(
         // to the paper's, and --policy (if given) replaces its S2 policy.
         let base = load_task(&p)?;
         for c in &mut cells {
-            let mut t = base.clone();
-            t.set_particles(c.cell.particles, c.cell.mode == "paper")
+            c.cell
+                .use_task(&base, policy_given)
                 .map_err(|e| e.to_string())?;
-            if let Some(p) = policy_given {
-                t.set_policy(p).map_err(|e| e.to_string())?;
-            }
-            if let Some(last) = t.subtasks.last() {
-                c.cell.policy = last.policy.name().into();
-            }
-            c.cell.task = t;
         }
     }
     let n = if preset == "paper-robot" {
@@ -705,16 +698,7 @@ fn campaign(
     if let Some(p) = task {
         let base = load_task(&p)?;
         for c in &mut cells {
-            let mut t = base.clone();
-            t.set_particles(c.particles, c.mode == "paper")
-                .map_err(|e| e.to_string())?;
-            if let Some(p) = policy_given {
-                t.set_policy(p).map_err(|e| e.to_string())?;
-            }
-            if let Some(last) = t.subtasks.last() {
-                c.policy = last.policy.name().into();
-            }
-            c.task = t;
+            c.use_task(&base, policy_given).map_err(|e| e.to_string())?;
         }
     }
     let total = (cells.len() * episodes) as u64;

@@ -265,6 +265,32 @@ impl ConvexPolygon {
     }
 }
 
+/// Signed distance from the object-frame point `(x, y)` to the convex polygon with these
+/// faces: the distance to its boundary outside, minus the depth inside. Outside, the nearest
+/// boundary point lies on a face the point sees (h > 0), so only those are measured.
+#[inline]
+pub(crate) fn signed_distance_to_faces(faces: &[Face], x: Real, y: Real) -> Real {
+    let mut max_h = Real::NEG_INFINITY;
+    let mut min_d2 = Real::INFINITY;
+    for f in faces {
+        let wx = x - f.a.x;
+        let wy = y - f.a.y;
+        let h = wx * f.normal.x + wy * f.normal.y;
+        max_h = max_h.max(h);
+        if h > 0.0 {
+            let t = (wx * f.direction.x + wy * f.direction.y).clamp(0.0, f.length);
+            let ex = wx - t * f.direction.x;
+            let ey = wy - t * f.direction.y;
+            min_d2 = min_d2.min(ex * ex + ey * ey);
+        }
+    }
+    if max_h <= 0.0 {
+        max_h
+    } else {
+        min_d2.sqrt()
+    }
+}
+
 /// Shoelace signed area (positive for counter-clockwise).
 pub(crate) fn signed_area(vs: &[Point2]) -> Real {
     let n = vs.len();
@@ -316,6 +342,16 @@ mod tests {
 
     fn p(x: f64, y: f64) -> Point2 {
         Point2::new(x, y)
+    }
+
+    #[test]
+    fn signed_distance_outside_inside_and_beyond_a_corner() {
+        let sd = |r: &ConvexPolygon, q: Point2| signed_distance_to_faces(r.faces(), q.x, q.y);
+        let r = ConvexPolygon::rectangle(0.2, 0.1).unwrap();
+        assert!((sd(&r, Point2::new(0.13, 0.0)) - 0.03).abs() < 1e-12);
+        assert!((sd(&r, Point2::new(0.0, 0.01)) + 0.04).abs() < 1e-12);
+        assert!((sd(&r, Point2::new(0.13, 0.09)) - 0.05).abs() < 1e-12);
+        assert_eq!(sd(&r, Point2::new(0.1, 0.0)), 0.0);
     }
 
     #[test]

@@ -5,6 +5,7 @@ use std::f64::consts::PI;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_finite, check_positive, DdafsError, Result};
+use crate::geometry::polygon::signed_distance_to_faces;
 use crate::geometry::ConvexPolygon;
 use crate::math::{wrap_angle_near, Point2, Pose2, Real, Vector2};
 
@@ -254,7 +255,7 @@ impl ContactModel {
             let dy = st.sy - y;
             let lx = cos_yaw * dx + sin_yaw * dy;
             let ly = -sin_yaw * dx + cos_yaw * dy;
-            let e = signed_distance(faces, lx, ly) - st.radius;
+            let e = signed_distance_to_faces(faces, lx, ly) - st.radius;
             best -= e * e * st.inv_2ss2;
         }
         // Squared distances beyond ~1e154 m overflow; keep the log form finite.
@@ -271,29 +272,6 @@ impl ContactModel {
     /// `P(C | q)`, the density of Eq. 15 for one pose.
     pub fn likelihood(&self, shape: &ConvexPolygon, pose: &Pose2, contact: &Contact) -> Real {
         self.log_likelihood(shape, pose, contact).exp()
-    }
-}
-
-/// Signed distance from the object-frame point `(lx, ly)` to a convex polygon given by its
-/// faces: the distance to the boundary outside, minus the depth inside.
-#[inline]
-fn signed_distance(faces: &[crate::geometry::Face], lx: Real, ly: Real) -> Real {
-    let mut max_h = Real::NEG_INFINITY;
-    let mut min_d2 = Real::INFINITY;
-    for f in faces {
-        let wx = lx - f.a.x;
-        let wy = ly - f.a.y;
-        let h = wx * f.normal.x + wy * f.normal.y;
-        max_h = max_h.max(h);
-        let t = (wx * f.direction.x + wy * f.direction.y).clamp(0.0, f.length);
-        let ex = wx - t * f.direction.x;
-        let ey = wy - t * f.direction.y;
-        min_d2 = min_d2.min(ex * ex + ey * ey);
-    }
-    if max_h <= 0.0 {
-        max_h
-    } else {
-        min_d2.sqrt()
     }
 }
 

@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{check_finite, DdafsError, Result};
-use crate::geometry::{Bounds, ConvexPolygon, Sweep};
+use crate::geometry::{Bounds, ConvexPolygon, Face, Sweep};
 use crate::math::{Point2, Pose2, Real, Vector2};
 
 /// How the candidate set is built around an estimate.
@@ -93,21 +93,12 @@ impl CandidateSet {
         table: Option<&Bounds>,
     ) -> Result<Vec<Candidate>> {
         self.validate()?;
-        let (s, c) = estimate.yaw.sin_cos();
-        let rot = |v: Vector2| Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y);
         let mut out = Vec::new();
         for (k, f) in shape.faces().iter().enumerate() {
-            let n = rot(f.normal);
-            let dir = rot(f.direction);
-            let mid = estimate.transform_point(&nalgebra::center(&f.a, &f.b));
             for &o in &self.offsets {
-                let aim = mid + dir * (o * f.length);
                 for &a in &self.angles {
-                    let (sa, ca) = a.sin_cos();
-                    // Inward normal turned by a.
-                    let inward = -n * ca + dir * sa;
-                    let mut start = aim - inward * ((self.standoff + radius) / ca);
-                    let mut end = aim + inward * self.depth;
+                    let (aim, mut start, mut end) =
+                        face_approach(estimate, f, o, a, self.standoff, self.depth, radius);
                     if let Some(t) = table {
                         if !t.contains(&aim) {
                             continue;
@@ -133,6 +124,32 @@ impl CandidateSet {
         }
         Ok(out)
     }
+}
+
+/// The approach to face `f` of the object at `estimate`: the aim point at `offset` of the
+/// face's length from its midpoint, and a sweep through it along the inward normal turned by
+/// `angle`, from `standoff` (plus the tip `radius`) outside the face to `depth` past it.
+/// Returns (aim, start, end).
+pub(crate) fn face_approach(
+    estimate: &Pose2,
+    f: &Face,
+    offset: Real,
+    angle: Real,
+    standoff: Real,
+    depth: Real,
+    radius: Real,
+) -> (Point2, Point2, Point2) {
+    let (s, c) = estimate.yaw.sin_cos();
+    let rot = |v: Vector2| Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y);
+    let n = rot(f.normal);
+    let dir = rot(f.direction);
+    let mid = estimate.transform_point(&nalgebra::center(&f.a, &f.b));
+    let aim = mid + dir * (offset * f.length);
+    let (sa, ca) = angle.sin_cos();
+    let inward = -n * ca + dir * sa;
+    let start = aim - inward * ((standoff + radius) / ca);
+    let end = aim + inward * depth;
+    (aim, start, end)
 }
 
 /// The segment from `a` (inside `t`) towards `b`, cut where it leaves `t`.

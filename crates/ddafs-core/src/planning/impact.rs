@@ -11,6 +11,7 @@
 use parry2d_f64::query::{cast_shapes, ShapeCastOptions};
 use parry2d_f64::shape::Ball;
 
+use crate::geometry::polygon::signed_distance_to_faces;
 use crate::geometry::{ConvexPolygon, Face, Sweep};
 use crate::math::{Real, Vector2};
 
@@ -113,25 +114,7 @@ impl PreparedSweep {
         let r = self.radius;
         // Blocked: the start disc touches the polygon (signed distance ≤ r); impossible
         // beyond ρ + r of the centre.
-        let mut max_h = Real::NEG_INFINITY;
-        let mut min_d2 = Real::INFINITY;
-        if ox * ox + oy * oy > self.block_reach2 {
-            max_h = Real::INFINITY;
-        } else {
-            for f in faces {
-                let wx = ox - f.a.x;
-                let wy = oy - f.a.y;
-                let h = wx * f.normal.x + wy * f.normal.y;
-                max_h = max_h.max(h);
-                if h > 0.0 {
-                    let t = (wx * f.direction.x + wy * f.direction.y).clamp(0.0, f.length);
-                    let ex = wx - t * f.direction.x;
-                    let ey = wy - t * f.direction.y;
-                    min_d2 = min_d2.min(ex * ex + ey * ey);
-                }
-            }
-        }
-        if max_h <= 0.0 || min_d2 <= r * r {
+        if ox * ox + oy * oy <= self.block_reach2 && signed_distance_to_faces(faces, ox, oy) <= r {
             return Impact::Blocked;
         }
         if self.length <= 0.0 {

@@ -16,8 +16,8 @@ use crate::error::{check_positive, DdafsError, Result};
 use crate::geometry::Bounds;
 use crate::math::{wrap_to_period, Point2, Pose2, Real};
 use crate::planning::candidates::{Candidate, CandidateSet};
-use crate::planning::info_gain::{expected_information_gains, subsample, GainConfig};
-use crate::planning::reward::{score, MotionCost, RewardTerms, RewardWeights};
+use crate::planning::info_gain::{subsample, GainConfig};
+use crate::planning::reward::{raw_terms, score, MotionCost, RewardTerms, RewardWeights};
 
 /// The information-driven policy's settings and state.
 #[derive(Clone, Debug, PartialEq)]
@@ -47,8 +47,8 @@ pub struct Choice {
     pub candidate: Candidate,
     /// Its reward terms.
     pub terms: RewardTerms,
-    /// Every candidate scored, in order, with its terms (dropped ones included, with
-    /// their `p_blocked` above the limit).
+    /// Every candidate, in order, with its terms: those kept scored among themselves, those
+    /// dropped for their `p_blocked` with a reward of −∞.
     pub scored: Vec<(Candidate, RewardTerms)>,
 }
 
@@ -93,23 +93,26 @@ impl InfoPolicy {
         candidates: &[Candidate],
         tip: Option<Point2>,
     ) -> Result<Vec<RewardTerms>> {
-        let sweeps: Vec<_> = candidates.iter().map(|c| c.sweep).collect();
-        let gains = expected_information_gains(belief, &sweeps, &self.gain)?;
-        let mut terms = Vec::with_capacity(candidates.len());
-        for (c, g) in candidates.iter().zip(gains) {
-            terms.push(RewardTerms {
-                information: g.gain,
-                motion: 0.0,
-                computation: 0.0,
-                motion_raw: self.motion.of(tip, &c.sweep),
-                computation_s: g.in_reach as Real * self.per_element_s,
-                p_blocked: g.p_blocked,
-                p_contact: g.p_contact,
-                reward: 0.0,
-            });
-        }
+        let mut terms = self.raw(belief, candidates, tip)?;
         score(&mut terms, &self.weights);
         Ok(terms)
+    }
+
+    fn raw(
+        &self,
+        belief: &ParticleBelief,
+        candidates: &[Candidate],
+        tip: Option<Point2>,
+    ) -> Result<Vec<RewardTerms>> {
+        let sweeps: Vec<_> = candidates.iter().map(|c| c.sweep).collect();
+        raw_terms(
+            belief,
+            &sweeps,
+            tip,
+            &self.gain,
+            &self.motion,
+            self.per_element_s,
+        )
     }
 
     /// The same policy building candidates around the mean and up to `modes` modes.
@@ -195,27 +198,32 @@ impl InfoPolicy {
                 reason: "every candidate sweep starts off the table".into(),
             });
         }
-        let all = self.evaluate(belief, &cands, tip)?;
+        let mut all = self.raw(belief, &cands, tip)?;
         let keep: Vec<usize> = (0..cands.len())
             .filter(|&i| all[i].p_blocked <= self.max_blocked)
             .collect();
-        let pick = if keep.is_empty() {
-            (0..cands.len())
+        let pool = if keep.is_empty() {
+            let least = (0..cands.len())
                 .min_by(|&a, &b| all[a].p_blocked.total_cmp(&all[b].p_blocked))
-                .expect("non-empty")
+                .expect("non-empty");
+            vec![least]
         } else {
-            // Score the kept ones among themselves.
-            let kept: Vec<Candidate> = keep.iter().map(|&i| cands[i]).collect();
-            let mut t: Vec<RewardTerms> = keep.iter().map(|&i| all[i]).collect();
-            let b = score(&mut t, &self.weights).expect("non-empty");
-            let i = keep[b];
-            debug_assert_eq!(kept[b], cands[i]);
-            i
+            keep
         };
-        let terms = all[pick];
+        // Eq. 1 among the candidates kept, normalised against the costliest of them; the
+        // dropped ones keep their unnormalised terms and no reward.
+        let mut t: Vec<RewardTerms> = pool.iter().map(|&i| all[i]).collect();
+        let b = score(&mut t, &self.weights).expect("non-empty");
+        for r in all.iter_mut() {
+            r.reward = Real::NEG_INFINITY;
+        }
+        for (k, &i) in pool.iter().enumerate() {
+            all[i] = t[k];
+        }
+        let pick = pool[b];
         Ok(Choice {
             candidate: cands[pick],
-            terms,
+            terms: all[pick],
             scored: cands.into_iter().zip(all).collect(),
         })
     }

@@ -25,4 +25,4 @@ pub use info_gain::{
 pub use info_policy::{Choice, InfoPolicy};
 pub use open_loop::OpenLoopPolicy;
 pub use raster::RasterPolicy;
-pub use reward::{score, MotionCost, RewardTerms, RewardWeights};
+pub use reward::{raw_terms, score, MotionCost, RewardTerms, RewardWeights};

@@ -2,7 +2,8 @@
 
 use crate::error::Result;
 use crate::geometry::{ConvexPolygon, Sweep};
-use crate::math::{Pose2, Real, Vector2};
+use crate::math::{Pose2, Real};
+use crate::planning::candidates::face_approach;
 
 /// Approaches the faces of the current best estimate in order (face 0, 1, 2, ...), each
 /// along its inward normal: from `standoff` outside the face's midpoint to `depth` past it.
@@ -35,14 +36,8 @@ impl OpenLoopPolicy {
     /// The sweep towards the current face of `shape` at the estimate `estimate`.
     pub fn plan(&self, shape: &ConvexPolygon, estimate: &Pose2, radius: Real) -> Result<Sweep> {
         let f = shape.faces()[self.face % shape.faces().len()];
-        let mid = estimate.transform_point(&nalgebra::center(&f.a, &f.b));
-        let (s, c) = estimate.yaw.sin_cos();
-        let n = Vector2::new(
-            c * f.normal.x - s * f.normal.y,
-            s * f.normal.x + c * f.normal.y,
-        );
-        let start = mid + n * (self.standoff * self.back_off + radius);
-        let end = mid - n * self.depth;
+        let standoff = self.standoff * self.back_off;
+        let (_, start, end) = face_approach(estimate, &f, 0.0, 0.0, standoff, self.depth, radius);
         Sweep::new(start, end, radius)
     }
 

@@ -136,6 +136,35 @@ pub struct RewardTerms {
     pub reward: Real,
 }
 
+/// The terms of Eq. 1 for `sweeps` before normalisation (`motion`, `computation` and
+/// `reward` left at 0 for [`score`]): the expected information gain of each (one pass over
+/// the particles, [`expected_information_gains`](super::expected_information_gains)), its
+/// motion from `tip`, and its update cost at `per_element_s` seconds per particle in reach.
+pub fn raw_terms(
+    belief: &crate::belief::ParticleBelief,
+    sweeps: &[Sweep],
+    tip: Option<Point2>,
+    gain: &super::GainConfig,
+    motion: &MotionCost,
+    per_element_s: Real,
+) -> Result<Vec<RewardTerms>> {
+    let gains = super::expected_information_gains(belief, sweeps, gain)?;
+    Ok(sweeps
+        .iter()
+        .zip(gains)
+        .map(|(s, g)| RewardTerms {
+            information: g.gain,
+            motion: 0.0,
+            computation: 0.0,
+            motion_raw: motion.of(tip, s),
+            computation_s: g.in_reach as Real * per_element_s,
+            p_blocked: g.p_blocked,
+            p_contact: g.p_contact,
+            reward: 0.0,
+        })
+        .collect())
+}
+
 /// Fills in the normalised costs and the rewards of `terms` in place, the reference action
 /// being the costliest candidate; returns the index of the best (the first on ties), or
 /// `None` for an empty set.
