@@ -42,6 +42,7 @@ fn the_paper_task_parses_and_round_trips() {
             vertex_normals,
             stop_sigma,
             resampling,
+            ..
         } => {
             assert!(!vertex_normals);
             assert_eq!(*stop_sigma, None);
@@ -72,6 +73,31 @@ fn bad_task_files_name_the_field() {
     assert!(e.contains("target_dofs") || e.contains("z"), "{e}");
     let e = err_of(&PAPER_RECTANGLE_TOML.replace("ess_threshold = 0.5", "ess_threshold = 1.5"));
     assert!(e.contains("ess_threshold"), "{e}");
+    // What the Localizer would not run as written is refused: a grid that would never hand
+    // off, and a third subtask.
+    let e = err_of(&PAPER_RECTANGLE_TOML.replacen(
+        "trigger = \"first-contact\"",
+        "trigger = \"converged\"",
+        1,
+    ));
+    assert!(
+        e.contains("subtasks[0].trigger") && e.contains("first-contact"),
+        "{e}"
+    );
+    let s2 = &PAPER_RECTANGLE_TOML[PAPER_RECTANGLE_TOML.rfind("[[subtasks]]").unwrap()..];
+    let e = err_of(&format!(
+        "{PAPER_RECTANGLE_TOML}\n{}",
+        s2.replace("\"S2\"", "\"S3\"")
+    ));
+    assert!(
+        e.contains("subtasks") && e.contains("holds 3 subtasks") && e.contains("at most two"),
+        "{e}"
+    );
+    let e = err_of(&PAPER_RECTANGLE_TOML.replace(
+        "handoff = \"contact\"",
+        "handoff = \"contact\", handoff_prior = \"everywhere\"",
+    ));
+    assert!(e.contains("everywhere") && e.contains("region"), "{e}");
     let e = err_of("name = 3");
     assert!(e.contains("name") || e.contains("string"), "{e}");
     // A spacing that does not fit the object is refused when the Localizer is built.

@@ -13,10 +13,7 @@ use crate::shapes::{PyContact, PyConvexPolygon, PySweep};
 use crate::task::{bounds, bounds_tuple, py_sweep, state_to_py, PyTaskSpec};
 
 fn sensor_name(s: SensorKind) -> &'static str {
-    match s {
-        SensorKind::Ideal => "ideal",
-        SensorKind::Arm(_) => "arm",
-    }
+    s.name()
 }
 
 /// The arm parameters given to `Scenario(...)`, each `None` for its default.
@@ -223,7 +220,7 @@ impl PyScenario {
     fn arm<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
         match &self.inner.sensor {
             SensorKind::Arm(c) => Ok(Some(arm_dict(py, c)?)),
-            SensorKind::Ideal => Ok(None),
+            SensorKind::Ideal(_) => Ok(None),
         }
     }
 

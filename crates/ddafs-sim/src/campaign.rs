@@ -278,26 +278,172 @@ pub fn summarise(cell: &Cell, records: &[EpisodeRecord]) -> CellSummary {
     }
 }
 
-/// The cells of a named preset: `paper-fig8` (1 m table) or `paper-fig9` (1 m and 2 m),
-/// each with 2000–16 000 particles in `paper` and `ddafs` modes. `task` overrides the
-/// paper's task (its particle count and mode are still set per cell).
-pub fn preset_cells(preset: &str, policy: &str) -> Result<Vec<Cell>> {
-    let tables: &[f64] = match preset {
-        "paper-fig8" => &[1.0],
-        "paper-fig9" => &[1.0, 2.0],
-        other => {
-            return Err(ddafs_core::DdafsError::InvalidArgument {
-                name: "preset",
-                reason: format!("unknown preset {other:?}; expected paper-fig8 or paper-fig9"),
-            })
+/// One row of the ablation: ddafs's task with one departure from the paper switched off.
+#[derive(Clone, Debug)]
+pub struct Ablation {
+    /// The row's name, used as the cell's mode (`--mode NAME` runs it alone).
+    pub name: &'static str,
+    /// What was switched off, as the task-file setting that does it.
+    pub setting: &'static str,
+    /// The task.
+    pub task: TaskSpec,
+}
+
+/// ddafs's task (`base`, in `ddafs` mode) with each departure from the paper switched off
+/// alone, through the task-file field that selects it, then all of them (`paper`, the
+/// paper's filter). The first row is `base` itself.
+pub fn ablations(base: &TaskSpec) -> Result<Vec<Ablation>> {
+    use ddafs_core::task::{EstimatorSpec, Handoff, HandoffPrior, NoContactSpec};
+    type Edit = fn(&mut TaskSpec);
+    fn particles(t: &mut TaskSpec, f: impl Fn(&mut EstimatorSpec)) {
+        for s in &mut t.subtasks {
+            if matches!(s.estimator, EstimatorSpec::Particles { .. }) {
+                f(&mut s.estimator);
+            }
         }
+    }
+    let rows: [(&'static str, &'static str, Edit); 9] = [
+        ("ddafs", "(all of ddafs's departures)", |_| {}),
+        ("no-contact-handoff", "handoff = \"grid\"", |t| {
+            particles(t, |e| {
+                if let EstimatorSpec::Particles { handoff, .. } = e {
+                    *handoff = Handoff::Grid;
+                }
+            })
+        }),
+        ("no-region-prior", "handoff_prior = \"support\"", |t| {
+            particles(t, |e| {
+                if let EstimatorSpec::Particles { handoff_prior, .. } = e {
+                    *handoff_prior = HandoffPrior::Support;
+                }
+            })
+        }),
+        (
+            "no-resampling",
+            "resampling = { ess_threshold = 0.0 }",
+            |t| {
+                particles(t, |e| {
+                    if let EstimatorSpec::Particles { resampling, .. } = e {
+                        resampling.ess_threshold = 0.0;
+                    }
+                })
+            },
+        ),
+        ("no-moves", "resampling = { move_steps = 0 }", |t| {
+            particles(t, |e| {
+                if let EstimatorSpec::Particles { resampling, .. } = e {
+                    resampling.move_steps = 0;
+                }
+            })
+        }),
+        ("linear-no-contact", "no_contact = \"linear\"", |t| {
+            particles(t, |e| {
+                if let EstimatorSpec::Particles { no_contact, .. } = e {
+                    *no_contact = NoContactSpec::Linear;
+                }
+            })
+        }),
+        ("no-vertex-normals", "vertex_normals = false", |t| {
+            particles(t, |e| {
+                if let EstimatorSpec::Particles { vertex_normals, .. } = e {
+                    *vertex_normals = false;
+                }
+            })
+        }),
+        ("no-stop-evidence", "stop_sigma absent", |t| {
+            particles(t, |e| {
+                if let EstimatorSpec::Particles { stop_sigma, .. } = e {
+                    *stop_sigma = None;
+                }
+            })
+        }),
+        (
+            "paper-stop-rule",
+            "stop = { sigmas = 1.0, min_contacts = 0, ... }",
+            |t| {
+                if let Some(s) = t.subtasks.last_mut() {
+                    s.stop.sigmas = 1.0;
+                    s.stop.min_contacts = 0;
+                }
+            },
+        ),
+    ];
+    let mut out = Vec::new();
+    for (name, setting, edit) in rows {
+        let mut task = base.clone();
+        edit(&mut task);
+        task.validate()?;
+        out.push(Ablation {
+            name,
+            setting,
+            task,
+        });
+    }
+    let mut paper = base.clone();
+    let n = match paper.subtasks.last().map(|s| &s.estimator) {
+        Some(EstimatorSpec::Particles { count, .. }) => *count,
+        _ => 16_000,
     };
+    paper.set_particles(n, true)?;
+    if let Some(s) = paper.subtasks.last_mut() {
+        s.stop.sigmas = 1.0;
+        s.stop.min_contacts = 0;
+    }
+    out.push(Ablation {
+        name: "paper",
+        setting: "all of the above (the paper's filter and stop rule)",
+        task: paper,
+    });
+    Ok(out)
+}
+
+/// The cells of a named preset: `paper-fig8` (1 m table) or `paper-fig9` (1 m and 2 m),
+/// each with 2000–16 000 particles in `paper` and `ddafs` modes; `ablation` (1 m table,
+/// 2000 and 16 000 particles), one cell per [`ablations`] row, named by its mode.
+pub fn preset_cells(preset: &str, policy: &str) -> Result<Vec<Cell>> {
     if policy != "open-loop" && policy != "info" {
         return Err(ddafs_core::DdafsError::InvalidArgument {
             name: "policy",
             reason: format!("unknown policy {policy:?}; available: open-loop, info"),
         });
     }
+    let tables: &[f64] = match preset {
+        "paper-fig8" => &[1.0],
+        "paper-fig9" => &[1.0, 2.0],
+        "ablation" => {
+            let mut cells = Vec::new();
+            for particles in [2000usize, 16000] {
+                let mut base = TaskSpec::paper_rectangle(particles, false)?;
+                base.set_policy(policy)?;
+                for a in ablations(&base)? {
+                    cells.push(Cell {
+                        table_m: 1.0,
+                        particles,
+                        mode: a.name.into(),
+                        policy: policy.into(),
+                        task: a.task,
+                        scenario: Scenario::paper(
+                            1.0,
+                            Pose2 {
+                                x: 0.5,
+                                y: 0.5,
+                                yaw: 0.0,
+                            },
+                        )?,
+                    });
+                }
+            }
+            return Ok(cells);
+        }
+        other => {
+            return Err(ddafs_core::DdafsError::InvalidArgument {
+                name: "preset",
+                reason: format!(
+                    "unknown preset {other:?}; expected paper-fig8, paper-fig9, ablation, paper-robot, paper-robot-random or robot-heldout"
+                ),
+            })
+        }
+    };
     let mut cells = Vec::new();
     for &table_m in tables {
         for &particles in &[2000usize, 4000, 8000, 16000] {

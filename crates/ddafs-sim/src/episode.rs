@@ -165,11 +165,12 @@ pub fn run_episode_observed(
     }
     let world = World::new(scenario.table, scenario.shape.clone(), scenario.pose)?;
     let mut robot: Box<dyn Robot> = match scenario.sensor {
-        SensorKind::Ideal => Box::new(IdealRobot::new(
+        SensorKind::Ideal(stop) => Box::new(IdealRobot::new(
             world,
             IdealSensor {
                 sigma_p: scenario.sigma_p,
                 sigma_n: scenario.sigma_n,
+                stop,
             },
             ChaCha8Rng::seed_from_u64(seed ^ 0x05EE_D0F5_E450_u64),
         )),

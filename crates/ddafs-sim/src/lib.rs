@@ -10,6 +10,7 @@ pub mod campaign;
 pub mod episode;
 pub mod ideal;
 pub mod record;
+pub mod request;
 pub mod robot;
 pub mod scenario;
 pub mod trials;
@@ -22,7 +23,7 @@ pub use episode::{
     run_episode, run_episode_observed, run_episode_with, EpisodeRecord, SweepRecord, SweepStep,
     WrenchSample,
 };
-pub use ideal::IdealSensor;
+pub use ideal::{IdealSensor, StopError};
 pub use robot::{IdealRobot, Robot};
 pub use scenario::{Scenario, SensorKind};
 pub use world::World;

@@ -21,9 +21,10 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use ddafs_core::{Bounds, ConvexPolygon, Point2, Pose2, TaskSpec};
 use ddafs_sim::arm::{sensing_errors, ArmConfig};
-use ddafs_sim::campaign::{preset_cells, run_campaign, CampaignConfig, CampaignSummary};
+use ddafs_sim::campaign::CampaignSummary;
 use ddafs_sim::record::{self, RecordOptions, ReplayOptions};
-use ddafs_sim::trials::{is_trial_preset, run_trials, trial_cells, trial_sensor, TrialSummary};
+use ddafs_sim::request::{CampaignOutcome, CampaignRequest};
+use ddafs_sim::trials::{is_trial_preset, TrialSummary};
 use ddafs_sim::{run_episode_with, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -591,117 +592,19 @@ fn print_trials(s: &TrialSummary) {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn trials(
-    preset: &str,
-    episodes: usize,
-    runs: usize,
-    sensor: Option<String>,
-    arm: &[String],
-    seed: u64,
-    threads: Option<usize>,
-    policy: Option<&str>,
-    task: Option<std::path::PathBuf>,
-    json: bool,
-) -> Result<(), String> {
-    let policy_given = policy;
-    let policy = policy.unwrap_or("open-loop");
-    let sensor = sensor.unwrap_or_else(|| {
-        if preset == "paper-robot" || preset == "paper-robot-random" {
-            "arm".into()
-        } else {
-            "both".into()
-        }
-    });
-    let sensors: Vec<&str> = match sensor.as_str() {
-        "both" => vec!["ideal", "arm"],
-        s => vec![s],
-    };
-    let mut cells = trial_cells(preset, policy, &sensors, arm).map_err(|e| e.to_string())?;
-    if let Some(p) = task {
-        // The task file replaces the preset's task; paper cells switch its particle filter
-        // to the paper's, and --policy (if given) replaces its S2 policy.
-        let base = load_task(&p)?;
-        for c in &mut cells {
-            c.cell
-                .use_task(&base, policy_given)
-                .map_err(|e| e.to_string())?;
-        }
-    }
-    let n = if preset == "paper-robot" {
-        9 * runs
-    } else {
-        episodes
-    };
-    let bar = ProgressBar::new((cells.len() * n) as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} episodes  {elapsed_precise} (eta {eta})",
-        )
-        .map_err(|e| e.to_string())?,
-    );
-    let summary = run_trials(preset, &cells, episodes, runs, seed, threads, &|| {
-        bar.inc(1)
-    })
-    .map_err(|e| e.to_string())?;
-    bar.finish_and_clear();
-    if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?
-        );
-    } else {
-        print_trials(&summary);
-    }
-    Ok(())
-}
-
-#[allow(clippy::too_many_arguments)]
+/// Runs `ddafs campaign` from its request: tables or JSON on stdout, histograms with `plot`.
 fn campaign(
-    preset: &str,
-    episodes: usize,
-    seed: u64,
-    threads: Option<usize>,
-    policy: Option<&str>,
-    task: Option<std::path::PathBuf>,
+    req: &CampaignRequest,
     json: bool,
-    particles: &[usize],
-    mode: Option<&str>,
-    sensor: Option<String>,
-    arm: &[String],
     plot: Option<std::path::PathBuf>,
 ) -> Result<(), String> {
-    let policy_given = policy;
-    let policy = policy.unwrap_or("open-loop");
-    let mut cells = preset_cells(preset, policy).map_err(|e| e.to_string())?;
-    if let Some(m) = mode {
-        if m != "paper" && m != "ddafs" {
-            return Err(format!("--mode {m:?}: expected paper or ddafs"));
-        }
-        cells.retain(|c| c.mode == m);
+    if plot.is_some() && is_trial_preset(&req.preset) {
+        return Err(format!(
+            "--plot applies to paper-fig8, paper-fig9 and ablation, not to preset {}",
+            req.preset
+        ));
     }
-    if !particles.is_empty() {
-        cells.retain(|c| particles.contains(&c.particles));
-        if cells.is_empty() {
-            return Err(format!(
-                "--particles {particles:?}: no cell of preset {preset} has these counts"
-            ));
-        }
-    }
-    if let Some(name) = sensor {
-        let kind = trial_sensor(&name, arm).map_err(|e| e.to_string())?;
-        for c in &mut cells {
-            c.scenario.sensor = kind;
-            c.scenario.validate().map_err(|e| e.to_string())?;
-        }
-    }
-    if let Some(p) = task {
-        let base = load_task(&p)?;
-        for c in &mut cells {
-            c.use_task(&base, policy_given).map_err(|e| e.to_string())?;
-        }
-    }
-    let total = (cells.len() * episodes) as u64;
+    let total = req.total_episodes().map_err(|e| e.to_string())? as u64;
     let bar = ProgressBar::new(total);
     bar.set_style(
         ProgressStyle::with_template(
@@ -709,25 +612,23 @@ fn campaign(
         )
         .map_err(|e| e.to_string())?,
     );
-    let cfg = CampaignConfig {
-        episodes,
-        seed,
-        threads,
-    };
-    let summary = run_campaign(preset, &cells, &cfg, &|| bar.inc(1)).map_err(|e| e.to_string())?;
+    let outcome = req.run(&|| bar.inc(1)).map_err(|e| e.to_string())?;
     bar.finish_and_clear();
     if json {
         println!(
             "{}",
-            serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?
+            serde_json::to_string_pretty(&outcome).map_err(|e| e.to_string())?
         );
     } else {
-        print_table(&summary);
+        match &outcome {
+            CampaignOutcome::Study(s) => print_table(s),
+            CampaignOutcome::Trials(t) => print_trials(t),
+        }
     }
-    if let Some(dir) = plot {
+    if let (Some(dir), CampaignOutcome::Study(summary)) = (plot, &outcome) {
         std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let p = dir.join("campaign_errors.png");
-        record::plot_campaign_histograms(&p, &summary).map_err(|e| e.to_string())?;
+        record::plot_campaign_histograms(&p, summary).map_err(|e| e.to_string())?;
         eprintln!("wrote {}", p.display());
     }
     Ok(())
@@ -805,37 +706,26 @@ fn main() -> ExitCode {
             particles,
             mode,
             plot,
-        } => {
-            if is_trial_preset(&preset) {
-                trials(
-                    &preset,
-                    episodes,
-                    runs,
-                    sensor,
-                    &arm,
-                    seed,
-                    threads,
-                    policy.as_deref(),
-                    task,
-                    json,
-                )
-            } else {
-                campaign(
-                    &preset,
-                    episodes,
-                    seed,
-                    threads,
-                    policy.as_deref(),
-                    task,
-                    json,
-                    &particles,
-                    mode.as_deref(),
-                    sensor,
-                    &arm,
-                    plot,
-                )
-            }
-        }
+        } => (|| {
+            let task = match task {
+                Some(p) => Some((p.display().to_string(), load_task(&p)?)),
+                None => None,
+            };
+            let req = CampaignRequest {
+                preset,
+                episodes,
+                runs,
+                seed,
+                threads,
+                policy,
+                task,
+                particles,
+                mode,
+                sensor,
+                arm,
+            };
+            campaign(&req, json, plot)
+        })(),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,26 +3,45 @@
 use ddafs_core::{Bounds, ConvexPolygon, DdafsError, Pose2, Result};
 
 use crate::arm::ArmConfig;
+use crate::ideal::StopError;
 
 /// Which sensor model executes the sweeps.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SensorKind {
-    /// The paper's ideal sensor: exact stops, Gaussian point and normal noise.
-    Ideal,
+    /// The paper's ideal sensor: Gaussian point and normal noise, stopping at the first
+    /// touch with the reported stop off by the [`StopError`] (`ideal`: the arm's stop error,
+    /// the default; `ideal-exact`: [`StopError::exact`], the paper's study).
+    Ideal(StopError),
     /// The guarded-motion arm with a wrist FT sensor ([`crate::arm`]); the scenario's
     /// `sigma_p`/`sigma_n` are unused, the contact noise is what the sensor produces.
     Arm(ArmConfig),
+}
+
+impl SensorKind {
+    /// The sensor's name as `FromStr` reads it: `ideal`, `ideal-exact` (or `ideal-custom` for
+    /// a stop error that is neither), `arm`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            SensorKind::Ideal(s) if s.is_exact() => "ideal-exact",
+            SensorKind::Ideal(s) if *s == StopError::default() => "ideal",
+            SensorKind::Ideal(_) => "ideal-custom",
+            SensorKind::Arm(_) => "arm",
+        }
+    }
 }
 
 impl std::str::FromStr for SensorKind {
     type Err = DdafsError;
     fn from_str(s: &str) -> Result<Self> {
         match s {
-            "ideal" => Ok(Self::Ideal),
+            "ideal" => Ok(Self::Ideal(StopError::default())),
+            "ideal-exact" => Ok(Self::Ideal(StopError::exact())),
             "arm" => Ok(Self::Arm(ArmConfig::default())),
             other => Err(DdafsError::InvalidArgument {
                 name: "sensor",
-                reason: format!("unknown sensor {other:?}; expected \"ideal\" or \"arm\""),
+                reason: format!(
+                    "unknown sensor {other:?}; expected \"ideal\", \"ideal-exact\" or \"arm\""
+                ),
             }),
         }
     }
@@ -57,7 +76,7 @@ impl Scenario {
             shape: ConvexPolygon::rectangle(0.25, 0.15)?,
             pose,
             table: Bounds::new(0.0, 0.0, table_m, table_m)?,
-            sensor: SensorKind::Ideal,
+            sensor: SensorKind::Ideal(StopError::default()),
             sigma_p: 0.005,
             sigma_n: 6f64.to_radians(),
             tip_radius: 0.0125,
@@ -78,8 +97,9 @@ impl Scenario {
             ddafs_core::error::check_positive(name, v)?;
         }
         Pose2::new(self.pose.x, self.pose.y, self.pose.yaw)?;
-        if let SensorKind::Arm(cfg) = &self.sensor {
-            cfg.validate_for(self.tip_radius, self.height)?;
+        match &self.sensor {
+            SensorKind::Arm(cfg) => cfg.validate_for(self.tip_radius, self.height)?,
+            SensorKind::Ideal(stop) => stop.validate()?,
         }
         for v in self.shape.vertices() {
             let w = self.pose.transform_point(v);

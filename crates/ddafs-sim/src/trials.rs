@@ -98,10 +98,7 @@ fn prism_scene(shape: ConvexPolygon, height: f64, sensor: SensorKind) -> Result<
 }
 
 fn sensor_name(k: &SensorKind) -> &'static str {
-    match k {
-        SensorKind::Ideal => "ideal",
-        SensorKind::Arm(_) => "arm",
-    }
+    k.name()
 }
 
 /// The task of the `paper-fig8` cell with 16 000 particles in `mode`, for `policy`: the

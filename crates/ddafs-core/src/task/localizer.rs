@@ -17,8 +17,8 @@ use crate::models::{ContactModel, DepthModel, NoContactModel};
 use crate::observation::{GuardedSweep, Observation};
 use crate::planning::{InfoPolicy, OpenLoopPolicy, RasterPolicy, RewardTerms};
 use crate::task::spec::{
-    DepthModelSpec, EstimatorSpec, Handoff, MotionSpec, NoContactSpec, PolicySpec, ResamplingSpec,
-    SubtaskSpec, TaskSpec, Trigger,
+    DepthModelSpec, EstimatorSpec, Handoff, HandoffPrior, MotionSpec, NoContactSpec, PolicySpec,
+    ResamplingSpec, SubtaskSpec, TaskSpec, Trigger,
 };
 
 /// The current estimate of the object's pose.
@@ -569,10 +569,12 @@ impl Localizer {
         let EstimatorSpec::Particles {
             count,
             handoff,
+            handoff_prior,
             no_contact,
             vertex_normals,
             stop_sigma,
             resampling,
+            ..
         } = sub.estimator
         else {
             return Err(DdafsError::InvalidArgument {
@@ -611,7 +613,11 @@ impl Localizer {
                     contact,
                     count,
                     model,
-                    GridPrior::Region,
+                    match handoff_prior {
+                        HandoffPrior::Region => GridPrior::Region,
+                        HandoffPrior::Support => GridPrior::Support,
+                        HandoffPrior::Posterior => GridPrior::Posterior,
+                    },
                     false,
                     &mut self.rng,
                 )

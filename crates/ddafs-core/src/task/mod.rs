@@ -5,7 +5,7 @@ pub mod spec;
 
 pub use localizer::{Estimate, Event, Localizer, SubtaskState};
 pub use spec::{
-    DepthModelSpec, Dof, EstimatorSpec, GeometricModel, Handoff, Length, MotionSpec, NoContactSpec,
-    PolicySpec, RelativeLength, ResamplingSpec, StopRule, SubtaskSpec, TaskSpec, Trigger,
-    PAPER_RECTANGLE_TOML,
+    DepthModelSpec, Dof, EstimatorSpec, GeometricModel, Handoff, HandoffPrior, Length, MotionSpec,
+    NoContactSpec, PolicySpec, RelativeLength, ResamplingSpec, StopRule, SubtaskSpec, TaskSpec,
+    Trigger, PAPER_RECTANGLE_TOML,
 };

@@ -104,6 +104,22 @@ pub enum Handoff {
     Contact,
 }
 
+/// What the contact hand-off ([`Handoff::Contact`]) takes from S1's grid as its prior over
+/// the particles' positions ([`GridPrior`](crate::belief::GridPrior)).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum HandoffPrior {
+    /// ddafs: the grid's region only; S1's sweeps near the contact then re-weigh the
+    /// particles with the exact polygon model.
+    #[default]
+    Region,
+    /// The nodes the grid has not ruled out (uniform over them): loses the true pose when
+    /// its cell's node was ruled out, which the paper's coarse spacing allows.
+    Support,
+    /// The grid posterior's density (the bounding-circle evidence).
+    Posterior,
+}
+
 /// The no-contact model of a particle subtask.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields)]
@@ -187,6 +203,9 @@ pub enum EstimatorSpec {
         /// How they are drawn at the hand-off.
         #[serde(default)]
         handoff: Handoff,
+        /// What the contact hand-off takes from the grid (ignored by the grid hand-off).
+        #[serde(default)]
+        handoff_prior: HandoffPrior,
         /// How a sweep without contact weighs them.
         #[serde(default)]
         no_contact: NoContactSpec,
@@ -544,6 +563,7 @@ impl TaskSpec {
                 vertex_normals,
                 stop_sigma,
                 resampling,
+                ..
             } = &mut s.estimator
             {
                 *count = particles;
@@ -587,6 +607,26 @@ impl TaskSpec {
             return Err(spec_error(
                 "subtasks",
                 "must hold at least one subtask".into(),
+            ));
+        }
+        // The Localizer runs a grid, optionally followed by one particle subtask that it
+        // enters on S1's first contact; refuse what it would not run as written.
+        if self.subtasks.len() > 2 {
+            return Err(spec_error(
+                "subtasks",
+                format!(
+                    "holds {} subtasks; the Localizer runs at most two (a grid, then particles)",
+                    self.subtasks.len()
+                ),
+            ));
+        }
+        if self.subtasks.len() == 2 && self.subtasks[0].trigger != Trigger::FirstContact {
+            return Err(spec_error(
+                "subtasks[0].trigger",
+                format!(
+                    "{:?}: the grid hands off to the particles on its first contact only; use \"first-contact\"",
+                    self.subtasks[0].trigger
+                ),
             ));
         }
         for (i, s) in self.subtasks.iter().enumerate() {

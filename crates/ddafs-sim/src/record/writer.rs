@@ -22,7 +22,7 @@ use foxglove::{
 use super::topics::*;
 use super::RecordError;
 use crate::episode::{run_episode_observed, EpisodeRecord, SweepStep};
-use crate::scenario::{Scenario, SensorKind};
+use crate::scenario::Scenario;
 
 /// How a recording is written.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -260,13 +260,7 @@ impl Recorder {
             seed,
             truth: Some([scenario.pose.x, scenario.pose.y, scenario.pose.yaw]),
             height: Some(scenario.height),
-            sensor: Some(
-                match scenario.sensor {
-                    SensorKind::Ideal => "ideal",
-                    SensorKind::Arm(_) => "arm",
-                }
-                .into(),
-            ),
+            sensor: Some(scenario.sensor.name().into()),
             max_cloud_points: Some(opts.max_cloud_points),
         };
         r.json(&r.ch.setup, &setup, 0);

@@ -1,0 +1,327 @@
+//! What `ddafs campaign` is asked to run, as a value: the CLI, `ddafs report` and tests run
+//! the same code from it, and it renders itself back as the command line that reproduces it.
+
+use ddafs_core::{DdafsError, Result, TaskSpec};
+use serde::Serialize;
+
+use crate::campaign::{preset_cells, run_campaign, CampaignConfig, CampaignSummary};
+use crate::trials::{is_trial_preset, run_trials, trial_cells, trial_sensor, TrialSummary};
+
+/// The arguments of one `ddafs campaign` run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CampaignRequest {
+    /// The preset: `paper-fig8`, `paper-fig9`, `ablation`, `paper-robot`,
+    /// `paper-robot-random` or `robot-heldout`.
+    pub preset: String,
+    /// Episodes per cell (`paper-robot`: ignored, 9 poses × `runs`).
+    pub episodes: usize,
+    /// Runs per pose (`paper-robot`).
+    pub runs: usize,
+    /// Base seed.
+    pub seed: u64,
+    /// Worker threads (`None`: one per core). Results do not depend on it.
+    pub threads: Option<usize>,
+    /// S2 policy (`open-loop` or `info`); the preset's (open-loop) or the task file's if
+    /// `None`.
+    pub policy: Option<String>,
+    /// A task replacing the preset's, with the path it was read from (for the command line).
+    pub task: Option<(String, TaskSpec)>,
+    /// Only the cells with these particle counts (simulation presets).
+    pub particles: Vec<usize>,
+    /// Only the cells of this mode (`paper` or `ddafs`; the ablation's rows by name).
+    pub mode: Option<String>,
+    /// The sensor (`ideal`, `ideal-exact`, `arm`, or `both` for the robot presets); the
+    /// preset's default if `None`.
+    pub sensor: Option<String>,
+    /// Arm settings, `key=value`.
+    pub arm: Vec<String>,
+}
+
+impl CampaignRequest {
+    /// A request for `preset` with the CLI's defaults: 100 episodes, 3 runs, seed 1.
+    pub fn new(preset: &str) -> Self {
+        Self {
+            preset: preset.into(),
+            episodes: 100,
+            runs: 3,
+            seed: 1,
+            threads: None,
+            policy: None,
+            task: None,
+            particles: Vec::new(),
+            mode: None,
+            sensor: None,
+            arm: Vec::new(),
+        }
+    }
+
+    /// The `ddafs campaign ...` command line that runs this request (without `--threads`,
+    /// which does not change the results).
+    pub fn command_line(&self) -> String {
+        let mut c = format!("ddafs campaign --preset {}", self.preset);
+        if self.preset == "paper-robot" {
+            if self.runs != 3 {
+                c += &format!(" --runs {}", self.runs);
+            }
+        } else if self.episodes != 100 {
+            c += &format!(" --episodes {}", self.episodes);
+        }
+        if self.seed != 1 {
+            c += &format!(" --seed {}", self.seed);
+        }
+        if let Some(p) = &self.policy {
+            c += &format!(" --policy {p}");
+        }
+        if let Some((path, _)) = &self.task {
+            c += &format!(" --task {path}");
+        }
+        if !self.particles.is_empty() {
+            let v: Vec<String> = self.particles.iter().map(|p| p.to_string()).collect();
+            c += &format!(" --particles {}", v.join(","));
+        }
+        if let Some(m) = &self.mode {
+            c += &format!(" --mode {m}");
+        }
+        if let Some(s) = &self.sensor {
+            c += &format!(" --sensor {s}");
+        }
+        for a in &self.arm {
+            c += &format!(" --arm {a}");
+        }
+        c
+    }
+
+    /// Runs the request. Errors name the bad argument: an unknown preset, policy, mode or
+    /// sensor; `--particles` on a robot preset or matching no cell; an invalid task.
+    pub fn run(&self, progress: &(dyn Fn() + Sync)) -> Result<CampaignOutcome> {
+        if is_trial_preset(&self.preset) {
+            self.run_trials(progress).map(CampaignOutcome::Trials)
+        } else {
+            self.run_study(progress).map(CampaignOutcome::Study)
+        }
+    }
+
+    /// The number of episodes the request runs (for progress bars).
+    pub fn total_episodes(&self) -> Result<usize> {
+        if is_trial_preset(&self.preset) {
+            let n = if self.preset == "paper-robot" {
+                9 * self.runs
+            } else {
+                self.episodes
+            };
+            Ok(self.trial_cells()?.len() * n)
+        } else {
+            Ok(self.study_cells()?.len() * self.episodes)
+        }
+    }
+
+    fn policy(&self) -> &str {
+        self.policy.as_deref().unwrap_or("open-loop")
+    }
+
+    fn study_cells(&self) -> Result<Vec<crate::campaign::Cell>> {
+        let mut cells = preset_cells(&self.preset, self.policy())?;
+        if let Some(m) = &self.mode {
+            let known: Vec<String> = cells.iter().map(|c| c.mode.clone()).collect();
+            cells.retain(|c| &c.mode == m);
+            if cells.is_empty() {
+                return Err(arg_error(
+                    "mode",
+                    format!(
+                        "{m:?} is not a mode of preset {}; its modes: {known:?}",
+                        self.preset
+                    ),
+                ));
+            }
+        }
+        if !self.particles.is_empty() {
+            cells.retain(|c| self.particles.contains(&c.particles));
+            if cells.is_empty() {
+                return Err(arg_error(
+                    "particles",
+                    format!(
+                        "{:?}: no cell of preset {} has these counts",
+                        self.particles, self.preset
+                    ),
+                ));
+            }
+        }
+        if let Some(name) = &self.sensor {
+            let kind = trial_sensor(name, &self.arm)?;
+            for c in &mut cells {
+                c.scenario.sensor = kind;
+                c.scenario.validate()?;
+            }
+        } else if !self.arm.is_empty() {
+            return Err(arg_error(
+                "arm",
+                format!(
+                    "arm settings need --sensor arm on preset {} (its sensor is the ideal one)",
+                    self.preset
+                ),
+            ));
+        }
+        if let Some((_, base)) = &self.task {
+            if self.preset == "ablation" {
+                return Err(arg_error(
+                    "task",
+                    "the ablation preset builds its own tasks from the paper's".into(),
+                ));
+            }
+            for c in &mut cells {
+                c.use_task(base, self.policy.as_deref())?;
+            }
+        }
+        Ok(cells)
+    }
+
+    fn run_study(&self, progress: &(dyn Fn() + Sync)) -> Result<CampaignSummary> {
+        let cells = self.study_cells()?;
+        let cfg = CampaignConfig {
+            episodes: self.episodes,
+            seed: self.seed,
+            threads: self.threads,
+        };
+        run_campaign(&self.preset, &cells, &cfg, progress)
+    }
+
+    fn trial_cells(&self) -> Result<Vec<crate::trials::TrialCell>> {
+        if !self.particles.is_empty() {
+            return Err(arg_error(
+                "particles",
+                format!(
+                    "preset {} runs 16 000 particles only; --particles applies to paper-fig8, paper-fig9 and ablation",
+                    self.preset
+                ),
+            ));
+        }
+        let sensor = self.sensor.clone().unwrap_or_else(|| {
+            if self.preset == "robot-heldout" {
+                "both".into()
+            } else {
+                "arm".into()
+            }
+        });
+        let sensors: Vec<&str> = match sensor.as_str() {
+            "both" => vec!["ideal", "arm"],
+            s => vec![s],
+        };
+        let mut cells = trial_cells(&self.preset, self.policy(), &sensors, &self.arm)?;
+        if let Some(m) = &self.mode {
+            let known: Vec<String> = cells.iter().map(|c| c.cell.mode.clone()).collect();
+            cells.retain(|c| &c.cell.mode == m);
+            if cells.is_empty() {
+                return Err(arg_error(
+                    "mode",
+                    format!(
+                        "{m:?} is not a mode of preset {}; its modes: {known:?}",
+                        self.preset
+                    ),
+                ));
+            }
+        }
+        if let Some((_, base)) = &self.task {
+            for c in &mut cells {
+                c.cell.use_task(base, self.policy.as_deref())?;
+            }
+        }
+        Ok(cells)
+    }
+
+    fn run_trials(&self, progress: &(dyn Fn() + Sync)) -> Result<TrialSummary> {
+        let cells = self.trial_cells()?;
+        run_trials(
+            &self.preset,
+            &cells,
+            self.episodes,
+            self.runs,
+            self.seed,
+            self.threads,
+            progress,
+        )
+    }
+}
+
+/// The result of a [`CampaignRequest`].
+#[derive(Clone, Debug, Serialize)]
+#[serde(untagged)]
+pub enum CampaignOutcome {
+    /// A simulation preset (`paper-fig8`, `paper-fig9`, `ablation`).
+    Study(CampaignSummary),
+    /// A robot-trial preset.
+    Trials(TrialSummary),
+}
+
+impl CampaignOutcome {
+    /// Every cell's summary with its label (the trial label and sensor, or the table, the
+    /// particle count and the mode), in order.
+    pub fn cells(&self) -> Vec<(String, &crate::campaign::CellSummary)> {
+        match self {
+            CampaignOutcome::Study(s) => s
+                .cells
+                .iter()
+                .map(|c| {
+                    (
+                        format!("{} m, {} particles, {}", c.table_m, c.particles, c.mode),
+                        c,
+                    )
+                })
+                .collect(),
+            CampaignOutcome::Trials(t) => t
+                .cells
+                .iter()
+                .map(|c| (format!("{}, {}", c.label, c.sensor), &c.summary))
+                .collect(),
+        }
+    }
+}
+
+fn arg_error(name: &'static str, reason: String) -> DdafsError {
+    DdafsError::InvalidArgument { name, reason }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn command_lines_reproduce_the_request() {
+        let mut r = CampaignRequest::new("paper-fig8");
+        assert_eq!(r.command_line(), "ddafs campaign --preset paper-fig8");
+        r.episodes = 30;
+        r.seed = 4;
+        r.particles = vec![2000, 4000];
+        r.mode = Some("ddafs".into());
+        r.sensor = Some("ideal-exact".into());
+        assert_eq!(
+            r.command_line(),
+            "ddafs campaign --preset paper-fig8 --episodes 30 --seed 4 --particles 2000,4000 --mode ddafs --sensor ideal-exact"
+        );
+        let mut t = CampaignRequest::new("paper-robot");
+        t.policy = Some("info".into());
+        t.arm = vec!["friction=0.5".into()];
+        assert_eq!(
+            t.command_line(),
+            "ddafs campaign --preset paper-robot --policy info --arm friction=0.5"
+        );
+    }
+
+    #[test]
+    fn arguments_a_preset_cannot_use_are_refused_by_name() {
+        let mut r = CampaignRequest::new("paper-robot");
+        r.particles = vec![2000];
+        let e = r.total_episodes().unwrap_err().to_string();
+        assert!(e.contains("particles") && e.contains("16 000"), "{e}");
+        let mut r = CampaignRequest::new("paper-fig8");
+        r.mode = Some("fast".into());
+        let e = r.total_episodes().unwrap_err().to_string();
+        assert!(e.contains("\"fast\"") && e.contains("ddafs"), "{e}");
+        let mut r = CampaignRequest::new("paper-fig8");
+        r.arm = vec!["friction=0.5".into()];
+        let e = r.total_episodes().unwrap_err().to_string();
+        assert!(e.contains("--sensor arm"), "{e}");
+        let mut r = CampaignRequest::new("paper-robot");
+        r.mode = Some("ddafs".into());
+        assert_eq!(r.total_episodes().unwrap(), 27);
+    }
+}
