@@ -10,6 +10,7 @@ pub mod campaign;
 pub mod episode;
 pub mod ideal;
 pub mod record;
+pub mod report;
 pub mod request;
 pub mod robot;
 pub mod scenario;

@@ -95,6 +95,24 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Regenerate the results tables (docs/results/*.md and .json, the README's headline)
+    /// from the commands that produce them, or check committed ones with --check.
+    Report {
+        /// Sections to run (comma-separated): regression, sensing, fig9, fig9-exact,
+        /// fig8-info, ablation, robot, robot-random, heldout; all if absent.
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// Directory of the result pages.
+        #[arg(long, default_value = "docs/results")]
+        out: std::path::PathBuf,
+        /// Re-run the sections (default: the cheap ones, regression and sensing) and
+        /// compare their figures with the committed JSON instead of writing anything.
+        #[arg(long)]
+        check: bool,
+        /// The README whose headline block is rewritten (after writing the sections).
+        #[arg(long, default_value = "README.md")]
+        readme: std::path::PathBuf,
+    },
     /// Re-run the estimator on the observations of an MCAP log and print the estimate.
     Replay {
         /// The log (a `ddafs demo --record` file, or a robot's log with /ddafs/observation).
@@ -592,6 +610,136 @@ fn print_trials(s: &TrialSummary) {
     }
 }
 
+/// The commit the report runs on (`git rev-parse`), marked when the tree has changes.
+fn commit_description() -> String {
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    match git(&["rev-parse", "--short=12", "HEAD"]) {
+        Some(c) => {
+            let dirty = git(&["status", "--porcelain", "--untracked-files=no"])
+                .is_some_and(|s| !s.is_empty());
+            if dirty {
+                format!("{c} (with uncommitted changes)")
+            } else {
+                c
+            }
+        }
+        None => "unknown (not a git checkout)".into(),
+    }
+}
+
+/// `ddafs report`: runs the sections, writes their pages and JSON and the README's
+/// headline, or with `check` compares them with the committed JSON.
+fn report(
+    only: &[String],
+    out: &std::path::Path,
+    check: bool,
+    readme: &std::path::Path,
+) -> Result<(), String> {
+    use ddafs_sim::report;
+    let ids: Vec<String> = if !only.is_empty() {
+        only.to_vec()
+    } else if check {
+        report::CHEAP_SECTIONS.iter().map(|s| s.to_string()).collect()
+    } else {
+        report::SECTIONS.iter().map(|s| s.to_string()).collect()
+    };
+    for id in &ids {
+        if !report::SECTIONS.contains(&id.as_str()) {
+            return Err(format!(
+                "--only {id:?}: unknown section; known: {}",
+                report::SECTIONS.join(", ")
+            ));
+        }
+    }
+    let machine = report::machine_description();
+    let commit = commit_description();
+    let mut failed = Vec::new();
+    for id in &ids {
+        let bar = ProgressBar::new_spinner();
+        bar.set_message(format!("section {id}"));
+        let mut s = report::run_section(id, &|| bar.inc(1)).map_err(|e| e.to_string())?;
+        bar.finish_and_clear();
+        s.machine = machine.clone();
+        s.commit = commit.clone();
+        let json_path = out.join(format!("{id}.json"));
+        if check {
+            let text = std::fs::read_to_string(&json_path)
+                .map_err(|e| format!("{}: {e}", json_path.display()))?;
+            let committed: report::Section = serde_json::from_str(&text)
+                .map_err(|e| format!("{}: {e}", json_path.display()))?;
+            let m = report::compare(&committed, &s);
+            if m.is_empty() {
+                println!(
+                    "{id}: {} figures match {} ({:.0} s)",
+                    s.figures.len(),
+                    json_path.display(),
+                    s.elapsed_s
+                );
+            } else {
+                println!("{id}: {} figures differ from {}:", m.len(), json_path.display());
+                for x in &m {
+                    println!("  {}: committed {:?}, now {:?}", x.figure, x.committed, x.now);
+                }
+                failed.push(id.clone());
+            }
+            continue;
+        }
+        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        let md_path = out.join(format!("{id}.md"));
+        std::fs::write(&md_path, report::markdown(&s))
+            .map_err(|e| format!("{}: {e}", md_path.display()))?;
+        let json = serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?;
+        std::fs::write(&json_path, json + "\n")
+            .map_err(|e| format!("{}: {e}", json_path.display()))?;
+        eprintln!("wrote {} ({:.0} s)", md_path.display(), s.elapsed_s);
+    }
+    if check {
+        if failed.is_empty() {
+            return Ok(());
+        }
+        return Err(format!(
+            "figures changed in {}; if the change is intended, regenerate with `ddafs report --only {}` and commit",
+            failed.join(", "),
+            failed.join(",")
+        ));
+    }
+    // The README's headline, from every section on disk (this run's and earlier ones).
+    let mut sections = std::collections::BTreeMap::new();
+    for id in report::SECTIONS {
+        let p = out.join(format!("{id}.json"));
+        if let Ok(text) = std::fs::read_to_string(&p) {
+            let s: report::Section =
+                serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+            sections.insert(id.to_string(), s);
+        }
+    }
+    let mut index = String::from("# Results
+
+Every table here is generated by `ddafs report` (`cargo run --release -p ddafs-sim --bin ddafs -- report`) from the commands it shows; nothing is copied by hand. `ddafs report --only ID` regenerates one page, `ddafs report --check` re-runs the cheap ones and compares them with the committed figures.\n\n");
+    for (id, s) in &sections {
+        index += &format!(
+            "- [{}]({id}.md) — commit {}, {:.0} s\n",
+            s.title, s.commit, s.elapsed_s
+        );
+    }
+    let ip = out.join("README.md");
+    std::fs::write(&ip, index).map_err(|e| format!("{}: {e}", ip.display()))?;
+    let text =
+        std::fs::read_to_string(readme).map_err(|e| format!("{}: {e}", readme.display()))?;
+    let new = report::splice_headline(&text, &report::headline(&sections))
+        .map_err(|e| format!("{}: {e}", readme.display()))?;
+    std::fs::write(readme, new).map_err(|e| format!("{}: {e}", readme.display()))?;
+    eprintln!("wrote {} and the headline of {}", ip.display(), readme.display());
+    Ok(())
+}
+
 /// Runs `ddafs campaign` from its request: tables or JSON on stdout, histograms with `plot`.
 fn campaign(
     req: &CampaignRequest,
@@ -692,6 +840,12 @@ fn main() -> ExitCode {
             json,
         ),
         Command::Plot { log, out } => plot(&log, &out),
+        Command::Report {
+            only,
+            out,
+            check,
+            readme,
+        } => report(&only, &out, check, &readme),
         Command::Campaign {
             preset,
             episodes,

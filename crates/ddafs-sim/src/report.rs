@@ -1,0 +1,908 @@
+//! `ddafs report`: every results table of the README and `docs/results/`, regenerated from
+//! the commands that produce it.
+//!
+//! Each [`Section`] runs one or more [`CampaignRequest`]s (or the arm's sensing statistics),
+//! and carries its table, the exact `ddafs` commands, and its deterministic figures
+//! (success counts, errors, sweep counts). Written out, a section is a Markdown page and a
+//! JSON file beside it with the figures, the commands, the machine and the commit.
+//! `ddafs report --check` re-runs sections and compares their figures with the committed
+//! JSON: campaigns are reproducible from their seeds on any thread count, so the figures
+//! must agree to floating-point noise ([`CHECK_RELATIVE_TOLERANCE`]); timings are shown but
+//! never checked.
+
+use std::collections::BTreeMap;
+
+use ddafs_core::{DdafsError, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::arm::{sensing_errors, ArmConfig};
+use crate::campaign::{ablations, CellSummary};
+use crate::request::{CampaignOutcome, CampaignRequest};
+
+/// Relative tolerance of `--check` on a figure (campaigns are deterministic; this absorbs
+/// the last bits of libm differences between machines).
+pub const CHECK_RELATIVE_TOLERANCE: f64 = 1e-6;
+
+/// Seeds of the robot-trial ranges (`paper-robot` on each).
+pub const ROBOT_SEEDS: std::ops::RangeInclusive<u64> = 1..=10;
+
+/// A Markdown table.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Table {
+    /// Column headings.
+    pub header: Vec<String>,
+    /// Rows of cells.
+    pub rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    /// The table as Markdown.
+    pub fn markdown(&self) -> String {
+        let mut s = format!("| {} |\n", self.header.join(" | "));
+        s += &format!("|{}\n", "---|".repeat(self.header.len()));
+        for r in &self.rows {
+            s += &format!("| {} |\n", r.join(" | "));
+        }
+        s
+    }
+}
+
+/// One regenerated table with what produced it.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Section {
+    /// Short name (`fig9`, `robot`, ...), the file name under `docs/results/`.
+    pub id: String,
+    /// Heading.
+    pub title: String,
+    /// What is measured, with which sensor settings.
+    pub intro: String,
+    /// The commands whose output the table is.
+    pub commands: Vec<String>,
+    /// The table.
+    pub table: Table,
+    /// The deterministic figures, by name (checked by `--check`).
+    pub figures: BTreeMap<String, f64>,
+    /// Wall time of the section on this machine, seconds.
+    pub elapsed_s: f64,
+    /// The machine it ran on.
+    #[serde(default)]
+    pub machine: String,
+    /// The commit it ran on.
+    #[serde(default)]
+    pub commit: String,
+}
+
+/// The sections `ddafs report` knows, in the order it runs them.
+pub const SECTIONS: &[&str] = &[
+    "regression",
+    "sensing",
+    "fig9",
+    "fig9-exact",
+    "fig8-info",
+    "ablation",
+    "robot",
+    "robot-random",
+    "heldout",
+];
+
+/// The sections cheap enough for CI's `ddafs report --check`.
+pub const CHEAP_SECTIONS: &[&str] = &["regression", "sensing"];
+
+fn err(reason: String) -> DdafsError {
+    DdafsError::InvalidArgument {
+        name: "report",
+        reason,
+    }
+}
+
+fn mm(v: f64) -> String {
+    format!("{:.2}", v * 1e3)
+}
+
+fn deg(v: f64) -> String {
+    format!("{:.2}", v.to_degrees())
+}
+
+/// The accuracy columns of a campaign cell.
+fn accuracy_cells(c: &CellSummary) -> Vec<String> {
+    vec![
+        format!("{}/{}", c.successes, c.episodes),
+        format!(
+            "{} / {} / {}",
+            mm(c.error_translation_m.median),
+            mm(c.error_translation_m.p90),
+            mm(c.error_translation_m.max)
+        ),
+        format!(
+            "{} / {}",
+            deg(c.error_yaw_rad.median),
+            deg(c.error_yaw_rad.p90)
+        ),
+        format!("{:.2}", c.s2_sweeps.mean),
+    ]
+}
+
+const ACCURACY_HEADER: [&str; 4] = [
+    "success",
+    "error median / p90 / max (mm)",
+    "yaw median / p90 (°)",
+    "S2 sweeps (mean)",
+];
+
+fn record_cell(figures: &mut BTreeMap<String, f64>, key: &str, c: &CellSummary) {
+    let mut put = |k: &str, v: f64| {
+        figures.insert(format!("{key}.{k}"), v);
+    };
+    put("successes", c.successes as f64);
+    put("episodes", c.episodes as f64);
+    put("found", c.found as f64);
+    put("error_median_mm", c.error_translation_m.median * 1e3);
+    put("error_p90_mm", c.error_translation_m.p90 * 1e3);
+    put("error_max_mm", c.error_translation_m.max * 1e3);
+    put("yaw_median_deg", c.error_yaw_rad.median.to_degrees());
+    put("yaw_p90_deg", c.error_yaw_rad.p90.to_degrees());
+    put("s2_sweeps_mean", c.s2_sweeps.mean);
+}
+
+fn run(req: &CampaignRequest, progress: &(dyn Fn() + Sync)) -> Result<CampaignOutcome> {
+    req.run(progress)
+}
+
+fn study(o: &CampaignOutcome) -> Result<&crate::campaign::CampaignSummary> {
+    match o {
+        CampaignOutcome::Study(s) => Ok(s),
+        CampaignOutcome::Trials(_) => Err(err("expected a simulation preset".into())),
+    }
+}
+
+fn trials(o: &CampaignOutcome) -> Result<&crate::trials::TrialSummary> {
+    match o {
+        CampaignOutcome::Trials(t) => Ok(t),
+        CampaignOutcome::Study(_) => Err(err("expected a robot preset".into())),
+    }
+}
+
+/// A Fig. 8/9-style section: one row per cell with accuracy and compute per sweep.
+fn study_section(
+    id: &str,
+    title: &str,
+    intro: &str,
+    req: CampaignRequest,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Section> {
+    let o = run(&req, progress)?;
+    let s = study(&o)?;
+    let mut header: Vec<String> = ["table", "particles", "mode"]
+        .iter()
+        .map(|h| h.to_string())
+        .collect();
+    header.extend(ACCURACY_HEADER.iter().map(|h| h.to_string()));
+    header.push("S2 ms/sweep median".into());
+    header.push("S1 ms/sweep median".into());
+    let mut table = Table {
+        header,
+        rows: Vec::new(),
+    };
+    let mut figures = BTreeMap::new();
+    for c in &s.cells {
+        let mut row = vec![
+            format!("{} m", c.table_m),
+            c.particles.to_string(),
+            c.mode.clone(),
+        ];
+        row.extend(accuracy_cells(c));
+        row.push(format!("{:.2}", c.sweep_compute_ms.median));
+        row.push(format!("{:.3}", c.s1_sweep_compute_ms.median));
+        table.rows.push(row);
+        record_cell(
+            &mut figures,
+            &format!("{}m.{}.{}", c.table_m, c.particles, c.mode),
+            c,
+        );
+    }
+    Ok(Section {
+        id: id.into(),
+        title: title.into(),
+        intro: intro.into(),
+        commands: vec![req.command_line()],
+        table,
+        figures,
+        elapsed_s: 0.0,
+        machine: String::new(),
+        commit: String::new(),
+    })
+}
+
+fn ablation_section(
+    id: &str,
+    title: &str,
+    intro: &str,
+    req: CampaignRequest,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Section> {
+    let base = ddafs_core::TaskSpec::paper_rectangle(2000, false)?;
+    let settings: BTreeMap<String, String> = ablations(&base)?
+        .into_iter()
+        .map(|a| (a.name.to_string(), a.setting.to_string()))
+        .collect();
+    let o = run(&req, progress)?;
+    let s = study(&o)?;
+    let mut header: Vec<String> = ["particles", "row", "what is switched off (task file)"]
+        .iter()
+        .map(|h| h.to_string())
+        .collect();
+    header.extend(ACCURACY_HEADER.iter().map(|h| h.to_string()));
+    header.push("S2 ms/sweep median".into());
+    let mut table = Table {
+        header,
+        rows: Vec::new(),
+    };
+    let mut figures = BTreeMap::new();
+    for c in &s.cells {
+        let mut row = vec![
+            c.particles.to_string(),
+            c.mode.clone(),
+            settings.get(&c.mode).cloned().unwrap_or_default(),
+        ];
+        row.extend(accuracy_cells(c));
+        row.push(format!("{:.2}", c.sweep_compute_ms.median));
+        table.rows.push(row);
+        record_cell(&mut figures, &format!("{}.{}", c.particles, c.mode), c);
+    }
+    Ok(Section {
+        id: id.into(),
+        title: title.into(),
+        intro: intro.into(),
+        commands: vec![req.command_line()],
+        table,
+        figures,
+        elapsed_s: 0.0,
+        machine: String::new(),
+        commit: String::new(),
+    })
+}
+
+/// A configuration of the robot trials: a label and how the request differs.
+struct RobotConfig {
+    label: &'static str,
+    sensor: Option<&'static str>,
+    arm: &'static [&'static str],
+    mode: &'static str,
+}
+
+const ROBOT_CONFIGS: &[RobotConfig] = &[
+    RobotConfig {
+        label: "arm at its defaults",
+        sensor: None,
+        arm: &[],
+        mode: "ddafs",
+    },
+    RobotConfig {
+        label: "arm at its defaults, the paper's filter",
+        sensor: None,
+        arm: &[],
+        mode: "paper",
+    },
+    RobotConfig {
+        label: "arm, friction μ = 0.5",
+        sensor: None,
+        arm: &["friction=0.5"],
+        mode: "ddafs",
+    },
+    RobotConfig {
+        label: "arm, kinematic error 3 mm",
+        sensor: None,
+        arm: &["kinematic_sigma=0.003"],
+        mode: "ddafs",
+    },
+    RobotConfig {
+        label: "ideal sensor (noisy stop)",
+        sensor: Some("ideal"),
+        arm: &[],
+        mode: "ddafs",
+    },
+];
+
+fn robot_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
+    let mut table = Table {
+        header: [
+            "sensor",
+            "mode",
+            "S2 policy",
+            "successes of 27, seeds 1–10",
+            "min / mean / max",
+            "total",
+            "mean S2 sweeps",
+        ]
+        .iter()
+        .map(|h| h.to_string())
+        .collect(),
+        rows: Vec::new(),
+    };
+    let mut figures = BTreeMap::new();
+    let mut commands = Vec::new();
+    for cfg in ROBOT_CONFIGS {
+        for policy in ["open-loop", "info"] {
+            let mut per_seed = Vec::new();
+            let mut sweeps = Vec::new();
+            let mut template = None;
+            for seed in ROBOT_SEEDS {
+                let mut req = CampaignRequest::new("paper-robot");
+                req.seed = seed;
+                req.policy = Some(policy.into());
+                req.sensor = cfg.sensor.map(|s| s.to_string());
+                req.arm = cfg.arm.iter().map(|s| s.to_string()).collect();
+                req.mode = Some(cfg.mode.into());
+                let o = run(&req, progress)?;
+                let t = trials(&o)?;
+                let c = t
+                    .cells
+                    .first()
+                    .ok_or_else(|| err("paper-robot ran no cell".into()))?;
+                per_seed.push(c.summary.successes);
+                sweeps.push(c.summary.s2_sweeps.mean);
+                figures.insert(
+                    format!("{}.{}.{}.seed{seed}.successes", cfg.label, cfg.mode, policy),
+                    c.summary.successes as f64,
+                );
+                if template.is_none() {
+                    let mut r = req.clone();
+                    r.seed = 0;
+                    template = Some(r.command_line().replace(" --seed 0", " --seed S"));
+                }
+            }
+            let n = per_seed.len() as f64;
+            let min = per_seed.iter().min().copied().unwrap_or(0);
+            let max = per_seed.iter().max().copied().unwrap_or(0);
+            let total: usize = per_seed.iter().sum();
+            table.rows.push(vec![
+                cfg.label.into(),
+                cfg.mode.into(),
+                policy.into(),
+                per_seed
+                    .iter()
+                    .map(|v| v.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                format!("{min} / {:.1} / {max}", total as f64 / n),
+                format!("{total}/{}", 27 * per_seed.len()),
+                format!("{:.2}", sweeps.iter().sum::<f64>() / n),
+            ]);
+            commands.push(format!(
+                "{}   (S = 1 … 10)",
+                template.unwrap_or_default()
+            ));
+        }
+    }
+    Ok(Section {
+        id: "robot".into(),
+        title: "The paper's robot trials over ten seeds".into(),
+        intro: "`paper-robot`: 0.5 × 0.8 m table, uncertainty 0.5 m × 0.8 m × 180°, the 0.18 × 0.10 × 0.10 m box, 16 000 particles, 9 poses (3 positions × 3 yaws drawn from the seed) × 3 runs = 27 episodes per seed; success within 5 mm and 5°. The arm: 1 kHz guarded motion, 50 N stop, wrist FT noise 1 N / 0.02 N·m, bias, μ = 0.1, kinematic error 1 mm per axis, unless the row says otherwise. The paper's Staubli RX90 got 23/27 (open-loop) and 25/27 (info-driven) in its single run.".into(),
+        commands,
+        table,
+        figures,
+        elapsed_s: 0.0,
+        machine: String::new(),
+        commit: String::new(),
+    })
+}
+
+fn trial_rows_section(
+    id: &str,
+    title: &str,
+    intro: &str,
+    requests: Vec<CampaignRequest>,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Section> {
+    let mut header: Vec<String> = ["object", "sensor", "mode", "S2 policy"]
+        .iter()
+        .map(|h| h.to_string())
+        .collect();
+    header.extend(ACCURACY_HEADER.iter().map(|h| h.to_string()));
+    let mut table = Table {
+        header,
+        rows: Vec::new(),
+    };
+    let mut figures = BTreeMap::new();
+    let mut commands = Vec::new();
+    for req in requests {
+        let o = run(&req, progress)?;
+        let t = trials(&o)?;
+        for c in &t.cells {
+            let mut row = vec![
+                c.label.clone(),
+                c.sensor.clone(),
+                c.summary.mode.clone(),
+                c.summary.policy.clone(),
+            ];
+            row.extend(accuracy_cells(&c.summary));
+            table.rows.push(row);
+            record_cell(
+                &mut figures,
+                &format!(
+                    "{}.{}.{}.{}",
+                    c.label, c.sensor, c.summary.mode, c.summary.policy
+                ),
+                &c.summary,
+            );
+        }
+        commands.push(req.command_line());
+    }
+    Ok(Section {
+        id: id.into(),
+        title: title.into(),
+        intro: intro.into(),
+        commands,
+        table,
+        figures,
+        elapsed_s: 0.0,
+        machine: String::new(),
+        commit: String::new(),
+    })
+}
+
+/// Arm settings of the sensing-statistics rows.
+const SENSING_ROWS: &[(&str, &[&str])] = &[
+    ("defaults", &[]),
+    ("friction 0", &["friction=0"]),
+    ("friction 0.5", &["friction=0.5"]),
+    ("line of action", &["line_of_action=1"]),
+    ("line of action, friction 0.5", &["line_of_action=1", "friction=0.5"]),
+    ("kinematic error 3 mm", &["kinematic_sigma=0.003"]),
+];
+
+fn sensing_section() -> Result<Section> {
+    let shape = ddafs_core::ConvexPolygon::rectangle(0.18, 0.10)?;
+    let mut table = Table {
+        header: [
+            "arm",
+            "contacts",
+            "point RMS per axis (mm)",
+            "point along the normal, mean ± sd (mm)",
+            "normal RMS / p90 (°)",
+            "edge contacts: vs nearest face (° RMS)",
+            "stop past the first touch (mm, mean)",
+        ]
+        .iter()
+        .map(|h| h.to_string())
+        .collect(),
+        rows: Vec::new(),
+    };
+    let mut figures = BTreeMap::new();
+    let mut commands = Vec::new();
+    for (label, settings) in SENSING_ROWS {
+        let mut cfg = ArmConfig::default();
+        let settings: Vec<String> = settings.iter().map(|s| s.to_string()).collect();
+        cfg.apply(&settings)?;
+        let s = sensing_errors(&cfg, &shape, 0.10, 0.0125, 2000, 1)?;
+        table.rows.push(vec![
+            (*label).into(),
+            s.contacts.to_string(),
+            mm(s.point_rms_per_axis),
+            format!("{:+.2} ± {:.2}", s.point_normal_mean * 1e3, s.point_normal_std * 1e3),
+            format!("{} / {}", deg(s.normal_rms), deg(s.normal_p90)),
+            format!("{} ({} contacts)", deg(s.edge_face_deviation_rms), s.edge_contacts),
+            mm(s.mean_stop_depth),
+        ]);
+        let mut put = |k: &str, v: f64| {
+            figures.insert(format!("{label}.{k}"), v);
+        };
+        put("contacts", s.contacts as f64);
+        put("point_rms_mm", s.point_rms_per_axis * 1e3);
+        put("point_normal_mean_mm", s.point_normal_mean * 1e3);
+        put("normal_rms_deg", s.normal_rms.to_degrees());
+        put("normal_p90_deg", s.normal_p90.to_degrees());
+        put("stop_depth_mm", s.mean_stop_depth * 1e3);
+        let mut c = "ddafs sensing-stats --contacts 2000".to_string();
+        for a in &settings {
+            c += &format!(" --arm {a}");
+        }
+        commands.push(c);
+    }
+    Ok(Section {
+        id: "sensing".into(),
+        title: "The arm's contact estimates against the truth".into(),
+        intro: "`ddafs sensing-stats`: 2000 random sweeps at a 0.18 × 0.10 × 0.10 m box (a random point on a random face, approach up to ±60° off the normal), seed 1; truth = the simulator's contact when the stop fired. The ideal sensor's default stop error (`StopError::default`, kinematic 1 mm per axis and 1.4 mm past the touch) is the 'stop past the first touch' of the defaults row and the arm's `kinematic_sigma`.".into(),
+        commands,
+        table,
+        figures,
+        elapsed_s: 0.0,
+        machine: String::new(),
+        commit: String::new(),
+    })
+}
+
+/// Runs one section by name. `progress` is called once per finished episode.
+pub fn run_section(id: &str, progress: &(dyn Fn() + Sync)) -> Result<Section> {
+    let t0 = std::time::Instant::now();
+    let mut s = match id {
+        "regression" => {
+            let mut req = CampaignRequest::new("ablation");
+            req.particles = vec![2000];
+            req.episodes = 30;
+            ablation_section(
+                id,
+                "Regression check: the ablation at 2000 particles, 30 episodes",
+                "The small campaign CI re-runs (`ddafs report --check`): each departure from the paper switched off alone, ideal sensor with its default (noisy) stop, 1 m table, σ_P = 5 mm, σ_n = 6°, open-loop S2.",
+                req,
+                progress,
+            )?
+        }
+        "sensing" => sensing_section()?,
+        "fig9" => study_section(
+            id,
+            "The paper's Fig. 8 / Fig. 9 study (ideal sensor, noisy stop)",
+            "0.25 × 0.15 m rectangle, 180° orientation uncertainty, the ideal sensor (σ_P = 5 mm per axis, σ_n = 6°) whose stop carries the arm's stop error (kinematic 1 mm per axis, 1.4 mm past the first touch: the default sensor `ideal`), open-loop S2, 100 episodes per cell, success within 5 mm and 5°. Compute is the estimator's wall time per sweep with two episodes running at once on the machine's two cores.",
+            CampaignRequest::new("paper-fig9"),
+            progress,
+        )?,
+        "fig9-exact" => {
+            let mut req = CampaignRequest::new("paper-fig9");
+            req.sensor = Some("ideal-exact".into());
+            study_section(
+                id,
+                "The same study with the paper's exact stop (ideal-exact)",
+                "As `fig9`, but the ideal sensor reports the exact first-touch position of every stop (`--sensor ideal-exact`), as the paper's Matlab study does. ddafs mode's stop-position evidence then reads a noise-free channel; these rows are labelled as such wherever they are cited.",
+                req,
+                progress,
+            )?
+        }
+        "fig8-info" => {
+            let mut req = CampaignRequest::new("paper-fig8");
+            req.policy = Some("info".into());
+            req.mode = Some("ddafs".into());
+            study_section(
+                id,
+                "Fig. 8 with the information-driven S2 policy",
+                "As `fig9` on the 1 m table (ideal sensor, noisy stop), ddafs mode, S2 choosing its sweeps by Eq. 1 (planning included in the compute).",
+                req,
+                progress,
+            )?
+        }
+        "ablation" => ablation_section(
+            id,
+            "Ablation: each departure from the paper switched off alone",
+            "`paper-fig8`'s scenes (1 m table, ideal sensor with its default noisy stop, open-loop S2, 100 episodes), ddafs's task with one departure switched off through its task-file field, then all of them (the paper's filter).",
+            CampaignRequest::new("ablation"),
+            progress,
+        )?,
+        "robot" => robot_section(progress)?,
+        "robot-random" => {
+            let reqs = ["open-loop", "info"]
+                .iter()
+                .map(|p| {
+                    let mut r = CampaignRequest::new("paper-robot-random");
+                    r.episodes = 200;
+                    r.policy = Some((*p).into());
+                    r
+                })
+                .collect();
+            trial_rows_section(
+                id,
+                "The robot box at 200 random poses",
+                "`paper-robot-random`: the paper-robot box and table at 200 random poses, the arm at its defaults, 16 000 particles, ddafs mode.",
+                reqs,
+                progress,
+            )?
+        }
+        "heldout" => {
+            let reqs = ["open-loop", "info"]
+                .iter()
+                .map(|p| {
+                    let mut r = CampaignRequest::new("robot-heldout");
+                    r.policy = Some((*p).into());
+                    r
+                })
+                .collect();
+            trial_rows_section(
+                id,
+                "Held-out prisms",
+                "`robot-heldout`: three boxes and a hexagonal prism the task was not tuned on, the robot table, 100 random poses per object (the same poses for both sensors), ddafs mode, the ideal sensor (noisy stop) and the arm at its defaults.",
+                reqs,
+                progress,
+            )?
+        }
+        other => {
+            return Err(err(format!(
+                "unknown section {other:?}; known: {}",
+                SECTIONS.join(", ")
+            )))
+        }
+    };
+    s.elapsed_s = t0.elapsed().as_secs_f64();
+    Ok(s)
+}
+
+/// A figure that `--check` found different from the committed one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mismatch {
+    /// The figure's name.
+    pub figure: String,
+    /// The committed value (`None`: not committed).
+    pub committed: Option<f64>,
+    /// The value now (`None`: no longer produced).
+    pub now: Option<f64>,
+}
+
+/// Compares a section's figures with the committed ones, within
+/// [`CHECK_RELATIVE_TOLERANCE`]; every figure on either side must be on the other.
+pub fn compare(committed: &Section, now: &Section) -> Vec<Mismatch> {
+    let mut out = Vec::new();
+    for (k, &a) in &committed.figures {
+        match now.figures.get(k) {
+            Some(&b) if (a - b).abs() <= CHECK_RELATIVE_TOLERANCE * a.abs().max(b.abs()).max(1e-9) => {}
+            b => out.push(Mismatch {
+                figure: k.clone(),
+                committed: Some(a),
+                now: b.copied(),
+            }),
+        }
+    }
+    for (k, &b) in &now.figures {
+        if !committed.figures.contains_key(k) {
+            out.push(Mismatch {
+                figure: k.clone(),
+                committed: None,
+                now: Some(b),
+            });
+        }
+    }
+    out
+}
+
+/// The section as a Markdown page: heading, what it measures, the commands, the table, and
+/// where and when it ran.
+pub fn markdown(s: &Section) -> String {
+    let mut m = format!("## {}\n\n{}\n\n", s.title, s.intro);
+    m += "Produced by:\n\n```sh\n";
+    for c in &s.commands {
+        m += c;
+        m += "\n";
+    }
+    m += "```\n\n";
+    m += &s.table.markdown();
+    m += &format!(
+        "\nGenerated by `ddafs report --only {}` on {}, commit {}, in {:.0} s. Accuracy figures are reproducible from the seeds on any thread count (`ddafs report --check --only {}` compares them with `{}.json`); compute times vary by about ±20% between runs on this machine.\n",
+        s.id, s.machine, s.commit, s.elapsed_s, s.id, s.id
+    );
+    m
+}
+
+/// The machine, read from `/proc` where it exists: CPU model, cores, memory.
+pub fn machine_description() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let mem = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("MemTotal"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map(|kb| format!(", {:.0} GiB", kb / 1024.0 / 1024.0))
+        .unwrap_or_default();
+    format!("{cores} × {cpu}{mem}")
+}
+
+/// The markers between which `ddafs report` rewrites the README's headline table.
+pub const HEADLINE_BEGIN: &str = "<!-- ddafs report: headline (generated; edit crates/ddafs-sim/src/report.rs) -->";
+/// The end marker of the headline block.
+pub const HEADLINE_END: &str = "<!-- /ddafs report -->";
+
+fn fig(sections: &BTreeMap<String, Section>, id: &str, key: &str) -> Option<f64> {
+    sections.get(id).and_then(|s| s.figures.get(key)).copied()
+}
+
+/// The README's headline table, from whichever of the `fig9`, `fig9-exact`, `robot` and
+/// `robot-random` sections are given; rows whose section is missing are left out.
+pub fn headline(sections: &BTreeMap<String, Section>) -> String {
+    let mut t = Table {
+        header: [
+            "study (details: docs/results/)",
+            "ddafs",
+            "the paper's filter",
+            "the paper reports",
+        ]
+        .iter()
+        .map(|h| h.to_string())
+        .collect(),
+        rows: Vec::new(),
+    };
+    let pct = |v: Option<f64>, n: Option<f64>| match (v, n) {
+        (Some(v), Some(n)) => format!("{v:.0}/{n:.0}"),
+        _ => "—".into(),
+    };
+    for (id, label) in [
+        ("fig9", "Fig. 8/9, 16 000 particles, ideal sensor (noisy stop), 1 m / 2 m table"),
+        ("fig9-exact", "the same, exact stop (`ideal-exact`, the paper's sensor)"),
+    ] {
+        if !sections.contains_key(id) {
+            continue;
+        }
+        let cell = |t: &str, mode: &str| {
+            let k = format!("{t}m.16000.{mode}");
+            pct(
+                fig(sections, id, &format!("{k}.successes")),
+                fig(sections, id, &format!("{k}.episodes")),
+            )
+        };
+        t.rows.push(vec![
+            format!("[{label}]({id}.md)"),
+            format!("{} / {}", cell("1", "ddafs"), cell("2", "ddafs")),
+            format!("{} / {}", cell("1", "paper"), cell("2", "paper")),
+            "errors \"within σ_P\"".into(),
+        ]);
+    }
+    if let Some(s) = sections.get("robot") {
+        for (label, policy, paper) in [
+            ("arm at its defaults", "open-loop", "23/27"),
+            ("arm at its defaults", "info", "25/27"),
+            ("arm, friction μ = 0.5", "open-loop", "—"),
+            ("arm, friction μ = 0.5", "info", "—"),
+            ("arm, kinematic error 3 mm", "open-loop", "—"),
+        ] {
+            let range = |mode: &str| {
+                let v: Vec<f64> = ROBOT_SEEDS
+                    .filter_map(|seed| {
+                        s.figures
+                            .get(&format!("{label}.{mode}.{policy}.seed{seed}.successes"))
+                            .copied()
+                    })
+                    .collect();
+                if v.is_empty() {
+                    return "—".to_string();
+                }
+                let min = v.iter().copied().fold(f64::INFINITY, f64::min);
+                let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let mean = v.iter().sum::<f64>() / v.len() as f64;
+                format!("{min:.0}–{max:.0} of 27 (mean {mean:.1})")
+            };
+            let paper_mode = if label == "arm at its defaults" {
+                let base = "arm at its defaults, the paper's filter";
+                let v: Vec<f64> = ROBOT_SEEDS
+                    .filter_map(|seed| {
+                        s.figures
+                            .get(&format!("{base}.paper.{policy}.seed{seed}.successes"))
+                            .copied()
+                    })
+                    .collect();
+                if v.is_empty() {
+                    "—".to_string()
+                } else {
+                    let min = v.iter().copied().fold(f64::INFINITY, f64::min);
+                    let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    format!("{min:.0}–{max:.0} of 27")
+                }
+            } else {
+                "—".to_string()
+            };
+            t.rows.push(vec![
+                format!("[robot trials, {label}, {policy}, seeds 1–10](robot.md)"),
+                range("ddafs"),
+                paper_mode,
+                paper.into(),
+            ]);
+        }
+    }
+    if let Some(s) = sections.get("robot-random") {
+        for policy in ["open-loop", "info"] {
+            let k = format!("box 0.18x0.10x0.10.arm.ddafs.{policy}");
+            t.rows.push(vec![
+                format!("[robot box, 200 random poses, arm, {policy}](robot-random.md)"),
+                pct(
+                    s.figures.get(&format!("{k}.successes")).copied(),
+                    s.figures.get(&format!("{k}.episodes")).copied(),
+                ),
+                "—".into(),
+                "—".into(),
+            ]);
+        }
+    }
+    let mut m = t.markdown();
+    m = m.replace("](", "](docs/results/");
+    m
+}
+
+/// Replaces the block between [`HEADLINE_BEGIN`] and [`HEADLINE_END`] in `readme` with
+/// `block`. Errors if the markers are missing.
+pub fn splice_headline(readme: &str, block: &str) -> Result<String> {
+    let a = readme
+        .find(HEADLINE_BEGIN)
+        .ok_or_else(|| err(format!("README has no line {HEADLINE_BEGIN:?}")))?;
+    let b = readme
+        .find(HEADLINE_END)
+        .filter(|&b| b > a)
+        .ok_or_else(|| err(format!("README has no line {HEADLINE_END:?} after the begin marker")))?;
+    Ok(format!(
+        "{}{HEADLINE_BEGIN}\n{block}{}",
+        &readme[..a],
+        &readme[b..]
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn section(figures: &[(&str, f64)]) -> Section {
+        Section {
+            id: "x".into(),
+            title: "t".into(),
+            intro: "i".into(),
+            commands: vec!["ddafs campaign --preset paper-fig8".into()],
+            table: Table {
+                header: vec!["a".into(), "b".into()],
+                rows: vec![vec!["1".into(), "2".into()]],
+            },
+            figures: figures.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+            elapsed_s: 1.0,
+            machine: "m".into(),
+            commit: "c".into(),
+        }
+    }
+
+    #[test]
+    fn compare_finds_changed_missing_and_new_figures() {
+        let a = section(&[("s", 27.0), ("e", 1.25), ("gone", 1.0)]);
+        let mut b = section(&[("s", 26.0), ("e", 1.25 * (1.0 + 1e-9)), ("new", 2.0)]);
+        let m = compare(&a, &b);
+        let names: Vec<&str> = m.iter().map(|x| x.figure.as_str()).collect();
+        assert_eq!(names, ["gone", "s", "new"]);
+        assert_eq!(m[1].committed, Some(27.0));
+        assert_eq!(m[1].now, Some(26.0));
+        b.figures = a.figures.clone();
+        assert!(compare(&a, &b).is_empty());
+    }
+
+    #[test]
+    fn sections_round_trip_through_json_and_render() {
+        let s = section(&[("s", 27.0)]);
+        let j = serde_json::to_string(&s).unwrap();
+        let back: Section = serde_json::from_str(&j).unwrap();
+        assert_eq!(back, s);
+        let md = markdown(&s);
+        assert!(md.contains("| a | b |\n|---|---|\n| 1 | 2 |"), "{md}");
+        assert!(md.contains("ddafs campaign --preset paper-fig8"));
+        assert!(md.contains("commit c"));
+    }
+
+    #[test]
+    fn the_headline_block_is_spliced_between_its_markers() {
+        let readme = format!("intro\n{HEADLINE_BEGIN}\nold table\n{HEADLINE_END}\nrest\n");
+        let out = splice_headline(&readme, "new table\n").unwrap();
+        assert_eq!(
+            out,
+            format!("intro\n{HEADLINE_BEGIN}\nnew table\n{HEADLINE_END}\nrest\n")
+        );
+        assert!(splice_headline("no markers", "x").is_err());
+        let mut sections = BTreeMap::new();
+        let mut f = section(&[
+            ("1m.16000.ddafs.successes", 95.0),
+            ("1m.16000.ddafs.episodes", 100.0),
+            ("2m.16000.ddafs.successes", 96.0),
+            ("2m.16000.ddafs.episodes", 100.0),
+        ]);
+        f.id = "fig9".into();
+        sections.insert("fig9".to_string(), f);
+        let h = headline(&sections);
+        assert!(h.contains("95/100 / 96/100"), "{h}");
+        assert!(h.contains("(docs/results/fig9.md)"), "{h}");
+    }
+
+    #[test]
+    fn unknown_sections_are_refused_by_name() {
+        let e = run_section("fig10", &|| {}).unwrap_err().to_string();
+        assert!(e.contains("\"fig10\"") && e.contains("ablation"), "{e}");
+    }
+}
