@@ -44,6 +44,13 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "cargo test --workspace"
 cargo test --workspace
 
+step "accuracy pinned near today's figures (release: cargo test --release -p ddafs-sim --test accuracy)"
+cargo test --release -p ddafs-sim --test accuracy
+
+step "ddafs report --check (re-run the cheap results tables, compare with docs/results/*.json)"
+cargo build --release -p ddafs-sim --bin ddafs
+./target/release/ddafs report --check
+
 step "maturin develop --release (build and install ddafs into the venv)"
 "$VENV/bin/maturin" develop --release
 

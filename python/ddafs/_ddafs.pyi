@@ -316,7 +316,9 @@ class Localizer:
 @final
 class Scenario:
     """A simulated scene: the object's shape and true pose (x, y, yaw), the table, and the
-    sensor ("ideal", or "arm": the 1 kHz guarded-motion arm with a wrist FT sensor, whose
+    sensor ("ideal": Gaussian point and normal noise, the reported stop off by the arm's stop
+    error, kinematic 1 mm per axis and 1.4 mm past the first touch; "ideal-exact": the
+    paper's exact stop; or "arm": the 1 kHz guarded-motion arm with a wrist FT sensor, whose
     keyword-only parameters default to None for the documented defaults). The whole object
     must lie on the table."""
 
@@ -350,6 +352,10 @@ class Scenario:
         record_wrenches: Optional[bool] = None,
         line_of_action: Optional[bool] = None,
     ) -> "Scenario": ...
+    @property
+    def stop_error(self) -> Optional[dict[str, float]]:
+        """The ideal sensor's stop error (kinematic_sigma, depth_mean, depth_sigma, metres;
+        all 0 for "ideal-exact"), else None."""
     @property
     def arm(self) -> Optional[dict[str, Union[float, int, bool, None]]]:
         """The arm's parameters (sensor "arm"), else None."""

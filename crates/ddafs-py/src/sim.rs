@@ -86,8 +86,10 @@ fn arm_dict<'py>(py: Python<'py>, c: &ArmConfig) -> PyResult<Bound<'py, PyDict>>
 }
 
 /// A simulation scenario: the object's shape and true pose (x, y, yaw), the table
-/// (x_min, y_min, x_max, y_max), and the simulated sensor ("ideal": exact stops, Gaussian
-/// point noise sigma_p in metres and normal noise sigma_n in radians; "arm": a 1 kHz
+/// (x_min, y_min, x_max, y_max), and the simulated sensor ("ideal": Gaussian point noise
+/// sigma_p in metres and normal noise sigma_n in radians, the reported stop off by the arm's
+/// stop error (kinematic 1 mm per axis, 1.4 mm past the first touch; see stop_error);
+/// "ideal-exact": the same with the paper's exact stop; "arm": a 1 kHz
 /// guarded-motion arm with a wrist force-torque sensor, whose keyword-only parameters
 /// threshold (50 N), stiffness (50 000 N/m), damping (100 N s/m), friction (0.1),
 /// force_noise (1 N), torque_noise (0.02 N m), force_bias (0.5 N), torque_bias
@@ -213,6 +215,22 @@ impl PyScenario {
     #[getter]
     fn sensor(&self) -> &'static str {
         sensor_name(self.inner.sensor)
+    }
+
+    /// The ideal sensor's stop error as a dict (kinematic_sigma, depth_mean, depth_sigma,
+    /// metres: all 0 for "ideal-exact"), else None.
+    #[getter]
+    fn stop_error<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        match &self.inner.sensor {
+            SensorKind::Ideal(s) => {
+                let d = PyDict::new(py);
+                d.set_item("kinematic_sigma", s.kinematic_sigma)?;
+                d.set_item("depth_mean", s.depth_mean)?;
+                d.set_item("depth_sigma", s.depth_sigma)?;
+                Ok(Some(d))
+            }
+            SensorKind::Arm(_) => Ok(None),
+        }
     }
 
     /// The arm's parameters as a dict (sensor "arm"), else None.

@@ -83,6 +83,7 @@ pub const SECTIONS: &[&str] = &[
     "robot",
     "robot-random",
     "heldout",
+    "speed",
 ];
 
 /// The sections cheap enough for CI's `ddafs report --check`.
@@ -512,10 +513,87 @@ fn sensing_section() -> Result<Section> {
     })
 }
 
-/// Runs one section by name. `progress` is called once per finished episode.
+fn duration(ns: f64) -> String {
+    if ns >= 1e6 {
+        format!("{:.2} ms", ns / 1e6)
+    } else if ns >= 1e3 {
+        format!("{:.1} µs", ns / 1e3)
+    } else {
+        format!("{ns:.0} ns")
+    }
+}
+
+/// The criterion medians found under `dir` (criterion's output, `target/criterion` after
+/// `cargo bench -p ddafs-benches`), one row per benchmark, sorted by id. Timings are not
+/// figures: `--check` never compares them.
+pub fn speed_section(dir: &std::path::Path) -> Result<Section> {
+    fn walk(d: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(d) else {
+            return;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                if p.file_name().is_some_and(|n| n == "new") {
+                    out.push(p);
+                } else if p.file_name().is_some_and(|n| n != "base" && n != "report") {
+                    walk(&p, out);
+                }
+            }
+        }
+    }
+    let mut dirs = Vec::new();
+    walk(dir, &mut dirs);
+    let mut rows = Vec::new();
+    for d in dirs {
+        let read = |f: &str| -> Option<serde_json::Value> {
+            serde_json::from_str(&std::fs::read_to_string(d.join(f)).ok()?).ok()
+        };
+        let (Some(b), Some(e)) = (read("benchmark.json"), read("estimates.json")) else {
+            continue;
+        };
+        let id = b["full_id"].as_str().unwrap_or("?").to_string();
+        let (Some(med), Some(lo), Some(hi)) = (
+            e["median"]["point_estimate"].as_f64(),
+            e["median"]["confidence_interval"]["lower_bound"].as_f64(),
+            e["median"]["confidence_interval"]["upper_bound"].as_f64(),
+        ) else {
+            continue;
+        };
+        rows.push(vec![id, duration(med), format!("{} – {}", duration(lo), duration(hi))]);
+    }
+    if rows.is_empty() {
+        return Err(err(format!(
+            "no criterion results under {}; run `cargo bench -p ddafs-benches` first",
+            dir.display()
+        )));
+    }
+    rows.sort();
+    Ok(Section {
+        id: "speed".into(),
+        title: "Speed: criterion medians per sweep".into(),
+        intro: "`cargo bench -p ddafs-benches` (release profile, criterion's defaults of the benches: warm-up, then the measurement time each bench sets); the median and its 95% confidence interval of each benchmark, read from criterion's output. Group names: `pf-update` (S2's particle update, Eq. 10–15, per sweep), `grid-update` (S1's grid, Eq. 5–9), `area-kernel` (Eq. 10 on 16 000 poses), `info-gain` (Eq. 2), `arm-sweep` (the simulated 1 kHz arm), `record` (MCAP). Repeated runs on this shared 2-core VM vary by about ±20%.".into(),
+        commands: vec![
+            "cargo bench -p ddafs-benches".into(),
+            "ddafs report --only speed".into(),
+        ],
+        table: Table {
+            header: vec!["benchmark".into(), "median".into(), "95% interval".into()],
+            rows,
+        },
+        figures: BTreeMap::new(),
+        elapsed_s: 0.0,
+        machine: String::new(),
+        commit: String::new(),
+    })
+}
+
+/// Runs one section by name. `progress` is called once per finished episode. The `speed`
+/// section reads criterion's output from `target/criterion` ([`speed_section`]).
 pub fn run_section(id: &str, progress: &(dyn Fn() + Sync)) -> Result<Section> {
     let t0 = std::time::Instant::now();
     let mut s = match id {
+        "speed" => speed_section(std::path::Path::new("target/criterion"))?,
         "regression" => {
             let mut req = CampaignRequest::new("ablation");
             req.particles = vec![2000];

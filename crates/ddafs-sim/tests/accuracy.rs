@@ -1,0 +1,102 @@
+//! Accuracy pinned near what the code achieves: the regression campaign of `ddafs report`
+//! (`ddafs campaign --preset ablation --particles 2000 --episodes 30`: the paper-fig8 scenes,
+//! the ideal sensor with its default noisy stop, open-loop S2).
+//!
+//! The thresholds sit just outside today's figures (in the comments), so that losing a
+//! departure from the paper, or accuracy in general, fails here; `ddafs report --check`
+//! additionally compares every figure of the same campaign with the committed
+//! `docs/results/regression.json` exactly.
+//!
+//! Release-only (`cargo test --release -p ddafs-sim --test accuracy`, run by
+//! `scripts/test-all.sh`): 300 episodes take about 10 s there and minutes in the dev profile.
+
+use ddafs_sim::campaign::CellSummary;
+use ddafs_sim::request::{CampaignOutcome, CampaignRequest};
+
+fn regression_cells() -> Vec<CellSummary> {
+    let mut req = CampaignRequest::new("ablation");
+    req.particles = vec![2000];
+    req.episodes = 30;
+    match req.run(&|| {}).unwrap() {
+        CampaignOutcome::Study(s) => s.cells,
+        CampaignOutcome::Trials(_) => unreachable!("ablation is a simulation preset"),
+    }
+}
+
+/// The bounds ddafs's full task must meet on the regression campaign.
+struct Bounds {
+    min_successes: usize,
+    max_median_mm: f64,
+    max_p90_mm: f64,
+    max_yaw_p90_deg: f64,
+}
+
+const DDAFS: Bounds = Bounds {
+    // Today: 29/30, median 1.90 mm, p90 3.27 mm, yaw p90 1.81°.
+    min_successes: 28,
+    max_median_mm: 2.3,
+    max_p90_mm: 4.0,
+    max_yaw_p90_deg: 2.3,
+};
+
+fn violations(c: &CellSummary, b: &Bounds) -> Vec<String> {
+    let mut v = Vec::new();
+    if c.successes < b.min_successes {
+        v.push(format!("successes {} < {}", c.successes, b.min_successes));
+    }
+    let med = c.error_translation_m.median * 1e3;
+    if med > b.max_median_mm {
+        v.push(format!("median {med:.2} mm > {}", b.max_median_mm));
+    }
+    let p90 = c.error_translation_m.p90 * 1e3;
+    if p90 > b.max_p90_mm {
+        v.push(format!("p90 {p90:.2} mm > {}", b.max_p90_mm));
+    }
+    let yaw = c.error_yaw_rad.p90.to_degrees();
+    if yaw > b.max_yaw_p90_deg {
+        v.push(format!("yaw p90 {yaw:.2}° > {}", b.max_yaw_p90_deg));
+    }
+    v
+}
+
+#[test]
+#[cfg_attr(debug_assertions, ignore = "release only: cargo test --release -p ddafs-sim --test accuracy")]
+fn ddafs_keeps_its_accuracy_and_each_departure_matters() {
+    let cells = regression_cells();
+    let get = |mode: &str| {
+        cells
+            .iter()
+            .find(|c| c.mode == mode)
+            .unwrap_or_else(|| panic!("no row {mode}"))
+    };
+    let full = get("ddafs");
+    let v = violations(full, &DDAFS);
+    assert!(v.is_empty(), "ddafs lost accuracy: {v:?}");
+    // Switching a departure off alone loses accuracy that this campaign resolves. The
+    // exponential no-contact model is not in the list: its gain (see the ablation table,
+    // 100 episodes) is below what 30 episodes resolve.
+    for mode in [
+        "no-contact-handoff", // today 16/30, p90 70.8 mm
+        "no-region-prior",    // 25/30, p90 22.3 mm
+        "no-resampling",      // 27/30, p90 5.0 mm
+        "no-moves",           // 26/30, yaw p90 3.85°
+        "no-vertex-normals",  // 28/30, p90 4.22 mm, yaw p90 2.97°
+        "no-stop-evidence",   // 27/30, median 2.94 mm
+        "paper-stop-rule",    // 25/30, p90 5.70 mm
+        "paper",              // 4/30
+    ] {
+        let c = get(mode);
+        assert!(
+            !violations(c, &DDAFS).is_empty(),
+            "{mode} meets ddafs's bounds: the departure no longer shows ({} successes, median {:.2} mm, p90 {:.2} mm, yaw p90 {:.2}°)",
+            c.successes,
+            c.error_translation_m.median * 1e3,
+            c.error_translation_m.p90 * 1e3,
+            c.error_yaw_rad.p90.to_degrees()
+        );
+    }
+    // The paper's filter as published stays far behind (today 4/30, median 8.9 mm).
+    let paper = get("paper");
+    assert!(paper.successes <= 10, "{}", paper.successes);
+    assert!(paper.error_translation_m.median > 0.005);
+}
