@@ -318,7 +318,15 @@ class Scenario:
     """A simulated scene: the object's shape and true pose (x, y, yaw), the table, and the
     sensor ("ideal", or "arm": the 1 kHz guarded-motion arm with a wrist FT sensor, whose
     keyword-only parameters default to None for the documented defaults). The whole object
-    must lie on the table."""
+    must lie on the table.
+
+    ``faults`` (sensor "arm" only) adds simulated force-torque faults: a profile name
+    (``"none"``, ``"harsh"``) or a dict of fault parameters (spike_rate, spike_magnitude,
+    spike_duration, drop_probability, drop_hold, stale_probability, force_drift,
+    torque_drift, force_walk, torque_walk, force_range, torque_range, burst_rate,
+    burst_duration, burst_sigma, late_stop_samples, late_stop_probability,
+    kinematic_sigma) with an optional ``"profile"`` key applied first. Unknown keys and
+    bad values raise DdafsError naming them. See docs/faults.md."""
 
     def __new__(
         cls,
@@ -349,6 +357,7 @@ class Scenario:
         max_line_distance: Optional[float] = None,
         record_wrenches: Optional[bool] = None,
         line_of_action: Optional[bool] = None,
+        faults: Union[str, dict[str, Union[float, int, bool, str, None]], None] = None,
     ) -> "Scenario": ...
     @property
     def arm(self) -> Optional[dict[str, Union[float, int, bool, None]]]:
@@ -361,6 +370,9 @@ class Scenario:
     def table(self) -> _Bounds: ...
     @property
     def sensor(self) -> str: ...
+    @property
+    def faults(self) -> Optional[dict[str, Union[float, int, bool, None]]]:
+        """The arm's fault parameters (sensor "arm"; all off unless set), else None."""
     @property
     def sigma_p(self) -> float: ...
     @property
@@ -425,6 +437,10 @@ class Episode:
     @property
     def wrenches(self) -> _F64Array:
         """The arm's FT stream, shape (N, 11): t, sweep, force (3), torque (3), tip (3)."""
+    @property
+    def faults(self) -> dict[str, int]:
+        """What the simulated faults did: spikes, drops, stale, saturated (samples),
+        bursts, late_stops, free_space_stops; all 0 without faults."""
 
 # ----------------------------------------------------------------------------- planning
 

@@ -127,7 +127,7 @@ def test_ideal_episode_has_no_wrenches_and_arm_parameters_are_checked():
         shape, TRUTH, table=TABLE, sensor="arm", friction=0.0, record_wrenches=False
     )
     assert quiet.arm["friction"] == 0.0 and quiet.arm["record_wrenches"] is False
-    assert quiet.arm["line_of_action"] is False
+    assert quiet.arm["line_of_action"] is True
     task = ddafs.TaskSpec.paper_rectangle(2000)
     assert ddafs.run_episode(task, quiet, 1).wrenches.shape == (0, 11)
     with pytest.raises(DdafsError, match="sensor=\"arm\""):

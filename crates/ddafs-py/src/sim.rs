@@ -2,6 +2,7 @@
 
 use ddafs_core::Pose2;
 use ddafs_sim::{ArmConfig, EpisodeRecord, Scenario, SensorKind, SweepRecord};
+use ddafs_sim::{FaultCounts, Faults};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -88,6 +89,78 @@ fn arm_dict<'py>(py: Python<'py>, c: &ArmConfig) -> PyResult<Bound<'py, PyDict>>
     Ok(d)
 }
 
+/// The `faults=` argument of `Scenario`: a profile name ("none", "harsh") or a dict of
+/// parameter names (`Faults::FIELDS`) to values, with an optional "profile" key applied
+/// first; `kinematic_sigma` may be None (no override).
+fn faults_from_py(obj: &Bound<'_, PyAny>) -> PyRes<Faults> {
+    if let Ok(name) = obj.extract::<String>() {
+        return Faults::profile(&name).map_err(to_py);
+    }
+    let Ok(d) = obj.cast::<PyDict>() else {
+        return Err(invalid(format!(
+            "faults must be a profile name (\"none\", \"harsh\") or a dict of fault parameters, got {}",
+            obj.get_type().name()?
+        )));
+    };
+    let mut f = Faults::none();
+    if let Some(p) = d.get_item("profile")? {
+        let name: String = p
+            .extract()
+            .map_err(|_| invalid(format!("faults[\"profile\"] must be a string, got {p}")))?;
+        f = Faults::profile(&name).map_err(to_py)?;
+    }
+    for (k, v) in d.iter() {
+        let key: String = k
+            .extract()
+            .map_err(|_| invalid(format!("faults keys must be strings, got {k}")))?;
+        if key == "profile" {
+            continue;
+        }
+        let value = if key == "kinematic_sigma" && v.is_none() {
+            0.0
+        } else {
+            v.extract::<f64>().map_err(|_| {
+                invalid(format!(
+                    "invalid faults.{key}: expected a number, got {}",
+                    v.repr().map(|r| r.to_string()).unwrap_or_default()
+                ))
+            })?
+        };
+        f.set(&key, value).map_err(to_py)?;
+    }
+    Ok(f)
+}
+
+/// The faults as a dict of their parameters (counts as ints, drop_hold a bool,
+/// kinematic_sigma None without an override).
+fn faults_dict<'py>(py: Python<'py>, f: &Faults) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in f.values() {
+        match k {
+            "spike_duration" | "burst_duration" | "late_stop_samples" => {
+                d.set_item(k, v as usize)?
+            }
+            "drop_hold" => d.set_item(k, f.drop_hold)?,
+            "kinematic_sigma" => d.set_item(k, f.kinematic_sigma)?,
+            _ => d.set_item(k, v)?,
+        }
+    }
+    Ok(d)
+}
+
+/// What fired, as a dict of counts.
+fn fault_counts_dict<'py>(py: Python<'py>, c: &FaultCounts) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("spikes", c.spikes)?;
+    d.set_item("drops", c.drops)?;
+    d.set_item("stale", c.stale)?;
+    d.set_item("saturated", c.saturated)?;
+    d.set_item("bursts", c.bursts)?;
+    d.set_item("late_stops", c.late_stops)?;
+    d.set_item("free_space_stops", c.free_space_stops)?;
+    Ok(d)
+}
+
 /// A simulation scenario: the object's shape and true pose (x, y, yaw), the table
 /// (x_min, y_min, x_max, y_max), and the simulated sensor ("ideal": exact stops, Gaussian
 /// point noise sigma_p in metres and normal noise sigma_n in radians; "arm": a 1 kHz
@@ -97,7 +170,14 @@ fn arm_dict<'py>(py: Python<'py>, c: &ArmConfig) -> PyResult<Bound<'py, PyDict>>
 /// (0.01 N m), speed (None: the task's), acceleration (1 m/s^2), control_rate (1000 Hz),
 /// sensor_offset (0.2 m), tip_height (0.05 m), kinematic_sigma (0.001 m),
 /// average_samples (5), max_line_distance (0.01 m), record_wrenches (True) and
-/// line_of_action (False: the frictionless contact estimate) default as shown). The whole object must lie on the table.
+/// line_of_action (True: the friction-aware line-of-action contact estimate; False: the
+/// frictionless one) default as shown). The whole object must lie on the table.
+/// With sensor "arm", `faults` adds simulated sensor faults: a profile name ("none",
+/// "harsh") or a dict of fault parameters (spike_rate, spike_magnitude, spike_duration,
+/// drop_probability, drop_hold, stale_probability, force_drift, torque_drift, force_walk,
+/// torque_walk, force_range, torque_range, burst_rate, burst_duration, burst_sigma,
+/// late_stop_samples, late_stop_probability, kinematic_sigma), optionally with a
+/// "profile" key applied first; see docs/faults.md.
 #[pyclass(name = "Scenario", module = "ddafs", frozen)]
 #[derive(Clone)]
 pub struct PyScenario {
@@ -107,7 +187,7 @@ pub struct PyScenario {
 #[pymethods]
 impl PyScenario {
     #[new]
-    #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1, *, threshold=None, stiffness=None, damping=None, friction=None, force_noise=None, torque_noise=None, force_bias=None, torque_bias=None, speed=None, acceleration=None, control_rate=None, sensor_offset=None, tip_height=None, kinematic_sigma=None, average_samples=None, max_line_distance=None, record_wrenches=None, line_of_action=None))]
+    #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1, *, threshold=None, stiffness=None, damping=None, friction=None, force_noise=None, torque_noise=None, force_bias=None, torque_bias=None, speed=None, acceleration=None, control_rate=None, sensor_offset=None, tip_height=None, kinematic_sigma=None, average_samples=None, max_line_distance=None, record_wrenches=None, line_of_action=None, faults=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         shape: &PyConvexPolygon,
@@ -136,6 +216,7 @@ impl PyScenario {
         max_line_distance: Option<f64>,
         record_wrenches: Option<bool>,
         line_of_action: Option<bool>,
+        faults: Option<&Bound<'_, PyAny>>,
     ) -> PyRes<Self> {
         let arm = ArmArgs {
             f: vec![
@@ -160,8 +241,19 @@ impl PyScenario {
             line_of_action,
         };
         let sensor: SensorKind = match sensor.parse().map_err(to_py)? {
-            SensorKind::Arm(_) => SensorKind::Arm(arm.config()?),
+            SensorKind::Arm(_) => {
+                let mut cfg = arm.config()?;
+                if let Some(f) = faults {
+                    cfg.faults = faults_from_py(f)?;
+                }
+                SensorKind::Arm(cfg)
+            }
             k => {
+                if faults.is_some() {
+                    return Err(invalid(format!(
+                        "faults need sensor=\"arm\", got sensor={sensor:?}"
+                    )));
+                }
                 if arm.any() {
                     return Err(invalid(format!(
                         "arm parameters (threshold, stiffness, ...) need sensor=\"arm\", got sensor={sensor:?}"
@@ -223,6 +315,16 @@ impl PyScenario {
     fn arm<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
         match &self.inner.sensor {
             SensorKind::Arm(c) => Ok(Some(arm_dict(py, c)?)),
+            SensorKind::Ideal => Ok(None),
+        }
+    }
+
+    /// The arm's simulated sensor faults as a dict of their parameters (sensor "arm"),
+    /// else None.
+    #[getter]
+    fn faults<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        match &self.inner.sensor {
+            SensorKind::Arm(c) => Ok(Some(faults_dict(py, &c.faults)?)),
             SensorKind::Ideal => Ok(None),
         }
     }
@@ -449,6 +551,14 @@ impl PyEpisode {
         PyArray1::from_vec(py, flat)
             .reshape([w.len(), 11])
             .map_err(|e| invalid(e.to_string()))
+    }
+
+    /// What the arm's simulated sensor faults did in the episode: counts of spikes,
+    /// drops, stale, saturated (samples), bursts, late_stops and free_space_stops (all 0
+    /// without faults and for the ideal sensor).
+    #[getter]
+    fn faults<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        fault_counts_dict(py, &self.inner.faults)
     }
 
     /// Every sweep, in order.

@@ -25,8 +25,17 @@
 //!   the configuration-dependent absolute accuracy of the arm and tool calibration) is in
 //!   the physics but not in what the controller knows.
 //!
-//! With `line_of_action`, the friction-aware
-//! [`ddafs_core::sensing::contact_from_wrench_on_line`] replaces the frictionless estimate.
+//! By default (`line_of_action`), the estimate is the friction-aware
+//! [`ddafs_core::sensing::contact_from_wrench_on_line`]: a sliding tip's friction tilts
+//! the force by up to atan μ, which the frictionless estimate takes for the normal; the
+//! line of action still passes through the contact. `line_of_action = false` gives the
+//! frictionless [`ddafs_core::sensing::contact_from_wrench`] (the paper's point-and-normal
+//! reading of the force) back. On `paper-robot` (open-loop, seeds 1–3) the line of action
+//! gives 27, 26, 27 of 27 against 27, 26, 26, and at μ = 0.5 27, 25, 27 against 0, 3, 3.
+//!
+//! `faults` ([`crate::faults::Faults`], none by default) corrupts the stream the controller
+//! receives (spikes, drops, stale samples, drift, saturation, bursts), delays the stop and
+//! can raise the kinematic error; [`ArmRobot::fault_counts`] says what fired.
 //!
 //! The observation's `travelled` ends where the controller believes the tip stopped, after
 //! the overshoot. A reading whose force line passes farther than `max_line_distance` from
@@ -45,6 +54,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 use crate::episode::WrenchSample;
+use crate::faults::{FaultCounts, FaultState, Faults};
 use crate::robot::Robot;
 use crate::world::World;
 
@@ -97,9 +107,13 @@ pub struct ArmConfig {
     /// to bound memory).
     pub record_wrenches: bool,
     /// Estimate the contact from the force's line of action
-    /// ([`ddafs_core::sensing::contact_from_wrench_on_line`], friction-aware) instead of
-    /// the frictionless model (default false).
+    /// ([`ddafs_core::sensing::contact_from_wrench_on_line`], friction-aware; default
+    /// true, the recommended model for a sliding tip) instead of the frictionless model
+    /// ([`ddafs_core::sensing::contact_from_wrench`], false).
     pub line_of_action: bool,
+    /// Sensor and stop-logic faults ([`Faults`]; default [`Faults::none`]). Set by name
+    /// with [`Faults::set`] (`--faults KEY=VALUE`), not [`ArmConfig::set`].
+    pub faults: Faults,
 }
 
 impl Default for ArmConfig {
@@ -122,7 +136,8 @@ impl Default for ArmConfig {
             average_samples: 5,
             max_line_distance: 0.01,
             record_wrenches: true,
-            line_of_action: false,
+            line_of_action: true,
+            faults: Faults::none(),
         }
     }
 }
@@ -166,7 +181,14 @@ impl ArmConfig {
                 reason: "must be at least 1, got 0".into(),
             });
         }
+        self.faults.validate()?;
         Ok(())
+    }
+
+    /// The kinematic error the arm applies: the faults' override
+    /// ([`Faults::kinematic_sigma`]) if set, else `kinematic_sigma`.
+    pub fn effective_kinematic_sigma(&self) -> f64 {
+        self.faults.kinematic_sigma.unwrap_or(self.kinematic_sigma)
     }
 
     /// The names [`ArmConfig::set`] takes, one per field.
@@ -347,6 +369,7 @@ pub struct ArmRobot {
     sweeps: usize,
     wrenches: Vec<WrenchSample>,
     last_truth: Option<(Point3<f64>, Vector3<f64>)>,
+    faults: FaultState,
 }
 
 fn gauss3(rng: &mut ChaCha8Rng, sigma: f64) -> Vector3<f64> {
@@ -367,6 +390,9 @@ impl ArmRobot {
         mut rng: ChaCha8Rng,
     ) -> Result<Self> {
         config.validate_for(tip_radius, height)?;
+        // The faults' streams split off the arm's before it draws anything; the arm's own
+        // draws are the same with or without faults.
+        let faults = FaultState::new(config.faults, &rng);
         let prism = Prism::new(world.shape(), height)?;
         let pose = world.pose();
         let radius_max = world
@@ -396,7 +422,13 @@ impl ArmRobot {
             sweeps: 0,
             wrenches: Vec::new(),
             last_truth: None,
+            faults,
         })
+    }
+
+    /// What the faults did so far in this arm's episode ([`Faults`]; all zero without).
+    pub fn fault_counts(&self) -> FaultCounts {
+        self.faults.counts()
     }
 
     /// The configuration.
@@ -477,10 +509,11 @@ impl Robot for ArmRobot {
         };
         let a = self.config.acceleration;
         let dt = 1.0 / self.config.control_rate;
-        let kin = if self.config.kinematic_sigma > 0.0 {
+        let kin_sigma = self.config.effective_kinematic_sigma();
+        let kin = if kin_sigma > 0.0 {
             let x: f64 = StandardNormal.sample(&mut self.rng);
             let y: f64 = StandardNormal.sample(&mut self.rng);
-            Vector3::new(x, y, 0.0) * self.config.kinematic_sigma
+            Vector3::new(x, y, 0.0) * kin_sigma
         } else {
             Vector3::zeros()
         };
@@ -506,6 +539,11 @@ impl Robot for ArmRobot {
         let mut v = 0.0_f64;
         let mut steps = 0usize;
         let mut fired: Option<(Wrench, Wrench, Point3<f64>)> = None;
+        let faulty = self.config.faults.any();
+        self.faults.start_sweep();
+        // A threshold crossing the stop acts on later (a late stop): the cycles left and
+        // the sample that crossed.
+        let mut pending: Option<(usize, Wrench)> = None;
         // A generous cap against a profile that never arrives (it always does).
         let cap = ((len / vmax + 4.0 * vmax / a + 1.0) * self.config.control_rate * 4.0) as usize
             + 10_000;
@@ -531,24 +569,48 @@ impl Robot for ArmRobot {
             let true_c = reported + kin;
             let vel = u * v;
             let touch = self.touch(&true_c, &vel, r);
-            let w = self.measure(touch.as_ref(), &true_c);
-            if self.config.record_wrenches {
-                self.wrenches.push(WrenchSample {
-                    t: self.elapsed + steps as f64 * dt,
-                    sweep: index,
-                    force: [w.force.x, w.force.y, w.force.z],
-                    torque: [w.torque.x, w.torque.y, w.torque.z],
-                    tip: [reported.x, reported.y, reported.z],
-                });
+            let t_now = self.elapsed + steps as f64 * dt;
+            let measured = self.measure(touch.as_ref(), &true_c);
+            // What the controller receives: the faults act on the stream (a skipped
+            // cycle gives nothing to record or check).
+            let received = if faulty {
+                self.faults.deliver(measured, t_now, dt)
+            } else {
+                Some(measured)
+            };
+            if let Some(w) = received {
+                if self.config.record_wrenches {
+                    self.wrenches.push(WrenchSample {
+                        t: t_now,
+                        sweep: index,
+                        force: [w.force.x, w.force.y, w.force.z],
+                        torque: [w.torque.x, w.torque.y, w.torque.z],
+                        tip: [reported.x, reported.y, reported.z],
+                    });
+                }
+                if recent.len() == window {
+                    recent.remove(0);
+                }
+                recent.push(w);
+                if fired.is_none() && pending.is_none() && w.force.norm() > self.config.threshold {
+                    let delay = if faulty { self.faults.stop_delay() } else { 0 };
+                    pending = Some((delay, w));
+                }
             }
-            if recent.len() == window {
-                recent.remove(0);
-            }
-            recent.push(w);
-            if fired.is_none() && w.force.norm() > self.config.threshold {
-                let mean = Wrench::mean(&recent).unwrap_or(w);
-                fired = Some((mean, w, reported));
-                self.last_truth = touch.map(|t| (t.witness, t.normal));
+            if fired.is_none() {
+                if let Some((left, crossing)) = pending {
+                    // The stop acts once the delay has run out, or when the motion ends.
+                    if left == 0 || arrived {
+                        let mean = Wrench::mean(&recent).unwrap_or(crossing);
+                        fired = Some((mean, crossing, reported));
+                        self.last_truth = touch.map(|t| (t.witness, t.normal));
+                        if touch.is_none() {
+                            self.faults.free_space_stop();
+                        }
+                    } else {
+                        pending = Some((left - 1, crossing));
+                    }
+                }
             }
             if arrived || (fired.is_some() && v <= 0.0) {
                 break;
@@ -572,6 +634,10 @@ impl Robot for ArmRobot {
 
     fn take_wrenches(&mut self) -> Vec<WrenchSample> {
         std::mem::take(&mut self.wrenches)
+    }
+
+    fn fault_counts(&self) -> FaultCounts {
+        ArmRobot::fault_counts(self)
     }
 }
 
@@ -988,6 +1054,7 @@ mod tests {
         // so the frictionless estimate of the normal, by atan μ.
         let cfg = ArmConfig {
             friction: 0.2,
+            line_of_action: false,
             ..quiet()
         };
         let mut a = arm(cfg, 0);
@@ -1151,10 +1218,19 @@ mod tests {
             "{}",
             s.point_rms_per_axis
         );
-        // The normal's error is the friction tilt, near the paper's σ_n = 6°.
+        // The line of action (the default) undoes the friction tilt: the normal's error is
+        // the noise's, well under the paper's σ_n = 6°.
         let deg = s.normal_rms.to_degrees();
-        assert!(deg > 4.0 && deg < 8.0, "{deg}");
+        assert!(deg > 0.5 && deg < 3.0, "{deg}");
         assert!(s.point_normal_mean < 0.0 && s.mean_stop_depth > 0.0);
+        // The frictionless estimate's normal error is the friction tilt, near σ_n = 6°.
+        let frictionless = ArmConfig {
+            line_of_action: false,
+            ..ArmConfig::default()
+        };
+        let f = sensing_errors(&frictionless, &shape, 0.1, 0.0125, 200, 1).unwrap();
+        let deg = f.normal_rms.to_degrees();
+        assert!(deg > 4.0 && deg < 8.0, "{deg}");
         // Edge contacts measure normals between the faces'.
         assert!(s.edge_contacts > 0 && s.edge_face_deviation_rms > 10f64.to_radians());
         // Without friction and noise the estimate is exact up to the stop's penetration (and

@@ -129,6 +129,9 @@ pub struct CellSummary {
     pub s1_sweep_compute_ms: Stats,
     /// The worst episodes by translation error (up to five), to rerun with `ddafs demo`.
     pub worst: Vec<EpisodeBrief>,
+    /// What the arm's simulated sensor faults did, summed over the episodes (all zero
+    /// without faults).
+    pub faults: crate::faults::FaultCounts,
     /// Every episode's (translation error m, yaw error rad), in episode order, for
     /// histograms (not serialised).
     #[serde(skip)]
@@ -275,6 +278,7 @@ pub fn summarise(cell: &Cell, records: &[EpisodeRecord]) -> CellSummary {
             .iter()
             .map(|r| [r.error_translation, r.error_yaw])
             .collect(),
+        faults: records.iter().map(|r| r.faults).sum(),
     }
 }
 

@@ -10,6 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::arm::ArmRobot;
+use crate::faults::FaultCounts;
 use crate::ideal::IdealSensor;
 use crate::robot::{IdealRobot, Robot};
 use crate::scenario::{Scenario, SensorKind};
@@ -81,6 +82,9 @@ pub struct EpisodeRecord {
     /// The simulated wrist wrench stream with the tip positions, at the control rate, when
     /// the sensor produces one (the arm); empty for the ideal sensor.
     pub wrenches: Vec<WrenchSample>,
+    /// What the arm's simulated sensor faults did in the episode
+    /// ([`crate::faults::Faults`]); all zero without faults and for the ideal sensor.
+    pub faults: FaultCounts,
 }
 
 /// One sample of the simulated wrist force-torque stream.
@@ -295,6 +299,7 @@ pub fn run_episode_observed(
         state: loc.subtask(),
         found,
         lost,
+        faults: robot.fault_counts(),
         wrenches: {
             wrenches.extend(robot.take_wrenches());
             wrenches

@@ -8,6 +8,7 @@
 pub mod arm;
 pub mod campaign;
 pub mod episode;
+pub mod faults;
 pub mod ideal;
 pub mod record;
 pub mod robot;
@@ -22,6 +23,7 @@ pub use episode::{
     run_episode, run_episode_observed, run_episode_with, EpisodeRecord, SweepRecord, SweepStep,
     WrenchSample,
 };
+pub use faults::{FaultCounts, Faults};
 pub use ideal::IdealSensor;
 pub use robot::{IdealRobot, Robot};
 pub use scenario::{Scenario, SensorKind};

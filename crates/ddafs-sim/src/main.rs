@@ -2,13 +2,13 @@
 //!
 //! ```text
 //! ddafs demo [--seed S] [--task FILE] [--particles N] [--paper] [--policy open-loop|info]
-//!            [--sensor ideal|arm] [--arm KEY=VALUE ...]
+//!            [--sensor ideal|arm] [--arm KEY=VALUE ...] [--faults harsh|KEY=VALUE ...]
 //! ddafs campaign --preset paper-fig8|paper-fig9 [--episodes N] [--seed S] [--threads T]
 //!                [--policy open-loop|info] [--task FILE] [--json] [--particles N,..] [--mode M]
 //!                [--sensor ideal|arm]
 //! ddafs campaign --preset paper-robot|paper-robot-random|robot-heldout [--runs R] [--episodes N] [--sensor ideal|arm|both]
-//!                [--policy open-loop|info]
-//! ddafs sensing-stats [--contacts N] [--seed S] [--json]
+//!                [--policy open-loop|info] [--arm KEY=VALUE ...] [--faults harsh|KEY=VALUE ...]
+//! ddafs sensing-stats [--contacts N] [--seed S] [--json] [--arm KEY=VALUE ...] [--faults ...]
 //!            [--record OUT.mcap] [--plot DIR]
 //! ddafs replay LOG.mcap [--task FILE] [--rectangle L W | --polygon X,Y,...] [--table X0 Y0 X1 Y1]
 //!              [--seed S] [--lenient] [--contacts-from-wrenches [--arm KEY=VALUE ...]] [--json]
@@ -68,6 +68,10 @@ enum Command {
         /// An arm parameter, key=value (repeatable), with `--sensor arm`.
         #[arg(long = "arm", value_name = "KEY=VALUE")]
         arm: Vec<String>,
+        /// Sensor faults of the arm (repeatable): a profile (`harsh`, `none`) or
+        /// key=value (e.g. `spike_rate=0.5`), applied in order; see docs/faults.md.
+        #[arg(long = "faults", value_name = "PROFILE|KEY=VALUE")]
+        faults: Vec<String>,
         /// Record the episode to this MCAP file (Foxglove's schemas; see README).
         #[arg(long, value_name = "OUT.mcap")]
         record: Option<std::path::PathBuf>,
@@ -84,6 +88,10 @@ enum Command {
         /// An arm parameter, key=value (repeatable).
         #[arg(long = "arm", value_name = "KEY=VALUE")]
         arm: Vec<String>,
+        /// Sensor faults of the arm (repeatable): a profile (`harsh`, `none`) or
+        /// key=value (e.g. `spike_rate=0.5`), applied in order; see docs/faults.md.
+        #[arg(long = "faults", value_name = "PROFILE|KEY=VALUE")]
+        faults: Vec<String>,
         /// Contacts to measure.
         #[arg(long, default_value_t = 2000)]
         contacts: usize,
@@ -163,6 +171,10 @@ enum Command {
         /// `ArmConfig` for the names and defaults.
         #[arg(long = "arm", value_name = "KEY=VALUE")]
         arm: Vec<String>,
+        /// Sensor faults of the arm (repeatable): a profile (`harsh`, `none`) or
+        /// key=value (e.g. `spike_rate=0.5`), applied in order; see docs/faults.md.
+        #[arg(long = "faults", value_name = "PROFILE|KEY=VALUE")]
+        faults: Vec<String>,
         /// Base seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -207,6 +219,7 @@ fn demo(
     pose: Option<Vec<f64>>,
     sensor: &str,
     arm: &[String],
+    faults: &[String],
     record_to: Option<std::path::PathBuf>,
     plot: Option<std::path::PathBuf>,
     abort_after: Option<usize>,
@@ -235,6 +248,13 @@ fn demo(
     } else if !arm.is_empty() {
         return Err("--arm needs --sensor arm".into());
     }
+    if !faults.is_empty() && !matches!(scenario.sensor, ddafs_sim::SensorKind::Arm(_)) {
+        return Err("--faults needs --sensor arm".into());
+    }
+    scenario
+        .sensor
+        .apply_faults(faults)
+        .map_err(|e| e.to_string())?;
     scenario.validate().map_err(|e| e.to_string())?;
     println!(
         "task {:?}: a 0.25 × 0.15 m rectangle on a {:.1} m table, truth ({:.4}, {:.4}, {:.1}°), seed {seed}, sensor {sensor}",
@@ -323,6 +343,9 @@ fn demo(
             t,
             peak
         );
+    }
+    if !rec.faults.is_empty() {
+        println!("faults   {}", fault_line(&rec.faults));
     }
     println!(
         "error    {:.2} mm, {:.2}°  -> {}  ({} sweeps, path {:.2} m, compute {:.1} ms)",
@@ -503,9 +526,16 @@ fn print_table(s: &CampaignSummary) {
     }
 }
 
-fn sensing_stats(arm: &[String], contacts: usize, seed: u64, json: bool) -> Result<(), String> {
+fn sensing_stats(
+    arm: &[String],
+    faults: &[String],
+    contacts: usize,
+    seed: u64,
+    json: bool,
+) -> Result<(), String> {
     let mut cfg = ArmConfig::default();
     cfg.apply(arm).map_err(|e| e.to_string())?;
+    cfg.faults.apply(faults).map_err(|e| e.to_string())?;
     let shape = ddafs_core::ConvexPolygon::rectangle(0.18, 0.10).map_err(|e| e.to_string())?;
     let s =
         sensing_errors(&cfg, &shape, 0.10, 0.0125, contacts, seed).map_err(|e| e.to_string())?;
@@ -517,8 +547,11 @@ fn sensing_stats(arm: &[String], contacts: usize, seed: u64, json: bool) -> Resu
         return Ok(());
     }
     println!(
-        "arm (threshold {} N, k {} N/m, μ {}, force noise {} N, kinematic σ {} mm), 0.18 × 0.10 × 0.10 m box, {} contacts (seed {seed})",
-        cfg.threshold, cfg.stiffness, cfg.friction, cfg.force_noise, cfg.kinematic_sigma * 1e3, s.contacts
+        "arm (threshold {} N, k {} N/m, μ {}, force noise {} N, kinematic σ {} mm, {} estimate{}), 0.18 × 0.10 × 0.10 m box, {} contacts (seed {seed})",
+        cfg.threshold, cfg.stiffness, cfg.friction, cfg.force_noise, cfg.effective_kinematic_sigma() * 1e3,
+        if cfg.line_of_action { "line-of-action" } else { "frictionless" },
+        if cfg.faults.any() { ", with faults" } else { "" },
+        s.contacts
     );
     println!(
         "point  RMS per axis {:.2} mm; along the normal mean {:+.2} mm, std {:.2} mm",
@@ -589,6 +622,23 @@ fn print_trials(s: &TrialSummary) {
             m.s2_sweeps.mean
         );
     }
+    for c in s.cells.iter().filter(|c| !c.summary.faults.is_empty()) {
+        println!(
+            "faults {} {} {}: {}",
+            c.label,
+            c.summary.mode,
+            c.sensor,
+            fault_line(&c.summary.faults)
+        );
+    }
+}
+
+/// The fault counts on one line.
+fn fault_line(f: &ddafs_sim::FaultCounts) -> String {
+    format!(
+        "{} spikes, {} drops, {} stale, {} saturated samples, {} bursts, {} late stops, {} free-space stops",
+        f.spikes, f.drops, f.stale, f.saturated, f.bursts, f.late_stops, f.free_space_stops
+    )
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -598,6 +648,7 @@ fn trials(
     runs: usize,
     sensor: Option<String>,
     arm: &[String],
+    faults: &[String],
     seed: u64,
     threads: Option<usize>,
     policy: Option<&str>,
@@ -618,6 +669,23 @@ fn trials(
         s => vec![s],
     };
     let mut cells = trial_cells(preset, policy, &sensors, arm).map_err(|e| e.to_string())?;
+    if !faults.is_empty() {
+        // The faults go to the arm's cells; an ideal sensor has none.
+        let mut arm_cells = 0;
+        for c in &mut cells {
+            if let ddafs_sim::SensorKind::Arm(_) = c.cell.scenario.sensor {
+                c.cell
+                    .scenario
+                    .sensor
+                    .apply_faults(faults)
+                    .map_err(|e| e.to_string())?;
+                arm_cells += 1;
+            }
+        }
+        if arm_cells == 0 {
+            return Err("--faults needs the arm sensor (--sensor arm or both)".into());
+        }
+    }
     if let Some(p) = task {
         // The task file replaces the preset's task; paper cells switch its particle filter
         // to the paper's, and --policy (if given) replaces its S2 policy.
@@ -669,6 +737,7 @@ fn campaign(
     mode: Option<&str>,
     sensor: Option<String>,
     arm: &[String],
+    faults: &[String],
     plot: Option<std::path::PathBuf>,
 ) -> Result<(), String> {
     let policy_given = policy;
@@ -688,8 +757,12 @@ fn campaign(
             ));
         }
     }
+    if !faults.is_empty() && sensor.as_deref() != Some("arm") {
+        return Err("--faults needs --sensor arm".into());
+    }
     if let Some(name) = sensor {
-        let kind = trial_sensor(&name, arm).map_err(|e| e.to_string())?;
+        let mut kind = trial_sensor(&name, arm).map_err(|e| e.to_string())?;
+        kind.apply_faults(faults).map_err(|e| e.to_string())?;
         for c in &mut cells {
             c.scenario.sensor = kind;
             c.scenario.validate().map_err(|e| e.to_string())?;
@@ -745,6 +818,7 @@ fn main() -> ExitCode {
             pose,
             sensor,
             arm,
+            faults,
             record,
             plot,
             abort_after,
@@ -757,16 +831,18 @@ fn main() -> ExitCode {
             pose,
             &sensor,
             &arm,
+            &faults,
             record,
             plot,
             abort_after,
         ),
         Command::SensingStats {
             arm,
+            faults,
             contacts,
             seed,
             json,
-        } => sensing_stats(&arm, contacts, seed, json),
+        } => sensing_stats(&arm, &faults, contacts, seed, json),
         Command::Replay {
             log,
             task,
@@ -797,6 +873,7 @@ fn main() -> ExitCode {
             runs,
             sensor,
             arm,
+            faults,
             seed,
             threads,
             policy,
@@ -813,6 +890,7 @@ fn main() -> ExitCode {
                     runs,
                     sensor,
                     &arm,
+                    &faults,
                     seed,
                     threads,
                     policy.as_deref(),
@@ -832,6 +910,7 @@ fn main() -> ExitCode {
                     mode.as_deref(),
                     sensor,
                     &arm,
+                    &faults,
                     plot,
                 )
             }

@@ -4,6 +4,7 @@ use ddafs_core::{GuardedSweep, Observation, Result};
 use rand_chacha::ChaCha8Rng;
 
 use crate::episode::WrenchSample;
+use crate::faults::FaultCounts;
 use crate::ideal::IdealSensor;
 use crate::world::World;
 
@@ -22,6 +23,12 @@ pub trait Robot {
     /// sensors without one.
     fn take_wrenches(&mut self) -> Vec<WrenchSample> {
         Vec::new()
+    }
+
+    /// What the simulated sensor faults did so far ([`crate::faults`]); zero for sensors
+    /// without faults.
+    fn fault_counts(&self) -> FaultCounts {
+        FaultCounts::default()
     }
 }
 

@@ -28,6 +28,24 @@ impl std::str::FromStr for SensorKind {
     }
 }
 
+impl SensorKind {
+    /// Applies fault settings to the arm's [`crate::faults::Faults`]
+    /// ([`crate::faults::Faults::apply`]: profile names and `key=value`). No settings is a
+    /// no-op for any sensor; settings for the ideal sensor are refused.
+    pub fn apply_faults(&mut self, settings: &[String]) -> Result<()> {
+        match self {
+            Self::Arm(cfg) => cfg.faults.apply(settings),
+            Self::Ideal if settings.is_empty() => Ok(()),
+            Self::Ideal => Err(DdafsError::InvalidArgument {
+                name: "faults",
+                reason: format!(
+                    "faults {settings:?} need the arm sensor; the ideal sensor has none"
+                ),
+            }),
+        }
+    }
+}
+
 /// Everything the simulator needs besides the task and the seed.
 #[derive(Clone, Debug)]
 pub struct Scenario {
