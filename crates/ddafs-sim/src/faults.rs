@@ -48,9 +48,10 @@ pub const DISTURBANCE_LEVER: f64 = 0.02;
 /// (`faults.<field>`), [`Faults::set`] sets one by name.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Faults {
-    /// Impulse spikes per second of motion (default 0: none; `harsh` 0.02, one in 50 s of
-    /// motion: the rate of ESD and cable-flex glitches reported for wrist sensors whose
-    /// cable runs through a moving wrist).
+    /// Impulse spikes per second of motion (default 0: none; `harsh` 0.01, one in 100 s
+    /// of motion, about one per `paper-robot` episode: glitches from ESD, a flexing cable
+    /// through a moving wrist or a loose connector come at random and rarely, but a
+    /// localisation that cannot survive one in a whole episode is fragile).
     pub spike_rate: f64,
     /// A spike's force, newtons, in a random direction, with a torque of
     /// [`DISTURBANCE_LEVER`] times it in another (default and `harsh` 100: twice the 50 N
@@ -227,7 +228,7 @@ impl Faults {
     /// Every fault on at the levels of its field's documentation.
     pub const fn harsh() -> Self {
         Self {
-            spike_rate: 0.02,
+            spike_rate: 0.01,
             drop_probability: 0.01,
             stale_probability: 0.01,
             force_drift: 0.02,
