@@ -871,10 +871,10 @@ mod tests {
         let times = |f: Faults| {
             let mut s = FaultState::new(f, &base);
             (0..20_000)
-                .filter_map(|i| {
+                .filter(|_| {
                     let before = s.counts().spikes;
                     s.deliver(w([0.0; 3]), 0.0, 1e-3);
-                    (s.counts().spikes > before).then_some(i)
+                    s.counts().spikes > before
                 })
                 .collect::<Vec<_>>()
         };

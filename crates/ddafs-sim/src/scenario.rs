@@ -5,6 +5,9 @@ use ddafs_core::{Bounds, ConvexPolygon, DdafsError, Pose2, Result};
 use crate::arm::ArmConfig;
 
 /// Which sensor model executes the sweeps.
+// The arm's config (with its faults) is a few hundred bytes; a scenario is built once per
+// episode, so keeping it inline (and `Copy`) costs nothing worth a box.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SensorKind {
     /// The paper's ideal sensor: exact stops, Gaussian point and normal noise.
