@@ -1230,6 +1230,21 @@ mod arm_tests {
         assert!(c.free_space_stops <= c.spikes + c.bursts, "{c:?}");
         let json = serde_json::to_string(&a).unwrap();
         assert!(json.contains("\"faults\":{\"spikes\":"), "{json}");
+        // A cell's summary totals its episodes' counts.
+        let other = run_episode(&task, &scene, 3).unwrap();
+        let cell = crate::campaign::Cell {
+            table_m: 1.0,
+            particles: 1000,
+            mode: "ddafs".into(),
+            policy: "open-loop".into(),
+            task: task.clone(),
+            scenario: scene.clone(),
+        };
+        let sum = crate::campaign::summarise(&cell, &[a.clone(), other.clone()]).faults;
+        let mut expected = a.faults;
+        expected += other.faults;
+        assert_eq!(sum, expected);
+        assert_eq!(sum.drops, a.faults.drops + other.faults.drops);
         // The ideal sensor has no faults to set.
         let mut ideal = SensorKind::Ideal;
         assert!(ideal.apply_faults(&[]).is_ok());
