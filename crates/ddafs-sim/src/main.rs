@@ -2,13 +2,13 @@
 //!
 //! ```text
 //! ddafs demo [--seed S] [--task FILE] [--particles N] [--paper] [--policy open-loop|info]
-//!            [--sensor ideal|arm] [--arm KEY=VALUE ...]
+//!            [--sensor ideal|arm] [--arm KEY=VALUE ...] [--faults harsh|KEY=VALUE ...]
 //! ddafs campaign --preset paper-fig8|paper-fig9 [--episodes N] [--seed S] [--threads T]
 //!                [--policy open-loop|info] [--task FILE] [--json] [--particles N,..] [--mode M]
 //!                [--sensor ideal|arm]
 //! ddafs campaign --preset paper-robot|paper-robot-random|robot-heldout [--runs R] [--episodes N] [--sensor ideal|arm|both]
-//!                [--policy open-loop|info]
-//! ddafs sensing-stats [--contacts N] [--seed S] [--json]
+//!                [--policy open-loop|info] [--arm KEY=VALUE ...] [--faults harsh|KEY=VALUE ...]
+//! ddafs sensing-stats [--contacts N] [--seed S] [--json] [--arm KEY=VALUE ...] [--faults ...]
 //!            [--record OUT.mcap] [--plot DIR]
 //! ddafs replay LOG.mcap [--task FILE] [--rectangle L W | --polygon X,Y,...] [--table X0 Y0 X1 Y1]
 //!              [--seed S] [--lenient] [--contacts-from-wrenches [--arm KEY=VALUE ...]] [--json]
@@ -69,6 +69,10 @@ enum Command {
         /// An arm parameter, key=value (repeatable), with `--sensor arm`.
         #[arg(long = "arm", value_name = "KEY=VALUE")]
         arm: Vec<String>,
+        /// Sensor faults of the arm (repeatable): a profile (`harsh`, `none`) or
+        /// key=value (e.g. `spike_rate=0.5`), applied in order; see docs/faults.md.
+        #[arg(long = "faults", value_name = "PROFILE|KEY=VALUE")]
+        faults: Vec<String>,
         /// Record the episode to this MCAP file (Foxglove's schemas; see README).
         #[arg(long, value_name = "OUT.mcap")]
         record: Option<std::path::PathBuf>,
@@ -85,6 +89,10 @@ enum Command {
         /// An arm parameter, key=value (repeatable).
         #[arg(long = "arm", value_name = "KEY=VALUE")]
         arm: Vec<String>,
+        /// Sensor faults of the arm (repeatable): a profile (`harsh`, `none`) or
+        /// key=value (e.g. `spike_rate=0.5`), applied in order; see docs/faults.md.
+        #[arg(long = "faults", value_name = "PROFILE|KEY=VALUE")]
+        faults: Vec<String>,
         /// Contacts to measure.
         #[arg(long, default_value_t = 2000)]
         contacts: usize,
@@ -182,6 +190,10 @@ enum Command {
         /// `ArmConfig` for the names and defaults.
         #[arg(long = "arm", value_name = "KEY=VALUE")]
         arm: Vec<String>,
+        /// Sensor faults of the arm (repeatable): a profile (`harsh`, `none`) or
+        /// key=value (e.g. `spike_rate=0.5`), applied in order; see docs/faults.md.
+        #[arg(long = "faults", value_name = "PROFILE|KEY=VALUE")]
+        faults: Vec<String>,
         /// Base seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -226,6 +238,7 @@ fn demo(
     pose: Option<Vec<f64>>,
     sensor: &str,
     arm: &[String],
+    faults: &[String],
     record_to: Option<std::path::PathBuf>,
     plot: Option<std::path::PathBuf>,
     abort_after: Option<usize>,
@@ -254,6 +267,13 @@ fn demo(
     } else if !arm.is_empty() {
         return Err("--arm needs --sensor arm".into());
     }
+    if !faults.is_empty() && !matches!(scenario.sensor, ddafs_sim::SensorKind::Arm(_)) {
+        return Err("--faults needs --sensor arm".into());
+    }
+    scenario
+        .sensor
+        .apply_faults(faults)
+        .map_err(|e| e.to_string())?;
     scenario.validate().map_err(|e| e.to_string())?;
     println!(
         "task {:?}: a 0.25 × 0.15 m rectangle on a {:.1} m table, truth ({:.4}, {:.4}, {:.1}°), seed {seed}, sensor {sensor}",
@@ -342,6 +362,9 @@ fn demo(
             t,
             peak
         );
+    }
+    if !rec.faults.is_empty() {
+        println!("faults   {}", fault_line(&rec.faults));
     }
     println!(
         "error    {:.2} mm, {:.2}°  -> {}  ({} sweeps, path {:.2} m, compute {:.1} ms)",
@@ -522,9 +545,16 @@ fn print_table(s: &CampaignSummary) {
     }
 }
 
-fn sensing_stats(arm: &[String], contacts: usize, seed: u64, json: bool) -> Result<(), String> {
+fn sensing_stats(
+    arm: &[String],
+    faults: &[String],
+    contacts: usize,
+    seed: u64,
+    json: bool,
+) -> Result<(), String> {
     let mut cfg = ArmConfig::default();
     cfg.apply(arm).map_err(|e| e.to_string())?;
+    cfg.faults.apply(faults).map_err(|e| e.to_string())?;
     let shape = ddafs_core::ConvexPolygon::rectangle(0.18, 0.10).map_err(|e| e.to_string())?;
     let s =
         sensing_errors(&cfg, &shape, 0.10, 0.0125, contacts, seed).map_err(|e| e.to_string())?;
@@ -536,8 +566,11 @@ fn sensing_stats(arm: &[String], contacts: usize, seed: u64, json: bool) -> Resu
         return Ok(());
     }
     println!(
-        "arm (threshold {} N, k {} N/m, μ {}, force noise {} N, kinematic σ {} mm), 0.18 × 0.10 × 0.10 m box, {} contacts (seed {seed})",
-        cfg.threshold, cfg.stiffness, cfg.friction, cfg.force_noise, cfg.kinematic_sigma * 1e3, s.contacts
+        "arm (threshold {} N, k {} N/m, μ {}, force noise {} N, kinematic σ {} mm, {} estimate{}), 0.18 × 0.10 × 0.10 m box, {} contacts (seed {seed})",
+        cfg.threshold, cfg.stiffness, cfg.friction, cfg.force_noise, cfg.effective_kinematic_sigma() * 1e3,
+        if cfg.line_of_action { "line-of-action" } else { "frictionless" },
+        if cfg.faults.any() { ", with faults" } else { "" },
+        s.contacts
     );
     println!(
         "point  RMS per axis {:.2} mm; along the normal mean {:+.2} mm, std {:.2} mm",
@@ -608,6 +641,23 @@ fn print_trials(s: &TrialSummary) {
             m.s2_sweeps.mean
         );
     }
+    for c in s.cells.iter().filter(|c| !c.summary.faults.is_empty()) {
+        println!(
+            "faults {} {} {}: {}",
+            c.label,
+            c.summary.mode,
+            c.sensor,
+            fault_line(&c.summary.faults)
+        );
+    }
+}
+
+/// The fault counts on one line.
+fn fault_line(f: &ddafs_sim::FaultCounts) -> String {
+    format!(
+        "{} spikes, {} drops, {} stale, {} saturated samples, {} bursts, {} late stops, {} free-space stops",
+        f.spikes, f.drops, f.stale, f.saturated, f.bursts, f.late_stops, f.free_space_stops
+    )
 }
 
 /// The commit the report runs on (`git rev-parse`), marked when the tree has changes.
@@ -646,7 +696,10 @@ fn report(
     let ids: Vec<String> = if !only.is_empty() {
         only.to_vec()
     } else if check {
-        report::CHEAP_SECTIONS.iter().map(|s| s.to_string()).collect()
+        report::CHEAP_SECTIONS
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
     } else {
         report::SECTIONS.iter().map(|s| s.to_string()).collect()
     };
@@ -672,8 +725,8 @@ fn report(
         if check {
             let text = std::fs::read_to_string(&json_path)
                 .map_err(|e| format!("{}: {e}", json_path.display()))?;
-            let committed: report::Section = serde_json::from_str(&text)
-                .map_err(|e| format!("{}: {e}", json_path.display()))?;
+            let committed: report::Section =
+                serde_json::from_str(&text).map_err(|e| format!("{}: {e}", json_path.display()))?;
             let m = report::compare(&committed, &s);
             if m.is_empty() {
                 println!(
@@ -683,9 +736,16 @@ fn report(
                     s.elapsed_s
                 );
             } else {
-                println!("{id}: {} figures differ from {}:", m.len(), json_path.display());
+                println!(
+                    "{id}: {} figures differ from {}:",
+                    m.len(),
+                    json_path.display()
+                );
                 for x in &m {
-                    println!("  {}: committed {:?}, now {:?}", x.figure, x.committed, x.now);
+                    println!(
+                        "  {}: committed {:?}, now {:?}",
+                        x.figure, x.committed, x.now
+                    );
                 }
                 failed.push(id.clone());
             }
@@ -731,12 +791,15 @@ Every table here is generated by `ddafs report` (`cargo run --release -p ddafs-s
     }
     let ip = out.join("README.md");
     std::fs::write(&ip, index).map_err(|e| format!("{}: {e}", ip.display()))?;
-    let text =
-        std::fs::read_to_string(readme).map_err(|e| format!("{}: {e}", readme.display()))?;
+    let text = std::fs::read_to_string(readme).map_err(|e| format!("{}: {e}", readme.display()))?;
     let new = report::splice_headline(&text, &report::headline(&sections))
         .map_err(|e| format!("{}: {e}", readme.display()))?;
     std::fs::write(readme, new).map_err(|e| format!("{}: {e}", readme.display()))?;
-    eprintln!("wrote {} and the headline of {}", ip.display(), readme.display());
+    eprintln!(
+        "wrote {} and the headline of {}",
+        ip.display(),
+        readme.display()
+    );
     Ok(())
 }
 
@@ -794,6 +857,7 @@ fn main() -> ExitCode {
             pose,
             sensor,
             arm,
+            faults,
             record,
             plot,
             abort_after,
@@ -806,16 +870,18 @@ fn main() -> ExitCode {
             pose,
             &sensor,
             &arm,
+            &faults,
             record,
             plot,
             abort_after,
         ),
         Command::SensingStats {
             arm,
+            faults,
             contacts,
             seed,
             json,
-        } => sensing_stats(&arm, contacts, seed, json),
+        } => sensing_stats(&arm, &faults, contacts, seed, json),
         Command::Replay {
             log,
             task,
@@ -852,6 +918,7 @@ fn main() -> ExitCode {
             runs,
             sensor,
             arm,
+            faults,
             seed,
             threads,
             policy,
@@ -877,6 +944,7 @@ fn main() -> ExitCode {
                 mode,
                 sensor,
                 arm,
+                faults,
             };
             campaign(&req, json, plot)
         })(),

@@ -369,10 +369,7 @@ fn robot_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
                 format!("{total}/{}", 27 * per_seed.len()),
                 format!("{:.2}", sweeps.iter().sum::<f64>() / n),
             ]);
-            commands.push(format!(
-                "{}   (S = 1 … 10)",
-                template.unwrap_or_default()
-            ));
+            commands.push(format!("{}   (S = 1 … 10)", template.unwrap_or_default()));
         }
     }
     Ok(Section {
@@ -448,7 +445,10 @@ const SENSING_ROWS: &[(&str, &[&str])] = &[
     ("friction 0", &["friction=0"]),
     ("friction 0.5", &["friction=0.5"]),
     ("line of action", &["line_of_action=1"]),
-    ("line of action, friction 0.5", &["line_of_action=1", "friction=0.5"]),
+    (
+        "line of action, friction 0.5",
+        &["line_of_action=1", "friction=0.5"],
+    ),
     ("kinematic error 3 mm", &["kinematic_sigma=0.003"]),
 ];
 
@@ -480,9 +480,17 @@ fn sensing_section() -> Result<Section> {
             (*label).into(),
             s.contacts.to_string(),
             mm(s.point_rms_per_axis),
-            format!("{:+.2} ± {:.2}", s.point_normal_mean * 1e3, s.point_normal_std * 1e3),
+            format!(
+                "{:+.2} ± {:.2}",
+                s.point_normal_mean * 1e3,
+                s.point_normal_std * 1e3
+            ),
             format!("{} / {}", deg(s.normal_rms), deg(s.normal_p90)),
-            format!("{} ({} contacts)", deg(s.edge_face_deviation_rms), s.edge_contacts),
+            format!(
+                "{} ({} contacts)",
+                deg(s.edge_face_deviation_rms),
+                s.edge_contacts
+            ),
             mm(s.mean_stop_depth),
         ]);
         let mut put = |k: &str, v: f64| {
@@ -560,7 +568,11 @@ pub fn speed_section(dir: &std::path::Path) -> Result<Section> {
         ) else {
             continue;
         };
-        rows.push(vec![id, duration(med), format!("{} – {}", duration(lo), duration(hi))]);
+        rows.push(vec![
+            id,
+            duration(med),
+            format!("{} – {}", duration(lo), duration(hi)),
+        ]);
     }
     if rows.is_empty() {
         return Err(err(format!(
@@ -708,7 +720,8 @@ pub fn compare(committed: &Section, now: &Section) -> Vec<Mismatch> {
     let mut out = Vec::new();
     for (k, &a) in &committed.figures {
         match now.figures.get(k) {
-            Some(&b) if (a - b).abs() <= CHECK_RELATIVE_TOLERANCE * a.abs().max(b.abs()).max(1e-9) => {}
+            Some(&b)
+                if (a - b).abs() <= CHECK_RELATIVE_TOLERANCE * a.abs().max(b.abs()).max(1e-9) => {}
             b => out.push(Mismatch {
                 figure: k.clone(),
                 committed: Some(a),
@@ -774,7 +787,8 @@ pub fn machine_description() -> String {
 }
 
 /// The markers between which `ddafs report` rewrites the README's headline table.
-pub const HEADLINE_BEGIN: &str = "<!-- ddafs report: headline (generated; edit crates/ddafs-sim/src/report.rs) -->";
+pub const HEADLINE_BEGIN: &str =
+    "<!-- ddafs report: headline (generated; edit crates/ddafs-sim/src/report.rs) -->";
 /// The end marker of the headline block.
 pub const HEADLINE_END: &str = "<!-- /ddafs report -->";
 
@@ -802,8 +816,14 @@ pub fn headline(sections: &BTreeMap<String, Section>) -> String {
         _ => "—".into(),
     };
     for (id, label) in [
-        ("fig9", "Fig. 8/9, 16 000 particles, ideal sensor (noisy stop), 1 m / 2 m table"),
-        ("fig9-exact", "the same, exact stop (`ideal-exact`, the paper's sensor)"),
+        (
+            "fig9",
+            "Fig. 8/9, 16 000 particles, ideal sensor (noisy stop), 1 m / 2 m table",
+        ),
+        (
+            "fig9-exact",
+            "the same, exact stop (`ideal-exact`, the paper's sensor)",
+        ),
     ] {
         if !sections.contains_key(id) {
             continue;
@@ -901,7 +921,11 @@ pub fn splice_headline(readme: &str, block: &str) -> Result<String> {
     let b = readme
         .find(HEADLINE_END)
         .filter(|&b| b > a)
-        .ok_or_else(|| err(format!("README has no line {HEADLINE_END:?} after the begin marker")))?;
+        .ok_or_else(|| {
+            err(format!(
+                "README has no line {HEADLINE_END:?} after the begin marker"
+            ))
+        })?;
     Ok(format!(
         "{}{HEADLINE_BEGIN}\n{block}{}",
         &readme[..a],

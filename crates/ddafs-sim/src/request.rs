@@ -35,6 +35,9 @@ pub struct CampaignRequest {
     pub sensor: Option<String>,
     /// Arm settings, `key=value`.
     pub arm: Vec<String>,
+    /// Sensor faults of the arm: profiles (`harsh`, `none`) or `key=value`, in order
+    /// ([`crate::Faults::apply`]); they need the arm.
+    pub faults: Vec<String>,
 }
 
 impl CampaignRequest {
@@ -52,6 +55,7 @@ impl CampaignRequest {
             mode: None,
             sensor: None,
             arm: Vec::new(),
+            faults: Vec::new(),
         }
     }
 
@@ -87,6 +91,9 @@ impl CampaignRequest {
         }
         for a in &self.arm {
             c += &format!(" --arm {a}");
+        }
+        for f in &self.faults {
+            c += &format!(" --faults {f}");
         }
         c
     }
@@ -146,8 +153,18 @@ impl CampaignRequest {
                 ));
             }
         }
+        if !self.faults.is_empty() && self.sensor.as_deref() != Some("arm") {
+            return Err(arg_error(
+                "faults",
+                format!(
+                    "faults need --sensor arm on preset {} (its sensor is the ideal one)",
+                    self.preset
+                ),
+            ));
+        }
         if let Some(name) = &self.sensor {
-            let kind = trial_sensor(name, &self.arm)?;
+            let mut kind = trial_sensor(name, &self.arm)?;
+            kind.apply_faults(&self.faults)?;
             for c in &mut cells {
                 c.scenario.sensor = kind;
                 c.scenario.validate()?;
@@ -207,6 +224,22 @@ impl CampaignRequest {
             s => vec![s],
         };
         let mut cells = trial_cells(&self.preset, self.policy(), &sensors, &self.arm)?;
+        if !self.faults.is_empty() {
+            // The faults go to the arm's cells; an ideal sensor has none.
+            let mut arm_cells = 0;
+            for c in &mut cells {
+                if let crate::SensorKind::Arm(_) = c.cell.scenario.sensor {
+                    c.cell.scenario.sensor.apply_faults(&self.faults)?;
+                    arm_cells += 1;
+                }
+            }
+            if arm_cells == 0 {
+                return Err(arg_error(
+                    "faults",
+                    "faults need the arm sensor (--sensor arm or both)".into(),
+                ));
+            }
+        }
         if let Some(m) = &self.mode {
             let known: Vec<String> = cells.iter().map(|c| c.cell.mode.clone()).collect();
             cells.retain(|c| &c.cell.mode == m);
@@ -300,9 +333,10 @@ mod tests {
         let mut t = CampaignRequest::new("paper-robot");
         t.policy = Some("info".into());
         t.arm = vec!["friction=0.5".into()];
+        t.faults = vec!["harsh".into()];
         assert_eq!(
             t.command_line(),
-            "ddafs campaign --preset paper-robot --policy info --arm friction=0.5"
+            "ddafs campaign --preset paper-robot --policy info --arm friction=0.5 --faults harsh"
         );
     }
 
@@ -320,6 +354,15 @@ mod tests {
         r.arm = vec!["friction=0.5".into()];
         let e = r.total_episodes().unwrap_err().to_string();
         assert!(e.contains("--sensor arm"), "{e}");
+        let mut r = CampaignRequest::new("paper-fig8");
+        r.faults = vec!["harsh".into()];
+        let e = r.total_episodes().unwrap_err().to_string();
+        assert!(e.contains("faults need --sensor arm"), "{e}");
+        let mut r = CampaignRequest::new("robot-heldout");
+        r.sensor = Some("ideal".into());
+        r.faults = vec!["harsh".into()];
+        let e = r.total_episodes().unwrap_err().to_string();
+        assert!(e.contains("faults need the arm"), "{e}");
         let mut r = CampaignRequest::new("paper-robot");
         r.mode = Some("ddafs".into());
         assert_eq!(r.total_episodes().unwrap(), 27);

@@ -6,6 +6,9 @@ use crate::arm::ArmConfig;
 use crate::ideal::StopError;
 
 /// Which sensor model executes the sweeps.
+// The arm's config (with its faults) is a few hundred bytes; a scenario is built once per
+// episode, so keeping it inline (and `Copy`) costs nothing worth a box.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SensorKind {
     /// The paper's ideal sensor: Gaussian point and normal noise, stopping at the first
@@ -41,6 +44,24 @@ impl std::str::FromStr for SensorKind {
                 name: "sensor",
                 reason: format!(
                     "unknown sensor {other:?}; expected \"ideal\", \"ideal-exact\" or \"arm\""
+                ),
+            }),
+        }
+    }
+}
+
+impl SensorKind {
+    /// Applies fault settings to the arm's [`crate::faults::Faults`]
+    /// ([`crate::faults::Faults::apply`]: profile names and `key=value`). No settings is a
+    /// no-op for any sensor; settings for the ideal sensor are refused.
+    pub fn apply_faults(&mut self, settings: &[String]) -> Result<()> {
+        match self {
+            Self::Arm(cfg) => cfg.faults.apply(settings),
+            Self::Ideal(_) if settings.is_empty() => Ok(()),
+            Self::Ideal(_) => Err(DdafsError::InvalidArgument {
+                name: "faults",
+                reason: format!(
+                    "faults {settings:?} need the arm sensor; the ideal sensor has none"
                 ),
             }),
         }

@@ -60,7 +60,10 @@ fn violations(c: &CellSummary, b: &Bounds) -> Vec<String> {
 }
 
 #[test]
-#[cfg_attr(debug_assertions, ignore = "release only: cargo test --release -p ddafs-sim --test accuracy")]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "release only: cargo test --release -p ddafs-sim --test accuracy"
+)]
 fn ddafs_keeps_its_accuracy_and_each_departure_matters() {
     let cells = regression_cells();
     let get = |mode: &str| {
