@@ -43,6 +43,7 @@ fn main() {
             IdealSensor {
                 sigma_p: sc.sigma_p,
                 sigma_n: sc.sigma_n,
+                stop: ddafs_sim::StopError::default(),
             },
             ChaCha8Rng::seed_from_u64(e as u64),
         );
