@@ -82,7 +82,22 @@ fn info_gain(c: &mut Criterion) {
                     |b, _| b.iter(|| expected_information_gains(&belief, &set, &cfg).unwrap()),
                 );
             }
-            // The whole choice: candidates around mean and MAP, gains, costs, argmax.
+            // The whole choice with the task's default candidate set (three offsets per
+            // face, around the mean and up to three modes): gains, costs, argmax.
+            let default = ddafs_core::task::spec::InfoPolicySpec::with_lengths(
+                ddafs_core::task::Length::Metres(0.105),
+                ddafs_core::task::Length::Metres(0.29),
+            )
+            .build(belief.shape(), 0.005)
+            .unwrap();
+            g.bench_with_input(BenchmarkId::new("policy-choose", n), &n, |b, _| {
+                b.iter(|| {
+                    default
+                        .choose(&belief, None, Some(Point2::new(0.9, 0.9)))
+                        .unwrap()
+                })
+            });
+            // The paper's set: the four faces of the best estimate, no offsets, no modes.
             let policy = InfoPolicy::new(
                 CandidateSet::paper(0.105, 0.29),
                 cfg,
@@ -93,7 +108,7 @@ fn info_gain(c: &mut Criterion) {
             )
             .unwrap();
             g.throughput(Throughput::Elements(n as u64));
-            g.bench_with_input(BenchmarkId::new("policy-choose", n), &n, |b, _| {
+            g.bench_with_input(BenchmarkId::new("policy-choose-paper-set", n), &n, |b, _| {
                 b.iter(|| {
                     policy
                         .choose(&belief, None, Some(Point2::new(0.9, 0.9)))
