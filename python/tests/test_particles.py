@@ -217,7 +217,7 @@ def test_resample_to_a_chosen_count_recovers_pruned_particles(rng, rect):
     np.testing.assert_allclose(np.asarray(pb.weights), np.full(1000, 1e-3), rtol=1e-12)
     p = np.asarray(pb.poses)
     assert np.all(np.hypot(p[:, 0] - 0.3, p[:, 1] - 0.4) < 0.05)
-    with pytest.raises(ddafs.DdafsError):
+    with pytest.raises(ddafs.DdafsError, match="a particle belief needs at least one particle, got 0"):
         pb.resample(5, particles=0)
     assert len(pb) == 1000
     with pytest.raises(ddafs.DdafsError, match="jitter_scale"):
@@ -476,7 +476,9 @@ def test_from_grid_and_contact_samples_the_contact_set(rect):
     assert np.all(like > peak - 30.0)
     again = ddafs.ParticleBelief.from_grid_and_contact(grid, contact, 3000, 7)
     np.testing.assert_array_equal(np.asarray(pb.poses), np.asarray(again.poses))
-    with pytest.raises(ddafs.DdafsError):
+    with pytest.raises(
+        ddafs.DdafsError, match="every weight would vanish after drawing particles from a grid and a contact"
+    ):
         ddafs.ParticleBelief.from_grid_and_contact(grid, ddafs.Contact((5.0, 5.0)), 100, 7)
 
 
@@ -548,7 +550,7 @@ def test_update_blocked_keeps_poses_touching_the_start(rect):
     assert summary["pruned"] == 1
     np.testing.assert_array_equal(np.asarray(pb.poses), np.array([near]))
     assert pb.history_len == 1
-    with pytest.raises(ddafs.DdafsError):
+    with pytest.raises(ddafs.DdafsError, match="every weight would vanish after a blocked-start particle update"):
         pb.update_blocked((0.05, 0.05))
     assert len(pb) == 1 and pb.history_len == 1
 

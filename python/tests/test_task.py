@@ -238,13 +238,13 @@ def test_from_toml_error_in_a_file_names_the_file_and_the_field(tmp_path):
 
 
 def test_from_toml_rejects_garbage():
-    with pytest.raises(DdafsError):
+    with pytest.raises(DdafsError, match="invalid task: TOML parse error at line 1, column 6"):
         ddafs.TaskSpec.from_toml("this is = = not toml")
     with pytest.raises(DdafsError, match="no-such-task.toml"):
         ddafs.TaskSpec.from_toml("no-such-task.toml")
     with pytest.raises(DdafsError, match="no-such-task.toml"):
         ddafs.TaskSpec.from_toml(pathlib.Path("no-such-task.toml"))
-    with pytest.raises(DdafsError):
+    with pytest.raises(DdafsError, match="text_or_path must be TOML text or a path, got int"):
         ddafs.TaskSpec.from_toml(42)  # type: ignore[arg-type]
 
 
@@ -372,7 +372,7 @@ def test_observe_rejects_bad_observations_and_leaves_the_state(task, rect):
 
 
 def test_localizer_rejects_bad_arguments(task, rect):
-    with pytest.raises(DdafsError):
+    with pytest.raises(DdafsError, match=r"invalid bounds \(1, 0, 0, 1\): x_max must exceed x_min"):
         ddafs.Localizer(task, rect, (1.0, 0.0, 0.0, 1.0))
     with pytest.raises(DdafsError, match="seed"):
         ddafs.Localizer(task, rect, TABLE, seed=-1)
