@@ -128,7 +128,13 @@ mod tests {
         let e = check_finite("x", f64::NAN).unwrap_err();
         assert!(e.to_string().contains("x must be finite"));
         assert_eq!(check_positive("r", 0.5), Ok(0.5));
-        assert!(check_positive("r", 0.0).is_err());
-        assert!(check_positive("r", f64::INFINITY).is_err());
+        assert!(matches!(
+            check_positive("r", 0.0),
+            Err(crate::DdafsError::NonPositive { name: "r", .. })
+        ));
+        assert!(matches!(
+            check_positive("r", f64::INFINITY),
+            Err(crate::DdafsError::NonFinite { name: "r", .. })
+        ));
     }
 }

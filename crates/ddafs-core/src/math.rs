@@ -174,7 +174,10 @@ mod tests {
         assert!((back - p).norm() < 1e-15);
         let iso = q.to_isometry() * p;
         assert!((iso - w).norm() < 1e-15);
-        assert!(Pose2::new(f64::NAN, 0.0, 0.0).is_err());
+        assert!(matches!(
+            Pose2::new(f64::NAN, 0.0, 0.0),
+            Err(crate::DdafsError::NonFinite { name: "pose.x", .. })
+        ));
     }
 
     #[test]

@@ -403,9 +403,21 @@ mod tests {
         let nan = Wrench::new(Vector3::new(f64::NAN, 0.0, 0.0), Vector3::zeros());
         let e = contact_from_wrench(&nan, &tip, &pose, 1.0).unwrap_err();
         assert!(e.to_string().contains("wrench.force.x"), "{e}");
-        assert!(SphereTip::new(Point3::origin(), 0.0).is_err());
+        assert!(matches!(
+            SphereTip::new(Point3::origin(), 0.0),
+            Err(crate::DdafsError::NonPositive {
+                name: "tip.radius",
+                ..
+            })
+        ));
         let ok = Wrench::new(Vector3::new(10.0, 0.0, 0.0), Vector3::zeros());
-        assert!(contact_from_wrench(&ok, &tip, &pose, -1.0).is_err());
+        assert!(matches!(
+            contact_from_wrench(&ok, &tip, &pose, -1.0),
+            Err(crate::DdafsError::NonPositive {
+                name: "min_force",
+                ..
+            })
+        ));
         // A push from straight below: no planar normal.
         let up = Wrench::new(
             pose.inverse().rotation * Vector3::z() * 40.0,

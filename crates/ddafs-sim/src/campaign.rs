@@ -492,7 +492,11 @@ mod tests {
         }
         cells[0].use_task(&base, Some("open-loop")).unwrap();
         assert_eq!(cells[0].policy, "open-loop");
-        assert!(cells[0].use_task(&base, Some("guess")).is_err());
+        assert!(matches!(
+            cells[0].use_task(&base, Some("guess")),
+            Err(ddafs_core::DdafsError::InvalidArgument { name: "task", reason, .. })
+                if reason.contains("unknown policy \"guess\"")
+        ));
     }
 
     #[test]
@@ -527,6 +531,10 @@ mod tests {
         for (x, y) in a.cells.iter().zip(&b.cells) {
             assert_eq!(x.error_translation_m, y.error_translation_m);
         }
-        assert!(preset_cells("nope", "open-loop").is_err());
+        assert!(matches!(
+            preset_cells("nope", "open-loop"),
+            Err(ddafs_core::DdafsError::InvalidArgument { name: "preset", reason, .. })
+                if reason.contains("unknown preset \"nope\"")
+        ));
     }
 }

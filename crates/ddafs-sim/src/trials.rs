@@ -320,9 +320,21 @@ mod tests {
         }
         assert_eq!(poses, paper_robot_poses(&cells[0].cell.scenario, 4));
         assert_ne!(poses, paper_robot_poses(&cells[0].cell.scenario, 5));
-        assert!(trial_cells("paper-robot", "nope", &["arm"], &[]).is_err());
-        assert!(trial_cells("nope", "open-loop", &["arm"], &[]).is_err());
-        assert!(trial_cells("paper-robot", "open-loop", &["laser"], &[]).is_err());
+        assert!(matches!(
+            trial_cells("paper-robot", "nope", &["arm"], &[]),
+            Err(ddafs_core::DdafsError::InvalidArgument { name: "policy", reason, .. })
+                if reason.contains("unknown policy \"nope\"")
+        ));
+        assert!(matches!(
+            trial_cells("nope", "open-loop", &["arm"], &[]),
+            Err(ddafs_core::DdafsError::InvalidArgument { name: "preset", reason, .. })
+                if reason.contains("unknown robot preset \"nope\"")
+        ));
+        assert!(matches!(
+            trial_cells("paper-robot", "open-loop", &["laser"], &[]),
+            Err(ddafs_core::DdafsError::InvalidArgument { name: "sensor", reason, .. })
+                if reason.contains("unknown sensor \"laser\"")
+        ));
         let held = trial_cells("robot-heldout", "open-loop", &["ideal", "arm"], &[]).unwrap();
         assert_eq!(held.len(), 8);
         // The same box at random poses: ddafs mode only, with the policy asked for.
@@ -339,13 +351,22 @@ mod tests {
         )
         .unwrap();
         assert!(matches!(soft[0].cell.scenario.sensor, SensorKind::Arm(c) if c.friction == 0.3));
-        assert!(trial_cells(
-            "paper-robot",
-            "open-loop",
-            &["arm"],
-            &["friction=-1".into()]
-        )
-        .is_err());
-        assert!(trial_cells("paper-robot", "open-loop", &["arm"], &["mass=1".into()]).is_err());
+        assert!(matches!(
+            trial_cells(
+                "paper-robot",
+                "open-loop",
+                &["arm"],
+                &["friction=-1".into()]
+            ),
+            Err(ddafs_core::DdafsError::InvalidArgument {
+                name: "arm.friction",
+                ..
+            })
+        ));
+        assert!(matches!(
+            trial_cells("paper-robot", "open-loop", &["arm"], &["mass=1".into()]),
+            Err(ddafs_core::DdafsError::InvalidArgument { name: "arm", reason, .. })
+                if reason.contains("unknown arm parameter \"mass\"")
+        ));
     }
 }

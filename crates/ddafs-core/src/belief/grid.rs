@@ -504,7 +504,13 @@ mod tests {
         let b = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
         let e = GridBelief::new(b, 0.15, &shape, 0.01).unwrap_err();
         assert!(matches!(e, DdafsError::SpacingTooLarge { .. }));
-        assert!(GridBelief::new(b, 0.0, &shape, 0.01).is_err());
+        assert!(matches!(
+            GridBelief::new(b, 0.0, &shape, 0.01),
+            Err(crate::DdafsError::NonPositive {
+                name: "spacing",
+                ..
+            })
+        ));
         assert!(GridBelief::new(b, 0.149, &shape, 0.01).is_ok());
     }
 

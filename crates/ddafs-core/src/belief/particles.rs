@@ -670,15 +670,33 @@ mod tests {
             ParticleBelief::new(&s, &[], 0.01, None, m),
             Err(DdafsError::NoParticles)
         ));
-        assert!(ParticleBelief::new(&s, &q, 0.01, Some(&[0.0]), m).is_err());
-        assert!(ParticleBelief::new(&s, &q, 0.01, Some(&[1.0, 2.0]), m).is_err());
-        assert!(ParticleBelief::new(&s, &q, 0.01, Some(&[-1.0]), m).is_err());
+        assert!(matches!(
+            ParticleBelief::new(&s, &q, 0.01, Some(&[0.0]), m),
+            Err(crate::DdafsError::WeightsVanished { operation, .. })
+                if operation.contains("all-zero weights")
+        ));
+        assert!(matches!(
+            ParticleBelief::new(&s, &q, 0.01, Some(&[1.0, 2.0]), m),
+            Err(crate::DdafsError::LengthMismatch {
+                name: "weights",
+                got: 2,
+                expected: 1
+            })
+        ));
+        assert!(matches!(
+            ParticleBelief::new(&s, &q, 0.01, Some(&[-1.0]), m),
+            Err(crate::DdafsError::InvalidArgument { name: "weights", reason, .. })
+                if reason.contains("non-negative, got -1")
+        ));
         let nan = [Pose2 {
             x: f64::NAN,
             y: 0.0,
             yaw: 0.0,
         }];
-        assert!(ParticleBelief::new(&s, &nan, 0.01, None, m).is_err());
+        assert!(matches!(
+            ParticleBelief::new(&s, &nan, 0.01, None, m),
+            Err(crate::DdafsError::NonFinite { name: "pose.x", .. })
+        ));
         let b = ParticleBelief::new(&s, &q, 0.01, Some(&[3.0]), m).unwrap();
         assert_eq!(b.weights(), vec![1.0]);
     }
@@ -742,7 +760,11 @@ mod tests {
         assert_eq!(b.poses(), vec![near]);
         assert!(b.history()[0].blocked);
         // A start no particle touches is refused, and nothing changes.
-        assert!(b.update_blocked(Point2::new(0.1, 0.1)).is_err());
+        assert!(matches!(
+            b.update_blocked(Point2::new(0.1, 0.1)),
+            Err(crate::DdafsError::WeightsVanished { operation, .. })
+                if operation.contains("blocked-start")
+        ));
         assert_eq!(b.len(), 1);
         assert_eq!(b.history().len(), 1);
     }

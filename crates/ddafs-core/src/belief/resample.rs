@@ -363,12 +363,17 @@ mod tests {
         // The spread stays of the order of the original (x std ≈ 0.029 for the heavy part).
         let sx = a.covariance()[(0, 0)].sqrt();
         assert!(sx > 0.02 && sx < 0.05, "{sx}");
-        assert!(ResampleConfig {
-            jitter_scale: -1.0,
-            ..Default::default()
-        }
-        .validate()
-        .is_err());
+        assert!(matches!(
+            ResampleConfig {
+                jitter_scale: -1.0,
+                ..Default::default()
+            }
+            .validate(),
+            Err(crate::DdafsError::InvalidArgument {
+                name: "jitter_scale",
+                ..
+            })
+        ));
     }
 
     /// A depleted cloud: every particle a copy of one pose 2 cm off the truth, with the

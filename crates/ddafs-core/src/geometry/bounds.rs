@@ -95,6 +95,12 @@ mod tests {
         assert!(!b.contains(&Point2::new(1.5, 1.0)));
         let e = Bounds::new(1.0, 0.0, 1.0, 1.0).unwrap_err();
         assert!(e.to_string().contains("x_max must exceed x_min"), "{e}");
-        assert!(Bounds::new(0.0, f64::NAN, 1.0, 1.0).is_err());
+        assert!(matches!(
+            Bounds::new(0.0, f64::NAN, 1.0, 1.0),
+            Err(crate::DdafsError::InvalidBounds {
+                reason: "every bound must be finite",
+                ..
+            })
+        ));
     }
 }

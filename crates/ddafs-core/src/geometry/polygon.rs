@@ -383,8 +383,16 @@ mod tests {
 
     #[test]
     fn rejects_bad_polygons() {
-        assert!(ConvexPolygon::new(vec![p(0.0, 0.0), p(1.0, 0.0)]).is_err());
-        assert!(ConvexPolygon::new(vec![p(0.0, 0.0), p(1.0, 0.0), p(2.0, 0.0)]).is_err());
+        assert!(matches!(
+            ConvexPolygon::new(vec![p(0.0, 0.0), p(1.0, 0.0)]),
+            Err(crate::DdafsError::DegeneratePolygon { reason, .. })
+                if reason.contains("at least 3 vertices")
+        ));
+        assert!(matches!(
+            ConvexPolygon::new(vec![p(0.0, 0.0), p(1.0, 0.0), p(2.0, 0.0)]),
+            Err(crate::DdafsError::DegeneratePolygon { reason, .. })
+                if reason.contains("collinear")
+        ));
         let reflex = vec![
             p(0.0, 0.0),
             p(2.0, 0.0),
@@ -400,10 +408,24 @@ mod tests {
                 p(a.cos(), a.sin())
             })
             .collect();
-        assert!(ConvexPolygon::new(star).is_err());
-        assert!(ConvexPolygon::new(vec![p(0.0, 0.0), p(f64::NAN, 0.0), p(0.0, 1.0)]).is_err());
-        assert!(ConvexPolygon::rectangle(0.0, 1.0).is_err());
-        assert!(ConvexPolygon::rectangle(1.0, -1.0).is_err());
+        assert!(matches!(
+            ConvexPolygon::new(star),
+            Err(crate::DdafsError::DegeneratePolygon { reason, .. })
+                if reason.contains("self-intersecting")
+        ));
+        assert!(matches!(
+            ConvexPolygon::new(vec![p(0.0, 0.0), p(f64::NAN, 0.0), p(0.0, 1.0)]),
+            Err(crate::DdafsError::DegeneratePolygon { reason, .. })
+                if reason.contains("vertex 1 is not finite")
+        ));
+        assert!(matches!(
+            ConvexPolygon::rectangle(0.0, 1.0),
+            Err(crate::DdafsError::NonPositive { name: "length", .. })
+        ));
+        assert!(matches!(
+            ConvexPolygon::rectangle(1.0, -1.0),
+            Err(crate::DdafsError::NonPositive { name: "width", .. })
+        ));
     }
 
     #[test]

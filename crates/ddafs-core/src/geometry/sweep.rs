@@ -101,8 +101,20 @@ mod tests {
         let d = Sweep::disc(Point2::new(1.0, 1.0), 0.1).unwrap();
         assert_eq!(d.length(), 0.0);
         assert_eq!(d.direction(), Vector2::x());
-        assert!(Sweep::new(Point2::origin(), Point2::origin(), 0.0).is_err());
-        assert!(Sweep::new(Point2::new(f64::NAN, 0.0), Point2::origin(), 1.0).is_err());
+        assert!(matches!(
+            Sweep::new(Point2::origin(), Point2::origin(), 0.0),
+            Err(crate::DdafsError::NonPositive {
+                name: "sweep.radius",
+                ..
+            })
+        ));
+        assert!(matches!(
+            Sweep::new(Point2::new(f64::NAN, 0.0), Point2::origin(), 1.0),
+            Err(crate::DdafsError::NonFinite {
+                name: "sweep.start.x",
+                ..
+            })
+        ));
         assert_eq!(s.to_parry().radius, 0.5);
         let huge = Sweep::new(Point2::new(-1e308, 0.0), Point2::new(1e308, 0.0), 0.1);
         assert!(huge.unwrap_err().to_string().contains("sweep.length"));

@@ -410,13 +410,28 @@ mod tests {
         let corner = Point2::new(0.1 + 0.009, 0.05 + 0.012);
         let d = 0.015 - radius;
         assert!((eval(&stop, corner) - base - norm + 0.5 * (d / 0.002).powi(2)).abs() < 1e-9);
-        assert!(plain.with_stop_sigma(Some(0.0)).is_err());
-        assert!(plain.with_stop_sigma(Some(f64::NAN)).is_err());
+        assert!(matches!(
+            plain.with_stop_sigma(Some(0.0)),
+            Err(crate::DdafsError::NonPositive {
+                name: "stop_sigma",
+                ..
+            })
+        ));
+        assert!(matches!(
+            plain.with_stop_sigma(Some(f64::NAN)),
+            Err(crate::DdafsError::NonFinite {
+                name: "stop_sigma",
+                ..
+            })
+        ));
     }
 
     #[test]
     fn rejects_bad_input() {
-        assert!(Contact::new(Point2::origin(), Some(Vector2::zeros())).is_err());
+        assert!(matches!(
+            Contact::new(Point2::origin(), Some(Vector2::zeros())),
+            Err(crate::DdafsError::ZeroNormal { .. })
+        ));
         let big = Contact::new(Point2::origin(), Some(Vector2::new(1e300, 1e300))).unwrap();
         let n = big.normal().unwrap();
         assert!((n.x - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-15);
@@ -426,8 +441,26 @@ mod tests {
         let far = Contact::new(Point2::new(1e200, 0.0), None).unwrap();
         let q = Pose2::new(0.0, 0.0, 0.0).unwrap();
         assert!(ContactModel::PAPER.log_likelihood(&r, &q, &far).is_finite());
-        assert!(Contact::new(Point2::new(f64::NAN, 0.0), None).is_err());
-        assert!(ContactModel::new(0.0, 0.1).is_err());
-        assert!(ContactModel::new(0.1, f64::NAN).is_err());
+        assert!(matches!(
+            Contact::new(Point2::new(f64::NAN, 0.0), None),
+            Err(crate::DdafsError::NonFinite {
+                name: "contact.point.x",
+                ..
+            })
+        ));
+        assert!(matches!(
+            ContactModel::new(0.0, 0.1),
+            Err(crate::DdafsError::NonPositive {
+                name: "sigma_p",
+                ..
+            })
+        ));
+        assert!(matches!(
+            ContactModel::new(0.1, f64::NAN),
+            Err(crate::DdafsError::NonFinite {
+                name: "sigma_n",
+                ..
+            })
+        ));
     }
 }

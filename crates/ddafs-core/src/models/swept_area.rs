@@ -371,9 +371,13 @@ mod tests {
         let exp = NoContactModel::Exponential { area: 0.01 };
         assert!((exp.log_likelihood(0.02, 1.0) + 2.0).abs() < 1e-15);
         assert_eq!(exp.log_likelihood(0.0, 1.0), 0.0);
-        assert!(NoContactModel::Exponential { area: 0.0 }
-            .validate()
-            .is_err());
+        assert!(matches!(
+            NoContactModel::Exponential { area: 0.0 }.validate(),
+            Err(crate::DdafsError::NonPositive {
+                name: "no_contact.area",
+                ..
+            })
+        ));
         assert!(exp.validate().is_ok());
         assert_eq!(lin.contact_log_likelihood(0.0, 1.0), f64::NEG_INFINITY);
         assert!((lin.contact_log_likelihood(0.25, 1.0) - 0.25f64.ln()).abs() < 1e-15);

@@ -230,11 +230,23 @@ mod tests {
             offsets: vec![0.7],
             ..set.clone()
         };
-        assert!(bad.generate(&shape, &est, 0.01, None).is_err());
+        assert!(matches!(
+            bad.generate(&shape, &est, 0.01, None),
+            Err(crate::DdafsError::InvalidArgument {
+                name: "offsets",
+                ..
+            })
+        ));
         let bad = CandidateSet {
             angles: vec![],
             ..set
         };
-        assert!(bad.validate().is_err());
+        assert!(matches!(
+            bad.validate(),
+            Err(crate::DdafsError::InvalidArgument {
+                name: "candidates",
+                ..
+            })
+        ));
     }
 }

@@ -485,14 +485,22 @@ mod tests {
         let g2 = expected_information_gain(&b, &s, &sub).unwrap();
         assert_eq!(g2.hypotheses, 10);
         assert!((g2.p_blocked - 0.7).abs() < 1e-12);
-        assert!(GainConfig {
-            resolution: 0.0,
-            ..cfg
-        }
-        .validate()
-        .is_err());
+        assert!(matches!(
+            GainConfig {
+                resolution: 0.0,
+                ..cfg
+            }
+            .validate(),
+            Err(crate::DdafsError::NonPositive {
+                name: "resolution",
+                ..
+            })
+        ));
         let wrong = Sweep::new(Point2::new(0.5, 0.2), Point2::new(0.5, 0.6), 0.02).unwrap();
-        assert!(expected_information_gain(&b, &wrong, &cfg).is_err());
+        assert!(matches!(
+            expected_information_gain(&b, &wrong, &cfg),
+            Err(crate::DdafsError::RadiusMismatch { .. })
+        ));
     }
 
     #[test]

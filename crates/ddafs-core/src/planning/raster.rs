@@ -78,6 +78,9 @@ mod tests {
             p.advance();
         }
         assert!(p.peek(0.01).is_none());
-        assert!(RasterPolicy::new(b, 0.0).is_err());
+        assert!(matches!(
+            RasterPolicy::new(b, 0.0),
+            Err(crate::DdafsError::NonPositive { name: "pitch", .. })
+        ));
     }
 }

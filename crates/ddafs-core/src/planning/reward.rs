@@ -241,12 +241,17 @@ mod tests {
         // r_A = 0.8 − 0.4, r_B = 0.5 − 0.04.
         assert_eq!(score(&mut terms, &compute_bound), Some(1));
         assert_eq!(score(&mut [], &info_only), None);
-        assert!(RewardWeights {
-            motion: -1.0,
-            ..info_only
-        }
-        .validate()
-        .is_err());
+        assert!(matches!(
+            RewardWeights {
+                motion: -1.0,
+                ..info_only
+            }
+            .validate(),
+            Err(crate::DdafsError::InvalidArgument {
+                name: "weights.motion",
+                ..
+            })
+        ));
     }
 
     #[test]
@@ -264,11 +269,16 @@ mod tests {
         assert!((tm.of(tip, &s) - (2.5 + 1.1)).abs() < 1e-12);
         // A short leg never reaches the speed limit: 2 √(d / a).
         assert!((tm.leg(0.04) - 0.4).abs() < 1e-12);
-        assert!(MotionCost::Time {
-            speed: 0.0,
-            acceleration: 1.0
-        }
-        .validate()
-        .is_err());
+        assert!(matches!(
+            MotionCost::Time {
+                speed: 0.0,
+                acceleration: 1.0
+            }
+            .validate(),
+            Err(crate::DdafsError::NonPositive {
+                name: "motion_cost.speed",
+                ..
+            })
+        ));
     }
 }
