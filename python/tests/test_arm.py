@@ -47,7 +47,8 @@ def test_known_contacts_are_recovered():
         c = ddafs.contact_from_wrench(fn, t, centre_s, r, sensor_pos, DOWN)
         errs.append(math.acos(min(1.0, float(np.dot(c.normal, n)))))
     rms = math.sqrt(sum(e * e for e in errs) / len(errs))
-    assert 0.004 < rms < 0.03
+    # two noisy axes across the force: sqrt(2) * 0.5 / 50 = 0.0141 rad expected; achieved 0.0149
+    assert 0.010 < rms < 0.020
 
 
 def test_line_model_undoes_friction():
@@ -100,6 +101,8 @@ def test_arm_episode_records_the_wrench_stream(arm_episode):
     assert scene.sensor == "arm" and scene.arm["threshold"] == 50.0
     assert scene.arm["control_rate"] == 1000.0 and scene.arm["speed"] is None
     assert ep.found
+    # achieved (seed 1): 2.62 mm and 0.89 deg
+    assert ep.error_translation < 0.007 and ep.error_yaw < math.radians(2.5), (ep.error_translation, ep.error_yaw)
     w = ep.wrenches
     assert w.ndim == 2 and w.shape[1] == 11 and w.shape[0] > 1000
     # t: simulated seconds of sweep motion, 1 ms apart within a sweep, sweeps in order.
@@ -139,7 +142,8 @@ def test_ideal_episode_has_no_wrenches_and_arm_parameters_are_checked():
         ({"control_rate": 0.0}, "arm.control_rate"),
         ({"average_samples": 0}, "arm.average_samples"),
         ({"tip_height": 0.5}, "arm.tip_height"),
-        ({"speed": 0.0}, "arm.speed"),
+        ({"speed": 0.0}, "^arm.speed must be positive, got 0$"),  # as `ddafs ... --arm speed=0`
+        ({"speed": -0.1}, r"^arm.speed must be positive, got -0\.1$"),
     ]:
         with pytest.raises(DdafsError, match=field):
             ddafs.Scenario(shape, TRUTH, table=TABLE, sensor="arm", **kw)

@@ -386,6 +386,9 @@ def test_replay_can_compute_contacts_from_the_wrench_stream(task, tmp_path):
         ddafs.replay_log(path, arm={"threshold": 20.0})
     with pytest.raises(DdafsError, match="threshold"):
         ddafs.replay_log(path, contacts_from_wrenches=True, arm={"threshold": -1.0})
+    # speed 0 is refused here too, with the message of Scenario(speed=0) and `--arm speed=0`
+    with pytest.raises(DdafsError, match="^arm.speed must be positive, got 0$"):
+        ddafs.replay_log(path, contacts_from_wrenches=True, arm={"speed": 0.0})
     ideal = tmp_path / "ideal.mcap"
     ddafs.run_episode(task, ddafs.Scenario(ddafs.Rectangle(0.25, 0.15), TRUTH, table=(0.0, 0.0, 1.0, 1.0)), 1, record=ideal)
     with pytest.raises(DdafsError, match="/wrench"):

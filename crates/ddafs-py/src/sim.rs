@@ -37,9 +37,6 @@ impl ArmArgs {
         let mut c = ArmConfig::default();
         for (name, v) in &self.f {
             if let Some(v) = v {
-                if *name == "speed" && *v == 0.0 {
-                    return Err(invalid("arm.speed must be positive, got 0"));
-                }
                 c.set(name, *v).map_err(to_py)?;
             }
         }

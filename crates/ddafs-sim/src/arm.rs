@@ -192,9 +192,10 @@ impl ArmConfig {
     ];
 
     /// Sets the field `name` (one of [`ArmConfig::FIELDS`]) from a number (`average_samples`
-    /// rounds it, `record_wrenches` and `line_of_action` are true when non-zero, `speed` 0
-    /// means the task's) and
-    /// validates the result.
+    /// rounds it, `record_wrenches` and `line_of_action` are true when non-zero) and
+    /// validates the result. `speed` must be positive (`arm.speed must be positive, got 0`
+    /// otherwise, as from Python's `Scenario(speed=0)`); leaving it unset keeps the task's
+    /// own speed.
     pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
         let mut c = *self;
         match name {
@@ -206,7 +207,7 @@ impl ArmConfig {
             "torque_noise" => c.torque_noise = value,
             "force_bias" => c.force_bias = value,
             "torque_bias" => c.torque_bias = value,
-            "speed" => c.speed = if value == 0.0 { None } else { Some(value) },
+            "speed" => c.speed = Some(value),
             "acceleration" => c.acceleration = value,
             "control_rate" => c.control_rate = value,
             "sensor_offset" => c.sensor_offset = value,
@@ -1096,18 +1097,46 @@ mod tests {
             assert!(e.to_string().contains(field), "{field}: {e}");
         }
         let mut c = ArmConfig::default();
-        assert!(c.set("friction", -1.0).is_err());
+        assert!(matches!(
+            c.set("friction", -1.0),
+            Err(ddafs_core::DdafsError::InvalidArgument {
+                name: "arm.friction",
+                ..
+            })
+        ));
         assert_eq!(c, ArmConfig::default());
-        c.apply(&[
-            "friction=0.3".into(),
-            "average_samples=2".into(),
-            "speed=0".into(),
-        ])
-        .unwrap();
+        c.apply(&["friction=0.3".into(), "average_samples=2".into()])
+            .unwrap();
         assert_eq!((c.friction, c.average_samples, c.speed), (0.3, 2, None));
-        assert!(c.apply(&["nope=1".into()]).is_err());
-        assert!(c.apply(&["friction".into()]).is_err());
-        assert!(c.apply(&["friction=x".into()]).is_err());
+        // speed=0 is refused, as Python's Scenario(speed=0) refuses it, and leaves the
+        // config unchanged; a positive speed overrides the task's.
+        let e = c.apply(&["speed=0".into()]).unwrap_err();
+        assert_eq!(e.to_string(), "arm.speed must be positive, got 0");
+        assert!(matches!(
+            e,
+            ddafs_core::DdafsError::NonPositive {
+                name: "arm.speed",
+                ..
+            }
+        ));
+        assert_eq!(c.speed, None);
+        c.apply(&["speed=0.08".into()]).unwrap();
+        assert_eq!(c.speed, Some(0.08));
+        assert!(matches!(
+            c.apply(&["nope=1".into()]),
+            Err(ddafs_core::DdafsError::InvalidArgument { name: "arm", reason, .. })
+                if reason.contains("unknown arm parameter \"nope\"")
+        ));
+        assert!(matches!(
+            c.apply(&["friction".into()]),
+            Err(ddafs_core::DdafsError::InvalidArgument { name: "arm", reason, .. })
+                if reason.contains("expected key=value")
+        ));
+        assert!(matches!(
+            c.apply(&["friction=x".into()]),
+            Err(ddafs_core::DdafsError::InvalidArgument { name: "arm", reason, .. })
+                if reason.contains("is not a number")
+        ));
     }
 
     #[test]
