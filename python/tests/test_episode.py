@@ -111,10 +111,14 @@ def test_episode_finds_the_object(episodes):
         assert any(r.subtask == 1 for r in e.sweep_records)  # S2 ran
         assert any("S1 -> S2" in m for _, m in e.events)
         assert e.truth == TRUTH
+    # achieved (ideal sensor with its default stop noise, 2000 particles, seeds 1-5):
+    # 3.33, 3.36, 2.02, 2.41, 4.29 mm (median 3.33 mm) and 1.21, 0.17, 0.37, 0.79, 3.17 deg
     errors = [e.error_translation for e in episodes]
-    assert statistics.median(errors) < 0.03, errors
+    assert statistics.median(errors) < 0.008, errors
+    assert max(errors) < 0.010, errors
+    assert max(e.error_yaw for e in episodes) < math.radians(8), [e.error_yaw for e in episodes]
     best = min(episodes, key=lambda e: e.error_translation)
-    assert best.error_translation < 0.03
+    assert best.error_translation < 0.005
     x, y, _ = best.estimate
     assert math.hypot(x - TRUTH[0], y - TRUTH[1]) == pytest.approx(best.error_translation)
 
@@ -172,13 +176,15 @@ def test_episode_seed_from_a_numpy_generator(task, scenario):
 
 
 def test_episode_both_modes_run(scenario):
-    for mode in ("paper", "ddafs"):
+    # achieved (seed 7): paper 11.9 mm / 6.1 deg, ddafs 2.6 mm / 1.2 deg
+    bounds = {"paper": (0.03, math.radians(15)), "ddafs": (0.008, math.radians(3.5))}
+    for mode, (max_translation, max_yaw) in bounds.items():
         task = ddafs.TaskSpec.paper_rectangle(PARTICLES, mode=mode)
         e = ddafs.run_episode(task, scenario, 7)
         assert e.found
         assert any(r.subtask == 1 for r in e.sweep_records)
-        assert e.error_translation < 0.1  # found, roughly; accuracy is a campaign figure
-        assert math.isfinite(e.error_yaw)
+        assert e.error_translation < max_translation, (mode, e.error_translation)
+        assert e.error_yaw < max_yaw, (mode, e.error_yaw)
 
 
 def test_episode_in_threads_matches_sequential(task, scenario, episodes):

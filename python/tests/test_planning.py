@@ -141,5 +141,7 @@ def test_the_info_policy_runs_an_episode(rect):
     sc = ddafs.Scenario(rect, (0.38, 0.57, 2.1), table=(0.0, 0.0, 1.0, 1.0))
     ep = ddafs.run_episode(task, sc, 5)
     assert ep.success, (ep.error_translation, ep.error_yaw)
+    # achieved: 2.48 mm and 1.41 deg
+    assert ep.error_translation < 0.006 and ep.error_yaw < math.radians(3.5), (ep.error_translation, ep.error_yaw)
     again = ddafs.run_episode(task, sc, 5)
     assert again.estimate == ep.estimate

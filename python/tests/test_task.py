@@ -320,9 +320,10 @@ def test_localizer_loop_with_a_numpy_robot(task, rect):
     assert all(isinstance(k, int) and isinstance(m, str) for k, m in loc.events)
     x, y, yaw = loc.estimate()
     assert yaw is not None
-    assert math.hypot(x - TRUTH[0], y - TRUTH[1]) < 0.03
+    # achieved (exact contacts, seed 11): 1.15 mm and 0.30 deg
+    assert math.hypot(x - TRUTH[0], y - TRUTH[1]) < 0.003
     err_yaw = abs((yaw - TRUTH[2] + math.pi / 2) % math.pi - math.pi / 2)  # rectangle: period pi
-    assert err_yaw < math.radians(10)
+    assert err_yaw < math.radians(0.8)
     cov = loc.covariance()
     np.testing.assert_allclose(cov, cov.T)
     assert np.all(np.linalg.eigvalsh(cov) >= -1e-15)
@@ -388,6 +389,11 @@ def test_localizer_with_the_info_policy_reports_its_choices(rect):
     assert loc.last_choice() is None
     seen = drive(loc, Robot(0.25, 0.15, TRUTH))
     assert 1 in seen
+    # achieved (exact contacts, seed 11): 0.79 mm and 0.03 deg
+    x, y, yaw = loc.estimate()
+    assert yaw is not None
+    assert math.hypot(x - TRUTH[0], y - TRUTH[1]) < 0.002
+    assert abs((yaw - TRUTH[2] + math.pi / 2) % math.pi - math.pi / 2) < math.radians(0.1)
     terms = loc.last_choice()
     assert terms is not None
     assert set(terms) == {
