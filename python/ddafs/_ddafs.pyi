@@ -316,9 +316,10 @@ class Localizer:
 @final
 class Scenario:
     """A simulated scene: the object's shape and true pose (x, y, yaw), the table, and the
-    sensor ("ideal", or "arm": the 1 kHz guarded-motion arm with a wrist FT sensor, whose
-    keyword-only parameters default to None for the documented defaults). The whole object
-    must lie on the table."""
+    sensor ("ideal": the reported stop carries the arm's stop error; "ideal-exact": the
+    paper's exact stop; or "arm": the 1 kHz guarded-motion arm with a wrist FT sensor, whose
+    keyword-only parameters default to None for the documented defaults; a given ``speed``
+    must be positive, None keeps the task's). The whole object must lie on the table."""
 
     def __new__(
         cls,
@@ -457,7 +458,11 @@ def face_candidates(
     offsets: Sequence[float] = ...,
     angles_deg: Sequence[float] = ...,
     table: Optional[tuple[float, float, float, float]] = None,
-) -> list[tuple[Sweep, int]]: ...
+) -> list[tuple[Sweep, int]]:
+    """The candidate sweeps of Fig. 7 around ``estimate``. With ``table``, a candidate whose
+    aim point is off the table is dropped; a start off the table moves in along the sweep to
+    its edge, the end is clipped at the edge, and a candidate left no longer than the tip
+    radius is dropped. Returns (Sweep, face index) pairs."""
 def motion_cost(
     sweep: Sweep,
     tip: Optional[tuple[float, float]] = None,

@@ -205,8 +205,10 @@ fn reward_terms<'py>(
 /// The candidate sweeps of Fig. 7 around `estimate` (x, y, yaw): each face approached from
 /// `standoff` outside it to `depth` past it, at each offset along the face (fractions of
 /// its length from the midpoint) and each approach angle (degrees from the inward normal).
-/// With `table` (x_min, y_min, x_max, y_max), starts off the table are dropped and ends
-/// clipped. Returns a list of (Sweep, face index).
+/// With `table` (x_min, y_min, x_max, y_max), a candidate whose aim point on the face is
+/// off the table is dropped; a start off the table moves in along the sweep to the table's
+/// edge (a shorter standoff), the end is clipped at the edge, and a candidate left no
+/// longer than the tip radius is dropped. Returns a list of (Sweep, face index).
 #[pyfunction]
 #[pyo3(signature = (shape, estimate, radius, standoff, depth, offsets=vec![0.0], angles_deg=vec![0.0], table=None))]
 #[allow(clippy::too_many_arguments)]

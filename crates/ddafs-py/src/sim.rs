@@ -83,13 +83,14 @@ fn arm_dict<'py>(py: Python<'py>, c: &ArmConfig) -> PyResult<Bound<'py, PyDict>>
 }
 
 /// A simulation scenario: the object's shape and true pose (x, y, yaw), the table
-/// (x_min, y_min, x_max, y_max), and the simulated sensor ("ideal": exact stops, Gaussian
-/// point noise sigma_p in metres and normal noise sigma_n in radians; "arm": a 1 kHz
+/// (x_min, y_min, x_max, y_max), and the simulated sensor ("ideal": Gaussian point noise
+/// sigma_p in metres and normal noise sigma_n in radians, the reported stop off by the
+/// arm's stop error; "ideal-exact": the same with the paper's exact stop; "arm": a 1 kHz
 /// guarded-motion arm with a wrist force-torque sensor, whose keyword-only parameters
 /// threshold (50 N), stiffness (50 000 N/m), damping (100 N s/m), friction (0.1),
 /// force_noise (1 N), torque_noise (0.02 N m), force_bias (0.5 N), torque_bias
-/// (0.01 N m), speed (None: the task's), acceleration (1 m/s^2), control_rate (1000 Hz),
-/// sensor_offset (0.2 m), tip_height (0.05 m), kinematic_sigma (0.001 m),
+/// (0.01 N m), speed (None: the task's; a given speed must be positive), acceleration
+/// (1 m/s^2), control_rate (1000 Hz), sensor_offset (0.2 m), tip_height (0.05 m), kinematic_sigma (0.001 m),
 /// average_samples (5), max_line_distance (0.01 m), record_wrenches (True) and
 /// line_of_action (False: the frictionless contact estimate) default as shown). The whole object must lie on the table.
 #[pyclass(name = "Scenario", module = "ddafs", frozen)]

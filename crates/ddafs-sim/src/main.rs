@@ -2,10 +2,10 @@
 //!
 //! ```text
 //! ddafs demo [--seed S] [--task FILE] [--particles N] [--paper] [--policy open-loop|info]
-//!            [--sensor ideal|arm] [--arm KEY=VALUE ...]
+//!            [--sensor ideal|ideal-exact|arm] [--arm KEY=VALUE ...]
 //! ddafs campaign --preset paper-fig8|paper-fig9 [--episodes N] [--seed S] [--threads T]
 //!                [--policy open-loop|info] [--task FILE] [--json] [--particles N,..] [--mode M]
-//!                [--sensor ideal|arm]
+//!                [--sensor ideal|ideal-exact|arm]
 //! ddafs campaign --preset paper-robot|paper-robot-random|robot-heldout [--runs R] [--episodes N] [--sensor ideal|arm|both]
 //!                [--policy open-loop|info]
 //! ddafs sensing-stats [--contacts N] [--seed S] [--json]
@@ -62,8 +62,9 @@ enum Command {
         /// True object pose x y yaw_deg.
         #[arg(long, num_args = 3, value_names = ["X", "Y", "YAW_DEG"], allow_negative_numbers = true)]
         pose: Option<Vec<f64>>,
-        /// Sensor: `ideal` (exact stops) or `arm` (1 kHz guarded motion, 50 N stop, wrist FT
-        /// sensor at its defaults).
+        /// Sensor: `ideal` (the reported stop carries the arm's stop error), `ideal-exact`
+        /// (the paper's exact stop) or `arm` (1 kHz guarded motion, 50 N stop, wrist FT sensor
+        /// at its defaults).
         #[arg(long, default_value = "ideal")]
         sensor: String,
         /// An arm parameter, key=value (repeatable), with `--sensor arm`.
@@ -156,8 +157,9 @@ enum Command {
         /// Runs per pose (paper-robot).
         #[arg(long, default_value_t = 3)]
         runs: usize,
-        /// Sensor: ideal, arm, or both (robot presets); default ideal for paper-fig*, arm
-        /// for paper-robot and paper-robot-random, both for robot-heldout.
+        /// Sensor: ideal (stop with the arm's stop error), ideal-exact (the paper's exact
+        /// stop), arm, or both (ideal and arm; robot presets); default ideal for paper-fig*,
+        /// arm for paper-robot and paper-robot-random, both for robot-heldout.
         #[arg(long)]
         sensor: Option<String>,
         /// An arm parameter, key=value (repeatable), e.g. `--arm friction=0.3`; see

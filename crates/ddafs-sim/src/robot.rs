@@ -25,8 +25,9 @@ pub trait Robot {
     }
 }
 
-/// The paper's Matlab-study robot: exact stops at the first contact (a parry shape cast),
-/// noisy point and normal, moving at the commanded speed.
+/// The paper's Matlab-study robot: it stops at the first contact (a parry shape cast), with
+/// the reported stop exact or off by the sensor's stop error ([`IdealSensor`]), noisy
+/// point and normal, moving at the commanded speed.
 pub struct IdealRobot {
     world: World,
     sensor: IdealSensor,

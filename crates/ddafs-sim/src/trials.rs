@@ -5,7 +5,7 @@
 //!   guarded stop; 9 poses (3 random positions × 3 random yaws, drawn from the seed) × 3
 //!   runs = 27 episodes per cell, one cell per mode (`paper`, `ddafs`).
 //! - `paper-robot-random`: the same box on the same table at `--episodes` random poses
-//!   (200 by default from the CLI), ddafs mode only.
+//!   (100 by default from the CLI, as for every preset), ddafs mode only.
 //! - `robot-heldout`: other prisms on the same table at random poses, each with the ideal
 //!   sensor and the arm, so that the two sensors face the same scenes.
 //!

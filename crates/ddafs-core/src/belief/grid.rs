@@ -225,8 +225,11 @@ impl GridBelief {
     ///   (Eq. 7) for the infinitesimal sweep at F, the disc of radius r there. Only the
     ///   contact's presence matters to S1; its point and normal are S2's.
     ///
-    /// Only nodes within ρ + r of the sweep are visited (all others keep their weight, or
-    /// after a contact drop to zero), so the cost grows with the swept area, not the table's.
+    /// The likelihood is evaluated only at the nodes in reach: within ρ + r of the sweep
+    /// without a contact, within ρ + r of F with one. The others keep their weight, or after
+    /// a contact drop to zero. The renormalisation that follows (subtracting the largest log
+    /// weight) passes over every node, as does the zeroing after a contact, so an update
+    /// costs one likelihood per node in reach plus one cheap pass over the whole grid.
     /// If every node would reach zero probability, returns
     /// [`DdafsError::WeightsVanished`] and leaves the belief unchanged.
     pub fn update(&mut self, sweep: &Sweep, contact: Option<&Contact>) -> Result<()> {

@@ -1,8 +1,9 @@
 //! S2's information-driven policy: the greedy choice of Eq. 1 among face-aimed candidates.
 //!
-//! Each step builds the candidate set ([`CandidateSet`]) around the belief's mean and, when
-//! it differs, its best particle (MAP): a multimodal belief's mean may sit between its
-//! modes. For every candidate it computes the expected information gain (Eq. 2), the
+//! Each step builds the candidate set ([`CandidateSet`]) around the belief's mean and up to
+//! [`InfoPolicy::modes`] distinct modes of it (clusters of a systematic sample of the
+//! particles, heaviest first, those at the mean left out; see [`InfoPolicy::anchors`]): a
+//! multimodal belief's mean may sit between its modes. For every candidate it computes the expected information gain (Eq. 2), the
 //! motion cost from the tip's position and the computation cost, drops candidates likely
 //! to start inside the object, and returns the one with the highest reward (Eq. 1). A face
 //! whose position the belief already knows yields outcomes every particle agrees on, so its
