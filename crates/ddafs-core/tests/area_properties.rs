@@ -28,6 +28,20 @@ type P = [f64; 2];
 /// Vertices per half-circle arc of the reference capsule polygons.
 const ARC_N: usize = 20_000;
 
+/// Allowed `|A_int − (lower + 2 upper) / 3|` and slack on the reference bracket, m². The
+/// worst seen over 10 000 random cases of each of the two A_int properties was 8.8e-16 m²
+/// (`DDAFS_AREA_CASES=10000 cargo test --release -p ddafs-core --test area_properties area
+/// -- --nocapture` prints the worst as it grows).
+const EXTRAPOLATED_TOL: f64 = 2e-15;
+
+/// Cases of the A_int reference properties: `DDAFS_AREA_CASES`, default 64.
+fn reference_cases() -> u32 {
+    std::env::var("DDAFS_AREA_CASES")
+        .ok()
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(64)
+}
+
 /// Capsule polygon of radius `r` around `s`–`f`, counter-clockwise, in coordinates
 /// relative to `origin`.
 ///
@@ -269,11 +283,29 @@ fn rigid_motion(theta: f64, t: (f64, f64), p: Point2) -> Point2 {
 // A_int.
 // ---------------------------------------------------------------------------------------
 
+/// The worst `|A_int − extrapolated reference|` seen so far (f64 bits), printed with
+/// `--nocapture` when it grows.
+static WORST_AREA_ERROR: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
 fn check_against_reference(shape: &ConvexPolygon, sweep: &Sweep, pose: &Pose2) {
     let a = intersected_area(shape, sweep, pose);
     let (lower, upper) = reference_area(shape, sweep, pose);
     let (bl, bu) = discretisation_bounds(sweep.radius(), ARC_N);
-    let tol = 1e-12;
+    // The inscribed polygon misses twice what the circumscribed one adds (r² δ³ / 12 per
+    // chord against r² δ³ / 24 per tangent piece), so (lower + 2 upper) / 3 cancels the
+    // leading discretisation error of both.
+    let extrapolated = (lower + 2.0 * upper) / 3.0;
+    let err = (a - extrapolated).abs();
+    let prev = WORST_AREA_ERROR.fetch_max(err.to_bits(), std::sync::atomic::Ordering::Relaxed);
+    if err.to_bits() > prev {
+        eprintln!("A_int: worst |A_int - extrapolated reference| so far {err:e} m^2");
+    }
+    assert!(
+        err <= EXTRAPOLATED_TOL,
+        "A_int {a:e} vs extrapolated reference {extrapolated:e}: {err:e} m^2; {sweep:?} {pose:?} {:?}",
+        shape.vertices()
+    );
+    let tol = EXTRAPOLATED_TOL;
     assert!(
         a >= lower - tol && a <= lower + bl + tol,
         "A_int {a:e} vs inscribed reference {lower:e} (bound {bl:e}); {sweep:?} {pose:?} {:?}",
@@ -287,10 +319,11 @@ fn check_against_reference(shape: &ConvexPolygon, sweep: &Sweep, pose: &Pose2) {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(ProptestConfig::with_cases(reference_cases()))]
 
-    /// `A_int` agrees with the fine-polygon reference within 1e-12 m² plus the stated
-    /// discretisation bound, on both sides.
+    /// `A_int` agrees with the fine-polygon reference within 2e-15 m² plus the stated
+    /// discretisation bound, on both sides, and with the extrapolated reference
+    /// `(lower + 2 upper) / 3` within 2e-15 m².
     #[test]
     fn area_matches_fine_polygon_reference((shape, sweep, pose) in case_strategy()) {
         check_against_reference(&shape, &sweep, &pose);
@@ -513,18 +546,25 @@ fn check_a_max(name: &str, shape: &ConvexPolygon, length: f64, r: f64) {
     let a_max = max_sweepable_area(shape, &sweep);
     let brute = brute_force_max(shape, &sweep);
     let upper = shape.area().min(2.0 * r * length + PI * r * r);
+    eprintln!(
+        "{name}, L = {length}, r = {r}: A_max / brute force - 1 = {:e}",
+        a_max / brute - 1.0
+    );
+    // Measured: A_max / brute − 1 ≥ −1.5e-6 over these cases (the pentagon at L = 1,
+    // r = 5 cm; the others agree to 1e-7 or better).
     assert!(
-        a_max >= 0.995 * brute,
-        "{name}, L = {length}: A_max {a_max:e} < 0.995 × brute force {brute:e}"
+        a_max >= (1.0 - 3e-6) * brute,
+        "{name}, L = {length}: A_max {a_max:e} < (1 − 3e-6) × brute force {brute:e}"
     );
     assert!(
         a_max <= upper + 1e-15,
         "{name}, L = {length}: A_max {a_max:e} > upper bound {upper:e}"
     );
     // A_max is the area at some pose, so it cannot exceed the true maximum, and the
-    // refined brute force finds that maximum to well within 0.1%.
+    // refined brute force finds that maximum: A_max exceeds it by 2e-15 relative at most
+    // (rounding; measured).
     assert!(
-        a_max <= brute * 1.001 + 1e-15,
+        a_max <= brute * (1.0 + 1e-14) + 1e-15,
         "{name}, L = {length}: A_max {a_max:e} well above brute force {brute:e}"
     );
     // Moving the sweep does not change A_max.

@@ -276,6 +276,7 @@ mod tests {
         ];
         let mut kinds = [0usize; 3];
         let mut grazing = 0;
+        let mut worst: f64 = 0.0;
         for shape in &shapes {
             for _ in 0..4000 {
                 let q = Pose2::new(
@@ -293,7 +294,10 @@ mod tests {
                 match (x, y) {
                     (Impact::Contact(t), Impact::Contact(u)) => {
                         kinds[0] += 1;
-                        assert!((t - u).abs() < 1e-6, "{t} vs {u}");
+                        worst = worst.max((t - u).abs());
+                        // Measured: at most 2.1e-8 m over these 8000 sweeps (parry's
+                        // cast stops within its own tolerance of the exact root).
+                        assert!((t - u).abs() < 5e-8, "{t} vs {u}");
                     }
                     (Impact::Free, Impact::Free) => kinds[1] += 1,
                     (Impact::Blocked, Impact::Blocked) => kinds[2] += 1,
@@ -302,6 +306,9 @@ mod tests {
                 }
             }
         }
+        eprintln!(
+            "analytic vs parry: worst |t - u| {worst:e} m, {grazing} disagreements, {kinds:?}"
+        );
         assert!(grazing <= 4, "{grazing} disagreements");
         assert!(kinds.iter().all(|&k| k > 200), "{kinds:?}");
     }
