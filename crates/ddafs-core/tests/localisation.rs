@@ -4,8 +4,13 @@
 //! faces of the current estimate. The true outcome of every sweep is computed here, from
 //! the true pose, independently of the measurement models under test.
 //!
-//! Script choices that matter for robustness (checked over 200 seeds, none failing, the
-//! worst final error 3.8 mm / 1°):
+//! How robust the script is: by default the multi-seed test checks seeds 1–3 (and the
+//! determinism test seed 20 240 611). `DDAFS_LOCALISATION_SEEDS=200 cargo test --release -p
+//! ddafs-core --test localisation` checks seeds 1–200 and prints every seed's error. On the
+//! current code that run FAILS: 10 of the 200 seeds end outside 5 mm / 5° (seeds 15, 67, 70,
+//! 85, 87, 91, 105, 130, 141, 165; the worst 8.6 mm on seed 15, eight of the ten within
+//! 5.0–5.8 mm), the median error is 2.45 mm and the worst yaw error 3.2°. Script choices
+//! that matter for robustness:
 //!
 //! - S2 also applies the contact that ended S1 (its sweep, point and normal): it is a
 //!   measurement like any other. Without it the first approach is aimed with a yaw drawn
@@ -32,8 +37,9 @@ const PARTICLES: usize = 16_000;
 /// Standard deviation of the simulated contact-point noise, metres.
 const POINT_NOISE: f64 = 0.001;
 const SEED: u64 = 20_240_611;
-/// Extra seeds whose final accuracy is checked too.
-const MORE_SEEDS: [u64; 3] = [1, 2, 3];
+/// Extra seeds whose final accuracy is checked too: 1..=MORE_SEEDS unless
+/// `DDAFS_LOCALISATION_SEEDS` says otherwise.
+const MORE_SEEDS: u64 = 3;
 
 fn shape() -> ConvexPolygon {
     ConvexPolygon::rectangle(0.25, 0.15).unwrap()
@@ -247,11 +253,25 @@ fn yaw_error(a: f64, b: f64) -> f64 {
     d.min(PI - d)
 }
 
-fn check_accuracy(o: &Outcome, seed: u64) {
+/// The final estimate's (translation m, yaw rad) error, printed (`--nocapture`).
+fn errors(o: &Outcome, seed: u64) -> (f64, f64) {
     let q = truth();
     let est = o.belief.mean();
     let lin = distance(est.position(), q.position());
     let ang = yaw_error(est.yaw, q.yaw);
+    eprintln!(
+        "seed {seed}: {:.3} mm, {:.3}° ({} contacts)",
+        lin * 1e3,
+        ang.to_degrees(),
+        o.contacts
+    );
+    (lin, ang)
+}
+
+/// Checks the final estimate of `o` (within 5 mm and 5°) and returns its error.
+fn check_accuracy(o: &Outcome, seed: u64) -> (f64, f64) {
+    let (lin, ang) = errors(o, seed);
+    let (q, est) = (truth(), o.belief.mean());
     assert!(
         lin <= 0.005 && ang <= 5f64.to_radians(),
         "seed {seed}: estimate {est:?} vs truth {q:?}: {:.2} mm, {:.2}° ({} contacts, {} particles)",
@@ -260,6 +280,7 @@ fn check_accuracy(o: &Outcome, seed: u64) {
         o.contacts,
         o.belief.len()
     );
+    (lin, ang)
 }
 
 #[test]
@@ -291,8 +312,12 @@ fn scripted_sweeps_localise_the_rectangle_deterministically() {
         "no probability left within one spacing of the truth"
     );
 
-    // S2: within 5 mm and 5° of the truth.
-    check_accuracy(&one, SEED);
+    // S2: within 5 mm and 5° of the truth; achieved on this seed: 1.83 mm, 0.18°.
+    let (lin, ang) = check_accuracy(&one, SEED);
+    assert!(
+        lin < 0.004 && ang < 0.5f64.to_radians(),
+        "{lin} m, {ang} rad"
+    );
 
     // Determinism: bit-identical with one thread and with two.
     let bits = |b: &ParticleBelief| -> Vec<[u64; 4]> {
@@ -321,12 +346,54 @@ fn scripted_sweeps_localise_the_rectangle_deterministically() {
     );
 }
 
+/// The seeds of [`scripted_sweeps_localise_with_other_seeds`]: 1..=N with N from the
+/// environment variable `DDAFS_LOCALISATION_SEEDS`, default [`MORE_SEEDS`].
+fn more_seeds() -> Vec<u64> {
+    match std::env::var("DDAFS_LOCALISATION_SEEDS") {
+        Ok(v) => {
+            let n: u64 = v
+                .trim()
+                .parse()
+                .unwrap_or_else(|_| panic!("DDAFS_LOCALISATION_SEEDS={v:?} is not a count"));
+            (1..=n).collect()
+        }
+        Err(_) => (1..=MORE_SEEDS).collect(),
+    }
+}
+
 /// The same script with other seeds (the default thread pool) also ends within 5 mm and 5°.
 #[test]
 fn scripted_sweeps_localise_with_other_seeds() {
-    for seed in MORE_SEEDS {
-        check_accuracy(&run_script(PARTICLES, seed), seed);
+    let (mut worst_lin, mut worst_ang) = (0.0f64, 0.0f64);
+    let seeds = more_seeds();
+    let mut failed = Vec::new();
+    let mut lins = Vec::new();
+    for &seed in &seeds {
+        let o = run_script(PARTICLES, seed);
+        // Every seed runs, so that a long sweep reports all its failures at once.
+        let (lin, ang) = errors(&o, seed);
+        if !(lin <= 0.005 && ang <= 5f64.to_radians()) {
+            failed.push((seed, lin * 1e3, ang.to_degrees()));
+        }
+        lins.push(lin);
+        worst_lin = worst_lin.max(lin);
+        worst_ang = worst_ang.max(ang);
     }
+    lins.sort_by(f64::total_cmp);
+    eprintln!(
+        "{} seeds: median {:.3} mm, worst {:.3} mm, worst {:.3}°; {} outside 5 mm / 5°: {failed:?}",
+        seeds.len(),
+        lins[lins.len() / 2] * 1e3,
+        worst_lin * 1e3,
+        worst_ang.to_degrees(),
+        failed.len()
+    );
+    assert!(
+        failed.is_empty(),
+        "{} of {} seeds outside 5 mm / 5° (seed, mm, °): {failed:?}",
+        failed.len(),
+        seeds.len()
+    );
 }
 
 /// The exact first-contact helper itself, on cases with known answers.
