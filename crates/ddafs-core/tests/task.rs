@@ -181,15 +181,27 @@ fn the_localizer_runs_s1_then_s2_to_the_truth() {
     let e = loc.estimate();
     assert_eq!(e.subtask, 1);
     let yaw = e.yaw.unwrap();
-    assert!((e.x - truth.x).hypot(e.y - truth.y) < 0.005, "{e:?}");
-    assert!(ddafs_core::math::wrap_to_period(yaw - truth.yaw, std::f64::consts::PI).abs() < 0.09);
+    eprintln!(
+        "open-loop: {:.4} mm, {:.4}°, {n} sweeps",
+        (e.x - truth.x).hypot(e.y - truth.y) * 1e3,
+        ddafs_core::math::wrap_to_period(yaw - truth.yaw, std::f64::consts::PI).to_degrees()
+    );
+    // Achieved (exact contacts, seed 3, 3000 particles): 0.94 mm, 0.38°.
+    assert!((e.x - truth.x).hypot(e.y - truth.y) < 0.0025, "{e:?}");
+    assert!(
+        ddafs_core::math::wrap_to_period(yaw - truth.yaw, std::f64::consts::PI).abs()
+            < 1f64.to_radians()
+    );
     assert!(n > 4);
     assert!(loc.next_action().is_none());
-    assert!(loc
-        .observe(&Observation::free(
-            Sweep::disc(Point2::new(0.1, 0.1), 0.0125).unwrap()
-        ))
-        .is_err());
+    assert!(matches!(
+    loc
+            .observe(&Observation::free(
+                Sweep::disc(Point2::new(0.1, 0.1), 0.0125).unwrap()
+            ))
+            ,
+    Err(ddafs_core::DdafsError::InvalidArgument { name: "observation", reason, .. }) if reason.contains("the task has ended")
+    ));
     // Reproducible from the seed.
     let (again, _) = run(truth, 3, 3000);
     assert_eq!(again.estimate(), e);
@@ -217,9 +229,18 @@ fn the_info_policy_localises_and_reports_its_reward_terms() {
     let (loc, n) = run_policy(truth, 5, 2000, "info");
     assert_eq!(loc.subtask(), SubtaskState::Finished);
     let e = loc.estimate();
-    assert!((e.x - truth.x).hypot(e.y - truth.y) < 0.005, "{e:?}");
     let yaw = e.yaw.unwrap();
-    assert!(ddafs_core::math::wrap_to_period(yaw - truth.yaw, std::f64::consts::PI).abs() < 0.09);
+    eprintln!(
+        "info: {:.4} mm, {:.4}°, {n} sweeps",
+        (e.x - truth.x).hypot(e.y - truth.y) * 1e3,
+        ddafs_core::math::wrap_to_period(yaw - truth.yaw, std::f64::consts::PI).to_degrees()
+    );
+    // Achieved (exact contacts, seed 5, 2000 particles): 0.67 mm, 0.07°.
+    assert!((e.x - truth.x).hypot(e.y - truth.y) < 0.002, "{e:?}");
+    assert!(
+        ddafs_core::math::wrap_to_period(yaw - truth.yaw, std::f64::consts::PI).abs()
+            < 0.2f64.to_radians()
+    );
     let t = loc.last_choice().expect("the info policy chose a sweep");
     assert!(t.information > 0.0 && t.reward.is_finite(), "{t:?}");
     assert!(n < 40);

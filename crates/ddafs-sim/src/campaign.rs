@@ -523,6 +523,30 @@ mod tests {
         let a = run_campaign("paper-fig8", &cells, &cfg, &|| {}).unwrap();
         assert_eq!(a.cells.len(), 2);
         assert!(a.cells.iter().all(|c| c.episodes == 2 && c.found == 2));
+        for c in &a.cells {
+            eprintln!(
+                "{} mode: {}/{} successes, max {:.3} mm, max {:.3}°",
+                c.mode,
+                c.successes,
+                c.episodes,
+                c.error_translation_m.max * 1e3,
+                c.error_yaw_rad.max.to_degrees()
+            );
+        }
+        // Achieved (seed 3, 2000 particles, ideal sensor with its default stop noise):
+        // paper mode 0/2, max 43.5 mm / 7.4°; ddafs mode 2/2, max 2.4 mm / 3.7°.
+        let (paper, ddafs) = (&a.cells[0], &a.cells[1]);
+        assert_eq!(
+            (paper.mode.as_str(), ddafs.mode.as_str()),
+            ("paper", "ddafs")
+        );
+        assert_eq!(ddafs.successes, 2);
+        assert!(
+            ddafs.error_translation_m.max < 0.006 && ddafs.error_yaw_rad.max < 9f64.to_radians()
+        );
+        assert!(
+            paper.error_translation_m.max < 0.1 && paper.error_yaw_rad.max < 18f64.to_radians()
+        );
         let cfg1 = CampaignConfig {
             threads: Some(1),
             ..cfg

@@ -312,9 +312,16 @@ mod tests {
         let task = TaskSpec::paper_rectangle(4000, false).unwrap();
         let scenario = Scenario::paper(1.0, Pose2::new(0.62, 0.41, 0.7).unwrap()).unwrap();
         let rec = run_episode(&task, &scenario, 1).unwrap();
+        eprintln!(
+            "paper task: {:.3} mm, {:.3}°",
+            rec.error_translation * 1e3,
+            rec.error_yaw.to_degrees()
+        );
         assert!(rec.found);
         assert!(rec.sweeps.iter().any(|s| s.subtask == 1));
-        assert!(rec.error_translation < 0.02, "{}", rec.error_translation);
+        // Achieved (ideal sensor, its default stop noise, seed 1): 2.99 mm, 1.19°.
+        assert!(rec.error_translation < 0.007, "{}", rec.error_translation);
+        assert!(rec.error_yaw < 3f64.to_radians(), "{}", rec.error_yaw);
         assert!(rec.path_length > 1.0);
         let again = run_episode(&task, &scenario, 1).unwrap();
         assert_eq!(again.estimate_pose, rec.estimate_pose);
@@ -331,12 +338,19 @@ mod tests {
         let truth = Pose2::new(0.18333, 0.52389, 87.75f64.to_radians()).unwrap();
         let scenario = Scenario::paper(1.0, truth).unwrap();
         let rec = run_episode(&task, &scenario, 1).unwrap();
+        eprintln!(
+            "ruled-out node: {:.3} mm, {:.3}°",
+            rec.error_translation * 1e3,
+            rec.error_yaw.to_degrees()
+        );
         assert!(
             rec.success,
             "error {:.1} mm, {:.1}°",
             rec.error_translation * 1e3,
             rec.error_yaw.to_degrees()
         );
+        // Achieved: 2.81 mm, 0.66°.
+        assert!(rec.error_translation < 0.007 && rec.error_yaw < 2f64.to_radians());
     }
 
     #[test]
@@ -356,12 +370,19 @@ mod tests {
         scenario.pose = Pose2::new(0.10912, 0.23156, 2.51728).unwrap();
         let task = TaskSpec::paper_rectangle(2000, false).unwrap();
         let rec = run_episode(&task, &scenario, 0).unwrap();
+        eprintln!(
+            "hexagon: {:.3} mm, {:.3}°",
+            rec.error_translation * 1e3,
+            rec.error_yaw.to_degrees()
+        );
         assert!(rec.lost.is_none(), "{:?}", rec.lost);
         assert!(rec
             .event_log
             .iter()
             .any(|(_, m)| m.contains("handing off on the contact alone")));
         assert!(rec.success, "{:.1} mm", rec.error_translation * 1e3);
+        // Achieved: 1.86 mm, 1.15°.
+        assert!(rec.error_translation < 0.005 && rec.error_yaw < 3f64.to_radians());
         // The paper's hand-off needs the grid: there the estimator is lost.
         let paper = TaskSpec::paper_rectangle(2000, true).unwrap();
         assert!(run_episode(&paper, &scenario, 0).unwrap().lost.is_some());
