@@ -1147,6 +1147,13 @@ mod tests {
         scene.sensor = SensorKind::Arm(ArmConfig::default());
         let rec = run_episode(&task, &scene, 3).unwrap();
         assert!(rec.found && !rec.wrenches.is_empty());
+        eprintln!(
+            "arm episode: {:.3} mm, {:.3}°",
+            rec.error_translation * 1e3,
+            rec.error_yaw.to_degrees()
+        );
+        // Achieved (seed 3, 1000 particles): 3.34 mm, 0.58°.
+        assert!(rec.error_translation < 0.008 && rec.error_yaw < 1.5f64.to_radians());
         // Sweep k's samples run from the sum of the durations of sweeps 0..k, 1 ms apart.
         let mut start = 0.0;
         for (k, s) in rec.sweeps.iter().enumerate() {
