@@ -319,8 +319,8 @@ class Scenario:
     sensor ("ideal": Gaussian point and normal noise, the reported stop off by the arm's stop
     error, kinematic 1 mm per axis and 1.4 mm past the first touch; "ideal-exact": the
     paper's exact stop; or "arm": the 1 kHz guarded-motion arm with a wrist FT sensor, whose
-    keyword-only parameters default to None for the documented defaults). The whole object
-    must lie on the table.
+    keyword-only parameters default to None for the documented defaults; a given ``speed``
+    must be positive, None keeps the task's). The whole object must lie on the table.
 
     ``faults`` (sensor "arm" only) adds simulated force-torque faults: a profile name
     (``"none"``, ``"harsh"``) or a dict of fault parameters (spike_rate, spike_magnitude,
@@ -479,7 +479,11 @@ def face_candidates(
     offsets: Sequence[float] = ...,
     angles_deg: Sequence[float] = ...,
     table: Optional[tuple[float, float, float, float]] = None,
-) -> list[tuple[Sweep, int]]: ...
+) -> list[tuple[Sweep, int]]:
+    """The candidate sweeps of Fig. 7 around ``estimate``. With ``table``, a candidate whose
+    aim point is off the table is dropped; a start off the table moves in along the sweep to
+    its edge, the end is clipped at the edge, and a candidate left no longer than the tip
+    radius is dropped. Returns (Sweep, face index) pairs."""
 def motion_cost(
     sweep: Sweep,
     tip: Optional[tuple[float, float]] = None,

@@ -238,13 +238,13 @@ def test_from_toml_error_in_a_file_names_the_file_and_the_field(tmp_path):
 
 
 def test_from_toml_rejects_garbage():
-    with pytest.raises(DdafsError):
+    with pytest.raises(DdafsError, match="invalid task: TOML parse error at line 1, column 6"):
         ddafs.TaskSpec.from_toml("this is = = not toml")
     with pytest.raises(DdafsError, match="no-such-task.toml"):
         ddafs.TaskSpec.from_toml("no-such-task.toml")
     with pytest.raises(DdafsError, match="no-such-task.toml"):
         ddafs.TaskSpec.from_toml(pathlib.Path("no-such-task.toml"))
-    with pytest.raises(DdafsError):
+    with pytest.raises(DdafsError, match="text_or_path must be TOML text or a path, got int"):
         ddafs.TaskSpec.from_toml(42)  # type: ignore[arg-type]
 
 
@@ -320,9 +320,10 @@ def test_localizer_loop_with_a_numpy_robot(task, rect):
     assert all(isinstance(k, int) and isinstance(m, str) for k, m in loc.events)
     x, y, yaw = loc.estimate()
     assert yaw is not None
-    assert math.hypot(x - TRUTH[0], y - TRUTH[1]) < 0.03
+    # achieved (exact contacts, seed 11): 1.15 mm and 0.30 deg
+    assert math.hypot(x - TRUTH[0], y - TRUTH[1]) < 0.003
     err_yaw = abs((yaw - TRUTH[2] + math.pi / 2) % math.pi - math.pi / 2)  # rectangle: period pi
-    assert err_yaw < math.radians(10)
+    assert err_yaw < math.radians(0.8)
     cov = loc.covariance()
     np.testing.assert_allclose(cov, cov.T)
     assert np.all(np.linalg.eigvalsh(cov) >= -1e-15)
@@ -372,7 +373,7 @@ def test_observe_rejects_bad_observations_and_leaves_the_state(task, rect):
 
 
 def test_localizer_rejects_bad_arguments(task, rect):
-    with pytest.raises(DdafsError):
+    with pytest.raises(DdafsError, match=r"invalid bounds \(1, 0, 0, 1\): x_max must exceed x_min"):
         ddafs.Localizer(task, rect, (1.0, 0.0, 0.0, 1.0))
     with pytest.raises(DdafsError, match="seed"):
         ddafs.Localizer(task, rect, TABLE, seed=-1)
@@ -388,6 +389,11 @@ def test_localizer_with_the_info_policy_reports_its_choices(rect):
     assert loc.last_choice() is None
     seen = drive(loc, Robot(0.25, 0.15, TRUTH))
     assert 1 in seen
+    # achieved (exact contacts, seed 11): 0.79 mm and 0.03 deg
+    x, y, yaw = loc.estimate()
+    assert yaw is not None
+    assert math.hypot(x - TRUTH[0], y - TRUTH[1]) < 0.002
+    assert abs((yaw - TRUTH[2] + math.pi / 2) % math.pi - math.pi / 2) < math.radians(0.1)
     terms = loc.last_choice()
     assert terms is not None
     assert set(terms) == {

@@ -38,9 +38,6 @@ impl ArmArgs {
         let mut c = ArmConfig::default();
         for (name, v) in &self.f {
             if let Some(v) = v {
-                if *name == "speed" && *v == 0.0 {
-                    return Err(invalid("arm.speed must be positive, got 0"));
-                }
                 c.set(name, *v).map_err(to_py)?;
             }
         }
@@ -166,8 +163,8 @@ fn fault_counts_dict<'py>(py: Python<'py>, c: &FaultCounts) -> PyResult<Bound<'p
 /// guarded-motion arm with a wrist force-torque sensor, whose keyword-only parameters
 /// threshold (50 N), stiffness (50 000 N/m), damping (100 N s/m), friction (0.1),
 /// force_noise (1 N), torque_noise (0.02 N m), force_bias (0.5 N), torque_bias
-/// (0.01 N m), speed (None: the task's), acceleration (1 m/s^2), control_rate (1000 Hz),
-/// sensor_offset (0.2 m), tip_height (0.05 m), kinematic_sigma (0.001 m),
+/// (0.01 N m), speed (None: the task's; a given speed must be positive), acceleration
+/// (1 m/s^2), control_rate (1000 Hz), sensor_offset (0.2 m), tip_height (0.05 m), kinematic_sigma (0.001 m),
 /// average_samples (5), max_line_distance (0.01 m), record_wrenches (True) and
 /// line_of_action (True: the friction-aware line-of-action contact estimate; False: the
 /// frictionless one) default as shown). The whole object must lie on the table.

@@ -214,9 +214,10 @@ impl ArmConfig {
     ];
 
     /// Sets the field `name` (one of [`ArmConfig::FIELDS`]) from a number (`average_samples`
-    /// rounds it, `record_wrenches` and `line_of_action` are true when non-zero, `speed` 0
-    /// means the task's) and
-    /// validates the result.
+    /// rounds it, `record_wrenches` and `line_of_action` are true when non-zero) and
+    /// validates the result. `speed` must be positive (`arm.speed must be positive, got 0`
+    /// otherwise, as from Python's `Scenario(speed=0)`); leaving it unset keeps the task's
+    /// own speed.
     pub fn set(&mut self, name: &str, value: f64) -> Result<()> {
         let mut c = *self;
         match name {
@@ -228,7 +229,7 @@ impl ArmConfig {
             "torque_noise" => c.torque_noise = value,
             "force_bias" => c.force_bias = value,
             "torque_bias" => c.torque_bias = value,
-            "speed" => c.speed = if value == 0.0 { None } else { Some(value) },
+            "speed" => c.speed = Some(value),
             "acceleration" => c.acceleration = value,
             "control_rate" => c.control_rate = value,
             "sensor_offset" => c.sensor_offset = value,
@@ -1163,18 +1164,46 @@ mod tests {
             assert!(e.to_string().contains(field), "{field}: {e}");
         }
         let mut c = ArmConfig::default();
-        assert!(c.set("friction", -1.0).is_err());
+        assert!(matches!(
+            c.set("friction", -1.0),
+            Err(ddafs_core::DdafsError::InvalidArgument {
+                name: "arm.friction",
+                ..
+            })
+        ));
         assert_eq!(c, ArmConfig::default());
-        c.apply(&[
-            "friction=0.3".into(),
-            "average_samples=2".into(),
-            "speed=0".into(),
-        ])
-        .unwrap();
+        c.apply(&["friction=0.3".into(), "average_samples=2".into()])
+            .unwrap();
         assert_eq!((c.friction, c.average_samples, c.speed), (0.3, 2, None));
-        assert!(c.apply(&["nope=1".into()]).is_err());
-        assert!(c.apply(&["friction".into()]).is_err());
-        assert!(c.apply(&["friction=x".into()]).is_err());
+        // speed=0 is refused, as Python's Scenario(speed=0) refuses it, and leaves the
+        // config unchanged; a positive speed overrides the task's.
+        let e = c.apply(&["speed=0".into()]).unwrap_err();
+        assert_eq!(e.to_string(), "arm.speed must be positive, got 0");
+        assert!(matches!(
+            e,
+            ddafs_core::DdafsError::NonPositive {
+                name: "arm.speed",
+                ..
+            }
+        ));
+        assert_eq!(c.speed, None);
+        c.apply(&["speed=0.08".into()]).unwrap();
+        assert_eq!(c.speed, Some(0.08));
+        assert!(matches!(
+            c.apply(&["nope=1".into()]),
+            Err(ddafs_core::DdafsError::InvalidArgument { name: "arm", reason, .. })
+                if reason.contains("unknown arm parameter \"nope\"")
+        ));
+        assert!(matches!(
+            c.apply(&["friction".into()]),
+            Err(ddafs_core::DdafsError::InvalidArgument { name: "arm", reason, .. })
+                if reason.contains("expected key=value")
+        ));
+        assert!(matches!(
+            c.apply(&["friction=x".into()]),
+            Err(ddafs_core::DdafsError::InvalidArgument { name: "arm", reason, .. })
+                if reason.contains("is not a number")
+        ));
     }
 
     #[test]
@@ -1185,6 +1214,13 @@ mod tests {
         scene.sensor = SensorKind::Arm(ArmConfig::default());
         let rec = run_episode(&task, &scene, 3).unwrap();
         assert!(rec.found && !rec.wrenches.is_empty());
+        eprintln!(
+            "arm episode: {:.3} mm, {:.3}°",
+            rec.error_translation * 1e3,
+            rec.error_yaw.to_degrees()
+        );
+        // Achieved (seed 3, 1000 particles): 3.34 mm, 0.58°.
+        assert!(rec.error_translation < 0.008 && rec.error_yaw < 1.5f64.to_radians());
         // Sweep k's samples run from the sum of the durations of sweeps 0..k, 1 ms apart.
         let mut start = 0.0;
         for (k, s) in rec.sweeps.iter().enumerate() {

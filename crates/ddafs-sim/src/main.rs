@@ -2,10 +2,10 @@
 //!
 //! ```text
 //! ddafs demo [--seed S] [--task FILE] [--particles N] [--paper] [--policy open-loop|info]
-//!            [--sensor ideal|arm] [--arm KEY=VALUE ...] [--faults harsh|KEY=VALUE ...]
-//! ddafs campaign --preset paper-fig8|paper-fig9 [--episodes N] [--seed S] [--threads T]
+//!            [--sensor ideal|ideal-exact|arm] [--arm KEY=VALUE ...] [--faults harsh|KEY=VALUE ...]
+//! ddafs campaign --preset paper-fig8|paper-fig9|ablation [--episodes N] [--seed S] [--threads T]
 //!                [--policy open-loop|info] [--task FILE] [--json] [--particles N,..] [--mode M]
-//!                [--sensor ideal|arm]
+//!                [--sensor ideal|ideal-exact|arm]
 //! ddafs campaign --preset paper-robot|paper-robot-random|robot-heldout [--runs R] [--episodes N] [--sensor ideal|arm|both]
 //!                [--policy open-loop|info] [--arm KEY=VALUE ...] [--faults harsh|KEY=VALUE ...]
 //! ddafs sensing-stats [--contacts N] [--seed S] [--json] [--arm KEY=VALUE ...] [--faults ...]
@@ -13,6 +13,7 @@
 //! ddafs replay LOG.mcap [--task FILE] [--rectangle L W | --polygon X,Y,...] [--table X0 Y0 X1 Y1]
 //!              [--seed S] [--lenient] [--contacts-from-wrenches [--arm KEY=VALUE ...]] [--json]
 //! ddafs plot LOG.mcap --out DIR
+//! ddafs report [--only ID,...] [--check] [--out docs/results] [--readme README.md]
 //! (campaign also takes --plot DIR)
 //! ```
 
@@ -62,8 +63,9 @@ enum Command {
         /// True object pose x y yaw_deg.
         #[arg(long, num_args = 3, value_names = ["X", "Y", "YAW_DEG"], allow_negative_numbers = true)]
         pose: Option<Vec<f64>>,
-        /// Sensor: `ideal` (exact stops) or `arm` (1 kHz guarded motion, 50 N stop, wrist FT
-        /// sensor at its defaults).
+        /// Sensor: `ideal` (the reported stop carries the arm's stop error), `ideal-exact`
+        /// (the paper's exact stop) or `arm` (1 kHz guarded motion, 50 N stop, wrist FT sensor
+        /// at its defaults).
         #[arg(long, default_value = "ideal")]
         sensor: String,
         /// An arm parameter, key=value (repeatable), with `--sensor arm`.
@@ -182,8 +184,9 @@ enum Command {
         /// Runs per pose (paper-robot).
         #[arg(long, default_value_t = 3)]
         runs: usize,
-        /// Sensor: ideal, arm, or both (robot presets); default ideal for paper-fig*, arm
-        /// for paper-robot and paper-robot-random, both for robot-heldout.
+        /// Sensor: ideal (stop with the arm's stop error), ideal-exact (the paper's exact
+        /// stop), arm, or both (ideal and arm; robot presets); default ideal for paper-fig*,
+        /// arm for paper-robot and paper-robot-random, both for robot-heldout.
         #[arg(long)]
         sensor: Option<String>,
         /// An arm parameter, key=value (repeatable), e.g. `--arm friction=0.3`; see
