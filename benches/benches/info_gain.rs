@@ -108,13 +108,17 @@ fn info_gain(c: &mut Criterion) {
             )
             .unwrap();
             g.throughput(Throughput::Elements(n as u64));
-            g.bench_with_input(BenchmarkId::new("policy-choose-paper-set", n), &n, |b, _| {
-                b.iter(|| {
-                    policy
-                        .choose(&belief, None, Some(Point2::new(0.9, 0.9)))
-                        .unwrap()
-                })
-            });
+            g.bench_with_input(
+                BenchmarkId::new("policy-choose-paper-set", n),
+                &n,
+                |b, _| {
+                    b.iter(|| {
+                        policy
+                            .choose(&belief, None, Some(Point2::new(0.9, 0.9)))
+                            .unwrap()
+                    })
+                },
+            );
         }
     }
     g.finish();

@@ -132,6 +132,11 @@ pub struct CellSummary {
     /// What the arm's simulated sensor faults did, summed over the episodes (all zero
     /// without faults).
     pub faults: crate::faults::FaultCounts,
+    /// Episodes whose task ended "converged" (the stop rule's bounds met).
+    pub converged: usize,
+    /// Of those, the ones with the truth outside the estimate's 3σ ellipsoid
+    /// ([`EpisodeRecord::truth_sigmas`] > 3): a confident wrong answer.
+    pub converged_wrong: usize,
     /// Every episode's (translation error m, yaw error rad), in episode order, for
     /// histograms (not serialised).
     #[serde(skip)]
@@ -279,6 +284,11 @@ pub fn summarise(cell: &Cell, records: &[EpisodeRecord]) -> CellSummary {
             .map(|r| [r.error_translation, r.error_yaw])
             .collect(),
         faults: records.iter().map(|r| r.faults).sum(),
+        converged: records.iter().filter(|r| r.converged).count(),
+        converged_wrong: records
+            .iter()
+            .filter(|r| r.converged && r.truth_sigmas > 3.0)
+            .count(),
     }
 }
 

@@ -85,6 +85,34 @@ pub struct EpisodeRecord {
     /// What the arm's simulated sensor faults did in the episode
     /// ([`crate::faults::Faults`]); all zero without faults and for the ideal sensor.
     pub faults: FaultCounts,
+    /// The task ended with its last subtask reporting "converged" (its stop rule's
+    /// uncertainty bounds met), not on a sweep or contact budget.
+    pub converged: bool,
+    /// How far the truth lies from the final estimate in the estimate's own covariance: the
+    /// Mahalanobis distance of the (x, y, yaw) error, yaw modulo the shape's symmetry
+    /// (`inf` if the covariance is singular and the error is not zero; over (x, y) alone
+    /// before yaw is estimated). A value above 3 is the truth outside the 3σ ellipsoid.
+    pub truth_sigmas: f64,
+}
+
+/// The Mahalanobis distance of `err` under `cov` (`inf` if `cov` is not positive definite
+/// and `err` is not zero).
+fn mahalanobis(err: &[f64], cov: &nalgebra::DMatrix<f64>) -> f64 {
+    let e = nalgebra::DVector::from_row_slice(err);
+    if e.iter().all(|v| *v == 0.0) {
+        return 0.0;
+    }
+    match cov.clone().cholesky() {
+        Some(ch) => {
+            let d2 = e.dot(&ch.solve(&e));
+            if d2.is_finite() {
+                d2.max(0.0).sqrt()
+            } else {
+                f64::INFINITY
+            }
+        }
+        None => f64::INFINITY,
+    }
 }
 
 /// One sample of the simulated wrist force-torque stream.
@@ -274,6 +302,27 @@ pub fn run_episode_observed(
         && estimate.yaw.is_some()
         && error_translation <= SUCCESS_LINEAR
         && error_yaw <= SUCCESS_ANGULAR;
+    let dx = estimate.x - truth.x;
+    let dy = estimate.y - truth.y;
+    let truth_sigmas = match estimate.yaw {
+        Some(y) => mahalanobis(
+            &[dx, dy, wrap_to_period(y - truth.yaw, period)],
+            &nalgebra::DMatrix::from_iterator(3, 3, estimate.covariance.iter().copied()),
+        ),
+        None => mahalanobis(
+            &[dx, dy],
+            &nalgebra::DMatrix::from_iterator(
+                2,
+                2,
+                estimate.covariance.fixed_view::<2, 2>(0, 0).iter().copied(),
+            ),
+        ),
+    };
+    let converged = loc.subtask() == SubtaskState::Finished
+        && loc
+            .events()
+            .last()
+            .is_some_and(|e| e.message.ends_with("finished: converged"));
     let mut events = loc.events().to_vec();
     if let Some(why) = &lost {
         events.push(Event {
@@ -301,6 +350,8 @@ pub fn run_episode_observed(
         found,
         lost,
         faults: robot.fault_counts(),
+        converged,
+        truth_sigmas,
         wrenches: {
             wrenches.extend(robot.take_wrenches());
             wrenches
@@ -311,6 +362,35 @@ pub fn run_episode_observed(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mahalanobis_distances_and_singular_covariances() {
+        let cov = nalgebra::DMatrix::from_row_slice(2, 2, &[4.0, 0.0, 0.0, 1.0]);
+        assert!((mahalanobis(&[2.0, 0.0], &cov) - 1.0).abs() < 1e-12);
+        assert!((mahalanobis(&[0.0, 3.0], &cov) - 3.0).abs() < 1e-12);
+        let zero = nalgebra::DMatrix::zeros(2, 2);
+        assert_eq!(mahalanobis(&[0.0, 0.0], &zero), 0.0);
+        assert_eq!(mahalanobis(&[1e-6, 0.0], &zero), f64::INFINITY);
+    }
+
+    #[test]
+    fn a_converged_episode_reports_where_the_truth_lies_in_its_covariance() {
+        let task = TaskSpec::paper_rectangle(2000, false).unwrap();
+        let scenario = Scenario::paper(1.0, Pose2::new(0.62, 0.41, 0.7).unwrap()).unwrap();
+        let rec = run_episode(&task, &scenario, 1).unwrap();
+        assert!(rec.success);
+        assert!(
+            rec.truth_sigmas.is_finite() && rec.truth_sigmas < 6.0,
+            "{}",
+            rec.truth_sigmas
+        );
+        let finished = rec.event_log.last().unwrap().1.clone();
+        assert_eq!(
+            rec.converged,
+            finished.ends_with("finished: converged"),
+            "{finished}"
+        );
+    }
 
     #[test]
     fn paper_task_localises_a_rectangle() {

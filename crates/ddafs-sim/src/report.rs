@@ -120,14 +120,16 @@ fn accuracy_cells(c: &CellSummary) -> Vec<String> {
             deg(c.error_yaw_rad.p90)
         ),
         format!("{:.2}", c.s2_sweeps.mean),
+        format!("{} ({})", c.converged, c.converged_wrong),
     ]
 }
 
-const ACCURACY_HEADER: [&str; 4] = [
+const ACCURACY_HEADER: [&str; 5] = [
     "success",
     "error median / p90 / max (mm)",
     "yaw median / p90 (°)",
     "S2 sweeps (mean)",
+    "converged (of them, truth outside 3σ)",
 ];
 
 fn record_cell(figures: &mut BTreeMap<String, f64>, key: &str, c: &CellSummary) {
@@ -143,6 +145,8 @@ fn record_cell(figures: &mut BTreeMap<String, f64>, key: &str, c: &CellSummary) 
     put("yaw_median_deg", c.error_yaw_rad.median.to_degrees());
     put("yaw_p90_deg", c.error_yaw_rad.p90.to_degrees());
     put("s2_sweeps_mean", c.s2_sweeps.mean);
+    put("converged", c.converged as f64);
+    put("converged_wrong", c.converged_wrong as f64);
 }
 
 fn run(req: &CampaignRequest, progress: &(dyn Fn() + Sync)) -> Result<CampaignOutcome> {
