@@ -85,6 +85,18 @@ pub enum DdafsError {
         /// The operation that was refused.
         operation: &'static str,
     },
+    /// An observation that does not fit the sweep the localizer planned (or arrives with
+    /// no sweep pending): a mistake of the caller, such as a sweep in the wrong frame, a
+    /// force with the wrong sign, or a contact on a sweep that ran to its end. The
+    /// localizer is left exactly as it was; see [`ObservationChecks`](crate::task::ObservationChecks).
+    #[error("observation rejected by the '{check}' check: {reason}; the localizer is unchanged")]
+    ObservationRejected {
+        /// The check that failed: `pending`, `blocked`, `start`, `direction`, `length`,
+        /// `end`, `reach` or `normal`.
+        check: &'static str,
+        /// What is wrong, with the values.
+        reason: String,
+    },
     /// Any other invalid argument.
     #[error("invalid {name}: {reason}")]
     InvalidArgument {

@@ -20,6 +20,41 @@
 //! with torques taken about the sensor origin (the usual FT sensor convention, after tool
 //! gravity compensation and biasing).
 //!
+//! # Frames
+//!
+//! - **Sensor frame**: the FT sensor's own axes and origin. The wrench ([`Wrench`]) and the
+//!   tip centre ([`SphereTip::centre`], a fixed offset of the tool, e.g. `(0, 0, 0.2)` for a
+//!   tip 0.2 m down a tool along the sensor's +z) are given in it.
+//! - **Table (world) frame**: the frame the estimators work in, the one of the task's
+//!   region and of every [`Sweep`](crate::Sweep). `sensor_pose` maps sensor to table
+//!   coordinates (the arm's forward kinematics at the reading). The returned point and
+//!   normal, the planar contact, and the direction of travel given to
+//!   [`WrenchContact::with_travel`] are in it.
+//!
+//! A tip centre given in the table frame where the sensor frame is expected moves the
+//! point by the sensor's whole position; [`Localizer::observe`](crate::Localizer::observe)
+//! refuses such a contact (its `reach` check).
+//!
+//! # Checks
+//!
+//! - `line_distance` against [`DEFAULT_LINE_DISTANCE_RATIO`] · r + [`DEFAULT_LINE_DISTANCE_NOISE`]
+//!   ([`WrenchContact::plausible_default`]): a force line that misses the sphere by more
+//!   is not a single contact on it (a contact on the shaft, a second contact, a bad reading).
+//! - With the direction of travel ([`WrenchContact::with_travel`]): the normal must oppose
+//!   the motion ([`WrenchContact::opposes_travel`], at most [`MAX_NORMAL_ALONG_TRAVEL`]
+//!   along it). A force with the wrong sign (a sensor convention giving the force the tool
+//!   exerts, not the one it receives) puts the point on the far side of the tip and the
+//!   normal along the motion, which no other check sees.
+//!
+//! # Which model for a sliding tip
+//!
+//! With friction μ the measured force tilts by up to atan μ from the normal, against the
+//! sliding; the frictionless [`contact_from_wrench`] reports that tilt as the normal.
+//! [`contact_from_wrench_on_line`] (Python `model="line"`) places the contact where the
+//! force's line of action meets the sphere instead, and is the one to use when the tip
+//! slides along the object, as guarded sweeps do (μ of 0.4–0.6 for steel on aluminium or
+//! painted steel).
+//!
 //! ```
 //! use ddafs_core::sensing::{contact_from_wrench, SphereTip, Wrench};
 //! use nalgebra::{Isometry3, Point3, Vector3};
@@ -109,7 +144,8 @@ impl SphereTip {
     }
 }
 
-/// A contact estimated from a wrench.
+/// A contact estimated from a wrench. Point, normal and planar contact are in the table
+/// frame (see the module docs on frames).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WrenchContact {
     /// The contact point in the table frame, metres.
@@ -132,13 +168,75 @@ pub struct WrenchContact {
     /// contact on the sphere gives 0; anything larger than the radius cannot be a contact
     /// on the sphere at all.
     pub line_distance: Real,
+    /// The tip radius the estimate was made with, metres.
+    pub tip_radius: Real,
+    /// `n · t̂`: the cosine of the angle between the normal and the direction of travel
+    /// (table frame), once given with [`with_travel`](Self::with_travel); `None` before.
+    /// Negative for a normal that opposes the motion, as it must.
+    pub along_travel: Option<Real>,
 }
+
+/// The largest `n · t̂` a normal may have along the direction of travel t̂ (the cosine of
+/// 60°: a normal at most 30° past perpendicular to the motion, the same limit as the
+/// Localizer's default `checks.normal_tolerance_deg`). A grazing touch of the tip's side is
+/// near 0; friction makes it more negative; a force with the wrong sign gives about +1.
+pub const MAX_NORMAL_ALONG_TRAVEL: Real = 0.5;
+
+/// [`WrenchContact::plausible_default`]'s allowance for the line of action's distance from
+/// the centre, as a fraction of the tip radius: `sin(atan 1)`, the distance friction up to
+/// μ = 1 produces.
+pub const DEFAULT_LINE_DISTANCE_RATIO: Real = std::f64::consts::FRAC_1_SQRT_2;
+
+/// [`WrenchContact::plausible_default`]'s allowance for sensor noise in the line's
+/// distance, metres (3 mm: a few newtons of force noise on a 50 N stop at a 0.2 m lever, a
+/// few hundredths of a newton metre of torque noise).
+pub const DEFAULT_LINE_DISTANCE_NOISE: Real = 0.003;
 
 impl WrenchContact {
     /// Whether the reading fits a sphere contact within `max_line_distance` metres of the
-    /// centre (e.g. a fraction of the radius, depending on friction and sensor noise).
+    /// centre (e.g. a fraction of the radius, depending on friction and sensor noise), and,
+    /// once the direction of travel is known ([`with_travel`](Self::with_travel)), its
+    /// normal opposes the motion ([`opposes_travel`](Self::opposes_travel)).
     pub fn plausible(&self, max_line_distance: Real) -> bool {
-        self.line_distance <= max_line_distance
+        self.line_distance <= max_line_distance && self.opposes_travel() != Some(false)
+    }
+
+    /// [`plausible`](Self::plausible) at the recommended allowance,
+    /// `DEFAULT_LINE_DISTANCE_RATIO · r + DEFAULT_LINE_DISTANCE_NOISE`
+    /// ([`DEFAULT_LINE_DISTANCE_RATIO`], [`DEFAULT_LINE_DISTANCE_NOISE`]).
+    pub fn plausible_default(&self) -> bool {
+        self.plausible(self.default_max_line_distance())
+    }
+
+    /// The allowance [`plausible_default`](Self::plausible_default) uses, metres.
+    pub fn default_max_line_distance(&self) -> Real {
+        DEFAULT_LINE_DISTANCE_RATIO * self.tip_radius + DEFAULT_LINE_DISTANCE_NOISE
+    }
+
+    /// The same contact with the direction in which the tip was moving when it touched,
+    /// `travel` (table frame, any length; e.g. the planned sweep's direction with z = 0).
+    /// Errors on a non-finite or zero vector.
+    pub fn with_travel(mut self, travel: &Vector3<Real>) -> Result<Self> {
+        check_finite("travel.x", travel.x)?;
+        check_finite("travel.y", travel.y)?;
+        check_finite("travel.z", travel.z)?;
+        let m = travel.amax();
+        if m <= 0.0 {
+            return Err(DdafsError::InvalidArgument {
+                name: "travel",
+                reason: "the direction of travel must have non-zero length".into(),
+            });
+        }
+        let u = travel / m;
+        self.along_travel = Some(self.normal.dot(&(u / u.norm())));
+        Ok(self)
+    }
+
+    /// Whether the normal opposes the direction of travel (`n · t̂ ≤`
+    /// [`MAX_NORMAL_ALONG_TRAVEL`]); `None` until [`with_travel`](Self::with_travel). False
+    /// is the signature of a force with the wrong sign.
+    pub fn opposes_travel(&self) -> Option<bool> {
+        self.along_travel.map(|c| c <= MAX_NORMAL_ALONG_TRAVEL)
     }
 }
 
@@ -207,6 +305,8 @@ pub fn contact_from_wrench(
         force: fm,
         torque_residual,
         line_distance,
+        tip_radius: tip.radius,
+        along_travel: None,
     })
 }
 
@@ -392,6 +492,52 @@ mod tests {
         let far = wrench_from_point_force(&(50.0 * n), &(p + Vector3::new(0.0, 0.0, 0.05)), &pose);
         let c = contact_from_wrench_on_line(&far, &tip, &pose, 1.0).unwrap();
         assert!(((c.point - centre_w).norm() - tip.radius).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_direction_of_travel_flags_a_force_with_the_wrong_sign() {
+        let (pose, tip) = sensor();
+        let centre_w = pose * tip.centre;
+        // Moving along -x into a face whose outward normal is +x.
+        let n = Vector3::new(1.0, 0.0, 0.0);
+        let travel = Vector3::new(-0.02, 0.0, 0.0);
+        let p = centre_w - tip.radius * n;
+        let w = wrench_from_point_force(&(50.0 * n), &p, &pose);
+        let c = contact_from_wrench(&w, &tip, &pose, 1.0).unwrap();
+        assert_eq!(c.opposes_travel(), None);
+        assert!(c.plausible_default());
+        let c = c.with_travel(&travel).unwrap();
+        assert!((c.along_travel.unwrap() + 1.0).abs() < 1e-12);
+        assert_eq!(c.opposes_travel(), Some(true));
+        assert!(c.plausible_default());
+        assert!((c.default_max_line_distance() - (0.0125 * 0.5f64.sqrt() + 0.003)).abs() < 1e-15);
+        // The sign error: the sensor reports the force the tool exerts.
+        let flipped = Wrench::new(-w.force, -w.torque);
+        let bad = contact_from_wrench(&flipped, &tip, &pose, 1.0).unwrap();
+        // Still a perfect fit of the torque model, so the old check passes ...
+        assert!(bad.plausible(1e-9));
+        // ... but the normal points along the motion and the point lies on the far side.
+        assert!((bad.point - (centre_w + tip.radius * n)).norm() < 1e-12);
+        let bad = bad.with_travel(&travel).unwrap();
+        assert_eq!(bad.opposes_travel(), Some(false));
+        assert!(!bad.plausible_default() && !bad.plausible(1.0));
+        // A grazing touch (normal perpendicular to the motion) is fine; 60° along is not.
+        let side = Vector3::new(0.0, 1.0, 0.0);
+        let w = wrench_from_point_force(&(50.0 * side), &(centre_w - tip.radius * side), &pose);
+        let c = contact_from_wrench(&w, &tip, &pose, 1.0).unwrap();
+        assert_eq!(c.with_travel(&travel).unwrap().opposes_travel(), Some(true));
+        let a = 61f64.to_radians();
+        let t = Vector3::new(a.cos(), a.sin(), 0.0);
+        let c = contact_from_wrench(&wrench_from_point_force(&(50.0 * t), &(centre_w - tip.radius * t), &pose), &tip, &pose, 1.0).unwrap();
+        assert_eq!(c.with_travel(&Vector3::x()).unwrap().opposes_travel(), Some(true));
+        let a = 59f64.to_radians();
+        let t = Vector3::new(a.cos(), a.sin(), 0.0);
+        let c = contact_from_wrench(&wrench_from_point_force(&(50.0 * t), &(centre_w - tip.radius * t), &pose), &tip, &pose, 1.0).unwrap();
+        assert_eq!(c.with_travel(&Vector3::x()).unwrap().opposes_travel(), Some(false));
+        // Bad directions are refused.
+        assert!(c.with_travel(&Vector3::zeros()).is_err());
+        let e = c.with_travel(&Vector3::new(f64::NAN, 0.0, 0.0)).unwrap_err();
+        assert!(e.to_string().contains("travel.x"), "{e}");
     }
 
     #[test]

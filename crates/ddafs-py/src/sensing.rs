@@ -94,9 +94,40 @@ impl PyWrenchContact {
         self.inner.line_distance
     }
 
-    /// Whether the force line passes within `max_line_distance` metres of the centre.
-    fn plausible(&self, max_line_distance: f64) -> bool {
-        self.inner.plausible(max_line_distance)
+    /// Whether the force line passes within `max_line_distance` metres of the centre
+    /// (default: DEFAULT_LINE_DISTANCE_RATIO x tip_radius + DEFAULT_LINE_DISTANCE_NOISE,
+    /// i.e. friction up to mu = 1 plus 3 mm of sensor noise) and, when `travel` was given,
+    /// the normal opposes the motion.
+    #[pyo3(signature = (max_line_distance=None))]
+    fn plausible(&self, max_line_distance: Option<f64>) -> PyRes<bool> {
+        match max_line_distance {
+            None => Ok(self.inner.plausible_default()),
+            Some(d) if d.is_finite() && d >= 0.0 => Ok(self.inner.plausible(d)),
+            Some(d) => Err(invalid(format!(
+                "max_line_distance must be finite and non-negative, got {d}"
+            ))),
+        }
+    }
+
+    /// Whether the normal opposes the direction of travel (n . t <= 0.5, at most 30 degrees
+    /// past perpendicular to the motion); None if no `travel` was given. False is the
+    /// signature of a force with the wrong sign.
+    #[getter]
+    fn opposes_travel(&self) -> Option<bool> {
+        self.inner.opposes_travel()
+    }
+
+    /// n . t: the cosine of the angle between the normal and the direction of travel, or
+    /// None if no `travel` was given.
+    #[getter]
+    fn along_travel(&self) -> Option<f64> {
+        self.inner.along_travel
+    }
+
+    /// The tip radius the estimate was made with, metres.
+    #[getter]
+    fn tip_radius(&self) -> f64 {
+        self.inner.tip_radius
     }
 
     fn __repr__(&self) -> String {
@@ -118,9 +149,12 @@ impl PyWrenchContact {
 /// sensor frame's pose in the table frame is `sensor_position` and `sensor_rotation` (a
 /// 3 x 3 rotation matrix, sensor to table; identity if None). A force below `min_force`
 /// newtons raises `DdafsError`. `model="line"` instead places the contact where the force's
-/// line of action enters the sphere (friction-aware), with the sphere's normal there.
+/// line of action enters the sphere (friction-aware), with the sphere's normal there: the
+/// model to use for a tip that slides along the object. `travel` (table frame, 2 or 3
+/// values, any length) is the direction in which the tip was moving; with it
+/// `opposes_travel` flags a force with the wrong sign.
 #[pyfunction]
-#[pyo3(signature = (force, torque, tip_centre, tip_radius, sensor_position=None, sensor_rotation=None, min_force=1.0, model="frictionless"))]
+#[pyo3(signature = (force, torque, tip_centre, tip_radius, sensor_position=None, sensor_rotation=None, min_force=1.0, model="frictionless", travel=None))]
 #[allow(clippy::too_many_arguments)]
 fn contact_from_wrench(
     force: &Bound<'_, PyAny>,
@@ -131,6 +165,7 @@ fn contact_from_wrench(
     sensor_rotation: Option<&Bound<'_, PyAny>>,
     min_force: f64,
     model: &str,
+    travel: Option<&Bound<'_, PyAny>>,
 ) -> PyRes<PyWrenchContact> {
     let estimate = match model {
         "frictionless" => core_contact,
@@ -153,12 +188,37 @@ fn contact_from_wrench(
         None => UnitQuaternion::identity(),
     };
     let pose = Isometry3::from_parts(Translation3::from(t), r);
-    let inner = estimate(&w, &tip, &pose, min_force).map_err(to_py)?;
+    let mut inner = estimate(&w, &tip, &pose, min_force).map_err(to_py)?;
+    if let Some(t) = travel {
+        let v = convert::vector(t, "travel")?;
+        let t = match v.len() {
+            2 => Vector3::new(v[0], v[1], 0.0),
+            3 => Vector3::new(v[0], v[1], v[2]),
+            n => {
+                return Err(invalid(format!(
+                    "travel must have 2 or 3 values, got {n}"
+                )))
+            }
+        };
+        inner = inner.with_travel(&t).map_err(to_py)?;
+    }
     Ok(PyWrenchContact { inner })
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyWrenchContact>()?;
     m.add_function(wrap_pyfunction!(contact_from_wrench, m)?)?;
+    m.add(
+        "DEFAULT_LINE_DISTANCE_RATIO",
+        ddafs_core::sensing::DEFAULT_LINE_DISTANCE_RATIO,
+    )?;
+    m.add(
+        "DEFAULT_LINE_DISTANCE_NOISE",
+        ddafs_core::sensing::DEFAULT_LINE_DISTANCE_NOISE,
+    )?;
+    m.add(
+        "MAX_NORMAL_ALONG_TRAVEL",
+        ddafs_core::sensing::MAX_NORMAL_ALONG_TRAVEL,
+    )?;
     Ok(())
 }

@@ -429,6 +429,36 @@ impl PyEpisode {
         self.inner.event_log.clone()
     }
 
+    /// Every event as (observations before it, kind, message), kinds as
+    /// `Localizer.event_records`.
+    #[getter]
+    fn event_records(&self) -> Vec<(usize, &'static str, String)> {
+        self.inner
+            .events
+            .iter()
+            .map(|e| (e.sweep, e.kind.as_str(), e.message.clone()))
+            .collect()
+    }
+
+    /// Why the task ended (as `Localizer.finish_reason()`), or None if the episode stopped
+    /// before it did (lost, or the sweep cap).
+    #[getter]
+    fn finish_reason(&self) -> Option<&'static str> {
+        self.inner.finish_reason
+    }
+
+    /// Whether the consistency diagnostic held at the end (`Localizer.consistency()`).
+    #[getter]
+    fn consistent(&self) -> bool {
+        self.inner.consistency.consistent
+    }
+
+    /// Collapses the guard re-seeded from during the episode.
+    #[getter]
+    fn collapses(&self) -> usize {
+        self.inner.consistency.collapses
+    }
+
     /// The simulated wrist FT stream (sensor "arm"; empty for "ideal"), shape (N, 11): one
     /// row per control period with t (simulated seconds of sweep motion since the episode
     /// began), the sweep's index, the measured force (3, N) and torque (3, N m) in the

@@ -6,7 +6,7 @@ use ddafs_core::task::EstimatorSpec;
 use ddafs_core::{Bounds, GuardedSweep, Localizer, Observation, SubtaskState, Sweep, TaskSpec};
 use numpy::PyArray2;
 use pyo3::prelude::*;
-use pyo3::types::PyString;
+use pyo3::types::{PyDict, PyString};
 
 use crate::belief::{matrix, PyGridBelief, PyParticleBelief};
 use crate::convert::SeedArg;
@@ -51,9 +51,11 @@ fn read_task_file(path: &Path) -> PyRes<TaskSpec> {
 #[pymethods]
 impl PyTaskSpec {
     /// The paper's rectangle task: S1 a grid and raster until the first contact, then S2 with
-    /// `particles` particles and the open-loop face sequence, stopping at 5 mm / 5° (2σ) or
-    /// after four contacts. mode "ddafs" (default): contact hand-off and resample-move;
-    /// "paper": the paper's grid hand-off and pruning-only filter.
+    /// `particles` particles, stopping at 5 mm / 5° (2σ) or after four contacts. policy
+    /// "open-loop" (default; the paper's face sequence) or "info" (information-driven,
+    /// Eq. 1). mode "ddafs" (default): contact hand-off and resample-move; "paper": the
+    /// paper's grid hand-off and pruning-only filter, convergence on the bounds alone and an
+    /// error when no particle survives an update.
     #[staticmethod]
     #[pyo3(signature = (particles=16000, policy="open-loop", mode="ddafs"))]
     fn paper_rectangle(particles: usize, policy: &str, mode: &str) -> PyRes<Self> {
@@ -140,6 +142,39 @@ impl PyTaskSpec {
     #[getter]
     fn sigma_n(&self) -> f64 {
         self.inner.sigma_n()
+    }
+
+    /// The observation checks (the `[checks]` section) as a dict.
+    #[getter]
+    fn checks(&self, py: Python<'_>) -> PyRes<Py<PyAny>> {
+        section_to_py(py, &self.inner.checks)
+    }
+
+    /// The consistency diagnostic and collapse guard settings (`[consistency]`) as a dict.
+    #[getter]
+    fn consistency(&self, py: Python<'_>) -> PyRes<Py<PyAny>> {
+        section_to_py(py, &self.inner.consistency)
+    }
+
+    /// A copy with fields of the `[checks]` section replaced, e.g.
+    /// `with_checks(start_tolerance=0.02)` or `with_checks(enabled=False)`. Unknown names
+    /// and bad values raise DdafsError naming the field.
+    #[pyo3(signature = (**fields))]
+    fn with_checks(&self, fields: Option<&Bound<'_, PyDict>>) -> PyRes<Self> {
+        let mut inner = self.inner.clone();
+        inner.checks = replace_section(&inner.checks, fields, "checks")?;
+        inner.validate().map_err(to_py)?;
+        Ok(Self { inner })
+    }
+
+    /// A copy with fields of the `[consistency]` section replaced, e.g.
+    /// `with_consistency(collapse="error", gate=False)`.
+    #[pyo3(signature = (**fields))]
+    fn with_consistency(&self, fields: Option<&Bound<'_, PyDict>>) -> PyRes<Self> {
+        let mut inner = self.inner.clone();
+        inner.consistency = replace_section(&inner.consistency, fields, "consistency")?;
+        inner.validate().map_err(to_py)?;
+        Ok(Self { inner })
     }
 
     fn __repr__(&self) -> String {
@@ -357,6 +392,80 @@ impl PyLocalizer {
         })
     }
 
+    /// The consistency diagnostic as a dict: contacts, chi2, dof, threshold, p_value,
+    /// consistent, chi2_consistent, last_surprise, max_surprise, recent_surprising,
+    /// observations, collapses (see docs/controller.md).
+    fn consistency<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, PyDict>> {
+        let c = self.inner.consistency();
+        let d = PyDict::new(py);
+        d.set_item("contacts", c.contacts)?;
+        d.set_item("chi2", c.chi2)?;
+        d.set_item("dof", c.dof)?;
+        d.set_item("threshold", c.threshold)?;
+        d.set_item("p_value", c.p_value)?;
+        d.set_item("consistent", c.consistent)?;
+        d.set_item("chi2_consistent", c.chi2_consistent)?;
+        d.set_item("last_surprise", c.last_surprise)?;
+        d.set_item("max_surprise", c.max_surprise)?;
+        d.set_item("recent_surprising", c.recent_surprising)?;
+        d.set_item("observations", c.observations)?;
+        d.set_item("collapses", c.collapses)?;
+        Ok(d)
+    }
+
+    /// How well the belief before each S2 observation predicted it, as a list of dicts
+    /// (observation, contact, log_predictive, log_peak, surprise, terms, surprising).
+    fn fits<'py>(&self, py: Python<'py>) -> PyRes<Vec<Bound<'py, PyDict>>> {
+        self.inner
+            .fits()
+            .iter()
+            .map(|f| {
+                let d = PyDict::new(py);
+                d.set_item("observation", f.observation)?;
+                d.set_item("contact", f.contact)?;
+                d.set_item("log_predictive", f.log_predictive)?;
+                d.set_item("log_peak", f.log_peak)?;
+                d.set_item("surprise", f.surprise)?;
+                d.set_item("terms", f.terms)?;
+                d.set_item("surprising", f.surprising)?;
+                Ok(d)
+            })
+            .collect()
+    }
+
+    /// Why the task ended ("converged", "contact-budget", "sweep-budget", "inconsistent",
+    /// "no-gain", "policy-error", "contact", "not-found"), or None while it runs.
+    fn finish_reason(&self) -> Option<&'static str> {
+        self.inner.finish_reason().map(|r| r.as_str())
+    }
+
+    /// Every event so far as (observations before it, kind, message); kinds are "start",
+    /// "switch", "blocked", "back-off", "resample", "converged", "budget-spent",
+    /// "inconsistent", "consistent", "collapse", "not-found", "fallback", "no-gain",
+    /// "policy-error", "ignored" (and "rejected", "lost" from callers).
+    #[getter]
+    fn event_records(&self) -> Vec<(usize, &'static str, String)> {
+        self.inner
+            .events()
+            .iter()
+            .map(|e| (e.sweep, e.kind.as_str(), e.message.clone()))
+            .collect()
+    }
+
+    /// The number of events of each kind so far (kinds that did not occur are left out).
+    fn event_counts(&self) -> std::collections::BTreeMap<&'static str, usize> {
+        let mut m = std::collections::BTreeMap::new();
+        for e in self.inner.events() {
+            *m.entry(e.kind.as_str()).or_insert(0) += 1;
+        }
+        m
+    }
+
+    /// The sweep `next_action()` planned that no observation has answered yet, or None.
+    fn pending(&self) -> Option<PyGuardedSweep> {
+        self.inner.pending().map(|inner| PyGuardedSweep { inner })
+    }
+
     fn __repr__(&self) -> String {
         let state = match self.inner.subtask() {
             SubtaskState::Running { index } => index.to_string(),
@@ -369,6 +478,61 @@ impl PyLocalizer {
             self.inner.total_sweeps()
         )
     }
+}
+
+/// A task section (a serde struct of numbers, booleans and strings) as a Python dict.
+fn section_to_py<T: serde::Serialize>(py: Python<'_>, section: &T) -> PyRes<Py<PyAny>> {
+    let v = serde_json::to_value(section).map_err(|e| invalid(e.to_string()))?;
+    let d = PyDict::new(py);
+    if let serde_json::Value::Object(m) = v {
+        for (k, v) in m {
+            match v {
+                serde_json::Value::Bool(b) => d.set_item(k, b)?,
+                serde_json::Value::Number(n) if n.is_u64() => d.set_item(k, n.as_u64())?,
+                serde_json::Value::Number(n) => d.set_item(k, n.as_f64())?,
+                serde_json::Value::String(s) => d.set_item(k, s)?,
+                _ => d.set_item(k, py.None())?,
+            }
+        }
+    }
+    Ok(d.into_any().unbind())
+}
+
+/// `section` with the fields in `fields` replaced (by serde, so that names and types are
+/// checked as in a task file); errors name `<name>.<field>`.
+fn replace_section<T: serde::Serialize + serde::de::DeserializeOwned>(
+    section: &T,
+    fields: Option<&Bound<'_, PyDict>>,
+    name: &str,
+) -> PyRes<T> {
+    let mut v = serde_json::to_value(section).map_err(|e| invalid(e.to_string()))?;
+    let Some(fields) = fields else {
+        return serde_json::from_value(v).map_err(|e| invalid(format!("{name}: {e}")));
+    };
+    let serde_json::Value::Object(m) = &mut v else {
+        return Err(invalid(format!("{name}: not a table")));
+    };
+    for (k, val) in fields.iter() {
+        let key: String = k.extract()?;
+        let json = if let Ok(b) = val.cast::<pyo3::types::PyBool>() {
+            serde_json::Value::Bool(b.is_true())
+        } else if let Ok(i) = val.extract::<u64>() {
+            serde_json::Value::from(i)
+        } else if let Ok(f) = val.extract::<f64>() {
+            serde_json::Number::from_f64(f)
+                .map(serde_json::Value::Number)
+                .ok_or_else(|| invalid(format!("{name}.{key} must be finite, got {f}")))?
+        } else if let Ok(s) = val.extract::<String>() {
+            serde_json::Value::String(s)
+        } else {
+            return Err(invalid(format!(
+                "{name}.{key}: expected a number, a bool or a str, got {}",
+                val.get_type().name()?
+            )));
+        };
+        m.insert(key, json);
+    }
+    serde_json::from_value(v).map_err(|e| invalid(format!("invalid task: {name}: {e}")))
 }
 
 /// A sweep as a core value, for records.

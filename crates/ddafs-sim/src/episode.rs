@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use ddafs_core::math::wrap_to_period;
-use ddafs_core::task::{Estimate, Event};
+use ddafs_core::task::{Consistency, Estimate, Event, EventKind};
 use ddafs_core::{Contact, DdafsError, Localizer, Pose2, Result, SubtaskState, Sweep, TaskSpec};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -78,6 +78,14 @@ pub struct EpisodeRecord {
     /// The estimator refused an observation (every hypothesis would have been ruled out)
     /// and the episode ended there; the message says why.
     pub lost: Option<String>,
+    /// The kind of the event recording `lost`: [`EventKind::Rejected`] for an observation
+    /// that failed the Localizer's checks, [`EventKind::Lost`] otherwise.
+    #[serde(skip)]
+    pub lost_kind: EventKind,
+    /// Why the task ended ([`ddafs_core::task::FinishReason::as_str`]), if it did.
+    pub finish_reason: Option<&'static str>,
+    /// The consistency diagnostic at the end ([`Localizer::consistency`]).
+    pub consistency: Consistency,
     /// The simulated wrist wrench stream with the tip positions, at the control rate, when
     /// the sensor produces one (the arm); empty for the ideal sensor.
     pub wrenches: Vec<WrenchSample>,
@@ -187,6 +195,7 @@ pub fn run_episode_observed(
     let mut tip: Option<ddafs_core::Point2> = None;
     let mut compute = 0.0;
     let mut lost = None;
+    let mut lost_kind = EventKind::Lost;
     let mut seen_events = 0;
     let mut wrenches: Vec<WrenchSample> = Vec::new();
     let mut t_sim = 0.0;
@@ -221,6 +230,9 @@ pub fn run_episode_observed(
             // An observation the belief cannot take (every hypothesis ruled out): the
             // estimator is lost; end the episode with what it has.
             let why = e.to_string();
+            if matches!(e, DdafsError::ObservationRejected { .. }) {
+                lost_kind = EventKind::Rejected;
+            }
             on_step(&SweepStep {
                 index: sweeps.len(),
                 t_start,
@@ -273,6 +285,7 @@ pub fn run_episode_observed(
     if let Some(why) = &lost {
         events.push(Event {
             sweep: sweeps.len(),
+            kind: lost_kind,
             message: format!("estimator lost: {why}"),
         });
     }
@@ -295,6 +308,9 @@ pub fn run_episode_observed(
         state: loc.subtask(),
         found,
         lost,
+        lost_kind,
+        finish_reason: loc.finish_reason().map(|r| r.as_str()),
+        consistency: loc.consistency(),
         wrenches: {
             wrenches.extend(robot.take_wrenches());
             wrenches

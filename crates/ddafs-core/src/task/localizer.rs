@@ -10,6 +10,11 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::belief::{GridBelief, GridPrior, ParticleBelief, ResampleConfig};
+use crate::models::Contact;
+use crate::task::consistency::{
+    chi2_cdf, chi2_quantile, contact_chi2, is_surprising, log_peak, log_predictive,
+    CollapsePolicy, Consistency, ObservationFit,
+};
 use crate::error::{DdafsError, Result};
 use crate::geometry::{Bounds, ConvexPolygon, Sweep};
 use crate::math::{Point2, Pose2, Real};
@@ -53,8 +58,148 @@ pub struct Event {
     /// Number of observations taken before it (so an event caused by observation `k`,
     /// counting from 0, carries `k + 1`; the start of the task carries 0).
     pub sweep: usize,
+    /// What kind of thing happened, for counting.
+    pub kind: EventKind,
     /// What happened.
     pub message: String,
+}
+
+/// The kind of an [`Event`], machine-readable ([`EventKind::as_str`] gives its name).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum EventKind {
+    /// A subtask started (`start`).
+    Start,
+    /// One subtask handed its belief to the next (`switch`).
+    Switch,
+    /// An S1 sweep was blocked at its start (`blocked`).
+    Blocked,
+    /// An S2 sweep was blocked at its start; the policy backs off (`back-off`).
+    BackOff,
+    /// The particles were resampled (`resample`).
+    Resample,
+    /// The last subtask met its stop rule with consistent evidence (`converged`).
+    Converged,
+    /// A subtask's contact or sweep budget ran out (`budget-spent`).
+    BudgetSpent,
+    /// The consistency test turned to "inconsistent", or a subtask finished while it said
+    /// so (`inconsistent`).
+    Inconsistent,
+    /// The consistency test turned back to "consistent" (`consistent`).
+    Consistent,
+    /// No particle explained an observation and S2 was re-seeded (`collapse`).
+    Collapse,
+    /// The object is not in the region (`not-found`).
+    NotFound,
+    /// A hand-off fell back to a weaker method (`fallback`).
+    Fallback,
+    /// The information-driven policy found no sweep worth making (`no-gain`).
+    NoGain,
+    /// The policy could not plan (`policy-error`).
+    PolicyError,
+    /// An observation no particle explains was left out (a blocked start) (`ignored`).
+    Ignored,
+    /// The Localizer refused an observation (recorded by callers such as the simulator;
+    /// the Localizer itself is unchanged by a refusal) (`rejected`).
+    Rejected,
+    /// The caller stopped on an error it could not recover from (`lost`; callers only).
+    Lost,
+}
+
+impl EventKind {
+    /// Every kind, in order.
+    pub const ALL: [EventKind; 17] = [
+        EventKind::Start,
+        EventKind::Switch,
+        EventKind::Blocked,
+        EventKind::BackOff,
+        EventKind::Resample,
+        EventKind::Converged,
+        EventKind::BudgetSpent,
+        EventKind::Inconsistent,
+        EventKind::Consistent,
+        EventKind::Collapse,
+        EventKind::NotFound,
+        EventKind::Fallback,
+        EventKind::NoGain,
+        EventKind::PolicyError,
+        EventKind::Ignored,
+        EventKind::Rejected,
+        EventKind::Lost,
+    ];
+
+    /// The kind's name, kebab-case (`"collapse"`, `"back-off"`, ...).
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            EventKind::Start => "start",
+            EventKind::Switch => "switch",
+            EventKind::Blocked => "blocked",
+            EventKind::BackOff => "back-off",
+            EventKind::Resample => "resample",
+            EventKind::Converged => "converged",
+            EventKind::BudgetSpent => "budget-spent",
+            EventKind::Inconsistent => "inconsistent",
+            EventKind::Consistent => "consistent",
+            EventKind::Collapse => "collapse",
+            EventKind::NotFound => "not-found",
+            EventKind::Fallback => "fallback",
+            EventKind::NoGain => "no-gain",
+            EventKind::PolicyError => "policy-error",
+            EventKind::Ignored => "ignored",
+            EventKind::Rejected => "rejected",
+            EventKind::Lost => "lost",
+        }
+    }
+}
+
+impl std::fmt::Display for EventKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Why the task ended ([`Localizer::finish_reason`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum FinishReason {
+    /// The stop rule's uncertainty bounds were met and the evidence is consistent
+    /// (`converged`).
+    Converged,
+    /// The contact budget (`stop.max_contacts`) ran out (`contact-budget`).
+    ContactBudget,
+    /// The sweep budget (`stop.max_sweeps`) ran out (`sweep-budget`).
+    SweepBudget,
+    /// The subtask ended (bounds met or budget spent) while the consistency test said the
+    /// evidence contradicts the estimate (`inconsistent`): do not trust the estimate.
+    Inconsistent,
+    /// The information-driven policy found no sweep worth making (`no-gain`).
+    NoGain,
+    /// The policy could not plan a sweep (`policy-error`).
+    PolicyError,
+    /// A last subtask with a grid ended on its first contact (`contact`).
+    Contact,
+    /// S1 found no object in the region (`not-found`).
+    NotFound,
+}
+
+impl FinishReason {
+    /// The reason's name, kebab-case.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            FinishReason::Converged => "converged",
+            FinishReason::ContactBudget => "contact-budget",
+            FinishReason::SweepBudget => "sweep-budget",
+            FinishReason::Inconsistent => "inconsistent",
+            FinishReason::NoGain => "no-gain",
+            FinishReason::PolicyError => "policy-error",
+            FinishReason::Contact => "contact",
+            FinishReason::NotFound => "not-found",
+        }
+    }
+}
+
+impl std::fmt::Display for FinishReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
 }
 
 /// Where the localizer stands.
@@ -134,6 +279,16 @@ pub struct Localizer {
     last_choice: Option<RewardTerms>,
     events: Vec<Event>,
     last_estimate: Option<Estimate>,
+    finish: Option<FinishReason>,
+    /// S1's grid, kept at the hand-off for re-seeding (only its region is used).
+    s1_grid: Option<GridBelief>,
+    /// The contacts S2's belief holds, with their travelled sweeps, oldest first.
+    s2_contacts: Vec<(Sweep, Contact)>,
+    /// S2's free sweeps, oldest first.
+    s2_free: Vec<Sweep>,
+    fits: Vec<ObservationFit>,
+    collapses: usize,
+    inconsistent: bool,
 }
 
 impl Localizer {
@@ -168,15 +323,23 @@ impl Localizer {
             last_choice: None,
             events: Vec::new(),
             last_estimate: None,
+            finish: None,
+            s1_grid: None,
+            s2_contacts: Vec::new(),
+            s2_free: Vec::new(),
+            fits: Vec::new(),
+            collapses: 0,
+            inconsistent: false,
         };
         this.stage = this.start_grid(&spec.subtasks[0])?;
-        this.event(format!("start {}", spec.subtasks[0].name));
+        this.event(EventKind::Start, format!("start {}", spec.subtasks[0].name));
         Ok(this)
     }
 
-    fn event(&mut self, message: String) {
+    fn event(&mut self, kind: EventKind, message: String) {
         self.events.push(Event {
             sweep: self.observations,
+            kind,
             message,
         });
     }
@@ -303,15 +466,19 @@ impl Localizer {
                             );
                             self.events.push(Event {
                                 sweep: self.total_sweeps,
+                                kind: EventKind::NoGain,
                                 message: msg,
                             });
+                            self.finish = Some(FinishReason::NoGain);
                             None
                         }
                         Err(e) => {
                             self.events.push(Event {
                                 sweep: self.total_sweeps,
+                                kind: EventKind::PolicyError,
                                 message: format!("info policy: {e}"),
                             });
+                            self.finish = Some(FinishReason::PolicyError);
                             None
                         }
                     }
@@ -331,9 +498,20 @@ impl Localizer {
             None => {
                 if matches!(self.stage, Stage::Grid { .. }) {
                     self.state = SubtaskState::NotFound;
-                    self.event("S1 raster complete without a contact: object not found".into());
+                    self.finish = Some(FinishReason::NotFound);
+                    self.event(
+                        EventKind::NotFound,
+                        "S1 raster complete without a contact: object not found".into(),
+                    );
                 } else {
                     self.state = SubtaskState::Finished;
+                    if self.finish.is_none() {
+                        self.finish = Some(FinishReason::PolicyError);
+                        self.event(
+                            EventKind::PolicyError,
+                            "the open-loop policy could not plan a sweep".into(),
+                        );
+                    }
                 }
                 None
             }
@@ -343,8 +521,20 @@ impl Localizer {
     /// Takes the outcome of the last planned sweep and updates the current belief; may end
     /// the subtask and hand its belief to the next.
     ///
-    /// Errors: the task has ended; an observation whose radius differs from the tip's; an
-    /// observation with which every particle or node would vanish. On error nothing changes.
+    /// The observation is first checked against the pending sweep with the task's
+    /// [`ObservationChecks`](crate::task::ObservationChecks) (start, direction, length, a
+    /// contact's reach from the stop and its normal against the motion, a contact on a
+    /// sweep that ran to its end, a blocked sweep that moved, an observation with no sweep
+    /// pending); a violation is [`DdafsError::ObservationRejected`] naming the check.
+    ///
+    /// In S2, an observation no particle explains (every weight would vanish, or its
+    /// surprise exceeds `consistency.collapse_surprise`) re-seeds the particles from the
+    /// region and the trusted evidence, with a `collapse` event, under the default
+    /// `consistency.collapse = "reseed"`; with `"error"` (the paper's) the update is refused.
+    ///
+    /// Errors: the task has ended; an observation whose radius differs from the tip's; a
+    /// failed check; an observation with which every node (S1) or, without the collapse
+    /// guard, every particle would vanish. On error nothing changes.
     pub fn observe(&mut self, obs: &Observation) -> Result<()> {
         if self.is_done() {
             return Err(DdafsError::InvalidArgument {
@@ -352,6 +542,13 @@ impl Localizer {
                 reason: "the task has ended".into(),
             });
         }
+        crate::belief::weights::check_radius(&obs.travelled, self.spec.tip_radius)?;
+        self.spec.checks.check(
+            self.pending.as_ref(),
+            obs,
+            self.spec.tip_radius,
+            self.spec.sigma_p,
+        )?;
         let sub = self.spec.subtasks[self.index].clone();
         let last = self.index + 1 == self.spec.subtasks.len();
         self.observations += 1;
@@ -395,7 +592,7 @@ impl Localizer {
                     // next leg starts elsewhere; note it and move on.
                     policy.advance();
                     self.pending = None;
-                    self.event("S1 sweep blocked at its start".into());
+                    self.event(EventKind::Blocked, "S1 sweep blocked at its start".into());
                     return Ok(Stage::Grid { belief, policy });
                 }
                 if let Err(e) = belief.update(&obs.travelled, obs.contact.as_ref()) {
@@ -406,8 +603,12 @@ impl Localizer {
                         self.sweeps += 1;
                         self.total_sweeps += 1;
                         self.state = SubtaskState::NotFound;
+                        self.finish = Some(FinishReason::NotFound);
                         self.last_estimate = Some(grid_estimate(self.index, &belief));
-                        self.event("S1 ruled out the whole region: object not found".into());
+                        self.event(
+                            EventKind::NotFound,
+                            "S1 ruled out the whole region: object not found".into(),
+                        );
                         return Ok(Stage::Grid { belief, policy });
                     }
                     let contact_handoff = obs.contact.is_some()
@@ -429,6 +630,7 @@ impl Localizer {
                     // half-diagonal). The contact hand-off draws from the grid's region,
                     // not its nodes, so it can go on from the contact alone.
                     self.event(
+                        EventKind::Fallback,
                         "no grid node explains the contact (the grid is coarser than the bounding circle); handing off on the contact alone"
                             .into(),
                     );
@@ -453,6 +655,7 @@ impl Localizer {
                 } else {
                     if last {
                         self.state = SubtaskState::Finished;
+                        self.finish = Some(FinishReason::Contact);
                     }
                     Ok(Stage::Grid { belief, policy })
                 }
@@ -469,6 +672,7 @@ impl Localizer {
                     // particle can explain it, it is dropped (the belief is unchanged).
                     if belief.update_blocked(obs.travelled.start()).is_err() {
                         self.event(
+                            EventKind::Ignored,
                             "blocked start inconsistent with every particle; ignored".into(),
                         );
                     }
@@ -480,7 +684,10 @@ impl Localizer {
                         S2Policy::OpenLoop(p) => format!("towards face {}", p.face()),
                         S2Policy::Info { .. } => "chosen by information gain".into(),
                     };
-                    self.event(format!("S2 sweep {what} blocked: backing off"));
+                    self.event(
+                        EventKind::BackOff,
+                        format!("S2 sweep {what} blocked: backing off"),
+                    );
                     return Ok(Stage::Particles {
                         belief,
                         policy,
@@ -488,17 +695,61 @@ impl Localizer {
                         resampling,
                     });
                 }
-                if let Err(e) = belief.update(&obs.travelled, obs.contact.as_ref()) {
-                    return Err((
-                        Stage::Particles {
-                            belief,
-                            policy,
-                            count,
-                            resampling,
-                        },
-                        e,
-                    ));
+                // How well the belief before it predicted the observation.
+                let model = belief.contact_model();
+                let lp = log_predictive(&belief, &obs.travelled, obs.contact.as_ref(), false);
+                let (peak, terms) = log_peak(&model, obs.contact.as_ref());
+                let surprise = peak - lp;
+                let cs = self.spec.consistency;
+                let collapse = cs.collapse == CollapsePolicy::Reseed
+                    && !(surprise <= cs.collapse_surprise);
+                if collapse {
+                    match self.reseed(sub, count, &resampling, obs, surprise) {
+                        Some((b, msg)) => {
+                            belief = b;
+                            self.collapses += 1;
+                            self.event(EventKind::Collapse, msg);
+                        }
+                        None => {
+                            // Nothing to re-seed from: the paper's behaviour.
+                            if let Err(e) = belief.update(&obs.travelled, obs.contact.as_ref())
+                            {
+                                return Err((
+                                    Stage::Particles {
+                                        belief,
+                                        policy,
+                                        count,
+                                        resampling,
+                                    },
+                                    e,
+                                ));
+                            }
+                            self.record_s2(obs);
+                        }
+                    }
+                } else {
+                    if let Err(e) = belief.update(&obs.travelled, obs.contact.as_ref()) {
+                        return Err((
+                            Stage::Particles {
+                                belief,
+                                policy,
+                                count,
+                                resampling,
+                            },
+                            e,
+                        ));
+                    }
+                    self.record_s2(obs);
                 }
+                self.fits.push(ObservationFit {
+                    observation: self.observations - 1,
+                    contact: obs.contact.is_some(),
+                    log_predictive: lp,
+                    log_peak: peak,
+                    surprise,
+                    terms,
+                    surprising: is_surprising(surprise, terms, cs.surprise_level),
+                });
                 policy.advance();
                 self.pending = None;
                 self.sweeps += 1;
@@ -507,26 +758,68 @@ impl Localizer {
                     self.contacts += 1;
                 }
                 self.maybe_resample(&mut belief, count, &resampling);
+                let verdict = self.consistency_of(&belief);
+                if !verdict.consistent && !self.inconsistent {
+                    self.event(
+                        EventKind::Inconsistent,
+                        format!(
+                            "evidence inconsistent with the estimate: chi2 = {:.1} (limit {:.1}, {} terms, {} contacts, p = {:.1e}); {} of the last {} observations surprising",
+                            verdict.chi2, verdict.threshold, verdict.dof, verdict.contacts, verdict.p_value,
+                            verdict.recent_surprising, cs.window
+                        ),
+                    );
+                } else if verdict.consistent && self.inconsistent {
+                    self.event(
+                        EventKind::Consistent,
+                        format!(
+                            "evidence consistent with the estimate again: chi2 = {:.1} <= {:.1} ({} terms)",
+                            verdict.chi2, verdict.threshold, verdict.dof
+                        ),
+                    );
+                }
+                self.inconsistent = !verdict.consistent;
                 let stop = &sub.stop;
                 let k = stop.sigmas;
-                let converged = (stop.max_linear.is_some() || stop.max_angular.is_some())
+                let bounds_met = (stop.max_linear.is_some() || stop.max_angular.is_some())
                     && self.contacts >= stop.min_contacts
                     && belief.is_converged(
                         stop.max_linear.unwrap_or(Real::INFINITY) / k,
                         stop.max_angular.unwrap_or(Real::INFINITY) / k,
                     );
+                let held_back = cs.gate && !verdict.consistent;
+                let converged = bounds_met && !held_back;
                 let out_of_contacts = stop.max_contacts.is_some_and(|m| self.contacts >= m);
                 let out_of_sweeps = stop.max_sweeps.is_some_and(|m| self.sweeps >= m);
                 if converged || out_of_contacts || out_of_sweeps {
                     self.state = SubtaskState::Finished;
-                    let why = if converged {
-                        "converged"
+                    let (kind, reason, why) = if converged {
+                        (EventKind::Converged, FinishReason::Converged, "converged")
                     } else if out_of_contacts {
-                        "contact budget spent"
+                        (
+                            EventKind::BudgetSpent,
+                            FinishReason::ContactBudget,
+                            "contact budget spent",
+                        )
                     } else {
-                        "sweep budget spent"
+                        (
+                            EventKind::BudgetSpent,
+                            FinishReason::SweepBudget,
+                            "sweep budget spent",
+                        )
                     };
-                    self.event(format!("{} finished: {why}", sub.name));
+                    if held_back {
+                        self.finish = Some(FinishReason::Inconsistent);
+                        self.event(
+                            EventKind::Inconsistent,
+                            format!(
+                                "{} finished: {why}, but the evidence is inconsistent with the estimate (chi2 = {:.1}, limit {:.1}; {} recent observations surprising)",
+                                sub.name, verdict.chi2, verdict.threshold, verdict.recent_surprising
+                            ),
+                        );
+                    } else {
+                        self.finish = Some(reason);
+                        self.event(kind, format!("{} finished: {why}", sub.name));
+                    }
                 }
                 Ok(Stage::Particles {
                     belief,
@@ -540,8 +833,23 @@ impl Localizer {
     }
 
     fn maybe_resample(&mut self, belief: &mut ParticleBelief, count: usize, rs: &ResamplingSpec) {
+        if self.resample_quietly(belief, count, rs) {
+            self.event(
+                EventKind::Resample,
+                format!("resampled to {count} particles"),
+            );
+        }
+    }
+
+    /// Resamples when the effective sample size is below the threshold; true if it did.
+    fn resample_quietly(
+        &mut self,
+        belief: &mut ParticleBelief,
+        count: usize,
+        rs: &ResamplingSpec,
+    ) -> bool {
         if rs.ess_threshold <= 0.0 {
-            return;
+            return false;
         }
         if belief.effective_sample_size() < rs.ess_threshold * count as Real {
             let cfg = ResampleConfig {
@@ -552,10 +860,226 @@ impl Localizer {
                 ..ResampleConfig::default()
             };
             // The configuration was validated with the task.
-            if belief.resample_with(&cfg, &mut self.rng).is_ok() {
-                self.event(format!("resampled to {count} particles"));
+            return belief.resample_with(&cfg, &mut self.rng).is_ok();
+        }
+        false
+    }
+
+    /// Notes an S2 observation the belief took, for the χ² test and for re-seeding.
+    fn record_s2(&mut self, obs: &Observation) {
+        match obs.contact {
+            Some(c) => self.s2_contacts.push((obs.travelled, c)),
+            None => self.s2_free.push(obs.travelled),
+        }
+    }
+
+    /// The collapse guard: new particles drawn on one of the contacts (trying the newest
+    /// first, at most eight), weighed by the free sweeps near it (S1's and S2's, and the
+    /// observation's own if free), then by every other contact whose surprise under them
+    /// is at most `collapse_surprise`. The anchor that keeps the most contacts wins (the
+    /// newest on ties). `None` if there is no grid region or no anchor works.
+    fn reseed(
+        &mut self,
+        sub: &SubtaskSpec,
+        count: usize,
+        rs: &ResamplingSpec,
+        obs: &Observation,
+        surprise: Real,
+    ) -> Option<(ParticleBelief, String)> {
+        let grid = self.s1_grid.clone()?;
+        let EstimatorSpec::Particles {
+            no_contact,
+            vertex_normals,
+            stop_sigma,
+            ..
+        } = sub.estimator
+        else {
+            return None;
+        };
+        let model = self
+            .contact_model
+            .with_vertex_normals(vertex_normals)
+            .with_stop_sigma(stop_sigma)
+            .ok()?;
+        let nc = match no_contact {
+            NoContactSpec::Linear => NoContactModel::Linear,
+            NoContactSpec::Exponential(k) => NoContactModel::Exponential {
+                area: k * 2.0 * self.spec.tip_radius * self.spec.sigma_p,
+            },
+        };
+        let mut contacts = self.s2_contacts.clone();
+        let mut free = self.s2_free.clone();
+        match obs.contact {
+            Some(c) => contacts.push((obs.travelled, c)),
+            None => free.push(obs.travelled),
+        }
+        let reach =
+            2.0 * self.shape.bounding_radius() + self.spec.tip_radius + 3.0 * self.spec.sigma_p;
+        let limit = self.spec.consistency.collapse_surprise;
+        let s1 = self.s1_sweeps.clone();
+        // Score: contacts kept, then their total surprise (lower is better).
+        let mut best: Option<(ParticleBelief, Vec<usize>, usize, Real)> = None;
+        for a in (0..contacts.len()).rev().take(8) {
+            let (asw, ac) = contacts[a];
+            let Ok(b) = ParticleBelief::draw_on_contact(
+                &grid,
+                &ac,
+                count,
+                model,
+                GridPrior::Region,
+                false,
+                &mut self.rng,
+            ) else {
+                continue;
+            };
+            let Ok(mut b) = b.with_no_contact_model(nc) else {
+                continue;
+            };
+            let mut dropped_free = 0;
+            for sw in s1.iter().chain(free.iter()) {
+                if sw.distance_to_axis(&ac.point()) <= reach && b.update(sw, None).is_err() {
+                    dropped_free += 1;
+                }
+            }
+            if b.update(&asw, Some(&ac)).is_err() {
+                continue;
+            }
+            self.resample_quietly(&mut b, count, rs);
+            let mut kept = vec![a];
+            let mut total = 0.0;
+            for j in (0..contacts.len()).rev() {
+                if j == a {
+                    continue;
+                }
+                let (sw, c) = contacts[j];
+                let lp = log_predictive(&b, &sw, Some(&c), false);
+                let (peak, _) = log_peak(&model, Some(&c));
+                if peak - lp <= limit && b.update(&sw, Some(&c)).is_ok() {
+                    kept.push(j);
+                    total += peak - lp;
+                    self.resample_quietly(&mut b, count, rs);
+                }
+            }
+            let better = best.as_ref().is_none_or(|(_, k, _, t)| {
+                kept.len() > k.len() || (kept.len() == k.len() && total < *t)
+            });
+            if better {
+                best = Some((b, kept, dropped_free, total));
             }
         }
+        let (mut b, mut kept, dropped_free, _) = best?;
+        kept.sort_unstable();
+        let n = contacts.len();
+        let anchor = kept.iter().max().copied().unwrap_or(0);
+        self.s2_contacts = kept.iter().map(|&j| contacts[j]).collect();
+        self.s2_free = free;
+        // The importance weights are unequal by construction: equalise them.
+        self.resample_quietly(
+            &mut b,
+            count,
+            &ResamplingSpec {
+                ess_threshold: 1.0,
+                ..*rs
+            },
+        );
+        let msg = format!(
+            "no particle explains the observation (surprise {surprise:.1} nats): re-seeded {count} particles from the region on a contact, keeping {} of {n} contacts (newest kept: #{anchor}, counting from 0) and dropping {} free sweep(s)",
+            kept.len(),
+            dropped_free
+        );
+        Some((b, msg))
+    }
+
+    fn consistency_of(&self, belief: &ParticleBelief) -> Consistency {
+        let model = belief.contact_model();
+        let r = self.spec.tip_radius;
+        let chi = |pose: &Pose2| {
+            self.s2_contacts
+                .iter()
+                .map(|(sw, c)| contact_chi2(&self.shape, &model, pose, c, sw.end(), r))
+                .fold((0.0, 0), |(a, n), (q, t)| (a + q, n + t))
+        };
+        let (c_mean, dof) = chi(&belief.mean());
+        let (c_map, _) = chi(&belief.map_estimate());
+        let chi2 = c_mean.min(c_map);
+        let cs = &self.spec.consistency;
+        let threshold = chi2_quantile(cs.level, dof);
+        let chi2_consistent = dof == 0 || chi2 <= threshold;
+        let p_value = if dof == 0 {
+            1.0
+        } else {
+            1.0 - chi2_cdf(chi2, dof)
+        };
+        let recent = self
+            .fits
+            .iter()
+            .rev()
+            .take(cs.window)
+            .filter(|f| f.surprising)
+            .count();
+        let consistent = chi2_consistent && recent <= cs.max_surprising;
+        Consistency {
+            contacts: self.s2_contacts.len(),
+            chi2,
+            dof,
+            threshold,
+            p_value,
+            consistent,
+            chi2_consistent,
+            last_surprise: self.fits.last().map(|f| f.surprise),
+            max_surprise: self.fits.iter().map(|f| f.surprise).reduce(Real::max),
+            recent_surprising: recent,
+            observations: self.fits.len(),
+            collapses: self.collapses,
+        }
+    }
+
+    /// The consistency diagnostic (see [`crate::task::consistency`]): the χ² of S2's
+    /// contacts at the estimate against its quantile at `consistency.level`, the surprise
+    /// of the observations, and the collapses. Before S2 there is nothing to test: zero
+    /// contacts and `consistent`.
+    pub fn consistency(&self) -> Consistency {
+        match &self.stage {
+            Stage::Particles { belief, .. } => self.consistency_of(belief),
+            _ => Consistency {
+                contacts: 0,
+                chi2: 0.0,
+                dof: 0,
+                threshold: 0.0,
+                p_value: 1.0,
+                consistent: true,
+                chi2_consistent: true,
+                last_surprise: None,
+                max_surprise: None,
+                recent_surprising: 0,
+                observations: 0,
+                collapses: self.collapses,
+            },
+        }
+    }
+
+    /// How well the belief before each S2 observation predicted it, in order.
+    pub fn fits(&self) -> &[ObservationFit] {
+        &self.fits
+    }
+
+    /// Why the task ended, once it has.
+    pub fn finish_reason(&self) -> Option<FinishReason> {
+        if self.is_done() {
+            self.finish
+        } else {
+            None
+        }
+    }
+
+    /// How many events of `kind` happened so far.
+    pub fn count_events(&self, kind: EventKind) -> usize {
+        self.events.iter().filter(|e| e.kind == kind).count()
+    }
+
+    /// The sweep `next_action` planned and no observation has answered yet.
+    pub fn pending(&self) -> Option<GuardedSweep> {
+        self.pending
     }
 
     fn hand_off(
@@ -630,7 +1154,10 @@ impl Localizer {
             Ok(b) => b,
             Err(_) => {
                 if handoff == Handoff::Contact {
-                    self.event("contact hand-off failed; drawing from the grid".into());
+                    self.event(
+                        EventKind::Fallback,
+                        "contact hand-off failed; drawing from the grid".into(),
+                    );
                 }
                 let mut b = ParticleBelief::from_grid(grid, count, model, &mut self.rng)?
                     .with_no_contact_model(nc)?;
@@ -656,7 +1183,10 @@ impl Localizer {
             _ => (self.shape.short_side(), 2.0 * self.shape.bounding_radius()),
         };
         let from = self.spec.subtasks[next - 1].name.clone();
-        self.event(format!(
+        self.s1_grid = Some(grid.clone());
+        self.s2_contacts = vec![(obs.travelled, *contact)];
+        self.s2_free.clear();
+        self.event(EventKind::Switch, format!(
             "{from} -> {}: first contact at ({:.4}, {:.4}), {count} particles",
             sub.name,
             contact.point().x,

@@ -1,7 +1,13 @@
 //! Tasks, subtasks and the [`Localizer`] that runs them (paper, Section IV-B).
 
+pub mod checks;
+pub mod consistency;
 pub mod localizer;
 pub mod spec;
+
+pub use checks::ObservationChecks;
+pub use consistency::{CollapsePolicy, Consistency, ConsistencySpec, ObservationFit};
+pub use localizer::{EventKind, FinishReason};
 
 pub use localizer::{Estimate, Event, Localizer, SubtaskState};
 pub use spec::{

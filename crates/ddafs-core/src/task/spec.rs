@@ -463,6 +463,14 @@ pub struct TaskSpec {
     pub sigma_n_deg: Real,
     /// The subtasks, in order.
     pub subtasks: Vec<SubtaskSpec>,
+    /// The checks `observe` applies against the planned sweep (the `[checks]` section;
+    /// every field defaults, see [`ObservationChecks`](crate::task::ObservationChecks)).
+    #[serde(default)]
+    pub checks: crate::task::checks::ObservationChecks,
+    /// The consistency diagnostic and the collapse guard (the `[consistency]` section;
+    /// every field defaults, see [`ConsistencySpec`](crate::task::ConsistencySpec)).
+    #[serde(default)]
+    pub consistency: crate::task::consistency::ConsistencySpec,
 }
 
 /// A [`DdafsError::InvalidArgument`] naming a task field.
@@ -556,6 +564,10 @@ impl TaskSpec {
                 }
             }
         }
+        if paper_mode {
+            // The paper's stop rule and its refusal of an update no particle survives.
+            self.consistency = crate::task::consistency::ConsistencySpec::paper();
+        }
         self.validate()
     }
 
@@ -576,6 +588,8 @@ impl TaskSpec {
         pos("tip_radius", self.tip_radius)?;
         pos("sigma_p", self.sigma_p)?;
         pos("sigma_n_deg", self.sigma_n_deg)?;
+        self.checks.validate()?;
+        self.consistency.validate()?;
         if self.dofs.is_empty() {
             return Err(spec_error("dofs", "must name at least one DOF".into()));
         }

@@ -576,6 +576,7 @@ impl Recorder {
         if let Some(why) = &rec.lost {
             let e = Event {
                 sweep: rec.sweeps.len(),
+                kind: rec.lost_kind,
                 message: format!("estimator lost: {why}"),
             };
             let mut m = log_msg(&e, ns);
