@@ -18,8 +18,11 @@ table, sensor: ``"ideal"`` or ``"arm"``, a 1 kHz guarded-motion arm with a wrist
 sensor) and returns an :class:`Episode` with one :class:`SweepRecord` per sweep.
 
 A real controller turns its FT reading into a :class:`Contact` with
-:func:`contact_from_wrench` (a frictionless point contact on the spherical tip, with a torque
-check in :class:`WrenchContact`).
+:func:`contact_from_wrench` (a point contact on the spherical tip, with a torque check and,
+given the direction of travel, a sign check in :class:`WrenchContact`; ``model="line"`` for a
+sliding tip). :meth:`Localizer.observe` checks each outcome against the planned sweep, and
+:meth:`Localizer.consistency` says whether the evidence still explains the estimate (see
+``docs/controller.md``).
 
 ``run_episode(..., record="ep.mcap")`` also writes the episode as an MCAP file (Foxglove's
 schemas); :func:`read_episode` reads one back as numpy arrays, :func:`replay_log` re-runs the
@@ -70,6 +73,11 @@ from ._ddafs import (
     replay_log,
     run_episode,
 )
+from ._ddafs import (
+    DEFAULT_LINE_DISTANCE_NOISE,
+    DEFAULT_LINE_DISTANCE_RATIO,
+    MAX_NORMAL_ALONG_TRAVEL,
+)
 
 __all__ = [
     "DdafsError",
@@ -101,5 +109,8 @@ __all__ = [
     "read_episode",
     "replay_log",
     "plot_episode",
+    "DEFAULT_LINE_DISTANCE_NOISE",
+    "DEFAULT_LINE_DISTANCE_RATIO",
+    "MAX_NORMAL_ALONG_TRAVEL",
     "__version__",
 ]

@@ -25,6 +25,9 @@ __all__ = [
     "SweepRecord",
     "TaskSpec",
     "WrenchContact",
+    "DEFAULT_LINE_DISTANCE_NOISE",
+    "DEFAULT_LINE_DISTANCE_RATIO",
+    "MAX_NORMAL_ALONG_TRAVEL",
     "__version__",
     "contact_from_wrench",
     "contact_likelihood",
@@ -233,9 +236,11 @@ class TaskSpec:
         particles: int = 16000, policy: str = "open-loop", mode: str = "ddafs"
     ) -> "TaskSpec":
         """The paper's task: S1 grid + raster until the first contact, then S2 with
-        ``particles`` particles and the open-loop face sequence. ``policy``: only
-        "open-loop"; ``mode``: "ddafs" (contact hand-off, resample-move) or "paper" (grid
-        hand-off, pruning only). Other values raise DdafsError."""
+        ``particles`` particles. ``policy``: "open-loop" (the paper's face sequence) or
+        "info" (information-driven, Eq. 1); ``mode``: "ddafs" (contact hand-off,
+        resample-move, the consistency gate and collapse guard) or "paper" (grid hand-off,
+        pruning only, convergence on the bounds alone, an error when no particle survives).
+        Other values raise DdafsError."""
     @staticmethod
     def from_toml(text_or_path: Union[str, "os.PathLike[str]"]) -> "TaskSpec":
         """A str naming an existing file (or a path-like) is read; any other str is parsed
@@ -256,6 +261,20 @@ class TaskSpec:
     @property
     def sigma_n(self) -> float:
         """Assumed contact-normal noise, radians."""
+    @property
+    def checks(self) -> dict[str, Union[bool, float]]:
+        """The ``[checks]`` section: enabled, start_tolerance, direction_tolerance_deg,
+        min_direction_length, reach_tolerance, reach_sigmas, normal_tolerance_deg,
+        end_tolerance (see docs/controller.md)."""
+    @property
+    def consistency(self) -> dict[str, Union[bool, float, int, str]]:
+        """The ``[consistency]`` section: level, surprise_level, window, max_surprising,
+        gate, collapse ("reseed" or "error"), collapse_surprise."""
+    def with_checks(self, **fields: Union[bool, float]) -> "TaskSpec":
+        """A copy with ``[checks]`` fields replaced; unknown names or bad values raise
+        DdafsError naming the field."""
+    def with_consistency(self, **fields: Union[bool, float, int, str]) -> "TaskSpec":
+        """A copy with ``[consistency]`` fields replaced."""
 
 @final
 class GuardedSweep:
@@ -286,10 +305,17 @@ class Localizer:
     def observe(
         self, travelled: Sweep, contact: Optional[Contact] = None, blocked: bool = False
     ) -> None:
-        """The outcome of the last planned sweep: ``travelled`` from its start to the stop;
-        ``contact`` if it stopped on one; ``blocked`` if the tip could not start."""
+        """The outcome of the last planned sweep, in the table frame: ``travelled`` from its
+        start to the stop; ``contact`` if it stopped on one; ``blocked`` if the tip could not
+        start. Checked against the planned sweep (the task's ``[checks]``): an observation
+        with no sweep pending, a start or direction off the plan, a contact out of reach of
+        the stop, a normal along the motion, a contact on a sweep that ran to its end, or a
+        blocked sweep that moved raises DdafsError naming the check (e.g. "'reach'"), and the
+        Localizer is unchanged."""
     def estimate(self) -> tuple[float, float, Optional[float]]:
-        """(x, y, yaw); yaw is None until a subtask estimates it (S2)."""
+        """(x, y, yaw) in the table frame; yaw is None until a subtask estimates it (S2), and
+        is the circular mean modulo the shape's rotational symmetry, in [0, 2 pi / k) (a
+        rectangle's yaw and yaw + pi are the same object: k = 2)."""
     def covariance(self) -> _F64Array:
         """Covariance of (x, y, yaw), shape (3, 3); yaw row/column zero while unknown."""
     def subtask(self) -> Union[int, Literal["finished", "not-found"]]:
@@ -312,6 +338,27 @@ class Localizer:
         """A copy of S2's particles while S2 runs or after it finished, else None."""
     def last_choice(self) -> Optional[dict[str, float]]:
         """The reward terms of the information-driven policy's last choice, or None."""
+    def consistency(self) -> dict[str, Any]:
+        """The consistency diagnostic: contacts, chi2, dof, threshold, p_value, consistent,
+        chi2_consistent, last_surprise, max_surprise, recent_surprising, observations,
+        collapses. "converged" is never reported while ``consistent`` is False."""
+    def fits(self) -> list[dict[str, Any]]:
+        """Per S2 observation: observation, contact, log_predictive, log_peak, surprise,
+        terms, surprising."""
+    def finish_reason(self) -> Optional[str]:
+        """Why the task ended: "converged", "contact-budget", "sweep-budget",
+        "inconsistent", "no-gain", "policy-error", "contact", "not-found"; None while it
+        runs."""
+    @property
+    def event_records(self) -> list[tuple[int, str, str]]:
+        """(observations before it, kind, message) for each event; kinds: "start",
+        "switch", "blocked", "back-off", "resample", "converged", "budget-spent",
+        "inconsistent", "consistent", "collapse", "not-found", "fallback", "no-gain",
+        "policy-error", "ignored" ("rejected", "lost" from callers)."""
+    def event_counts(self) -> dict[str, int]:
+        """Events of each kind so far (kinds that did not occur are left out)."""
+    def pending(self) -> Optional[GuardedSweep]:
+        """The planned sweep no observation has answered yet, or None."""
 
 @final
 class Scenario:
@@ -421,6 +468,18 @@ class Episode:
     @property
     def events(self) -> list[tuple[int, str]]: ...
     @property
+    def event_records(self) -> list[tuple[int, str, str]]:
+        """(observations before it, kind, message), kinds as ``Localizer.event_records``."""
+    @property
+    def finish_reason(self) -> Optional[str]:
+        """As ``Localizer.finish_reason()``; None if the episode stopped before the task ended."""
+    @property
+    def consistent(self) -> bool:
+        """Whether the consistency diagnostic held at the end."""
+    @property
+    def collapses(self) -> int:
+        """Collapses the guard re-seeded from."""
+    @property
     def sweep_records(self) -> list[SweepRecord]: ...
     @property
     def wrenches(self) -> _F64Array:
@@ -464,23 +523,50 @@ def motion_cost(
     speed: Optional[float] = None,
     acceleration: Optional[float] = None,
 ) -> float: ...
+DEFAULT_LINE_DISTANCE_RATIO: float
+"""``WrenchContact.plausible()``'s default allowance for ``line_distance``, as a fraction of
+the tip radius: sin(atan 1) = 0.7071, what friction up to mu = 1 produces."""
+DEFAULT_LINE_DISTANCE_NOISE: float
+"""... plus this many metres (0.003) for sensor noise."""
+MAX_NORMAL_ALONG_TRAVEL: float
+"""The largest n . t (0.5 = cos 60 degrees) a normal may have along the travel direction."""
+
 @final
 class WrenchContact:
-    """A contact estimated from a wrist wrench by ``contact_from_wrench``."""
+    """A contact estimated from a wrist wrench by ``contact_from_wrench``. ``point``,
+    ``normal`` and ``contact`` are in the table (world) frame."""
 
     @property
-    def point(self) -> tuple[float, float, float]: ...
+    def point(self) -> tuple[float, float, float]:
+        """The contact point, table frame, metres."""
     @property
-    def normal(self) -> tuple[float, float, float]: ...
+    def normal(self) -> tuple[float, float, float]:
+        """The unit normal, table frame, out of the object towards the tip."""
     @property
-    def contact(self) -> Contact: ...
+    def contact(self) -> Contact:
+        """The planar contact for ``Localizer.observe`` (no normal for a touch from above)."""
     @property
-    def force(self) -> float: ...
+    def force(self) -> float:
+        """|F|, newtons."""
     @property
-    def torque_residual(self) -> float: ...
+    def torque_residual(self) -> float:
+        """|tau - c x F|, N m: the torque a frictionless sphere contact does not explain."""
     @property
-    def line_distance(self) -> float: ...
-    def plausible(self, max_line_distance: float) -> bool: ...
+    def line_distance(self) -> float:
+        """Distance of the force's line of action from the tip centre, metres."""
+    @property
+    def tip_radius(self) -> float: ...
+    @property
+    def opposes_travel(self) -> Optional[bool]:
+        """Whether the normal opposes the direction of travel (n . t <= 0.5); None without
+        ``travel``. False is the signature of a force with the wrong sign."""
+    @property
+    def along_travel(self) -> Optional[float]:
+        """n . t, the cosine between the normal and the travel direction; None without
+        ``travel``."""
+    def plausible(self, max_line_distance: Optional[float] = None) -> bool:
+        """``line_distance <= max_line_distance`` (default DEFAULT_LINE_DISTANCE_RATIO x
+        tip_radius + DEFAULT_LINE_DISTANCE_NOISE) and, with ``travel``, ``opposes_travel``."""
 
 def contact_from_wrench(
     force: _ArrayLike,
@@ -491,9 +577,22 @@ def contact_from_wrench(
     sensor_rotation: Optional[_ArrayLike] = None,
     min_force: float = 1.0,
     model: str = "frictionless",
+    travel: Optional[_ArrayLike] = None,
 ) -> WrenchContact:
-    """Contact point and normal from a wrist wrench, for a frictionless contact on a
-    spherical tip, with the torque check."""
+    """Contact point and normal from a wrist wrench on a spherical tip.
+
+    Frames: ``force`` (N) and ``torque`` (N m, about the sensor origin) are the wrench the
+    environment exerts on the tool, in the **sensor frame**; ``tip_centre`` is the sphere's
+    centre in the **sensor frame** (e.g. (0, 0, 0.2) for a tip 0.2 m along the sensor's +z),
+    not in the table frame; ``sensor_position`` and ``sensor_rotation`` (3 x 3, sensor to
+    table) are the sensor's pose in the **table frame** (identity if None); ``travel`` (2 or
+    3 values) is the tip's direction of motion in the **table frame**. The result is in the
+    table frame.
+
+    ``model="frictionless"`` (default): the normal is the force's direction. ``model="line"``:
+    the contact is where the force's line of action meets the sphere, which undoes the
+    friction tilt (up to atan mu) of a sliding tip: use it for guarded sweeps. With ``travel``,
+    ``opposes_travel`` flags a force of the wrong sign and ``plausible()`` includes it."""
 
 def run_episode(
     task: TaskSpec,

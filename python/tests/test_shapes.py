@@ -41,6 +41,9 @@ def test_package_exports_exactly_the_documented_names():
         "motion_cost",
         "WrenchContact",
         "contact_from_wrench",
+        "DEFAULT_LINE_DISTANCE_NOISE",
+        "DEFAULT_LINE_DISTANCE_RATIO",
+        "MAX_NORMAL_ALONG_TRAVEL",
         "__version__",
     }
     assert set(ddafs.__all__) == expected
