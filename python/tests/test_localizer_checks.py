@@ -39,20 +39,22 @@ def snapshot(loc: ddafs.Localizer):
         loc.event_records,
         loc.total_sweeps,
         None if pending is None else (pending.sweep.start, pending.sweep.end),
-        None if p is None else (p.poses().tolist(), p.weights().tolist()),
-        None if g is None else g.probabilities().tolist(),
+        None if p is None else (p.poses.tolist(), p.weights.tolist()),
+        None if g is None else g.probabilities.tolist(),
         loc.consistency(),
         loc.fits(),
     )
 
 
-def drive_to_s2_contact(loc, robot):
-    """Runs the loop until S2 has a contact pending; returns (action, its true outcome)."""
+def drive_to_s2_contact(loc, robot, contacts=1):
+    """Runs the loop until S2 has taken `contacts` contacts of its own and has another one
+    pending; returns (action, its true outcome)."""
     for _ in range(200):
         a = loc.next_action()
         assert a is not None
         travelled, contact, blocked = robot.execute(a)
-        if loc.subtask() == 1 and contact is not None and len(loc.fits()) >= 1:
+        taken = sum(f["contact"] for f in loc.fits())
+        if loc.subtask() == 1 and contact is not None and taken >= contacts:
             return a, (travelled, contact, blocked)
         loc.observe(travelled, contact, blocked=blocked)
     raise AssertionError("no S2 contact")
@@ -273,7 +275,7 @@ def test_contradicting_evidence_is_never_reported_converged(task, rect):
 def test_the_collapse_guard_reseeds_on_a_spurious_stop(task, rect):
     robot = Robot(0.25, 0.15, TRUTH)
     loc = ddafs.Localizer(task, rect, TABLE, seed=5)
-    a, _ = drive_to_s2_contact(loc, robot)
+    a, _ = drive_to_s2_contact(loc, robot, contacts=2)
     # A spurious stop in free space 5 % into the sweep, contact just ahead of the tip.
     s, e = np.array(a.sweep.start), np.array(a.sweep.end)
     u = (e - s) / np.linalg.norm(e - s)
@@ -291,7 +293,7 @@ def test_the_collapse_guard_reseeds_on_a_spurious_stop(task, rect):
     err = task.with_consistency(collapse="error")
     assert err.consistency["collapse"] == "error"
     loc = ddafs.Localizer(err, rect, TABLE, seed=5)
-    a, _ = drive_to_s2_contact(loc, robot)
+    a, _ = drive_to_s2_contact(loc, robot, contacts=2)
     s, e = np.array(a.sweep.start), np.array(a.sweep.end)
     u = (e - s) / np.linalg.norm(e - s)
     stop = s + 0.05 * (e - s)

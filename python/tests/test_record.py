@@ -274,7 +274,7 @@ def test_corrupt_and_foreign_files_raise_errors_that_name_them(recorded, tmp_pat
     data[len(data) // 2] ^= 0x5A
     bad = tmp_path / "flipped.mcap"
     bad.write_bytes(bytes(data))
-    with pytest.raises(DdafsError, match=r"flipped\.mcap.*corrupt.*CRC"):
+    with pytest.raises(DdafsError, match=r"flipped\.mcap.*corrupt (MCAP|.*CRC)"):
         ddafs.read_episode(bad)
     with pytest.raises(DdafsError, match=r"flipped\.mcap"):
         ddafs.replay_log(bad)

@@ -528,15 +528,35 @@ mod tests {
         assert_eq!(c.with_travel(&travel).unwrap().opposes_travel(), Some(true));
         let a = 61f64.to_radians();
         let t = Vector3::new(a.cos(), a.sin(), 0.0);
-        let c = contact_from_wrench(&wrench_from_point_force(&(50.0 * t), &(centre_w - tip.radius * t), &pose), &tip, &pose, 1.0).unwrap();
-        assert_eq!(c.with_travel(&Vector3::x()).unwrap().opposes_travel(), Some(true));
+        let c = contact_from_wrench(
+            &wrench_from_point_force(&(50.0 * t), &(centre_w - tip.radius * t), &pose),
+            &tip,
+            &pose,
+            1.0,
+        )
+        .unwrap();
+        assert_eq!(
+            c.with_travel(&Vector3::x()).unwrap().opposes_travel(),
+            Some(true)
+        );
         let a = 59f64.to_radians();
         let t = Vector3::new(a.cos(), a.sin(), 0.0);
-        let c = contact_from_wrench(&wrench_from_point_force(&(50.0 * t), &(centre_w - tip.radius * t), &pose), &tip, &pose, 1.0).unwrap();
-        assert_eq!(c.with_travel(&Vector3::x()).unwrap().opposes_travel(), Some(false));
+        let c = contact_from_wrench(
+            &wrench_from_point_force(&(50.0 * t), &(centre_w - tip.radius * t), &pose),
+            &tip,
+            &pose,
+            1.0,
+        )
+        .unwrap();
+        assert_eq!(
+            c.with_travel(&Vector3::x()).unwrap().opposes_travel(),
+            Some(false)
+        );
         // Bad directions are refused.
         assert!(c.with_travel(&Vector3::zeros()).is_err());
-        let e = c.with_travel(&Vector3::new(f64::NAN, 0.0, 0.0)).unwrap_err();
+        let e = c
+            .with_travel(&Vector3::new(f64::NAN, 0.0, 0.0))
+            .unwrap_err();
         assert!(e.to_string().contains("travel.x"), "{e}");
     }
 

@@ -132,7 +132,9 @@ fn mistakes_are_rejected_and_leave_the_localizer_unchanged() {
     let mut loc = Localizer::new(&task, &shape, table(), 3).unwrap();
     // Nothing pending yet.
     let before = snapshot(&loc);
-    let free = Observation::free(Sweep::new(Point2::new(0.0, 0.0), Point2::new(0.0, 1.0), 0.0125).unwrap());
+    let free = Observation::free(
+        Sweep::new(Point2::new(0.0, 0.0), Point2::new(0.0, 1.0), 0.0125).unwrap(),
+    );
     assert_eq!(rejected(loc.observe(&free)), "pending");
     assert_eq!(snapshot(&loc), before);
     // In S2, with a contact pending.
@@ -220,7 +222,10 @@ fn a_clean_run_is_consistent_and_converges() {
     assert!(c.contacts >= 3 && c.dof == 3 * c.contacts, "{c:?}");
     assert!(c.chi2 < c.threshold && c.p_value > 0.001);
     assert!(!loc.fits().is_empty());
-    assert!(loc.fits().iter().all(|f| f.surprise.is_finite() && f.surprise > -1e-9));
+    assert!(loc
+        .fits()
+        .iter()
+        .all(|f| f.surprise.is_finite() && f.surprise > -1e-9));
     assert_eq!(loc.finish_reason(), Some(FinishReason::Converged));
     assert_eq!(loc.count_events(EventKind::Start), 1);
     assert_eq!(loc.count_events(EventKind::Switch), 1);
@@ -283,7 +288,12 @@ fn the_collapse_guard_reseeds_and_goes_on() {
     // Stop 5 % into the sweep, far outside the object.
     let fake = spurious(&a, 0.05);
     loc.observe(&fake).unwrap();
-    assert_eq!(loc.count_events(EventKind::Collapse), 1, "{:?}", loc.events());
+    assert_eq!(
+        loc.count_events(EventKind::Collapse),
+        1,
+        "{:?}",
+        loc.events()
+    );
     assert_eq!(loc.consistency().collapses, 1);
     let last = loc.fits().last().unwrap();
     assert!(last.surprise > task.consistency.collapse_surprise && last.surprising);
@@ -344,8 +354,17 @@ fn with_collapse_error_the_paper_filter_refuses_or_locks_on() {
     drive_into_s2(&mut loc, &truth, 1);
     let sw = through(&loc);
     loc.observe(&Observation::free(sw)).unwrap();
-    assert_eq!(loc.count_events(EventKind::Collapse), 1, "{:?}", loc.events());
-    let ev = loc.events().iter().find(|e| e.kind == EventKind::Collapse).unwrap();
+    assert_eq!(
+        loc.count_events(EventKind::Collapse),
+        1,
+        "{:?}",
+        loc.events()
+    );
+    let ev = loc
+        .events()
+        .iter()
+        .find(|e| e.kind == EventKind::Collapse)
+        .unwrap();
     assert!(ev.message.contains("re-seeded"), "{}", ev.message);
     assert!(loc.particles().unwrap().len() == 3000);
 }

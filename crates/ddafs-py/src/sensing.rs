@@ -194,11 +194,7 @@ fn contact_from_wrench(
         let t = match v.len() {
             2 => Vector3::new(v[0], v[1], 0.0),
             3 => Vector3::new(v[0], v[1], v[2]),
-            n => {
-                return Err(invalid(format!(
-                    "travel must have 2 or 3 values, got {n}"
-                )))
-            }
+            n => return Err(invalid(format!("travel must have 2 or 3 values, got {n}"))),
         };
         inner = inner.with_travel(&t).map_err(to_py)?;
     }

@@ -512,6 +512,7 @@ fn replace_section<T: serde::Serialize + serde::de::DeserializeOwned>(
     let serde_json::Value::Object(m) = &mut v else {
         return Err(invalid(format!("{name}: not a table")));
     };
+    let original = m.clone();
     for (k, val) in fields.iter() {
         let key: String = k.extract()?;
         let json = if let Ok(b) = val.cast::<pyo3::types::PyBool>() {
@@ -530,6 +531,12 @@ fn replace_section<T: serde::Serialize + serde::de::DeserializeOwned>(
                 val.get_type().name()?
             )));
         };
+        // Each field on its own first, so that the error names it.
+        let mut one = original.clone();
+        one.insert(key.clone(), json.clone());
+        if let Err(e) = serde_json::from_value::<T>(serde_json::Value::Object(one)) {
+            return Err(invalid(format!("invalid task: {name}.{key}: {e}")));
+        }
         m.insert(key, json);
     }
     serde_json::from_value(v).map_err(|e| invalid(format!("invalid task: {name}: {e}")))

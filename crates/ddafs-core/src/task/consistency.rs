@@ -151,7 +151,10 @@ impl ConsistencySpec {
 
     /// Checks the settings; errors name the field (`consistency.<name>`).
     pub fn validate(&self) -> Result<()> {
-        for (name, v) in [("level", self.level), ("surprise_level", self.surprise_level)] {
+        for (name, v) in [
+            ("level", self.level),
+            ("surprise_level", self.surprise_level),
+        ] {
             if !(v > 0.0 && v < 1.0) {
                 return Err(spec_error(
                     &format!("consistency.{name}"),
@@ -275,7 +278,14 @@ pub fn log_predictive(
         &belief.log_w,
     );
     let eval = |scr: &mut AreaScratch, i: usize| -> Real {
-        lw[i] + e.log_likelihood_in(&model, shape, &nc, (xs[i], ys[i], yaws[i], cs[i], ss[i]), scr)
+        lw[i]
+            + e.log_likelihood_in(
+                &model,
+                shape,
+                &nc,
+                (xs[i], ys[i], yaws[i], cs[i], ss[i]),
+                scr,
+            )
     };
     let n = belief.len();
     let joint: Vec<Real> = if n <= CHUNK {
@@ -289,6 +299,53 @@ pub fn log_predictive(
             .collect()
     };
     log_sum_exp(&joint) - log_sum_exp(lw)
+}
+
+/// A particle belief's poses, log weights and per-particle log-likelihoods before an
+/// update, from which the update's normaliser `ln Σ_i w_i L(z | x_i)` follows without
+/// evaluating the likelihood again: `L(z | x_i)` is the increase of particle i's
+/// log-likelihood, and the particles the update pruned (below `exp(−745)` of the best)
+/// contribute nothing in double precision.
+pub(crate) struct PriorSnapshot {
+    x: Vec<Real>,
+    y: Vec<Real>,
+    yaw: Vec<Real>,
+    log_w: Vec<Real>,
+    log_lik: Vec<Real>,
+}
+
+impl PriorSnapshot {
+    pub(crate) fn of(b: &ParticleBelief) -> Self {
+        Self {
+            x: b.x.clone(),
+            y: b.y.clone(),
+            yaw: b.yaw.clone(),
+            log_w: b.log_w.clone(),
+            log_lik: b.log_lik.clone(),
+        }
+    }
+
+    /// The normaliser of the update that turned this snapshot into `after` (which must
+    /// have been one `update`, without resampling: pruning keeps the order of the rest).
+    pub(crate) fn log_predictive(&self, after: &ParticleBelief) -> Real {
+        let mut terms = Vec::with_capacity(after.len());
+        let mut j = 0;
+        for i in 0..after.len() {
+            while j < self.x.len()
+                && !(self.x[j] == after.x[i]
+                    && self.y[j] == after.y[i]
+                    && self.yaw[j] == after.yaw[i])
+            {
+                j += 1;
+            }
+            if j == self.x.len() {
+                break;
+            }
+            terms.push(self.log_w[j] + (after.log_lik[i] - self.log_lik[j]));
+            j += 1;
+        }
+        log_sum_exp(&terms) - log_sum_exp(&self.log_w)
+    }
 }
 
 fn log_sum_exp(v: &[Real]) -> Real {
@@ -507,7 +564,10 @@ mod tests {
             (30, 0.999, 59.703_064_304_429_93),
         ] {
             let got = chi2_quantile(level, k);
-            assert!((got - q).abs() < 1e-7 * q, "k {k} level {level}: {got} vs {q}");
+            assert!(
+                (got - q).abs() < 1e-7 * q,
+                "k {k} level {level}: {got} vs {q}"
+            );
             assert!((chi2_cdf(q, k) - level).abs() < 1e-9);
         }
         assert_eq!(chi2_quantile(0.999, 0), 0.0);
@@ -587,6 +647,25 @@ mod tests {
             })
             .sum();
         assert!((got - sum.ln()).abs() < 1e-9, "{got} vs {}", sum.ln());
+        // The same from the update itself, with a particle pruned on the way.
+        let mut b2 = ParticleBelief::new(
+            &shape,
+            &[
+                poses[0],
+                poses[1],
+                poses[2],
+                Pose2::new(0.9, 0.9, 0.0).unwrap(),
+            ],
+            0.0125,
+            Some(&[0.5, 0.3, 0.2, 1e-300]),
+            ContactModel::PAPER,
+        )
+        .unwrap();
+        let snap = PriorSnapshot::of(&b2);
+        b2.update(&sw, Some(&c)).unwrap();
+        assert_eq!(b2.len(), 3);
+        let from_update = snap.log_predictive(&b2);
+        assert!((from_update - got).abs() < 1e-9, "{from_update} vs {got}");
         // A contact far from every particle is very surprising.
         let far = Contact::new(Point2::new(0.625, 0.9), Some(Vector2::x())).unwrap();
         let sw2 = Sweep::new(Point2::new(0.9, 0.9), Point2::new(0.6375, 0.9), 0.0125).unwrap();

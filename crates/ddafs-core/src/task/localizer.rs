@@ -10,17 +10,17 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::belief::{GridBelief, GridPrior, ParticleBelief, ResampleConfig};
-use crate::models::Contact;
-use crate::task::consistency::{
-    chi2_cdf, chi2_quantile, contact_chi2, is_surprising, log_peak, log_predictive,
-    CollapsePolicy, Consistency, ObservationFit,
-};
 use crate::error::{DdafsError, Result};
 use crate::geometry::{Bounds, ConvexPolygon, Sweep};
 use crate::math::{Point2, Pose2, Real};
+use crate::models::Contact;
 use crate::models::{ContactModel, DepthModel, NoContactModel};
 use crate::observation::{GuardedSweep, Observation};
 use crate::planning::{InfoPolicy, OpenLoopPolicy, RasterPolicy, RewardTerms};
+use crate::task::consistency::{
+    chi2_cdf, chi2_quantile, contact_chi2, is_surprising, log_peak, log_predictive, CollapsePolicy,
+    Consistency, ObservationFit, PriorSnapshot,
+};
 use crate::task::spec::{
     DepthModelSpec, EstimatorSpec, Handoff, MotionSpec, NoContactSpec, PolicySpec, ResamplingSpec,
     SubtaskSpec, TaskSpec, Trigger,
@@ -695,40 +695,15 @@ impl Localizer {
                         resampling,
                     });
                 }
-                // How well the belief before it predicted the observation.
+                // How well the belief before it predicted the observation: the update's
+                // normaliser, from the per-particle log-likelihoods it added.
                 let model = belief.contact_model();
-                let lp = log_predictive(&belief, &obs.travelled, obs.contact.as_ref(), false);
+                let before = PriorSnapshot::of(&belief);
                 let (peak, terms) = log_peak(&model, obs.contact.as_ref());
-                let surprise = peak - lp;
-                let cs = self.spec.consistency;
-                let collapse = cs.collapse == CollapsePolicy::Reseed
-                    && !(surprise <= cs.collapse_surprise);
-                if collapse {
-                    match self.reseed(sub, count, &resampling, obs, surprise) {
-                        Some((b, msg)) => {
-                            belief = b;
-                            self.collapses += 1;
-                            self.event(EventKind::Collapse, msg);
-                        }
-                        None => {
-                            // Nothing to re-seed from: the paper's behaviour.
-                            if let Err(e) = belief.update(&obs.travelled, obs.contact.as_ref())
-                            {
-                                return Err((
-                                    Stage::Particles {
-                                        belief,
-                                        policy,
-                                        count,
-                                        resampling,
-                                    },
-                                    e,
-                                ));
-                            }
-                            self.record_s2(obs);
-                        }
-                    }
-                } else {
-                    if let Err(e) = belief.update(&obs.travelled, obs.contact.as_ref()) {
+                let lp = match belief.update(&obs.travelled, obs.contact.as_ref()) {
+                    Ok(_) => before.log_predictive(&belief),
+                    Err(DdafsError::WeightsVanished { .. }) => Real::NEG_INFINITY,
+                    Err(e) => {
                         return Err((
                             Stage::Particles {
                                 belief,
@@ -737,9 +712,44 @@ impl Localizer {
                                 resampling,
                             },
                             e,
+                        ))
+                    }
+                };
+                let surprise = peak - lp;
+                let cs = self.spec.consistency;
+                let collapse = cs.collapse == CollapsePolicy::Reseed
+                    && (surprise.is_nan() || surprise > cs.collapse_surprise);
+                let reseeded = if collapse {
+                    self.reseed(sub, count, &resampling, obs, surprise)
+                } else {
+                    None
+                };
+                match reseeded {
+                    Some((b, msg)) => {
+                        belief = b;
+                        self.collapses += 1;
+                        self.event(EventKind::Collapse, msg);
+                    }
+                    None if lp == Real::NEG_INFINITY => {
+                        // Every particle would vanish and nothing re-seeds: refuse it (the
+                        // belief is unchanged).
+                        return Err((
+                            Stage::Particles {
+                                belief,
+                                policy,
+                                count,
+                                resampling,
+                            },
+                            DdafsError::WeightsVanished {
+                                operation: if obs.contact.is_some() {
+                                    "a contact particle update"
+                                } else {
+                                    "a no-contact particle update"
+                                },
+                            },
                         ));
                     }
-                    self.record_s2(obs);
+                    None => self.record_s2(obs),
                 }
                 self.fits.push(ObservationFit {
                     observation: self.observations - 1,
@@ -1186,12 +1196,15 @@ impl Localizer {
         self.s1_grid = Some(grid.clone());
         self.s2_contacts = vec![(obs.travelled, *contact)];
         self.s2_free.clear();
-        self.event(EventKind::Switch, format!(
-            "{from} -> {}: first contact at ({:.4}, {:.4}), {count} particles",
-            sub.name,
-            contact.point().x,
-            contact.point().y
-        ));
+        self.event(
+            EventKind::Switch,
+            format!(
+                "{from} -> {}: first contact at ({:.4}, {:.4}), {count} particles",
+                sub.name,
+                contact.point().x,
+                contact.point().y
+            ),
+        );
         if handoff == Handoff::Contact {
             // The importance weights are unequal by construction: equalise them now.
             self.maybe_resample(

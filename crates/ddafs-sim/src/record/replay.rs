@@ -500,7 +500,7 @@ fn same(a: f64, b: f64) -> bool {
 pub fn replay(log: &LogContents, opts: &ReplayOptions) -> Result<ReplayResult, RecordError> {
     let path = log.path.as_path();
     let setup = log.setup.as_ref();
-    let task = match (&opts.task, setup) {
+    let mut task = match (&opts.task, setup) {
         (Some(t), _) => t.clone(),
         (None, Some(s)) => s.task.clone(),
         (None, None) => {
@@ -510,6 +510,13 @@ pub fn replay(log: &LogContents, opts: &ReplayOptions) -> Result<ReplayResult, R
             })
         }
     };
+    // Observations replayed under another task or seed (or a robot's log) answer other
+    // plans than this one's: the Localizer's checks against the plan are for live loops.
+    let own_plan =
+        opts.task.is_none() && setup.is_some_and(|s| opts.seed.is_none_or(|seed| seed == s.seed));
+    if !own_plan {
+        task.checks.enabled = false;
+    }
     let est_err = |source| RecordError::Estimator {
         path: path.to_path_buf(),
         source,
