@@ -97,6 +97,20 @@ fn main() -> Result<()> {
         err_t * 1e3,
         err_yaw.to_degrees()
     );
+    let c = localizer.consistency();
+    println!(
+        "finish reason {:?}; evidence {} (chi2 {:.1} of {:.1} allowed, {} terms), {} collapse(s)",
+        localizer.finish_reason().map(|r| r.as_str()),
+        if c.consistent {
+            "consistent"
+        } else {
+            "inconsistent"
+        },
+        c.chi2,
+        c.threshold,
+        c.dof,
+        c.collapses
+    );
     assert_eq!(localizer.subtask(), SubtaskState::Finished);
     assert!(
         err_t < 0.005 && err_yaw < 5f64.to_radians(),

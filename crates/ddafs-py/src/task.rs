@@ -274,9 +274,12 @@ impl PyLocalizer {
             .map(|inner| PyGuardedSweep { inner })
     }
 
-    /// Takes the outcome of the last planned sweep: `travelled` runs from its start to where
-    /// the tip stopped; `contact` is the contact it stopped on, if any; `blocked` says the
-    /// tip could not start (it carries no contact). On error nothing changes.
+    /// Takes the outcome of the last planned sweep, in the table frame: `travelled` runs
+    /// from its start to where the tip stopped; `contact` is the contact it stopped on, if
+    /// any; `blocked` says the tip could not start (it carries no contact). The outcome is
+    /// checked against the planned sweep (the task's `[checks]`: pending, start, direction,
+    /// length, end, reach, normal, blocked); a violation raises DdafsError naming the check.
+    /// On error nothing changes.
     #[pyo3(signature = (travelled, contact=None, blocked=false))]
     fn observe(
         &mut self,
@@ -299,7 +302,9 @@ impl PyLocalizer {
         py.detach(|| inner.observe(&obs)).map_err(to_py)
     }
 
-    /// The current estimate (x, y, yaw): yaw is None until a subtask estimates it (S2).
+    /// The current estimate (x, y, yaw), table frame: yaw is None until a subtask estimates
+    /// it (S2), and is reduced modulo the shape's rotational symmetry, in [0, 2 pi / k) (a
+    /// rectangle: [0, pi)).
     fn estimate(&self, py: Python<'_>) -> (f64, f64, Option<f64>) {
         let inner = &self.inner;
         let e = py.detach(|| inner.estimate());
