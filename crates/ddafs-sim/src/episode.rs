@@ -331,6 +331,9 @@ mod tests {
         assert!(rec.sweeps.iter().any(|s| s.subtask == 1));
         assert!(rec.error_translation < 0.02, "{}", rec.error_translation);
         assert!(rec.path_length > 1.0);
+        assert_eq!(rec.finish_reason, Some("converged"));
+        assert!(rec.consistency.consistent && rec.consistency.contacts >= 3);
+        assert_eq!(rec.events[0].kind, EventKind::Start);
         let again = run_episode(&task, &scenario, 1).unwrap();
         assert_eq!(again.estimate_pose, rec.estimate_pose);
         assert_eq!(again.sweeps.len(), rec.sweeps.len());
