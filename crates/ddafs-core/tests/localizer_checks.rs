@@ -258,6 +258,15 @@ fn contradicting_evidence_is_never_reported_converged() {
     assert_ne!(loc.finish_reason(), Some(FinishReason::Converged));
     assert_eq!(loc.finish_reason(), Some(FinishReason::Inconsistent));
     assert!(loc.fits().iter().any(|f| f.surprising));
+    // Without a budget, the held-back subtask still ends.
+    let mut unbounded = task.clone();
+    if let Some(s) = unbounded.subtasks.get_mut(1) {
+        s.stop.max_contacts = None;
+        s.stop.max_sweeps = None;
+    }
+    let loc = run(&unbounded);
+    assert_eq!(loc.finish_reason(), Some(FinishReason::Inconsistent));
+    assert!(loc.total_sweeps() < 100, "{}", loc.total_sweeps());
     // Without the gate (the paper's stop rule) the same evidence is reported converged.
     task.consistency.gate = false;
     let loc = run(&task);

@@ -93,7 +93,10 @@ pub struct ConsistencySpec {
     #[serde(default = "default_max_surprising")]
     pub max_surprising: usize,
     /// "Converged" only while the evidence is consistent (default true; false is the
-    /// paper's stop rule, on the uncertainty bounds alone).
+    /// paper's stop rule, on the uncertainty bounds alone). A subtask whose bounds are met
+    /// but whose evidence is inconsistent keeps sensing until its budget is spent, or, with
+    /// no budget (`max_sweeps`, `max_contacts`), for `window` more sweeps; it then finishes
+    /// as `inconsistent`.
     #[serde(default = "default_true")]
     pub gate: bool,
     /// What to do when no particle explains an observation (default `reseed`).

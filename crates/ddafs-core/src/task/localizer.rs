@@ -289,6 +289,8 @@ pub struct Localizer {
     fits: Vec<ObservationFit>,
     collapses: usize,
     inconsistent: bool,
+    /// S2 observations after which the bounds were met but the gate held "converged" back.
+    held_back: usize,
 }
 
 impl Localizer {
@@ -330,6 +332,7 @@ impl Localizer {
             fits: Vec::new(),
             collapses: 0,
             inconsistent: false,
+            held_back: 0,
         };
         this.stage = this.start_grid(&spec.subtasks[0])?;
         this.event(EventKind::Start, format!("start {}", spec.subtasks[0].name));
@@ -719,6 +722,7 @@ impl Localizer {
                 let cs = self.spec.consistency;
                 let collapse = cs.collapse == CollapsePolicy::Reseed
                     && (surprise.is_nan() || surprise > cs.collapse_surprise);
+                let rng_before = self.rng.clone();
                 let reseeded = if collapse {
                     self.reseed(sub, count, &resampling, obs, surprise)
                 } else {
@@ -732,7 +736,8 @@ impl Localizer {
                     }
                     None if lp == Real::NEG_INFINITY => {
                         // Every particle would vanish and nothing re-seeds: refuse it (the
-                        // belief is unchanged).
+                        // belief, and the random stream, are unchanged).
+                        self.rng = rng_before;
                         return Err((
                             Stage::Particles {
                                 belief,
@@ -800,10 +805,26 @@ impl Localizer {
                 let converged = bounds_met && !held_back;
                 let out_of_contacts = stop.max_contacts.is_some_and(|m| self.contacts >= m);
                 let out_of_sweeps = stop.max_sweeps.is_some_and(|m| self.sweeps >= m);
-                if converged || out_of_contacts || out_of_sweeps {
+                // Without a budget, a subtask held back by the gate gives up after `window`
+                // more sweeps rather than sensing for ever.
+                if bounds_met && held_back {
+                    self.held_back += 1;
+                }
+                let out_of_patience = bounds_met
+                    && held_back
+                    && stop.max_contacts.is_none()
+                    && stop.max_sweeps.is_none()
+                    && self.held_back >= cs.window;
+                if converged || out_of_contacts || out_of_sweeps || out_of_patience {
                     self.state = SubtaskState::Finished;
                     let (kind, reason, why) = if converged {
                         (EventKind::Converged, FinishReason::Converged, "converged")
+                    } else if out_of_patience {
+                        (
+                            EventKind::Inconsistent,
+                            FinishReason::Inconsistent,
+                            "bounds met but held back for the consistency window",
+                        )
                     } else if out_of_contacts {
                         (
                             EventKind::BudgetSpent,
