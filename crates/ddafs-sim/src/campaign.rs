@@ -132,11 +132,20 @@ pub struct CellSummary {
     /// What the arm's simulated sensor faults did, summed over the episodes (all zero
     /// without faults).
     pub faults: crate::faults::FaultCounts,
-    /// Episodes whose task ended "converged" (the stop rule's bounds met).
+    /// Episodes whose task ended "converged": the stop rule's bounds met with the
+    /// consistency diagnostic silent.
     pub converged: usize,
     /// Of those, the ones with the truth outside the estimate's 3σ ellipsoid
-    /// ([`EpisodeRecord::truth_sigmas`] > 3): a confident wrong answer.
+    /// ([`EpisodeRecord::truth_sigmas`] > 3): a confident wrong answer that the diagnostic
+    /// did not flag.
     pub converged_wrong: usize,
+    /// Episodes that ended "inconsistent": the diagnostic said the evidence contradicts the
+    /// estimate.
+    pub inconsistent: usize,
+    /// The Localizer's events of every kind, summed over the episodes (collapse re-seeds,
+    /// rejected observations, back-offs, resamplings, ...), by
+    /// [`EventKind`](ddafs_core::task::EventKind) name.
+    pub events: std::collections::BTreeMap<String, usize>,
     /// Every episode's (translation error m, yaw error rad), in episode order, for
     /// histograms (not serialised).
     #[serde(skip)]
@@ -285,6 +294,19 @@ pub fn summarise(cell: &Cell, records: &[EpisodeRecord]) -> CellSummary {
             .collect(),
         faults: records.iter().map(|r| r.faults).sum(),
         converged: records.iter().filter(|r| r.converged).count(),
+        inconsistent: records
+            .iter()
+            .filter(|r| r.finish_reason == Some("inconsistent"))
+            .count(),
+        events: {
+            let mut m = std::collections::BTreeMap::new();
+            for r in records {
+                for e in &r.events {
+                    *m.entry(e.kind.as_str().to_string()).or_insert(0) += 1;
+                }
+            }
+            m
+        },
         converged_wrong: records
             .iter()
             .filter(|r| r.converged && r.truth_sigmas > 3.0)

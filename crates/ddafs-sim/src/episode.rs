@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use ddafs_core::math::wrap_to_period;
-use ddafs_core::task::{Estimate, Event};
+use ddafs_core::task::{Consistency, Estimate, Event, EventKind};
 use ddafs_core::{Contact, DdafsError, Localizer, Pose2, Result, SubtaskState, Sweep, TaskSpec};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -79,14 +79,23 @@ pub struct EpisodeRecord {
     /// The estimator refused an observation (every hypothesis would have been ruled out)
     /// and the episode ended there; the message says why.
     pub lost: Option<String>,
+    /// The kind of the event recording `lost`: [`EventKind::Rejected`] for an observation
+    /// that failed the Localizer's checks, [`EventKind::Lost`] otherwise.
+    #[serde(skip)]
+    pub lost_kind: EventKind,
+    /// Why the task ended ([`ddafs_core::task::FinishReason::as_str`]), if it did.
+    pub finish_reason: Option<&'static str>,
+    /// The consistency diagnostic at the end ([`Localizer::consistency`]).
+    pub consistency: Consistency,
     /// The simulated wrist wrench stream with the tip positions, at the control rate, when
     /// the sensor produces one (the arm); empty for the ideal sensor.
     pub wrenches: Vec<WrenchSample>,
     /// What the arm's simulated sensor faults did in the episode
     /// ([`crate::faults::Faults`]); all zero without faults and for the ideal sensor.
     pub faults: FaultCounts,
-    /// The task ended with its last subtask reporting "converged" (its stop rule's
-    /// uncertainty bounds met), not on a sweep or contact budget.
+    /// The task ended with its last subtask reporting "converged": its stop rule's
+    /// uncertainty bounds met while the consistency diagnostic found the evidence explained
+    /// (not on a budget, not "inconsistent").
     pub converged: bool,
     /// How far the truth lies from the final estimate in the estimate's own covariance: the
     /// Mahalanobis distance of the (x, y, yaw) error, yaw modulo the shape's symmetry
@@ -220,6 +229,7 @@ pub fn run_episode_observed(
     let mut tip: Option<ddafs_core::Point2> = None;
     let mut compute = 0.0;
     let mut lost = None;
+    let mut lost_kind = EventKind::Lost;
     let mut seen_events = 0;
     let mut wrenches: Vec<WrenchSample> = Vec::new();
     let mut t_sim = 0.0;
@@ -254,6 +264,9 @@ pub fn run_episode_observed(
             // An observation the belief cannot take (every hypothesis ruled out): the
             // estimator is lost; end the episode with what it has.
             let why = e.to_string();
+            if matches!(e, DdafsError::ObservationRejected { .. }) {
+                lost_kind = EventKind::Rejected;
+            }
             on_step(&SweepStep {
                 index: sweeps.len(),
                 t_start,
@@ -318,15 +331,12 @@ pub fn run_episode_observed(
             ),
         ),
     };
-    let converged = loc.subtask() == SubtaskState::Finished
-        && loc
-            .events()
-            .last()
-            .is_some_and(|e| e.message.ends_with("finished: converged"));
+    let converged = loc.finish_reason() == Some(ddafs_core::task::FinishReason::Converged);
     let mut events = loc.events().to_vec();
     if let Some(why) = &lost {
         events.push(Event {
             sweep: sweeps.len(),
+            kind: lost_kind,
             message: format!("estimator lost: {why}"),
         });
     }
@@ -352,6 +362,9 @@ pub fn run_episode_observed(
         faults: robot.fault_counts(),
         converged,
         truth_sigmas,
+        lost_kind,
+        finish_reason: loc.finish_reason().map(|r| r.as_str()),
+        consistency: loc.consistency(),
         wrenches: {
             wrenches.extend(robot.take_wrenches());
             wrenches
@@ -384,12 +397,8 @@ mod tests {
             "{}",
             rec.truth_sigmas
         );
-        let finished = rec.event_log.last().unwrap().1.clone();
-        assert_eq!(
-            rec.converged,
-            finished.ends_with("finished: converged"),
-            "{finished}"
-        );
+        assert!(rec.converged);
+        assert_eq!(rec.finish_reason, Some("converged"));
     }
 
     #[test]
@@ -408,6 +417,9 @@ mod tests {
         assert!(rec.error_translation < 0.007, "{}", rec.error_translation);
         assert!(rec.error_yaw < 3f64.to_radians(), "{}", rec.error_yaw);
         assert!(rec.path_length > 1.0);
+        assert_eq!(rec.finish_reason, Some("converged"));
+        assert!(rec.consistency.consistent && rec.consistency.contacts >= 3);
+        assert_eq!(rec.events[0].kind, EventKind::Start);
         let again = run_episode(&task, &scenario, 1).unwrap();
         assert_eq!(again.estimate_pose, rec.estimate_pose);
         assert_eq!(again.sweeps.len(), rec.sweeps.len());

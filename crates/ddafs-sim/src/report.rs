@@ -120,7 +120,10 @@ fn accuracy_cells(c: &CellSummary) -> Vec<String> {
             deg(c.error_yaw_rad.p90)
         ),
         format!("{:.2}", c.s2_sweeps.mean),
-        format!("{} ({})", c.converged, c.converged_wrong),
+        format!(
+            "{} ({}) / {}",
+            c.converged, c.converged_wrong, c.inconsistent
+        ),
     ]
 }
 
@@ -129,7 +132,7 @@ const ACCURACY_HEADER: [&str; 5] = [
     "error median / p90 / max (mm)",
     "yaw median / p90 (°)",
     "S2 sweeps (mean)",
-    "converged (of them, truth outside 3σ)",
+    "converged (truth outside 3σ) / inconsistent",
 ];
 
 fn record_cell(figures: &mut BTreeMap<String, f64>, key: &str, c: &CellSummary) {
@@ -147,6 +150,13 @@ fn record_cell(figures: &mut BTreeMap<String, f64>, key: &str, c: &CellSummary) 
     put("s2_sweeps_mean", c.s2_sweeps.mean);
     put("converged", c.converged as f64);
     put("converged_wrong", c.converged_wrong as f64);
+    put("inconsistent", c.inconsistent as f64);
+    for k in ["collapse", "rejected", "lost"] {
+        put(
+            &format!("events.{k}"),
+            c.events.get(k).copied().unwrap_or(0) as f64,
+        );
+    }
 }
 
 fn run(req: &CampaignRequest, progress: &(dyn Fn() + Sync)) -> Result<CampaignOutcome> {
