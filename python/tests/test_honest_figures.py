@@ -4,6 +4,7 @@ hand-off prior, and task files the Localizer would not run as written."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -86,6 +87,10 @@ def test_tasks_the_localizer_would_not_run_are_refused():
     text = ddafs.TaskSpec.paper_rectangle(2000).to_toml()
     with pytest.raises(DdafsError, match=r"subtasks\[0\]\.trigger.*first-contact"):
         ddafs.TaskSpec.from_toml(text.replace('trigger = "first-contact"', 'trigger = "converged"', 1))
-    s2 = text[text.rindex("[[subtasks]]"):]
+    # The last subtask's block: from its header to the next top-level table, if any.
+    start = text.rindex("[[subtasks]]")
+    rest = re.search(r"\n\[(?!\[?subtasks)", text[start:])
+    end = start + rest.start() if rest else len(text)
+    three = text[:end] + "\n" + text[start:end] + text[end:]
     with pytest.raises(DdafsError, match="holds 3 subtasks"):
-        ddafs.TaskSpec.from_toml(text + "\n" + s2)
+        ddafs.TaskSpec.from_toml(three)
