@@ -85,6 +85,18 @@ pub enum DdafsError {
         /// The operation that was refused.
         operation: &'static str,
     },
+    /// A size that drives allocation is above its cap in [`crate::limits`].
+    #[error("{name} = {value} exceeds the limit {limit} = {max}")]
+    LimitExceeded {
+        /// The field or argument, e.g. `subtasks[1].estimator.count`.
+        name: String,
+        /// Its value (or the size it implies, e.g. grid nodes).
+        value: f64,
+        /// The name of the limit, e.g. `MAX_PARTICLES`.
+        limit: &'static str,
+        /// The limit's value.
+        max: usize,
+    },
     /// Any other invalid argument.
     #[error("invalid {name}: {reason}")]
     InvalidArgument {

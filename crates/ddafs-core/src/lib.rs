@@ -29,6 +29,7 @@
 pub mod belief;
 pub mod error;
 pub mod geometry;
+pub mod limits;
 pub mod math;
 pub mod models;
 pub mod observation;

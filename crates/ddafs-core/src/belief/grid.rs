@@ -53,12 +53,12 @@ impl GridBelief {
         }
         let nx = (bounds.width() / spacing).ceil().max(1.0);
         let ny = (bounds.height() / spacing).ceil().max(1.0);
-        if nx * ny > u32::MAX as Real {
-            return Err(DdafsError::InvalidArgument {
-                name: "spacing",
-                reason: format!("{spacing} gives {nx} × {ny} nodes, more than 2^32"),
-            });
-        }
+        crate::limits::check_limit(
+            &format!("spacing {spacing} (grid nodes, {nx} × {ny})"),
+            nx * ny,
+            "MAX_GRID_NODES",
+            crate::limits::MAX_GRID_NODES,
+        )?;
         let (nx, ny) = (nx as usize, ny as usize);
         let n = nx * ny;
         Ok(Self {

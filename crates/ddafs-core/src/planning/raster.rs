@@ -18,6 +18,12 @@ impl RasterPolicy {
     /// pitch inside the region's lower-x edge.
     pub fn new(region: Bounds, pitch: Real) -> Result<Self> {
         check_positive("pitch", pitch)?;
+        crate::limits::check_limit(
+            &format!("pitch {pitch} (raster columns)"),
+            (region.width() / pitch).ceil(),
+            "MAX_RASTER_COLUMNS",
+            crate::limits::MAX_RASTER_COLUMNS,
+        )?;
         let columns = ((region.width() / pitch).ceil() as usize).max(1);
         let step = region.width() / columns as Real;
         let mut waypoints = Vec::with_capacity(2 * columns);

@@ -148,6 +148,7 @@ impl Localizer {
             Some(r) => Bounds::new(r[0], r[1], r[2], r[3])?,
             None => table,
         };
+        spec.validate_sizes(shape, &region)?;
         let contact_model = ContactModel::new(spec.sigma_p, spec.sigma_n())?;
         let mut this = Self {
             spec: spec.clone(),

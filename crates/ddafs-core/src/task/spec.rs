@@ -714,6 +714,7 @@ impl TaskSpec {
                     "must be at least 1".into(),
                 ));
             }
+            check_subtask_limits(s, &f)?;
             if s.trigger == Trigger::Converged
                 && i + 1 < self.subtasks.len()
                 && s.stop.max_linear.is_none()
@@ -723,6 +724,36 @@ impl TaskSpec {
                     &f("trigger"),
                     "'converged' needs stop.max_linear or stop.max_angular".into(),
                 ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks the sizes that `shape` and the search `region` give the grid and the raster
+    /// against [`MAX_GRID_NODES`](crate::limits::MAX_GRID_NODES) and
+    /// [`MAX_RASTER_COLUMNS`](crate::limits::MAX_RASTER_COLUMNS); errors name the field.
+    pub fn validate_sizes(&self, shape: &ConvexPolygon, region: &crate::geometry::Bounds) -> Result<()> {
+        use crate::limits::{check_limit, MAX_GRID_NODES, MAX_RASTER_COLUMNS};
+        for (i, s) in self.subtasks.iter().enumerate() {
+            if let EstimatorSpec::Grid { spacing, .. } = &s.estimator {
+                let h = spacing.resolve(shape);
+                let nodes = (region.width() / h).ceil().max(1.0) * (region.height() / h).ceil().max(1.0);
+                check_limit(
+                    &format!("subtasks[{i}].estimator.spacing (grid nodes)"),
+                    nodes,
+                    "MAX_GRID_NODES",
+                    MAX_GRID_NODES,
+                )?;
+                let pitch = match &s.policy {
+                    PolicySpec::Raster { pitch: Some(p) } => p.resolve(shape),
+                    _ => h,
+                };
+                check_limit(
+                    &format!("subtasks[{i}].policy.pitch (raster columns)"),
+                    (region.width() / pitch).ceil(),
+                    "MAX_RASTER_COLUMNS",
+                    MAX_RASTER_COLUMNS,
+                )?;
             }
         }
         Ok(())
@@ -746,4 +777,48 @@ impl TaskSpec {
         }
         Ok(())
     }
+}
+
+/// The caps of [`crate::limits`] on one subtask's sizes that drive allocation or work.
+fn check_subtask_limits(s: &SubtaskSpec, f: &dyn Fn(&str) -> String) -> Result<()> {
+    use crate::limits::*;
+    let n = |v: usize| v as f64;
+    if let EstimatorSpec::Particles {
+        count, resampling, ..
+    } = &s.estimator
+    {
+        check_limit(&f("estimator.count"), n(*count), "MAX_PARTICLES", MAX_PARTICLES)?;
+        check_limit(
+            &f("estimator.resampling.move_steps"),
+            n(resampling.move_steps),
+            "MAX_MOVE_STEPS",
+            MAX_MOVE_STEPS,
+        )?;
+    }
+    if let PolicySpec::Info(p) = &s.policy {
+        check_limit(
+            &f("policy.offsets (length)"),
+            n(p.offsets.len()),
+            "MAX_CANDIDATE_OFFSETS",
+            MAX_CANDIDATE_OFFSETS,
+        )?;
+        check_limit(
+            &f("policy.angles_deg (length)"),
+            n(p.angles_deg.len()),
+            "MAX_CANDIDATE_OFFSETS",
+            MAX_CANDIDATE_OFFSETS,
+        )?;
+        check_limit(&f("policy.modes"), n(p.modes), "MAX_MODES", MAX_MODES)?;
+    }
+    let stop = &s.stop;
+    for (name, v) in [
+        ("stop.max_sweeps", stop.max_sweeps),
+        ("stop.max_contacts", stop.max_contacts),
+        ("stop.min_contacts", Some(stop.min_contacts)),
+    ] {
+        if let Some(v) = v {
+            check_limit(&f(name), n(v), "MAX_SWEEPS", MAX_SWEEPS)?;
+        }
+    }
+    Ok(())
 }

@@ -68,6 +68,10 @@ pub use replay::{
     read_log, replay, replay_file, CloudFrame, GridFrame, LogContents, LogEvent, ReplayOptions,
     ReplayResult,
 };
+pub use replay::{
+    read_log_bytes, MAX_CHUNK_UNCOMPRESSED_BYTES, MAX_COMPRESSION_RATIO, MAX_LOG_BYTES,
+    MAX_MESSAGES, MAX_RECORD_BYTES, MAX_UNCOMPRESSED_BYTES,
+};
 pub use writer::{record_episode, record_episode_with, RecordOptions, Recorder};
 
 /// Every way recording, reading, replaying or plotting can fail. Each names the file.
@@ -173,5 +177,21 @@ pub enum RecordError {
         name: &'static str,
         /// What is wrong.
         reason: String,
+    },
+    /// A file, record, chunk or message count above one of the reader's caps
+    /// ([`MAX_LOG_BYTES`], [`MAX_RECORD_BYTES`], [`MAX_CHUNK_UNCOMPRESSED_BYTES`],
+    /// [`MAX_UNCOMPRESSED_BYTES`], [`MAX_MESSAGES`]): refused before it is allocated.
+    #[error("{}: {what} {value}, above the limit {limit} = {max}", path.display())]
+    LimitExceeded {
+        /// The file.
+        path: PathBuf,
+        /// What exceeded the limit.
+        what: String,
+        /// Its size or count.
+        value: u64,
+        /// The limit's name.
+        limit: &'static str,
+        /// The limit's value.
+        max: u64,
     },
 }

@@ -19,6 +19,193 @@ use super::RecordError;
 
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
+/// Largest MCAP file [`read_log`] reads (it reads the whole file into memory): 1 GiB.
+pub const MAX_LOG_BYTES: u64 = 1 << 30;
+
+/// Largest record the reader accepts, a top-level record, a chunk's compressed data or a
+/// record inside a chunk: 64 MiB. A declared length above it is refused before anything is
+/// allocated for it.
+pub const MAX_RECORD_BYTES: u64 = 64 << 20;
+
+/// Largest uncompressed size a chunk may declare: 256 MiB.
+pub const MAX_CHUNK_UNCOMPRESSED_BYTES: u64 = 256 << 20;
+
+/// Most uncompressed bytes the chunks of one file may declare together: 2 GiB, and never more
+/// than [`MAX_COMPRESSION_RATIO`] times the file's size (but at least [`MAX_RECORD_BYTES`]),
+/// so that a small file cannot expand to gigabytes.
+pub const MAX_UNCOMPRESSED_BYTES: u64 = 2 << 30;
+
+/// Most a file's chunks may expand, in declared uncompressed bytes per byte of file: 100
+/// (ddafs's zstd recordings expand by well under 10).
+pub const MAX_COMPRESSION_RATIO: u64 = 100;
+
+/// Most messages [`read_log`] keeps from one file: 20 million.
+pub const MAX_MESSAGES: usize = 20_000_000;
+
+/// The uncompressed budget of a file of `len` bytes ([`MAX_UNCOMPRESSED_BYTES`]).
+fn uncompressed_budget(len: usize) -> u64 {
+    (len as u64)
+        .saturating_mul(MAX_COMPRESSION_RATIO)
+        .max(MAX_RECORD_BYTES)
+        .min(MAX_UNCOMPRESSED_BYTES)
+}
+
+fn limit_error(path: &Path, what: String, value: u64, limit: &'static str, max: u64) -> RecordError {
+    RecordError::LimitExceeded {
+        path: path.to_path_buf(),
+        what,
+        value,
+        limit,
+        max,
+    }
+}
+
+const OP_SCHEMA: u8 = 0x03;
+const OP_CHANNEL: u8 = 0x04;
+const OP_MESSAGE: u8 = 0x05;
+
+/// Checks that every length prefix of a schema or channel record fits in the record, so that
+/// parsing it allocates no more than the record's size. Messages have none.
+fn check_record_lengths(opcode: u8, data: &[u8]) -> Result<(), String> {
+    struct Fields<'a> {
+        data: &'a [u8],
+        at: usize,
+        end: usize,
+        record: &'static str,
+    }
+    impl Fields<'_> {
+        fn skip(&mut self, n: usize, what: &str) -> Result<(), String> {
+            if self.end - self.at < n {
+                return Err(format!(
+                    "a {} record's {what} needs {n} bytes, {} remain in the record",
+                    self.record,
+                    self.end - self.at
+                ));
+            }
+            self.at += n;
+            Ok(())
+        }
+        /// A u32 length prefix and that many bytes; returns where they start.
+        fn prefixed(&mut self, what: &str) -> Result<usize, String> {
+            let at = self.at;
+            self.skip(4, what)?;
+            let b = &self.data[at..at + 4];
+            let n = u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize;
+            let start = self.at;
+            self.skip(n, what)?;
+            Ok(start)
+        }
+    }
+    let mut f = Fields {
+        data,
+        at: 0,
+        end: data.len(),
+        record: "",
+    };
+    match opcode {
+        OP_SCHEMA => {
+            f.record = "schema";
+            f.skip(2, "id")?;
+            f.prefixed("name")?;
+            f.prefixed("encoding")?;
+            f.prefixed("data")?;
+        }
+        OP_CHANNEL => {
+            f.record = "channel";
+            f.skip(4, "ids")?;
+            f.prefixed("topic")?;
+            f.prefixed("message encoding")?;
+            let start = f.prefixed("metadata")?;
+            // The metadata map: string pairs within its own length.
+            let mut m = Fields {
+                data,
+                at: start,
+                end: f.at,
+                record: "channel",
+            };
+            while m.at < m.end {
+                m.prefixed("metadata key")?;
+                m.prefixed("metadata value")?;
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// Walks the top-level records of `buf` (after the magic) before the MCAP reader sees them:
+/// a record or a chunk above a cap is refused here, and a record that runs past the end of
+/// the file ends the data the reader is given (the file is truncated there). Returns that
+/// end and, for a truncated file, why.
+fn scan_records(path: &Path, buf: &[u8]) -> Result<(usize, Option<String>), RecordError> {
+    const OP_FOOTER: u8 = 0x02;
+    const OP_CHUNK: u8 = 0x06;
+    let u64_at = |at: usize| -> Option<u64> {
+        buf.get(at..at + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
+    };
+    let budget = uncompressed_budget(buf.len());
+    let mut declared: u64 = 0;
+    let mut pos = MAGIC.len();
+    while pos < buf.len() {
+        let (Some(&opcode), Some(len)) = (buf.get(pos), u64_at(pos + 1)) else {
+            return Ok((pos, Some(format!("a record header cut at byte {pos}"))));
+        };
+        let body = pos + 9;
+        let avail = (buf.len() - body) as u64;
+        if len > MAX_RECORD_BYTES {
+            return Err(limit_error(
+                path,
+                format!("record (opcode {opcode:#04x}) at byte {pos} declares a length of"),
+                len,
+                "MAX_RECORD_BYTES",
+                MAX_RECORD_BYTES,
+            ));
+        }
+        if len > avail {
+            return Ok((
+                pos,
+                Some(format!(
+                    "the record (opcode {opcode:#04x}) at byte {pos} declares {len} bytes, {avail} remain in the file"
+                )),
+            ));
+        }
+        if opcode == OP_CHUNK {
+            // Chunk: start time, end time, uncompressed size, ...
+            if let Some(size) = u64_at(body + 16).filter(|_| len >= 24) {
+                if size > MAX_CHUNK_UNCOMPRESSED_BYTES {
+                    return Err(limit_error(
+                        path,
+                        format!("chunk at byte {pos} declares an uncompressed size of"),
+                        size,
+                        "MAX_CHUNK_UNCOMPRESSED_BYTES",
+                        MAX_CHUNK_UNCOMPRESSED_BYTES,
+                    ));
+                }
+                declared = declared.saturating_add(size);
+                if declared > budget {
+                    return Err(limit_error(
+                        path,
+                        format!(
+                            "the chunks up to byte {pos} of this {} byte file declare, uncompressed,",
+                            buf.len()
+                        ),
+                        declared,
+                        "MAX_UNCOMPRESSED_BYTES (or MAX_COMPRESSION_RATIO times the file size)",
+                        budget,
+                    ));
+                }
+            }
+        }
+        // `len <= avail` above, so this stays within the buffer.
+        pos = body + len as usize;
+        if opcode == OP_FOOTER {
+            break;
+        }
+    }
+    Ok((buf.len(), None))
+}
+
 /// The particle cloud of one `/belief/particles` message.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CloudFrame {
@@ -136,10 +323,13 @@ fn raw_messages(
             },
         });
     }
+    let (data_end, cut) = scan_records(path, buf)?;
+    let full = buf;
+    let buf = &buf[..data_end];
     let run = || -> Result<(Vec<Raw>, Option<String>), RecordError> {
         // The reader refuses records longer than this instead of allocating for a corrupt
-        // length field; chunks of real recordings are far smaller.
-        let limit = buf.len().saturating_mul(64).clamp(16 << 20, 1 << 30);
+        // length field (MAX_RECORD_BYTES).
+        let limit = MAX_RECORD_BYTES.min(uncompressed_budget(full.len())) as usize;
         let options = LinearReaderOptions::default()
             .with_validate_chunk_crcs(true)
             .with_validate_data_section_crc(true)
@@ -168,6 +358,20 @@ fn raw_messages(
                     rest = &rest[n..];
                 }
                 Ok(LinearReadEvent::Record { data, opcode }) => {
+                    // Only schemas, channels and messages matter here. The mcap crate reserves
+                    // a string's declared length before reading it, so their length prefixes
+                    // are checked against the record first.
+                    if !matches!(opcode, OP_SCHEMA | OP_CHANNEL | OP_MESSAGE) {
+                        continue;
+                    }
+                    if let Err(reason) = check_record_lengths(opcode, data) {
+                        fail(RecordError::Corrupt {
+                            path: path.to_path_buf(),
+                            messages: out.len(),
+                            reason,
+                        })?;
+                        break;
+                    }
                     match mcap::parse_record(opcode, data) {
                         Ok(Record::Schema { header, .. }) => {
                             schemas.insert(header.id, header.name);
@@ -175,6 +379,15 @@ fn raw_messages(
                         Ok(Record::Channel(c)) => {
                             let schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
                             channels.insert(c.id, (c.topic, schema, c.message_encoding));
+                        }
+                        Ok(Record::Message { .. }) if out.len() >= MAX_MESSAGES => {
+                            return Err(limit_error(
+                                path,
+                                "the number of messages reached".into(),
+                                out.len() as u64,
+                                "MAX_MESSAGES",
+                                MAX_MESSAGES as u64,
+                            ));
                         }
                         Ok(Record::Message { header, data }) => {
                             let Some((topic, schema, enc)) = channels.get(&header.channel_id)
@@ -206,12 +419,46 @@ fn raw_messages(
                         }
                     }
                 }
+                Err(McapError::RecordTooLarge { opcode, len }) => {
+                    return Err(limit_error(
+                        path,
+                        format!("a record (opcode {opcode:#04x}) inside a chunk declares a length of"),
+                        len,
+                        "MAX_RECORD_BYTES",
+                        limit as u64,
+                    ));
+                }
+                Err(McapError::ChunkTooLarge(len)) => {
+                    return Err(limit_error(
+                        path,
+                        "a chunk needs a buffer of".into(),
+                        len,
+                        "MAX_RECORD_BYTES",
+                        limit as u64,
+                    ));
+                }
                 Err(e) => {
-                    let e = classify(path, out.len(), &e);
+                    let mut e = classify(path, out.len(), &e);
+                    if let (RecordError::Truncated { reason, .. }, Some(why)) = (&mut e, &cut) {
+                        // The data ends where the scan found a record running past the end.
+                        *reason = why.clone();
+                    }
                     fail(e)?;
                     break;
                 }
             }
+        }
+        if let (Some(reason), None) = (&cut, &stop) {
+            // The data ends where the scan found a record running past the end of the file.
+            let err = RecordError::Truncated {
+                path: path.to_path_buf(),
+                messages: out.len(),
+                reason: reason.clone(),
+            };
+            if !lenient {
+                return Err(err);
+            }
+            stop = Some(err.to_string());
         }
         // A recording killed mid-episode has no data-end record: the stream just ends.
         if stop.is_none() && !buf.ends_with(MAGIC) {
@@ -259,6 +506,15 @@ fn cloud(path: &Path, index: usize, t_ns: u64, pc: &PointCloud) -> Result<CloudF
         ));
     };
     let stride = pc.point_stride as usize;
+    // Every field within the stride, checked before allocating a point per stride.
+    if [x, y, yaw, w].iter().any(|&o| o.saturating_add(4) > stride) {
+        return Err(bad(
+            path,
+            PARTICLES,
+            index,
+            format!("a field offset runs past the point stride {stride}"),
+        ));
+    }
     if stride == 0 || !pc.data.len().is_multiple_of(stride) {
         return Err(bad(
             path,
@@ -299,6 +555,16 @@ fn grid(path: &Path, index: usize, t_ns: u64, g: &Grid) -> Result<GridFrame, Rec
     if nx == 0 || rs == 0 || cs == 0 || !g.data.len().is_multiple_of(rs) {
         return Err(bad(path, GRID, index, "inconsistent grid size and strides"));
     }
+    // Cells hold a float32 and rows do not overlap, so the cells fit in the data: checked
+    // before allocating nx × ny of them.
+    if off.saturating_add(4) > cs || nx.checked_mul(cs).is_none_or(|row| row > rs) {
+        return Err(bad(
+            path,
+            GRID,
+            index,
+            format!("{nx} columns of stride {cs} (field at {off}) do not fit the row stride {rs}"),
+        ));
+    }
     let ny = g.data.len() / rs;
     let mut probabilities = Vec::with_capacity(nx * ny);
     for iy in 0..ny {
@@ -327,12 +593,40 @@ fn grid(path: &Path, index: usize, t_ns: u64, g: &Grid) -> Result<GridFrame, Rec
 /// (every complete chunk of an interrupted recording) and says why in
 /// [`LogContents::incomplete`]; otherwise it is an error. Messages that do not decode are
 /// errors either way.
+///
+/// Files above [`MAX_LOG_BYTES`], and records, chunks or message counts above the other caps
+/// of this module, give [`RecordError::LimitExceeded`] (lenient or not).
 pub fn read_log(path: &Path, lenient: bool) -> Result<LogContents, RecordError> {
-    let buf = std::fs::read(path).map_err(|source| RecordError::Io {
+    let io = |source| RecordError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
-    let (raw, incomplete) = raw_messages(path, &buf, lenient)?;
+    };
+    let size = std::fs::metadata(path).map_err(io)?.len();
+    if size > MAX_LOG_BYTES {
+        return Err(limit_error(
+            path,
+            "the file's size".into(),
+            size,
+            "MAX_LOG_BYTES",
+            MAX_LOG_BYTES,
+        ));
+    }
+    let buf = std::fs::read(path).map_err(io)?;
+    read_log_bytes(path, &buf, lenient)
+}
+
+/// [`read_log`] of a file already in memory; `path` only names it in errors.
+pub fn read_log_bytes(path: &Path, buf: &[u8], lenient: bool) -> Result<LogContents, RecordError> {
+    if buf.len() as u64 > MAX_LOG_BYTES {
+        return Err(limit_error(
+            path,
+            "the file's size".into(),
+            buf.len() as u64,
+            "MAX_LOG_BYTES",
+            MAX_LOG_BYTES,
+        ));
+    }
+    let (raw, incomplete) = raw_messages(path, buf, lenient)?;
     let mut log = LogContents {
         path: path.to_path_buf(),
         incomplete,
@@ -650,4 +944,187 @@ pub fn replay_file(
     let log = read_log(path, opts.lenient)?;
     let r = replay(&log, opts)?;
     Ok((log, r))
+}
+
+#[cfg(test)]
+mod tests {
+    //! Hostile files and messages: each is refused with an error naming the limit or the
+    //! problem, before anything of the declared size is allocated.
+
+    use super::*;
+
+    fn record(opcode: u8, body: &[u8]) -> Vec<u8> {
+        let mut r = vec![opcode];
+        r.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        r.extend_from_slice(body);
+        r
+    }
+
+    fn header() -> Vec<u8> {
+        let mut b = MAGIC.to_vec();
+        // Header: profile "", library "x".
+        let mut h = 0u32.to_le_bytes().to_vec();
+        h.extend_from_slice(&1u32.to_le_bytes());
+        h.push(b'x');
+        b.extend(record(0x01, &h));
+        b
+    }
+
+    fn chunk(uncompressed_size: u64, compression: &str, records: &[u8]) -> Vec<u8> {
+        let mut c = Vec::new();
+        c.extend_from_slice(&0u64.to_le_bytes());
+        c.extend_from_slice(&0u64.to_le_bytes());
+        c.extend_from_slice(&uncompressed_size.to_le_bytes());
+        c.extend_from_slice(&0u32.to_le_bytes());
+        c.extend_from_slice(&(compression.len() as u32).to_le_bytes());
+        c.extend_from_slice(compression.as_bytes());
+        c.extend_from_slice(&(records.len() as u64).to_le_bytes());
+        c.extend_from_slice(records);
+        record(0x06, &c)
+    }
+
+    fn read(bytes: &[u8], lenient: bool) -> Result<LogContents, RecordError> {
+        read_log_bytes(Path::new("hostile.mcap"), bytes, lenient)
+    }
+
+    #[test]
+    fn a_chunk_declaring_a_terabyte_uncompressed_is_refused_by_name() {
+        let mut b = header();
+        b.extend(chunk(1 << 40, "zstd", &[0x28, 0xb5, 0x2f, 0xfd]));
+        b.extend(MAGIC);
+        for lenient in [false, true] {
+            let e = read(&b, lenient).unwrap_err();
+            assert!(matches!(e, RecordError::LimitExceeded { value, .. } if value == 1 << 40), "{e}");
+            let s = e.to_string();
+            assert!(s.contains("MAX_CHUNK_UNCOMPRESSED_BYTES") && s.contains("1099511627776"), "{s}");
+            assert!(s.contains("hostile.mcap"), "{s}");
+        }
+    }
+
+    #[test]
+    fn chunks_expanding_far_beyond_the_file_are_refused() {
+        // Each chunk under the per-chunk cap, together far above 100 times the file.
+        let mut b = header();
+        for _ in 0..3 {
+            b.extend(chunk(MAX_CHUNK_UNCOMPRESSED_BYTES, "zstd", &[0; 8]));
+        }
+        b.extend(MAGIC);
+        let e = read(&b, true).unwrap_err();
+        assert!(e.to_string().contains("MAX_UNCOMPRESSED_BYTES"), "{e}");
+        assert!(matches!(e, RecordError::LimitExceeded { max, .. } if max == MAX_RECORD_BYTES), "{e}");
+    }
+
+    #[test]
+    fn a_record_length_past_the_end_of_the_file_is_a_truncation() {
+        let mut b = header();
+        let mut r = vec![0x05];
+        r.extend_from_slice(&(1u64 << 20).to_le_bytes());
+        r.extend_from_slice(&[0; 30]);
+        b.extend(r);
+        let e = read(&b, false).unwrap_err();
+        assert!(matches!(e, RecordError::Truncated { .. }), "{e}");
+        assert!(e.to_string().contains("declares 1048576 bytes, 30 remain"), "{e}");
+        let log = read(&b, true).unwrap();
+        assert!(log.incomplete.unwrap().contains("1048576"));
+        // Beyond the record cap it is refused by name.
+        let mut b = header();
+        let mut r = vec![0x05];
+        r.extend_from_slice(&u64::MAX.to_le_bytes());
+        b.extend(r);
+        let e = read(&b, true).unwrap_err();
+        assert!(e.to_string().contains("MAX_RECORD_BYTES"), "{e}");
+    }
+
+    #[test]
+    fn a_record_inside_a_chunk_declaring_a_huge_length_is_refused() {
+        let mut inner = vec![0x05];
+        inner.extend_from_slice(&(1u64 << 40).to_le_bytes());
+        inner.extend_from_slice(&[0; 22]);
+        let mut b = header();
+        b.extend(chunk(inner.len() as u64, "", &inner));
+        b.extend(MAGIC);
+        let e = read(&b, false).unwrap_err();
+        assert!(e.to_string().contains("MAX_RECORD_BYTES"), "{e}");
+        assert!(e.to_string().contains("1099511627776"), "{e}");
+    }
+
+    #[test]
+    fn a_channel_whose_topic_declares_gigabytes_is_corrupt_not_allocated() {
+        // Found by ddafs-fuzz: mcap reserves a string's declared length before reading it.
+        let mut c = 1u16.to_le_bytes().to_vec();
+        c.extend_from_slice(&0u16.to_le_bytes());
+        c.extend_from_slice(&0x8000_0003u32.to_le_bytes());
+        c.extend_from_slice(b"/ddafs");
+        let mut b = header();
+        b.extend(record(0x04, &c));
+        b.extend(MAGIC);
+        let e = read(&b, false).unwrap_err();
+        assert!(matches!(e, RecordError::Corrupt { .. }), "{e}");
+        assert!(e.to_string().contains("channel record's topic needs 2147483651 bytes"), "{e}");
+        // A schema's data, and a metadata value, likewise.
+        let mut s = 1u16.to_le_bytes().to_vec();
+        s.extend_from_slice(&1u32.to_le_bytes());
+        s.push(b'n');
+        s.extend_from_slice(&0u32.to_le_bytes());
+        s.extend_from_slice(&u32::MAX.to_le_bytes());
+        assert!(check_record_lengths(OP_SCHEMA, &s).unwrap_err().contains("schema record's data"));
+        let mut c = vec![0; 4];
+        c.extend_from_slice(&0u32.to_le_bytes());
+        c.extend_from_slice(&0u32.to_le_bytes());
+        c.extend_from_slice(&9u32.to_le_bytes());
+        c.extend_from_slice(&1u32.to_le_bytes());
+        c.push(b'k');
+        c.extend_from_slice(&u32::MAX.to_le_bytes());
+        let e = check_record_lengths(OP_CHANNEL, &c).unwrap_err();
+        assert!(e.contains("metadata value"), "{e}");
+    }
+
+    #[test]
+    fn a_file_above_the_size_cap_is_refused_before_reading() {
+        let e = limit_error(Path::new("big.mcap"), "the file's size".into(), MAX_LOG_BYTES + 1, "MAX_LOG_BYTES", MAX_LOG_BYTES);
+        assert_eq!(
+            e.to_string(),
+            format!("big.mcap: the file's size {}, above the limit MAX_LOG_BYTES = {}", MAX_LOG_BYTES + 1, MAX_LOG_BYTES)
+        );
+    }
+
+    #[test]
+    fn grids_and_clouds_whose_sizes_exceed_their_data_are_refused() {
+        use foxglove::messages::PackedElementField;
+        let field = |name: &str, offset: u32| PackedElementField {
+            name: name.into(),
+            offset,
+            r#type: 7,
+        };
+        // 4e9 columns over 8 bytes of data: before the fix, a capacity of 4e9 × rows.
+        let g = Grid {
+            column_count: 4_000_000_000,
+            row_stride: 8,
+            cell_stride: 4,
+            fields: vec![field("probability", 0)],
+            data: vec![0; 8].into(),
+            ..Default::default()
+        };
+        let e = grid(Path::new("g.mcap"), 0, 0, &g).unwrap_err();
+        assert!(e.to_string().contains("do not fit the row stride 8"), "{e}");
+        let ok = Grid {
+            column_count: 2,
+            ..g.clone()
+        };
+        assert_eq!(grid(Path::new("g.mcap"), 0, 0, &ok).unwrap().probabilities.len(), 2);
+        // A stride of 1 byte with float32 fields: before, 16 bytes allocated per data byte.
+        let pc = PointCloud {
+            point_stride: 1,
+            fields: vec![field("x", 0), field("y", 4), field("yaw", 8), field("weight", 12)],
+            data: vec![0; 64].into(),
+            ..Default::default()
+        };
+        let e = cloud(Path::new("c.mcap"), 0, 0, &pc).unwrap_err();
+        assert!(e.to_string().contains("past the point stride 1"), "{e}");
+        let ok = PointCloud {
+            point_stride: 16,
+            ..pc
+        };
+        assert_eq!(cloud(Path::new("c.mcap"), 0, 0, &ok).unwrap().points.len(), 4);
+    }
 }
