@@ -454,8 +454,8 @@ def face_candidates(
     radius: float,
     standoff: float,
     depth: float,
-    offsets: Sequence[float] = ...,
-    angles_deg: Sequence[float] = ...,
+    offsets: Optional[_ArrayLike] = None,
+    angles_deg: Optional[_ArrayLike] = None,
     table: Optional[tuple[float, float, float, float]] = None,
 ) -> list[tuple[Sweep, int]]: ...
 def motion_cost(

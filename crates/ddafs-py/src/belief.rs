@@ -216,6 +216,7 @@ impl PyParticleBelief {
         sigma_p: f64,
         sigma_n: f64,
     ) -> PyRes<Self> {
+        let n = convert::count(n, "n", "MAX_PARTICLES", ddafs_core::limits::MAX_PARTICLES)?;
         let seed = convert::seed(seed)?;
         let model = ContactModel::new(sigma_p, sigma_n).map_err(to_py)?;
         let g = &grid.inner;
@@ -242,6 +243,7 @@ impl PyParticleBelief {
         sigma_p: f64,
         sigma_n: f64,
     ) -> PyRes<Self> {
+        let n = convert::count(n, "n", "MAX_PARTICLES", ddafs_core::limits::MAX_PARTICLES)?;
         let seed = convert::seed(seed)?;
         let model = ContactModel::new(sigma_p, sigma_n).map_err(to_py)?;
         let g = &grid.inner;
@@ -359,6 +361,11 @@ impl PyParticleBelief {
         particles: Option<usize>,
         move_steps: usize,
     ) -> PyRes<()> {
+        use ddafs_core::limits::{MAX_MOVE_STEPS, MAX_PARTICLES};
+        if let Some(p) = particles {
+            convert::count(p, "particles", "MAX_PARTICLES", MAX_PARTICLES)?;
+        }
+        convert::count(move_steps, "move_steps", "MAX_MOVE_STEPS", MAX_MOVE_STEPS)?;
         let seed = convert::seed(seed)?;
         let cfg = ResampleConfig {
             jitter_scale,

@@ -7,16 +7,60 @@ use pyo3::types::PyAnyMethods;
 
 use crate::error::{invalid, PyRes};
 
-/// Any array-like as a float64 numpy array (no copy when it already is one).
-fn as_float_array<'py>(obj: &Bound<'py, PyAny>) -> PyRes<Bound<'py, PyAny>> {
+/// Most elements of an array argument: three per particle at
+/// [`MAX_PARTICLES`](ddafs_core::limits::MAX_PARTICLES). A larger array (e.g. a broadcast
+/// view of (10**8, 3), which costs numpy nothing) is refused before it is copied.
+pub const MAX_ARRAY_ELEMENTS: usize = 3 * ddafs_core::limits::MAX_PARTICLES;
+
+/// Any array-like of real numbers as a float64 numpy array.
+///
+/// Integer and floating dtypes of any byte order are converted (losslessly for floats and
+/// for integers below 2^53); bool, complex, object, string, bytes and datetime arrays are
+/// refused with their dtype, as are arrays above [`MAX_ARRAY_ELEMENTS`]. Non-contiguous
+/// (strided, Fortran-order, negative-stride, broadcast) float64 arrays are accepted and read
+/// through their strides; every converter copies the values into Rust, so a view is never
+/// kept.
+fn as_float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyRes<Bound<'py, PyAny>> {
     let np = obj.py().import("numpy")?;
-    np.call_method1("asarray", (obj, "float64"))
-        .map_err(|e| invalid(format!("expected a float array: {e}")))
+    let arr = np
+        .call_method1("asarray", (obj,))
+        .map_err(|e| invalid(format!("{name} must be an array of numbers: {e}")))?;
+    let dtype = arr.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    if !matches!(kind.as_str(), "i" | "u" | "f") {
+        return Err(invalid(format!(
+            "{name} must be an array of real numbers (an int or float dtype), got dtype {}",
+            dtype.str()?
+        )));
+    }
+    let size: usize = arr.getattr("size")?.extract()?;
+    if size > MAX_ARRAY_ELEMENTS {
+        let shape = arr.getattr("shape")?.str()?.to_string();
+        return Err(invalid(format!(
+            "{name} has {size} elements (shape {shape}), more than the limit MAX_ARRAY_ELEMENTS = {MAX_ARRAY_ELEMENTS}"
+        )));
+    }
+    let aligned: bool = arr.getattr("flags")?.getattr("aligned")?.extract()?;
+    let arr = if aligned {
+        arr
+    } else {
+        // Unaligned data (e.g. np.frombuffer at an odd offset): an aligned copy.
+        np.call_method1("array", (arr,))?
+    };
+    np.call_method1("asarray", (arr, "float64"))
+        .map_err(|e| invalid(format!("{name} must be an array of numbers: {e}")))
+}
+
+/// A count argument checked against one of [`ddafs_core::limits`]'s caps.
+pub fn count(value: usize, name: &str, limit: &'static str, max: usize) -> PyRes<usize> {
+    ddafs_core::limits::check_limit(name, value as f64, limit, max)
+        .map_err(crate::error::to_py)?;
+    Ok(value)
 }
 
 /// An (N, k) float64 array as rows, validated finite.
 pub fn rows<const K: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyRes<Vec<[f64; K]>> {
-    let arr = as_float_array(obj)?;
+    let arr = as_float_array(obj, name)?;
     let arr: PyReadonlyArray2<'_, f64> = match arr.extract() {
         Ok(a) => a,
         Err(_) => {
@@ -73,10 +117,14 @@ fn check_rows<const K: usize>(out: Vec<[f64; K]>, name: &str) -> PyRes<Vec<[f64;
 
 /// A 1-D float array, validated finite.
 pub fn vector(obj: &Bound<'_, PyAny>, name: &str) -> PyRes<Vec<f64>> {
-    let arr = as_float_array(obj)?;
-    let arr: PyReadonlyArray1<'_, f64> = arr
-        .extract()
-        .map_err(|_| invalid(format!("{name} must be a 1-D array")))?;
+    let arr = as_float_array(obj, name)?;
+    let arr: PyReadonlyArray1<'_, f64> = arr.extract().map_err(|_| {
+        let ndim = arr
+            .getattr("ndim")
+            .and_then(|n| n.extract::<usize>())
+            .unwrap_or(0);
+        invalid(format!("{name} must be a 1-D array, got {ndim} dimension(s)"))
+    })?;
     let v = arr.as_array().to_vec();
     if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
         return Err(invalid(format!("{name}[{i}] is not finite: {x}")));

@@ -208,7 +208,7 @@ fn reward_terms<'py>(
 /// With `table` (x_min, y_min, x_max, y_max), starts off the table are dropped and ends
 /// clipped. Returns a list of (Sweep, face index).
 #[pyfunction]
-#[pyo3(signature = (shape, estimate, radius, standoff, depth, offsets=vec![0.0], angles_deg=vec![0.0], table=None))]
+#[pyo3(signature = (shape, estimate, radius, standoff, depth, offsets=None, angles_deg=None, table=None))]
 #[allow(clippy::too_many_arguments)]
 fn face_candidates(
     shape: &PyConvexPolygon,
@@ -216,10 +216,19 @@ fn face_candidates(
     radius: f64,
     standoff: f64,
     depth: f64,
-    offsets: Vec<f64>,
-    angles_deg: Vec<f64>,
+    offsets: Option<&Bound<'_, PyAny>>,
+    angles_deg: Option<&Bound<'_, PyAny>>,
     table: Option<(f64, f64, f64, f64)>,
 ) -> PyRes<Vec<(PySweep, usize)>> {
+    // Sequences of numbers, checked like every array argument (dtype, size, finite).
+    let offsets = match offsets {
+        Some(o) => convert::vector(o, "offsets")?,
+        None => vec![0.0],
+    };
+    let angles_deg = match angles_deg {
+        Some(a) => convert::vector(a, "angles_deg")?,
+        None => vec![0.0],
+    };
     let est = Pose2::new(estimate.0, estimate.1, estimate.2).map_err(to_py)?;
     let table = table
         .map(|t| Bounds::new(t.0, t.1, t.2, t.3))

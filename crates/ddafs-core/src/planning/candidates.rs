@@ -65,6 +65,17 @@ impl CandidateSet {
                 "need at least one offset and one angle".into(),
             ));
         }
+        for (name, n) in [
+            ("offsets (length)", self.offsets.len()),
+            ("angles (length)", self.angles.len()),
+        ] {
+            crate::limits::check_limit(
+                name,
+                n as f64,
+                "MAX_CANDIDATE_OFFSETS",
+                crate::limits::MAX_CANDIDATE_OFFSETS,
+            )?;
+        }
         for &o in &self.offsets {
             check_finite("offsets", o)?;
             if o.abs() > 0.5 {
