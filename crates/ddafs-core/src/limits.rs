@@ -89,7 +89,8 @@ mod task_tests {
         let e = TaskSpec::from_toml_str(&t).unwrap_err();
         assert_eq!(limit_of(&e), "MAX_PARTICLES");
         assert!(
-            e.to_string().contains("subtasks[1].estimator.count = 4000000000"),
+            e.to_string()
+                .contains("subtasks[1].estimator.count = 4000000000"),
             "{e}"
         );
     }
@@ -103,7 +104,10 @@ mod task_tests {
         let table = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
         let e = Localizer::new(&spec, &shape, table, 1).err().unwrap();
         assert_eq!(limit_of(&e), "MAX_GRID_NODES");
-        assert!(e.to_string().contains("subtasks[0].estimator.spacing"), "{e}");
+        assert!(
+            e.to_string().contains("subtasks[0].estimator.spacing"),
+            "{e}"
+        );
         // Just above the cap: 4097 × 4097 nodes.
         let h = 1.0 / 4096.5;
         let t = task_with("spacing = { short_side = 0.99 }", &format!("spacing = {h}"));
@@ -137,11 +141,31 @@ mod task_tests {
         let info = include_str!("../../../examples/tasks/rectangle-info.toml");
         let offsets = format!("offsets = [{}]", vec!["0.0"; 300].join(", "));
         for (from, to, limit, field) in [
-            ("offsets = [-0.3, 0.0, 0.3]", offsets.as_str(), "MAX_CANDIDATE_OFFSETS", "policy.offsets"),
+            (
+                "offsets = [-0.3, 0.0, 0.3]",
+                offsets.as_str(),
+                "MAX_CANDIDATE_OFFSETS",
+                "policy.offsets",
+            ),
             ("modes = 3", "modes = 100000", "MAX_MODES", "policy.modes"),
-            ("move_steps = 5", "move_steps = 1000000000", "MAX_MOVE_STEPS", "resampling.move_steps"),
-            ("max_sweeps = 12", "max_sweeps = 18446744073709551615", "MAX_SWEEPS", "stop.max_sweeps"),
-            ("min_contacts = 3", "min_contacts = 9000000000", "MAX_SWEEPS", "stop.min_contacts"),
+            (
+                "move_steps = 5",
+                "move_steps = 1000000000",
+                "MAX_MOVE_STEPS",
+                "resampling.move_steps",
+            ),
+            (
+                "max_sweeps = 12",
+                "max_sweeps = 18446744073709551615",
+                "MAX_SWEEPS",
+                "stop.max_sweeps",
+            ),
+            (
+                "min_contacts = 3",
+                "min_contacts = 9000000000",
+                "MAX_SWEEPS",
+                "stop.min_contacts",
+            ),
         ] {
             assert!(info.contains(from), "{from}");
             let e = TaskSpec::from_toml_str(&info.replacen(from, to, 1)).unwrap_err();
@@ -150,6 +174,8 @@ mod task_tests {
         }
         // At the caps, accepted.
         let at = format!("offsets = [{}]", vec!["0.0"; 256].join(", "));
-        assert!(TaskSpec::from_toml_str(&info.replacen("offsets = [-0.3, 0.0, 0.3]", &at, 1)).is_ok());
+        assert!(
+            TaskSpec::from_toml_str(&info.replacen("offsets = [-0.3, 0.0, 0.3]", &at, 1)).is_ok()
+        );
     }
 }

@@ -226,7 +226,17 @@ pub fn normalise(msg: &str) -> String {
     let mut out = String::new();
     let mut quote: Option<char> = None;
     let mut last_hash = false;
+    let mut hex = false;
     for c in msg.chars() {
+        // 0x1f and the like: one `#`.
+        if last_hash && c == 'x' && out.ends_with('#') {
+            hex = true;
+            continue;
+        }
+        if hex && c.is_ascii_hexdigit() {
+            continue;
+        }
+        hex = false;
         if let Some(q) = quote {
             if c == q {
                 quote = None;
@@ -413,7 +423,14 @@ mod tests {
             normalise("invalid task: subtasks[1].estimator.count: must be at least 1, got 0.5e-3"),
             "invalid task: subtasks[#].estimator.count: must be at least #, got #"
         );
-        assert_eq!(normalise("unknown variant `foo`, expected"), "unknown variant `_`, expected");
+        assert_eq!(
+            normalise("unknown variant `foo`, expected"),
+            "unknown variant `_`, expected"
+        );
+        assert_eq!(
+            normalise("record (opcode 0xfe) at byte 12"),
+            "record (opcode #) at byte #"
+        );
         assert_eq!(
             normalise("TOML parse error at line 3, column 1\n  |\n3 | x\n  | ^\nexpected `=`"),
             "expected `_`"

@@ -29,6 +29,14 @@ mod tests {
     use super::*;
     use std::time::Duration;
 
+    /// The engine's panic flag, watchdog and allocation guard are process-wide: one fuzz
+    /// run at a time.
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+    fn serial() -> std::sync::MutexGuard<'static, ()> {
+        SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
     fn config(name: &str) -> Config {
         Config {
             duration: Duration::from_secs(4),
@@ -42,13 +50,22 @@ mod tests {
         println!("{}", stats.summary());
         assert!(stats.failures.is_empty(), "{:?}", stats.failures);
         assert!(stats.execs > stats.seeds as u64, "{}", stats.summary());
-        assert!(stats.accepted > 0, "no input was accepted: {}", stats.summary());
-        assert!(stats.rejected > 0, "no input was rejected: {}", stats.summary());
+        assert!(
+            stats.accepted > 0,
+            "no input was accepted: {}",
+            stats.summary()
+        );
+        assert!(
+            stats.rejected > 0,
+            "no input was rejected: {}",
+            stats.summary()
+        );
         assert!(stats.errors.len() > 1, "{:?}", stats.errors);
     }
 
     #[test]
     fn task_toml_target_runs_without_panics() {
+        let _one = serial();
         let t = targets::TaskToml {
             budget: targets::Budget::test(),
         };
@@ -57,6 +74,7 @@ mod tests {
 
     #[test]
     fn mcap_target_runs_without_panics() {
+        let _one = serial();
         let t = targets::Mcap::new(targets::Budget::test());
         assert!(t.files.len() >= 4, "seed recordings: {}", t.files.len());
         assert!(!t.parsed.is_empty());
@@ -65,6 +83,7 @@ mod tests {
 
     #[test]
     fn a_panicking_target_is_a_failure_with_a_saved_input() {
+        let _one = serial();
         struct Panics;
         impl Target for Panics {
             fn name(&self) -> &'static str {

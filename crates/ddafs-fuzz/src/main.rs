@@ -40,7 +40,9 @@ fn main() -> ExitCode {
                 }
                 "--target" => target = value("--target")?,
                 "--seed" => {
-                    cfg.seed = value("--seed")?.parse().map_err(|e| format!("--seed: {e}"))?
+                    cfg.seed = value("--seed")?
+                        .parse()
+                        .map_err(|e| format!("--seed: {e}"))?
                 }
                 "--corpus" => cfg.corpus_dir = Some(PathBuf::from(value("--corpus")?)),
                 "--crashes" => cfg.crashes_dir = PathBuf::from(value("--crashes")?),

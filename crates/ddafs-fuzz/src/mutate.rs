@@ -220,11 +220,12 @@ pub fn mutate_bytes(rng: &mut FuzzRng, data: &mut Vec<u8>, others: &[Vec<u8>]) {
         // Add or subtract a small amount to a byte.
         9 => {
             let i = rng.random_range(0..len);
-            data[i] = data[i].wrapping_add(rng.random_range(1..=16u8).wrapping_mul(if rng.random() {
-                1
-            } else {
-                255
-            }));
+            data[i] =
+                data[i].wrapping_add(rng.random_range(1..=16u8).wrapping_mul(if rng.random() {
+                    1
+                } else {
+                    255
+                }));
         }
         // Copy a range over another.
         _ => {
@@ -252,8 +253,7 @@ fn number_spans(text: &[u8]) -> Vec<(usize, usize)> {
             while j < text.len()
                 && (text[j].is_ascii_digit()
                     || matches!(text[j], b'.' | b'e' | b'E' | b'_')
-                    || ((text[j] == b'-' || text[j] == b'+')
-                        && matches!(text[j - 1], b'e' | b'E')))
+                    || ((text[j] == b'-' || text[j] == b'+') && matches!(text[j - 1], b'e' | b'E')))
             {
                 j += 1;
             }
@@ -350,7 +350,11 @@ pub fn mutate_text(rng: &mut FuzzRng, data: &mut Vec<u8>, others: &[Vec<u8>]) {
                 _ => {
                     let (c, d) = *pick(rng, &lines);
                     if (c, d) != (a, b) {
-                        let (first, second) = if a < c { ((a, b), (c, d)) } else { ((c, d), (a, b)) };
+                        let (first, second) = if a < c {
+                            ((a, b), (c, d))
+                        } else {
+                            ((c, d), (a, b))
+                        };
                         let l1 = data[first.0..first.1].to_vec();
                         let l2 = data[second.0..second.1].to_vec();
                         data.splice(second.0..second.1, l1);
@@ -506,7 +510,9 @@ fn mutate_mcap_header(rng: &mut FuzzRng, data: &mut [u8]) -> bool {
     while pos + 9 <= data.len() {
         let len = u64::from_le_bytes(data[pos + 1..pos + 9].try_into().unwrap_or([0; 8]));
         records.push((pos, data[pos]));
-        let Some(next) = (pos as u64 + 9).checked_add(len) else { break };
+        let Some(next) = (pos as u64 + 9).checked_add(len) else {
+            break;
+        };
         if next > data.len() as u64 {
             break;
         }

@@ -10,8 +10,7 @@ use std::path::Path;
 
 use ddafs_core::task::spec::{EstimatorSpec, PolicySpec};
 use ddafs_core::{
-    Bounds, Contact, ConvexPolygon, Localizer, Observation, Point2, Pose2, Sweep, TaskSpec,
-    Vector2,
+    Bounds, Contact, ConvexPolygon, Localizer, Observation, Point2, Pose2, Sweep, TaskSpec, Vector2,
 };
 use ddafs_sim::record::{self, RecordOptions, ReplayOptions};
 use ddafs_sim::{ArmConfig, IdealSensor, Scenario, SensorKind, World};
@@ -73,7 +72,12 @@ fn shapes() -> Vec<(ConvexPolygon, Bounds)> {
         Point2::new(-0.02, 0.09),
     ])
     .ok();
-    for (s, t) in [(rect.clone(), table), (tri, table), (thin, small), (rect, small)] {
+    for (s, t) in [
+        (rect.clone(), table),
+        (tri, table),
+        (thin, small),
+        (rect, small),
+    ] {
         if let (Some(s), Some(t)) = (s, t) {
             out.push((s, t));
         }
@@ -82,7 +86,12 @@ fn shapes() -> Vec<(ConvexPolygon, Bounds)> {
 }
 
 /// `spec` clamped to `b`; `None` if its grid is above the budget for this shape and table.
-pub fn budgeted(spec: &TaskSpec, shape: &ConvexPolygon, table: &Bounds, b: &Budget) -> Option<TaskSpec> {
+pub fn budgeted(
+    spec: &TaskSpec,
+    shape: &ConvexPolygon,
+    table: &Bounds,
+    b: &Budget,
+) -> Option<TaskSpec> {
     let mut s = spec.clone();
     let region = match s.initial_region {
         Some(r) => Bounds::new(r[0], r[1], r[2], r[3]).ok()?,
@@ -92,12 +101,13 @@ pub fn budgeted(spec: &TaskSpec, shape: &ConvexPolygon, table: &Bounds, b: &Budg
         if let EstimatorSpec::Grid { spacing, .. } = &sub.estimator {
             let h = spacing.resolve(shape);
             let nodes = (region.width() / h).ceil() * (region.height() / h).ceil();
-            if !(nodes <= b.grid_nodes) {
+            if nodes.is_nan() || nodes > b.grid_nodes {
                 return None;
             }
         }
         if let PolicySpec::Raster { pitch: Some(p) } = &sub.policy {
-            if !(region.width() / p.resolve(shape) <= b.grid_nodes) {
+            let columns = region.width() / p.resolve(shape);
+            if columns.is_nan() || columns > b.grid_nodes {
                 return None;
             }
         }
@@ -135,11 +145,7 @@ fn finite_estimate(loc: &Localizer) -> Result<(), String> {
 
 /// An observation for `planned`: mostly what an ideal sensor reports against `world`, else
 /// one a careless or hostile controller would send.
-fn observation(
-    rng: &mut FuzzRng,
-    world: Option<&World>,
-    planned: &Sweep,
-) -> Option<Observation> {
+fn observation(rng: &mut FuzzRng, world: Option<&World>, planned: &Sweep) -> Option<Observation> {
     let s = planned.start();
     let f = planned.end();
     let r = planned.radius();
@@ -186,13 +192,24 @@ fn observation(
 
 /// Drives a localizer for `spec` on `shape` and `table` for `b.steps` steps. `Ok` carries
 /// the outcome kind, `Err` a failed oracle.
-fn drive(spec: &TaskSpec, shape: &ConvexPolygon, table: &Bounds, seed: u64, b: &Budget) -> Result<String, String> {
+fn drive(
+    spec: &TaskSpec,
+    shape: &ConvexPolygon,
+    table: &Bounds,
+    seed: u64,
+    b: &Budget,
+) -> Result<String, String> {
     let Some(spec) = budgeted(spec, shape, table, b) else {
         return Ok("over the harness budget".into());
     };
     let mut loc = match Localizer::new(&spec, shape, *table, seed) {
         Ok(l) => l,
-        Err(e) => return Ok(format!("Localizer::new refused: {}", normalise(&e.to_string()))),
+        Err(e) => {
+            return Ok(format!(
+                "Localizer::new refused: {}",
+                normalise(&e.to_string())
+            ))
+        }
     };
     let mut rng = FuzzRng::seed_from_u64(seed);
     let region = loc.region();
@@ -245,7 +262,10 @@ impl Target for TaskToml {
     }
 
     fn seeds(&self) -> Vec<Vec<u8>> {
-        let mut out: Vec<Vec<u8>> = EXAMPLE_TASKS.iter().map(|t| t.as_bytes().to_vec()).collect();
+        let mut out: Vec<Vec<u8>> = EXAMPLE_TASKS
+            .iter()
+            .map(|t| t.as_bytes().to_vec())
+            .collect();
         if let Ok(mut t) = TaskSpec::paper_rectangle(500, true) {
             out.push(t.to_toml_string().into_bytes());
             if t.set_policy("info").is_ok() {
@@ -330,7 +350,8 @@ impl Mcap {
         let mut k = 0;
         for policy in ["open-loop", "info"] {
             for arm in [false, true] {
-                let Ok(mut task) = TaskSpec::paper_rectangle(budget.particles.min(400), false) else {
+                let Ok(mut task) = TaskSpec::paper_rectangle(budget.particles.min(400), false)
+                else {
                     continue;
                 };
                 if task.set_policy(policy).is_err() {
@@ -446,12 +467,27 @@ impl Target for Mcap {
             ..Default::default()
         };
         if let Some(setup) = &mut log.setup {
-            let shape = ConvexPolygon::new(setup.shape.iter().map(|v| Point2::new(v[0], v[1])).collect());
-            let table = Bounds::new(setup.table[0], setup.table[1], setup.table[2], setup.table[3]);
+            let shape = ConvexPolygon::new(
+                setup
+                    .shape
+                    .iter()
+                    .map(|v| Point2::new(v[0], v[1]))
+                    .collect(),
+            );
+            let table = Bounds::new(
+                setup.table[0],
+                setup.table[1],
+                setup.table[2],
+                setup.table[3],
+            );
             if let (Ok(shape), Ok(table)) = (shape, table) {
                 match budgeted(&setup.task, &shape, &table, &self.budget) {
                     Some(t) => setup.task = t,
-                    None => return Outcome::Accepted(format!("{strict_kind}, setup over the harness budget")),
+                    None => {
+                        return Outcome::Accepted(format!(
+                            "{strict_kind}, setup over the harness budget"
+                        ))
+                    }
                 }
             }
         } else {
@@ -462,7 +498,7 @@ impl Target for Mcap {
             opts.shape = shape;
             opts.table = table;
         }
-        if !log.wrenches.is_empty() && fnv(input) % 3 == 0 {
+        if !log.wrenches.is_empty() && fnv(input).is_multiple_of(3) {
             opts.contacts_from_wrenches = Some(ArmConfig::default());
         }
         match record::replay(&log, &opts) {

@@ -53,8 +53,7 @@ fn as_float_array<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyRes<Bound<'py, 
 
 /// A count argument checked against one of [`ddafs_core::limits`]'s caps.
 pub fn count(value: usize, name: &str, limit: &'static str, max: usize) -> PyRes<usize> {
-    ddafs_core::limits::check_limit(name, value as f64, limit, max)
-        .map_err(crate::error::to_py)?;
+    ddafs_core::limits::check_limit(name, value as f64, limit, max).map_err(crate::error::to_py)?;
     Ok(value)
 }
 
@@ -123,7 +122,9 @@ pub fn vector(obj: &Bound<'_, PyAny>, name: &str) -> PyRes<Vec<f64>> {
             .getattr("ndim")
             .and_then(|n| n.extract::<usize>())
             .unwrap_or(0);
-        invalid(format!("{name} must be a 1-D array, got {ndim} dimension(s)"))
+        invalid(format!(
+            "{name} must be a 1-D array, got {ndim} dimension(s)"
+        ))
     })?;
     let v = arr.as_array().to_vec();
     if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {

@@ -732,12 +732,17 @@ impl TaskSpec {
     /// Checks the sizes that `shape` and the search `region` give the grid and the raster
     /// against [`MAX_GRID_NODES`](crate::limits::MAX_GRID_NODES) and
     /// [`MAX_RASTER_COLUMNS`](crate::limits::MAX_RASTER_COLUMNS); errors name the field.
-    pub fn validate_sizes(&self, shape: &ConvexPolygon, region: &crate::geometry::Bounds) -> Result<()> {
+    pub fn validate_sizes(
+        &self,
+        shape: &ConvexPolygon,
+        region: &crate::geometry::Bounds,
+    ) -> Result<()> {
         use crate::limits::{check_limit, MAX_GRID_NODES, MAX_RASTER_COLUMNS};
         for (i, s) in self.subtasks.iter().enumerate() {
             if let EstimatorSpec::Grid { spacing, .. } = &s.estimator {
                 let h = spacing.resolve(shape);
-                let nodes = (region.width() / h).ceil().max(1.0) * (region.height() / h).ceil().max(1.0);
+                let nodes =
+                    (region.width() / h).ceil().max(1.0) * (region.height() / h).ceil().max(1.0);
                 check_limit(
                     &format!("subtasks[{i}].estimator.spacing (grid nodes)"),
                     nodes,
@@ -787,7 +792,12 @@ fn check_subtask_limits(s: &SubtaskSpec, f: &dyn Fn(&str) -> String) -> Result<(
         count, resampling, ..
     } = &s.estimator
     {
-        check_limit(&f("estimator.count"), n(*count), "MAX_PARTICLES", MAX_PARTICLES)?;
+        check_limit(
+            &f("estimator.count"),
+            n(*count),
+            "MAX_PARTICLES",
+            MAX_PARTICLES,
+        )?;
         check_limit(
             &f("estimator.resampling.move_steps"),
             n(resampling.move_steps),

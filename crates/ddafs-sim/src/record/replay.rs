@@ -46,11 +46,16 @@ pub const MAX_MESSAGES: usize = 20_000_000;
 fn uncompressed_budget(len: usize) -> u64 {
     (len as u64)
         .saturating_mul(MAX_COMPRESSION_RATIO)
-        .max(MAX_RECORD_BYTES)
-        .min(MAX_UNCOMPRESSED_BYTES)
+        .clamp(MAX_RECORD_BYTES, MAX_UNCOMPRESSED_BYTES)
 }
 
-fn limit_error(path: &Path, what: String, value: u64, limit: &'static str, max: u64) -> RecordError {
+fn limit_error(
+    path: &Path,
+    what: String,
+    value: u64,
+    limit: &'static str,
+    max: u64,
+) -> RecordError {
     RecordError::LimitExceeded {
         path: path.to_path_buf(),
         what,
@@ -422,7 +427,9 @@ fn raw_messages(
                 Err(McapError::RecordTooLarge { opcode, len }) => {
                     return Err(limit_error(
                         path,
-                        format!("a record (opcode {opcode:#04x}) inside a chunk declares a length of"),
+                        format!(
+                            "a record (opcode {opcode:#04x}) inside a chunk declares a length of"
+                        ),
                         len,
                         "MAX_RECORD_BYTES",
                         limit as u64,
@@ -994,9 +1001,15 @@ mod tests {
         b.extend(MAGIC);
         for lenient in [false, true] {
             let e = read(&b, lenient).unwrap_err();
-            assert!(matches!(e, RecordError::LimitExceeded { value, .. } if value == 1 << 40), "{e}");
+            assert!(
+                matches!(e, RecordError::LimitExceeded { value, .. } if value == 1 << 40),
+                "{e}"
+            );
             let s = e.to_string();
-            assert!(s.contains("MAX_CHUNK_UNCOMPRESSED_BYTES") && s.contains("1099511627776"), "{s}");
+            assert!(
+                s.contains("MAX_CHUNK_UNCOMPRESSED_BYTES") && s.contains("1099511627776"),
+                "{s}"
+            );
             assert!(s.contains("hostile.mcap"), "{s}");
         }
     }
@@ -1011,7 +1024,10 @@ mod tests {
         b.extend(MAGIC);
         let e = read(&b, true).unwrap_err();
         assert!(e.to_string().contains("MAX_UNCOMPRESSED_BYTES"), "{e}");
-        assert!(matches!(e, RecordError::LimitExceeded { max, .. } if max == MAX_RECORD_BYTES), "{e}");
+        assert!(
+            matches!(e, RecordError::LimitExceeded { max, .. } if max == MAX_RECORD_BYTES),
+            "{e}"
+        );
     }
 
     #[test]
@@ -1023,7 +1039,10 @@ mod tests {
         b.extend(r);
         let e = read(&b, false).unwrap_err();
         assert!(matches!(e, RecordError::Truncated { .. }), "{e}");
-        assert!(e.to_string().contains("declares 1048576 bytes, 30 remain"), "{e}");
+        assert!(
+            e.to_string().contains("declares 1048576 bytes, 30 remain"),
+            "{e}"
+        );
         let log = read(&b, true).unwrap();
         assert!(log.incomplete.unwrap().contains("1048576"));
         // Beyond the record cap it is refused by name.
@@ -1060,14 +1079,20 @@ mod tests {
         b.extend(MAGIC);
         let e = read(&b, false).unwrap_err();
         assert!(matches!(e, RecordError::Corrupt { .. }), "{e}");
-        assert!(e.to_string().contains("channel record's topic needs 2147483651 bytes"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("channel record's topic needs 2147483651 bytes"),
+            "{e}"
+        );
         // A schema's data, and a metadata value, likewise.
         let mut s = 1u16.to_le_bytes().to_vec();
         s.extend_from_slice(&1u32.to_le_bytes());
         s.push(b'n');
         s.extend_from_slice(&0u32.to_le_bytes());
         s.extend_from_slice(&u32::MAX.to_le_bytes());
-        assert!(check_record_lengths(OP_SCHEMA, &s).unwrap_err().contains("schema record's data"));
+        assert!(check_record_lengths(OP_SCHEMA, &s)
+            .unwrap_err()
+            .contains("schema record's data"));
         let mut c = vec![0; 4];
         c.extend_from_slice(&0u32.to_le_bytes());
         c.extend_from_slice(&0u32.to_le_bytes());
@@ -1081,10 +1106,20 @@ mod tests {
 
     #[test]
     fn a_file_above_the_size_cap_is_refused_before_reading() {
-        let e = limit_error(Path::new("big.mcap"), "the file's size".into(), MAX_LOG_BYTES + 1, "MAX_LOG_BYTES", MAX_LOG_BYTES);
+        let e = limit_error(
+            Path::new("big.mcap"),
+            "the file's size".into(),
+            MAX_LOG_BYTES + 1,
+            "MAX_LOG_BYTES",
+            MAX_LOG_BYTES,
+        );
         assert_eq!(
             e.to_string(),
-            format!("big.mcap: the file's size {}, above the limit MAX_LOG_BYTES = {}", MAX_LOG_BYTES + 1, MAX_LOG_BYTES)
+            format!(
+                "big.mcap: the file's size {}, above the limit MAX_LOG_BYTES = {}",
+                MAX_LOG_BYTES + 1,
+                MAX_LOG_BYTES
+            )
         );
     }
 
@@ -1111,11 +1146,22 @@ mod tests {
             column_count: 2,
             ..g.clone()
         };
-        assert_eq!(grid(Path::new("g.mcap"), 0, 0, &ok).unwrap().probabilities.len(), 2);
+        assert_eq!(
+            grid(Path::new("g.mcap"), 0, 0, &ok)
+                .unwrap()
+                .probabilities
+                .len(),
+            2
+        );
         // A stride of 1 byte with float32 fields: before, 16 bytes allocated per data byte.
         let pc = PointCloud {
             point_stride: 1,
-            fields: vec![field("x", 0), field("y", 4), field("yaw", 8), field("weight", 12)],
+            fields: vec![
+                field("x", 0),
+                field("y", 4),
+                field("yaw", 8),
+                field("weight", 12),
+            ],
             data: vec![0; 64].into(),
             ..Default::default()
         };
@@ -1125,6 +1171,9 @@ mod tests {
             point_stride: 16,
             ..pc
         };
-        assert_eq!(cloud(Path::new("c.mcap"), 0, 0, &ok).unwrap().points.len(), 4);
+        assert_eq!(
+            cloud(Path::new("c.mcap"), 0, 0, &ok).unwrap().points.len(),
+            4
+        );
     }
 }
