@@ -366,3 +366,41 @@ def test_task_files_with_allocation_driving_sizes_are_refused_by_name():
     )
     with pytest.raises(DdafsError, match=r"subtasks\[0\]\.estimator\.spacing .*MAX_GRID_NODES"):
         ddafs.Localizer(fine, RECT, (0.0, 0.0, 1.0, 1.0))
+
+
+# ------------------------------------------------------------------ hostile MCAP files
+
+MAGIC = b"\x89MCAP0\r\n"
+
+
+def _record(opcode: int, body: bytes) -> bytes:
+    return bytes([opcode]) + len(body).to_bytes(8, "little") + body
+
+
+def _header() -> bytes:
+    return MAGIC + _record(0x01, (0).to_bytes(4, "little") + (1).to_bytes(4, "little") + b"x")
+
+
+def test_a_chunk_declaring_a_terabyte_is_refused_by_name(tmp_path):
+    body = (
+        (0).to_bytes(8, "little") * 2
+        + (1 << 40).to_bytes(8, "little")  # uncompressed size
+        + (0).to_bytes(4, "little")
+        + (4).to_bytes(4, "little")
+        + b"zstd"
+        + (4).to_bytes(8, "little")
+        + b"\x28\xb5\x2f\xfd"
+    )
+    p = tmp_path / "bomb.mcap"
+    p.write_bytes(_header() + _record(0x06, body) + MAGIC)
+    for lenient in (False, True):
+        with pytest.raises(DdafsError, match=r"bomb\.mcap.*1099511627776, above the limit MAX_CHUNK_UNCOMPRESSED_BYTES"):
+            ddafs.read_episode(p, lenient=lenient)
+
+
+def test_a_channel_topic_declaring_gigabytes_is_corrupt(tmp_path):
+    body = (1).to_bytes(2, "little") + (0).to_bytes(2, "little") + (0x8000_0003).to_bytes(4, "little") + b"/x"
+    p = tmp_path / "topic.mcap"
+    p.write_bytes(_header() + _record(0x04, body) + MAGIC)
+    with pytest.raises(DdafsError, match=r"topic\.mcap: corrupt MCAP file: a channel record's topic needs 2147483651 bytes"):
+        ddafs.read_episode(p)

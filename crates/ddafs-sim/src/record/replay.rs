@@ -36,7 +36,8 @@ pub const MAX_CHUNK_UNCOMPRESSED_BYTES: u64 = 256 << 20;
 pub const MAX_UNCOMPRESSED_BYTES: u64 = 2 << 30;
 
 /// Most a file's chunks may expand, in declared uncompressed bytes per byte of file: 100
-/// (ddafs's zstd recordings expand by well under 10).
+/// (ddafs's zstd recordings declare 2 to 2.5 times their file size: 2.1 for an ideal-sensor
+/// episode, 2.4 for an arm episode with its 1 kHz wrench stream).
 pub const MAX_COMPRESSION_RATIO: u64 = 100;
 
 /// Most messages [`read_log`] keeps from one file: 20 million.
