@@ -195,7 +195,12 @@ fn install_hooks(cfg: &Config) {
     }
     TIMEOUT_MS.store(cfg.exec_timeout.as_millis() as u64, Relaxed);
     ONCE.get_or_init(|| {
-        std::panic::set_hook(Box::new(|info| {
+        let default = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if EXEC_START_MS.load(Relaxed) == 0 {
+                // Not inside an input (e.g. a failing assertion of a test): as usual.
+                return default(info);
+            }
             PANICKED.store(true, Relaxed);
             let msg = format!("{info}");
             if let Ok(mut p) = LAST_PANIC.lock() {

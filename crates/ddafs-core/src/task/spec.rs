@@ -591,6 +591,9 @@ impl TaskSpec {
         }
         for (i, s) in self.subtasks.iter().enumerate() {
             let f = |name: &str| format!("subtasks[{i}].{name}");
+            // The caps on sizes that drive allocation come first: nothing below is built
+            // from a size above them.
+            check_subtask_limits(s, &f)?;
             if let Some(d) = s.target_dofs.iter().find(|d| !self.dofs.contains(d)) {
                 return Err(spec_error(
                     &f("target_dofs"),
@@ -714,7 +717,6 @@ impl TaskSpec {
                     "must be at least 1".into(),
                 ));
             }
-            check_subtask_limits(s, &f)?;
             if s.trigger == Trigger::Converged
                 && i + 1 < self.subtasks.len()
                 && s.stop.max_linear.is_none()

@@ -139,11 +139,83 @@ fn check_record_lengths(opcode: u8, data: &[u8]) -> Result<(), String> {
     Ok(())
 }
 
+/// Where [`scan_records`] ended the data the reader is given, and why.
+enum Cut {
+    /// A record runs past the end of the file.
+    Truncated(String),
+    /// A record is malformed in a way the `mcap` reader does not check.
+    Corrupt(String),
+}
+
+impl Cut {
+    fn error(&self, path: &Path, messages: usize) -> RecordError {
+        match self {
+            Cut::Truncated(reason) => RecordError::Truncated {
+                path: path.to_path_buf(),
+                messages,
+                reason: reason.clone(),
+            },
+            Cut::Corrupt(reason) => RecordError::Corrupt {
+                path: path.to_path_buf(),
+                messages,
+                reason: reason.clone(),
+            },
+        }
+    }
+}
+
+/// In an uncompressed chunk (body `body..end` of `buf`), a record that runs past the
+/// chunk's records: `mcap` 0.26 subtracts each record's length from what remains of the
+/// chunk without a check (an overflow panic in debug builds, a misread in release ones).
+fn uncompressed_chunk_overrun(buf: &[u8], body: usize, end: usize) -> Option<String> {
+    let u32_at = |at: usize| -> Option<usize> {
+        buf.get(at..at + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+    };
+    let u64_at = |at: usize| -> Option<u64> {
+        buf.get(at..at + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
+    };
+    // Start and end times, uncompressed size, CRC, compression, compressed size, records.
+    if u32_at(body + 28)? != 0 {
+        return None;
+    }
+    let start = body + 40;
+    let size = u64_at(body + 32)?;
+    if start > end || size > (end - start) as u64 {
+        // The reader refuses this itself (the records overrun the chunk record).
+        return None;
+    }
+    let stop = start + size as usize;
+    let mut at = start;
+    while at < stop {
+        let left = stop - at;
+        if left < 9 {
+            return Some(format!(
+                "a record header at byte {at} needs 9 bytes, {left} remain in the chunk"
+            ));
+        }
+        let len = u64_at(at + 1)?;
+        if len > MAX_RECORD_BYTES {
+            // The reader refuses this by name, before it subtracts anything.
+            return None;
+        }
+        if len > (left - 9) as u64 {
+            return Some(format!(
+                "the record at byte {at} declares {len} bytes, {} remain in the chunk",
+                left - 9
+            ));
+        }
+        at += 9 + len as usize;
+    }
+    None
+}
+
 /// Walks the top-level records of `buf` (after the magic) before the MCAP reader sees them:
 /// a record or a chunk above a cap is refused here, and a record that runs past the end of
 /// the file ends the data the reader is given (the file is truncated there). Returns that
 /// end and, for a truncated file, why.
-fn scan_records(path: &Path, buf: &[u8]) -> Result<(usize, Option<String>), RecordError> {
+fn scan_records(path: &Path, buf: &[u8]) -> Result<(usize, Option<Cut>), RecordError> {
     const OP_FOOTER: u8 = 0x02;
     const OP_CHUNK: u8 = 0x06;
     let u64_at = |at: usize| -> Option<u64> {
@@ -155,7 +227,10 @@ fn scan_records(path: &Path, buf: &[u8]) -> Result<(usize, Option<String>), Reco
     let mut pos = MAGIC.len();
     while pos < buf.len() {
         let (Some(&opcode), Some(len)) = (buf.get(pos), u64_at(pos + 1)) else {
-            return Ok((pos, Some(format!("a record header cut at byte {pos}"))));
+            return Ok((
+                pos,
+                Some(Cut::Truncated(format!("a record header cut at byte {pos}"))),
+            ));
         };
         let body = pos + 9;
         let avail = (buf.len() - body) as u64;
@@ -171,9 +246,9 @@ fn scan_records(path: &Path, buf: &[u8]) -> Result<(usize, Option<String>), Reco
         if len > avail {
             return Ok((
                 pos,
-                Some(format!(
+                Some(Cut::Truncated(format!(
                     "the record (opcode {opcode:#04x}) at byte {pos} declares {len} bytes, {avail} remain in the file"
-                )),
+                ))),
             ));
         }
         if opcode == OP_CHUNK {
@@ -201,6 +276,14 @@ fn scan_records(path: &Path, buf: &[u8]) -> Result<(usize, Option<String>), Reco
                         budget,
                     ));
                 }
+            }
+        }
+        if opcode == OP_CHUNK {
+            if let Some(reason) = uncompressed_chunk_overrun(buf, body, body + len as usize) {
+                return Ok((
+                    pos,
+                    Some(Cut::Corrupt(format!("chunk at byte {pos}: {reason}"))),
+                ));
             }
         }
         // `len <= avail` above, so this stays within the buffer.
@@ -447,22 +530,18 @@ fn raw_messages(
                 }
                 Err(e) => {
                     let mut e = classify(path, out.len(), &e);
-                    if let (RecordError::Truncated { reason, .. }, Some(why)) = (&mut e, &cut) {
-                        // The data ends where the scan found a record running past the end.
-                        *reason = why.clone();
+                    if let (RecordError::Truncated { .. }, Some(cut)) = (&e, &cut) {
+                        // The data ends where the scan cut it: say why.
+                        e = cut.error(path, out.len());
                     }
                     fail(e)?;
                     break;
                 }
             }
         }
-        if let (Some(reason), None) = (&cut, &stop) {
-            // The data ends where the scan found a record running past the end of the file.
-            let err = RecordError::Truncated {
-                path: path.to_path_buf(),
-                messages: out.len(),
-                reason: reason.clone(),
-            };
+        if let (Some(cut), None) = (&cut, &stop) {
+            // The data ends where the scan cut it.
+            let err = cut.error(path, out.len());
             if !lenient {
                 return Err(err);
             }
@@ -1066,6 +1145,41 @@ mod tests {
         let e = read(&b, false).unwrap_err();
         assert!(e.to_string().contains("MAX_RECORD_BYTES"), "{e}");
         assert!(e.to_string().contains("1099511627776"), "{e}");
+    }
+
+    #[test]
+    fn a_record_overrunning_an_uncompressed_chunk_is_corrupt() {
+        // Found by ddafs-fuzz (dev profile): mcap subtracted the record's length from the
+        // chunk's remaining size unchecked, an overflow panic ddafs could only catch.
+        let mut inner = vec![0x05];
+        inner.extend_from_slice(&40u64.to_le_bytes());
+        inner.extend_from_slice(&[0; 22]);
+        let mut b = header();
+        let first = b.len();
+        b.extend(chunk(inner.len() as u64, "", &inner));
+        b.extend(MAGIC);
+        let e = read(&b, false).unwrap_err();
+        let s = e.to_string();
+        assert!(matches!(e, RecordError::Corrupt { .. }), "{s}");
+        assert!(
+            s.contains(&format!("chunk at byte {first}: the record at byte"))
+                && s.contains("declares 40 bytes, 22 remain in the chunk"),
+            "{s}"
+        );
+        assert!(!s.contains("failed on a malformed record"), "{s}");
+        // Lenient: what came before the chunk, and why it stopped.
+        let log = read(&b, true).unwrap();
+        assert!(log.incomplete.unwrap().contains("remain in the chunk"));
+        // A header cut by the chunk's end, likewise.
+        let mut b = header();
+        b.extend(chunk(4, "", &[0x05, 1, 0, 0]));
+        b.extend(MAGIC);
+        let e = read(&b, false).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("needs 9 bytes, 4 remain in the chunk"),
+            "{e}"
+        );
     }
 
     #[test]
