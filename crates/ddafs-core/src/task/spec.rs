@@ -645,6 +645,9 @@ impl TaskSpec {
         }
         for (i, s) in self.subtasks.iter().enumerate() {
             let f = |name: &str| format!("subtasks[{i}].{name}");
+            // The caps on sizes that drive allocation come first: nothing below is built
+            // from a size above them.
+            check_subtask_limits(s, &f)?;
             if let Some(d) = s.target_dofs.iter().find(|d| !self.dofs.contains(d)) {
                 return Err(spec_error(
                     &f("target_dofs"),
@@ -782,6 +785,41 @@ impl TaskSpec {
         Ok(())
     }
 
+    /// Checks the sizes that `shape` and the search `region` give the grid and the raster
+    /// against [`MAX_GRID_NODES`](crate::limits::MAX_GRID_NODES) and
+    /// [`MAX_RASTER_COLUMNS`](crate::limits::MAX_RASTER_COLUMNS); errors name the field.
+    pub fn validate_sizes(
+        &self,
+        shape: &ConvexPolygon,
+        region: &crate::geometry::Bounds,
+    ) -> Result<()> {
+        use crate::limits::{check_limit, MAX_GRID_NODES, MAX_RASTER_COLUMNS};
+        for (i, s) in self.subtasks.iter().enumerate() {
+            if let EstimatorSpec::Grid { spacing, .. } = &s.estimator {
+                let h = spacing.resolve(shape);
+                let nodes =
+                    (region.width() / h).ceil().max(1.0) * (region.height() / h).ceil().max(1.0);
+                check_limit(
+                    &format!("subtasks[{i}].estimator.spacing (grid nodes)"),
+                    nodes,
+                    "MAX_GRID_NODES",
+                    MAX_GRID_NODES,
+                )?;
+                let pitch = match &s.policy {
+                    PolicySpec::Raster { pitch: Some(p) } => p.resolve(shape),
+                    _ => h,
+                };
+                check_limit(
+                    &format!("subtasks[{i}].policy.pitch (raster columns)"),
+                    (region.width() / pitch).ceil(),
+                    "MAX_RASTER_COLUMNS",
+                    MAX_RASTER_COLUMNS,
+                )?;
+            }
+        }
+        Ok(())
+    }
+
     /// Checks that the task fits `shape` (the grid spacing below its short side).
     pub fn validate_for(&self, shape: &ConvexPolygon) -> Result<()> {
         for (i, s) in self.subtasks.iter().enumerate() {
@@ -800,4 +838,53 @@ impl TaskSpec {
         }
         Ok(())
     }
+}
+
+/// The caps of [`crate::limits`] on one subtask's sizes that drive allocation or work.
+fn check_subtask_limits(s: &SubtaskSpec, f: &dyn Fn(&str) -> String) -> Result<()> {
+    use crate::limits::*;
+    let n = |v: usize| v as f64;
+    if let EstimatorSpec::Particles {
+        count, resampling, ..
+    } = &s.estimator
+    {
+        check_limit(
+            &f("estimator.count"),
+            n(*count),
+            "MAX_PARTICLES",
+            MAX_PARTICLES,
+        )?;
+        check_limit(
+            &f("estimator.resampling.move_steps"),
+            n(resampling.move_steps),
+            "MAX_MOVE_STEPS",
+            MAX_MOVE_STEPS,
+        )?;
+    }
+    if let PolicySpec::Info(p) = &s.policy {
+        check_limit(
+            &f("policy.offsets (length)"),
+            n(p.offsets.len()),
+            "MAX_CANDIDATE_OFFSETS",
+            MAX_CANDIDATE_OFFSETS,
+        )?;
+        check_limit(
+            &f("policy.angles_deg (length)"),
+            n(p.angles_deg.len()),
+            "MAX_CANDIDATE_OFFSETS",
+            MAX_CANDIDATE_OFFSETS,
+        )?;
+        check_limit(&f("policy.modes"), n(p.modes), "MAX_MODES", MAX_MODES)?;
+    }
+    let stop = &s.stop;
+    for (name, v) in [
+        ("stop.max_sweeps", stop.max_sweeps),
+        ("stop.max_contacts", stop.max_contacts),
+        ("stop.min_contacts", Some(stop.min_contacts)),
+    ] {
+        if let Some(v) = v {
+            check_limit(&f(name), n(v), "MAX_SWEEPS", MAX_SWEEPS)?;
+        }
+    }
+    Ok(())
 }
