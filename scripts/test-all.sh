@@ -51,6 +51,9 @@ step "ddafs report --check (re-run the cheap results tables, compare with docs/r
 cargo build --release -p ddafs-sim --bin ddafs
 ./target/release/ddafs report --check
 
+step "fuzzing: 60 s per target, zero panics (cargo run --release -p ddafs-fuzz)"
+cargo run --release -p ddafs-fuzz -- --seconds 60 --target all --crashes target/fuzz-crashes
+
 step "maturin develop --release (build and install ddafs into the venv)"
 "$VENV/bin/maturin" develop --release
 

@@ -232,13 +232,19 @@ def test_int_and_float32_are_converted_to_float64(name, variant):
         _same_answer(got, want)
 
 
-@pytest.mark.parametrize("name", NAMES)
-@pytest.mark.parametrize("variant", sorted(REFUSED_DTYPE))
+@pytest.mark.parametrize(
+    "name,variant",
+    [
+        (n, v)
+        for n in NAMES
+        for v in sorted(REFUSED_DTYPE)
+        # None is the argument's default for the optional ones, not a bad dtype.
+        if not (v == "None" and n in OPTIONAL)
+    ],
+)
 def test_non_real_dtypes_are_refused_by_dtype(name, variant):
     valid, fn = ARGS[name]
     make, what = REFUSED_DTYPE[variant]
-    if variant == "None" and name in OPTIONAL:
-        pytest.skip("None means the argument's default here")
     arg = name.split(".")[-1]
     with pytest.raises(DdafsError, match=rf"{arg} must be an array of real numbers.*{what}"):
         fn(make(valid))
@@ -258,12 +264,14 @@ def test_an_extra_dimension_is_refused(name):
         fn(np.stack([valid, valid, valid])[None] if valid.ndim == 1 else valid[None])
 
 
-@pytest.mark.parametrize("name", NAMES)
+# Any length is meaningful for face_candidates' lists and for weights (checked against the
+# poses elsewhere), so they have no wrong length to test.
+@pytest.mark.parametrize(
+    "name",
+    [n for n in NAMES if not (n.startswith("face_candidates") or n == "ParticleBelief.weights")],
+)
 def test_the_wrong_number_of_columns_or_values_is_refused(name):
     valid, fn = ARGS[name]
-    if name.startswith("face_candidates") or name == "ParticleBelief.weights":
-        # Any length is meaningful for these (weights: checked against the poses below).
-        pytest.skip("no fixed length")
     if valid.ndim == 1:
         wrong = np.append(valid, 0.5)
     else:

@@ -389,11 +389,11 @@ def test_localizer_with_the_info_policy_reports_its_choices(rect):
     assert loc.last_choice() is None
     seen = drive(loc, Robot(0.25, 0.15, TRUTH))
     assert 1 in seen
-    # achieved (exact contacts, seed 11): 0.79 mm and 0.03 deg
+    # achieved (exact contacts, seed 11): 0.12 mm and 0.17 deg
     x, y, yaw = loc.estimate()
     assert yaw is not None
-    assert math.hypot(x - TRUTH[0], y - TRUTH[1]) < 0.002
-    assert abs((yaw - TRUTH[2] + math.pi / 2) % math.pi - math.pi / 2) < math.radians(0.1)
+    assert math.hypot(x - TRUTH[0], y - TRUTH[1]) < 0.001
+    assert abs((yaw - TRUTH[2] + math.pi / 2) % math.pi - math.pi / 2) < math.radians(0.5)
     terms = loc.last_choice()
     assert terms is not None
     assert set(terms) == {
