@@ -15,6 +15,7 @@ fn finished(particles: usize) -> Localizer {
     let sensor = ddafs_sim::IdealSensor {
         sigma_p: scenario.sigma_p,
         sigma_n: scenario.sigma_n,
+        stop: ddafs_sim::StopError::default(),
     };
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
     let mut loc = Localizer::new(&task, &scenario.shape, scenario.table, 3).unwrap();
