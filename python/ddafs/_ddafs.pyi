@@ -123,7 +123,16 @@ def contact_likelihood(
     sigma_n: float,
     log: bool = False,
     vertex_normals: bool = False,
-) -> _F64Array: ...
+    sweep: Optional[Sweep] = None,
+    friction: Optional[Union[float, tuple[float, float]]] = None,
+    friction_point: str = "frictionless",
+    spurious: float = 0.0,
+    spurious_area: float = 1.0,
+) -> _F64Array:
+    """Eq. 15 at each pose; `friction` (μ or a (min, max) prior) tilts the expected normal
+    by atan μ away from the sliding direction of `sweep` (either way without it) and, with
+    friction_point="frictionless", shifts the expected point to the sphere point opposite
+    the force; `spurious` = ε mixes in a spurious-contact density ε / (spurious_area · 2π)."""
 
 @final
 class GridBelief:
@@ -176,6 +185,10 @@ class ParticleBelief:
         no_contact_area: Optional[float] = None,
         vertex_normals: bool = False,
         stop_sigma: Optional[float] = None,
+        friction: Optional[Union[float, tuple[float, float]]] = None,
+        friction_point: str = "frictionless",
+        spurious: float = 0.0,
+        spurious_area: float = 1.0,
     ) -> "ParticleBelief": ...
     @staticmethod
     def from_grid(
@@ -221,6 +234,11 @@ class ParticleBelief:
     def map_estimate(self) -> tuple[float, float, float]: ...
     def covariance(self) -> _F64Array: ...
     def is_converged(self, max_linear: float, max_angular: float) -> bool: ...
+    def friction_posterior(self, n: int = 11) -> _F64Array:
+        """(n, 2) rows (μ, probability) of the posterior over μ on a grid across the
+        friction prior; DdafsError without a friction model."""
+    def spurious_probabilities(self) -> _F64Array:
+        """Per evidence in the history, the posterior probability its contact was spurious."""
     def __len__(self) -> int: ...
 
 @final

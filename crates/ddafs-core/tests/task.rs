@@ -42,6 +42,7 @@ fn the_paper_task_parses_and_round_trips() {
             vertex_normals,
             stop_sigma,
             resampling,
+            ..
         } => {
             assert!(!vertex_normals);
             assert_eq!(*stop_sigma, None);

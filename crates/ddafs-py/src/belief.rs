@@ -174,7 +174,7 @@ pub struct PyParticleBelief {
 #[pymethods]
 impl PyParticleBelief {
     #[new]
-    #[pyo3(signature = (shape, poses, radius, weights=None, sigma_p=0.005, sigma_n=6.0_f64.to_radians(), no_contact_area=None, vertex_normals=false, stop_sigma=None))]
+    #[pyo3(signature = (shape, poses, radius, weights=None, sigma_p=0.005, sigma_n=6.0_f64.to_radians(), no_contact_area=None, vertex_normals=false, stop_sigma=None, friction=None, friction_point="frictionless", spurious=0.0, spurious_area=1.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         shape: &PyConvexPolygon,
@@ -186,6 +186,10 @@ impl PyParticleBelief {
         no_contact_area: Option<f64>,
         vertex_normals: bool,
         stop_sigma: Option<f64>,
+        friction: Option<&Bound<'_, PyAny>>,
+        friction_point: &str,
+        spurious: f64,
+        spurious_area: f64,
     ) -> PyRes<Self> {
         let q = convert::poses(poses, "poses")?;
         let w = weights.map(|w| convert::vector(w, "weights")).transpose()?;
@@ -194,6 +198,7 @@ impl PyParticleBelief {
             .with_vertex_normals(vertex_normals)
             .with_stop_sigma(stop_sigma)
             .map_err(to_py)?;
+        let model = crate::models::robust_model(model, friction, friction_point, spurious, spurious_area)?;
         let nc = match no_contact_area {
             None => NoContactModel::Linear,
             Some(area) => NoContactModel::Exponential { area },
@@ -395,6 +400,30 @@ impl PyParticleBelief {
     /// Whether the 1-σ spread is within max_linear (m) and max_angular (rad).
     fn is_converged(&self, max_linear: f64, max_angular: f64) -> bool {
         self.inner.is_converged(max_linear, max_angular)
+    }
+
+    /// The posterior over the friction coefficient μ on a grid of n values across the
+    /// prior, given the contacts so far: an (n, 2) array of (μ, probability) rows (one row
+    /// for a known μ). Raises DdafsError when the belief has no friction model or n = 0.
+    #[pyo3(signature = (n=11))]
+    fn friction_posterior<'py>(
+        &self,
+        py: Python<'py>,
+        n: usize,
+    ) -> PyRes<Bound<'py, PyArray2<f64>>> {
+        let b = &self.inner;
+        let post = py.detach(|| b.friction_posterior(n)).map_err(to_py)?;
+        let flat: Vec<f64> = post.iter().flat_map(|&(m, p)| [m, p]).collect();
+        Ok(PyArray1::from_vec(py, flat)
+            .reshape([post.len(), 2])
+            .expect("K x 2 reshape"))
+    }
+
+    /// Per piece of evidence in the history, the posterior probability that its contact
+    /// was spurious (0 without a contact or without the spurious mixture).
+    fn spurious_probabilities<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let b = &self.inner;
+        py.detach(|| b.spurious_probabilities()).into_pyarray(py)
     }
 
     fn __len__(&self) -> usize {

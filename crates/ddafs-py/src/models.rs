@@ -100,9 +100,12 @@ fn no_contact_likelihood<'py>(
 
 /// P(C | q) of Eq. 15 (densities, normalising constants included) at each pose; with
 /// log=True, its logarithm; with vertex_normals=True, normals at a vertex are compared with
-/// the vertex's cone of normals.
+/// the vertex's cone of normals. `friction` (μ, or a (min, max) prior), `friction_point`,
+/// `spurious` (ε) and `spurious_area` select the robust models (see `ParticleBelief`);
+/// `sweep`, the travelled sweep that ended in the contact, gives friction its sliding
+/// direction (without it the tilt may go either way).
 #[pyfunction]
-#[pyo3(signature = (shape, poses, contact, sigma_p, sigma_n, log=false, vertex_normals=false))]
+#[pyo3(signature = (shape, poses, contact, sigma_p, sigma_n, log=false, vertex_normals=false, sweep=None, friction=None, friction_point="frictionless", spurious=0.0, spurious_area=1.0))]
 #[allow(clippy::too_many_arguments)]
 fn contact_likelihood<'py>(
     py: Python<'py>,
@@ -113,20 +116,72 @@ fn contact_likelihood<'py>(
     sigma_n: f64,
     log: bool,
     vertex_normals: bool,
+    sweep: Option<&PySweep>,
+    friction: Option<&Bound<'py, PyAny>>,
+    friction_point: &str,
+    spurious: f64,
+    spurious_area: f64,
 ) -> PyRes<Bound<'py, PyArray1<f64>>> {
     let model = ContactModel::new(sigma_p, sigma_n)
         .map_err(to_py)?
         .with_vertex_normals(vertex_normals);
+    let model = robust_model(model, friction, friction_point, spurious, spurious_area)?;
     let q = convert::poses(poses, "poses")?;
     let c = contact.inner;
+    let sw = sweep.map(|s| s.inner);
     let v = py.detach(|| {
-        if log {
-            batch::contact_log_likelihoods(&shape.inner, &model, &c, &q)
-        } else {
-            batch::contact_likelihoods(&shape.inner, &model, &c, &q)
+        let mut v = match &sw {
+            Some(s) => batch::contact_log_likelihoods_on_sweep(&shape.inner, &model, &c, s, &q),
+            None => batch::contact_log_likelihoods(&shape.inner, &model, &c, &q),
+        };
+        if !log {
+            v.iter_mut().for_each(|l| *l = l.exp());
         }
+        v
     });
     Ok(v.into_pyarray(py))
+}
+
+/// The contact model with the robust options of issue 10: `friction` a known μ (float) or
+/// a (min, max) uniform prior, `friction_point` "frictionless" (the sensor reports the
+/// sphere point opposite the force) or "line", and the spurious mixture's ε and region area.
+pub fn robust_model(
+    model: ContactModel,
+    friction: Option<&Bound<'_, PyAny>>,
+    friction_point: &str,
+    spurious: f64,
+    spurious_area: f64,
+) -> PyRes<ContactModel> {
+    use ddafs_core::models::{Friction, ReportedPoint};
+    let point = match friction_point {
+        "frictionless" => ReportedPoint::Frictionless,
+        "line" => ReportedPoint::Line,
+        other => {
+            return Err(invalid(format!(
+                "friction_point must be 'frictionless' or 'line', got {other:?}"
+            )))
+        }
+    };
+    let friction = match friction {
+        None => None,
+        Some(obj) if obj.is_none() => None,
+        Some(obj) => {
+            let f = if let Ok(mu) = obj.extract::<f64>() {
+                Friction::known(mu, point)
+            } else if let Ok((lo, hi)) = obj.extract::<(f64, f64)>() {
+                Friction::new(lo, hi, point)
+            } else {
+                return Err(invalid(
+                    "friction must be a coefficient μ or a (min, max) pair".to_string(),
+                ));
+            };
+            Some(f.map_err(to_py)?)
+        }
+    };
+    model
+        .with_friction(friction)
+        .with_spurious(spurious, spurious_area)
+        .map_err(to_py)
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

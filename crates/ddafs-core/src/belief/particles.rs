@@ -32,6 +32,8 @@ pub struct Evidence {
     /// The tip was blocked at the start: the disc `sweep` touches the object.
     pub blocked: bool,
     prepared: Option<PreparedContact>,
+    /// ε of the spurious-contact mixture, for a blocked start.
+    spurious: Option<Real>,
 }
 
 impl Evidence {
@@ -48,13 +50,20 @@ impl Evidence {
             contact,
             a_max,
             blocked,
-            prepared: contact.map(|c| model.prepare_at_stop(&c, sweep.end(), sweep.radius())),
+            prepared: contact.map(|c| model.prepare_for_sweep(&c, &sweep)),
+            spurious: model.spurious().map(|sp| sp.epsilon),
         }
+    }
+
+    /// The contact prepared for evaluation, if any.
+    pub fn prepared_contact(&self) -> Option<&PreparedContact> {
+        self.prepared.as_ref()
     }
 
     /// `ln P(m | q)` of this evidence (Eq. 11–13 and 15) for the pose `(x, y, yaw)` with
     /// `cos(yaw)` and `sin(yaw)`. A blocked start counts as a contact of the disc at the
-    /// start (Eq. 12, `P(C | A_int)`), with no point or normal.
+    /// start (Eq. 12, `P(C | A_int)`), with no point or normal; with the spurious mixture,
+    /// `(1 − ε) P(C | A_int) + ε` (a spurious force fired at the start).
     #[inline]
     pub fn log_likelihood(
         &self,
@@ -80,11 +89,16 @@ impl Evidence {
         scr: &mut AreaScratch,
     ) -> Real {
         if self.blocked {
-            if !m.in_reach(x, y) {
-                return Real::NEG_INFINITY;
-            }
-            let a = m.area(x, y, c, s, scr);
-            return nc.contact_log_likelihood(a, self.a_max);
+            let l = if m.in_reach(x, y) {
+                let a = m.area(x, y, c, s, scr);
+                nc.contact_log_likelihood(a, self.a_max)
+            } else {
+                Real::NEG_INFINITY
+            };
+            return match self.spurious {
+                None => l,
+                Some(eps) => crate::models::contact::log_add_exp((-eps).ln_1p() + l, eps.ln()),
+            };
         }
         let mut v = 0.0;
         if m.in_reach(x, y) {
@@ -493,6 +507,100 @@ impl ParticleBelief {
     /// Per particle, the log-likelihood of all the evidence in [`history`](Self::history).
     pub fn log_likelihoods(&self) -> &[Real] {
         &self.log_lik
+    }
+
+    /// The posterior over μ on a grid of `n` values across the friction prior
+    /// ([`Friction::grid`](crate::models::contact::Friction::grid)), given the contacts in
+    /// the history and the current belief: `P(μ_k | D) = Σ_i w_i P(μ_k | D, q_i)` with
+    /// `P(μ_k | D, q_i) ∝ Π_c L(c | q_i, μ_k)` (μ shared by every contact, uniform prior on
+    /// the grid). Returns `(μ_k, P(μ_k | D))` pairs summing to 1; without contacts, the
+    /// prior. Errors: friction off in the contact model, or `n = 0`.
+    pub fn friction_posterior(&self, n: usize) -> Result<Vec<(Real, Real)>> {
+        let Some(fr) = self.contact_model.friction() else {
+            return Err(DdafsError::InvalidArgument {
+                name: "friction",
+                reason: "the contact model has no friction: nothing to estimate".into(),
+            });
+        };
+        if n == 0 {
+            return Err(DdafsError::InvalidArgument {
+                name: "n",
+                reason: "the grid over μ needs at least one value".into(),
+            });
+        }
+        let grid = fr.grid(n);
+        let k = grid.len();
+        let prepared: Vec<Vec<PreparedContact>> = self
+            .history
+            .iter()
+            .filter_map(|e| e.prepared.as_ref())
+            .map(|pc| {
+                grid.iter()
+                    .map(|&mu| ContactModel::with_known_mu(pc, mu))
+                    .collect()
+            })
+            .collect();
+        let w = self.weights();
+        let shape = &self.shape;
+        let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
+        let per: Vec<Vec<Real>> = (0..xs.len())
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .map(|i| {
+                let mut ll = vec![0.0; k];
+                for pcs in &prepared {
+                    for (j, pc) in pcs.iter().enumerate() {
+                        ll[j] +=
+                            ContactModel::log_likelihood_prepared(shape, pc, xs[i], ys[i], yaws[i], cs[i], ss[i]);
+                    }
+                }
+                let m = ll.iter().copied().fold(Real::NEG_INFINITY, Real::max);
+                let p: Vec<Real> = ll.iter().map(|v| (v - m).exp()).collect();
+                let z: Real = p.iter().sum();
+                p.into_iter().map(|v| w[i] * v / z).collect()
+            })
+            .collect();
+        // Summed in particle order: the same on any number of threads.
+        let mut post = vec![0.0; k];
+        for p in &per {
+            for (a, b) in post.iter_mut().zip(p) {
+                *a += b;
+            }
+        }
+        let z: Real = post.iter().sum();
+        Ok(grid.into_iter().zip(post.into_iter().map(|v| v / z)).collect())
+    }
+
+    /// The posterior probability, under the current belief, that each contact in the
+    /// history was spurious (`ε L_spurious / ((1 − ε) L_contact + ε L_spurious)`, averaged
+    /// over the particles by weight), in history order; evidence without a contact gives
+    /// 0. All zeros when the spurious mixture is off.
+    pub fn spurious_probabilities(&self) -> Vec<Real> {
+        let w = self.weights();
+        let shape = &self.shape;
+        let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
+        self.history
+            .iter()
+            .map(|e| {
+                let Some(pc) = e.prepared.as_ref() else {
+                    return 0.0;
+                };
+                let Some((ln_keep, ln_spur)) = ContactModel::spurious_terms(pc) else {
+                    return 0.0;
+                };
+                let v: Vec<Real> = (0..xs.len())
+                    .into_par_iter()
+                    .with_min_len(CHUNK)
+                    .map(|i| {
+                        let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
+                        let lc = ln_keep + ContactModel::contact_log_likelihood_prepared(shape, pc, q);
+                        let p = 1.0 / (1.0 + (lc - ln_spur).exp());
+                        w[i] * p
+                    })
+                    .collect();
+                deterministic_sum(&v)
+            })
+            .collect()
     }
 
     /// Records evidence that the particles already reflect (for example S1's sweeps, which

@@ -50,6 +50,13 @@ impl ParticleBelief {
     /// equalise them. The sweep that ended in the contact must still be applied as a
     /// no-contact update over its travelled part.
     ///
+    /// With friction in the model ([`ContactModel::with_friction`]), the measured normal may
+    /// be tilted from the face's by up to atan μ_max: half the yaw draws are then uniform
+    /// within ±atan μ_max of φ − β_f instead of Gaussian. With the spurious mixture
+    /// ([`ContactModel::with_spurious`], ε > 0), a fraction ε of the draws is uniform over
+    /// the grid's bounds and yaw (the spurious hypothesis's prior), a defensive mixture,
+    /// so that a spurious first contact still leaves particles where the object may be.
+    ///
     /// Errors: `n == 0`; fewer than `n` draws inside the grid's support after 64 n draws
     /// (the contact is inconsistent with the grid).
     pub fn from_grid_and_contact<R: Rng + ?Sized>(
@@ -115,6 +122,25 @@ impl ParticleBelief {
         } else {
             0.0
         };
+        // Friction widens the yaw proposal: half Gaussian, half uniform over ±atan μ_max.
+        let fr_hi = model
+            .friction()
+            .filter(|f| f.mu_max > 0.0 && normal_angle.is_some())
+            .map(|f| f.mu_max.atan());
+        let ln_q_normal = |dn: Real| -> Real {
+            let g = ln_norm_n - 0.5 * (dn / sn).powi(2);
+            match fr_hi {
+                None => g,
+                Some(h) => {
+                    let u = if dn.abs() <= h { 0.5 / (2.0 * h) } else { 0.0 };
+                    (0.5 * g.exp() + u).ln()
+                }
+            }
+        };
+        // The defensive uniform component for the spurious hypothesis.
+        let bounds = grid.bounds();
+        let uniform_mix = model.spurious().map_or(0.0, |sp| sp.epsilon);
+        let ln_q_uniform = -(bounds.width() * bounds.height() * TAU).ln();
         let mut poses = Vec::with_capacity(n);
         let mut log_w = Vec::with_capacity(n);
         // Draws whose centre falls where the grid rules the object out are rejected and
@@ -126,8 +152,16 @@ impl ParticleBelief {
             draws += 1;
             // A vertex (when vertex normals are on and a normal was measured), or a face
             // and an offset along it, uniform on the perimeter.
-            let use_vertex = vertex_mix > 0.0 && rng.random::<Real>() < vertex_mix;
-            let (cx, cy, yaw) = if use_vertex {
+            let use_uniform = uniform_mix > 0.0 && rng.random::<Real>() < uniform_mix;
+            let use_vertex =
+                !use_uniform && vertex_mix > 0.0 && rng.random::<Real>() < vertex_mix;
+            let (cx, cy, yaw) = if use_uniform {
+                (
+                    bounds.x_min() + rng.random::<Real>() * bounds.width(),
+                    bounds.y_min() + rng.random::<Real>() * bounds.height(),
+                    rng.random::<Real>() * TAU,
+                )
+            } else if use_vertex {
                 let i = ((rng.random::<Real>() * nv as Real) as usize).min(nv - 1);
                 let prev = faces[(i + nv - 1) % nv];
                 let v = faces[i].a;
@@ -148,9 +182,12 @@ impl ParticleBelief {
                 let f = faces[k];
                 let t = u.min(f.length);
                 let q = f.a + f.direction * t;
-                let yaw = match normal_angle {
-                    Some(phi) => phi - f.normal_angle + na.sample(rng),
-                    None => rng.random::<Real>() * TAU,
+                let yaw = match (normal_angle, fr_hi) {
+                    (Some(phi), Some(h)) if rng.random::<Real>() < 0.5 => {
+                        phi - f.normal_angle + h * (2.0 * rng.random::<Real>() - 1.0)
+                    }
+                    (Some(phi), _) => phi - f.normal_angle + na.sample(rng),
+                    (None, _) => rng.random::<Real>() * TAU,
                 };
                 let delta = nd.sample(rng);
                 let (s, c) = yaw.sin_cos();
@@ -189,10 +226,7 @@ impl ParticleBelief {
                     let dh = (lx - h.a.x) * h.normal.x + (ly - h.a.y) * h.normal.y;
                     let mut e = ln_norm_p - 0.5 * (dh / sp).powi(2);
                     e += match normal_angle {
-                        Some(phi) => {
-                            let dn = wrap_angle(phi - yaw - h.normal_angle);
-                            ln_norm_n - 0.5 * (dn / sn).powi(2)
-                        }
+                        Some(phi) => ln_q_normal(wrap_angle(phi - yaw - h.normal_angle)),
                         None => -TAU.ln(),
                     };
                     g += e.exp();
@@ -223,7 +257,11 @@ impl ParticleBelief {
                 } else {
                     0.0
                 };
-                let lg = g.ln();
+                let lg = if uniform_mix > 0.0 {
+                    ((1.0 - uniform_mix) * g + uniform_mix * ln_q_uniform.exp()).ln()
+                } else {
+                    g.ln()
+                };
                 if lg.is_finite() {
                     lp + ll - lg
                 } else {

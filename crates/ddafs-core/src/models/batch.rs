@@ -88,6 +88,22 @@ pub fn contact_log_likelihoods(
     })
 }
 
+/// `ln P(C | q)` at every pose for the contact that ended `sweep` (as travelled), with the
+/// model's friction, spurious mixture and stop term
+/// ([`ContactModel::prepare_for_sweep`]); always finite for ε > 0 or a finite input.
+pub fn contact_log_likelihoods_on_sweep(
+    shape: &ConvexPolygon,
+    model: &ContactModel,
+    contact: &Contact,
+    sweep: &Sweep,
+    poses: &[Pose2],
+) -> Vec<Real> {
+    let pc = model.prepare_for_sweep(contact, sweep);
+    per_pose(poses, |q, c, s, _| {
+        ContactModel::log_likelihood_prepared(shape, &pc, q.x, q.y, q.yaw, c, s)
+    })
+}
+
 /// `P(C | q)` (Eq. 15, a density) at every pose.
 pub fn contact_likelihoods(
     shape: &ConvexPolygon,

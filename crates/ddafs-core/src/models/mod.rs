@@ -10,5 +10,5 @@ pub mod contact;
 pub mod swept_area;
 
 pub use circle::{penetration_depth, AlphaTable, DepthModel};
-pub use contact::{Contact, ContactModel};
+pub use contact::{Contact, ContactModel, Friction, ReportedPoint, Spurious};
 pub use swept_area::{intersected_area, max_sweepable_area, NoContactModel, SweptAreaModel};

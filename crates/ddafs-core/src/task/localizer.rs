@@ -573,6 +573,9 @@ impl Localizer {
             vertex_normals,
             stop_sigma,
             resampling,
+            friction,
+            spurious_contact,
+            ..
         } = sub.estimator
         else {
             return Err(DdafsError::InvalidArgument {
@@ -583,7 +586,9 @@ impl Localizer {
         let model = self
             .contact_model
             .with_vertex_normals(vertex_normals)
-            .with_stop_sigma(stop_sigma)?;
+            .with_stop_sigma(stop_sigma)?
+            .with_friction(friction.map(|f| f.build("estimator.friction")).transpose()?)
+            .with_spurious(spurious_contact, self.region.width() * self.region.height())?;
         let nc = match no_contact {
             NoContactSpec::Linear => NoContactModel::Linear,
             NoContactSpec::Exponential(k) => NoContactModel::Exponential {
@@ -594,10 +599,12 @@ impl Localizer {
         // sweep touches it only if its axis passes within ρ + r of that centre.
         let reach =
             2.0 * self.shape.bounding_radius() + self.spec.tip_radius + 3.0 * self.spec.sigma_p;
+        // With the spurious mixture the hand-off's defensive draws may lie anywhere in the
+        // region: every S1 sweep then weighs them.
         let near: Vec<Sweep> = self
             .s1_sweeps
             .iter()
-            .filter(|s| s.distance_to_axis(&contact.point()) <= reach)
+            .filter(|s| spurious_contact > 0.0 || s.distance_to_axis(&contact.point()) <= reach)
             .copied()
             .collect();
         let drawn = match handoff {

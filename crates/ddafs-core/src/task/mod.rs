@@ -4,6 +4,7 @@ pub mod localizer;
 pub mod spec;
 
 pub use localizer::{Estimate, Event, Localizer, SubtaskState};
+pub use spec::FrictionSpec;
 pub use spec::{
     DepthModelSpec, Dof, EstimatorSpec, GeometricModel, Handoff, Length, MotionSpec, NoContactSpec,
     PolicySpec, RelativeLength, ResamplingSpec, StopRule, SubtaskSpec, TaskSpec, Trigger,

@@ -202,7 +202,61 @@ pub enum EstimatorSpec {
         /// Resampling.
         #[serde(default)]
         resampling: ResamplingSpec,
+        /// Friction-aware contact normals and points
+        /// ([`ContactModel::with_friction`](crate::ContactModel::with_friction)):
+        /// `friction = { mu = 0.5 }` (a known μ) or `friction = { min = 0.2, max = 0.6 }` (μ
+        /// uniform over the interval), with `point = "frictionless"` (the default: the
+        /// sensor reports the sphere point opposite the force) or `"line"` (the line-of-action
+        /// wrench model). Absent in the paper (frictionless Eq. 15).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        friction: Option<FrictionSpec>,
+        /// Prior probability ε that a contact is spurious (the tip stopped in free space):
+        /// the contact likelihood becomes the mixture `(1 − ε) L_contact + ε L_spurious`
+        /// ([`ContactModel::with_spurious`](crate::ContactModel::with_spurious)) over the
+        /// initial region. 0 (the default) is the paper's pure model; within [0, 1).
+        #[serde(default, skip_serializing_if = "is_zero")]
+        spurious_contact: Real,
     },
+}
+
+fn is_zero(v: &Real) -> bool {
+    *v == 0.0
+}
+
+/// The friction of a particle subtask's contact model (`friction = { ... }` in a task file).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionSpec {
+    /// A known μ (exclusive with `min`/`max`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mu: Option<Real>,
+    /// The smallest μ of a uniform prior.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min: Option<Real>,
+    /// The largest μ of a uniform prior.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<Real>,
+    /// Which point the sensor reports (`"frictionless"` or `"line"`).
+    #[serde(default)]
+    pub point: crate::models::contact::ReportedPoint,
+}
+
+impl FrictionSpec {
+    /// The model's friction; errors name the field (`field` is its path in the task).
+    pub fn build(&self, field: &str) -> Result<crate::models::contact::Friction> {
+        use crate::models::contact::Friction;
+        let r = match (self.mu, self.min, self.max) {
+            (Some(mu), None, None) => Friction::known(mu, self.point),
+            (None, Some(lo), Some(hi)) => Friction::new(lo, hi, self.point),
+            _ => {
+                return Err(spec_error(
+                    field,
+                    "give either mu, or both min and max".into(),
+                ))
+            }
+        };
+        r.map_err(|e| spec_error(field, e.to_string()))
+    }
 }
 
 /// The motion mode: a guarded point-to-point sweep (the only one the paper uses).
@@ -544,6 +598,9 @@ impl TaskSpec {
                 vertex_normals,
                 stop_sigma,
                 resampling,
+                friction,
+                spurious_contact,
+                ..
             } = &mut s.estimator
             {
                 *count = particles;
@@ -553,6 +610,8 @@ impl TaskSpec {
                     *vertex_normals = false;
                     *stop_sigma = None;
                     *resampling = ResamplingSpec::paper();
+                    *friction = None;
+                    *spurious_contact = 0.0;
                 }
             }
         }
@@ -613,10 +672,21 @@ impl TaskSpec {
                         resampling,
                         no_contact,
                         stop_sigma,
+                        friction,
+                        spurious_contact,
                         ..
                     },
                     GeometricModel::Polygon,
                 ) => {
+                    if let Some(fr) = friction {
+                        fr.build(&f("estimator.friction"))?;
+                    }
+                    if !(spurious_contact.is_finite() && (0.0..1.0).contains(spurious_contact)) {
+                        return Err(spec_error(
+                            &f("estimator.spurious_contact"),
+                            format!("must be within [0, 1), got {spurious_contact}"),
+                        ));
+                    }
                     if let NoContactSpec::Exponential(k) = no_contact {
                         pos(&f("estimator.no_contact.exponential"), *k)?;
                     }
