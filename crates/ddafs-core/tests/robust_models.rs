@@ -22,8 +22,8 @@ fn truth() -> Pose2 {
 
 /// A sweep that slides into face `k` of the truth at `approach` radians off its inward
 /// normal, aimed at the fraction `u` along it, and the contact the frictionless wrench
-/// model reports with Coulomb friction `mu`: normal `normalize(n − μ t)` (or −d when the
-/// tip sticks), point the sphere point opposite it.
+/// model reports with Coulomb friction `mu`: normal `normalize(n − μ t)` (the tip
+/// slides), point the sphere point opposite it.
 fn sliding_contact(k: usize, u: f64, approach: f64, mu: f64) -> (Sweep, Contact) {
     let s = shape();
     let q = truth();
@@ -36,7 +36,7 @@ fn sliding_contact(k: usize, u: f64, approach: f64, mu: f64) -> (Sweep, Contact)
     // The sliding direction: along the face, the way the sweep goes.
     let t = rot(f.direction) * approach.signum();
     let d = -n * approach.cos() + t * approach.abs().sin();
-    let theta = approach.abs().min(mu.atan());
+    let theta = mu.atan();
     let m = n * theta.cos() - t * theta.sin();
     let centre = p + n * R;
     let sweep = Sweep::new(centre - d * 0.08, centre, R).unwrap();
@@ -187,4 +187,61 @@ fn a_blocked_start_no_particle_explains_is_spurious_under_the_mixture() {
     robust.update_blocked(Point2::new(0.1, 0.1)).unwrap();
     assert_eq!(robust.poses(), before);
     assert!((robust.log_likelihoods()[0] - 0.05f64.ln()).abs() < 1e-12);
+}
+
+#[test]
+fn a_shared_mu_is_marginalised_over_its_grid() {
+    // The weights of a shared-μ belief are (1/K) Σ_k Π_c L(c | q, μ_k), computed here from
+    // the per-contact likelihoods of known-μ models.
+    let mus = [0.2, 0.4, 0.6];
+    let fr = Friction::new(0.2, 0.6, ReportedPoint::Frictionless).unwrap().with_grid(3).unwrap();
+    assert_eq!(fr.shared_grid().unwrap(), mus.to_vec());
+    let poses = cloud(300, 0.004, 0.04, 21);
+    let shared = ContactModel::PAPER.with_friction(Some(fr));
+    let mut b = ParticleBelief::new(&shape(), &poses, R, None, shared).unwrap();
+    let contacts: Vec<(Sweep, Contact)> =
+        [(0, 0.4, 0.7), (1, 0.5, -0.7), (2, 0.6, 0.7)].iter().map(|&(k, u, a)| sliding_contact(k, u, a, 0.4)).collect();
+    for (s, c) in &contacts {
+        b.update(s, Some(c)).unwrap();
+    }
+    // The same evidence under each known μ, one belief per μ (no pruning at this spread).
+    let per_mu: Vec<Vec<f64>> = mus
+        .iter()
+        .map(|&mu| {
+            let m = ContactModel::PAPER.with_friction(Some(Friction::known(mu, ReportedPoint::Frictionless).unwrap()));
+            let mut bk = ParticleBelief::new(&shape(), &poses, R, None, m).unwrap();
+            for (s, c) in &contacts {
+                bk.update(s, Some(c)).unwrap();
+            }
+            assert_eq!(bk.len(), poses.len());
+            bk.log_likelihoods().to_vec()
+        })
+        .collect();
+    assert_eq!(b.len(), poses.len());
+    for i in 0..poses.len() {
+        let mx = per_mu.iter().map(|v| v[i]).fold(f64::NEG_INFINITY, f64::max);
+        let want = mx + (per_mu.iter().map(|v| (v[i] - mx).exp()).sum::<f64>() / 3.0).ln();
+        let got = b.log_likelihoods()[i];
+        assert!((got - want).abs() < 1e-9 * want.abs().max(1.0), "{i}: {got} vs {want}");
+    }
+    // The weights follow the marginal, and the per-contact interval model differs from it.
+    let mut lw: Vec<f64> = b.log_likelihoods().to_vec();
+    let m = lw.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    lw.iter_mut().for_each(|v| *v -= m);
+    for (a, w) in lw.iter().zip(b.log_weights()) {
+        assert!((a - w).abs() < 1e-9, "{a} vs {w}");
+    }
+    // Resample-move keeps every particle's history likelihood consistent with the marginal.
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let cfg = ResampleConfig { move_steps: 3, max_std_noise_scale: Some(1.0), ..ResampleConfig::default() };
+    b.resample_with(&cfg, &mut rng).unwrap();
+    let mut check = ParticleBelief::new(&shape(), &b.poses(), R, None, shared).unwrap();
+    for (s, c) in &contacts {
+        check.update(s, Some(c)).unwrap();
+    }
+    for (a, c) in b.log_likelihoods().iter().zip(check.log_likelihoods()) {
+        assert!((a - c).abs() < 1e-9 * a.abs().max(1.0), "{a} vs {c}");
+    }
+    assert!(Friction::known(0.3, ReportedPoint::Line).unwrap().with_grid(1).is_err());
+    assert!(Friction::known(0.3, ReportedPoint::Line).unwrap().with_grid(65).is_err());
 }

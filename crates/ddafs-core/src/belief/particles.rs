@@ -109,6 +109,87 @@ impl Evidence {
         }
         v
     }
+
+    /// The part of [`log_likelihood_in`](Self::log_likelihood_in) that is not the contact
+    /// term: the travelled sweep's no-contact term, or a blocked start's.
+    #[inline]
+    fn non_contact_log_likelihood_in(
+        &self,
+        m: &SweptAreaModel<'_>,
+        shape: &ConvexPolygon,
+        nc: &NoContactModel,
+        q: (Real, Real, Real, Real, Real),
+        scr: &mut AreaScratch,
+    ) -> Real {
+        if self.blocked {
+            return self.log_likelihood_in(m, shape, nc, q, scr);
+        }
+        let (x, y, _, c, s) = q;
+        if m.in_reach(x, y) {
+            m.no_contact_log_likelihood_in_reach(nc, x, y, c, s, scr)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Per piece of evidence, its contact prepared at each μ_k of a shared-μ grid (empty
+/// without a contact).
+pub(crate) fn prepare_mu_grid(history: &[Evidence], mus: &[Real]) -> Vec<Vec<PreparedContact>> {
+    history
+        .iter()
+        .map(|e| match &e.prepared {
+            Some(pc) => mus.iter().map(|&mu| ContactModel::with_known_mu(pc, mu)).collect(),
+            None => Vec::new(),
+        })
+        .collect()
+}
+
+/// `ln L(history | q)`: the sum of every piece of evidence's log-likelihood or, with a
+/// shared-μ grid (`grid`, from [`prepare_mu_grid`]), the no-contact terms plus
+/// `ln((1/K) Σ_k Π_c L(c | q, μ_k))` over the contacts. `−∞` as soon as a term is.
+pub(crate) fn history_log_likelihood(
+    history: &[Evidence],
+    models: &[SweptAreaModel<'_>],
+    grid: Option<&[Vec<PreparedContact>]>,
+    shape: &ConvexPolygon,
+    nc: &NoContactModel,
+    q: (Real, Real, Real, Real, Real),
+    scr: &mut AreaScratch,
+) -> Real {
+    let Some(grid) = grid else {
+        let mut ll = 0.0;
+        for (e, m) in history.iter().zip(models) {
+            ll += e.log_likelihood_in(m, shape, nc, q, scr);
+            if ll == Real::NEG_INFINITY {
+                return ll;
+            }
+        }
+        return ll;
+    };
+    let k = grid.iter().map(Vec::len).max().unwrap_or(0);
+    let mut acc = [0.0; crate::models::contact::MAX_MU_GRID];
+    let acc = &mut acc[..k];
+    let mut base = 0.0;
+    let (x, y, yaw, c, s) = q;
+    for ((e, m), pcs) in history.iter().zip(models).zip(grid) {
+        base += e.non_contact_log_likelihood_in(m, shape, nc, q, scr);
+        if base == Real::NEG_INFINITY {
+            return base;
+        }
+        for (a, pc) in acc.iter_mut().zip(pcs) {
+            *a += ContactModel::log_likelihood_prepared(shape, pc, x, y, yaw, c, s);
+        }
+    }
+    if k == 0 {
+        return base;
+    }
+    let mx = acc.iter().copied().fold(Real::NEG_INFINITY, Real::max);
+    if !mx.is_finite() {
+        return Real::NEG_INFINITY;
+    }
+    let sum: Real = acc.iter().map(|a| (a - mx).exp()).sum();
+    base + mx + (sum / k as Real).ln()
 }
 
 /// What an update did.
@@ -410,11 +491,75 @@ impl ParticleBelief {
         self.incorporate(evidence, "a blocked-start particle update")
     }
 
+    /// The μ values of the model's shared-μ grid, if on.
+    pub(crate) fn mu_grid(&self) -> Option<Vec<Real>> {
+        self.contact_model.friction().and_then(|f| f.shared_grid())
+    }
+
+    /// With a shared-μ grid, a contact's likelihood is not a factor of its own: every
+    /// particle's history likelihood is recomputed with the new evidence, and the weight
+    /// changes by its ratio to the old one.
+    fn incorporate_shared_mu(
+        &mut self,
+        evidence: Evidence,
+        mus: &[Real],
+        operation: &'static str,
+    ) -> Result<UpdateSummary> {
+        let model = SweptAreaModel::with_a_max(&self.shape, &evidence.sweep, evidence.a_max);
+        let mut history = self.history.clone();
+        history.push(evidence);
+        let models: Vec<SweptAreaModel<'_>> = history
+            .iter()
+            .map(|e| SweptAreaModel::with_a_max(&self.shape, &e.sweep, e.a_max))
+            .collect();
+        let grid = prepare_mu_grid(&history, mus);
+        let shape = &self.shape;
+        let nc = &self.no_contact;
+        let e = &evidence;
+        let (xs, ys, yaws, cs, ss, lls) =
+            (&self.x, &self.y, &self.yaw, &self.cos, &self.sin, &self.log_lik);
+        let out: Vec<(Real, bool)> = (0..xs.len())
+            .into_par_iter()
+            .with_min_len(CHUNK / 4)
+            .map_init(AreaScratch::new, |scr, i| {
+                let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
+                let in_reach = model.in_reach(xs[i], ys[i]);
+                if !(in_reach || e.prepared.is_some() || e.blocked) {
+                    return (lls[i], false);
+                }
+                let ll = history_log_likelihood(&history, &models, Some(&grid), shape, nc, q, scr);
+                (ll, in_reach)
+            })
+            .collect();
+        let new_w: Vec<Real> = out
+            .iter()
+            .zip(self.log_w.iter().zip(lls))
+            .map(|((ll, _), (w, old))| if *ll == *old { *w } else { w + (ll - old) })
+            .collect();
+        let m = max_value(&new_w);
+        if !m.is_finite() {
+            return Err(DdafsError::WeightsVanished { operation });
+        }
+        let in_reach = out.iter().filter(|o| o.1).count();
+        self.log_w = new_w.into_iter().map(|v| v - m).collect();
+        self.log_lik = out.into_iter().map(|o| o.0).collect();
+        self.history = history;
+        let pruned = self.prune();
+        Ok(UpdateSummary {
+            in_reach,
+            pruned,
+            remaining: self.len(),
+        })
+    }
+
     fn incorporate(
         &mut self,
         evidence: Evidence,
         operation: &'static str,
     ) -> Result<UpdateSummary> {
+        if let Some(mus) = self.mu_grid() {
+            return self.incorporate_shared_mu(evidence, &mus, operation);
+        }
         let n = self.len();
         let model = SweptAreaModel::with_a_max(&self.shape, &evidence.sweep, evidence.a_max);
         let mut out = std::mem::take(&mut self.scratch);
@@ -611,6 +756,11 @@ impl ParticleBelief {
         self.check_radius(sweep)?;
         let a_max = self.a_max(sweep);
         let e = Evidence::new(*sweep, contact.copied(), a_max, false, &self.contact_model);
+        if let Some(mus) = self.mu_grid() {
+            self.history.push(e);
+            self.refresh_history_log_likelihoods(&mus);
+            return Ok(());
+        }
         let shape = &self.shape;
         let nc = &self.no_contact;
 
@@ -625,6 +775,27 @@ impl ParticleBelief {
         self.log_lik.iter_mut().zip(&add).for_each(|(a, b)| *a += b);
         self.history.push(e);
         Ok(())
+    }
+
+    /// Recomputes every particle's history log-likelihood with a shared-μ grid.
+    fn refresh_history_log_likelihoods(&mut self, mus: &[Real]) {
+        let models: Vec<SweptAreaModel<'_>> = self
+            .history
+            .iter()
+            .map(|e| SweptAreaModel::with_a_max(&self.shape, &e.sweep, e.a_max))
+            .collect();
+        let grid = prepare_mu_grid(&self.history, mus);
+        let (shape, nc, history) = (&self.shape, &self.no_contact, &self.history);
+        let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
+        let ll: Vec<Real> = (0..xs.len())
+            .into_par_iter()
+            .with_min_len(CHUNK / 4)
+            .map_init(AreaScratch::new, |scr, i| {
+                let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
+                history_log_likelihood(history, &models, Some(&grid), shape, nc, q, scr)
+            })
+            .collect();
+        self.log_lik = ll;
     }
 
     /// Removes particles whose probability is zero in double precision; returns how many.

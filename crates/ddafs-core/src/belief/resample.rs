@@ -5,7 +5,7 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::belief::particles::{Evidence, ParticleBelief};
+use crate::belief::particles::{history_log_likelihood, prepare_mu_grid, Evidence, ParticleBelief};
 use crate::error::{check_finite, DdafsError, Result};
 use crate::geometry::ConvexPolygon;
 use crate::models::SweptAreaModel;
@@ -209,17 +209,21 @@ impl ParticleBelief {
         let nc = self.no_contact_model();
         let history = &self.history;
         let models = area_models(&shape, history);
+        let grid = self.mu_grid().map(|mus| prepare_mu_grid(history, &mus));
         let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
         let ll: Vec<Real> = (0..xs.len())
             .into_par_iter()
             .with_min_len(CHUNK)
             .map_init(AreaScratch::new, |scr, i| {
                 let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
-                history
-                    .iter()
-                    .zip(&models)
-                    .map(|(e, m)| e.log_likelihood_in(m, &shape, &nc, q, scr))
-                    .sum()
+                match &grid {
+                    Some(g) => history_log_likelihood(history, &models, Some(g), &shape, &nc, q, scr),
+                    None => history
+                        .iter()
+                        .zip(&models)
+                        .map(|(e, m)| e.log_likelihood_in(m, &shape, &nc, q, scr))
+                        .sum(),
+                }
             })
             .collect();
         self.log_lik = ll;
@@ -235,6 +239,7 @@ impl ParticleBelief {
         let support = self.support();
         let history = &self.history;
         let models = area_models(&shape, history);
+        let grid = self.mu_grid().map(|mus| prepare_mu_grid(history, &mus));
         let (xs, ys, yaws, lls) = (&self.x, &self.y, &self.yaw, &self.log_lik);
         let moved: Vec<Option<(Real, Real, Real, Real)>> = (0..xs.len())
             .into_par_iter()
@@ -248,12 +253,29 @@ impl ParticleBelief {
                     return None;
                 }
                 let (s, c) = yaw.sin_cos();
-                let mut ll = 0.0;
-                for (e, m) in history.iter().zip(&models) {
-                    ll += e.log_likelihood_in(m, &shape, &nc, (x, y, yaw, c, s), scr);
-                    if ll == Real::NEG_INFINITY {
-                        return None;
+                let ll = match &grid {
+                    Some(g) => history_log_likelihood(
+                        history,
+                        &models,
+                        Some(g),
+                        &shape,
+                        &nc,
+                        (x, y, yaw, c, s),
+                        scr,
+                    ),
+                    None => {
+                        let mut ll = 0.0;
+                        for (e, m) in history.iter().zip(&models) {
+                            ll += e.log_likelihood_in(m, &shape, &nc, (x, y, yaw, c, s), scr);
+                            if ll == Real::NEG_INFINITY {
+                                return None;
+                            }
+                        }
+                        ll
                     }
+                };
+                if ll == Real::NEG_INFINITY {
+                    return None;
                 }
                 let u = r.uniform();
                 (u.ln() < ll - lls[i]).then_some((x, y, yaw, ll))

@@ -104,7 +104,25 @@ pub struct Friction {
     /// Which point the sensor reports.
     #[serde(default)]
     pub point: ReportedPoint,
+    /// Whether the tip may stick: an approach within the friction cone (α < atan μ) then
+    /// tilts the force by α only. A stiff position-controlled arm forces the tip along its
+    /// path, so it slides at any approach angle and the tilt is atan μ (false, the default).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub stick: bool,
+    /// Shared μ: with `grid` ≥ 2 values the particle belief marginalises one μ, common to
+    /// every contact, over that many values across the prior
+    /// (`L(D | q) = (1/K) Σ_k Π_c L(c | q, μ_k)`); 0 (the default) weighs each contact
+    /// with the whole tilt interval on its own.
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub grid: usize,
 }
+
+fn is_zero_usize(v: &usize) -> bool {
+    *v == 0
+}
+
+/// The largest shared-μ grid ([`Friction::with_grid`]).
+pub const MAX_MU_GRID: usize = 64;
 
 impl Friction {
     /// μ uniform over `[mu_min, mu_max]`. Errors: negative or non-finite bounds, or
@@ -128,7 +146,34 @@ impl Friction {
             mu_min,
             mu_max,
             point,
+            stick: false,
+            grid: 0,
         })
+    }
+
+    /// The same friction with one μ shared by every contact, marginalised over `k` values
+    /// across the prior (0: each contact weighed with the whole interval on its own).
+    /// Errors: 1 or more than [`MAX_MU_GRID`] values.
+    pub fn with_grid(mut self, k: usize) -> Result<Self> {
+        if k == 1 || k > MAX_MU_GRID {
+            return Err(DdafsError::InvalidArgument {
+                name: "friction.grid",
+                reason: format!("must be 0 (off) or within [2, {MAX_MU_GRID}], got {k}"),
+            });
+        }
+        self.grid = k;
+        Ok(self)
+    }
+
+    /// The μ values of the shared-μ grid, if it is on and the prior is an interval.
+    pub fn shared_grid(&self) -> Option<Vec<Real>> {
+        (self.grid >= 2 && self.mu_max > self.mu_min).then(|| self.grid(self.grid))
+    }
+
+    /// The same friction with sticking inside the cone allowed (`true`) or not.
+    pub fn with_sticking(mut self, stick: bool) -> Self {
+        self.stick = stick;
+        self
     }
 
     /// A known μ.
@@ -169,6 +214,10 @@ struct PreparedFriction {
     shift_radius: Real,
     /// √(2π) σ_n, for the normaliser of the tilt interval.
     sqrt_2pi_sn: Real,
+    /// Sticking inside the friction cone.
+    stick: bool,
+    /// `(sin, cos)` of `th_hi`, for the point's shift at a known μ.
+    sc_hi: (Real, Real),
 }
 
 /// The stop-position term of a contact, prepared.
@@ -277,10 +326,12 @@ impl ContactModel {
     /// A tip sliding along a face with sliding direction t feels Coulomb friction −μ F_n t,
     /// so the measured force, and with it the measured normal, is the face normal n tilted
     /// by θ = atan μ away from the sliding direction: `normalize(n − μ t)`. For a sweep of
-    /// direction d, `t = normalize(d − (d·n) n)`; a sweep that meets the face within the
-    /// friction cone (approach angle α from the inward normal below atan μ) sticks, and the
-    /// force opposes the motion (θ = α). The measured normal's tilt towards −t is compared
-    /// with the interval `[min(α, atan μ_min), min(α, atan μ_max)]`: zero deviation inside,
+    /// direction d, `t = normalize(d − (d·n) n)`. A stiff position-controlled arm drives the
+    /// tip along its path, so it slides at any approach angle α ≠ 0 and θ = atan μ; with
+    /// [`Friction::with_sticking`] (compliant or force-controlled motion) an approach within
+    /// the friction cone (α below atan μ) sticks and the force opposes the motion (θ = α).
+    /// The measured normal's tilt towards −t is compared with the interval
+    /// `[atan μ_min, atan μ_max]` (each end clipped to α when sticking): zero deviation inside,
     /// Gaussian σ_n beyond (the same distance-to-a-cone machinery as the vertex normals),
     /// normalised by `1 / (√(2π) σ_n + width)`. With [`ReportedPoint::Frictionless`] the
     /// point term compares the measured point with the point that wrench model reports,
@@ -351,6 +402,7 @@ impl ContactModel {
         if let Some(fr) = &mut out.friction {
             fr.th_lo = mu.atan();
             fr.th_hi = fr.th_lo;
+            fr.sc_hi = fr.th_hi.sin_cos();
         }
         out
     }
@@ -400,6 +452,8 @@ impl ContactModel {
             dir: None,
             shift_radius: 0.0,
             sqrt_2pi_sn: (2.0 * PI).sqrt() * self.sigma_n,
+            stick: f.stick,
+            sc_hi: f.mu_max.atan().sin_cos(),
         });
         if friction.is_some() && normal_angle.is_some() {
             // The friction branch normalises the normal term per face (the interval's width).
@@ -561,7 +615,7 @@ impl ContactModel {
                     let ade = de.abs();
                     // Approach angle α from the inward normal; sticking below atan μ.
                     let clip = |th: Real| -> Real {
-                        if into > 0.0 && ade < th.tan() * into {
+                        if fr.stick && into > 0.0 && ade < th.tan() * into {
                             ade.atan2(into)
                         } else {
                             th
@@ -595,7 +649,11 @@ impl ContactModel {
             };
             let (mut lx, mut ly) = (lx0, ly0);
             if fr.shift_radius > 0.0 && dir.is_some() && theta != 0.0 {
-                let (st, ct) = theta.sin_cos();
+                let (st, ct) = if theta == fr.th_hi {
+                    fr.sc_hi
+                } else {
+                    theta.sin_cos()
+                };
                 let a = fr.shift_radius * (1.0 - ct);
                 let b = fr.shift_radius * st * t_sign;
                 lx -= a * f.normal.x + b * f.direction.x;
@@ -862,9 +920,19 @@ mod tests {
         let a = 10f64.to_radians();
         let d = Vector2::new(-a.cos(), a.sin());
         let (r, sw) = friction_setup(d, Point2::new(0.1 + radius, 0.0));
-        let m = ContactModel::PAPER
-            .with_friction(Some(Friction::known(0.5, ReportedPoint::Line).unwrap()));
+        let m = ContactModel::PAPER.with_friction(Some(
+            Friction::known(0.5, ReportedPoint::Line)
+                .unwrap()
+                .with_sticking(true),
+        ));
         let peak = -(2.0 * PI).ln() - 0.005f64.ln() - sn.ln();
+        // Without sticking (the default) the tip slides and the tilt is atan μ.
+        let sliding = ContactModel::PAPER
+            .with_friction(Some(Friction::known(0.5, ReportedPoint::Line).unwrap()));
+        let th = 0.5f64.atan();
+        let m_slide = Vector2::new(th.cos(), -th.sin());
+        let c_slide = Contact::new(Point2::new(0.1, 0.0), Some(m_slide)).unwrap();
+        assert!((eval_sweep(&sliding, &r, &c_slide, &sw) - peak).abs() < 1e-9);
         let against = Contact::new(Point2::new(0.1, 0.0), Some(-d)).unwrap();
         assert!((eval_sweep(&m, &r, &against, &sw) - peak).abs() < 1e-9);
         let face = Contact::new(Point2::new(0.1, 0.0), Some(Vector2::new(1.0, 0.0))).unwrap();

@@ -239,6 +239,19 @@ pub struct FrictionSpec {
     /// Which point the sensor reports (`"frictionless"` or `"line"`).
     #[serde(default)]
     pub point: crate::models::contact::ReportedPoint,
+    /// The tip may stick inside the friction cone (compliant or force-controlled motion);
+    /// false for a stiff position-controlled arm, which always slides.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub stick: bool,
+    /// One μ shared by every contact, marginalised over this many values across the prior
+    /// ([`Friction::with_grid`](crate::models::contact::Friction::with_grid)); 0 (the
+    /// default) weighs each contact with the whole interval on its own.
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub grid: usize,
+}
+
+fn is_zero_usize(v: &usize) -> bool {
+    *v == 0
 }
 
 impl FrictionSpec {
@@ -255,7 +268,8 @@ impl FrictionSpec {
                 ))
             }
         };
-        r.map_err(|e| spec_error(field, e.to_string()))
+        r.and_then(|f| f.with_sticking(self.stick).with_grid(self.grid))
+            .map_err(|e| spec_error(field, e.to_string()))
     }
 }
 
