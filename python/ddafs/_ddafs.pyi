@@ -189,7 +189,14 @@ class ParticleBelief:
         friction_point: str = "frictionless",
         spurious: float = 0.0,
         spurious_area: float = 1.0,
-    ) -> "ParticleBelief": ...
+        friction_grid: int = 0,
+    ) -> "ParticleBelief":
+        """Particles at `poses` (N, 3). Robust contact models (docs/robust-models.md):
+        `friction` a known μ or a (min, max) uniform prior (the measured normal tilted by
+        atan μ away from the sliding direction), `friction_point` "frictionless" (the
+        sensor reports the sphere point opposite the force) or "line", `friction_grid` K
+        >= 2 to share one μ across contacts (marginalised over K values), `spurious` = ε
+        of the spurious-contact mixture over a region of `spurious_area` m²."""
     @staticmethod
     def from_grid(
         grid: GridBelief,

@@ -153,7 +153,7 @@ def test_task_fields_from_toml():
     for extra, match in [
         ("friction = { mu = 0.5, min = 0.1 }", "give either mu, or both min and max"),
         ("friction = { min = 0.7, max = 0.1 }", "friction.min"),
-        ("friction = { mu = 0.5, point = \"sphere\" }", "point"),
+        ("friction = { mu = 0.5, point = \"sphere\" }", "unknown variant"),
         ("spurious_contact = 1.0", r"spurious_contact: must be within \[0, 1\)"),
     ]:
         bad = base.replace(old, "move_steps = 5 }, " + extra + " }")
@@ -161,3 +161,23 @@ def test_task_fields_from_toml():
             ddafs.TaskSpec.from_toml(bad)
     ok = ddafs.TaskSpec.from_toml(base.replace(old, "move_steps = 5 }, friction = { mu = 0.5, point = \"line\" } }"))
     assert 'point = "line"' in ok.to_toml()
+
+
+def test_a_shared_mu_is_marginalised_over_its_grid(rng):
+    poses = _cloud(rng, 300)
+    contacts = [sliding(0.4, d) for d in [(-1.0, 1.0), (-1.0, -1.1)]]
+    shared = ddafs.ParticleBelief(rect(), poses, R, friction=(0.2, 0.6), friction_grid=3)
+    per_mu = []
+    for mu in (0.2, 0.4, 0.6):
+        b = ddafs.ParticleBelief(rect(), poses, R, friction=mu)
+        for s, c, _ in contacts:
+            b.update(s, c)
+        per_mu.append(b.log_likelihoods)
+    for s, c, _ in contacts:
+        shared.update(s, c)
+    ll = np.array(per_mu)
+    mx = ll.max(axis=0)
+    want = mx + np.log(np.exp(ll - mx).mean(axis=0))
+    np.testing.assert_allclose(shared.log_likelihoods, want, rtol=1e-9)
+    with pytest.raises(ddafs.DdafsError, match="friction.grid"):
+        ddafs.ParticleBelief(rect(), poses, R, friction=(0.2, 0.6), friction_grid=1)

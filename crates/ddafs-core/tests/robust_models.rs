@@ -5,7 +5,9 @@ use std::f64::consts::PI;
 
 use ddafs_core::belief::ResampleConfig;
 use ddafs_core::models::{Friction, ReportedPoint};
-use ddafs_core::{Contact, ContactModel, ConvexPolygon, DdafsError, ParticleBelief, Point2, Pose2, Sweep, Vector2};
+use ddafs_core::{
+    Contact, ContactModel, ConvexPolygon, DdafsError, ParticleBelief, Point2, Pose2, Sweep, Vector2,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -59,29 +61,70 @@ fn cloud(n: usize, sp: f64, sa: f64, seed: u64) -> Vec<Pose2> {
 }
 
 fn friction_model(lo: f64, hi: f64) -> ContactModel {
-    ContactModel::PAPER.with_friction(Some(Friction::new(lo, hi, ReportedPoint::Frictionless).unwrap()))
+    ContactModel::PAPER.with_friction(Some(
+        Friction::new(lo, hi, ReportedPoint::Frictionless).unwrap(),
+    ))
 }
 
 #[test]
 fn mu_posterior_peaks_near_the_true_mu() {
     for true_mu in [0.25, 0.4, 0.55] {
-        let mut b = ParticleBelief::new(&shape(), &cloud(2000, 0.002, 0.02, 3), R, None, friction_model(0.1, 0.7)).unwrap();
-        for (k, u, a) in [(0, 0.3, 0.8), (1, 0.6, -0.8), (2, 0.5, 0.7), (3, 0.4, -0.9), (0, 0.7, -0.8)] {
+        let mut b = ParticleBelief::new(
+            &shape(),
+            &cloud(2000, 0.002, 0.02, 3),
+            R,
+            None,
+            friction_model(0.1, 0.7),
+        )
+        .unwrap();
+        for (k, u, a) in [
+            (0, 0.3, 0.8),
+            (1, 0.6, -0.8),
+            (2, 0.5, 0.7),
+            (3, 0.4, -0.9),
+            (0, 0.7, -0.8),
+        ] {
             let (s, c) = sliding_contact(k, u, a, true_mu);
             b.update(&s, Some(&c)).unwrap();
         }
         let post = b.friction_posterior(13).unwrap();
         assert_eq!(post.len(), 13);
         assert!((post.iter().map(|p| p.1).sum::<f64>() - 1.0).abs() < 1e-12);
-        let best = post.iter().copied().fold((0.0, -1.0), |a, p| if p.1 > a.1 { p } else { a });
-        assert!((best.0 - true_mu).abs() <= 0.05 + 1e-12, "true {true_mu}: {post:?}");
+        let best = post
+            .iter()
+            .copied()
+            .fold((0.0, -1.0), |a, p| if p.1 > a.1 { p } else { a });
+        assert!(
+            (best.0 - true_mu).abs() <= 0.05 + 1e-12,
+            "true {true_mu}: {post:?}"
+        );
         let mean: f64 = post.iter().map(|(m, p)| m * p).sum();
         assert!((mean - true_mu).abs() < 0.06, "true {true_mu}: mean {mean}");
     }
     // Without friction there is nothing to estimate.
-    let b = ParticleBelief::new(&shape(), &cloud(10, 0.002, 0.02, 3), R, None, ContactModel::PAPER).unwrap();
-    assert!(matches!(b.friction_posterior(11), Err(DdafsError::InvalidArgument { name: "friction", .. })));
-    let b = ParticleBelief::new(&shape(), &cloud(10, 0.002, 0.02, 3), R, None, friction_model(0.2, 0.6)).unwrap();
+    let b = ParticleBelief::new(
+        &shape(),
+        &cloud(10, 0.002, 0.02, 3),
+        R,
+        None,
+        ContactModel::PAPER,
+    )
+    .unwrap();
+    assert!(matches!(
+        b.friction_posterior(11),
+        Err(DdafsError::InvalidArgument {
+            name: "friction",
+            ..
+        })
+    ));
+    let b = ParticleBelief::new(
+        &shape(),
+        &cloud(10, 0.002, 0.02, 3),
+        R,
+        None,
+        friction_model(0.2, 0.6),
+    )
+    .unwrap();
     assert!(b.friction_posterior(0).is_err());
     // No contacts yet: the prior.
     let prior = b.friction_posterior(5).unwrap();
@@ -94,7 +137,8 @@ fn the_friction_model_removes_the_yaw_bias_of_sliding_contacts() {
     // friction tilt as a yaw error; the friction-aware model does not.
     let mu = 0.5;
     let run = |m: ContactModel| {
-        let mut b = ParticleBelief::new(&shape(), &cloud(4000, 0.006, 0.08, 5), R, None, m).unwrap();
+        let mut b =
+            ParticleBelief::new(&shape(), &cloud(4000, 0.006, 0.08, 5), R, None, m).unwrap();
         for (k, u) in [(0, 0.5), (1, 0.5), (2, 0.5), (3, 0.5), (0, 0.3), (2, 0.7)] {
             let (s, c) = sliding_contact(k, u, 0.7, mu);
             b.update(&s, Some(&c)).unwrap();
@@ -105,8 +149,17 @@ fn the_friction_model_removes_the_yaw_bias_of_sliding_contacts() {
     };
     let paper = run(ContactModel::PAPER);
     let aware = run(friction_model(0.3, 0.7));
-    assert!(aware < 1f64.to_radians(), "friction-aware yaw error {:.2}°", aware.to_degrees());
-    assert!(paper > 2.0 * aware, "paper {:.2}° vs aware {:.2}°", paper.to_degrees(), aware.to_degrees());
+    assert!(
+        aware < 1f64.to_radians(),
+        "friction-aware yaw error {:.2}°",
+        aware.to_degrees()
+    );
+    assert!(
+        paper > 2.0 * aware,
+        "paper {:.2}° vs aware {:.2}°",
+        paper.to_degrees(),
+        aware.to_degrees()
+    );
 }
 
 /// A good belief, one spurious stop in free space 0.3 m from the object, then four real
@@ -116,7 +169,11 @@ fn spurious_episode(eps: f64) -> Result<(f64, ParticleBelief), DdafsError> {
     let m = friction_model(0.3, 0.7).with_spurious(eps, 0.4).unwrap();
     let mut b = ParticleBelief::new(&shape(), &cloud(3000, 0.004, 0.05, 9), R, None, m)?;
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let cfg = ResampleConfig { move_steps: 5, max_std_noise_scale: Some(1.0), ..ResampleConfig::default() };
+    let cfg = ResampleConfig {
+        move_steps: 5,
+        max_std_noise_scale: Some(1.0),
+        ..ResampleConfig::default()
+    };
     let resample = |b: &mut ParticleBelief, rng: &mut ChaCha8Rng| -> Result<(), DdafsError> {
         if b.effective_sample_size() < 0.5 * b.len() as f64 {
             b.resample_with(&cfg, rng)?;
@@ -149,7 +206,11 @@ fn a_spurious_stop_no_longer_wipes_out_the_true_pose() {
     assert!(p[1..].iter().all(|&v| v < 1e-3), "{p:?}");
     // The pure model either errors or is dragged off by the spurious contact.
     let pure = spurious_episode(0.0);
-    eprintln!("robust {:.3} mm; pure: {:?}", err * 1e3, pure.as_ref().map(|r| r.0 * 1e3));
+    eprintln!(
+        "robust {:.3} mm; pure: {:?}",
+        err * 1e3,
+        pure.as_ref().map(|r| r.0 * 1e3)
+    );
     match pure {
         Err(e) => assert!(matches!(e, DdafsError::WeightsVanished { .. }), "{e}"),
         Ok((err0, b0)) => {
@@ -165,12 +226,23 @@ fn robust_updates_are_bit_identical_on_1_and_2_threads() {
         let (_, b) = spurious_episode(0.05).unwrap();
         let post = b.friction_posterior(11).unwrap();
         (
-            b.poses().iter().flat_map(|q| [q.x.to_bits(), q.y.to_bits(), q.yaw.to_bits()]).collect::<Vec<_>>(),
+            b.poses()
+                .iter()
+                .flat_map(|q| [q.x.to_bits(), q.y.to_bits(), q.yaw.to_bits()])
+                .collect::<Vec<_>>(),
             post.iter().map(|p| p.1.to_bits()).collect::<Vec<_>>(),
-            b.spurious_probabilities().iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            b.spurious_probabilities()
+                .iter()
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>(),
         )
     };
-    let pool = |n: usize| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
+    let pool = |n: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+    };
     let one = pool(1).install(run);
     let two = pool(2).install(run);
     assert_eq!(one, two);
@@ -194,13 +266,18 @@ fn a_shared_mu_is_marginalised_over_its_grid() {
     // The weights of a shared-μ belief are (1/K) Σ_k Π_c L(c | q, μ_k), computed here from
     // the per-contact likelihoods of known-μ models.
     let mus = [0.2, 0.4, 0.6];
-    let fr = Friction::new(0.2, 0.6, ReportedPoint::Frictionless).unwrap().with_grid(3).unwrap();
+    let fr = Friction::new(0.2, 0.6, ReportedPoint::Frictionless)
+        .unwrap()
+        .with_grid(3)
+        .unwrap();
     assert_eq!(fr.shared_grid().unwrap(), mus.to_vec());
     let poses = cloud(300, 0.004, 0.04, 21);
     let shared = ContactModel::PAPER.with_friction(Some(fr));
     let mut b = ParticleBelief::new(&shape(), &poses, R, None, shared).unwrap();
-    let contacts: Vec<(Sweep, Contact)> =
-        [(0, 0.4, 0.7), (1, 0.5, -0.7), (2, 0.6, 0.7)].iter().map(|&(k, u, a)| sliding_contact(k, u, a, 0.4)).collect();
+    let contacts: Vec<(Sweep, Contact)> = [(0, 0.4, 0.7), (1, 0.5, -0.7), (2, 0.6, 0.7)]
+        .iter()
+        .map(|&(k, u, a)| sliding_contact(k, u, a, 0.4))
+        .collect();
     for (s, c) in &contacts {
         b.update(s, Some(c)).unwrap();
     }
@@ -208,7 +285,9 @@ fn a_shared_mu_is_marginalised_over_its_grid() {
     let per_mu: Vec<Vec<f64>> = mus
         .iter()
         .map(|&mu| {
-            let m = ContactModel::PAPER.with_friction(Some(Friction::known(mu, ReportedPoint::Frictionless).unwrap()));
+            let m = ContactModel::PAPER.with_friction(Some(
+                Friction::known(mu, ReportedPoint::Frictionless).unwrap(),
+            ));
             let mut bk = ParticleBelief::new(&shape(), &poses, R, None, m).unwrap();
             for (s, c) in &contacts {
                 bk.update(s, Some(c)).unwrap();
@@ -219,10 +298,16 @@ fn a_shared_mu_is_marginalised_over_its_grid() {
         .collect();
     assert_eq!(b.len(), poses.len());
     for i in 0..poses.len() {
-        let mx = per_mu.iter().map(|v| v[i]).fold(f64::NEG_INFINITY, f64::max);
+        let mx = per_mu
+            .iter()
+            .map(|v| v[i])
+            .fold(f64::NEG_INFINITY, f64::max);
         let want = mx + (per_mu.iter().map(|v| (v[i] - mx).exp()).sum::<f64>() / 3.0).ln();
         let got = b.log_likelihoods()[i];
-        assert!((got - want).abs() < 1e-9 * want.abs().max(1.0), "{i}: {got} vs {want}");
+        assert!(
+            (got - want).abs() < 1e-9 * want.abs().max(1.0),
+            "{i}: {got} vs {want}"
+        );
     }
     // The weights follow the marginal, and the per-contact interval model differs from it.
     let mut lw: Vec<f64> = b.log_likelihoods().to_vec();
@@ -233,7 +318,11 @@ fn a_shared_mu_is_marginalised_over_its_grid() {
     }
     // Resample-move keeps every particle's history likelihood consistent with the marginal.
     let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let cfg = ResampleConfig { move_steps: 3, max_std_noise_scale: Some(1.0), ..ResampleConfig::default() };
+    let cfg = ResampleConfig {
+        move_steps: 3,
+        max_std_noise_scale: Some(1.0),
+        ..ResampleConfig::default()
+    };
     b.resample_with(&cfg, &mut rng).unwrap();
     let mut check = ParticleBelief::new(&shape(), &b.poses(), R, None, shared).unwrap();
     for (s, c) in &contacts {
@@ -242,6 +331,12 @@ fn a_shared_mu_is_marginalised_over_its_grid() {
     for (a, c) in b.log_likelihoods().iter().zip(check.log_likelihoods()) {
         assert!((a - c).abs() < 1e-9 * a.abs().max(1.0), "{a} vs {c}");
     }
-    assert!(Friction::known(0.3, ReportedPoint::Line).unwrap().with_grid(1).is_err());
-    assert!(Friction::known(0.3, ReportedPoint::Line).unwrap().with_grid(65).is_err());
+    assert!(Friction::known(0.3, ReportedPoint::Line)
+        .unwrap()
+        .with_grid(1)
+        .is_err());
+    assert!(Friction::known(0.3, ReportedPoint::Line)
+        .unwrap()
+        .with_grid(65)
+        .is_err());
 }

@@ -174,7 +174,7 @@ pub struct PyParticleBelief {
 #[pymethods]
 impl PyParticleBelief {
     #[new]
-    #[pyo3(signature = (shape, poses, radius, weights=None, sigma_p=0.005, sigma_n=6.0_f64.to_radians(), no_contact_area=None, vertex_normals=false, stop_sigma=None, friction=None, friction_point="frictionless", spurious=0.0, spurious_area=1.0))]
+    #[pyo3(signature = (shape, poses, radius, weights=None, sigma_p=0.005, sigma_n=6.0_f64.to_radians(), no_contact_area=None, vertex_normals=false, stop_sigma=None, friction=None, friction_point="frictionless", spurious=0.0, spurious_area=1.0, friction_grid=0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         shape: &PyConvexPolygon,
@@ -190,6 +190,7 @@ impl PyParticleBelief {
         friction_point: &str,
         spurious: f64,
         spurious_area: f64,
+        friction_grid: usize,
     ) -> PyRes<Self> {
         let q = convert::poses(poses, "poses")?;
         let w = weights.map(|w| convert::vector(w, "weights")).transpose()?;
@@ -198,7 +199,14 @@ impl PyParticleBelief {
             .with_vertex_normals(vertex_normals)
             .with_stop_sigma(stop_sigma)
             .map_err(to_py)?;
-        let model = crate::models::robust_model(model, friction, friction_point, spurious, spurious_area)?;
+        let model = crate::models::robust_model_grid(
+            model,
+            friction,
+            friction_point,
+            friction_grid,
+            spurious,
+            spurious_area,
+        )?;
         let nc = match no_contact_area {
             None => NoContactModel::Linear,
             Some(area) => NoContactModel::Exponential { area },

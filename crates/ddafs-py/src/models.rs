@@ -152,6 +152,19 @@ pub fn robust_model(
     spurious: f64,
     spurious_area: f64,
 ) -> PyRes<ContactModel> {
+    robust_model_grid(model, friction, friction_point, 0, spurious, spurious_area)
+}
+
+/// As [`robust_model`], with one μ shared by every contact marginalised over
+/// `friction_grid` values across the prior (0: off).
+pub fn robust_model_grid(
+    model: ContactModel,
+    friction: Option<&Bound<'_, PyAny>>,
+    friction_point: &str,
+    friction_grid: usize,
+    spurious: f64,
+    spurious_area: f64,
+) -> PyRes<ContactModel> {
     use ddafs_core::models::{Friction, ReportedPoint};
     let point = match friction_point {
         "frictionless" => ReportedPoint::Frictionless,
@@ -175,7 +188,7 @@ pub fn robust_model(
                     "friction must be a coefficient μ or a (min, max) pair".to_string(),
                 ));
             };
-            Some(f.map_err(to_py)?)
+            Some(f.and_then(|f| f.with_grid(friction_grid)).map_err(to_py)?)
         }
     };
     model

@@ -139,7 +139,10 @@ pub(crate) fn prepare_mu_grid(history: &[Evidence], mus: &[Real]) -> Vec<Vec<Pre
     history
         .iter()
         .map(|e| match &e.prepared {
-            Some(pc) => mus.iter().map(|&mu| ContactModel::with_known_mu(pc, mu)).collect(),
+            Some(pc) => mus
+                .iter()
+                .map(|&mu| ContactModel::with_known_mu(pc, mu))
+                .collect(),
             None => Vec::new(),
         })
         .collect()
@@ -516,8 +519,14 @@ impl ParticleBelief {
         let shape = &self.shape;
         let nc = &self.no_contact;
         let e = &evidence;
-        let (xs, ys, yaws, cs, ss, lls) =
-            (&self.x, &self.y, &self.yaw, &self.cos, &self.sin, &self.log_lik);
+        let (xs, ys, yaws, cs, ss, lls) = (
+            &self.x,
+            &self.y,
+            &self.yaw,
+            &self.cos,
+            &self.sin,
+            &self.log_lik,
+        );
         let out: Vec<(Real, bool)> = (0..xs.len())
             .into_par_iter()
             .with_min_len(CHUNK / 4)
@@ -695,8 +704,9 @@ impl ParticleBelief {
                 let mut ll = vec![0.0; k];
                 for pcs in &prepared {
                     for (j, pc) in pcs.iter().enumerate() {
-                        ll[j] +=
-                            ContactModel::log_likelihood_prepared(shape, pc, xs[i], ys[i], yaws[i], cs[i], ss[i]);
+                        ll[j] += ContactModel::log_likelihood_prepared(
+                            shape, pc, xs[i], ys[i], yaws[i], cs[i], ss[i],
+                        );
                     }
                 }
                 let m = ll.iter().copied().fold(Real::NEG_INFINITY, Real::max);
@@ -713,7 +723,10 @@ impl ParticleBelief {
             }
         }
         let z: Real = post.iter().sum();
-        Ok(grid.into_iter().zip(post.into_iter().map(|v| v / z)).collect())
+        Ok(grid
+            .into_iter()
+            .zip(post.into_iter().map(|v| v / z))
+            .collect())
     }
 
     /// The posterior probability, under the current belief, that each contact in the
@@ -738,7 +751,8 @@ impl ParticleBelief {
                     .with_min_len(CHUNK)
                     .map(|i| {
                         let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
-                        let lc = ln_keep + ContactModel::contact_log_likelihood_prepared(shape, pc, q);
+                        let lc =
+                            ln_keep + ContactModel::contact_log_likelihood_prepared(shape, pc, q);
                         let p = 1.0 / (1.0 + (lc - ln_spur).exp());
                         w[i] * p
                     })

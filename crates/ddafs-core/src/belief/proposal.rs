@@ -153,8 +153,7 @@ impl ParticleBelief {
             // A vertex (when vertex normals are on and a normal was measured), or a face
             // and an offset along it, uniform on the perimeter.
             let use_uniform = uniform_mix > 0.0 && rng.random::<Real>() < uniform_mix;
-            let use_vertex =
-                !use_uniform && vertex_mix > 0.0 && rng.random::<Real>() < vertex_mix;
+            let use_vertex = !use_uniform && vertex_mix > 0.0 && rng.random::<Real>() < vertex_mix;
             let (cx, cy, yaw) = if use_uniform {
                 (
                     bounds.x_min() + rng.random::<Real>() * bounds.width(),

@@ -217,7 +217,9 @@ impl ParticleBelief {
             .map_init(AreaScratch::new, |scr, i| {
                 let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
                 match &grid {
-                    Some(g) => history_log_likelihood(history, &models, Some(g), &shape, &nc, q, scr),
+                    Some(g) => {
+                        history_log_likelihood(history, &models, Some(g), &shape, &nc, q, scr)
+                    }
                     None => history
                         .iter()
                         .zip(&models)

@@ -381,13 +381,20 @@ impl ContactModel {
     /// As [`prepare_at_stop`](Self::prepare_at_stop) for the contact that ended `sweep` (as
     /// travelled): the stop is its end, the tip radius its radius, and with friction on its
     /// direction gives the sliding direction on each face.
-    pub fn prepare_for_sweep(&self, contact: &Contact, sweep: &crate::geometry::Sweep) -> PreparedContact {
+    pub fn prepare_for_sweep(
+        &self,
+        contact: &Contact,
+        sweep: &crate::geometry::Sweep,
+    ) -> PreparedContact {
         let mut pc = self.prepare_at_stop(contact, sweep.end(), sweep.radius());
         if let Some(fr) = &mut pc.friction {
             if sweep.length() > 0.0 {
                 let d = sweep.direction();
                 fr.dir = Some((d.x, d.y));
-                if self.friction.is_some_and(|f| f.point == ReportedPoint::Frictionless) {
+                if self
+                    .friction
+                    .is_some_and(|f| f.point == ReportedPoint::Frictionless)
+                {
                     fr.shift_radius = sweep.radius();
                 }
             }
@@ -863,7 +870,12 @@ mod tests {
         (r, crate::geometry::Sweep::new(start, end, 0.0125).unwrap())
     }
 
-    fn eval_sweep(m: &ContactModel, r: &ConvexPolygon, c: &Contact, s: &crate::geometry::Sweep) -> f64 {
+    fn eval_sweep(
+        m: &ContactModel,
+        r: &ConvexPolygon,
+        c: &Contact,
+        s: &crate::geometry::Sweep,
+    ) -> f64 {
         let pc = m.prepare_for_sweep(c, s);
         ContactModel::log_likelihood_prepared(r, &pc, 0.0, 0.0, 0.0, 1.0, 0.0)
     }
@@ -886,7 +898,11 @@ mod tests {
         let sn = ContactModel::PAPER.sigma_n();
         assert!((paper - (peak - th * th / (2.0 * sn * sn))).abs() < 1e-9);
         // The other side (towards the slide) is 2 atan μ from the predicted tilt.
-        let wrong = Contact::new(Point2::new(0.1, 0.0), Some(Vector2::new(th.cos(), th.sin()))).unwrap();
+        let wrong = Contact::new(
+            Point2::new(0.1, 0.0),
+            Some(Vector2::new(th.cos(), th.sin())),
+        )
+        .unwrap();
         let v = eval_sweep(&line, &r, &wrong, &sw);
         assert!((v - (peak - (2.0 * th).powi(2) / (2.0 * sn * sn))).abs() < 1e-9);
         // Sliding the other way (−y) flips the side.
@@ -894,8 +910,9 @@ mod tests {
         assert!((eval_sweep(&line, &r, &wrong, &down) - peak).abs() < 1e-9);
         // The frictionless wrench model reports the sphere point opposite the force:
         // p + r [(1 − cos θ) n + sin θ t], t = +y.
-        let shifted = ContactModel::PAPER
-            .with_friction(Some(Friction::known(mu, ReportedPoint::Frictionless).unwrap()));
+        let shifted = ContactModel::PAPER.with_friction(Some(
+            Friction::known(mu, ReportedPoint::Frictionless).unwrap(),
+        ));
         let reported = Point2::new(0.1 + radius * (1.0 - th.cos()), radius * th.sin());
         let c2 = Contact::new(reported, Some(tilted)).unwrap();
         assert!((eval_sweep(&shifted, &r, &c2, &sw) - peak).abs() < 1e-9);
@@ -905,7 +922,8 @@ mod tests {
         assert!((v - (peak - off * off / (2.0 * 0.005f64.powi(2)))).abs() < 1e-9);
         // Without a sweep direction the tilt may go either way, and the point is not shifted.
         // normalised over the interval [−atan μ, atan μ].
-        let either = -0.5 * (2.0 * PI).ln() - 0.005f64.ln() - ((2.0 * PI).sqrt() * sn + 2.0 * th).ln();
+        let either =
+            -0.5 * (2.0 * PI).ln() - 0.005f64.ln() - ((2.0 * PI).sqrt() * sn + 2.0 * th).ln();
         let q0 = Pose2::new(0.0, 0.0, 0.0).unwrap();
         assert!((line.log_likelihood(&r, &q0, &wrong) - either).abs() < 1e-9);
         assert!((line.log_likelihood(&r, &q0, &c) - either).abs() < 1e-9);
@@ -946,33 +964,69 @@ mod tests {
         let flat = -0.5 * (2.0 * PI).ln() - 0.005f64.ln() - ((2.0 * PI).sqrt() * sn + width).ln();
         for mu in [0.2f64, 0.4, 0.6] {
             let th = mu.atan();
-            let c = Contact::new(Point2::new(0.1, 0.0), Some(Vector2::new(th.cos(), -th.sin()))).unwrap();
+            let c = Contact::new(
+                Point2::new(0.1, 0.0),
+                Some(Vector2::new(th.cos(), -th.sin())),
+            )
+            .unwrap();
             assert!((eval_sweep(&m2, &r, &c, &sw45) - flat).abs() < 1e-9, "{mu}");
         }
         // Beyond the interval: Gaussian in the distance to its nearer end.
         let th = 0.6f64.atan() + 0.05;
-        let c = Contact::new(Point2::new(0.1, 0.0), Some(Vector2::new(th.cos(), -th.sin()))).unwrap();
+        let c = Contact::new(
+            Point2::new(0.1, 0.0),
+            Some(Vector2::new(th.cos(), -th.sin())),
+        )
+        .unwrap();
         let v = eval_sweep(&m2, &r, &c, &sw45);
         assert!((v - (flat - 0.05f64.powi(2) / (2.0 * sn * sn))).abs() < 1e-9);
         // A known μ is the interval of zero width: the Gaussian normaliser of Eq. 15.
         assert!(Friction::new(0.6, 0.2, ReportedPoint::Line).is_err());
         assert!(Friction::known(-0.1, ReportedPoint::Line).is_err());
         assert!(Friction::known(f64::NAN, ReportedPoint::Line).is_err());
-        assert_eq!(Friction::new(0.2, 0.6, ReportedPoint::Line).unwrap().grid(3), vec![0.2, 0.4, 0.6]);
+        assert_eq!(
+            Friction::new(0.2, 0.6, ReportedPoint::Line)
+                .unwrap()
+                .grid(3),
+            vec![0.2, 0.4, 0.6]
+        );
     }
 
     #[test]
     fn friction_off_is_the_paper_model_bit_for_bit() {
         let r = ConvexPolygon::rectangle(0.2, 0.1).unwrap();
         let (_, sw) = friction_setup(Vector2::new(-1.0, 0.3), Point2::new(0.11, 0.01));
-        let base = ContactModel::PAPER.with_vertex_normals(true).with_stop_sigma(Some(0.002)).unwrap();
+        let base = ContactModel::PAPER
+            .with_vertex_normals(true)
+            .with_stop_sigma(Some(0.002))
+            .unwrap();
         let same = base.with_friction(None).with_spurious(0.0, 0.4).unwrap();
         assert_eq!(same, base);
         for (k, yaw) in [0.0f64, 0.3, 2.0, 4.0].iter().enumerate() {
-            let c = Contact::new(Point2::new(0.1 + 0.01 * k as f64, -0.02), Some(Vector2::new(1.0, 0.2 * k as f64))).unwrap();
+            let c = Contact::new(
+                Point2::new(0.1 + 0.01 * k as f64, -0.02),
+                Some(Vector2::new(1.0, 0.2 * k as f64)),
+            )
+            .unwrap();
             let (s, co) = yaw.sin_cos();
-            let a = ContactModel::log_likelihood_prepared(&r, &base.prepare_for_sweep(&c, &sw), 0.01, 0.0, *yaw, co, s);
-            let b = ContactModel::log_likelihood_prepared(&r, &base.prepare_at_stop(&c, sw.end(), sw.radius()), 0.01, 0.0, *yaw, co, s);
+            let a = ContactModel::log_likelihood_prepared(
+                &r,
+                &base.prepare_for_sweep(&c, &sw),
+                0.01,
+                0.0,
+                *yaw,
+                co,
+                s,
+            );
+            let b = ContactModel::log_likelihood_prepared(
+                &r,
+                &base.prepare_at_stop(&c, sw.end(), sw.radius()),
+                0.01,
+                0.0,
+                *yaw,
+                co,
+                s,
+            );
             assert_eq!(a.to_bits(), b.to_bits());
         }
     }
@@ -1006,7 +1060,10 @@ mod tests {
         // ε → 0: the pure model bit for bit at ε = 0, and continuously below.
         let zero = pure.with_spurious(0.0, area).unwrap();
         assert_eq!(zero.spurious(), None);
-        assert_eq!(zero.log_likelihood(&r, &q, &c).to_bits(), pure.log_likelihood(&r, &q, &c).to_bits());
+        assert_eq!(
+            zero.log_likelihood(&r, &q, &c).to_bits(),
+            pure.log_likelihood(&r, &q, &c).to_bits()
+        );
         let tiny = pure.with_spurious(1e-12, area).unwrap();
         assert!((tiny.log_likelihood(&r, &q, &c) - pure.log_likelihood(&r, &q, &c)).abs() < 1e-11);
         // Validation.

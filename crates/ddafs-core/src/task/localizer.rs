@@ -587,7 +587,11 @@ impl Localizer {
             .contact_model
             .with_vertex_normals(vertex_normals)
             .with_stop_sigma(stop_sigma)?
-            .with_friction(friction.map(|f| f.build("estimator.friction")).transpose()?)
+            .with_friction(
+                friction
+                    .map(|f| f.build("estimator.friction"))
+                    .transpose()?,
+            )
             .with_spurious(spurious_contact, self.region.width() * self.region.height())?;
         let nc = match no_contact {
             NoContactSpec::Linear => NoContactModel::Linear,
