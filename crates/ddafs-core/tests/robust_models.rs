@@ -340,3 +340,71 @@ fn a_shared_mu_is_marginalised_over_its_grid() {
         .with_grid(65)
         .is_err());
 }
+
+#[test]
+fn task_fields_parse_validate_and_reach_the_model() {
+    use ddafs_core::task::{EstimatorSpec, FrictionSpec};
+    use ddafs_core::TaskSpec;
+    let text = include_str!("../../../examples/tasks/rectangle-arm.toml");
+    let t = TaskSpec::from_toml_str(text).unwrap();
+    let EstimatorSpec::Particles {
+        friction,
+        spurious_contact,
+        ..
+    } = &t.subtasks[1].estimator
+    else {
+        panic!("S2 has particles");
+    };
+    assert_eq!(*spurious_contact, 0.05);
+    let f = friction.unwrap().build("f").unwrap();
+    assert_eq!(
+        (f.mu_min, f.mu_max, f.point, f.grid, f.stick),
+        (0.05, 0.6, ReportedPoint::Frictionless, 7, false)
+    );
+    assert_eq!(TaskSpec::from_toml_str(&t.to_toml_string()).unwrap(), t);
+    // The paper's task has neither, and paper mode turns them off.
+    let base = TaskSpec::paper_rectangle(1000, false).unwrap();
+    assert!(
+        matches!(&base.subtasks[1].estimator, EstimatorSpec::Particles { friction: None, spurious_contact, .. } if *spurious_contact == 0.0)
+    );
+    let mut p = t.clone();
+    p.set_particles(1000, true).unwrap();
+    assert!(
+        matches!(&p.subtasks[1].estimator, EstimatorSpec::Particles { friction: None, spurious_contact, .. } if *spurious_contact == 0.0)
+    );
+    // Bad values name the field.
+    let old = "spurious_contact = 0.05";
+    for (bad, needle) in [
+        (
+            "spurious_contact = 1.0",
+            "subtasks[1].estimator.spurious_contact: must be within [0, 1), got 1",
+        ),
+        (
+            "spurious_contact = -0.1",
+            "subtasks[1].estimator.spurious_contact",
+        ),
+    ] {
+        let e = TaskSpec::from_toml_str(&text.replace(old, bad))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(needle), "{e}");
+    }
+    let fr = "friction = { min = 0.05, max = 0.6, point = \"frictionless\", grid = 7 }";
+    assert!(text.contains(fr));
+    for (bad, needle) in [
+        (
+            "friction = { mu = 0.5, min = 0.1 }",
+            "subtasks[1].estimator.friction: give either mu, or both min and max",
+        ),
+        ("friction = { min = 0.6, max = 0.1 }", "friction.min"),
+        ("friction = { mu = 0.3, grid = 1 }", "friction.grid"),
+        ("friction = { mu = -0.3 }", "friction.min"),
+        ("friction = { mu = 0.3, slip = 1 }", "unknown field"),
+    ] {
+        let e = TaskSpec::from_toml_str(&text.replace(fr, bad))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(needle), "{bad}: {e}");
+    }
+    assert!(FrictionSpec::default().build("x").is_err());
+}
