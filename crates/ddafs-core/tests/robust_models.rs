@@ -355,7 +355,7 @@ fn task_fields_parse_validate_and_reach_the_model() {
     else {
         panic!("S2 has particles");
     };
-    assert_eq!(*spurious_contact, 0.05);
+    assert_eq!(*spurious_contact, 0.01);
     let f = friction.unwrap().build("f").unwrap();
     assert_eq!(
         (f.mu_min, f.mu_max, f.point, f.grid, f.stick),
@@ -373,7 +373,7 @@ fn task_fields_parse_validate_and_reach_the_model() {
         matches!(&p.subtasks[1].estimator, EstimatorSpec::Particles { friction: None, spurious_contact, .. } if *spurious_contact == 0.0)
     );
     // Bad values name the field.
-    let old = "spurious_contact = 0.05";
+    let old = "spurious_contact = 0.01";
     for (bad, needle) in [
         (
             "spurious_contact = 1.0",
