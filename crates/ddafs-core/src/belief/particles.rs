@@ -32,6 +32,8 @@ pub struct Evidence {
     /// The tip was blocked at the start: the disc `sweep` touches the object.
     pub blocked: bool,
     prepared: Option<PreparedContact>,
+    /// ε of the spurious-contact mixture, for a blocked start.
+    spurious: Option<Real>,
 }
 
 impl Evidence {
@@ -48,13 +50,20 @@ impl Evidence {
             contact,
             a_max,
             blocked,
-            prepared: contact.map(|c| model.prepare_at_stop(&c, sweep.end(), sweep.radius())),
+            prepared: contact.map(|c| model.prepare_for_sweep(&c, &sweep)),
+            spurious: model.spurious().map(|sp| sp.epsilon),
         }
+    }
+
+    /// The contact prepared for evaluation, if any.
+    pub fn prepared_contact(&self) -> Option<&PreparedContact> {
+        self.prepared.as_ref()
     }
 
     /// `ln P(m | q)` of this evidence (Eq. 11–13 and 15) for the pose `(x, y, yaw)` with
     /// `cos(yaw)` and `sin(yaw)`. A blocked start counts as a contact of the disc at the
-    /// start (Eq. 12, `P(C | A_int)`), with no point or normal.
+    /// start (Eq. 12, `P(C | A_int)`), with no point or normal; with the spurious mixture,
+    /// `(1 − ε) P(C | A_int) + ε` (a spurious force fired at the start).
     #[inline]
     pub fn log_likelihood(
         &self,
@@ -80,11 +89,16 @@ impl Evidence {
         scr: &mut AreaScratch,
     ) -> Real {
         if self.blocked {
-            if !m.in_reach(x, y) {
-                return Real::NEG_INFINITY;
-            }
-            let a = m.area(x, y, c, s, scr);
-            return nc.contact_log_likelihood(a, self.a_max);
+            let l = if m.in_reach(x, y) {
+                let a = m.area(x, y, c, s, scr);
+                nc.contact_log_likelihood(a, self.a_max)
+            } else {
+                Real::NEG_INFINITY
+            };
+            return match self.spurious {
+                None => l,
+                Some(eps) => crate::models::contact::log_add_exp((-eps).ln_1p() + l, eps.ln()),
+            };
         }
         let mut v = 0.0;
         if m.in_reach(x, y) {
@@ -95,6 +109,90 @@ impl Evidence {
         }
         v
     }
+
+    /// The part of [`log_likelihood_in`](Self::log_likelihood_in) that is not the contact
+    /// term: the travelled sweep's no-contact term, or a blocked start's.
+    #[inline]
+    fn non_contact_log_likelihood_in(
+        &self,
+        m: &SweptAreaModel<'_>,
+        shape: &ConvexPolygon,
+        nc: &NoContactModel,
+        q: (Real, Real, Real, Real, Real),
+        scr: &mut AreaScratch,
+    ) -> Real {
+        if self.blocked {
+            return self.log_likelihood_in(m, shape, nc, q, scr);
+        }
+        let (x, y, _, c, s) = q;
+        if m.in_reach(x, y) {
+            m.no_contact_log_likelihood_in_reach(nc, x, y, c, s, scr)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Per piece of evidence, its contact prepared at each μ_k of a shared-μ grid (empty
+/// without a contact).
+pub(crate) fn prepare_mu_grid(history: &[Evidence], mus: &[Real]) -> Vec<Vec<PreparedContact>> {
+    history
+        .iter()
+        .map(|e| match &e.prepared {
+            Some(pc) => mus
+                .iter()
+                .map(|&mu| ContactModel::with_known_mu(pc, mu))
+                .collect(),
+            None => Vec::new(),
+        })
+        .collect()
+}
+
+/// `ln L(history | q)`: the sum of every piece of evidence's log-likelihood or, with a
+/// shared-μ grid (`grid`, from [`prepare_mu_grid`]), the no-contact terms plus
+/// `ln((1/K) Σ_k Π_c L(c | q, μ_k))` over the contacts. `−∞` as soon as a term is.
+pub(crate) fn history_log_likelihood(
+    history: &[Evidence],
+    models: &[SweptAreaModel<'_>],
+    grid: Option<&[Vec<PreparedContact>]>,
+    shape: &ConvexPolygon,
+    nc: &NoContactModel,
+    q: (Real, Real, Real, Real, Real),
+    scr: &mut AreaScratch,
+) -> Real {
+    let Some(grid) = grid else {
+        let mut ll = 0.0;
+        for (e, m) in history.iter().zip(models) {
+            ll += e.log_likelihood_in(m, shape, nc, q, scr);
+            if ll == Real::NEG_INFINITY {
+                return ll;
+            }
+        }
+        return ll;
+    };
+    let k = grid.iter().map(Vec::len).max().unwrap_or(0);
+    let mut acc = [0.0; crate::models::contact::MAX_MU_GRID];
+    let acc = &mut acc[..k];
+    let mut base = 0.0;
+    let (x, y, yaw, c, s) = q;
+    for ((e, m), pcs) in history.iter().zip(models).zip(grid) {
+        base += e.non_contact_log_likelihood_in(m, shape, nc, q, scr);
+        if base == Real::NEG_INFINITY {
+            return base;
+        }
+        for (a, pc) in acc.iter_mut().zip(pcs) {
+            *a += ContactModel::log_likelihood_prepared(shape, pc, x, y, yaw, c, s);
+        }
+    }
+    if k == 0 {
+        return base;
+    }
+    let mx = acc.iter().copied().fold(Real::NEG_INFINITY, Real::max);
+    if !mx.is_finite() {
+        return Real::NEG_INFINITY;
+    }
+    let sum: Real = acc.iter().map(|a| (a - mx).exp()).sum();
+    base + mx + (sum / k as Real).ln()
 }
 
 /// What an update did.
@@ -396,11 +494,81 @@ impl ParticleBelief {
         self.incorporate(evidence, "a blocked-start particle update")
     }
 
+    /// The μ values of the model's shared-μ grid, if on.
+    pub(crate) fn mu_grid(&self) -> Option<Vec<Real>> {
+        self.contact_model.friction().and_then(|f| f.shared_grid())
+    }
+
+    /// With a shared-μ grid, a contact's likelihood is not a factor of its own: every
+    /// particle's history likelihood is recomputed with the new evidence, and the weight
+    /// changes by its ratio to the old one.
+    fn incorporate_shared_mu(
+        &mut self,
+        evidence: Evidence,
+        mus: &[Real],
+        operation: &'static str,
+    ) -> Result<UpdateSummary> {
+        let model = SweptAreaModel::with_a_max(&self.shape, &evidence.sweep, evidence.a_max);
+        let mut history = self.history.clone();
+        history.push(evidence);
+        let models: Vec<SweptAreaModel<'_>> = history
+            .iter()
+            .map(|e| SweptAreaModel::with_a_max(&self.shape, &e.sweep, e.a_max))
+            .collect();
+        let grid = prepare_mu_grid(&history, mus);
+        let shape = &self.shape;
+        let nc = &self.no_contact;
+        let e = &evidence;
+        let (xs, ys, yaws, cs, ss, lls) = (
+            &self.x,
+            &self.y,
+            &self.yaw,
+            &self.cos,
+            &self.sin,
+            &self.log_lik,
+        );
+        let out: Vec<(Real, bool)> = (0..xs.len())
+            .into_par_iter()
+            .with_min_len(CHUNK / 4)
+            .map_init(AreaScratch::new, |scr, i| {
+                let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
+                let in_reach = model.in_reach(xs[i], ys[i]);
+                if !(in_reach || e.prepared.is_some() || e.blocked) {
+                    return (lls[i], false);
+                }
+                let ll = history_log_likelihood(&history, &models, Some(&grid), shape, nc, q, scr);
+                (ll, in_reach)
+            })
+            .collect();
+        let new_w: Vec<Real> = out
+            .iter()
+            .zip(self.log_w.iter().zip(lls))
+            .map(|((ll, _), (w, old))| if *ll == *old { *w } else { w + (ll - old) })
+            .collect();
+        let m = max_value(&new_w);
+        if !m.is_finite() {
+            return Err(DdafsError::WeightsVanished { operation });
+        }
+        let in_reach = out.iter().filter(|o| o.1).count();
+        self.log_w = new_w.into_iter().map(|v| v - m).collect();
+        self.log_lik = out.into_iter().map(|o| o.0).collect();
+        self.history = history;
+        let pruned = self.prune();
+        Ok(UpdateSummary {
+            in_reach,
+            pruned,
+            remaining: self.len(),
+        })
+    }
+
     fn incorporate(
         &mut self,
         evidence: Evidence,
         operation: &'static str,
     ) -> Result<UpdateSummary> {
+        if let Some(mus) = self.mu_grid() {
+            return self.incorporate_shared_mu(evidence, &mus, operation);
+        }
         let n = self.len();
         let model = SweptAreaModel::with_a_max(&self.shape, &evidence.sweep, evidence.a_max);
         let mut out = std::mem::take(&mut self.scratch);
@@ -495,6 +663,105 @@ impl ParticleBelief {
         &self.log_lik
     }
 
+    /// The posterior over μ on a grid of `n` values across the friction prior
+    /// ([`Friction::grid`](crate::models::contact::Friction::grid)), given the contacts in
+    /// the history and the current belief: `P(μ_k | D) = Σ_i w_i P(μ_k | D, q_i)` with
+    /// `P(μ_k | D, q_i) ∝ Π_c L(c | q_i, μ_k)` (μ shared by every contact, uniform prior on
+    /// the grid). Returns `(μ_k, P(μ_k | D))` pairs summing to 1; without contacts, the
+    /// prior. Errors: friction off in the contact model, or `n = 0`.
+    pub fn friction_posterior(&self, n: usize) -> Result<Vec<(Real, Real)>> {
+        let Some(fr) = self.contact_model.friction() else {
+            return Err(DdafsError::InvalidArgument {
+                name: "friction",
+                reason: "the contact model has no friction: nothing to estimate".into(),
+            });
+        };
+        if n == 0 {
+            return Err(DdafsError::InvalidArgument {
+                name: "n",
+                reason: "the grid over μ needs at least one value".into(),
+            });
+        }
+        let grid = fr.grid(n);
+        let k = grid.len();
+        let prepared: Vec<Vec<PreparedContact>> = self
+            .history
+            .iter()
+            .filter_map(|e| e.prepared.as_ref())
+            .map(|pc| {
+                grid.iter()
+                    .map(|&mu| ContactModel::with_known_mu(pc, mu))
+                    .collect()
+            })
+            .collect();
+        let w = self.weights();
+        let shape = &self.shape;
+        let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
+        let per: Vec<Vec<Real>> = (0..xs.len())
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .map(|i| {
+                let mut ll = vec![0.0; k];
+                for pcs in &prepared {
+                    for (j, pc) in pcs.iter().enumerate() {
+                        ll[j] += ContactModel::log_likelihood_prepared(
+                            shape, pc, xs[i], ys[i], yaws[i], cs[i], ss[i],
+                        );
+                    }
+                }
+                let m = ll.iter().copied().fold(Real::NEG_INFINITY, Real::max);
+                let p: Vec<Real> = ll.iter().map(|v| (v - m).exp()).collect();
+                let z: Real = p.iter().sum();
+                p.into_iter().map(|v| w[i] * v / z).collect()
+            })
+            .collect();
+        // Summed in particle order: the same on any number of threads.
+        let mut post = vec![0.0; k];
+        for p in &per {
+            for (a, b) in post.iter_mut().zip(p) {
+                *a += b;
+            }
+        }
+        let z: Real = post.iter().sum();
+        Ok(grid
+            .into_iter()
+            .zip(post.into_iter().map(|v| v / z))
+            .collect())
+    }
+
+    /// The posterior probability, under the current belief, that each contact in the
+    /// history was spurious (`ε L_spurious / ((1 − ε) L_contact + ε L_spurious)`, averaged
+    /// over the particles by weight), in history order; evidence without a contact gives
+    /// 0. All zeros when the spurious mixture is off.
+    pub fn spurious_probabilities(&self) -> Vec<Real> {
+        let w = self.weights();
+        let shape = &self.shape;
+        let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
+        self.history
+            .iter()
+            .map(|e| {
+                let Some(pc) = e.prepared.as_ref() else {
+                    return 0.0;
+                };
+                let Some((ln_keep, ln_spur)) = ContactModel::spurious_terms(pc) else {
+                    return 0.0;
+                };
+                let v: Vec<Real> = (0..xs.len())
+                    .into_par_iter()
+                    .with_min_len(CHUNK)
+                    .map(|i| {
+                        let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
+                        let lc =
+                            ln_keep + ContactModel::contact_log_likelihood_prepared(shape, pc, q);
+                        let p = 1.0 / (1.0 + (lc - ln_spur).exp());
+                        w[i] * p
+                    })
+                    .collect();
+                deterministic_sum(&v)
+            })
+            .collect()
+    }
+
     /// Records evidence that the particles already reflect (for example S1's sweeps, which
     /// shaped the grid they were drawn from) without reweighting them, so that
     /// resample-move steps ([`ResampleConfig::move_steps`](crate::belief::ResampleConfig))
@@ -503,6 +770,11 @@ impl ParticleBelief {
         self.check_radius(sweep)?;
         let a_max = self.a_max(sweep);
         let e = Evidence::new(*sweep, contact.copied(), a_max, false, &self.contact_model);
+        if let Some(mus) = self.mu_grid() {
+            self.history.push(e);
+            self.refresh_history_log_likelihoods(&mus);
+            return Ok(());
+        }
         let shape = &self.shape;
         let nc = &self.no_contact;
 
@@ -517,6 +789,27 @@ impl ParticleBelief {
         self.log_lik.iter_mut().zip(&add).for_each(|(a, b)| *a += b);
         self.history.push(e);
         Ok(())
+    }
+
+    /// Recomputes every particle's history log-likelihood with a shared-μ grid.
+    fn refresh_history_log_likelihoods(&mut self, mus: &[Real]) {
+        let models: Vec<SweptAreaModel<'_>> = self
+            .history
+            .iter()
+            .map(|e| SweptAreaModel::with_a_max(&self.shape, &e.sweep, e.a_max))
+            .collect();
+        let grid = prepare_mu_grid(&self.history, mus);
+        let (shape, nc, history) = (&self.shape, &self.no_contact, &self.history);
+        let (xs, ys, yaws, cs, ss) = (&self.x, &self.y, &self.yaw, &self.cos, &self.sin);
+        let ll: Vec<Real> = (0..xs.len())
+            .into_par_iter()
+            .with_min_len(CHUNK / 4)
+            .map_init(AreaScratch::new, |scr, i| {
+                let q = (xs[i], ys[i], yaws[i], cs[i], ss[i]);
+                history_log_likelihood(history, &models, Some(&grid), shape, nc, q, scr)
+            })
+            .collect();
+        self.log_lik = ll;
     }
 
     /// Removes particles whose probability is zero in double precision; returns how many.

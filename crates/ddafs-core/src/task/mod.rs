@@ -10,6 +10,7 @@ pub use consistency::{CollapsePolicy, Consistency, ConsistencySpec, ObservationF
 pub use localizer::{EventKind, FinishReason};
 
 pub use localizer::{Estimate, Event, Localizer, SubtaskState};
+pub use spec::FrictionSpec;
 pub use spec::{
     DepthModelSpec, Dof, EstimatorSpec, GeometricModel, Handoff, HandoffPrior, Length, MotionSpec,
     NoContactSpec, PolicySpec, RelativeLength, ResamplingSpec, StopRule, SubtaskSpec, TaskSpec,
