@@ -83,6 +83,7 @@ pub const SECTIONS: &[&str] = &[
     "robot",
     "robot-random",
     "heldout",
+    "faults",
     "speed",
 ];
 
@@ -283,6 +284,7 @@ struct RobotConfig {
     sensor: Option<&'static str>,
     arm: &'static [&'static str],
     mode: &'static str,
+    faults: &'static [&'static str],
 }
 
 const ROBOT_CONFIGS: &[RobotConfig] = &[
@@ -291,30 +293,42 @@ const ROBOT_CONFIGS: &[RobotConfig] = &[
         sensor: None,
         arm: &[],
         mode: "ddafs",
+        faults: &[],
     },
     RobotConfig {
         label: "arm at its defaults, the paper's filter",
         sensor: None,
         arm: &[],
         mode: "paper",
+        faults: &[],
     },
     RobotConfig {
         label: "arm, friction μ = 0.5",
         sensor: None,
         arm: &["friction=0.5"],
         mode: "ddafs",
+        faults: &[],
     },
     RobotConfig {
         label: "arm, kinematic error 3 mm",
         sensor: None,
         arm: &["kinematic_sigma=0.003"],
         mode: "ddafs",
+        faults: &[],
+    },
+    RobotConfig {
+        label: "arm, harsh faults",
+        sensor: None,
+        arm: &[],
+        mode: "ddafs",
+        faults: &["harsh"],
     },
     RobotConfig {
         label: "ideal sensor (noisy stop)",
         sensor: Some("ideal"),
         arm: &[],
         mode: "ddafs",
+        faults: &[],
     },
 ];
 
@@ -347,6 +361,7 @@ fn robot_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
                 req.policy = Some(policy.into());
                 req.sensor = cfg.sensor.map(|s| s.to_string());
                 req.arm = cfg.arm.iter().map(|s| s.to_string()).collect();
+                req.faults = cfg.faults.iter().map(|s| s.to_string()).collect();
                 req.mode = Some(cfg.mode.into());
                 let o = run(&req, progress)?;
                 let t = trials(&o)?;
@@ -389,7 +404,7 @@ fn robot_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
     Ok(Section {
         id: "robot".into(),
         title: "The paper's robot trials over ten seeds".into(),
-        intro: "`paper-robot`: 0.5 × 0.8 m table, uncertainty 0.5 m × 0.8 m × 180°, the 0.18 × 0.10 × 0.10 m box, 16 000 particles, 9 poses (3 positions × 3 yaws drawn from the seed) × 3 runs = 27 episodes per seed; success within 5 mm and 5°. The arm: 1 kHz guarded motion, 50 N stop, wrist FT noise 1 N / 0.02 N·m, bias, μ = 0.1, kinematic error 1 mm per axis, unless the row says otherwise. The paper's Staubli RX90 got 23/27 (open-loop) and 25/27 (info-driven) in its single run.".into(),
+        intro: "`paper-robot`: 0.5 × 0.8 m table, uncertainty 0.5 m × 0.8 m × 180°, the 0.18 × 0.10 × 0.10 m box, 16 000 particles, 9 poses (3 positions × 3 yaws drawn from the seed) × 3 runs = 27 episodes per seed; success within 5 mm and 5°. The arm: 1 kHz guarded motion, 50 N stop, wrist FT noise 1 N / 0.02 N·m, bias, μ = 0.1, kinematic error 1 mm per axis, the line-of-action contact estimate, unless the row says otherwise; its cells run the arm task (`examples/tasks/rectangle-arm.toml`: stop_sigma 4 mm, spurious_contact 0.01), the ideal sensor's the paper task. The paper's Staubli RX90 got 23/27 (open-loop) and 25/27 (info-driven) in its single run.".into(),
         commands,
         table,
         figures,
@@ -406,7 +421,7 @@ fn trial_rows_section(
     requests: Vec<CampaignRequest>,
     progress: &(dyn Fn() + Sync),
 ) -> Result<Section> {
-    let mut header: Vec<String> = ["object", "sensor", "mode", "S2 policy"]
+    let mut header: Vec<String> = ["object", "sensor", "faults", "mode", "S2 policy"]
         .iter()
         .map(|h| h.to_string())
         .collect();
@@ -420,23 +435,36 @@ fn trial_rows_section(
     for req in requests {
         let o = run(&req, progress)?;
         let t = trials(&o)?;
+        let faults = if req.faults.is_empty() {
+            "none".to_string()
+        } else {
+            req.faults.join(" ")
+        };
         for c in &t.cells {
+            let f = if c.sensor == "arm" {
+                faults.as_str()
+            } else {
+                "none"
+            };
             let mut row = vec![
                 c.label.clone(),
                 c.sensor.clone(),
+                f.to_string(),
                 c.summary.mode.clone(),
                 c.summary.policy.clone(),
             ];
             row.extend(accuracy_cells(&c.summary));
             table.rows.push(row);
-            record_cell(
-                &mut figures,
-                &format!(
-                    "{}.{}.{}.{}",
-                    c.label, c.sensor, c.summary.mode, c.summary.policy
-                ),
-                &c.summary,
+            let key = format!(
+                "{}.{}.{}.{}",
+                c.label, c.sensor, c.summary.mode, c.summary.policy
             );
+            let key = if f == "none" {
+                key
+            } else {
+                format!("{key}.faults {f}")
+            };
+            record_cell(&mut figures, &key, &c.summary);
         }
         commands.push(req.command_line());
     }
@@ -444,6 +472,115 @@ fn trial_rows_section(
         id: id.into(),
         title: title.into(),
         intro: intro.into(),
+        commands,
+        table,
+        figures,
+        elapsed_s: 0.0,
+        machine: String::new(),
+        commit: String::new(),
+    })
+}
+
+/// Each fault of the arm alone at its `harsh` level, then the whole profile.
+const FAULT_ROWS: &[(&str, &[&str])] = &[
+    ("none", &[]),
+    ("spikes", &["spike_rate=0.01"]),
+    ("dropped samples", &["drop_probability=0.01"]),
+    ("stale samples", &["stale_probability=0.01"]),
+    (
+        "bias drift",
+        &[
+            "force_drift=0.02",
+            "torque_drift=0.0004",
+            "force_walk=0.05",
+            "torque_walk=0.001",
+        ],
+    ),
+    ("saturation", &["force_range=130", "torque_range=10"]),
+    ("noise bursts", &["burst_rate=0.05"]),
+    (
+        "late stop",
+        &["late_stop_samples=10", "late_stop_probability=0.3"],
+    ),
+    ("kinematic error 3 mm", &["kinematic_sigma=0.003"]),
+    ("harsh (all of them)", &["harsh"]),
+];
+
+/// Seeds of the faults table (`paper-robot` on each: 81 episodes per cell).
+const FAULT_SEEDS: std::ops::RangeInclusive<u64> = 1..=3;
+
+fn faults_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
+    let paper_task = ddafs_core::TaskSpec::from_toml_str(ddafs_core::task::PAPER_RECTANGLE_TOML)?;
+    let mut table = Table {
+        header: [
+            "fault (harsh level)",
+            "robust (arm task), successes of 27 per seed",
+            "total",
+            "converged wrong",
+            "without (paper task), successes of 27 per seed",
+            "total",
+            "converged wrong",
+        ]
+        .iter()
+        .map(|h| h.to_string())
+        .collect(),
+        rows: Vec::new(),
+    };
+    let mut figures = BTreeMap::new();
+    let mut commands = Vec::new();
+    for (label, faults) in FAULT_ROWS {
+        let mut row = vec![(*label).to_string()];
+        for robust in [true, false] {
+            let mut per_seed = Vec::new();
+            let mut wrong = 0;
+            let mut template = String::new();
+            for seed in FAULT_SEEDS {
+                let mut req = CampaignRequest::new("paper-robot");
+                req.seed = seed;
+                req.mode = Some("ddafs".into());
+                req.faults = faults.iter().map(|s| s.to_string()).collect();
+                if !robust {
+                    req.task = Some(("examples/tasks/rectangle.toml".into(), paper_task.clone()));
+                }
+                let o = run(&req, progress)?;
+                let t = trials(&o)?;
+                let c = t
+                    .cells
+                    .first()
+                    .ok_or_else(|| err("paper-robot ran no cell".into()))?;
+                per_seed.push(c.summary.successes);
+                wrong += c.summary.converged_wrong;
+                figures.insert(
+                    format!(
+                        "{label}.{}.seed{seed}.successes",
+                        if robust { "robust" } else { "paper-task" }
+                    ),
+                    c.summary.successes as f64,
+                );
+                if template.is_empty() {
+                    let mut r = req.clone();
+                    r.seed = 0;
+                    template = r.command_line().replace(" --seed 0", " --seed S");
+                }
+            }
+            let total: usize = per_seed.iter().sum();
+            row.push(
+                per_seed
+                    .iter()
+                    .map(|v| v.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            );
+            row.push(format!("{total}/{}", 27 * per_seed.len()));
+            row.push(wrong.to_string());
+            commands.push(format!("{template}   (S = 1 … 3)"));
+        }
+        table.rows.push(row);
+    }
+    Ok(Section {
+        id: "faults".into(),
+        title: "Force-torque faults, each alone and together, with the robust task and without".into(),
+        intro: "`paper-robot` (27 episodes per seed, seeds 1–3, open-loop S2, ddafs mode) with each simulated fault of the arm alone at its `harsh` level (docs/faults.md), then the whole `harsh` profile; 'robust' is the arm task (`examples/tasks/rectangle-arm.toml`: stop_sigma 4 mm, the spurious-contact mixture ε = 0.01), 'without' the paper task (`--task examples/tasks/rectangle.toml`). 'Converged wrong' counts episodes that ended converged, with the consistency diagnostic silent, and the truth outside the estimate's 3σ ellipsoid.".into(),
         commands,
         table,
         figures,
@@ -671,20 +808,24 @@ pub fn run_section(id: &str, progress: &(dyn Fn() + Sync)) -> Result<Section> {
             progress,
         )?,
         "robot" => robot_section(progress)?,
+        "faults" => faults_section(progress)?,
         "robot-random" => {
-            let reqs = ["open-loop", "info"]
-                .iter()
-                .map(|p| {
+            let mut reqs = Vec::new();
+            for faults in [false, true] {
+                for p in ["open-loop", "info"] {
                     let mut r = CampaignRequest::new("paper-robot-random");
                     r.episodes = 200;
-                    r.policy = Some((*p).into());
-                    r
-                })
-                .collect();
+                    r.policy = Some(p.into());
+                    if faults {
+                        r.faults = vec!["harsh".into()];
+                    }
+                    reqs.push(r);
+                }
+            }
             trial_rows_section(
                 id,
                 "The robot box at 200 random poses",
-                "`paper-robot-random`: the paper-robot box and table at 200 random poses, the arm at its defaults, 16 000 particles, ddafs mode.",
+                "`paper-robot-random`: the paper-robot box and table at 200 random poses, the arm at its defaults (then with the `harsh` faults: the rows are in the order of the commands), the arm task, 16 000 particles, ddafs mode.",
                 reqs,
                 progress,
             )?
@@ -863,6 +1004,8 @@ pub fn headline(sections: &BTreeMap<String, Section>) -> String {
             ("arm, friction μ = 0.5", "open-loop", "—"),
             ("arm, friction μ = 0.5", "info", "—"),
             ("arm, kinematic error 3 mm", "open-loop", "—"),
+            ("arm, harsh faults", "open-loop", "—"),
+            ("arm, harsh faults", "info", "—"),
         ] {
             let range = |mode: &str| {
                 let v: Vec<f64> = ROBOT_SEEDS
@@ -908,10 +1051,22 @@ pub fn headline(sections: &BTreeMap<String, Section>) -> String {
         }
     }
     if let Some(s) = sections.get("robot-random") {
-        for policy in ["open-loop", "info"] {
-            let k = format!("box 0.18x0.10x0.10.arm.ddafs.{policy}");
+        for (policy, faults) in [
+            ("open-loop", ""),
+            ("info", ""),
+            ("open-loop", ".faults harsh"),
+            ("info", ".faults harsh"),
+        ] {
+            let k = format!("box 0.18x0.10x0.10.arm.ddafs.{policy}{faults}");
             t.rows.push(vec![
-                format!("[robot box, 200 random poses, arm, {policy}](robot-random.md)"),
+                format!(
+                    "[robot box, 200 random poses, arm{}, {policy}](robot-random.md)",
+                    if faults.is_empty() {
+                        ""
+                    } else {
+                        " with the harsh faults"
+                    }
+                ),
                 pct(
                     s.figures.get(&format!("{k}.successes")).copied(),
                     s.figures.get(&format!("{k}.episodes")).copied(),

@@ -101,18 +101,33 @@ fn sensor_name(k: &SensorKind) -> &'static str {
     k.name()
 }
 
-/// The task of the `paper-fig8` cell with 16 000 particles in `mode`, for `policy`: the
-/// robot trials run the same task as the simulation study, so that every policy the
-/// presets know (and its validation) applies here too.
-fn preset_task(policy: &str, mode: &str) -> Result<TaskSpec> {
-    crate::campaign::preset_cells("paper-fig8", policy)?
-        .into_iter()
-        .find(|c| c.particles == 16_000 && c.mode == mode)
-        .map(|c| c.task)
-        .ok_or_else(|| DdafsError::InvalidArgument {
-            name: "preset",
-            reason: format!("paper-fig8 has no 16 000-particle {mode} cell"),
-        })
+/// The task of a robot-trial cell with 16 000 particles in `mode`, for `policy`: the
+/// paper's task (the simulation study's) for the ideal sensor, the arm's task
+/// ([`TaskSpec::arm_rectangle`]) for the arm.
+fn preset_task(policy: &str, mode: &str, arm: bool) -> Result<TaskSpec> {
+    if policy != "open-loop" && policy != "info" {
+        return Err(DdafsError::InvalidArgument {
+            name: "policy",
+            reason: format!("unknown policy {policy:?}; available: open-loop, info"),
+        });
+    }
+    let paper = match mode {
+        "paper" => true,
+        "ddafs" => false,
+        other => {
+            return Err(DdafsError::InvalidArgument {
+                name: "mode",
+                reason: format!("unknown mode {other:?}; expected paper or ddafs"),
+            })
+        }
+    };
+    let mut t = if arm {
+        TaskSpec::arm_rectangle(16_000, paper)?
+    } else {
+        TaskSpec::paper_rectangle(16_000, paper)?
+    };
+    t.set_policy(policy)?;
+    Ok(t)
 }
 
 /// The cells of a robot-trial preset with `policy` and the sensors named in `sensors`
@@ -175,14 +190,15 @@ pub fn trial_cells(
             })
         }
     }
-    let tasks: Vec<(&str, TaskSpec)> = modes
-        .iter()
-        .map(|&m| Ok((m, preset_task(policy, m)?)))
-        .collect::<Result<_>>()?;
     let mut cells = Vec::new();
     for (label, shape, height) in &objects {
         for &sensor in sensors {
             let kind = trial_sensor(sensor, arm)?;
+            let is_arm = matches!(kind, SensorKind::Arm(_));
+            let tasks: Vec<(&str, TaskSpec)> = modes
+                .iter()
+                .map(|&m| Ok((m, preset_task(policy, m, is_arm)?)))
+                .collect::<Result<_>>()?;
             for (mode, task) in &tasks {
                 cells.push(TrialCell {
                     label: label.clone(),
@@ -296,6 +312,32 @@ pub fn run_trials(
 mod tests {
     use super::*;
     use crate::arm::ArmConfig;
+
+    #[test]
+    fn arm_cells_run_the_arm_task_and_ideal_cells_the_papers() {
+        use ddafs_core::task::EstimatorSpec;
+        let stop_and_spurious = |t: &TaskSpec| match &t.subtasks[1].estimator {
+            EstimatorSpec::Particles {
+                stop_sigma,
+                spurious_contact,
+                ..
+            } => (*stop_sigma, *spurious_contact),
+            other => panic!("{other:?}"),
+        };
+        let cells = trial_cells("robot-heldout", "open-loop", &["ideal", "arm"], &[]).unwrap();
+        for c in &cells {
+            let (stop, eps) = stop_and_spurious(&c.cell.task);
+            match c.sensor.as_str() {
+                "arm" => assert_eq!((stop, eps), (Some(0.004), 0.01)),
+                "ideal" => assert_eq!((stop, eps), (Some(0.002), 0.0)),
+                other => panic!("{other}"),
+            }
+        }
+        // The paper's filter has neither, whatever the sensor.
+        let paper = trial_cells("paper-robot", "open-loop", &["arm"], &[]).unwrap();
+        let p = paper.iter().find(|c| c.cell.mode == "paper").unwrap();
+        assert_eq!(stop_and_spurious(&p.cell.task), (None, 0.0));
+    }
 
     #[test]
     fn paper_robot_cells_and_poses() {

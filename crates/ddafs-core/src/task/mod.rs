@@ -14,5 +14,5 @@ pub use spec::FrictionSpec;
 pub use spec::{
     DepthModelSpec, Dof, EstimatorSpec, GeometricModel, Handoff, HandoffPrior, Length, MotionSpec,
     NoContactSpec, PolicySpec, RelativeLength, ResamplingSpec, StopRule, SubtaskSpec, TaskSpec,
-    Trigger, PAPER_RECTANGLE_TOML,
+    Trigger, ARM_RECTANGLE_TOML, PAPER_RECTANGLE_TOML,
 };

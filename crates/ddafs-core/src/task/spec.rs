@@ -571,6 +571,11 @@ pub(crate) fn spec_error(field: &str, reason: String) -> DdafsError {
 /// The paper's rectangle task as TOML (also `examples/tasks/rectangle.toml`).
 pub const PAPER_RECTANGLE_TOML: &str = include_str!("../../../../examples/tasks/rectangle.toml");
 
+/// The rectangle task for an arm with a wrist FT sensor and the line-of-action wrench
+/// model (also `examples/tasks/rectangle-arm.toml`): the paper's task with the stop noise
+/// widened to the arm's kinematic error and the spurious-contact mixture on.
+pub const ARM_RECTANGLE_TOML: &str = include_str!("../../../../examples/tasks/rectangle-arm.toml");
+
 impl TaskSpec {
     /// Parses and validates a task from TOML text. Errors name the field and the problem.
     pub fn from_toml_str(text: &str) -> Result<Self> {
@@ -593,6 +598,14 @@ impl TaskSpec {
     /// filter instead of ddafs's contact hand-off and resample-move.
     pub fn paper_rectangle(particles: usize, paper_mode: bool) -> Result<Self> {
         let mut spec = Self::from_toml_str(PAPER_RECTANGLE_TOML)?;
+        spec.set_particles(particles, paper_mode)?;
+        Ok(spec)
+    }
+
+    /// The arm's rectangle task ([`ARM_RECTANGLE_TOML`]) with `particles` particles, or
+    /// the paper's filter with `paper_mode` (which also turns the spurious mixture off).
+    pub fn arm_rectangle(particles: usize, paper_mode: bool) -> Result<Self> {
+        let mut spec = Self::from_toml_str(ARM_RECTANGLE_TOML)?;
         spec.set_particles(particles, paper_mode)?;
         Ok(spec)
     }
