@@ -267,6 +267,14 @@ class TaskSpec:
         pruning only, convergence on the bounds alone, an error when no particle survives).
         Other values raise DdafsError."""
     @staticmethod
+    def arm_rectangle(
+        particles: int = 16000, policy: str = "open-loop", mode: str = "ddafs"
+    ) -> "TaskSpec":
+        """The rectangle task for an arm with a wrist FT sensor and the line-of-action
+        wrench model (examples/tasks/rectangle-arm.toml): the paper's task with stop_sigma
+        4 mm and the spurious-contact mixture (0.01); ``policy`` and ``mode`` as for
+        ``paper_rectangle`` ("paper" turns both off)."""
+    @staticmethod
     def from_toml(text_or_path: Union[str, "os.PathLike[str]"]) -> "TaskSpec":
         """A str naming an existing file (or a path-like) is read; any other str is parsed
         as TOML text. Errors raise DdafsError naming the field and the problem."""

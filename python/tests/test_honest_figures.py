@@ -94,3 +94,18 @@ def test_tasks_the_localizer_would_not_run_are_refused():
     three = text[:end] + "\n" + text[start:end] + text[end:]
     with pytest.raises(DdafsError, match="holds 3 subtasks"):
         ddafs.TaskSpec.from_toml(three)
+
+
+def test_the_arm_task_widens_the_stop_noise_and_admits_spurious_stops():
+    arm = ddafs.TaskSpec.arm_rectangle(2000).to_toml()
+    assert "stop_sigma = 0.004" in arm and "spurious_contact = 0.01" in arm
+    paper = ddafs.TaskSpec.arm_rectangle(2000, mode="paper").to_toml()
+    assert "stop_sigma" not in paper and "spurious_contact" not in paper
+    with pytest.raises(DdafsError, match='unknown mode "robot"'):
+        ddafs.TaskSpec.arm_rectangle(2000, mode="robot")
+    # A stop in free space during S2 (a force spike) does not wipe out the belief.
+    scene = ddafs.Scenario(ddafs.Rectangle(0.18, 0.10), (0.25, 0.4, 0.3), table=(0.0, 0.0, 0.5, 0.8),
+                           sensor="arm", faults={"spike_rate": 0.2})
+    ep = ddafs.run_episode(ddafs.TaskSpec.arm_rectangle(2000), scene, 4)
+    assert ep.faults["free_space_stops"] >= 1
+    assert ep.found

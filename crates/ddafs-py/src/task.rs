@@ -73,6 +73,27 @@ impl PyTaskSpec {
         Ok(Self { inner })
     }
 
+    /// The rectangle task for an arm with a wrist FT sensor and the line-of-action wrench
+    /// model (examples/tasks/rectangle-arm.toml): the paper's task with stop_sigma 4 mm
+    /// (the arm's kinematic error) and the spurious-contact mixture (0.01). policy and mode
+    /// as for paper_rectangle; mode "paper" turns both off.
+    #[staticmethod]
+    #[pyo3(signature = (particles=16000, policy="open-loop", mode="ddafs"))]
+    fn arm_rectangle(particles: usize, policy: &str, mode: &str) -> PyRes<Self> {
+        let paper_mode = match mode {
+            "paper" => true,
+            "ddafs" => false,
+            other => {
+                return Err(invalid(format!(
+                    "unknown mode {other:?}; expected \"ddafs\" or \"paper\""
+                )))
+            }
+        };
+        let mut inner = TaskSpec::arm_rectangle(particles, paper_mode).map_err(to_py)?;
+        inner.set_policy(policy).map_err(to_py)?;
+        Ok(Self { inner })
+    }
+
     /// A task from TOML: a str that names an existing file (or an os.PathLike) is read,
     /// any other str is parsed as TOML text. Errors name the field and the problem.
     #[staticmethod]
