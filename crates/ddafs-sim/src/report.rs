@@ -592,15 +592,16 @@ fn faults_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
 
 /// Arm settings of the sensing-statistics rows.
 const SENSING_ROWS: &[(&str, &[&str])] = &[
-    ("defaults", &[]),
-    ("friction 0", &["friction=0"]),
-    ("friction 0.5", &["friction=0.5"]),
-    ("line of action", &["line_of_action=1"]),
+    ("defaults (line of action, μ 0.1)", &[]),
+    ("line of action, friction 0", &["friction=0"]),
+    ("line of action, friction 0.5", &["friction=0.5"]),
+    ("frictionless estimate, μ 0.1", &["line_of_action=0"]),
     (
-        "line of action, friction 0.5",
-        &["line_of_action=1", "friction=0.5"],
+        "frictionless estimate, friction 0.5",
+        &["line_of_action=0", "friction=0.5"],
     ),
-    ("kinematic error 3 mm", &["kinematic_sigma=0.003"]),
+    ("line of action, kinematic error 3 mm", &["kinematic_sigma=0.003"]),
+    ("line of action, harsh faults", &["harsh-faults"]),
 ];
 
 fn sensing_section() -> Result<Section> {
@@ -625,7 +626,16 @@ fn sensing_section() -> Result<Section> {
     for (label, settings) in SENSING_ROWS {
         let mut cfg = ArmConfig::default();
         let settings: Vec<String> = settings.iter().map(|s| s.to_string()).collect();
-        cfg.apply(&settings)?;
+        let faults = settings.iter().any(|s| s == "harsh-faults");
+        let arm: Vec<String> = settings
+            .iter()
+            .filter(|s| *s != "harsh-faults")
+            .cloned()
+            .collect();
+        cfg.apply(&arm)?;
+        if faults {
+            cfg.faults.apply(&["harsh".to_string()])?;
+        }
         let s = sensing_errors(&cfg, &shape, 0.10, 0.0125, 2000, 1)?;
         table.rows.push(vec![
             (*label).into(),
@@ -654,8 +664,11 @@ fn sensing_section() -> Result<Section> {
         put("normal_p90_deg", s.normal_p90.to_degrees());
         put("stop_depth_mm", s.mean_stop_depth * 1e3);
         let mut c = "ddafs sensing-stats --contacts 2000".to_string();
-        for a in &settings {
+        for a in &arm {
             c += &format!(" --arm {a}");
+        }
+        if faults {
+            c += " --faults harsh";
         }
         commands.push(c);
     }

@@ -28,14 +28,16 @@ struct Bounds {
     min_successes: usize,
     max_median_mm: f64,
     max_p90_mm: f64,
+    max_max_mm: f64,
     max_yaw_p90_deg: f64,
 }
 
 const DDAFS: Bounds = Bounds {
-    // Today: 29/30, median 1.90 mm, p90 3.27 mm, yaw p90 1.81°.
+    // Today: 29/30, median 1.90 mm, p90 3.27 mm, max 5.04 mm, yaw p90 1.81°.
     min_successes: 28,
     max_median_mm: 2.3,
     max_p90_mm: 4.0,
+    max_max_mm: 8.0,
     max_yaw_p90_deg: 2.3,
 };
 
@@ -51,6 +53,10 @@ fn violations(c: &CellSummary, b: &Bounds) -> Vec<String> {
     let p90 = c.error_translation_m.p90 * 1e3;
     if p90 > b.max_p90_mm {
         v.push(format!("p90 {p90:.2} mm > {}", b.max_p90_mm));
+    }
+    let max = c.error_translation_m.max * 1e3;
+    if max > b.max_max_mm {
+        v.push(format!("max {max:.2} mm > {}", b.max_max_mm));
     }
     let yaw = c.error_yaw_rad.p90.to_degrees();
     if yaw > b.max_yaw_p90_deg {
@@ -79,11 +85,11 @@ fn ddafs_keeps_its_accuracy_and_each_departure_matters() {
     // exponential no-contact model is not in the list: its gain (see the ablation table,
     // 100 episodes) is below what 30 episodes resolve.
     for mode in [
-        "no-contact-handoff", // today 16/30, p90 70.8 mm
-        "no-region-prior",    // 25/30, p90 22.3 mm
+        "no-contact-handoff", // today 25/30, p90 5.27 mm, max 70.8 mm
+        "no-region-prior",    // 29/30, max 15.6 mm
         "no-resampling",      // 27/30, p90 5.0 mm
         "no-moves",           // 26/30, yaw p90 3.85°
-        "no-vertex-normals",  // 28/30, p90 4.22 mm, yaw p90 2.97°
+        "no-vertex-normals",  // 29/30, yaw p90 2.97°
         "no-stop-evidence",   // 27/30, median 2.94 mm
         "paper-stop-rule",    // 25/30, p90 5.70 mm
         "paper",              // 4/30
