@@ -748,9 +748,9 @@ pub fn speed_section(dir: &std::path::Path) -> Result<Section> {
     Ok(Section {
         id: "speed".into(),
         title: "Speed: criterion medians per sweep".into(),
-        intro: "`cargo bench -p ddafs-benches` (release profile, criterion's defaults of the benches: warm-up, then the measurement time each bench sets); the median and its 95% confidence interval of each benchmark, read from criterion's output. Group names: `pf-update` (S2's particle update, Eq. 10–15, per sweep), `grid-update` (S1's grid, Eq. 5–9), `area-kernel` (Eq. 10 on 16 000 poses), `info-gain` (Eq. 2), `arm-sweep` (the simulated 1 kHz arm), `record` (MCAP). Repeated runs on this shared 2-core VM vary by about ±20%.".into(),
+        intro: "Criterion (release profile; this table: 0.5 s warm-up and 2 s of measurement per benchmark, the command below; plain `cargo bench -p ddafs-benches` uses each bench's own longer settings and also runs the `record` group); the median and its 95% confidence interval of each benchmark, read from criterion's output. Group names: `pf-update` (S2's particle update, Eq. 10–15, per sweep), `grid-update` (S1's grid, Eq. 5–9), `area-kernel` (Eq. 10 on 16 000 poses), `info-gain` (Eq. 2), `arm-sweep` (the simulated 1 kHz arm), `record` (MCAP). Repeated runs on this shared 2-core VM vary by about ±20%.".into(),
         commands: vec![
-            "cargo bench -p ddafs-benches".into(),
+            "cargo bench -p ddafs-benches --bench pf_update --bench grid_update --bench area_kernel --bench info_gain --bench arm_sweep --bench localizer -- --warm-up-time 0.5 --measurement-time 2".into(),
             "ddafs report --only speed".into(),
         ],
         table: Table {
