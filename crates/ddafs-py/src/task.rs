@@ -48,6 +48,17 @@ fn read_task_file(path: &Path) -> PyRes<TaskSpec> {
     TaskSpec::from_toml_str(&text).map_err(|e| invalid(format!("{}: {e}", path.display())))
 }
 
+/// `mode="paper"` or `"ddafs"` as the paper-mode flag of the built-in tasks.
+fn paper_mode(mode: &str) -> PyRes<bool> {
+    match mode {
+        "paper" => Ok(true),
+        "ddafs" => Ok(false),
+        other => Err(invalid(format!(
+            "unknown mode {other:?}; expected \"ddafs\" or \"paper\""
+        ))),
+    }
+}
+
 #[pymethods]
 impl PyTaskSpec {
     /// The paper's rectangle task: S1 a grid and raster until the first contact, then S2 with
@@ -59,15 +70,7 @@ impl PyTaskSpec {
     #[staticmethod]
     #[pyo3(signature = (particles=16000, policy="open-loop", mode="ddafs"))]
     fn paper_rectangle(particles: usize, policy: &str, mode: &str) -> PyRes<Self> {
-        let paper_mode = match mode {
-            "paper" => true,
-            "ddafs" => false,
-            other => {
-                return Err(invalid(format!(
-                    "unknown mode {other:?}; expected \"ddafs\" or \"paper\""
-                )))
-            }
-        };
+        let paper_mode = paper_mode(mode)?;
         let mut inner = TaskSpec::paper_rectangle(particles, paper_mode).map_err(to_py)?;
         inner.set_policy(policy).map_err(to_py)?;
         Ok(Self { inner })
@@ -80,15 +83,7 @@ impl PyTaskSpec {
     #[staticmethod]
     #[pyo3(signature = (particles=16000, policy="open-loop", mode="ddafs"))]
     fn arm_rectangle(particles: usize, policy: &str, mode: &str) -> PyRes<Self> {
-        let paper_mode = match mode {
-            "paper" => true,
-            "ddafs" => false,
-            other => {
-                return Err(invalid(format!(
-                    "unknown mode {other:?}; expected \"ddafs\" or \"paper\""
-                )))
-            }
-        };
+        let paper_mode = paper_mode(mode)?;
         let mut inner = TaskSpec::arm_rectangle(particles, paper_mode).map_err(to_py)?;
         inner.set_policy(policy).map_err(to_py)?;
         Ok(Self { inner })

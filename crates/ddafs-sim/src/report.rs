@@ -72,6 +72,30 @@ pub struct Section {
     pub commit: String,
 }
 
+impl Section {
+    /// A section not yet run anywhere: no wall time, machine or commit.
+    fn new(
+        id: &str,
+        title: &str,
+        intro: &str,
+        commands: Vec<String>,
+        table: Table,
+        figures: BTreeMap<String, f64>,
+    ) -> Self {
+        Self {
+            id: id.into(),
+            title: title.into(),
+            intro: intro.into(),
+            commands,
+            table,
+            figures,
+            elapsed_s: 0.0,
+            machine: String::new(),
+            commit: String::new(),
+        }
+    }
+}
+
 /// The sections `ddafs report` knows, in the order it runs them.
 pub const SECTIONS: &[&str] = &[
     "regression",
@@ -216,17 +240,14 @@ fn study_section(
             c,
         );
     }
-    Ok(Section {
-        id: id.into(),
-        title: title.into(),
-        intro: intro.into(),
-        commands: vec![req.command_line()],
+    Ok(Section::new(
+        id,
+        title,
+        intro,
+        vec![req.command_line()],
         table,
         figures,
-        elapsed_s: 0.0,
-        machine: String::new(),
-        commit: String::new(),
-    })
+    ))
 }
 
 fn ablation_section(
@@ -265,17 +286,14 @@ fn ablation_section(
         table.rows.push(row);
         record_cell(&mut figures, &format!("{}.{}", c.particles, c.mode), c);
     }
-    Ok(Section {
-        id: id.into(),
-        title: title.into(),
-        intro: intro.into(),
-        commands: vec![req.command_line()],
+    Ok(Section::new(
+        id,
+        title,
+        intro,
+        vec![req.command_line()],
         table,
         figures,
-        elapsed_s: 0.0,
-        machine: String::new(),
-        commit: String::new(),
-    })
+    ))
 }
 
 /// A configuration of the robot trials: a label and how the request differs.
@@ -401,17 +419,7 @@ fn robot_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
             commands.push(format!("{}   (S = 1 … 10)", template.unwrap_or_default()));
         }
     }
-    Ok(Section {
-        id: "robot".into(),
-        title: "The paper's robot trials over ten seeds".into(),
-        intro: "`paper-robot`: 0.5 × 0.8 m table, uncertainty 0.5 m × 0.8 m × 180°, the 0.18 × 0.10 × 0.10 m box, 16 000 particles, 9 poses (3 positions × 3 yaws drawn from the seed) × 3 runs = 27 episodes per seed; success within 5 mm and 5°. The arm: 1 kHz guarded motion, 50 N stop, wrist FT noise 1 N / 0.02 N·m, bias, μ = 0.1, kinematic error 1 mm per axis, the line-of-action contact estimate, unless the row says otherwise; its cells run the arm task (`examples/tasks/rectangle-arm.toml`: stop_sigma 4 mm, spurious_contact 0.01), the ideal sensor's the paper task. The paper's Staubli RX90 got 23/27 (open-loop) and 25/27 (info-driven) in its single run.".into(),
-        commands,
-        table,
-        figures,
-        elapsed_s: 0.0,
-        machine: String::new(),
-        commit: String::new(),
-    })
+    Ok(Section::new("robot", "The paper's robot trials over ten seeds", "`paper-robot`: 0.5 × 0.8 m table, uncertainty 0.5 m × 0.8 m × 180°, the 0.18 × 0.10 × 0.10 m box, 16 000 particles, 9 poses (3 positions × 3 yaws drawn from the seed) × 3 runs = 27 episodes per seed; success within 5 mm and 5°. The arm: 1 kHz guarded motion, 50 N stop, wrist FT noise 1 N / 0.02 N·m, bias, μ = 0.1, kinematic error 1 mm per axis, the line-of-action contact estimate, unless the row says otherwise; its cells run the arm task (`examples/tasks/rectangle-arm.toml`: stop_sigma 4 mm, spurious_contact 0.01), the ideal sensor's the paper task. The paper's Staubli RX90 got 23/27 (open-loop) and 25/27 (info-driven) in its single run.", commands, table, figures))
 }
 
 fn trial_rows_section(
@@ -468,17 +476,7 @@ fn trial_rows_section(
         }
         commands.push(req.command_line());
     }
-    Ok(Section {
-        id: id.into(),
-        title: title.into(),
-        intro: intro.into(),
-        commands,
-        table,
-        figures,
-        elapsed_s: 0.0,
-        machine: String::new(),
-        commit: String::new(),
-    })
+    Ok(Section::new(id, title, intro, commands, table, figures))
 }
 
 /// Each fault of the arm alone at its `harsh` level, then the whole profile.
@@ -577,17 +575,7 @@ fn faults_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
         }
         table.rows.push(row);
     }
-    Ok(Section {
-        id: "faults".into(),
-        title: "Force-torque faults, each alone and together, with the robust task and without".into(),
-        intro: "`paper-robot` (27 episodes per seed, seeds 1–3, open-loop S2, ddafs mode) with each simulated fault of the arm alone at its `harsh` level (docs/faults.md), then the whole `harsh` profile; 'robust' is the arm task (`examples/tasks/rectangle-arm.toml`: stop_sigma 4 mm, the spurious-contact mixture ε = 0.01), 'without' the paper task (`--task examples/tasks/rectangle.toml`). 'Converged wrong' counts episodes that ended converged, with the consistency diagnostic silent, and the truth outside the estimate's 3σ ellipsoid.".into(),
-        commands,
-        table,
-        figures,
-        elapsed_s: 0.0,
-        machine: String::new(),
-        commit: String::new(),
-    })
+    Ok(Section::new("faults", "Force-torque faults, each alone and together, with the robust task and without", "`paper-robot` (27 episodes per seed, seeds 1–3, open-loop S2, ddafs mode) with each simulated fault of the arm alone at its `harsh` level (docs/faults.md), then the whole `harsh` profile; 'robust' is the arm task (`examples/tasks/rectangle-arm.toml`: stop_sigma 4 mm, the spurious-contact mixture ε = 0.01), 'without' the paper task (`--task examples/tasks/rectangle.toml`). 'Converged wrong' counts episodes that ended converged, with the consistency diagnostic silent, and the truth outside the estimate's 3σ ellipsoid.", commands, table, figures))
 }
 
 /// Arm settings of the sensing-statistics rows.
@@ -600,7 +588,10 @@ const SENSING_ROWS: &[(&str, &[&str])] = &[
         "frictionless estimate, friction 0.5",
         &["line_of_action=0", "friction=0.5"],
     ),
-    ("line of action, kinematic error 3 mm", &["kinematic_sigma=0.003"]),
+    (
+        "line of action, kinematic error 3 mm",
+        &["kinematic_sigma=0.003"],
+    ),
     ("line of action, harsh faults", &["harsh-faults"]),
 ];
 
@@ -672,17 +663,7 @@ fn sensing_section() -> Result<Section> {
         }
         commands.push(c);
     }
-    Ok(Section {
-        id: "sensing".into(),
-        title: "The arm's contact estimates against the truth".into(),
-        intro: "`ddafs sensing-stats`: 2000 random sweeps at a 0.18 × 0.10 × 0.10 m box (a random point on a random face, approach up to ±60° off the normal), seed 1; truth = the simulator's contact when the stop fired. The ideal sensor's default stop error (`StopError::default`, kinematic 1 mm per axis and 1.4 mm past the touch) is the 'stop past the first touch' of the defaults row and the arm's `kinematic_sigma`.".into(),
-        commands,
-        table,
-        figures,
-        elapsed_s: 0.0,
-        machine: String::new(),
-        commit: String::new(),
-    })
+    Ok(Section::new("sensing", "The arm's contact estimates against the truth", "`ddafs sensing-stats`: 2000 random sweeps at a 0.18 × 0.10 × 0.10 m box (a random point on a random face, approach up to ±60° off the normal), seed 1; truth = the simulator's contact when the stop fired. The ideal sensor's default stop error (`StopError::default`, kinematic 1 mm per axis and 1.4 mm past the touch) is the 'stop past the first touch' of the defaults row and the arm's `kinematic_sigma`.", commands, table, figures))
 }
 
 fn duration(ns: f64) -> String {
@@ -745,23 +726,13 @@ pub fn speed_section(dir: &std::path::Path) -> Result<Section> {
         )));
     }
     rows.sort();
-    Ok(Section {
-        id: "speed".into(),
-        title: "Speed: criterion medians per sweep".into(),
-        intro: "Criterion (release profile; this table: 0.5 s warm-up and 2 s of measurement per benchmark, the command below; plain `cargo bench -p ddafs-benches` uses each bench's own longer settings and also runs the `record` group); the median and its 95% confidence interval of each benchmark, read from criterion's output. Group names: `pf-update` (S2's particle update, Eq. 10–15, per sweep), `grid-update` (S1's grid, Eq. 5–9), `area-kernel` (Eq. 10 on 16 000 poses), `info-gain` (Eq. 2), `arm-sweep` (the simulated 1 kHz arm), `record` (MCAP). Repeated runs on this shared 2-core VM vary by about ±20%.".into(),
-        commands: vec![
+    Ok(Section::new("speed", "Speed: criterion medians per sweep", "Criterion (release profile; this table: 0.5 s warm-up and 2 s of measurement per benchmark, the command below; plain `cargo bench -p ddafs-benches` uses each bench's own longer settings and also runs the `record` group); the median and its 95% confidence interval of each benchmark, read from criterion's output. Group names: `pf-update` (S2's particle update, Eq. 10–15, per sweep), `grid-update` (S1's grid, Eq. 5–9), `area-kernel` (Eq. 10 on 16 000 poses), `info-gain` (Eq. 2), `arm-sweep` (the simulated 1 kHz arm), `record` (MCAP). Repeated runs on this shared 2-core VM vary by about ±20%.", vec![
             "cargo bench -p ddafs-benches --bench pf_update --bench grid_update --bench area_kernel --bench info_gain --bench arm_sweep --bench localizer -- --warm-up-time 0.5 --measurement-time 2".into(),
             "ddafs report --only speed".into(),
-        ],
-        table: Table {
+        ], Table {
             header: vec!["benchmark".into(), "median".into(), "95% interval".into()],
             rows,
-        },
-        figures: BTreeMap::new(),
-        elapsed_s: 0.0,
-        machine: String::new(),
-        commit: String::new(),
-    })
+        }, BTreeMap::new()))
 }
 
 /// Runs one section by name. `progress` is called once per finished episode. The `speed`

@@ -128,19 +128,7 @@ impl CampaignRequest {
 
     fn study_cells(&self) -> Result<Vec<crate::campaign::Cell>> {
         let mut cells = preset_cells(&self.preset, self.policy())?;
-        if let Some(m) = &self.mode {
-            let known: Vec<String> = cells.iter().map(|c| c.mode.clone()).collect();
-            cells.retain(|c| &c.mode == m);
-            if cells.is_empty() {
-                return Err(arg_error(
-                    "mode",
-                    format!(
-                        "{m:?} is not a mode of preset {}; its modes: {known:?}",
-                        self.preset
-                    ),
-                ));
-            }
-        }
+        retain_mode(&mut cells, self.mode.as_deref(), &self.preset, |c| &c.mode)?;
         if !self.particles.is_empty() {
             cells.retain(|c| self.particles.contains(&c.particles));
             if cells.is_empty() {
@@ -240,19 +228,9 @@ impl CampaignRequest {
                 ));
             }
         }
-        if let Some(m) = &self.mode {
-            let known: Vec<String> = cells.iter().map(|c| c.cell.mode.clone()).collect();
-            cells.retain(|c| &c.cell.mode == m);
-            if cells.is_empty() {
-                return Err(arg_error(
-                    "mode",
-                    format!(
-                        "{m:?} is not a mode of preset {}; its modes: {known:?}",
-                        self.preset
-                    ),
-                ));
-            }
-        }
+        retain_mode(&mut cells, self.mode.as_deref(), &self.preset, |c| {
+            &c.cell.mode
+        })?;
         if let Some((_, base)) = &self.task {
             for c in &mut cells {
                 c.cell.use_task(base, self.policy.as_deref())?;
@@ -307,6 +285,27 @@ impl CampaignOutcome {
                 .collect(),
         }
     }
+}
+
+/// Keeps the cells of `mode` (all if `None`); an error naming the preset's modes if none is.
+fn retain_mode<T>(
+    cells: &mut Vec<T>,
+    mode: Option<&str>,
+    preset: &str,
+    mode_of: impl Fn(&T) -> &String,
+) -> Result<()> {
+    let Some(m) = mode else {
+        return Ok(());
+    };
+    let known: Vec<String> = cells.iter().map(|c| mode_of(c).clone()).collect();
+    cells.retain(|c| mode_of(c) == m);
+    if cells.is_empty() {
+        return Err(arg_error(
+            "mode",
+            format!("{m:?} is not a mode of preset {preset}; its modes: {known:?}"),
+        ));
+    }
+    Ok(())
 }
 
 fn arg_error(name: &'static str, reason: String) -> DdafsError {
