@@ -356,9 +356,16 @@ fn with_collapse_error_the_paper_filter_refuses_or_locks_on() {
     drive_into_s2(&mut loc, &truth, 1);
     loc.observe(&Observation::free(through(&loc))).unwrap();
     assert_eq!(loc.count_events(EventKind::Collapse), 0);
-    // ddafs's filter (exponential no-contact model) with the guard: re-seeded, no error.
+    // ddafs's filter with the guard and a sharp exponential no-contact model (A0 = 0.1 x
+    // 2 r sigma_P, so that a free sweep through the whole cloud rules every particle out):
+    // re-seeded, no error.
     let mut guarded = TaskSpec::paper_rectangle(3000, false).unwrap();
     guarded.checks = ObservationChecks::off();
+    for s in &mut guarded.subtasks {
+        if let ddafs_core::task::EstimatorSpec::Particles { no_contact, .. } = &mut s.estimator {
+            *no_contact = ddafs_core::task::NoContactSpec::Exponential(0.1);
+        }
+    }
     let mut loc = Localizer::new(&guarded, &shape, table(), 5).unwrap();
     drive_into_s2(&mut loc, &truth, 1);
     let sw = through(&loc);

@@ -345,8 +345,15 @@ fn a_shared_mu_is_marginalised_over_its_grid() {
 fn task_fields_parse_validate_and_reach_the_model() {
     use ddafs_core::task::{EstimatorSpec, FrictionSpec};
     use ddafs_core::TaskSpec;
-    let text = include_str!("../../../examples/tasks/rectangle-arm.toml");
+    // The task for a controller with the frictionless wrench model turns the friction
+    // model on; rectangle-arm.toml (the line-of-action model) leaves it off.
+    let text = include_str!("../../../examples/tasks/rectangle-arm-frictionless.toml");
     let t = TaskSpec::from_toml_str(text).unwrap();
+    let arm = TaskSpec::from_toml_str(ddafs_core::task::ARM_RECTANGLE_TOML).unwrap();
+    assert!(matches!(
+        &arm.subtasks[1].estimator,
+        EstimatorSpec::Particles { friction: None, spurious_contact, .. } if *spurious_contact == 0.01
+    ));
     let EstimatorSpec::Particles {
         friction,
         spurious_contact,
