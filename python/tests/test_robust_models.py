@@ -143,7 +143,7 @@ def test_a_spurious_stop_is_recognised_and_survived(rng):
 
 
 def test_task_fields_from_toml():
-    task = ddafs.TaskSpec.from_toml(ROOT / "examples" / "tasks" / "rectangle-arm.toml")
+    task = ddafs.TaskSpec.from_toml(ROOT / "examples" / "tasks" / "rectangle-arm-frictionless.toml")
     text = task.to_toml()
     assert "spurious_contact = 0.01" in text
     assert "min = 0.05" in text and "max = 0.6" in text
