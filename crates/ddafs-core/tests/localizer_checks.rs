@@ -5,8 +5,9 @@ use ddafs_core::prelude::*;
 use ddafs_core::task::{
     CollapsePolicy, EventKind, FinishReason, ObservationChecks, PAPER_RECTANGLE_TOML,
 };
-use parry2d_f64::query::{cast_shapes, ShapeCastOptions};
-use parry2d_f64::shape::Ball;
+
+mod common;
+use common::execute;
 
 fn rect() -> ConvexPolygon {
     ConvexPolygon::rectangle(0.25, 0.15).unwrap()
@@ -14,44 +15,6 @@ fn rect() -> ConvexPolygon {
 
 fn table() -> Bounds {
     Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap()
-}
-
-/// An exact robot: stops at the first contact of the disc tip, reports it without noise;
-/// `tilt` rotates every reported normal (radians), as an uncompensated friction bias would.
-fn execute(action: &GuardedSweep, shape: &ConvexPolygon, truth: &Pose2, tilt: f64) -> Observation {
-    let (s, f, r) = (
-        action.sweep.start(),
-        action.sweep.end(),
-        action.sweep.radius(),
-    );
-    let hit = cast_shapes(
-        &nalgebra::Isometry2::translation(s.x, s.y),
-        &(f - s),
-        &Ball::new(r),
-        &truth.to_isometry(),
-        &Vector2::zeros(),
-        shape.parry(),
-        ShapeCastOptions::with_max_time_of_impact(1.0),
-    )
-    .unwrap();
-    match hit {
-        None => Observation::free(action.sweep),
-        Some(h) if h.time_of_impact <= 0.0 => Observation {
-            travelled: Sweep::disc(s, r).unwrap(),
-            contact: None,
-            blocked: true,
-        },
-        Some(h) => {
-            let stop = s + (f - s) * h.time_of_impact;
-            let p = truth.to_isometry() * h.witness2;
-            let n = truth.to_isometry() * h.normal2.into_inner();
-            let n = nalgebra::Rotation2::new(tilt) * n;
-            Observation::contact(
-                action.sweep.with_end(stop).unwrap(),
-                Contact::new(p, Some(n)).unwrap(),
-            )
-        }
-    }
 }
 
 /// Everything a caller can see of a Localizer.

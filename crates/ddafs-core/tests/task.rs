@@ -2,8 +2,8 @@
 
 use ddafs_core::prelude::*;
 use ddafs_core::task::{EstimatorSpec, Handoff, PAPER_RECTANGLE_TOML};
-use parry2d_f64::query::{cast_shapes, ShapeCastOptions};
-use parry2d_f64::shape::Ball;
+
+mod common;
 
 fn err_of(text: &str) -> String {
     TaskSpec::from_toml_str(text).unwrap_err().to_string()
@@ -114,42 +114,6 @@ fn bad_task_files_name_the_field() {
     assert!(e.contains("subtasks[0].estimator.spacing"), "{e}");
 }
 
-/// An exact robot: stops at the first contact of the disc tip, reports it without noise.
-fn execute(action: &GuardedSweep, shape: &ConvexPolygon, truth: &Pose2) -> Observation {
-    let (s, f, r) = (
-        action.sweep.start(),
-        action.sweep.end(),
-        action.sweep.radius(),
-    );
-    let hit = cast_shapes(
-        &nalgebra::Isometry2::translation(s.x, s.y),
-        &(f - s),
-        &Ball::new(r),
-        &truth.to_isometry(),
-        &Vector2::zeros(),
-        shape.parry(),
-        ShapeCastOptions::with_max_time_of_impact(1.0),
-    )
-    .unwrap();
-    match hit {
-        None => Observation::free(action.sweep),
-        Some(h) if h.time_of_impact <= 0.0 => Observation {
-            travelled: Sweep::disc(s, r).unwrap(),
-            contact: None,
-            blocked: true,
-        },
-        Some(h) => {
-            let stop = s + (f - s) * h.time_of_impact;
-            let p = truth.to_isometry() * h.witness2;
-            let n = truth.to_isometry() * h.normal2.into_inner();
-            Observation::contact(
-                action.sweep.with_end(stop).unwrap(),
-                Contact::new(p, Some(n)).unwrap(),
-            )
-        }
-    }
-}
-
 fn run(truth: Pose2, seed: u64, particles: usize) -> (Localizer, usize) {
     run_policy(truth, seed, particles, "open-loop")
 }
@@ -164,7 +128,7 @@ fn run_policy(truth: Pose2, seed: u64, particles: usize, policy: &str) -> (Local
     while let Some(a) = loc.next_action() {
         // The same action until observed.
         assert_eq!(loc.next_action(), Some(a));
-        let obs = execute(&a, &shape, &truth);
+        let obs = common::execute(&a, &shape, &truth, 0.0);
         loc.observe(&obs).unwrap();
         n += 1;
         assert!(n < 200, "the loop does not end");

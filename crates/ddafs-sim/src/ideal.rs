@@ -39,7 +39,8 @@ impl StopError {
     /// The arm's mean travel past the first touch at its defaults (50 N threshold,
     /// 50 kN/m contact, 20 mm/s, 1 m/s²), measured by `ddafs sensing-stats`.
     pub const DEFAULT_DEPTH_MEAN: f64 = 0.0014;
-    /// Its spread (`ddafs sensing-stats`, "stop" line).
+    /// Its spread: an assumption, not a measurement (`ddafs sensing-stats` reports only the
+    /// mean travel); the kinematic offset dominates the stop's error either way.
     pub const DEFAULT_DEPTH_SIGMA: f64 = 0.0002;
 
     /// The paper's study: the sweep stops exactly at the first touch.

@@ -579,20 +579,30 @@ fn faults_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
 }
 
 /// Arm settings of the sensing-statistics rows.
-const SENSING_ROWS: &[(&str, &[&str])] = &[
-    ("defaults (line of action, μ 0.1)", &[]),
-    ("line of action, friction 0", &["friction=0"]),
-    ("line of action, friction 0.5", &["friction=0.5"]),
-    ("frictionless estimate, μ 0.1", &["line_of_action=0"]),
+/// The rows of the sensing table: a label, arm settings and fault settings (`--arm`,
+/// `--faults`).
+type SensingRow = (
+    &'static str,
+    &'static [&'static str],
+    &'static [&'static str],
+);
+
+const SENSING_ROWS: &[SensingRow] = &[
+    ("defaults (line of action, μ 0.1)", &[], &[]),
+    ("line of action, friction 0", &["friction=0"], &[]),
+    ("line of action, friction 0.5", &["friction=0.5"], &[]),
+    ("frictionless estimate, μ 0.1", &["line_of_action=0"], &[]),
     (
         "frictionless estimate, friction 0.5",
         &["line_of_action=0", "friction=0.5"],
+        &[],
     ),
     (
         "line of action, kinematic error 3 mm",
         &["kinematic_sigma=0.003"],
+        &[],
     ),
-    ("line of action, harsh faults", &["harsh-faults"]),
+    ("line of action, harsh faults", &[], &["harsh"]),
 ];
 
 fn sensing_section() -> Result<Section> {
@@ -614,19 +624,12 @@ fn sensing_section() -> Result<Section> {
     };
     let mut figures = BTreeMap::new();
     let mut commands = Vec::new();
-    for (label, settings) in SENSING_ROWS {
+    for (label, arm, faults) in SENSING_ROWS {
         let mut cfg = ArmConfig::default();
-        let settings: Vec<String> = settings.iter().map(|s| s.to_string()).collect();
-        let faults = settings.iter().any(|s| s == "harsh-faults");
-        let arm: Vec<String> = settings
-            .iter()
-            .filter(|s| *s != "harsh-faults")
-            .cloned()
-            .collect();
+        let arm: Vec<String> = arm.iter().map(|s| s.to_string()).collect();
+        let faults: Vec<String> = faults.iter().map(|s| s.to_string()).collect();
         cfg.apply(&arm)?;
-        if faults {
-            cfg.faults.apply(&["harsh".to_string()])?;
-        }
+        cfg.faults.apply(&faults)?;
         let s = sensing_errors(&cfg, &shape, 0.10, 0.0125, 2000, 1)?;
         table.rows.push(vec![
             (*label).into(),
@@ -658,8 +661,8 @@ fn sensing_section() -> Result<Section> {
         for a in &arm {
             c += &format!(" --arm {a}");
         }
-        if faults {
-            c += " --faults harsh";
+        for f in &faults {
+            c += &format!(" --faults {f}");
         }
         commands.push(c);
     }
