@@ -302,7 +302,14 @@ class TaskSpec:
     @property
     def consistency(self) -> dict[str, Union[bool, float, int, str]]:
         """The ``[consistency]`` section: level, surprise_level, window, max_surprising,
-        gate, collapse ("reseed" or "error"), collapse_surprise."""
+        gate, collapse ("reseed" or "error"), collapse_surprise, covariance_inflation."""
+    @property
+    def reprobe(self) -> dict[str, Union[bool, float, int]]:
+        """The ``[reprobe]`` section: first_contact, surprising, tolerance, back_off,
+        overshoot, max_attempts (see docs/faults.md)."""
+    def with_reprobe(self, **fields: Union[bool, float, int]) -> "TaskSpec":
+        """A copy with ``[reprobe]`` fields replaced; unknown names or bad values raise
+        DdafsError naming the field."""
     def with_checks(self, **fields: Union[bool, float]) -> "TaskSpec":
         """A copy with ``[checks]`` fields replaced; unknown names or bad values raise
         DdafsError naming the field."""
@@ -387,11 +394,15 @@ class Localizer:
         """(observations before it, kind, message) for each event; kinds: "start",
         "switch", "blocked", "back-off", "resample", "converged", "budget-spent",
         "inconsistent", "consistent", "collapse", "not-found", "fallback", "no-gain",
-        "policy-error", "ignored" ("rejected", "lost" from callers)."""
+        "policy-error", "ignored", "reprobe", "confirmed", "spurious" ("rejected", "lost"
+        from callers)."""
     def event_counts(self) -> dict[str, int]:
         """Events of each kind so far (kinds that did not occur are left out)."""
     def pending(self) -> Optional[GuardedSweep]:
         """The planned sweep no observation has answered yet, or None."""
+    @property
+    def confirming(self) -> bool:
+        """Whether a contact is held back for its confirmation sweep (``[reprobe]``)."""
 
 @final
 class Scenario:

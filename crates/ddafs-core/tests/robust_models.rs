@@ -352,7 +352,7 @@ fn task_fields_parse_validate_and_reach_the_model() {
     let arm = TaskSpec::from_toml_str(ddafs_core::task::ARM_RECTANGLE_TOML).unwrap();
     assert!(matches!(
         &arm.subtasks[1].estimator,
-        EstimatorSpec::Particles { friction: None, spurious_contact, .. } if *spurious_contact == 0.01
+        EstimatorSpec::Particles { friction: None, spurious_contact, .. } if *spurious_contact == 0.05
     ));
     let EstimatorSpec::Particles {
         friction,

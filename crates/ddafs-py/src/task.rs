@@ -172,6 +172,22 @@ impl PyTaskSpec {
         section_to_py(py, &self.inner.consistency)
     }
 
+    /// The re-probe settings (`[reprobe]`) as a dict.
+    #[getter]
+    fn reprobe(&self, py: Python<'_>) -> PyRes<Py<PyAny>> {
+        section_to_py(py, &self.inner.reprobe)
+    }
+
+    /// A copy with fields of the `[reprobe]` section replaced, e.g.
+    /// `with_reprobe(first_contact=True, surprising=True)`.
+    #[pyo3(signature = (**fields))]
+    fn with_reprobe(&self, fields: Option<&Bound<'_, PyDict>>) -> PyRes<Self> {
+        let mut inner = self.inner.clone();
+        inner.reprobe = replace_section(&inner.reprobe, fields, "reprobe")?;
+        inner.validate().map_err(to_py)?;
+        Ok(Self { inner })
+    }
+
     /// A copy with fields of the `[checks]` section replaced, e.g.
     /// `with_checks(start_tolerance=0.02)` or `with_checks(enabled=False)`. Unknown names
     /// and bad values raise DdafsError naming the field.
@@ -485,6 +501,13 @@ impl PyLocalizer {
     /// The sweep `next_action()` planned that no observation has answered yet, or None.
     fn pending(&self) -> Option<PyGuardedSweep> {
         self.inner.pending().map(|inner| PyGuardedSweep { inner })
+    }
+
+    /// Whether a contact is held back for its confirmation sweep (the task's `[reprobe]`):
+    /// the next action is that sweep, and the belief has not taken the contact yet.
+    #[getter]
+    fn confirming(&self) -> bool {
+        self.inner.confirming()
     }
 
     fn __repr__(&self) -> String {

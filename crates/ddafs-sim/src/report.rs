@@ -419,7 +419,7 @@ fn robot_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
             commands.push(format!("{}   (S = 1 … 10)", template.unwrap_or_default()));
         }
     }
-    Ok(Section::new("robot", "The paper's robot trials over ten seeds", "`paper-robot`: 0.5 × 0.8 m table, uncertainty 0.5 m × 0.8 m × 180°, the 0.18 × 0.10 × 0.10 m box, 16 000 particles, 9 poses (3 positions × 3 yaws drawn from the seed) × 3 runs = 27 episodes per seed; success within 5 mm and 5°. The arm: 1 kHz guarded motion, 50 N stop, wrist FT noise 1 N / 0.02 N·m, bias, μ = 0.1, kinematic error 1 mm per axis, the line-of-action contact estimate, unless the row says otherwise; its cells run the arm task (`examples/tasks/rectangle-arm.toml`: stop_sigma 4 mm, spurious_contact 0.01), the ideal sensor's the paper task. The paper's Staubli RX90 got 23/27 (open-loop) and 25/27 (info-driven) in its single run.", commands, table, figures))
+    Ok(Section::new("robot", "The paper's robot trials over ten seeds", "`paper-robot`: 0.5 × 0.8 m table, uncertainty 0.5 m × 0.8 m × 180°, the 0.18 × 0.10 × 0.10 m box, 16 000 particles, 9 poses (3 positions × 3 yaws drawn from the seed) × 3 runs = 27 episodes per seed; success within 5 mm and 5°. The arm: 1 kHz guarded motion, 50 N stop, wrist FT noise 1 N / 0.02 N·m, bias, μ = 0.1, kinematic error 1 mm per axis, the line-of-action contact estimate, unless the row says otherwise; its cells run the arm task (`examples/tasks/rectangle-arm.toml`: contacts re-probed before they are taken, stop_sigma 4 mm, spurious_contact 0.05, covariance inflated 4×, up to 10 contacts), the ideal sensor's the paper task. The paper's Staubli RX90 got 23/27 (open-loop) and 25/27 (info-driven) in its single run.", commands, table, figures))
 }
 
 fn trial_rows_section(
@@ -575,7 +575,7 @@ fn faults_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
         }
         table.rows.push(row);
     }
-    Ok(Section::new("faults", "Force-torque faults, each alone and together, with the robust task and without", "`paper-robot` (27 episodes per seed, seeds 1–3, open-loop S2, ddafs mode) with each simulated fault of the arm alone at its `harsh` level (docs/faults.md), then the whole `harsh` profile; 'robust' is the arm task (`examples/tasks/rectangle-arm.toml`: stop_sigma 4 mm, the spurious-contact mixture ε = 0.01), 'without' the paper task (`--task examples/tasks/rectangle.toml`). 'Converged wrong' counts episodes that ended converged, with the consistency diagnostic silent, and the truth outside the estimate's 3σ ellipsoid.", commands, table, figures))
+    Ok(Section::new("faults", "Force-torque faults, each alone and together, with the robust task and without", "`paper-robot` (27 episodes per seed, seeds 1–3, open-loop S2, ddafs mode) with each simulated fault of the arm alone at its `harsh` level (docs/faults.md), then the whole `harsh` profile; 'robust' is the arm task (`examples/tasks/rectangle-arm.toml`: contacts re-probed before they are taken, stop_sigma 4 mm, the spurious-contact mixture ε = 0.05, covariance inflated 4×, up to 10 contacts), 'without' the paper task (`--task examples/tasks/rectangle.toml`). 'Converged wrong' counts episodes that ended converged, with the consistency diagnostic silent, and the truth outside the estimate's 3σ ellipsoid.", commands, table, figures))
 }
 
 /// Arm settings of the sensing-statistics rows.

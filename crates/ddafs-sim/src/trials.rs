@@ -328,7 +328,10 @@ mod tests {
         for c in &cells {
             let (stop, eps) = stop_and_spurious(&c.cell.task);
             match c.sensor.as_str() {
-                "arm" => assert_eq!((stop, eps), (Some(0.004), 0.01)),
+                "arm" => {
+                    assert_eq!((stop, eps), (Some(0.004), 0.05));
+                    assert!(c.cell.task.reprobe.enabled());
+                }
                 "ideal" => assert_eq!((stop, eps), (Some(0.002), 0.0)),
                 other => panic!("{other}"),
             }
@@ -337,6 +340,7 @@ mod tests {
         let paper = trial_cells("paper-robot", "open-loop", &["arm"], &[]).unwrap();
         let p = paper.iter().find(|c| c.cell.mode == "paper").unwrap();
         assert_eq!(stop_and_spurious(&p.cell.task), (None, 0.0));
+        assert!(!p.cell.task.reprobe.enabled());
     }
 
     #[test]

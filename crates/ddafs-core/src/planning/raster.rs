@@ -11,6 +11,8 @@ use crate::math::{Point2, Real};
 pub struct RasterPolicy {
     waypoints: Vec<Point2>,
     next: usize,
+    /// Where the current leg resumes, if it was cut short ([`RasterPolicy::resume_from`]).
+    resume: Option<Point2>,
 }
 
 impl RasterPolicy {
@@ -37,7 +39,11 @@ impl RasterPolicy {
             waypoints.push(Point2::new(x, a));
             waypoints.push(Point2::new(x, b));
         }
-        Ok(Self { waypoints, next: 0 })
+        Ok(Self {
+            waypoints,
+            next: 0,
+            resume: None,
+        })
     }
 
     /// The legs' end points, in order.
@@ -45,16 +51,37 @@ impl RasterPolicy {
         &self.waypoints
     }
 
-    /// The next leg, or `None` when the raster is complete.
+    /// The next leg, or `None` when the raster is complete. A leg cut short starts where
+    /// it resumes ([`resume_from`](Self::resume_from)).
     pub fn peek(&self, radius: Real) -> Option<Sweep> {
         let a = *self.waypoints.get(self.next)?;
         let b = *self.waypoints.get(self.next + 1)?;
-        Sweep::new(a, b, radius).ok()
+        Sweep::new(self.resume.unwrap_or(a), b, radius).ok()
     }
 
     /// Marks the current leg as executed.
     pub fn advance(&mut self) {
         self.next += 1;
+        self.resume = None;
+    }
+
+    /// The current leg was swept up to `p` (on the leg, e.g. after a stop found to be a
+    /// transient): the next sweep runs from `p` to the leg's end. A `p` at the leg's end (or
+    /// past it) completes the leg.
+    pub fn resume_from(&mut self, p: Point2) {
+        let (Some(&a), Some(&b)) = (
+            self.waypoints.get(self.next),
+            self.waypoints.get(self.next + 1),
+        ) else {
+            return;
+        };
+        let leg = b - a;
+        let len = leg.norm();
+        if len == 0.0 || (p - a).dot(&leg) / len >= len - 1e-9 {
+            self.advance();
+        } else {
+            self.resume = Some(p);
+        }
     }
 
     /// Number of legs in the whole raster.
@@ -84,6 +111,14 @@ mod tests {
             p.advance();
         }
         assert!(p.peek(0.01).is_none());
+        // A leg cut short resumes where it was cut, and a resume at its end completes it.
+        let mut p = RasterPolicy::new(b, 0.148).unwrap();
+        p.resume_from(Point2::new(1.0 / 14.0, 0.4));
+        let resumed = p.peek(0.01).unwrap();
+        assert_eq!(resumed.start().y, 0.4);
+        assert_eq!(resumed.end().y, 1.0);
+        p.resume_from(Point2::new(1.0 / 14.0, 1.0));
+        assert_eq!(p.peek(0.01).unwrap().start().y, 1.0);
         assert!(matches!(
             RasterPolicy::new(b, 0.0),
             Err(crate::DdafsError::NonPositive { name: "pitch", .. })

@@ -74,6 +74,7 @@ pub enum CollapsePolicy {
 /// gate = true
 /// collapse = "reseed"      # or "error", the paper's
 /// collapse_surprise = 50.0
+/// covariance_inflation = 1.0
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -109,6 +110,14 @@ pub struct ConsistencySpec {
     /// most this.
     #[serde(default = "default_collapse_surprise")]
     pub collapse_surprise: Real,
+    /// Factor on the particle covariance, at least 1, in the reported estimate
+    /// ([`Localizer::estimate`](crate::task::Localizer::estimate)) and in the stop rule's
+    /// bounds (default 1, the paper's: the particles' own spread). Above 1 it stands for
+    /// errors the measurement models leave out, so that "converged" is not a confident
+    /// wrong answer: with a wrist sensor, the arm's per-sweep kinematic offset moves both the
+    /// reported stop and the contact point, which the models take as independent.
+    #[serde(default = "default_inflation")]
+    pub covariance_inflation: Real,
 }
 
 fn default_level() -> Real {
@@ -126,6 +135,9 @@ fn default_true() -> bool {
 fn default_collapse_surprise() -> Real {
     50.0
 }
+fn default_inflation() -> Real {
+    1.0
+}
 
 impl Default for ConsistencySpec {
     fn default() -> Self {
@@ -137,6 +149,7 @@ impl Default for ConsistencySpec {
             gate: true,
             collapse: CollapsePolicy::Reseed,
             collapse_surprise: default_collapse_surprise(),
+            covariance_inflation: default_inflation(),
         }
     }
 }
@@ -169,6 +182,15 @@ impl ConsistencySpec {
             return Err(spec_error(
                 "consistency.window",
                 "must be at least 1".into(),
+            ));
+        }
+        if !(self.covariance_inflation.is_finite() && self.covariance_inflation >= 1.0) {
+            return Err(spec_error(
+                "consistency.covariance_inflation",
+                format!(
+                    "must be finite and at least 1, got {}",
+                    self.covariance_inflation
+                ),
             ));
         }
         if !(self.collapse_surprise.is_finite() && self.collapse_surprise > 0.0) {

@@ -21,6 +21,7 @@ use crate::task::consistency::{
     chi2_cdf, chi2_quantile, contact_chi2, is_surprising, log_peak, log_predictive, CollapsePolicy,
     Consistency, ObservationFit, PriorSnapshot,
 };
+use crate::task::reprobe::Verdict;
 use crate::task::spec::{
     DepthModelSpec, EstimatorSpec, Handoff, HandoffPrior, MotionSpec, NoContactSpec, PolicySpec,
     ResamplingSpec, SubtaskSpec, TaskSpec, Trigger,
@@ -103,11 +104,19 @@ pub enum EventKind {
     Rejected,
     /// The caller stopped on an error it could not recover from (`lost`; callers only).
     Lost,
+    /// A contact was held back for a confirmation sweep (`reprobe`; see
+    /// [`ReprobeSpec`](crate::task::ReprobeSpec)).
+    Reprobe,
+    /// A confirmation sweep met the held contact again, and both were taken (`confirmed`).
+    Confirmed,
+    /// A confirmation sweep ran through the held contact's place: the held stop was a
+    /// transient, and was taken as free travel (`spurious`).
+    Spurious,
 }
 
 impl EventKind {
     /// Every kind, in order.
-    pub const ALL: [EventKind; 17] = [
+    pub const ALL: [EventKind; 20] = [
         EventKind::Start,
         EventKind::Switch,
         EventKind::Blocked,
@@ -125,6 +134,9 @@ impl EventKind {
         EventKind::Ignored,
         EventKind::Rejected,
         EventKind::Lost,
+        EventKind::Reprobe,
+        EventKind::Confirmed,
+        EventKind::Spurious,
     ];
 
     /// The kind's name, kebab-case (`"collapse"`, `"back-off"`, ...).
@@ -147,6 +159,9 @@ impl EventKind {
             EventKind::Ignored => "ignored",
             EventKind::Rejected => "rejected",
             EventKind::Lost => "lost",
+            EventKind::Reprobe => "reprobe",
+            EventKind::Confirmed => "confirmed",
+            EventKind::Spurious => "spurious",
         }
     }
 }
@@ -217,6 +232,7 @@ pub enum SubtaskState {
 }
 
 #[allow(clippy::large_enum_variant)] // one Stage per Localizer; boxing buys nothing
+#[derive(Clone)]
 enum Stage {
     Grid {
         belief: GridBelief,
@@ -233,6 +249,7 @@ enum Stage {
 
 /// S2's policy: the paper's open-loop face sequence, or the information-driven choice.
 #[allow(clippy::large_enum_variant)]
+#[derive(Clone)]
 enum S2Policy {
     OpenLoop(OpenLoopPolicy),
     Info { policy: InfoPolicy, min_gain: Real },
@@ -260,6 +277,10 @@ impl S2Policy {
 
 /// Runs a [`TaskSpec`] for one object on one table: plans sweeps, takes their outcomes, and
 /// hands each subtask's belief to the next (S1's grid posterior to S2's particles).
+///
+/// Cloning copies the whole state (beliefs, policy, random stream): the clone plans and
+/// updates exactly as the original would.
+#[derive(Clone)]
 pub struct Localizer {
     spec: TaskSpec,
     shape: ConvexPolygon,
@@ -291,6 +312,19 @@ pub struct Localizer {
     inconsistent: bool,
     /// S2 observations after which the bounds were met but the gate held "converged" back.
     held_back: usize,
+    /// A contact held back for its confirmation sweep (`[reprobe]`).
+    held: Option<Held>,
+}
+
+/// A contact held back until its confirmation sweep has run ([`ReprobeSpec`](crate::task::ReprobeSpec)).
+#[derive(Clone, Copy, Debug)]
+struct Held {
+    /// The observation that stopped on the contact.
+    obs: Observation,
+    /// The confirmation sweep planned for it.
+    confirm: Sweep,
+    /// Confirmation sweeps run so far for this contact (and the ones it replaced).
+    attempts: usize,
 }
 
 impl Localizer {
@@ -334,6 +368,7 @@ impl Localizer {
             collapses: 0,
             inconsistent: false,
             held_back: 0,
+            held: None,
         };
         this.stage = this.start_grid(&spec.subtasks[0])?;
         this.event(EventKind::Start, format!("start {}", spec.subtasks[0].name));
@@ -452,6 +487,14 @@ impl Localizer {
         if let Some(p) = self.pending {
             return Some(p);
         }
+        if let Some(h) = self.held {
+            let a = GuardedSweep {
+                sweep: h.confirm,
+                speed: self.speed(),
+            };
+            self.pending = Some(a);
+            return Some(a);
+        }
         let r = self.spec.tip_radius;
         let sweep = match &self.stage {
             Stage::Grid { policy, .. } => policy.peek(r),
@@ -536,6 +579,13 @@ impl Localizer {
     /// region and the trusted evidence, with a `collapse` event, under the default
     /// `consistency.collapse = "reseed"`; with `"error"` (the paper's) the update is refused.
     ///
+    /// With the task's `[reprobe]` section on ([`ReprobeSpec`](crate::task::ReprobeSpec)), S1's hand-off contact and
+    /// S2 contacts the belief finds surprising are held back: the next action is then a
+    /// confirmation sweep along the same line, and its outcome decides whether the held
+    /// contact is taken (with the confirmation's own contact) or was a transient (both
+    /// sweeps are then taken as free travel). [`confirming`](Self::confirming) says when
+    /// a contact is held.
+    ///
     /// Errors: the task has ended; an observation whose radius differs from the tip's; a
     /// failed check; an observation with which every node (S1) or, without the collapse
     /// guard, every particle would vanish. On error nothing changes.
@@ -553,9 +603,167 @@ impl Localizer {
             self.spec.tip_radius,
             self.spec.sigma_p,
         )?;
+        if let Some(held) = self.held {
+            // The confirmation sweep of a held contact: judged, then the evidence it
+            // decides on is taken, all or nothing.
+            let backup = self.clone();
+            self.observations += 1;
+            let r = self.resolve(held, obs);
+            if r.is_err() {
+                *self = backup;
+            }
+            return r;
+        }
+        if let Some(planned) = self.pending.map(|p| p.sweep) {
+            if self.should_hold(obs)? {
+                let confirm = self.spec.reprobe.plan(obs, &planned)?;
+                self.observations += 1;
+                self.hold(obs, confirm, 0);
+                return Ok(());
+            }
+        }
+        self.observations += 1;
+        let r = self.commit(obs, true);
+        if r.is_err() {
+            self.observations -= 1;
+        }
+        r
+    }
+
+    /// Whether `obs` is a contact to hold back for a confirmation sweep
+    /// ([`ReprobeSpec`](crate::task::ReprobeSpec)): S1's hand-off contact, or an S2 contact the belief before it
+    /// finds surprising.
+    fn should_hold(&self, obs: &Observation) -> Result<bool> {
+        let rp = self.spec.reprobe;
+        if !rp.enabled() || obs.blocked || obs.contact.is_none() {
+            return Ok(false);
+        }
+        let sub = &self.spec.subtasks[self.index];
+        let last = self.index + 1 == self.spec.subtasks.len();
+        match &self.stage {
+            Stage::Grid { .. } => {
+                Ok(rp.first_contact && sub.trigger == Trigger::FirstContact && !last)
+            }
+            Stage::Particles { belief, .. } if rp.surprising => {
+                // The update on a copy: the belief itself is untouched until the contact
+                // is confirmed.
+                let mut trial = belief.clone();
+                let before = PriorSnapshot::of(&trial);
+                let (peak, terms) = log_peak(&trial.contact_model(), obs.contact.as_ref());
+                let lp = match trial.update(&obs.travelled, obs.contact.as_ref()) {
+                    Ok(_) => before.log_predictive(&trial),
+                    Err(DdafsError::WeightsVanished { .. }) => Real::NEG_INFINITY,
+                    Err(e) => return Err(e),
+                };
+                let surprise = peak - lp;
+                Ok(surprise.is_nan()
+                    || lp == Real::NEG_INFINITY
+                    || is_surprising(surprise, terms, self.spec.consistency.surprise_level))
+            }
+            _ => Ok(false),
+        }
+    }
+
+    /// Holds `obs` back until its confirmation sweep `confirm` has run.
+    fn hold(&mut self, obs: &Observation, confirm: Sweep, attempts: usize) {
+        let at = obs.travelled.end();
+        self.held = Some(Held {
+            obs: *obs,
+            confirm,
+            attempts,
+        });
+        self.pending = None;
+        self.tip = Some(at);
+        self.event(
+            EventKind::Reprobe,
+            format!(
+                "contact with the tip stopped at ({:.4}, {:.4}) m held for confirmation sweep {}",
+                at.x,
+                at.y,
+                attempts + 1
+            ),
+        );
+    }
+
+    /// Takes the outcome `obs` of the confirmation sweep of `held`. On error the caller
+    /// restores the Localizer.
+    fn resolve(&mut self, held: Held, obs: &Observation) -> Result<()> {
+        let rp = self.spec.reprobe;
+        self.held = None;
+        let at = held.obs.travelled.end();
+        let gap = |o: &Observation| (o.travelled.end() - at).dot(&held.confirm.direction()) * 1e3;
+        match rp.judge(&held.obs, &held.confirm, obs) {
+            Verdict::Confirmed => {
+                self.event(
+                    EventKind::Confirmed,
+                    format!(
+                        "contact at ({:.4}, {:.4}) m confirmed: the confirmation stopped {:+.1} mm from it",
+                        at.x,
+                        at.y,
+                        gap(obs)
+                    ),
+                );
+                self.commit(&held.obs, true)?;
+                if !self.is_done() {
+                    self.commit(obs, false)?;
+                }
+            }
+            Verdict::Blocked => {
+                self.event(
+                    EventKind::Confirmed,
+                    format!(
+                        "confirmation of the contact at ({:.4}, {:.4}) m blocked at its start: the object is there; contact taken",
+                        at.x, at.y
+                    ),
+                );
+                self.commit(&held.obs, true)?;
+            }
+            Verdict::Spurious => {
+                self.event(
+                    EventKind::Spurious,
+                    format!(
+                        "no contact again at ({:.4}, {:.4}) m: the stop was a transient, taken as free travel",
+                        at.x, at.y
+                    ),
+                );
+                self.commit(&Observation::free(held.obs.travelled), false)?;
+                if !self.is_done() {
+                    self.commit(&Observation::free(obs.travelled), false)?;
+                }
+                if let Stage::Grid { policy, .. } = &mut self.stage {
+                    // The raster leg goes on from where the confirmation ended.
+                    policy.resume_from(obs.travelled.end());
+                }
+            }
+            Verdict::Moved => {
+                // The held sweep is dropped, but it ran.
+                self.sweeps += 1;
+                self.total_sweeps += 1;
+                if held.attempts + 1 >= rp.max_attempts {
+                    self.event(
+                        EventKind::Reprobe,
+                        format!(
+                            "confirmation stopped {:+.1} mm from the held contact; after {} confirmation sweeps its contact is taken unconfirmed",
+                            gap(obs),
+                            held.attempts + 1
+                        ),
+                    );
+                    self.commit(obs, true)?;
+                } else {
+                    let confirm = rp.plan(obs, &held.confirm)?;
+                    self.hold(obs, confirm, held.attempts + 1);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Applies `obs` to the current subtask (and hands off if it ends); `advance` moves
+    /// the policy on (false for evidence the policy did not plan: a confirmation sweep).
+    /// On error the stage is as it was.
+    fn commit(&mut self, obs: &Observation, advance: bool) -> Result<()> {
         let sub = self.spec.subtasks[self.index].clone();
         let last = self.index + 1 == self.spec.subtasks.len();
-        self.observations += 1;
         // Where the tip is now, for the next sweep's motion cost.
         let tip = if obs.blocked {
             obs.travelled.start()
@@ -563,8 +771,7 @@ impl Localizer {
             obs.travelled.end()
         };
         let stage = std::mem::replace(&mut self.stage, Stage::Done);
-        let result = self.observe_in(stage, &sub, last, obs);
-        match result {
+        match self.observe_in(stage, &sub, last, obs, advance) {
             Ok(stage) => {
                 self.stage = stage;
                 self.tip = Some(tip);
@@ -572,7 +779,6 @@ impl Localizer {
             }
             Err((stage, e)) => {
                 self.stage = stage;
-                self.observations -= 1;
                 Err(e)
             }
         }
@@ -585,6 +791,7 @@ impl Localizer {
         sub: &SubtaskSpec,
         last: bool,
         obs: &Observation,
+        advance: bool,
     ) -> std::result::Result<Stage, (Stage, DdafsError)> {
         match stage {
             Stage::Grid {
@@ -639,7 +846,9 @@ impl Localizer {
                             .into(),
                     );
                 }
-                policy.advance();
+                if advance {
+                    policy.advance();
+                }
                 self.pending = None;
                 self.sweeps += 1;
                 self.total_sweeps += 1;
@@ -766,7 +975,9 @@ impl Localizer {
                     terms,
                     surprising: is_surprising(surprise, terms, cs.surprise_level),
                 });
-                policy.advance();
+                if advance {
+                    policy.advance();
+                }
                 self.pending = None;
                 self.sweeps += 1;
                 self.total_sweeps += 1;
@@ -795,7 +1006,8 @@ impl Localizer {
                 }
                 self.inconsistent = !verdict.consistent;
                 let stop = &sub.stop;
-                let k = stop.sigmas;
+                // The bounds hold for the reported (inflated) covariance.
+                let k = stop.sigmas * cs.covariance_inflation.sqrt();
                 let bounds_met = (stop.max_linear.is_some() || stop.max_angular.is_some())
                     && self.contacts >= stop.min_contacts
                     && belief.is_converged(
@@ -1114,6 +1326,12 @@ impl Localizer {
         self.pending
     }
 
+    /// Whether a contact is held back for its confirmation sweep (`[reprobe]`): the next
+    /// action is that sweep, and the belief has not yet taken the contact.
+    pub fn confirming(&self) -> bool {
+        self.held.is_some()
+    }
+
     fn hand_off(
         &mut self,
         grid: &GridBelief,
@@ -1284,7 +1502,7 @@ impl Localizer {
                     x: m.x,
                     y: m.y,
                     yaw: Some(m.yaw),
-                    covariance: belief.covariance(),
+                    covariance: belief.covariance() * self.spec.consistency.covariance_inflation,
                 }
             }
             Stage::Done => self.last_estimate.unwrap_or(Estimate {

@@ -3,11 +3,13 @@
 pub mod checks;
 pub mod consistency;
 pub mod localizer;
+pub mod reprobe;
 pub mod spec;
 
 pub use checks::ObservationChecks;
 pub use consistency::{CollapsePolicy, Consistency, ConsistencySpec, ObservationFit};
 pub use localizer::{EventKind, FinishReason};
+pub use reprobe::{ReprobeSpec, Verdict};
 
 pub use localizer::{Estimate, Event, Localizer, SubtaskState};
 pub use spec::FrictionSpec;

@@ -558,6 +558,11 @@ pub struct TaskSpec {
     /// every field defaults, see [`ConsistencySpec`](crate::task::ConsistencySpec)).
     #[serde(default)]
     pub consistency: crate::task::consistency::ConsistencySpec,
+    /// Which contacts are confirmed by a second sweep before the belief takes them (the
+    /// `[reprobe]` section; off unless given, see
+    /// [`ReprobeSpec`](crate::task::ReprobeSpec)).
+    #[serde(default)]
+    pub reprobe: crate::task::reprobe::ReprobeSpec,
 }
 
 /// A [`DdafsError::InvalidArgument`] naming a task field.
@@ -672,6 +677,7 @@ impl TaskSpec {
         if paper_mode {
             // The paper's stop rule and its refusal of an update no particle survives.
             self.consistency = crate::task::consistency::ConsistencySpec::paper();
+            self.reprobe = crate::task::reprobe::ReprobeSpec::paper();
         }
         self.validate()
     }
@@ -695,6 +701,7 @@ impl TaskSpec {
         pos("sigma_n_deg", self.sigma_n_deg)?;
         self.checks.validate()?;
         self.consistency.validate()?;
+        self.reprobe.validate()?;
         if self.dofs.is_empty() {
             return Err(spec_error("dofs", "must name at least one DOF".into()));
         }
