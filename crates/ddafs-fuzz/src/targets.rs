@@ -347,6 +347,7 @@ impl Mcap {
         };
         let opts = RecordOptions {
             max_cloud_points: 32,
+            ..Default::default()
         };
         let mut k = 0;
         for policy in ["open-loop", "info"] {

@@ -237,8 +237,17 @@ fn read_episode<'py>(py: Python<'py>, path: PathBuf, lenient: bool) -> PyRes<Bou
 /// With `contacts_from_wrenches`, each sweep's contact is computed from its /wrench samples
 /// with the arm's stop threshold, averaging window and sensor geometry (`arm`: a dict of
 /// ArmConfig settings, e.g. {"threshold": 40.0}) instead of taken from the log.
+///
+/// `path` may also be a rosbag2 bag (an MCAP file of CDR messages, or a bag directory with
+/// its metadata.yaml): its guarded moves become the observations and their contacts are
+/// computed from the bag's WrenchStamped stream by the arm's stop-and-estimate code (`arm`
+/// sets it, without contacts_from_wrenches). `bag` sets where the bag keeps things and the
+/// thresholds of finding moves from motion: a dict with keys wrench_topic, tf_topic,
+/// pose_topic, table_frame, tool_frame, move_topic, moves ("auto", "topic", "motion"),
+/// motion_speed, motion_rest, sweep_height, z_tolerance, max_gap (docs/ros2.md). The
+/// result then has "moves_from_bag" True.
 #[pyfunction]
-#[pyo3(signature = (path, task=None, shape=None, table=None, seed=None, lenient=false, contacts_from_wrenches=false, arm=None))]
+#[pyo3(signature = (path, task=None, shape=None, table=None, seed=None, lenient=false, contacts_from_wrenches=false, arm=None, bag=None))]
 #[allow(clippy::too_many_arguments)]
 fn replay_log<'py>(
     py: Python<'py>,
@@ -250,21 +259,32 @@ fn replay_log<'py>(
     lenient: bool,
     contacts_from_wrenches: bool,
     arm: Option<std::collections::BTreeMap<String, f64>>,
+    bag: Option<std::collections::BTreeMap<String, Bound<'py, PyAny>>>,
 ) -> PyRes<Bound<'py, PyDict>> {
-    let from_wrenches = match (contacts_from_wrenches, arm) {
-        (false, Some(_)) => return Err(invalid("arm needs contacts_from_wrenches=True")),
-        (false, None) => None,
-        (true, arm) => {
+    let cfg = match &arm {
+        None => None,
+        Some(arm) => {
             let mut cfg = ddafs_sim::arm::ArmConfig::default();
-            let kv: Vec<String> = arm
-                .unwrap_or_default()
-                .iter()
-                .map(|(k, v)| format!("{k}={v}"))
-                .collect();
+            let kv: Vec<String> = arm.iter().map(|(k, v)| format!("{k}={v}")).collect();
             cfg.apply(&kv).map_err(to_py)?;
             Some(cfg)
         }
     };
+    let from_wrenches = contacts_from_wrenches.then(|| cfg.unwrap_or_default());
+    let mut bag_opts = record::BagOptions::default();
+    for (k, v) in bag.unwrap_or_default() {
+        let text = match v.extract::<String>() {
+            Ok(s) => s,
+            Err(_) => v.str()?.to_string(),
+        };
+        bag_opts
+            .set(&k, &text)
+            .map_err(|e| invalid(e.to_string()))?;
+    }
+    if !contacts_from_wrenches {
+        // Arm settings for a bag's contacts; replay refuses them for a ddafs log.
+        bag_opts.arm = cfg;
+    }
     let opts = ReplayOptions {
         task: task.map(|t| t.inner.clone()),
         shape: shape.map(|s| s.inner.clone()),
@@ -272,11 +292,13 @@ fn replay_log<'py>(
         seed: seed.map(convert::seed).transpose()?,
         lenient,
         contacts_from_wrenches: from_wrenches,
+        bag: bag_opts,
     };
-    let (_, r) = py
+    let (log, r) = py
         .detach(|| record::replay_file(&path, &opts))
         .map_err(|e| invalid(e.to_string()))?;
     let d = PyDict::new(py);
+    d.set_item("moves_from_bag", log.bag)?;
     let e = r.estimate;
     d.set_item("estimate", (e.x, e.y, e.yaw))?;
     d.set_item(

@@ -627,17 +627,23 @@ impl PyEpisode {
 
 /// Runs one episode of `task` in `scenario` with the simulated robot, reproducibly from
 /// `seed` (an int or a numpy Generator); the GIL is released while it runs. With `record`
-/// (a path), the episode is also written there as an MCAP file (see `read_episode`).
+/// (a path), the episode is also written there as an MCAP file (see `read_episode`), with
+/// `profile` "foxglove" (the default) or "ros2" (a rosbag2 MCAP file of standard ROS 2
+/// types in CDR; docs/ros2.md).
 #[pyfunction]
-#[pyo3(signature = (task, scenario, seed, record=None))]
+#[pyo3(signature = (task, scenario, seed, record=None, profile="foxglove"))]
 fn run_episode(
     py: Python<'_>,
     task: &PyTaskSpec,
     scenario: &PyScenario,
     seed: &Bound<'_, PyAny>,
     record: Option<std::path::PathBuf>,
+    profile: &str,
 ) -> PyRes<PyEpisode> {
     let seed = convert::seed(seed)?;
+    let profile: ddafs_sim::record::Profile = profile
+        .parse()
+        .map_err(|e: ddafs_sim::record::RecordError| invalid(e.to_string()))?;
     let (t, s) = (&task.inner, &scenario.inner);
     let inner = match record {
         None => py
@@ -650,7 +656,10 @@ fn run_episode(
                     s,
                     seed,
                     &path,
-                    ddafs_sim::record::RecordOptions::default(),
+                    ddafs_sim::record::RecordOptions {
+                        profile,
+                        ..Default::default()
+                    },
                 )
             })
             .map_err(|e| invalid(e.to_string()))?,

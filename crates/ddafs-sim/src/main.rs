@@ -3,6 +3,7 @@
 //! ```text
 //! ddafs demo [--seed S] [--task FILE] [--particles N] [--paper] [--policy open-loop|info]
 //!            [--sensor ideal|ideal-exact|arm] [--arm KEY=VALUE ...] [--faults harsh|KEY=VALUE ...]
+//!            [--record OUT.mcap [--profile foxglove|ros2]] [--plot DIR]
 //! ddafs campaign --preset paper-fig8|paper-fig9|ablation [--episodes N] [--seed S] [--threads T]
 //!                [--policy open-loop|info] [--task FILE] [--json] [--particles N,..] [--mode M]
 //!                [--sensor ideal|ideal-exact|arm]
@@ -10,8 +11,9 @@
 //!                [--policy open-loop|info] [--arm KEY=VALUE ...] [--faults harsh|KEY=VALUE ...]
 //! ddafs sensing-stats [--contacts N] [--seed S] [--json] [--arm KEY=VALUE ...] [--faults ...]
 //!            [--record OUT.mcap] [--plot DIR]
-//! ddafs replay LOG.mcap [--task FILE] [--rectangle L W | --polygon X,Y,...] [--table X0 Y0 X1 Y1]
-//!              [--seed S] [--lenient] [--contacts-from-wrenches [--arm KEY=VALUE ...]] [--json]
+//! ddafs replay LOG.mcap|BAG [--task FILE] [--rectangle L W | --polygon X,Y,...] [--table X0 Y0 X1 Y1]
+//!              [--seed S] [--lenient] [--contacts-from-wrenches] [--arm KEY=VALUE ...]
+//!              [--bag KEY=VALUE ...] [--json]
 //! ddafs plot LOG.mcap --out DIR
 //! ddafs report [--only ID,...] [--check] [--out docs/results] [--readme README.md]
 //! (campaign also takes --plot DIR)
@@ -78,6 +80,10 @@ enum Command {
         /// Record the episode to this MCAP file (Foxglove's schemas; see README).
         #[arg(long, value_name = "OUT.mcap")]
         record: Option<std::path::PathBuf>,
+        /// The recording's profile: `foxglove` (Foxglove's schemas and ddafs's JSON topics)
+        /// or `ros2` (a rosbag2 MCAP file of standard ROS 2 types in CDR; docs/ros2.md).
+        #[arg(long, default_value = "foxglove", requires = "record")]
+        profile: String,
         /// Write PNGs of the belief (grid.png, particles.png) into this directory.
         #[arg(long, value_name = "DIR")]
         plot: Option<std::path::PathBuf>,
@@ -123,9 +129,11 @@ enum Command {
         #[arg(long, default_value = "README.md")]
         readme: std::path::PathBuf,
     },
-    /// Re-run the estimator on the observations of an MCAP log and print the estimate.
+    /// Re-run the estimator on the observations of an MCAP log, or on the guarded moves of
+    /// a rosbag2 bag, and print the estimate.
     Replay {
-        /// The log (a `ddafs demo --record` file, or a robot's log with /ddafs/observation).
+        /// The log (a `ddafs demo --record` file, a robot's log with /ddafs/observation, or
+        /// a rosbag2 bag: an MCAP file of CDR messages or a directory with metadata.yaml).
         log: std::path::PathBuf,
         /// A task file (TOML) instead of the recorded task.
         #[arg(long)]
@@ -155,10 +163,15 @@ enum Command {
         /// contact.
         #[arg(long)]
         contacts_from_wrenches: bool,
-        /// An arm parameter for --contacts-from-wrenches, key=value (repeatable), e.g.
-        /// `--arm threshold=40 --arm sensor_offset=0.15`.
+        /// An arm parameter for --contacts-from-wrenches or a bag's contacts, key=value
+        /// (repeatable), e.g. `--arm threshold=40 --arm sensor_offset=0.15`.
         #[arg(long = "arm", value_name = "KEY=VALUE")]
         arm: Vec<String>,
+        /// A rosbag2 option, key=value (repeatable): wrench_topic, tf_topic, pose_topic,
+        /// table_frame, tool_frame, move_topic, moves (auto|topic|motion), motion_speed,
+        /// motion_rest, sweep_height, z_tolerance, max_gap; see docs/ros2.md.
+        #[arg(long = "bag", value_name = "KEY=VALUE")]
+        bag: Vec<String>,
         /// Print one JSON document.
         #[arg(long)]
         json: bool,
@@ -243,9 +256,13 @@ fn demo(
     arm: &[String],
     faults: &[String],
     record_to: Option<std::path::PathBuf>,
+    profile: &str,
     plot: Option<std::path::PathBuf>,
     abort_after: Option<usize>,
 ) -> Result<(), String> {
+    let profile: record::Profile = profile
+        .parse()
+        .map_err(|e: record::RecordError| e.to_string())?;
     let mut spec = match task {
         Some(p) => load_task(&p)?,
         None => TaskSpec::paper_rectangle(particles, paper).map_err(|e| e.to_string())?,
@@ -324,7 +341,15 @@ fn demo(
             &scenario,
             seed,
             path,
-            RecordOptions::default(),
+            RecordOptions {
+                // The plots read a Foxglove recording.
+                profile: if record_to.is_some() {
+                    profile
+                } else {
+                    record::Profile::Foxglove
+                },
+                ..RecordOptions::default()
+            },
             &mut |step| {
                 if step.lost.is_none() {
                     print(step.record, step.events);
@@ -382,6 +407,9 @@ fn demo(
         println!("recorded {}", p.display());
     }
     if let (Some(dir), Some(path)) = (&plot, &record_path) {
+        if profile == record::Profile::Ros2 && record_to.is_some() {
+            return Err("--plot reads a foxglove recording; record the ros2 profile without --plot, or plot from a separate run".into());
+        }
         let log = record::read_log(path, false).map_err(|e| e.to_string())?;
         for f in record::plot_episode(&log, dir).map_err(|e| e.to_string())? {
             println!("wrote {}", f.display());
@@ -401,18 +429,18 @@ fn replay(
     lenient: bool,
     contacts_from_wrenches: bool,
     arm: &[String],
+    bag: &[String],
     json: bool,
 ) -> Result<(), String> {
+    let mut cfg = ArmConfig::default();
+    cfg.apply(arm).map_err(|e| e.to_string())?;
+    let from_wrenches = contacts_from_wrenches.then_some(cfg);
+    let mut bag_opts = record::BagOptions::default();
+    bag_opts.apply(bag).map_err(|e| e.to_string())?;
     if !arm.is_empty() && !contacts_from_wrenches {
-        return Err("--arm needs --contacts-from-wrenches".into());
+        // For a bag; replay refuses it for a ddafs log.
+        bag_opts.arm = Some(cfg);
     }
-    let from_wrenches = if contacts_from_wrenches {
-        let mut cfg = ArmConfig::default();
-        cfg.apply(arm).map_err(|e| e.to_string())?;
-        Some(cfg)
-    } else {
-        None
-    };
     let shape = match (rectangle, polygon) {
         (Some(r), _) => Some(ConvexPolygon::rectangle(r[0], r[1]).map_err(|e| e.to_string())?),
         (None, Some(p)) => {
@@ -438,6 +466,7 @@ fn replay(
         seed,
         lenient,
         contacts_from_wrenches: from_wrenches,
+        bag: bag_opts,
     };
     let (contents, r) = record::replay_file(log, &opts).map_err(|e| e.to_string())?;
     let e = r.estimate;
@@ -456,6 +485,7 @@ fn replay(
             "plan_mismatches": r.plan_mismatches,
             "matches_recording": r.matches_recording,
             "incomplete": contents.incomplete,
+            "bag": contents.bag,
         });
         println!(
             "{}",
@@ -467,9 +497,14 @@ fn replay(
         println!("warning: {why}");
     }
     println!(
-        "replayed {} of {} observations of {} with task {:?}, seed {}",
+        "replayed {} of {} {} of {} with task {:?}, seed {}",
         r.observations_used,
         r.observations_in_log,
+        if contents.bag {
+            "guarded moves (contacts from the wrenches)"
+        } else {
+            "observations"
+        },
         log.display(),
         r.task_name,
         r.seed
@@ -862,6 +897,7 @@ fn main() -> ExitCode {
             arm,
             faults,
             record,
+            profile,
             plot,
             abort_after,
         } => demo(
@@ -875,6 +911,7 @@ fn main() -> ExitCode {
             &arm,
             &faults,
             record,
+            &profile,
             plot,
             abort_after,
         ),
@@ -895,6 +932,7 @@ fn main() -> ExitCode {
             lenient,
             contacts_from_wrenches,
             arm,
+            bag,
             json,
         } => replay(
             &log,
@@ -906,6 +944,7 @@ fn main() -> ExitCode {
             lenient,
             contacts_from_wrenches,
             &arm,
+            &bag,
             json,
         ),
         Command::Plot { log, out } => plot(&log, &out),

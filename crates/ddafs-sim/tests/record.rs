@@ -117,6 +117,7 @@ fn the_cloud_is_subsampled_by_a_fixed_stride() {
     let path = dir("stride").join("ep.mcap");
     let opts = RecordOptions {
         max_cloud_points: 300,
+        ..Default::default()
     };
     record_episode(&task, &scenario, 1, &path, opts).unwrap();
     let log = read_log(&path, false).unwrap();
@@ -132,6 +133,7 @@ fn the_cloud_is_subsampled_by_a_fixed_stride() {
         &path,
         RecordOptions {
             max_cloud_points: 0,
+            ..Default::default()
         },
     )
     .unwrap_err();
@@ -236,6 +238,7 @@ fn a_log_with_only_the_observation_topic_replays_given_task_shape_and_table() {
         seed: Some(3),
         lenient: false,
         contacts_from_wrenches: None,
+        ..Default::default()
     };
     let (log, r) = replay_file(&min, &opts).unwrap();
     assert!(log.setup.is_none() && log.summary.is_none());

@@ -51,8 +51,12 @@
 //! without `/ddafs/observation` each give a [`RecordError`] that names the file and the
 //! problem.
 
+pub mod cdr;
 mod plot;
 mod replay;
+mod ros2_writer;
+pub mod ros_msgs;
+pub mod rosbag;
 pub mod topics;
 mod writer;
 
@@ -65,14 +69,16 @@ pub use plot::{
     plot_campaign_histograms, plot_episode, plot_grid, plot_particles, PlotScene, PLOT_FONT,
 };
 pub use replay::{
-    read_log, replay, replay_file, CloudFrame, GridFrame, LogContents, LogEvent, ReplayOptions,
-    ReplayResult,
+    read_any_bytes, read_log, replay, replay_file, CloudFrame, GridFrame, LogContents, LogEvent,
+    ReplayOptions, ReplayResult,
 };
 pub use replay::{
     read_log_bytes, MAX_CHUNK_UNCOMPRESSED_BYTES, MAX_COMPRESSION_RATIO, MAX_LOG_BYTES,
     MAX_MESSAGES, MAX_RECORD_BYTES, MAX_UNCOMPRESSED_BYTES,
 };
-pub use writer::{record_episode, record_episode_with, RecordOptions, Recorder};
+pub use ros2_writer::{ros2_topics, Ros2Recorder, ROS2_LIFT_M, ROS2_TRANSFER_S};
+pub use rosbag::{read_bag, BagContents, BagOptions, MoveSource};
+pub use writer::{record_episode, record_episode_with, Profile, RecordOptions, Recorder};
 
 /// Every way recording, reading, replaying or plotting can fail. Each names the file.
 #[derive(Debug, Error)]
@@ -176,6 +182,65 @@ pub enum RecordError {
         /// The option.
         name: &'static str,
         /// What is wrong.
+        reason: String,
+    },
+    /// A bag topic has a message type other than the one ddafs reads there.
+    #[error("{}: topic {topic} has message type {found}, expected {expected}", path.display())]
+    UnknownMessageType {
+        /// The bag.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// Its schema name and message encoding.
+        found: String,
+        /// What ddafs reads on it.
+        expected: String,
+    },
+    /// A topic a bag replay needs has no messages (or ends inside a guarded move).
+    #[error("{}: topic {topic}: {reason}", path.display())]
+    BagMissingTopic {
+        /// The bag.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// Why it is needed, or what is missing on it.
+        reason: String,
+    },
+    /// The tool's pose in the table frame cannot be had: a frame missing from TF, a chain
+    /// that does not reach the table, or no pose near a time.
+    #[error("{}: frame {frame} on {topic}: {reason}", path.display())]
+    MissingFrame {
+        /// The bag.
+        path: PathBuf,
+        /// The pose topic.
+        topic: String,
+        /// The frame.
+        frame: String,
+        /// What is missing, with the time.
+        reason: String,
+    },
+    /// Stamps on a topic run backwards, or the wrench stream has a gap inside a move.
+    #[error("{}: clock jump on {topic} at message {index}: from t = {from_s:.9} s to t = {to_s:.9} s ({reason})", path.display())]
+    ClockJump {
+        /// The bag.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// The message's index on the topic.
+        index: usize,
+        /// The previous stamp, seconds.
+        from_s: f64,
+        /// This stamp, seconds.
+        to_s: f64,
+        /// What kind of jump.
+        reason: String,
+    },
+    /// A directory that is not a rosbag2 bag ddafs reads.
+    #[error("{}: not a rosbag2 MCAP bag: {reason}", path.display())]
+    NotABag {
+        /// The directory.
+        path: PathBuf,
+        /// Why.
         reason: String,
     },
     /// A file, record, chunk or message count above one of the reader's caps

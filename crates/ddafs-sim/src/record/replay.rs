@@ -356,6 +356,9 @@ pub struct LogContents {
     /// `None` if the whole file read cleanly; otherwise why reading stopped early (lenient
     /// reads only).
     pub incomplete: Option<String>,
+    /// Read from a rosbag2 bag: the observations come from its guarded moves, without
+    /// contacts (replay computes them from `wrenches`).
+    pub bag: bool,
 }
 
 fn bad(path: &Path, topic: &str, index: usize, reason: impl ToString) -> RecordError {
@@ -394,9 +397,11 @@ fn classify(path: &Path, messages: usize, e: &McapError) -> RecordError {
 }
 
 /// Raw messages of a file: (topic, schema name, encoding, log time, data).
-type Raw = (String, String, String, u64, Vec<u8>);
+pub(crate) type Raw = (String, String, String, u64, Vec<u8>);
 
-fn raw_messages(
+/// Every message of an MCAP file in memory, after the checks against the caps; with
+/// `lenient`, what came before damage and why reading stopped.
+pub(crate) fn raw_messages(
     path: &Path,
     buf: &[u8],
     lenient: bool,
@@ -714,6 +719,15 @@ pub fn read_log_bytes(path: &Path, buf: &[u8], lenient: bool) -> Result<LogConte
         ));
     }
     let (raw, incomplete) = raw_messages(path, buf, lenient)?;
+    log_from_raw(path, raw, incomplete)
+}
+
+/// The messages ddafs knows among `raw`, decoded.
+fn log_from_raw(
+    path: &Path,
+    raw: Vec<Raw>,
+    incomplete: Option<String>,
+) -> Result<LogContents, RecordError> {
     let mut log = LogContents {
         path: path.to_path_buf(),
         incomplete,
@@ -797,6 +811,11 @@ pub struct ReplayOptions {
     /// instead of taking the contact recorded in `/ddafs/observation`: a log of raw wrenches
     /// from a robot then needs no contacts of its own.
     pub contacts_from_wrenches: Option<crate::arm::ArmConfig>,
+    /// Where a rosbag2 bag keeps the wrench, the tool's pose and the guarded moves (used
+    /// when the log is a bag: a directory, or an MCAP file of CDR messages). A bag's
+    /// contacts are always computed from its wrenches, with `contacts_from_wrenches`'s arm
+    /// settings if given, else the arm's defaults.
+    pub bag: super::rosbag::BagOptions,
 }
 
 /// The outcome of a replay.
@@ -1030,14 +1049,74 @@ pub fn replay(log: &LogContents, opts: &ReplayOptions) -> Result<ReplayResult, R
     })
 }
 
-/// [`read_log`] then [`replay`].
+/// [`read_log`] then [`replay`]; a rosbag2 bag (a directory with `metadata.yaml`, or an
+/// MCAP file whose messages are CDR) is read with [`super::rosbag::read_bag`] instead, its
+/// contacts computed from its wrenches.
 pub fn replay_file(
     path: &Path,
     opts: &ReplayOptions,
 ) -> Result<(LogContents, ReplayResult), RecordError> {
-    let log = read_log(path, opts.lenient)?;
-    let r = replay(&log, opts)?;
+    let log = read_any(path, opts)?;
+    let r = if log.bag {
+        let mut o = opts.clone();
+        o.contacts_from_wrenches = Some(
+            opts.contacts_from_wrenches
+                .or(opts.bag.arm)
+                .unwrap_or_default(),
+        );
+        replay(&log, &o)?
+    } else if opts.bag.arm.is_some() && opts.contacts_from_wrenches.is_none() {
+        return Err(RecordError::InvalidOption {
+            name: "arm",
+            reason: format!(
+                "{} is not a rosbag2 bag: arm settings apply to contacts from wrenches (--contacts-from-wrenches, contacts_from_wrenches=True) or to a bag",
+                path.display()
+            ),
+        });
+    } else {
+        replay(&log, opts)?
+    };
     Ok((log, r))
+}
+
+/// A ddafs log or a rosbag2 bag, read for replay.
+fn read_any(path: &Path, opts: &ReplayOptions) -> Result<LogContents, RecordError> {
+    if path.is_dir() {
+        let mut log = super::rosbag::read_bag(path, &opts.bag, opts.lenient)?.log;
+        log.bag = true;
+        return Ok(log);
+    }
+    let io = |source| RecordError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let size = std::fs::metadata(path).map_err(io)?.len();
+    if size > MAX_LOG_BYTES {
+        return Err(limit_error(
+            path,
+            "the file's size".into(),
+            size,
+            "MAX_LOG_BYTES",
+            MAX_LOG_BYTES,
+        ));
+    }
+    let buf = std::fs::read(path).map_err(io)?;
+    read_any_bytes(path, &buf, opts)
+}
+
+/// [`replay_file`]'s reading of a file already in memory: a bag if its messages are CDR.
+pub fn read_any_bytes(
+    path: &Path,
+    buf: &[u8],
+    opts: &ReplayOptions,
+) -> Result<LogContents, RecordError> {
+    let (raw, incomplete) = raw_messages(path, buf, opts.lenient)?;
+    if super::rosbag::is_cdr(&raw) {
+        let mut log = super::rosbag::bag_from_messages(path, &raw, incomplete, &opts.bag)?.log;
+        log.bag = true;
+        return Ok(log);
+    }
+    log_from_raw(path, raw, incomplete)
 }
 
 #[cfg(test)]

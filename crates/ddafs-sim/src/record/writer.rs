@@ -24,6 +24,30 @@ use super::RecordError;
 use crate::episode::{run_episode_observed, EpisodeRecord, SweepStep};
 use crate::scenario::Scenario;
 
+/// Which topics and encodings a recording has.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Profile {
+    /// Foxglove's protobuf schemas and ddafs's JSON topics (the default; see the module docs).
+    #[default]
+    Foxglove,
+    /// A rosbag2 MCAP file of standard ROS 2 types in CDR ([`super::Ros2Recorder`]).
+    Ros2,
+}
+
+impl std::str::FromStr for Profile {
+    type Err = RecordError;
+    fn from_str(s: &str) -> Result<Self, RecordError> {
+        match s {
+            "foxglove" => Ok(Profile::Foxglove),
+            "ros2" => Ok(Profile::Ros2),
+            other => Err(RecordError::InvalidOption {
+                name: "profile",
+                reason: format!("expected foxglove or ros2, got {other:?}"),
+            }),
+        }
+    }
+}
+
 /// How a recording is written.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RecordOptions {
@@ -31,13 +55,43 @@ pub struct RecordOptions {
     /// subsampled by the fixed stride `ceil(N / max_cloud_points)` (particles 0, s, 2s, …),
     /// so that files stay small; the weights are those of the full belief.
     pub max_cloud_points: usize,
+    /// The topics and encodings ([`Profile::Foxglove`] by default).
+    pub profile: Profile,
 }
 
 impl Default for RecordOptions {
     fn default() -> Self {
         Self {
             max_cloud_points: 4000,
+            profile: Profile::Foxglove,
         }
+    }
+}
+
+/// The `/ddafs/setup` message of a recording.
+pub(crate) fn setup_msg(
+    task: &TaskSpec,
+    scenario: &Scenario,
+    seed: u64,
+    opts: RecordOptions,
+) -> SetupMsg {
+    SetupMsg {
+        format: FORMAT_VERSION,
+        task: task.clone(),
+        task_toml: task.to_toml_string(),
+        shape: scenario
+            .shape
+            .vertices()
+            .iter()
+            .map(|v| [v.x, v.y])
+            .collect(),
+        table: scenario.table.to_array(),
+        tip_radius: task.tip_radius,
+        seed,
+        truth: Some([scenario.pose.x, scenario.pose.y, scenario.pose.yaw]),
+        height: Some(scenario.height),
+        sensor: Some(scenario.sensor.name().into()),
+        max_cloud_points: Some(opts.max_cloud_points),
     }
 }
 
@@ -245,24 +299,7 @@ impl Recorder {
             last_grid: None,
             error: None,
         };
-        let setup = SetupMsg {
-            format: FORMAT_VERSION,
-            task: task.clone(),
-            task_toml: task.to_toml_string(),
-            shape: scenario
-                .shape
-                .vertices()
-                .iter()
-                .map(|v| [v.x, v.y])
-                .collect(),
-            table: scenario.table.to_array(),
-            tip_radius: task.tip_radius,
-            seed,
-            truth: Some([scenario.pose.x, scenario.pose.y, scenario.pose.yaw]),
-            height: Some(scenario.height),
-            sensor: Some(scenario.sensor.name().into()),
-            max_cloud_points: Some(opts.max_cloud_points),
-        };
+        let setup = setup_msg(task, scenario, seed, opts);
         r.json(&r.ch.setup, &setup, 0);
         let mut meta = std::collections::BTreeMap::new();
         meta.insert("task_toml".to_string(), setup.task_toml.clone());
@@ -684,7 +721,8 @@ fn cloud_msg(p: &ddafs_core::ParticleBelief, ns: u64, max_points: usize) -> Poin
     }
 }
 
-/// Runs one episode as [`crate::run_episode`] does and records it at `path`.
+/// Runs one episode as [`crate::run_episode`] does and records it at `path`, in
+/// `opts.profile`'s format.
 pub fn record_episode(
     task: &TaskSpec,
     scenario: &Scenario,
@@ -716,6 +754,16 @@ pub fn record_episode_with(
                 belief: task.tip_radius,
             },
         ));
+    }
+    if opts.profile == Profile::Ros2 {
+        let mut rec = super::Ros2Recorder::create(path, task, scenario, seed, opts)?;
+        let record = run_episode_observed(task, scenario, seed, &mut |step| {
+            rec.on_step(step);
+            on_step(step);
+        })
+        .map_err(RecordError::Episode)?;
+        rec.finish(&record)?;
+        return Ok(record);
     }
     let mut rec = Recorder::create(path, task, scenario, seed, opts)?;
     let record = run_episode_observed(task, scenario, seed, &mut |step| {
