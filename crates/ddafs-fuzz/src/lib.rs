@@ -1,7 +1,8 @@
 //! # ddafs-fuzz
 //!
 //! A small mutation fuzzer on stable Rust for the inputs ddafs must not trust (issue 10):
-//! task TOML ([`targets::TaskToml`]) and MCAP logs ([`targets::Mcap`]). No libFuzzer: the
+//! task TOML ([`targets::TaskToml`]), MCAP logs ([`targets::Mcap`]) and rosbag2 bags
+//! ([`targets::Rosbag`]: CDR messages, TF, guarded moves). No libFuzzer: the
 //! [`engine`] mutates a corpus ([`mutate`]: byte flips, inserts, deletes, splices, boundary
 //! integers and floats, truncation; numbers in TOML and JSON replaced by NaN, inf, huge,
 //! negative or zero values, tables and lines duplicated; MCAP messages edited and
@@ -79,6 +80,22 @@ mod tests {
         assert!(t.files.len() >= 4, "seed recordings: {}", t.files.len());
         assert!(!t.parsed.is_empty());
         check(&fuzz(&t, &config("mcap")));
+    }
+
+    #[test]
+    fn rosbag_target_runs_without_panics() {
+        let _one = serial();
+        let t = targets::Rosbag::new(targets::Budget::test());
+        assert_eq!(t.files.len(), 4);
+        // The seeds are valid bags whose moves replay (one with a contact).
+        for f in &t.files {
+            let o = t.run(f);
+            assert!(
+                matches!(&o, Outcome::Accepted(k) if k.contains("2 moves")),
+                "{o:?}"
+            );
+        }
+        check(&fuzz(&t, &config("rosbag")));
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! `ddafs-fuzz --seconds N [--target task-toml|mcap|all] [--seed S] [--corpus DIR] [--crashes DIR]`
+//! `ddafs-fuzz --seconds N [--target task-toml|mcap|rosbag|all] [--seed S] [--corpus DIR] [--crashes DIR]`
 //!
 //! Fuzzes each target for N seconds; prints per target the executions, corpus size and
 //! unique error messages; on a failure prints the target and the panic message, saves the
@@ -8,10 +8,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use ddafs_fuzz::targets::{Budget, Mcap, TaskToml};
+use ddafs_fuzz::targets::{Budget, Mcap, Rosbag, TaskToml};
 use ddafs_fuzz::{fuzz, Config, Target};
 
-const USAGE: &str = "usage: ddafs-fuzz --seconds N [--target task-toml|mcap|all] [--seed S] [--corpus DIR] [--crashes DIR] [--timeout SECONDS] [--verbose] [--reproduce FILE]";
+const USAGE: &str = "usage: ddafs-fuzz --seconds N [--target task-toml|mcap|rosbag|all] [--seed S] [--corpus DIR] [--crashes DIR] [--timeout SECONDS] [--verbose] [--reproduce FILE]";
 
 fn main() -> ExitCode {
     let mut cfg = Config {
@@ -68,7 +68,7 @@ fn main() -> ExitCode {
         }
     }
     if let Some(file) = &reproduce {
-        // Runs one saved input (with --target task-toml or mcap) and prints its outcome.
+        // Runs one saved input (with --target task-toml, mcap or rosbag) and prints its outcome.
         let input = match std::fs::read(file) {
             Ok(b) => b,
             Err(e) => {
@@ -81,8 +81,11 @@ fn main() -> ExitCode {
                 budget: Budget::release(),
             }),
             "mcap" => Box::new(Mcap::new(Budget::release())),
+            "rosbag" => Box::new(Rosbag::new(Budget::release())),
             other => {
-                eprintln!("error: --reproduce needs --target task-toml or mcap, got {other:?}");
+                eprintln!(
+                    "error: --reproduce needs --target task-toml, mcap or rosbag, got {other:?}"
+                );
                 return ExitCode::from(2);
             }
         };
@@ -103,10 +106,10 @@ fn main() -> ExitCode {
     };
     cfg.duration = Duration::from_secs_f64(seconds);
     let names: Vec<&str> = match target.as_str() {
-        "all" => vec!["task-toml", "mcap"],
-        "task-toml" | "mcap" => vec![target.as_str()],
+        "all" => vec!["task-toml", "mcap", "rosbag"],
+        "task-toml" | "mcap" | "rosbag" => vec![target.as_str()],
         other => {
-            eprintln!("error: unknown target {other:?} (task-toml, mcap or all)");
+            eprintln!("error: unknown target {other:?} (task-toml, mcap, rosbag or all)");
             return ExitCode::from(2);
         }
     };
@@ -116,6 +119,7 @@ fn main() -> ExitCode {
             "task-toml" => Box::new(TaskToml {
                 budget: Budget::release(),
             }),
+            "rosbag" => Box::new(Rosbag::new(Budget::release())),
             _ => {
                 eprintln!("mcap: recording the seed episodes...");
                 Box::new(Mcap::new(Budget::release()))

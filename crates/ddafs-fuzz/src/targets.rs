@@ -529,3 +529,195 @@ impl Target for Mcap {
         1 << 20
     }
 }
+
+/// rosbag2 bags: [`record::read_any_bytes`] (an MCAP file of CDR messages is read as a bag:
+/// wrenches, TF, the guarded-move topic), then [`record::replay`] with contacts from the
+/// wrenches, the paper's task, rectangle and table; moves from the Bool topic or, on some
+/// inputs, from the tool's motion.
+pub struct Rosbag {
+    /// Work allowed per execution.
+    pub budget: Budget,
+    /// The seeds' messages, for message-level mutations.
+    pub parsed: Vec<Vec<McapMsg>>,
+    /// The seed files.
+    pub files: Vec<Vec<u8>>,
+}
+
+/// A small valid bag: a free guarded move and one that ends in a contact (the force rises
+/// past the arm's 50 N threshold), 1 kHz wrenches and TF, marked on `/ddafs/guarded_move`
+/// (without the marks when `marks` is false: moves from motion).
+pub fn seed_bag(marks: bool) -> Vec<McapMsg> {
+    use record::ros_msgs::{
+        schema_text, BoolMsg, Header, Quaternion, RosMessage, TfMessage, TransformStamped, Vector3,
+        WrenchStamped,
+    };
+    let ms = 1_000_000u64;
+    let msg = |topic: &str, ty: &str, t: u64, data: Vec<u8>| McapMsg {
+        topic: topic.into(),
+        schema: Some((
+            ty.into(),
+            "ros2msg".into(),
+            schema_text(ty).unwrap_or_default().into_bytes(),
+        )),
+        encoding: "cdr".into(),
+        log_time: t,
+        data,
+    };
+    let tip = |t: u64, x: f64, y: f64, z: f64| TfMessage {
+        transforms: vec![TransformStamped {
+            header: Header::new(t, "table"),
+            child_frame_id: "tip".into(),
+            translation: Vector3::new(x, y, z),
+            rotation: Quaternion::default(),
+        }],
+    };
+    let mut out = Vec::new();
+    let mut t = 0;
+    // Move 0 along y = 0.9 (free), move 1 along y = 0.5 towards +x ending on a face.
+    for (m, y, force_from) in [(0u64, 0.9, usize::MAX), (1, 0.5, 30)] {
+        let start = t;
+        if marks {
+            out.push(msg(
+                "/ddafs/guarded_move",
+                BoolMsg::TYPE,
+                t,
+                BoolMsg { data: true }.encode(),
+            ));
+        }
+        out.push(msg(
+            "/tf",
+            TfMessage::TYPE,
+            t,
+            tip(t, 0.1, y, 0.05).encode(),
+        ));
+        for k in 1..=40usize {
+            t = start + k as u64 * ms;
+            let x = 0.1 + 0.0005 * k as f64;
+            out.push(msg("/tf", TfMessage::TYPE, t, tip(t, x, y, 0.05).encode()));
+            let f = if k >= force_from {
+                10.0 * (k - force_from + 1) as f64
+            } else {
+                0.3
+            };
+            let w = WrenchStamped {
+                header: Header::new(t, "ft_sensor"),
+                force: Vector3::new(f, 0.0, 0.1),
+                torque: Vector3::new(0.0, 0.2 * f, 0.0),
+            };
+            out.push(msg("/wrench", WrenchStamped::TYPE, t, w.encode()));
+        }
+        if marks {
+            out.push(msg(
+                "/ddafs/guarded_move",
+                BoolMsg::TYPE,
+                t,
+                BoolMsg { data: false }.encode(),
+            ));
+        }
+        // A lifted transfer to the next start.
+        t += 100 * ms;
+        out.push(msg(
+            "/tf",
+            TfMessage::TYPE,
+            t,
+            tip(t, 0.12, y, 0.15).encode(),
+        ));
+        t += 100 * ms;
+        out.push(msg(
+            "/tf",
+            TfMessage::TYPE,
+            t,
+            tip(t, 0.1, 0.5, 0.15).encode(),
+        ));
+        t += 100 * ms + m;
+    }
+    out
+}
+
+impl Rosbag {
+    /// The seed corpus: [`seed_bag`] with and without its marks, each written compressed and
+    /// uncompressed.
+    pub fn new(budget: Budget) -> Self {
+        let mut rng = FuzzRng::seed_from_u64(2);
+        let parsed = vec![seed_bag(true), seed_bag(false)];
+        let mut files = Vec::new();
+        for msgs in &parsed {
+            for _ in 0..2 {
+                let b = mutate::write_mcap(&mut rng, msgs);
+                if !b.is_empty() {
+                    files.push(b);
+                }
+            }
+        }
+        Self {
+            budget,
+            parsed,
+            files,
+        }
+    }
+}
+
+impl Target for Rosbag {
+    fn name(&self) -> &'static str {
+        "rosbag"
+    }
+
+    fn extension(&self) -> &'static str {
+        "mcap"
+    }
+
+    fn seeds(&self) -> Vec<Vec<u8>> {
+        self.files.clone()
+    }
+
+    fn run(&self, input: &[u8]) -> Outcome {
+        let path = Path::new("fuzz-input.mcap");
+        let Ok(task) = TaskSpec::paper_rectangle(self.budget.particles.min(300), false) else {
+            return Outcome::Bug("the paper task does not build".into());
+        };
+        let mut opts = ReplayOptions {
+            lenient: true,
+            task: Some(task),
+            shape: ConvexPolygon::rectangle(0.25, 0.15).ok(),
+            table: Bounds::new(0.0, 0.0, 1.0, 1.0).ok(),
+            contacts_from_wrenches: Some(ArmConfig::default()),
+            ..Default::default()
+        };
+        if fnv(input).is_multiple_of(2) {
+            opts.bag.moves = record::MoveSource::Motion;
+        }
+        let mut log = match record::read_any_bytes(path, input, &opts) {
+            Ok(l) => l,
+            Err(e) => return Outcome::Rejected(normalise(&e.to_string())),
+        };
+        if !log.bag {
+            return Outcome::Accepted("not a bag".into());
+        }
+        log.observations.truncate(self.budget.replay_observations);
+        // Setups in a mutated bag are ignored: the harness's task runs.
+        log.setup = None;
+        match record::replay(&log, &opts) {
+            Ok(r) => {
+                let e = r.estimate;
+                if !(e.x.is_finite() && e.y.is_finite() && e.yaw.is_none_or(f64::is_finite)) {
+                    return Outcome::Bug(format!("replay gives a non-finite estimate {e:?}"));
+                }
+                Outcome::Accepted(format!(
+                    "bag, {} moves, replay {:?}, lost {}",
+                    log.observations.len(),
+                    r.state,
+                    r.lost.is_some()
+                ))
+            }
+            Err(e) => Outcome::Rejected(format!("replay: {}", normalise(&e.to_string()))),
+        }
+    }
+
+    fn mutate(&self, rng: &mut FuzzRng, input: &mut Vec<u8>, corpus: &[Vec<u8>]) {
+        mutate::mutate_mcap(rng, input, corpus, &self.parsed);
+    }
+
+    fn max_len(&self) -> usize {
+        1 << 20
+    }
+}
