@@ -25,8 +25,10 @@ sliding tip). :meth:`Localizer.observe` checks each outcome against the planned 
 ``docs/controller.md``).
 
 ``run_episode(..., record="ep.mcap")`` also writes the episode as an MCAP file (Foxglove's
-schemas); :func:`read_episode` reads one back as numpy arrays, :func:`replay_log` re-runs the
-estimator on a log's observations, and :func:`plot_episode` draws the belief as PNGs.
+schemas; ``profile="ros2"``: a rosbag2 file of standard ROS 2 types); :func:`read_episode`
+reads one back as numpy arrays, :func:`replay_log` re-runs the estimator on a log's
+observations or on a rosbag2 bag's guarded moves (``docs/ros2.md``), and
+:func:`plot_episode` draws the belief as PNGs.
 
 The measurement-model kernels (:func:`penetration_depth`, :func:`depth_alpha`,
 :func:`intersected_area`, :func:`max_sweepable_area`, :func:`no_contact_likelihood`,

@@ -658,6 +658,7 @@ def run_episode(
     scenario: Scenario,
     seed: _Seed,
     record: Optional[Union[str, os.PathLike[str]]] = None,
+    profile: str = "foxglove",
 ) -> Episode: ...
 def read_episode(path: Union[str, os.PathLike[str]], lenient: bool = False) -> dict[str, Any]:
     """A recorded episode as a dict of numpy arrays (see the module docs)."""
@@ -670,9 +671,12 @@ def replay_log(
     lenient: bool = False,
     contacts_from_wrenches: bool = False,
     arm: Optional[dict[str, float]] = None,
+    bag: Optional[dict[str, Union[str, float]]] = None,
 ) -> dict[str, Any]:
     """Re-runs the estimator on a log's /ddafs/observation messages (contacts from its
-    /wrench stream with contacts_from_wrenches)."""
+    /wrench stream with contacts_from_wrenches), or on the guarded moves of a rosbag2 bag
+    (an MCAP file of CDR messages or a bag directory; contacts from its WrenchStamped
+    stream, `bag` options as in docs/ros2.md)."""
 def plot_episode(
     path: Union[str, os.PathLike[str]], out_dir: Union[str, os.PathLike[str]]
 ) -> list[str]:

@@ -404,8 +404,10 @@ fn poses_from_pose_stamped_and_chains_of_frames() {
     m.sort_by_key(|x| x.2);
     let p = d.join("pose.mcap");
     write_bag(&p, &m);
-    let mut opts = BagOptions::default();
-    opts.pose_topic = Some("/tool_pose".into());
+    let mut opts = BagOptions {
+        pose_topic: Some("/tool_pose".into()),
+        ..Default::default()
+    };
     let b = read_bag(&p, &opts, false).unwrap();
     assert_eq!(b.log.observations[0].1.travelled.start, [0.3, 0.5]);
     opts.table_frame = "world".into();

@@ -44,6 +44,17 @@
 //! (`--task`, `--rectangle`/`--polygon`, `--table`, `--seed`). Wrench samples and tip poses
 //! are read back when present but the estimator does not use them: it takes contacts.
 //!
+//! # rosbag2
+//!
+//! [`RecordOptions::profile`] = [`Profile::Ros2`] (`--profile ros2`) writes a rosbag2 MCAP
+//! file of standard ROS 2 types in CDR instead ([`Ros2Recorder`]); [`replay_file`] reads a
+//! rosbag2 bag (an MCAP file of CDR messages, or a bag directory with its `metadata.yaml`)
+//! with [`read_bag`]: its wrench stream, the tool's pose from TF or a `PoseStamped` topic,
+//! and its guarded moves from a `std_msgs/msg/Bool` topic or the tool's motion
+//! ([`BagOptions`]); each move's contact comes from its wrenches by the arm's own code. The
+//! CDR codec ([`cdr`]) and the message types ([`ros_msgs`]) are written by hand; see
+//! `docs/ros2.md`.
+//!
 //! # Bad files
 //!
 //! Reading never panics: a missing file, one that is not MCAP, a truncated one (replay with

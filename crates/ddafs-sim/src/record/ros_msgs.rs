@@ -3,7 +3,7 @@
 //!
 //! Written by hand: the Rust crates that generate ROS 2 message types (`r2r`, `rclrs`,
 //! `ros2-client`'s generators) need a ROS 2 installation or pull in a DDS stack, and
-//! ddafs needs only these fourteen types. The definitions follow ROS 2 Humble/Jazzy
+//! ddafs needs only these few types. The definitions follow ROS 2 Humble/Jazzy
 //! (`visualization_msgs/msg/Marker` with its texture and mesh-file fields); their field
 //! order and types are what the CDR layout depends on, and the Python `rosbags` library's
 //! Humble type store is checked against them in `python/tests/test_rosbag.py`.
