@@ -263,6 +263,9 @@ fn demo(
     let profile: record::Profile = profile
         .parse()
         .map_err(|e: record::RecordError| e.to_string())?;
+    if profile == record::Profile::Ros2 && plot.is_some() {
+        return Err("--plot reads a foxglove recording: record the ros2 profile without --plot (plot from a foxglove run)".into());
+    }
     let mut spec = match task {
         Some(p) => load_task(&p)?,
         None => TaskSpec::paper_rectangle(particles, paper).map_err(|e| e.to_string())?,
@@ -407,9 +410,6 @@ fn demo(
         println!("recorded {}", p.display());
     }
     if let (Some(dir), Some(path)) = (&plot, &record_path) {
-        if profile == record::Profile::Ros2 && record_to.is_some() {
-            return Err("--plot reads a foxglove recording; record the ros2 profile without --plot, or plot from a separate run".into());
-        }
         let log = record::read_log(path, false).map_err(|e| e.to_string())?;
         for f in record::plot_episode(&log, dir).map_err(|e| e.to_string())? {
             println!("wrote {}", f.display());
