@@ -218,11 +218,6 @@ impl BagOptions {
     }
 }
 
-/// Whether `path` is a bag directory (it has a `metadata.yaml`).
-pub fn is_bag_dir(path: &Path) -> bool {
-    path.is_dir()
-}
-
 /// Whether raw messages read from an MCAP file are a rosbag2 file's (CDR-encoded).
 pub(crate) fn is_cdr(raw: &[Raw]) -> bool {
     raw.iter().any(|(_, _, enc, _, _)| enc == "cdr")
@@ -770,7 +765,13 @@ fn tool_poses(
             .collect());
     }
     let at = |frame: &str, t: u64| -> Result<Isometry3<f64>, RecordError> {
-        let e = &edges[frame];
+        let Some(e) = edges.get(frame) else {
+            return Err(ctx.missing_frame(
+                topic,
+                frame,
+                "no transform has it as child frame".into(),
+            ));
+        };
         if e.stat {
             return Ok(e.values[0].1);
         }
