@@ -131,6 +131,16 @@ fn a_ros2_recording_of_an_arm_episode_replays_to_its_estimate() {
     let err = replay_file(&cut, &ReplayOptions::default()).unwrap_err();
     assert!(matches!(err, RecordError::Truncated { .. }), "{err}");
     assert!(err.to_string().contains("cut.mcap"), "{err}");
+    // Leniently, its complete chunks replay: the moves before the cut (a move the cut
+    // interrupted is dropped), the estimate of the sweeps they hold.
+    let lenient = ReplayOptions {
+        lenient: true,
+        ..Default::default()
+    };
+    let (clog, c) = replay_file(&cut, &lenient).unwrap();
+    assert!(clog.incomplete.is_some());
+    assert!(c.observations_in_log >= 1 && c.observations_in_log < rec.sweeps.len());
+    assert!(c.log_exhausted);
 }
 
 /// A small rosbag2 MCAP file of `msgs` (topic, type, log time, CDR bytes).

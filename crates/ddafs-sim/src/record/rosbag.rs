@@ -608,7 +608,10 @@ pub fn bag_from_messages(
         (MoveSource::Motion, _) | (MoveSource::Auto, false) => {
             (moves_from_motion(&poses, opts), false)
         }
-        (_, true) => (moves_from_marks(&ctx, &opts.move_topic, &marks)?, true),
+        (_, true) => (
+            moves_from_marks(&ctx, &opts.move_topic, &marks, incomplete.is_some())?,
+            true,
+        ),
     };
     if moves.is_empty() {
         return Err(ctx.missing_topic(
@@ -826,11 +829,14 @@ fn pose_at(poses: &[ToolSample], t: u64, max_gap: f64) -> Option<[f64; 3]> {
     Some(std::array::from_fn(|i| a.p[i] + (b.p[i] - a.p[i]) * f))
 }
 
-/// Moves between `true` and `false` on the move topic.
+/// Moves between `true` and `false` on the move topic. A move still open at the end is an
+/// error, unless the bag is known to be cut (a lenient read of a damaged file): then it is
+/// dropped.
 fn moves_from_marks(
     ctx: &Ctx<'_>,
     topic: &str,
     marks: &[(u64, bool, usize)],
+    cut: bool,
 ) -> Result<Vec<(u64, u64)>, RecordError> {
     let mut out = Vec::new();
     let mut open: Option<u64> = None;
@@ -866,7 +872,7 @@ fn moves_from_marks(
             }
         }
     }
-    if let Some(t0) = open {
+    if let (Some(t0), false) = (open, cut) {
         return Err(RecordError::BagMissingTopic {
             path: ctx.path.to_path_buf(),
             topic: topic.to_string(),
