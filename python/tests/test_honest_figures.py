@@ -98,7 +98,7 @@ def test_tasks_the_localizer_would_not_run_are_refused():
 
 def test_the_arm_task_widens_the_stop_noise_and_admits_spurious_stops():
     arm = ddafs.TaskSpec.arm_rectangle(2000).to_toml()
-    assert "stop_sigma = 0.004" in arm and "spurious_contact = 0.01" in arm
+    assert "stop_sigma = 0.004" in arm and "spurious_contact = 0.05" in arm
     paper = ddafs.TaskSpec.arm_rectangle(2000, mode="paper").to_toml()
     assert "stop_sigma" not in paper and "spurious_contact" not in paper
     with pytest.raises(DdafsError, match='unknown mode "robot"'):

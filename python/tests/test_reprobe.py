@@ -105,13 +105,13 @@ def test_with_harsh_faults_the_arm_task_recovers_what_the_paper_loop_loses():
     rng = np.random.default_rng(20261215)
     wins = {"reprobe": 0, "without": 0}
     spurious = 0
-    for i in range(6):
+    for i in range(8):
         pose = (rng.uniform(0.12, 0.38), rng.uniform(0.12, 0.68), rng.uniform(0, np.pi))
-        # Spikes often enough that most episodes meet one.
-        sc = ddafs.Scenario(box, pose, table, sensor="arm", faults={"spike_rate": 0.2})
+        # Spikes five times as often as under harsh: most episodes meet one or more.
+        sc = ddafs.Scenario(box, pose, table, sensor="arm", faults={"spike_rate": 0.05})
         ep = ddafs.run_episode(arm, sc, 500 + i)
         wins["reprobe"] += ep.success
         spurious += sum(1 for _, kind, _ in ep.event_records if kind == "spurious")
         wins["without"] += ddafs.run_episode(without, sc, 500 + i).success
-    assert spurious >= 2
-    assert wins["reprobe"] >= 5 and wins["reprobe"] > wins["without"], wins
+    assert spurious >= 8
+    assert wins["reprobe"] >= 7 and wins["reprobe"] >= wins["without"] + 2, wins
