@@ -939,7 +939,8 @@ fn fig(sections: &BTreeMap<String, Section>, id: &str, key: &str) -> Option<f64>
 }
 
 /// The README's headline table, from whichever of the `fig9`, `fig9-exact`, `robot` and
-/// `robot-random` sections are given; rows whose section is missing are left out.
+/// `robot-random` sections are given (rows whose section is missing are left out), then
+/// the `faults` section's table, if given.
 pub fn headline(sections: &BTreeMap<String, Section>) -> String {
     let mut t = Table {
         header: [
@@ -1065,6 +1066,14 @@ pub fn headline(sections: &BTreeMap<String, Section>) -> String {
     }
     let mut m = t.markdown();
     m = m.replace("](", "](docs/results/");
+    if let Some(f) = sections.get("faults") {
+        // Each fault alone and the harsh profile, with the robust (arm) task and without.
+        m += "\n[Each force-torque fault alone and the `harsh` profile](docs/results/faults.md) \
+              (`paper-robot`, seeds 1–3, open-loop): 'robust' is the arm task, 'without' the \
+              paper task; 'converged wrong' is the truth outside the 3σ ellipsoid of a \
+              \"converged\" estimate.\n\n";
+        m += &f.table.markdown();
+    }
     m
 }
 
@@ -1156,6 +1165,17 @@ mod tests {
         let h = headline(&sections);
         assert!(h.contains("95/100 / 96/100"), "{h}");
         assert!(h.contains("(docs/results/fig9.md)"), "{h}");
+        assert!(!h.contains("faults.md"), "{h}");
+        // The faults table follows the headline when its section is given.
+        let mut faults = section(&[]);
+        faults.id = "faults".into();
+        faults.table = Table {
+            header: vec!["fault".into(), "robust".into()],
+            rows: vec![vec!["spikes".into(), "80/81".into()]],
+        };
+        sections.insert("faults".to_string(), faults);
+        let h = headline(&sections);
+        assert!(h.contains("| spikes | 80/81 |") && h.contains("(docs/results/faults.md)"), "{h}");
     }
 
     #[test]
