@@ -109,6 +109,26 @@ pub enum DdafsError {
         /// The limit's value.
         max: usize,
     },
+    /// A checkpoint or saved state (`Localizer::restore`, `GridBelief::from_bytes`, ...)
+    /// that cannot be restored: not a ddafs checkpoint, truncated, corrupt (its checksum
+    /// fails), of another kind, or one that does not replay to the state it recorded.
+    #[error("cannot restore {what}: {reason}")]
+    CorruptCheckpoint {
+        /// What was being restored (`"a Localizer checkpoint"`, ...).
+        what: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A checkpoint written by an incompatible version of the format.
+    #[error("cannot restore {what}: it has format version {found}, this build of ddafs reads version {supported}")]
+    CheckpointVersion {
+        /// What was being restored.
+        what: &'static str,
+        /// The version in the checkpoint's header.
+        found: u16,
+        /// The version this build reads.
+        supported: u16,
+    },
     /// Any other invalid argument.
     #[error("invalid {name}: {reason}")]
     InvalidArgument {

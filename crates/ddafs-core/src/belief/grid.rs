@@ -389,6 +389,95 @@ impl GridBelief {
     }
 }
 
+/// A [`GridBelief`]'s state as it is checkpointed: what the constructor takes, and the
+/// log weights. The depth model's table is rebuilt from the shape (it is a function of it).
+#[derive(serde::Serialize, serde::Deserialize)]
+struct GridState {
+    bounds: [Real; 4],
+    nx: usize,
+    ny: usize,
+    vertices: Vec<[Real; 2]>,
+    radius: Real,
+    lut: bool,
+    log_w: Vec<Real>,
+}
+
+impl GridBelief {
+    /// The belief as a checkpoint ([`crate::checkpoint`]): bounds, node counts, shape, tip
+    /// radius, depth model and log weights. [`GridBelief::from_bytes`] restores it exactly.
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        let state = GridState {
+            bounds: self.bounds.to_array(),
+            nx: self.nx,
+            ny: self.ny,
+            vertices: self.shape.vertices().iter().map(|v| [v.x, v.y]).collect(),
+            radius: self.radius,
+            lut: matches!(self.model, DepthModel::Table(_)),
+            log_w: self.log_w.clone(),
+        };
+        crate::checkpoint::encode(crate::checkpoint::Kind::GridBelief, &state)
+    }
+
+    /// The belief saved by [`GridBelief::to_bytes`], bit for bit. Errors: anything that is
+    /// not such a checkpoint, or one whose state a grid cannot have (node counts that do
+    /// not match the weights or exceed `MAX_GRID_NODES`, a degenerate shape, a NaN or
+    /// positive log weight, no node left).
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        use crate::checkpoint::{corrupt, decode, Kind};
+        let st: GridState = decode(Kind::GridBelief, bytes)?;
+        let bad = |r: String| corrupt(Kind::GridBelief, r);
+        let bounds = Bounds::new(st.bounds[0], st.bounds[1], st.bounds[2], st.bounds[3])
+            .map_err(|e| bad(format!("bounds: {e}")))?;
+        let shape = ConvexPolygon::new(
+            st.vertices
+                .iter()
+                .map(|v| Point2::new(v[0], v[1]))
+                .collect(),
+        )
+        .map_err(|e| bad(format!("shape: {e}")))?;
+        check_positive("radius", st.radius).map_err(|e| bad(e.to_string()))?;
+        let n = st
+            .nx
+            .checked_mul(st.ny)
+            .filter(|&n| n >= 1 && n as f64 <= crate::limits::MAX_GRID_NODES as f64)
+            .ok_or_else(|| bad(format!("bad node counts {} x {}", st.nx, st.ny)))?;
+        if st.log_w.len() != n {
+            return Err(bad(format!(
+                "{} log weights for {} x {} nodes",
+                st.log_w.len(),
+                st.nx,
+                st.ny
+            )));
+        }
+        if let Some(v) = st.log_w.iter().find(|v| v.is_nan() || **v > 0.0) {
+            return Err(bad(format!("log weight {v} (must be <= 0 or -inf)")));
+        }
+        let alive = st.log_w.iter().filter(|v| v.is_finite()).count();
+        if alive == 0 {
+            return Err(bad("no node has a finite weight".into()));
+        }
+        let model = if st.lut {
+            DepthModel::table(&shape)
+        } else {
+            DepthModel::Linear
+        };
+        Ok(Self {
+            bounds,
+            nx: st.nx,
+            ny: st.ny,
+            dx: bounds.width() / st.nx as Real,
+            dy: bounds.height() / st.ny as Real,
+            rho: shape.bounding_radius(),
+            shape,
+            radius: st.radius,
+            model,
+            log_w: st.log_w,
+            alive,
+            scratch: vec![0.0; n],
+        })
+    }
+}
+
 /// Applies `f` to every row `(index, (row of out, row of src))` and sums what it returns, on
 /// this thread for small updates (waking the pool costs more than the work) and in parallel
 /// otherwise; integer sums, so the result does not depend on the thread count.

@@ -942,6 +942,179 @@ impl ParticleBelief {
     }
 }
 
+/// One piece of evidence as it is checkpointed (its prepared contact is rebuilt).
+#[derive(serde::Serialize, serde::Deserialize)]
+struct EvidenceState {
+    sweep: Sweep,
+    contact: Option<Contact>,
+    a_max: Real,
+    blocked: bool,
+}
+
+/// A [`ParticleBelief`]'s state as it is checkpointed; the yaw cosines and sines, the
+/// prepared contacts and the caches are recomputed from it.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct ParticleState {
+    vertices: Vec<[Real; 2]>,
+    radius: Real,
+    contact_model: ContactModel,
+    no_contact: NoContactModel,
+    support: Option<[Real; 4]>,
+    x: Vec<Real>,
+    y: Vec<Real>,
+    yaw: Vec<Real>,
+    log_w: Vec<Real>,
+    log_lik: Vec<Real>,
+    history: Vec<EvidenceState>,
+}
+
+/// `m` rebuilt through its validating builders; an error if any part is out of range or
+/// the rebuilt model differs.
+fn revalidate_contact_model(m: &ContactModel) -> Result<ContactModel> {
+    let mut out = ContactModel::new(m.sigma_p(), m.sigma_n())?
+        .with_vertex_normals(m.vertex_normals())
+        .with_stop_sigma(m.stop_sigma())?;
+    if let Some(f) = m.friction() {
+        let f = crate::models::Friction::new(f.mu_min, f.mu_max, f.point)?
+            .with_grid(f.grid)?
+            .with_sticking(f.stick);
+        out = out.with_friction(Some(f));
+    }
+    if let Some(sp) = m.spurious() {
+        out = out.with_spurious(sp.epsilon, sp.area)?;
+    }
+    if out != *m {
+        return Err(DdafsError::InvalidArgument {
+            name: "contact_model",
+            reason: "not a model the builders make".into(),
+        });
+    }
+    Ok(out)
+}
+
+impl ParticleBelief {
+    /// The belief as a checkpoint ([`crate::checkpoint`]): shape, tip radius, models,
+    /// support, particles, log weights, per-particle log-likelihoods and the evidence
+    /// history. [`ParticleBelief::from_bytes`] restores it exactly.
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        let state = ParticleState {
+            vertices: self.shape.vertices().iter().map(|v| [v.x, v.y]).collect(),
+            radius: self.radius,
+            contact_model: self.contact_model,
+            no_contact: self.no_contact,
+            support: self.support.map(|b| b.to_array()),
+            x: self.x.clone(),
+            y: self.y.clone(),
+            yaw: self.yaw.clone(),
+            log_w: self.log_w.clone(),
+            log_lik: self.log_lik.clone(),
+            history: self
+                .history
+                .iter()
+                .map(|e| EvidenceState {
+                    sweep: e.sweep,
+                    contact: e.contact,
+                    a_max: e.a_max,
+                    blocked: e.blocked,
+                })
+                .collect(),
+        };
+        crate::checkpoint::encode(crate::checkpoint::Kind::ParticleBelief, &state)
+    }
+
+    /// The belief saved by [`ParticleBelief::to_bytes`], bit for bit (later updates and
+    /// resamplings with the same inputs give the same results). Errors: anything that is
+    /// not such a checkpoint, or a state a belief cannot have (arrays of different lengths
+    /// or above `MAX_PARTICLES`, non-finite poses, a yaw outside [0, 2π), NaN or positive
+    /// log weights, an invalid shape, model, support or piece of evidence).
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        use crate::checkpoint::{check_contact, check_sweep, corrupt, decode, Kind};
+        let st: ParticleState = decode(Kind::ParticleBelief, bytes)?;
+        let bad = |r: String| corrupt(Kind::ParticleBelief, r);
+        let shape = ConvexPolygon::new(
+            st.vertices
+                .iter()
+                .map(|v| Point2::new(v[0], v[1]))
+                .collect(),
+        )
+        .map_err(|e| bad(format!("shape: {e}")))?;
+        check_positive("radius", st.radius).map_err(|e| bad(e.to_string()))?;
+        let contact_model =
+            revalidate_contact_model(&st.contact_model).map_err(|e| bad(e.to_string()))?;
+        st.no_contact.validate().map_err(|e| bad(e.to_string()))?;
+        let support = st
+            .support
+            .map(|b| Bounds::new(b[0], b[1], b[2], b[3]))
+            .transpose()
+            .map_err(|e| bad(format!("support: {e}")))?;
+        let n = st.x.len();
+        if n == 0 || n > crate::limits::MAX_PARTICLES {
+            return Err(bad(format!("{n} particles")));
+        }
+        for (name, v) in [
+            ("y", st.y.len()),
+            ("yaw", st.yaw.len()),
+            ("log_w", st.log_w.len()),
+            ("log_lik", st.log_lik.len()),
+        ] {
+            if v != n {
+                return Err(bad(format!("{v} values of {name} for {n} particles")));
+            }
+        }
+        if let Some(v) = st.x.iter().chain(&st.y).find(|v| !v.is_finite()) {
+            return Err(bad(format!("non-finite position {v}")));
+        }
+        if let Some(v) = st.yaw.iter().find(|v| !(**v >= 0.0 && **v < TAU)) {
+            return Err(bad(format!("yaw {v} outside [0, 2π)")));
+        }
+        if let Some(v) = st.log_w.iter().find(|v| !v.is_finite() || **v > 0.0) {
+            return Err(bad(format!("log weight {v} (must be finite and <= 0)")));
+        }
+        if let Some(v) = st.log_lik.iter().find(|v| v.is_nan()) {
+            return Err(bad(format!("log-likelihood {v}")));
+        }
+        let mut history = Vec::with_capacity(st.history.len().min(1 << 16));
+        for (i, e) in st.history.iter().enumerate() {
+            check_sweep(&e.sweep).map_err(|err| bad(format!("history[{i}]: {err}")))?;
+            if let Some(c) = &e.contact {
+                check_contact(c).map_err(|err| bad(format!("history[{i}]: {err}")))?;
+            }
+            if !(e.a_max.is_finite() && e.a_max >= 0.0) {
+                return Err(bad(format!("history[{i}]: A_max {}", e.a_max)));
+            }
+            crate::belief::weights::check_radius(&e.sweep, st.radius)
+                .map_err(|err| bad(format!("history[{i}]: {err}")))?;
+            history.push(Evidence::new(
+                e.sweep,
+                e.contact,
+                e.a_max,
+                e.blocked,
+                &contact_model,
+            ));
+        }
+        let mut b = Self {
+            shape,
+            radius: st.radius,
+            contact_model,
+            no_contact: st.no_contact,
+            support,
+            x: st.x,
+            y: st.y,
+            yaw: st.yaw,
+            cos: Vec::new(),
+            sin: Vec::new(),
+            log_w: st.log_w,
+            log_lik: st.log_lik,
+            history,
+            scratch: Vec::new(),
+            scratch_ll: Vec::new(),
+            a_max_cache: None,
+        };
+        b.refresh_trig();
+        Ok(b)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

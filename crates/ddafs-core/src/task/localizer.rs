@@ -17,6 +17,7 @@ use crate::models::Contact;
 use crate::models::{ContactModel, DepthModel, NoContactModel};
 use crate::observation::{GuardedSweep, Observation};
 use crate::planning::{InfoPolicy, OpenLoopPolicy, RasterPolicy, RewardTerms};
+use crate::task::checkpoint::Journal;
 use crate::task::consistency::{
     chi2_cdf, chi2_quantile, contact_chi2, is_surprising, log_peak, log_predictive, CollapsePolicy,
     Consistency, ObservationFit, PriorSnapshot,
@@ -266,6 +267,8 @@ pub struct Localizer {
     region: Bounds,
     contact_model: ContactModel,
     rng: ChaCha8Rng,
+    /// What [`Localizer::checkpoint`] saves and replays (see [`crate::task::checkpoint`]).
+    pub(crate) journal: Journal,
     stage: Stage,
     state: SubtaskState,
     index: usize,
@@ -313,6 +316,7 @@ impl Localizer {
             region,
             contact_model,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            journal: Journal::new(table, seed),
             stage: Stage::Done,
             state: SubtaskState::Running { index: 0 },
             index: 0,
@@ -452,6 +456,7 @@ impl Localizer {
         if let Some(p) = self.pending {
             return Some(p);
         }
+        self.journal.plan();
         let r = self.spec.tip_radius;
         let sweep = match &self.stage {
             Stage::Grid { policy, .. } => policy.peek(r),
@@ -568,6 +573,7 @@ impl Localizer {
             Ok(stage) => {
                 self.stage = stage;
                 self.tip = Some(tip);
+                self.journal.observed(obs);
                 Ok(())
             }
             Err((stage, e)) => {
@@ -1300,6 +1306,11 @@ impl Localizer {
     /// The search region.
     pub fn region(&self) -> Bounds {
         self.region
+    }
+
+    /// The random stream's position, for checkpoint fingerprints.
+    pub(crate) fn rng_word_pos(&self) -> u128 {
+        self.rng.get_word_pos()
     }
 }
 

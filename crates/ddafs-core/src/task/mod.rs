@@ -1,10 +1,12 @@
 //! Tasks, subtasks and the [`Localizer`] that runs them (paper, Section IV-B).
 
+pub mod checkpoint;
 pub mod checks;
 pub mod consistency;
 pub mod localizer;
 pub mod spec;
 
+pub use checkpoint::CheckpointInfo;
 pub use checks::ObservationChecks;
 pub use consistency::{CollapsePolicy, Consistency, ConsistencySpec, ObservationFit};
 pub use localizer::{EventKind, FinishReason};
