@@ -146,7 +146,7 @@ impl SphereTip {
 
 /// A contact estimated from a wrench. Point, normal and planar contact are in the table
 /// frame (see the module docs on frames).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct WrenchContact {
     /// The contact point in the table frame, metres.
     pub point: Point3<Real>,

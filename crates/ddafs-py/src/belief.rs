@@ -160,6 +160,24 @@ impl PyGridBelief {
         self.inner.len()
     }
 
+    /// The belief's state as bytes (versioned); `GridBelief.from_bytes` restores it.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, pyo3::types::PyBytes>> {
+        let b = self.inner.to_bytes().map_err(to_py)?;
+        Ok(pyo3::types::PyBytes::new(py, &b))
+    }
+
+    /// The belief saved by `to_bytes`, exactly. Raises DdafsError for invalid bytes.
+    #[staticmethod]
+    fn from_bytes(data: &[u8]) -> PyRes<Self> {
+        Ok(Self {
+            inner: GridBelief::from_bytes(data).map_err(to_py)?,
+        })
+    }
+
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        crate::pickle::reduce(py, "GridBelief", self.inner.to_bytes())
+    }
+
     fn __repr__(&self) -> String {
         format!("GridBelief(nx={}, ny={})", self.inner.nx(), self.inner.ny())
     }
@@ -443,6 +461,29 @@ impl PyParticleBelief {
 
     fn __len__(&self) -> usize {
         self.inner.len()
+    }
+
+    /// The belief's state as bytes (versioned); `ParticleBelief.from_bytes` restores it.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, pyo3::types::PyBytes>> {
+        let inner = &self.inner;
+        let b = py.detach(|| inner.to_bytes()).map_err(to_py)?;
+        Ok(pyo3::types::PyBytes::new(py, &b))
+    }
+
+    /// The belief saved by `to_bytes`, exactly (later updates and resamplings with the
+    /// same inputs give the same results). Raises DdafsError for invalid bytes.
+    #[staticmethod]
+    fn from_bytes(py: Python<'_>, data: &[u8]) -> PyRes<Self> {
+        let inner = py
+            .detach(|| ParticleBelief::from_bytes(data))
+            .map_err(to_py)?;
+        Ok(Self { inner })
+    }
+
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        let inner = &self.inner;
+        let state = py.detach(|| inner.to_bytes());
+        crate::pickle::reduce(py, "ParticleBelief", state)
     }
 
     fn __repr__(&self) -> String {

@@ -8,9 +8,11 @@
 use pyo3::prelude::*;
 
 mod belief;
+mod campaign;
 mod convert;
 mod error;
 mod models;
+mod pickle;
 mod planning;
 mod record;
 mod sensing;
@@ -33,5 +35,7 @@ fn _ddafs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     sim::register(m)?;
     sensing::register(m)?;
     record::register(m)?;
+    pickle::register(m)?;
+    campaign::register(m)?;
     Ok(())
 }

@@ -49,7 +49,7 @@ fn rotation(obj: &Bound<'_, PyAny>) -> PyRes<UnitQuaternion<f64>> {
 /// A contact estimated from a wrist wrench (`contact_from_wrench`).
 #[pyclass(name = "WrenchContact", module = "ddafs", frozen)]
 pub struct PyWrenchContact {
-    inner: WrenchContact,
+    pub(crate) inner: WrenchContact,
 }
 
 #[pymethods]
@@ -128,6 +128,10 @@ impl PyWrenchContact {
     #[getter]
     fn tip_radius(&self) -> f64 {
         self.inner.tip_radius
+    }
+
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        crate::pickle::reduce(py, "WrenchContact", crate::pickle::value_state(&self.inner))
     }
 
     fn __repr__(&self) -> String {

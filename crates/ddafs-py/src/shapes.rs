@@ -75,6 +75,11 @@ impl PyConvexPolygon {
         self.inner.vertices().len()
     }
 
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        let v: Vec<[f64; 2]> = self.inner.vertices().iter().map(|p| [p.x, p.y]).collect();
+        crate::pickle::reduce(py, "ConvexPolygon", crate::pickle::value_state(&v))
+    }
+
     fn __repr__(&self) -> String {
         let v: Vec<String> = self
             .inner
@@ -89,8 +94,8 @@ impl PyConvexPolygon {
 /// A rectangle centred at the origin: side `length` along local x, `width` along local y.
 #[pyclass(name = "Rectangle", module = "ddafs", extends = PyConvexPolygon, frozen)]
 pub struct PyRectangle {
-    length: f64,
-    width: f64,
+    pub(crate) length: f64,
+    pub(crate) width: f64,
 }
 
 #[pymethods]
@@ -114,6 +119,11 @@ impl PyRectangle {
     #[getter]
     fn width(&self) -> f64 {
         self.width
+    }
+
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        let state = crate::pickle::value_state(&(self.length, self.width));
+        crate::pickle::reduce(py, "Rectangle", state)
     }
 
     fn __repr__(&self) -> String {
@@ -166,6 +176,10 @@ impl PySweep {
         self.inner.length()
     }
 
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        crate::pickle::reduce(py, "Sweep", crate::pickle::value_state(&self.inner))
+    }
+
     fn __repr__(&self) -> String {
         let (s, e) = (self.inner.start(), self.inner.end());
         format!(
@@ -210,6 +224,10 @@ impl PyContact {
     #[getter]
     fn normal(&self) -> Option<(f64, f64)> {
         self.inner.normal().map(|n| (n.x, n.y))
+    }
+
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        crate::pickle::reduce(py, "Contact", crate::pickle::value_state(&self.inner))
     }
 
     fn __repr__(&self) -> String {

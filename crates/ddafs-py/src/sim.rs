@@ -365,6 +365,10 @@ impl PyScenario {
         self.inner.height
     }
 
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        crate::pickle::reduce(py, "Scenario", self.inner.to_bytes())
+    }
+
     fn __repr__(&self) -> String {
         let s = &self.inner;
         let t = s.table.to_array();
@@ -390,7 +394,7 @@ impl PyScenario {
 /// subtask that planned it and the estimator's compute time.
 #[pyclass(name = "SweepRecord", module = "ddafs", frozen)]
 pub struct PySweepRecord {
-    inner: SweepRecord,
+    pub(crate) inner: SweepRecord,
 }
 
 #[pymethods]
@@ -437,6 +441,10 @@ impl PySweepRecord {
         self.inner.duration_s
     }
 
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        crate::pickle::reduce(py, "SweepRecord", crate::pickle::value_state(&self.inner))
+    }
+
     fn __repr__(&self) -> String {
         let r = &self.inner;
         let (s, e) = (r.executed.start(), r.executed.end());
@@ -456,7 +464,7 @@ impl PySweepRecord {
 /// The record of one episode (`run_episode`).
 #[pyclass(name = "Episode", module = "ddafs", frozen)]
 pub struct PyEpisode {
-    inner: EpisodeRecord,
+    pub(crate) inner: EpisodeRecord,
 }
 
 #[pymethods]
@@ -611,6 +619,10 @@ impl PyEpisode {
             .iter()
             .map(|s| PySweepRecord { inner: s.clone() })
             .collect()
+    }
+
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        crate::pickle::reduce(py, "Episode", self.inner.to_bytes())
     }
 
     fn __repr__(&self) -> String {

@@ -193,6 +193,11 @@ impl PyTaskSpec {
         Ok(Self { inner })
     }
 
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        let text = self.inner.to_toml_string();
+        crate::pickle::reduce(py, "TaskSpec", crate::pickle::value_state(&text))
+    }
+
     fn __repr__(&self) -> String {
         let particles = self
             .particles()
@@ -241,6 +246,10 @@ impl PyGuardedSweep {
         self.inner.speed
     }
 
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        crate::pickle::reduce(py, "GuardedSweep", crate::pickle::value_state(&self.inner))
+    }
+
     fn __repr__(&self) -> String {
         let s = &self.inner.sweep;
         format!(
@@ -260,7 +269,7 @@ impl PyGuardedSweep {
 /// next (S1's grid posterior to S2's particles).
 #[pyclass(name = "Localizer", module = "ddafs")]
 pub struct PyLocalizer {
-    inner: Localizer,
+    pub(crate) inner: Localizer,
 }
 
 #[pymethods]
@@ -485,6 +494,29 @@ impl PyLocalizer {
     /// The sweep `next_action()` planned that no observation has answered yet, or None.
     fn pending(&self) -> Option<PyGuardedSweep> {
         self.inner.pending().map(|inner| PyGuardedSweep { inner })
+    }
+
+    /// The Localizer's state as bytes (a versioned checkpoint): `Localizer.restore(b)`
+    /// gives a Localizer in exactly this state (the same next action, the same estimate).
+    fn checkpoint<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, pyo3::types::PyBytes>> {
+        let inner = &self.inner;
+        let b = py.detach(|| inner.checkpoint()).map_err(to_py)?;
+        Ok(pyo3::types::PyBytes::new(py, &b))
+    }
+
+    /// The Localizer saved by `checkpoint()`. Raises DdafsError for bytes that are not a
+    /// checkpoint, are truncated or corrupt, come from an incompatible format version, or
+    /// replay to another state in this build.
+    #[staticmethod]
+    fn restore(py: Python<'_>, data: &[u8]) -> PyRes<Self> {
+        let inner = py.detach(|| Localizer::restore(data)).map_err(to_py)?;
+        Ok(Self { inner })
+    }
+
+    fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
+        let inner = &self.inner;
+        let state = py.detach(|| inner.checkpoint());
+        crate::pickle::reduce(py, "Localizer", state)
     }
 
     fn __repr__(&self) -> String {

@@ -60,7 +60,7 @@ use crate::world::World;
 
 /// The arm's parameters. Every field has a documented default ([`ArmConfig::default`]);
 /// [`ArmConfig::validate`] names a bad field.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct ArmConfig {
     /// Guarded-stop force threshold on the measured |F|, newtons (paper: 50).
     pub threshold: f64,

@@ -24,7 +24,7 @@ pub const SUCCESS_ANGULAR: f64 = 5.0 * std::f64::consts::PI / 180.0;
 pub const MAX_SWEEPS: usize = 2000;
 
 /// One sweep of an episode.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct SweepRecord {
     /// Index of the subtask that planned it.
     pub subtask: usize,
@@ -125,7 +125,7 @@ fn mahalanobis(err: &[f64], cov: &nalgebra::DMatrix<f64>) -> f64 {
 }
 
 /// One sample of the simulated wrist force-torque stream.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct WrenchSample {
     /// Simulated time since the episode began, seconds.
     pub t: f64,

@@ -46,7 +46,7 @@ pub const DISTURBANCE_LEVER: f64 = 0.02;
 /// off by default ([`Faults::none`]); the field that switches it on is named in its
 /// documentation, the others only shape it. [`Faults::validate`] names a bad field
 /// (`faults.<field>`), [`Faults::set`] sets one by name.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct Faults {
     /// Impulse spikes per second of motion (default 0: none; `harsh` 0.01, one in 100 s
     /// of motion, about one per `paper-robot` episode: glitches from ESD, a flexing cable
@@ -120,7 +120,7 @@ impl Default for Faults {
 }
 
 /// What fired during an episode (or a sweep), as counted by the arm.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct FaultCounts {
     /// Impulse spikes started.
     pub spikes: usize,

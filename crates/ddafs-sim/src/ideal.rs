@@ -23,7 +23,7 @@ use crate::world::World;
 /// tip stops `δ` past the place where it first touches the object, and the reported stop is
 /// that place minus `e`. The contact point and normal keep the sensor's σ_P / σ_n noise
 /// about the true contact.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StopError {
     /// Standard deviation of the kinematic offset, per horizontal axis, metres.
     pub kinematic_sigma: f64,

@@ -6,6 +6,7 @@
 //! logs back, replays them through the estimator and draws the belief as PNGs.
 
 pub mod arm;
+pub mod batch;
 pub mod campaign;
 pub mod episode;
 pub mod faults;
@@ -15,6 +16,7 @@ pub mod report;
 pub mod request;
 pub mod robot;
 pub mod scenario;
+pub mod state;
 pub mod trials;
 pub mod world;
 

@@ -126,7 +126,7 @@ impl CampaignRequest {
         self.policy.as_deref().unwrap_or("open-loop")
     }
 
-    fn study_cells(&self) -> Result<Vec<crate::campaign::Cell>> {
+    pub(crate) fn study_cells(&self) -> Result<Vec<crate::campaign::Cell>> {
         let mut cells = preset_cells(&self.preset, self.policy())?;
         retain_mode(&mut cells, self.mode.as_deref(), &self.preset, |c| &c.mode)?;
         if !self.particles.is_empty() {
@@ -190,7 +190,7 @@ impl CampaignRequest {
         run_campaign(&self.preset, &cells, &cfg, progress)
     }
 
-    fn trial_cells(&self) -> Result<Vec<crate::trials::TrialCell>> {
+    pub(crate) fn trial_cells(&self) -> Result<Vec<crate::trials::TrialCell>> {
         if !self.particles.is_empty() {
             return Err(arg_error(
                 "particles",

@@ -9,7 +9,7 @@ use crate::ideal::StopError;
 // The arm's config (with its faults) is a few hundred bytes; a scenario is built once per
 // episode, so keeping it inline (and `Copy`) costs nothing worth a box.
 #[allow(clippy::large_enum_variant)]
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum SensorKind {
     /// The paper's ideal sensor: Gaussian point and normal noise, stopping at the first
     /// touch with the reported stop off by the [`StopError`] (`ideal`: the arm's stop error,

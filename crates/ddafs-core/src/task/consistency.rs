@@ -202,7 +202,7 @@ pub struct ObservationFit {
 }
 
 /// The diagnostic's figures ([`Localizer::consistency`](crate::Localizer::consistency)).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Consistency {
     /// Contacts in the test (those the belief holds; dropped ones not counted).
     pub contacts: usize,
