@@ -28,7 +28,7 @@ step "python virtual environment ($VENV)"
 if [ ! -x "$VENV/bin/python" ]; then
     python3 -m venv "$VENV"
 fi
-"$VENV/bin/python" -m pip install --disable-pip-version-check --quiet "maturin>=1.9.4,<2" numpy pytest mypy mcap mcap-protobuf-support foxglove-schemas-protobuf
+"$VENV/bin/python" -m pip install --disable-pip-version-check --quiet "maturin>=1.9.4,<2" numpy pytest mypy mcap mcap-protobuf-support foxglove-schemas-protobuf pandas "dask[distributed]" ray
 
 # Use the venv's interpreter and tools from here on (no activation script needed).
 export VIRTUAL_ENV="$VENV"

@@ -37,6 +37,12 @@ Where to sense next: :func:`expected_information_gain` (Eq. 2) of a sweep for ei
 candidate sweeps from :func:`face_candidates` (Fig. 7), and :func:`motion_cost`. The
 information-driven S2 policy is ``TaskSpec.paper_rectangle(policy="info")``.
 
+Every value type pickles and copies exactly (a :class:`Localizer` through
+:meth:`Localizer.checkpoint`, so a controller can resume mid-task bit-identically), and
+:func:`campaign` runs the CLI's presets or custom :class:`CampaignCell` s in batches,
+in-process or on a ``concurrent.futures`` executor, Dask or Ray (see
+``docs/python-at-scale.md``).
+
 Units are SI (metres, radians); yaw is counter-clockwise. Invalid input raises
 :class:`DdafsError`, a subclass of :class:`ValueError`.
 """
@@ -73,6 +79,7 @@ from ._ddafs import (
     replay_log,
     run_episode,
 )
+from .campaign import CampaignCell, CampaignError, CampaignResult, campaign
 from ._ddafs import (
     DEFAULT_LINE_DISTANCE_NOISE,
     DEFAULT_LINE_DISTANCE_RATIO,
@@ -109,6 +116,10 @@ __all__ = [
     "read_episode",
     "replay_log",
     "plot_episode",
+    "campaign",
+    "CampaignCell",
+    "CampaignResult",
+    "CampaignError",
     "DEFAULT_LINE_DISTANCE_NOISE",
     "DEFAULT_LINE_DISTANCE_RATIO",
     "MAX_NORMAL_ALONG_TRAVEL",

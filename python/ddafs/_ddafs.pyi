@@ -2,7 +2,6 @@
 
 import os
 from typing import Any, Literal, Optional, Sequence, Union
-from typing import Any, Literal, Optional, Union
 
 from typing_extensions import disjoint_base, final
 
@@ -72,6 +71,7 @@ class ConvexPolygon:
     @property
     def centroid(self) -> tuple[float, float]: ...
     def __len__(self) -> int: ...
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 @final
 class Rectangle(ConvexPolygon):
@@ -82,6 +82,7 @@ class Rectangle(ConvexPolygon):
     def length(self) -> float: ...
     @property
     def width(self) -> float: ...
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 @final
 class Sweep:
@@ -96,6 +97,7 @@ class Sweep:
     def radius(self) -> float: ...
     @property
     def length(self) -> float: ...
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 @final
 class Contact:
@@ -108,6 +110,7 @@ class Contact:
     def point(self) -> tuple[float, float]: ...
     @property
     def normal(self) -> Optional[tuple[float, float]]: ...
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 def penetration_depth(rho: float, sweep: Sweep, centers: _ArrayLike) -> _F64Array: ...
 def depth_alpha(
@@ -172,6 +175,12 @@ class GridBelief:
     def covariance(self) -> _F64Array: ...
     def entropy(self) -> float: ...
     def __len__(self) -> int: ...
+    def to_bytes(self) -> bytes:
+        """The belief's state as versioned bytes; ``GridBelief.from_bytes`` restores it."""
+    @staticmethod
+    def from_bytes(data: bytes) -> "GridBelief":
+        """The belief saved by ``to_bytes``, exactly; DdafsError for invalid bytes."""
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 @final
 class ParticleBelief:
@@ -250,6 +259,13 @@ class ParticleBelief:
     def spurious_probabilities(self) -> _F64Array:
         """Per evidence in the history, the posterior probability its contact was spurious."""
     def __len__(self) -> int: ...
+    def to_bytes(self) -> bytes:
+        """The belief's state as versioned bytes; ``ParticleBelief.from_bytes`` restores it."""
+    @staticmethod
+    def from_bytes(data: bytes) -> "ParticleBelief":
+        """The belief saved by ``to_bytes``, exactly (the same later updates give the same
+        results); DdafsError for invalid bytes."""
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 @final
 class TaskSpec:
@@ -308,6 +324,7 @@ class TaskSpec:
         DdafsError naming the field."""
     def with_consistency(self, **fields: Union[bool, float, int, str]) -> "TaskSpec":
         """A copy with ``[consistency]`` fields replaced."""
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 @final
 class GuardedSweep:
@@ -319,6 +336,7 @@ class GuardedSweep:
     def sweep(self) -> Sweep: ...
     @property
     def speed(self) -> float: ...
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 @final
 class Localizer:
@@ -392,6 +410,15 @@ class Localizer:
         """Events of each kind so far (kinds that did not occur are left out)."""
     def pending(self) -> Optional[GuardedSweep]:
         """The planned sweep no observation has answered yet, or None."""
+    def checkpoint(self) -> bytes:
+        """The Localizer's state as a versioned checkpoint; ``Localizer.restore`` resumes it
+        exactly (the same next action, the same estimate). ``pickle`` and ``copy`` use it."""
+    @staticmethod
+    def restore(data: bytes) -> "Localizer":
+        """The Localizer saved by ``checkpoint()``. DdafsError for bytes that are not a
+        checkpoint, are truncated or corrupt, have another format version, or replay to
+        another state in this build."""
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 @final
 class Scenario:
@@ -467,6 +494,7 @@ class Scenario:
     def tip_radius(self) -> float: ...
     @property
     def height(self) -> float: ...
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 @final
 class SweepRecord:
@@ -486,6 +514,7 @@ class SweepRecord:
     def compute_s(self) -> float: ...
     @property
     def duration_s(self) -> float: ...
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 @final
 class Episode:
@@ -539,6 +568,7 @@ class Episode:
     def faults(self) -> dict[str, int]:
         """What the simulated faults did: spikes, drops, stale, saturated (samples),
         bursts, late_stops, free_space_stops; all 0 without faults."""
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 # ----------------------------------------------------------------------------- planning
 
@@ -626,6 +656,7 @@ class WrenchContact:
     def plausible(self, max_line_distance: Optional[float] = None) -> bool:
         """``line_distance <= max_line_distance`` (default DEFAULT_LINE_DISTANCE_RATIO x
         tip_radius + DEFAULT_LINE_DISTANCE_NOISE) and, with ``travel``, ``opposes_travel``."""
+    def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 def contact_from_wrench(
     force: _ArrayLike,
@@ -677,3 +708,41 @@ def plot_episode(
     path: Union[str, os.PathLike[str]], out_dir: Union[str, os.PathLike[str]]
 ) -> list[str]:
     """Writes grid.png and particles.png of a recorded episode; returns their paths."""
+
+# Pickling and campaigns (used by ddafs/__init__ and ddafs/campaign.py).
+def _restore(kind: str, state: bytes) -> Any: ...
+def _campaign_plan(
+    preset: str,
+    episodes: int = 100,
+    runs: int = 3,
+    seed: int = 1,
+    policy: Optional[str] = None,
+    task: Optional[TaskSpec] = None,
+    particles: list[int] = ...,
+    mode: Optional[str] = None,
+    sensor: Optional[str] = None,
+    arm: list[str] = ...,
+    faults: list[str] = ...,
+) -> dict[str, Any]: ...
+def _cell_episodes(
+    scenario: Scenario, seed: int, start: int, stop: int
+) -> list[tuple[int, float, float, float, int]]: ...
+def _episode_seed(seed: int, k: int) -> int: ...
+def _run_batch(
+    task: TaskSpec,
+    scenarios: Sequence[Scenario],
+    episodes: Sequence[tuple[int, float, float, float, int]],
+    threads: Optional[int] = None,
+) -> list[Episode]: ...
+def _summarise_cell(
+    task: TaskSpec,
+    scenario: Scenario,
+    table_m: float,
+    particles: int,
+    mode: str,
+    policy: str,
+    episodes: Sequence[Episode],
+    label: Optional[str] = None,
+    sensor: Optional[str] = None,
+) -> str: ...
+def _task_labels(task: TaskSpec) -> tuple[int, str]: ...

@@ -1,7 +1,8 @@
 //! # ddafs-fuzz
 //!
 //! A small mutation fuzzer on stable Rust for the inputs ddafs must not trust (issue 10):
-//! task TOML ([`targets::TaskToml`]) and MCAP logs ([`targets::Mcap`]). No libFuzzer: the
+//! task TOML ([`targets::TaskToml`]), MCAP logs ([`targets::Mcap`]) and checkpoints
+//! ([`targets::Checkpoint`]). No libFuzzer: the
 //! [`engine`] mutates a corpus ([`mutate`]: byte flips, inserts, deletes, splices, boundary
 //! integers and floats, truncation; numbers in TOML and JSON replaced by NaN, inf, huge,
 //! negative or zero values, tables and lines duplicated; MCAP messages edited and
@@ -70,6 +71,16 @@ mod tests {
             budget: targets::Budget::test(),
         };
         check(&fuzz(&t, &config("toml")));
+    }
+
+    #[test]
+    fn checkpoint_target_runs_without_panics() {
+        let _one = serial();
+        let t = targets::Checkpoint {
+            budget: targets::Budget::test(),
+        };
+        assert!(t.seeds().len() >= 4);
+        check(&fuzz(&t, &config("checkpoint")));
     }
 
     #[test]

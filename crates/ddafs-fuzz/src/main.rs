@@ -1,4 +1,4 @@
-//! `ddafs-fuzz --seconds N [--target task-toml|mcap|all] [--seed S] [--corpus DIR] [--crashes DIR]`
+//! `ddafs-fuzz --seconds N [--target task-toml|mcap|checkpoint|all] [--seed S] [--corpus DIR] [--crashes DIR]`
 //!
 //! Fuzzes each target for N seconds; prints per target the executions, corpus size and
 //! unique error messages; on a failure prints the target and the panic message, saves the
@@ -8,10 +8,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use ddafs_fuzz::targets::{Budget, Mcap, TaskToml};
+use ddafs_fuzz::targets::{Budget, Checkpoint, Mcap, TaskToml};
 use ddafs_fuzz::{fuzz, Config, Target};
 
-const USAGE: &str = "usage: ddafs-fuzz --seconds N [--target task-toml|mcap|all] [--seed S] [--corpus DIR] [--crashes DIR] [--timeout SECONDS] [--verbose] [--reproduce FILE]";
+const USAGE: &str = "usage: ddafs-fuzz --seconds N [--target task-toml|mcap|checkpoint|all] [--seed S] [--corpus DIR] [--crashes DIR] [--timeout SECONDS] [--verbose] [--reproduce FILE]";
 
 fn main() -> ExitCode {
     let mut cfg = Config {
@@ -81,8 +81,13 @@ fn main() -> ExitCode {
                 budget: Budget::release(),
             }),
             "mcap" => Box::new(Mcap::new(Budget::release())),
+            "checkpoint" => Box::new(Checkpoint {
+                budget: Budget::release(),
+            }),
             other => {
-                eprintln!("error: --reproduce needs --target task-toml or mcap, got {other:?}");
+                eprintln!(
+                    "error: --reproduce needs --target task-toml, mcap or checkpoint, got {other:?}"
+                );
                 return ExitCode::from(2);
             }
         };
@@ -103,10 +108,10 @@ fn main() -> ExitCode {
     };
     cfg.duration = Duration::from_secs_f64(seconds);
     let names: Vec<&str> = match target.as_str() {
-        "all" => vec!["task-toml", "mcap"],
-        "task-toml" | "mcap" => vec![target.as_str()],
+        "all" => vec!["task-toml", "mcap", "checkpoint"],
+        "task-toml" | "mcap" | "checkpoint" => vec![target.as_str()],
         other => {
-            eprintln!("error: unknown target {other:?} (task-toml, mcap or all)");
+            eprintln!("error: unknown target {other:?} (task-toml, mcap, checkpoint or all)");
             return ExitCode::from(2);
         }
     };
@@ -114,6 +119,9 @@ fn main() -> ExitCode {
     for name in names {
         let t: Box<dyn Target> = match name {
             "task-toml" => Box::new(TaskToml {
+                budget: Budget::release(),
+            }),
+            "checkpoint" => Box::new(Checkpoint {
                 budget: Budget::release(),
             }),
             _ => {

@@ -528,3 +528,167 @@ impl Target for Mcap {
         1 << 20
     }
 }
+
+/// Checkpoints: [`Localizer::restore`] (after [`Localizer::inspect_checkpoint`], to skip
+/// tasks above the harness budget), [`ddafs_core::GridBelief::from_bytes`] and
+/// [`ddafs_core::ParticleBelief::from_bytes`] on every input. Half the inputs get their
+/// checksum recomputed first (by the input's hash), so that mutations reach the CBOR
+/// payload and the validation behind it rather than stopping at the checksum. A restored
+/// Localizer must checkpoint to the same bytes again, have a finite estimate, and take a
+/// few more `next_action`/`observe` steps.
+pub struct Checkpoint {
+    /// Work allowed per execution.
+    pub budget: Budget,
+}
+
+/// `bytes` with its trailing checksum recomputed (see [`ddafs_core::checkpoint`]).
+pub fn reseal(bytes: &mut [u8]) {
+    use ddafs_core::checkpoint::TRAILER_LEN;
+    if bytes.len() >= TRAILER_LEN {
+        let n = bytes.len() - TRAILER_LEN;
+        let h = ddafs_core::checkpoint::checksum(&bytes[..n]);
+        bytes[n..].copy_from_slice(&h.to_le_bytes());
+    }
+}
+
+impl Target for Checkpoint {
+    fn name(&self) -> &'static str {
+        "checkpoint"
+    }
+
+    fn extension(&self) -> &'static str {
+        "ckpt"
+    }
+
+    fn seeds(&self) -> Vec<Vec<u8>> {
+        let mut out = Vec::new();
+        let all = shapes();
+        for (k, policy) in ["open-loop", "info"].into_iter().enumerate() {
+            let Ok(mut spec) = TaskSpec::paper_rectangle(self.budget.particles.min(200), k == 1)
+            else {
+                continue;
+            };
+            if spec.set_policy(policy).is_err() {
+                continue;
+            }
+            let (shape, table) = &all[k % all.len()];
+            let Ok(mut loc) = Localizer::new(&spec, shape, *table, 5 + k as u64) else {
+                continue;
+            };
+            let mut rng = FuzzRng::seed_from_u64(k as u64);
+            let region = loc.region();
+            let pose = Pose2 {
+                x: 0.5 * (region.x_min() + region.x_max()),
+                y: 0.5 * (region.y_min() + region.y_max()),
+                yaw: 0.3,
+            };
+            let world = World::new(*table, shape.clone(), pose).ok();
+            for step in 0..self.budget.steps {
+                if let Ok(b) = loc.checkpoint() {
+                    if step % 3 == 0 {
+                        out.push(b);
+                    }
+                }
+                let Some(a) = loc.next_action() else { break };
+                if let Some(obs) = observation(&mut rng, world.as_ref(), &a.sweep) {
+                    let _ = loc.observe(&obs);
+                }
+            }
+            if let Ok(b) = loc.checkpoint() {
+                out.push(b);
+            }
+            if let Some(p) = loc.particles() {
+                if let Ok(b) = p.to_bytes() {
+                    out.push(b);
+                }
+            }
+            if let Some(g) = loc.grid() {
+                if let Ok(b) = g.to_bytes() {
+                    out.push(b);
+                }
+            }
+        }
+        out.push(b"DDAFS-CK".to_vec());
+        out
+    }
+
+    fn run(&self, input: &[u8]) -> Outcome {
+        let mut bytes = input.to_vec();
+        if fnv(input) & 1 == 0 {
+            reseal(&mut bytes);
+        }
+        let mut kinds = Vec::new();
+        match ddafs_core::GridBelief::from_bytes(&bytes) {
+            Ok(g) => {
+                if g.to_bytes().ok().as_deref() != Some(&bytes[..]) {
+                    return Outcome::Bug("a restored grid checkpoints to other bytes".into());
+                }
+                kinds.push("grid".to_string());
+            }
+            Err(e) => kinds.push(format!("grid: {}", normalise(&e.to_string()))),
+        }
+        match ddafs_core::ParticleBelief::from_bytes(&bytes) {
+            Ok(p) => {
+                if p.to_bytes().ok().as_deref() != Some(&bytes[..]) {
+                    return Outcome::Bug("restored particles checkpoint to other bytes".into());
+                }
+                let m = p.mean();
+                if !(m.x.is_finite() && m.y.is_finite() && m.yaw.is_finite()) {
+                    return Outcome::Bug("restored particles have a non-finite mean".into());
+                }
+                kinds.push("particles".to_string());
+            }
+            Err(e) => kinds.push(format!("particles: {}", normalise(&e.to_string()))),
+        }
+        let info = match Localizer::inspect_checkpoint(&bytes) {
+            Ok(i) => i,
+            Err(e) => {
+                let msg = normalise(&e.to_string());
+                return if kinds.iter().any(|k| k == "grid" || k == "particles") {
+                    Outcome::Accepted(kinds.join(" | "))
+                } else {
+                    Outcome::Rejected(msg)
+                };
+            }
+        };
+        match budgeted(&info.spec, &info.shape, &info.table, &self.budget) {
+            Some(s) if s == info.spec && info.steps <= 4 * self.budget.steps => {}
+            _ => return Outcome::Accepted("over the harness budget".into()),
+        }
+        let mut loc = match Localizer::restore(&bytes) {
+            Ok(l) => l,
+            Err(e) => return Outcome::Rejected(normalise(&e.to_string())),
+        };
+        match loc.checkpoint() {
+            Ok(b) if b == bytes => {}
+            Ok(_) => return Outcome::Bug("a restored Localizer checkpoints to other bytes".into()),
+            Err(e) => return Outcome::Bug(format!("a restored Localizer cannot checkpoint: {e}")),
+        }
+        if let Err(m) = finite_estimate(&loc) {
+            return Outcome::Bug(m);
+        }
+        let mut rng = FuzzRng::seed_from_u64(fnv(input));
+        for _ in 0..3 {
+            let Some(a) = loc.next_action() else { break };
+            if let Some(obs) = observation(&mut rng, None, &a.sweep) {
+                let _ = loc.observe(&obs);
+            }
+            if let Err(m) = finite_estimate(&loc) {
+                return Outcome::Bug(m);
+            }
+        }
+        Outcome::Accepted(format!(
+            "restored {:?}, {} steps",
+            loc.subtask(),
+            info.steps.min(4)
+        ))
+    }
+
+    fn mutate(&self, rng: &mut FuzzRng, input: &mut Vec<u8>, corpus: &[Vec<u8>]) {
+        mutate::mutate_bytes(rng, input, corpus);
+    }
+
+    fn max_len(&self) -> usize {
+        1 << 20
+    }
+}

@@ -53,12 +53,7 @@ fn campaign_plan<'py>(
     faults: Vec<String>,
 ) -> PyRes<Bound<'py, PyDict>> {
     let mut r = CampaignRequest::new(preset);
-    r.episodes = crate::convert::count(
-        episodes,
-        "episodes",
-        "MAX_EPISODES",
-        MAX_EPISODES,
-    )?;
+    r.episodes = crate::convert::count(episodes, "episodes", "MAX_EPISODES", MAX_EPISODES)?;
     r.runs = crate::convert::count(runs, "runs", "MAX_EPISODES", MAX_EPISODES)?;
     r.seed = seed;
     r.policy = policy;

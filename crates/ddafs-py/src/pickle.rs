@@ -57,7 +57,13 @@ pub fn restore(py: Python<'_>, kind: &str, state: &[u8]) -> PyRes<Py<PyAny>> {
     Ok(match kind {
         "ConvexPolygon" => {
             let v: Vec<[f64; 2]> = decode(Kind::Value, state).map_err(to_py)?;
-            Py::new(py, PyConvexPolygon { inner: polygon(&v)? })?.into_any()
+            Py::new(
+                py,
+                PyConvexPolygon {
+                    inner: polygon(&v)?,
+                },
+            )?
+            .into_any()
         }
         "Rectangle" => {
             let (length, width): (f64, f64) = decode(Kind::Value, state).map_err(to_py)?;
@@ -121,7 +127,11 @@ pub fn restore(py: Python<'_>, kind: &str, state: &[u8]) -> PyRes<Py<PyAny>> {
             let inner = py.detach(|| Localizer::restore(state)).map_err(to_py)?;
             Py::new(py, PyLocalizer { inner })?.into_any()
         }
-        other => return Err(invalid(format!("cannot restore unknown ddafs type {other:?}"))),
+        other => {
+            return Err(invalid(format!(
+                "cannot restore unknown ddafs type {other:?}"
+            )))
+        }
     })
 }
 

@@ -110,8 +110,9 @@ impl CampaignRequest {
                             pose: if fixed {
                                 poses[k / self.runs]
                             } else {
-                                let mut prng =
-                                    ChaCha8Rng::seed_from_u64(self.seed ^ (k as u64).wrapping_mul(MIX));
+                                let mut prng = ChaCha8Rng::seed_from_u64(
+                                    self.seed ^ (k as u64).wrapping_mul(MIX),
+                                );
                                 random_pose(&tc.cell.scenario, &mut prng)
                             },
                             seed: episode_seed(self.seed, k),

@@ -199,8 +199,8 @@ impl EpisodeRecord {
                 message,
             });
         }
-        let lost_kind =
-            event_kind(&st.lost_kind).ok_or_else(|| bad(format!("lost kind {:?}", st.lost_kind)))?;
+        let lost_kind = event_kind(&st.lost_kind)
+            .ok_or_else(|| bad(format!("lost kind {:?}", st.lost_kind)))?;
         let finish_reason = match &st.finish_reason {
             None => None,
             Some(name) => Some(
