@@ -43,6 +43,13 @@ __all__ = [
     "face_candidates",
     "motion_cost",
     "reward_terms",
+    "_campaign_plan",
+    "_cell_episodes",
+    "_episode_seed",
+    "_restore",
+    "_run_batch",
+    "_summarise_cell",
+    "_task_labels",
 ]
 
 _ArrayLike = npt.ArrayLike

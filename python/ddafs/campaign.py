@@ -362,7 +362,7 @@ class _Progress:
         self.t0 = time.monotonic()
         if progress is True and sys.stderr.isatty():
             try:
-                from tqdm.auto import tqdm
+                from tqdm.auto import tqdm  # type: ignore[import-untyped,unused-ignore]
 
                 self.bar = tqdm(total=total, unit="episode", desc="ddafs campaign")
             except ImportError:
@@ -515,7 +515,7 @@ class CampaignResult:
     def to_pandas(self) -> Any:
         """The per-episode records as a pandas DataFrame (needs pandas)."""
         try:
-            import pandas as pd
+            import pandas as pd  # type: ignore[import-untyped,unused-ignore]
         except ImportError as e:
             raise ImportError(
                 "CampaignResult.to_pandas needs pandas: pip install pandas"
@@ -705,10 +705,10 @@ def campaign(
     summaries = []
     rows: Dict[str, List[Any]] = {k: [] for k in _COLUMNS}
     for ci, c in enumerate(planned):
-        eps: List[Episode] = []
+        done: List[Episode] = []
         for b in batches:
             if b[0] == ci and b in results:
-                eps.extend(results[b])
+                done.extend(results[b])
         text = _ddafs._summarise_cell(
             c.task,
             c.scenarios[0] if c.scenarios else _placeholder_scenario(),
@@ -716,12 +716,12 @@ def campaign(
             c.particles,
             c.mode,
             c.policy,
-            eps,
+            done,
             c.label,
             c.sensor,
         )
         summaries.append(json.loads(text))
-        r = _rows(ci, eps)
+        r = _rows(ci, done)
         # Episode numbers as planned (a failed batch leaves a gap).
         r["episode"] = [
             e[0]

@@ -95,11 +95,11 @@ def test_episode_and_sweep_records():
                      "finish_reason", "consistent", "collapses", "faults"):
             assert getattr(y, name) == getattr(ep, name), name
         assert np.array_equal(y.covariance, ep.covariance)
-        assert y.state() == ep.state() if callable(ep.state) else y.state == ep.state
-        for r, q in zip(ep.sweep_records(), y.sweep_records()):
+        assert y.state == ep.state
+        for r, q in zip(ep.sweep_records, y.sweep_records):
             assert (r.planned.start, r.executed.end, r.contact and r.contact.normal, r.compute_s) == (
                 q.planned.start, q.executed.end, q.contact and q.contact.normal, q.compute_s)
-    rec = ep.sweep_records()[-1]
+    rec = ep.sweep_records[-1]
     for y in roundtrips(rec):
         same(rec, y)
 

@@ -45,6 +45,11 @@ def test_package_exports_exactly_the_documented_names():
         "DEFAULT_LINE_DISTANCE_RATIO",
         "MAX_NORMAL_ALONG_TRAVEL",
         "__version__",
+        # python/ddafs/campaign.py
+        "campaign",
+        "CampaignCell",
+        "CampaignResult",
+        "CampaignError",
     }
     assert set(ddafs.__all__) == expected
     assert len(ddafs.__all__) == len(expected)

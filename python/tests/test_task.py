@@ -141,8 +141,11 @@ def test_package_exports_the_loop_names():
     assert LOOP_NAMES <= set(ddafs.__all__)
     for name in LOOP_NAMES:
         assert getattr(ddafs, name) is getattr(ddafs._ddafs, name), name
-    # everything the native module exports is re-exported, and nothing else
-    assert set(ddafs.__all__) == set(ddafs._ddafs.__all__)
+    # everything the native module exports is re-exported (but its private helpers for
+    # pickling and campaigns), with the campaign API of python/ddafs/campaign.py
+    native = {n for n in ddafs._ddafs.__all__ if not n.startswith("_") or n == "__version__"}
+    campaign = {"campaign", "CampaignCell", "CampaignResult", "CampaignError"}
+    assert set(ddafs.__all__) == native | campaign
     assert len(ddafs.__all__) == len(set(ddafs.__all__))
     assert issubclass(ddafs.DdafsError, ValueError)
 
