@@ -534,8 +534,9 @@ impl Target for Mcap {
 /// [`ddafs_core::ParticleBelief::from_bytes`] on every input. Half the inputs get their
 /// checksum recomputed first (by the input's hash), so that mutations reach the CBOR
 /// payload and the validation behind it rather than stopping at the checksum. A restored
-/// Localizer must checkpoint to the same bytes again, have a finite estimate, and take a
-/// few more `next_action`/`observe` steps.
+/// value's checkpoint must restore to one with the same checkpoint (the input itself may
+/// encode its values non-canonically); a restored Localizer must have a finite estimate and
+/// take a few more `next_action`/`observe` steps.
 pub struct Checkpoint {
     /// Work allowed per execution.
     pub budget: Budget,
@@ -620,8 +621,15 @@ impl Target for Checkpoint {
         let mut kinds = Vec::new();
         match ddafs_core::GridBelief::from_bytes(&bytes) {
             Ok(g) => {
-                if g.to_bytes().ok().as_deref() != Some(&bytes[..]) {
-                    return Outcome::Bug("a restored grid checkpoints to other bytes".into());
+                // The input may encode its values non-canonically; their canonical bytes
+                // must round-trip exactly.
+                let b1 = g.to_bytes().ok();
+                let b2 = b1
+                    .as_deref()
+                    .and_then(|b| ddafs_core::GridBelief::from_bytes(b).ok())
+                    .and_then(|h| h.to_bytes().ok());
+                if b1.is_none() || b1 != b2 {
+                    return Outcome::Bug("a restored grid does not round-trip".into());
                 }
                 kinds.push("grid".to_string());
             }
@@ -629,8 +637,13 @@ impl Target for Checkpoint {
         }
         match ddafs_core::ParticleBelief::from_bytes(&bytes) {
             Ok(p) => {
-                if p.to_bytes().ok().as_deref() != Some(&bytes[..]) {
-                    return Outcome::Bug("restored particles checkpoint to other bytes".into());
+                let b1 = p.to_bytes().ok();
+                let b2 = b1
+                    .as_deref()
+                    .and_then(|b| ddafs_core::ParticleBelief::from_bytes(b).ok())
+                    .and_then(|q| q.to_bytes().ok());
+                if b1.is_none() || b1 != b2 {
+                    return Outcome::Bug("restored particles do not round-trip".into());
                 }
                 let m = p.mean();
                 if !(m.x.is_finite() && m.y.is_finite() && m.yaw.is_finite()) {
@@ -659,10 +672,18 @@ impl Target for Checkpoint {
             Ok(l) => l,
             Err(e) => return Outcome::Rejected(normalise(&e.to_string())),
         };
-        match loc.checkpoint() {
-            Ok(b) if b == bytes => {}
-            Ok(_) => return Outcome::Bug("a restored Localizer checkpoints to other bytes".into()),
+        let b1 = match loc.checkpoint() {
+            Ok(b) => b,
             Err(e) => return Outcome::Bug(format!("a restored Localizer cannot checkpoint: {e}")),
+        };
+        match Localizer::restore(&b1).and_then(|l| l.checkpoint()) {
+            Ok(b2) if b2 == b1 => {}
+            Ok(_) => return Outcome::Bug("a restored Localizer does not round-trip".into()),
+            Err(e) => {
+                return Outcome::Bug(format!(
+                    "a restored Localizer's checkpoint does not restore: {e}"
+                ))
+            }
         }
         if let Err(m) = finite_estimate(&loc) {
             return Outcome::Bug(m);
