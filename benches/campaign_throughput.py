@@ -9,10 +9,12 @@ the 0.25 x 0.15 m rectangle at N random poses (default 128) on the 1 m table. It
 * on a ``dask.distributed.LocalCluster`` with two worker processes of one thread each,
   with batches of 1, 4, 16 and 64 episodes.
 
-Every run gives the same numbers (checked). The overhead per batch is the slope of the
-Dask wall time against the number of batches (least squares over the batch sizes), times
-the two workers: what scheduling, pickling and shipping one batch costs a worker. Prints a
-Markdown table; ``--json`` also writes the figures.
+Every run gives the same numbers (checked). The overhead per batch is the workers' time
+not spent inside the batch function, per batch: (2 x wall time - the sum of the tasks'
+compute time in Dask's task stream) / batches. It holds scheduling, shipping the task,
+the scenarios and the Episodes both ways (pickled) and idle time at the end, and is
+less disturbed by other load on the machine than a difference of wall times. Prints a
+Markdown table with the load average; ``--json`` also writes the figures.
 """
 
 from __future__ import annotations
@@ -22,8 +24,6 @@ import json
 import os
 import platform
 import time
-
-import numpy as np
 
 import ddafs
 
@@ -53,10 +53,10 @@ def main() -> None:
     ddafs.campaign(cells=[cell(4, a.particles)], progress=False)
 
     t_all, ref = timed(cells=cells, batch_size=32)
-    rows.append(("in-process, every core (batch 32)", t_all, ref.batches))
+    rows.append(("in-process, every core (batch 32)", t_all, ref.batches, None))
     t_one, r1 = timed(cells=cells, batch_size=32, threads=1)
     assert r1.without_timings() == ref.without_timings()
-    rows.append(("in-process, one thread (batch 32)", t_one, r1.batches))
+    rows.append(("in-process, one thread (batch 32)", t_one, r1.batches, None))
 
     import distributed
 
@@ -65,35 +65,40 @@ def main() -> None:
     ) as cluster, distributed.Client(cluster) as client:
         # Warm-up: the workers import ddafs.
         ddafs.campaign(cells=[cell(4, a.particles)], executor=client, batch_size=1, progress=False)
-        dask = []
+        overheads = []
         for b in (1, 4, 16, 64):
-            t, r = timed(cells=cells, executor=client, batch_size=b)
+            with distributed.get_task_stream(client) as ts:
+                t, r = timed(cells=cells, executor=client, batch_size=b)
             assert r.without_timings() == ref.without_timings(), b
-            dask.append((b, t, r.batches))
-            rows.append((f"Dask LocalCluster, 2 workers x 1 thread (batch {b})", t, r.batches))
-    nb = np.array([d[2] for d in dask], dtype=float)
-    tt = np.array([d[1] for d in dask])
-    slope, intercept = np.polyfit(nb, tt, 1)
-    overhead_ms = 2.0 * slope * 1e3
+            compute = sum(
+                ss["stop"] - ss["start"]
+                for task in ts.data
+                for ss in task.get("startstops", [])
+                if ss.get("action") == "compute"
+            )
+            per_batch = (2.0 * t - compute) / r.batches
+            overheads.append((b, per_batch))
+            rows.append((f"Dask LocalCluster, 2 workers x 1 thread (batch {b})", t, r.batches,
+                         per_batch))
 
+    load = os.getloadavg()
     print(f"ddafs {ddafs.__version__}, {a.episodes} episodes, paper task with {a.particles} particles,"
-          f" ideal sensor; {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}")
+          f" ideal sensor; {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()};"
+          f" load average after the run {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f}")
     print()
-    print("| run | wall time (s) | batches | episodes/s |")
-    print("|---|---|---|---|")
-    for name, t, n in rows:
-        print(f"| {name} | {t:.2f} | {n} | {a.episodes / t:.1f} |")
-    print()
-    print(f"Dask overhead per batch (slope x 2 workers): {overhead_ms:.1f} ms; "
-          f"fitted time with no batch overhead: {intercept:.2f} s")
+    print("| run | wall time (s) | batches | episodes/s | overhead per batch (ms) |")
+    print("|---|---|---|---|---|")
+    for name, t, n, o in rows:
+        oh = "—" if o is None else f"{o * 1e3:.1f}"
+        print(f"| {name} | {t:.2f} | {n} | {a.episodes / t:.1f} | {oh} |")
     if a.json:
         with open(a.json, "w") as f:
             json.dump({
                 "episodes": a.episodes,
                 "particles": a.particles,
-                "rows": [{"run": n, "seconds": t, "batches": b, "episodes_per_s": a.episodes / t}
-                         for n, t, b in rows],
-                "dask_overhead_per_batch_ms": overhead_ms,
+                "load_average": load,
+                "rows": [{"run": n, "seconds": t, "batches": b, "episodes_per_s": a.episodes / t,
+                          "overhead_per_batch_s": o} for n, t, b, o in rows],
             }, f, indent=1)
 
 
