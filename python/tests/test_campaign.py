@@ -209,3 +209,14 @@ def test_ray_local_instance(reference):
         if started:
             ray.shutdown()
     assert r.without_timings() == reference.without_timings()
+
+
+def test_import_ddafs_imports_no_optional_package():
+    import subprocess
+
+    code = (
+        "import sys, ddafs; "
+        "bad = [m for m in ('pandas', 'dask', 'distributed', 'ray', 'tqdm') if m in sys.modules]; "
+        "assert not bad, bad"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
