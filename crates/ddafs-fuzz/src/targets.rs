@@ -573,6 +573,10 @@ impl Target for Checkpoint {
                 continue;
             }
             let (shape, table) = &all[k % all.len()];
+            // Seeds within the harness budget, so that the unmutated ones are restored.
+            let Some(spec) = budgeted(&spec, shape, table, &self.budget) else {
+                continue;
+            };
             let Ok(mut loc) = Localizer::new(&spec, shape, *table, 5 + k as u64) else {
                 continue;
             };
