@@ -325,7 +325,14 @@ class TaskSpec:
     @property
     def consistency(self) -> dict[str, Union[bool, float, int, str]]:
         """The ``[consistency]`` section: level, surprise_level, window, max_surprising,
-        gate, collapse ("reseed" or "error"), collapse_surprise."""
+        gate, collapse ("reseed" or "error"), collapse_surprise, covariance_inflation."""
+    @property
+    def reprobe(self) -> dict[str, Union[bool, float, int]]:
+        """The ``[reprobe]`` section: first_contact, surprising, tolerance, back_off,
+        overshoot, max_attempts (see docs/faults.md)."""
+    def with_reprobe(self, **fields: Union[bool, float, int]) -> "TaskSpec":
+        """A copy with ``[reprobe]`` fields replaced; unknown names or bad values raise
+        DdafsError naming the field."""
     def with_checks(self, **fields: Union[bool, float]) -> "TaskSpec":
         """A copy with ``[checks]`` fields replaced; unknown names or bad values raise
         DdafsError naming the field."""
@@ -412,7 +419,8 @@ class Localizer:
         """(observations before it, kind, message) for each event; kinds: "start",
         "switch", "blocked", "back-off", "resample", "converged", "budget-spent",
         "inconsistent", "consistent", "collapse", "not-found", "fallback", "no-gain",
-        "policy-error", "ignored" ("rejected", "lost" from callers)."""
+        "policy-error", "ignored", "reprobe", "confirmed", "spurious" ("rejected", "lost"
+        from callers)."""
     def event_counts(self) -> dict[str, int]:
         """Events of each kind so far (kinds that did not occur are left out)."""
     def pending(self) -> Optional[GuardedSweep]:
@@ -426,6 +434,9 @@ class Localizer:
         checkpoint, are truncated or corrupt, have another format version, or replay to
         another state in this build."""
     def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
+    @property
+    def confirming(self) -> bool:
+        """Whether a contact is held back for its confirmation sweep (``[reprobe]``)."""
 
 @final
 class Scenario:
@@ -696,6 +707,7 @@ def run_episode(
     scenario: Scenario,
     seed: _Seed,
     record: Optional[Union[str, os.PathLike[str]]] = None,
+    profile: str = "foxglove",
 ) -> Episode: ...
 def read_episode(path: Union[str, os.PathLike[str]], lenient: bool = False) -> dict[str, Any]:
     """A recorded episode as a dict of numpy arrays (see the module docs)."""
@@ -708,9 +720,12 @@ def replay_log(
     lenient: bool = False,
     contacts_from_wrenches: bool = False,
     arm: Optional[dict[str, float]] = None,
+    bag: Optional[dict[str, Union[str, float]]] = None,
 ) -> dict[str, Any]:
     """Re-runs the estimator on a log's /ddafs/observation messages (contacts from its
-    /wrench stream with contacts_from_wrenches)."""
+    /wrench stream with contacts_from_wrenches), or on the guarded moves of a rosbag2 bag
+    (an MCAP file of CDR messages or a bag directory; contacts from its WrenchStamped
+    stream, `bag` options as in docs/ros2.md)."""
 def plot_episode(
     path: Union[str, os.PathLike[str]], out_dir: Union[str, os.PathLike[str]]
 ) -> list[str]:

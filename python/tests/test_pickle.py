@@ -223,3 +223,25 @@ def test_bad_checkpoints_raise_named_errors(rect):
         for kind in ("Localizer", "ParticleBelief", "GridBelief", "Episode", "Scenario", "TaskSpec"):
             with pytest.raises(DdafsError):
                 ddafs._ddafs._restore(kind, junk)
+
+
+def test_a_localizer_checkpointed_while_a_contact_is_held_resumes_identically(rect):
+    # [reprobe]: S1's contact (here a spike in free space) is held for a confirmation sweep.
+    task = ddafs.TaskSpec.paper_rectangle(particles=PARTICLES).with_reprobe(
+        first_contact=True, surprising=True
+    )
+    robot = Robot(0.25, 0.15, TRUTH)
+    loc = ddafs.Localizer(task, rect, TABLE, seed=3)
+    a = loc.next_action()
+    s, f = np.array(a.sweep.start), np.array(a.sweep.end)
+    u = (f - s) / np.linalg.norm(f - s)
+    stop = s + 0.3 * (f - s)
+    loc.observe(ddafs.Sweep(s, stop, a.sweep.radius), ddafs.Contact(stop + a.sweep.radius * u, -u))
+    assert loc.confirming
+    copies = [pickle.loads(pickle.dumps(loc)), ddafs.Localizer.restore(loc.checkpoint())]
+    for c in copies:
+        assert c.confirming and snapshot(c) == snapshot(loc)
+    traces = [finish(x, robot) for x in [loc, *copies]]
+    assert traces[0] == traces[1] == traces[2]
+    assert loc.event_counts()["spurious"] == 1
+    assert all(snapshot(c) == snapshot(loc) for c in copies)

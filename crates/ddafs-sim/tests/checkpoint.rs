@@ -209,3 +209,26 @@ fn a_checkpoint_that_replays_differently_is_refused() {
         "{msg}"
     );
 }
+
+#[test]
+fn a_checkpoint_taken_while_a_contact_is_held_for_confirmation_resumes_identically() {
+    // The arm's task re-probes: S1's hand-off contact is held for a confirmation sweep.
+    let (_, shape, table, world) = setup();
+    let task = TaskSpec::arm_rectangle(1000, false).unwrap();
+    assert!(task.reprobe.enabled());
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let mut loc = Localizer::new(&task, &shape, table, 3).unwrap();
+    let mut held = false;
+    for _ in 0..200 {
+        if loc.confirming() {
+            held = true;
+            break;
+        }
+        assert!(step(&mut loc, &world, &mut rng));
+    }
+    assert!(held, "no contact was held for confirmation");
+    let mut restored = Localizer::restore(&loc.checkpoint().unwrap()).unwrap();
+    assert!(restored.confirming());
+    same_state(&mut loc, &mut restored);
+    resume_and_compare(&mut loc, &world, &rng);
+}
