@@ -1,4 +1,4 @@
-//! `ddafs-fuzz --seconds N [--target task-toml|mcap|rosbag|all] [--seed S] [--corpus DIR] [--crashes DIR]`
+//! `ddafs-fuzz --seconds N [--target task-toml|mcap|rosbag|checkpoint|all] [--seed S] [--corpus DIR] [--crashes DIR]`
 //!
 //! Fuzzes each target for N seconds; prints per target the executions, corpus size and
 //! unique error messages; on a failure prints the target and the panic message, saves the
@@ -8,10 +8,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use ddafs_fuzz::targets::{Budget, Mcap, Rosbag, TaskToml};
+use ddafs_fuzz::targets::{Budget, Checkpoint, Mcap, Rosbag, TaskToml};
 use ddafs_fuzz::{fuzz, Config, Target};
 
-const USAGE: &str = "usage: ddafs-fuzz --seconds N [--target task-toml|mcap|rosbag|all] [--seed S] [--corpus DIR] [--crashes DIR] [--timeout SECONDS] [--verbose] [--reproduce FILE]";
+const USAGE: &str = "usage: ddafs-fuzz --seconds N [--target task-toml|mcap|rosbag|checkpoint|all] [--seed S] [--corpus DIR] [--crashes DIR] [--timeout SECONDS] [--verbose] [--reproduce FILE]";
 
 fn main() -> ExitCode {
     let mut cfg = Config {
@@ -82,9 +82,12 @@ fn main() -> ExitCode {
             }),
             "mcap" => Box::new(Mcap::new(Budget::release())),
             "rosbag" => Box::new(Rosbag::new(Budget::release())),
+            "checkpoint" => Box::new(Checkpoint {
+                budget: Budget::release(),
+            }),
             other => {
                 eprintln!(
-                    "error: --reproduce needs --target task-toml, mcap or rosbag, got {other:?}"
+                    "error: --reproduce needs --target task-toml, mcap, rosbag or checkpoint, got {other:?}"
                 );
                 return ExitCode::from(2);
             }
@@ -106,10 +109,12 @@ fn main() -> ExitCode {
     };
     cfg.duration = Duration::from_secs_f64(seconds);
     let names: Vec<&str> = match target.as_str() {
-        "all" => vec!["task-toml", "mcap", "rosbag"],
-        "task-toml" | "mcap" | "rosbag" => vec![target.as_str()],
+        "all" => vec!["task-toml", "mcap", "rosbag", "checkpoint"],
+        "task-toml" | "mcap" | "rosbag" | "checkpoint" => vec![target.as_str()],
         other => {
-            eprintln!("error: unknown target {other:?} (task-toml, mcap, rosbag or all)");
+            eprintln!(
+                "error: unknown target {other:?} (task-toml, mcap, rosbag, checkpoint or all)"
+            );
             return ExitCode::from(2);
         }
     };
@@ -120,6 +125,9 @@ fn main() -> ExitCode {
                 budget: Budget::release(),
             }),
             "rosbag" => Box::new(Rosbag::new(Budget::release())),
+            "checkpoint" => Box::new(Checkpoint {
+                budget: Budget::release(),
+            }),
             _ => {
                 eprintln!("mcap: recording the seed episodes...");
                 Box::new(Mcap::new(Budget::release()))

@@ -17,6 +17,7 @@ use crate::models::Contact;
 use crate::models::{ContactModel, DepthModel, NoContactModel};
 use crate::observation::{GuardedSweep, Observation};
 use crate::planning::{InfoPolicy, OpenLoopPolicy, RasterPolicy, RewardTerms};
+use crate::task::checkpoint::Journal;
 use crate::task::consistency::{
     chi2_cdf, chi2_quantile, contact_chi2, is_surprising, log_peak, log_predictive, CollapsePolicy,
     Consistency, ObservationFit, PriorSnapshot,
@@ -287,6 +288,8 @@ pub struct Localizer {
     region: Bounds,
     contact_model: ContactModel,
     rng: ChaCha8Rng,
+    /// What [`Localizer::checkpoint`] saves and replays (see [`crate::task::checkpoint`]).
+    pub(crate) journal: Journal,
     stage: Stage,
     state: SubtaskState,
     index: usize,
@@ -347,6 +350,7 @@ impl Localizer {
             region,
             contact_model,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            journal: Journal::new(table, seed),
             stage: Stage::Done,
             state: SubtaskState::Running { index: 0 },
             index: 0,
@@ -487,6 +491,7 @@ impl Localizer {
         if let Some(p) = self.pending {
             return Some(p);
         }
+        self.journal.plan();
         if let Some(h) = self.held {
             let a = GuardedSweep {
                 sweep: h.confirm,
@@ -611,6 +616,8 @@ impl Localizer {
             let r = self.resolve(held, obs);
             if r.is_err() {
                 *self = backup;
+            } else {
+                self.journal.observed(obs);
             }
             return r;
         }
@@ -619,6 +626,7 @@ impl Localizer {
                 let confirm = self.spec.reprobe.plan(obs, &planned)?;
                 self.observations += 1;
                 self.hold(obs, confirm, 0);
+                self.journal.observed(obs);
                 return Ok(());
             }
         }
@@ -626,6 +634,8 @@ impl Localizer {
         let r = self.commit(obs, true);
         if r.is_err() {
             self.observations -= 1;
+        } else {
+            self.journal.observed(obs);
         }
         r
     }
@@ -1518,6 +1528,11 @@ impl Localizer {
     /// The search region.
     pub fn region(&self) -> Bounds {
         self.region
+    }
+
+    /// The random stream's position, for checkpoint fingerprints.
+    pub(crate) fn rng_word_pos(&self) -> u128 {
+        self.rng.get_word_pos()
     }
 }
 
