@@ -1175,7 +1175,10 @@ mod tests {
         };
         sections.insert("faults".to_string(), faults);
         let h = headline(&sections);
-        assert!(h.contains("| spikes | 80/81 |") && h.contains("(docs/results/faults.md)"), "{h}");
+        assert!(
+            h.contains("| spikes | 80/81 |") && h.contains("(docs/results/faults.md)"),
+            "{h}"
+        );
     }
 
     #[test]
