@@ -360,6 +360,7 @@ fn robot_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
             "min / mean / max",
             "total",
             "mean S2 sweeps",
+            "converged wrong",
         ]
         .iter()
         .map(|h| h.to_string())
@@ -372,6 +373,7 @@ fn robot_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
         for policy in ["open-loop", "info"] {
             let mut per_seed = Vec::new();
             let mut sweeps = Vec::new();
+            let mut wrong = 0;
             let mut template = None;
             for seed in ROBOT_SEEDS {
                 let mut req = CampaignRequest::new("paper-robot");
@@ -389,9 +391,17 @@ fn robot_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
                     .ok_or_else(|| err("paper-robot ran no cell".into()))?;
                 per_seed.push(c.summary.successes);
                 sweeps.push(c.summary.s2_sweeps.mean);
+                wrong += c.summary.converged_wrong;
                 figures.insert(
                     format!("{}.{}.{}.seed{seed}.successes", cfg.label, cfg.mode, policy),
                     c.summary.successes as f64,
+                );
+                figures.insert(
+                    format!(
+                        "{}.{}.{}.seed{seed}.converged_wrong",
+                        cfg.label, cfg.mode, policy
+                    ),
+                    c.summary.converged_wrong as f64,
                 );
                 if template.is_none() {
                     let mut r = req.clone();
@@ -415,11 +425,12 @@ fn robot_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
                 format!("{min} / {:.1} / {max}", total as f64 / n),
                 format!("{total}/{}", 27 * per_seed.len()),
                 format!("{:.2}", sweeps.iter().sum::<f64>() / n),
+                wrong.to_string(),
             ]);
             commands.push(format!("{}   (S = 1 … 10)", template.unwrap_or_default()));
         }
     }
-    Ok(Section::new("robot", "The paper's robot trials over ten seeds", "`paper-robot`: 0.5 × 0.8 m table, uncertainty 0.5 m × 0.8 m × 180°, the 0.18 × 0.10 × 0.10 m box, 16 000 particles, 9 poses (3 positions × 3 yaws drawn from the seed) × 3 runs = 27 episodes per seed; success within 5 mm and 5°. The arm: 1 kHz guarded motion, 50 N stop, wrist FT noise 1 N / 0.02 N·m, bias, μ = 0.1, kinematic error 1 mm per axis, the line-of-action contact estimate, unless the row says otherwise; its cells run the arm task (`examples/tasks/rectangle-arm.toml`: contacts re-probed before they are taken, stop_sigma 4 mm, spurious_contact 0.05, covariance inflated 4×, up to 10 contacts), the ideal sensor's the paper task. The paper's Staubli RX90 got 23/27 (open-loop) and 25/27 (info-driven) in its single run.", commands, table, figures))
+    Ok(Section::new("robot", "The paper's robot trials over ten seeds", "`paper-robot`: 0.5 × 0.8 m table, uncertainty 0.5 m × 0.8 m × 180°, the 0.18 × 0.10 × 0.10 m box, 16 000 particles, 9 poses (3 positions × 3 yaws drawn from the seed) × 3 runs = 27 episodes per seed; success within 5 mm and 5°. The arm: 1 kHz guarded motion, 50 N stop, wrist FT noise 1 N / 0.02 N·m, bias, μ = 0.1, kinematic error 1 mm per axis, the line-of-action contact estimate, unless the row says otherwise; its cells run the arm task (`examples/tasks/rectangle-arm.toml`: contacts re-probed before they are taken, stop_sigma 4 mm, spurious_contact 0.05, covariance inflated 4×, up to 10 contacts), the ideal sensor's the paper task. The paper's Staubli RX90 got 23/27 (open-loop) and 25/27 (info-driven) in its single run. 'Converged wrong' counts, over the ten seeds, episodes that ended converged, with the consistency diagnostic silent, and the truth outside the estimate's 3σ ellipsoid.", commands, table, figures))
 }
 
 fn trial_rows_section(
