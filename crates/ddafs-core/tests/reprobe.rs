@@ -55,20 +55,26 @@ fn run(loc: &mut Localizer, truth: &Pose2, fault: Option<(usize, Fault<'_>)>) ->
     actions
 }
 
+/// Runs S1's raster against the exact robot until its first contact.
+fn raster_to_first_contact(loc: &mut Localizer, truth: &Pose2) {
+    let shape = rect();
+    loop {
+        let a = loc.next_action().unwrap();
+        let obs = execute(&a, &shape, truth, 0.0);
+        loc.observe(&obs).unwrap();
+        if obs.contact.is_some() {
+            return;
+        }
+    }
+}
+
 #[test]
 fn the_hand_off_contact_is_confirmed_and_both_contacts_count() {
     let truth = Pose2::new(0.62, 0.41, 0.7).unwrap();
     let shape = rect();
     let mut loc = Localizer::new(&task(ReprobeSpec::on()), &shape, table(), 3).unwrap();
     // The raster until the first contact: held, not handed off.
-    loop {
-        let a = loc.next_action().unwrap();
-        let obs = execute(&a, &shape, &truth, 0.0);
-        loc.observe(&obs).unwrap();
-        if obs.contact.is_some() {
-            break;
-        }
-    }
+    raster_to_first_contact(&mut loc, &truth);
     assert!(loc.confirming());
     assert!(matches!(loc.subtask(), SubtaskState::Running { index: 0 }));
     assert_eq!(loc.count_events(EventKind::Reprobe), 1);
@@ -178,14 +184,7 @@ fn a_blocked_confirmation_takes_the_contact() {
     let truth = Pose2::new(0.62, 0.41, 0.7).unwrap();
     let shape = rect();
     let mut loc = Localizer::new(&task(ReprobeSpec::on()), &shape, table(), 3).unwrap();
-    loop {
-        let a = loc.next_action().unwrap();
-        let obs = execute(&a, &shape, &truth, 0.0);
-        loc.observe(&obs).unwrap();
-        if obs.contact.is_some() {
-            break;
-        }
-    }
+    raster_to_first_contact(&mut loc, &truth);
     let c = loc.next_action().unwrap();
     loc.observe(&Observation {
         travelled: Sweep::disc(c.sweep.start(), c.sweep.radius()).unwrap(),
