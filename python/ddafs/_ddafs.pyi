@@ -453,7 +453,13 @@ class Scenario:
     torque_drift, force_walk, torque_walk, force_range, torque_range, burst_rate,
     burst_duration, burst_sigma, late_stop_samples, late_stop_probability,
     kinematic_sigma) with an optional ``"profile"`` key applied first. Unknown keys and
-    bad values raise DdafsError naming them. See docs/faults.md."""
+    bad values raise DdafsError naming them. See docs/faults.md.
+
+    ``profile_fraction`` and ``profile_samples`` set the arm's stop-profile check
+    (``StopProfile``): a stop whose force does not keep ``profile_fraction`` (default 0.5)
+    of the threshold over half of the ``profile_samples`` (default 10) readings after it is
+    thrown away as a transient and the sweep goes on; ``profile_fraction=0`` turns the
+    check off."""
 
     def __new__(
         cls,
@@ -484,6 +490,8 @@ class Scenario:
         max_line_distance: Optional[float] = None,
         record_wrenches: Optional[bool] = None,
         line_of_action: Optional[bool] = None,
+        profile_fraction: Optional[float] = None,
+        profile_samples: Optional[int] = None,
         faults: Union[str, dict[str, Union[float, int, bool, str, None]], None] = None,
     ) -> "Scenario": ...
     @property
@@ -585,7 +593,9 @@ class Episode:
     @property
     def faults(self) -> dict[str, int]:
         """What the simulated faults did: spikes, drops, stale, saturated (samples),
-        bursts, late_stops, free_space_stops; all 0 without faults."""
+        bursts, late_stops, free_space_stops, transient_stops (stops the stop-profile
+        check threw away, ``arm={"profile_fraction": ...}``) and rejected_contacts (of
+        those, with the tip touching); all 0 without faults."""
     def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 # ----------------------------------------------------------------------------- planning
@@ -701,6 +711,19 @@ def contact_from_wrench(
     the contact is where the force's line of action meets the sphere, which undoes the
     friction tilt (up to atan mu) of a sliding tip: use it for guarded sweeps. With ``travel``,
     ``opposes_travel`` flags a force of the wrong sign and ``plausible()`` includes it."""
+
+def judge_stop_profile(
+    forces: _ArrayLike,
+    threshold: float,
+    fraction: float = 0.5,
+    samples: int = 10,
+) -> str:
+    """Judges a guarded stop from its force profile: ``forces`` (N, 3), the force readings
+    after the one that fired the stop, oldest first (any frame: only |F| counts), and the
+    stop's ``threshold`` (N). ``"sustained"`` (a contact) when at least half of the first
+    ``samples`` keep |F| >= ``fraction`` * threshold, ``"transient"`` (a spike, a burst)
+    otherwise, ``"unjudged"`` when ``forces`` is empty. Bad settings or non-finite forces
+    raise DdafsError naming them."""
 
 def run_episode(
     task: TaskSpec,

@@ -91,6 +91,8 @@ def test_faults_change_the_stream_and_are_counted():
         "bursts": 0,
         "late_stops": 0,
         "free_space_stops": 0,
+        "transient_stops": 0,
+        "rejected_contacts": 0,
     }
     # Without faults, faults="none" changes nothing, bit for bit.
     again = ddafs.run_episode(task, arm(faults="none"), 2)
@@ -153,3 +155,65 @@ def test_faults_need_the_arm():
     # The error is a ValueError too.
     with pytest.raises(ValueError):
         arm(faults={"spike_rate": -1})
+
+
+def test_the_stop_profile_check_throws_spikes_away_and_can_be_turned_off():
+    task = ddafs.TaskSpec.paper_rectangle(1000)
+    on = arm(faults={"spike_rate": 0.5})
+    assert on.arm is not None
+    assert on.arm["profile_fraction"] == 0.5 and on.arm["profile_samples"] == 10
+    checked = ddafs.run_episode(task, on, 3)
+    f = checked.faults
+    # Every spike that fired a stop in free space was judged transient; none was a
+    # contact thrown away.
+    assert f["spikes"] > 0 and f["free_space_stops"] > 0
+    assert f["transient_stops"] == f["free_space_stops"] and f["rejected_contacts"] == 0
+    off = ddafs.run_episode(task, arm(faults={"spike_rate": 0.5}, profile_fraction=0.0), 3)
+    assert off.faults["transient_stops"] == 0 and off.faults["free_space_stops"] > 0
+    # A clean arm never throws a contact away.
+    clean = ddafs.run_episode(task, arm(), 2)
+    assert clean.faults["transient_stops"] == clean.faults["rejected_contacts"] == 0
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"profile_fraction": 1.5}, "arm.profile_fraction"),
+        ({"profile_fraction": -0.1}, "arm.profile_fraction"),
+        ({"profile_fraction": float("nan")}, "arm.profile_fraction"),
+        ({"profile_samples": 0}, "arm.profile_samples"),
+    ],
+)
+def test_bad_stop_profile_settings_name_the_field(kw, match):
+    with pytest.raises(DdafsError, match=match):
+        arm(**kw)
+
+
+def test_judge_stop_profile_tells_a_contact_from_a_spike():
+    rising = np.column_stack([np.linspace(52.0, 70.0, 12), np.zeros(12), np.zeros(12)])
+    assert ddafs.judge_stop_profile(rising, 50.0) == "sustained"
+    spike = np.full((10, 3), 0.4)
+    assert ddafs.judge_stop_profile(spike, 50.0) == "transient"
+    assert ddafs.judge_stop_profile(np.zeros((0, 3)), 50.0) == "unjudged"
+    # Only the first `samples` count, and the level is fraction * threshold.
+    late = np.vstack([np.full((4, 3), 1.0), np.full((20, 3), 60.0)])
+    assert ddafs.judge_stop_profile(late, 50.0, samples=4) == "transient"
+    assert ddafs.judge_stop_profile(late, 50.0, samples=24) == "sustained"
+    half = np.full((10, 3), 20.0 / np.sqrt(3.0))  # |F| = 20 N
+    assert ddafs.judge_stop_profile(half, 50.0, fraction=0.4) == "sustained"
+    assert ddafs.judge_stop_profile(half, 50.0, fraction=0.41) == "transient"
+    for kw, match in [
+        ({"fraction": 0.0}, "stop_profile.fraction"),
+        ({"fraction": 2.0}, "stop_profile.fraction"),
+        ({"samples": 0}, "stop_profile.samples"),
+    ]:
+        with pytest.raises(DdafsError, match=match):
+            ddafs.judge_stop_profile(rising, 50.0, **kw)
+    with pytest.raises(DdafsError, match="threshold"):
+        ddafs.judge_stop_profile(rising, -1.0)
+    bad = rising.copy()
+    bad[2, 1] = np.nan
+    with pytest.raises(DdafsError, match="forces"):
+        ddafs.judge_stop_profile(bad, 50.0)
+    with pytest.raises(DdafsError, match="forces"):
+        ddafs.judge_stop_profile(np.zeros((4, 2)), 50.0)

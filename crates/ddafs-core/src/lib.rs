@@ -37,6 +37,7 @@ pub mod models;
 pub mod observation;
 pub mod planning;
 pub mod sensing;
+pub mod stop_profile;
 pub mod task;
 
 pub use belief::{GridBelief, ParticleBelief, ResampleConfig};

@@ -4,6 +4,7 @@ use ddafs_core::sensing::{
     contact_from_wrench as core_contact, contact_from_wrench_on_line, SphereTip, Wrench,
     WrenchContact,
 };
+use ddafs_core::stop_profile::StopProfile;
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use pyo3::prelude::*;
 
@@ -205,9 +206,30 @@ fn contact_from_wrench(
     Ok(PyWrenchContact { inner })
 }
 
+/// Judges a guarded stop from its force profile (`StopProfile::judge`): `forces` (N, 3), the
+/// readings after the one that fired, oldest first, and the stop's `threshold` (N).
+/// "sustained" when at least half of the first `samples` keep |F| at or above `fraction` ·
+/// threshold (a contact), "transient" otherwise (a spike, a burst), "unjudged" for none.
+#[pyfunction]
+#[pyo3(signature = (forces, threshold, fraction=ddafs_core::stop_profile::StopProfile::DEFAULT_FRACTION, samples=ddafs_core::stop_profile::StopProfile::DEFAULT_SAMPLES))]
+fn judge_stop_profile(
+    forces: &Bound<'_, PyAny>,
+    threshold: f64,
+    fraction: f64,
+    samples: usize,
+) -> PyRes<&'static str> {
+    let check = StopProfile::new(fraction, samples).map_err(to_py)?;
+    let f: Vec<Vector3<f64>> = convert::rows::<3>(forces, "forces")?
+        .into_iter()
+        .map(Vector3::from)
+        .collect();
+    Ok(check.judge(threshold, &f).map_err(to_py)?.as_str())
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyWrenchContact>()?;
     m.add_function(wrap_pyfunction!(contact_from_wrench, m)?)?;
+    m.add_function(wrap_pyfunction!(judge_stop_profile, m)?)?;
     m.add(
         "DEFAULT_LINE_DISTANCE_RATIO",
         ddafs_core::sensing::DEFAULT_LINE_DISTANCE_RATIO,

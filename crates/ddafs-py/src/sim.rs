@@ -80,6 +80,8 @@ fn arm_dict<'py>(py: Python<'py>, c: &ArmConfig) -> PyResult<Bound<'py, PyDict>>
     d.set_item("max_line_distance", c.max_line_distance)?;
     d.set_item("record_wrenches", c.record_wrenches)?;
     d.set_item("line_of_action", c.line_of_action)?;
+    d.set_item("profile_fraction", c.profile_fraction)?;
+    d.set_item("profile_samples", c.profile_samples)?;
     Ok(d)
 }
 
@@ -152,6 +154,8 @@ fn fault_counts_dict<'py>(py: Python<'py>, c: &FaultCounts) -> PyResult<Bound<'p
     d.set_item("bursts", c.bursts)?;
     d.set_item("late_stops", c.late_stops)?;
     d.set_item("free_space_stops", c.free_space_stops)?;
+    d.set_item("transient_stops", c.transient_stops)?;
+    d.set_item("rejected_contacts", c.rejected_contacts)?;
     Ok(d)
 }
 
@@ -183,7 +187,7 @@ pub struct PyScenario {
 #[pymethods]
 impl PyScenario {
     #[new]
-    #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1, *, threshold=None, stiffness=None, damping=None, friction=None, force_noise=None, torque_noise=None, force_bias=None, torque_bias=None, speed=None, acceleration=None, control_rate=None, sensor_offset=None, tip_height=None, kinematic_sigma=None, average_samples=None, max_line_distance=None, record_wrenches=None, line_of_action=None, faults=None))]
+    #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1, *, threshold=None, stiffness=None, damping=None, friction=None, force_noise=None, torque_noise=None, force_bias=None, torque_bias=None, speed=None, acceleration=None, control_rate=None, sensor_offset=None, tip_height=None, kinematic_sigma=None, average_samples=None, max_line_distance=None, record_wrenches=None, line_of_action=None, profile_fraction=None, profile_samples=None, faults=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         shape: &PyConvexPolygon,
@@ -212,6 +216,8 @@ impl PyScenario {
         max_line_distance: Option<f64>,
         record_wrenches: Option<bool>,
         line_of_action: Option<bool>,
+        profile_fraction: Option<f64>,
+        profile_samples: Option<usize>,
         faults: Option<&Bound<'_, PyAny>>,
     ) -> PyRes<Self> {
         let arm = ArmArgs {
@@ -231,6 +237,8 @@ impl PyScenario {
                 ("tip_height", tip_height),
                 ("kinematic_sigma", kinematic_sigma),
                 ("max_line_distance", max_line_distance),
+                ("profile_fraction", profile_fraction),
+                ("profile_samples", profile_samples.map(|n| n as f64)),
             ],
             average_samples,
             record_wrenches,
@@ -604,8 +612,9 @@ impl PyEpisode {
     }
 
     /// What the arm's simulated sensor faults did in the episode: counts of spikes,
-    /// drops, stale, saturated (samples), bursts, late_stops and free_space_stops (all 0
-    /// without faults and for the ideal sensor).
+    /// drops, stale, saturated (samples), bursts, late_stops, free_space_stops,
+    /// transient_stops (stops the stop-profile check threw away) and rejected_contacts (of
+    /// those, with the tip touching); all 0 without faults and for the ideal sensor.
     #[getter]
     fn faults<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         fault_counts_dict(py, &self.inner.faults)

@@ -42,6 +42,7 @@
 //! the tip centre (the torque check) is reported as a contact without a normal.
 
 use ddafs_core::sensing::{contact_from_wrench, contact_from_wrench_on_line, SphereTip, Wrench};
+use ddafs_core::stop_profile::{StopProfile, StopVerdict};
 use ddafs_core::{
     ConvexPolygon, DdafsError, GuardedSweep, Observation, Point2, Pose2, Result, Sweep,
 };
@@ -111,6 +112,17 @@ pub struct ArmConfig {
     /// true, the recommended model for a sliding tip) instead of the frictionless model
     /// ([`ddafs_core::sensing::contact_from_wrench`], false).
     pub line_of_action: bool,
+    /// The stop-profile check ([`ddafs_core::stop_profile::StopProfile`]): a guarded stop
+    /// whose force does not keep at least this share of `threshold` over half of the
+    /// `profile_samples` readings after the one that fired is a transient (a spike, a
+    /// burst); the controller re-arms the guard and carries on with the sweep. Default
+    /// 0.5; 0 turns the check off (every crossing is a contact, as in the paper).
+    #[serde(default = "default_profile_fraction")]
+    pub profile_fraction: f64,
+    /// Readings after the firing one that the stop-profile check judges (default 10,
+    /// 10 ms at 1 kHz); fewer when the motion ends sooner.
+    #[serde(default = "default_profile_samples")]
+    pub profile_samples: usize,
     /// Sensor and stop-logic faults ([`Faults`]; default [`Faults::none`]). Set by name
     /// with [`Faults::set`] (`--faults KEY=VALUE`), not [`ArmConfig::set`].
     pub faults: Faults,
@@ -137,9 +149,19 @@ impl Default for ArmConfig {
             max_line_distance: 0.01,
             record_wrenches: true,
             line_of_action: true,
+            profile_fraction: default_profile_fraction(),
+            profile_samples: default_profile_samples(),
             faults: Faults::none(),
         }
     }
+}
+
+fn default_profile_fraction() -> f64 {
+    StopProfile::DEFAULT_FRACTION
+}
+
+fn default_profile_samples() -> usize {
+    StopProfile::DEFAULT_SAMPLES
 }
 
 fn check_non_negative(name: &'static str, v: f64) -> Result<()> {
@@ -175,6 +197,7 @@ impl ArmConfig {
         check_positive("arm.tip_height", self.tip_height)?;
         check_non_negative("arm.kinematic_sigma", self.kinematic_sigma)?;
         check_positive("arm.max_line_distance", self.max_line_distance)?;
+        self.stop_profile()?;
         if self.average_samples == 0 {
             return Err(DdafsError::InvalidArgument {
                 name: "arm.average_samples",
@@ -185,6 +208,28 @@ impl ArmConfig {
         Ok(())
     }
 
+    /// The stop-profile check the arm applies, `None` when `profile_fraction` is 0. Errors
+    /// name `arm.profile_fraction` or `arm.profile_samples`.
+    pub fn stop_profile(&self) -> Result<Option<StopProfile>> {
+        check_non_negative("arm.profile_fraction", self.profile_fraction)?;
+        if self.profile_fraction > 1.0 {
+            return Err(DdafsError::InvalidArgument {
+                name: "arm.profile_fraction",
+                reason: format!("must be in [0, 1], got {}", self.profile_fraction),
+            });
+        }
+        if self.profile_samples == 0 {
+            return Err(DdafsError::InvalidArgument {
+                name: "arm.profile_samples",
+                reason: "must be at least 1, got 0".into(),
+            });
+        }
+        if self.profile_fraction == 0.0 {
+            return Ok(None);
+        }
+        StopProfile::new(self.profile_fraction, self.profile_samples).map(Some)
+    }
+
     /// The kinematic error the arm applies: the faults' override
     /// ([`Faults::kinematic_sigma`]) if set, else `kinematic_sigma`.
     pub fn effective_kinematic_sigma(&self) -> f64 {
@@ -192,7 +237,7 @@ impl ArmConfig {
     }
 
     /// The names [`ArmConfig::set`] takes, one per field.
-    pub const FIELDS: [&'static str; 18] = [
+    pub const FIELDS: [&'static str; 20] = [
         "threshold",
         "stiffness",
         "damping",
@@ -211,6 +256,8 @@ impl ArmConfig {
         "max_line_distance",
         "record_wrenches",
         "line_of_action",
+        "profile_fraction",
+        "profile_samples",
     ];
 
     /// Sets the field `name` (one of [`ArmConfig::FIELDS`]) from a number (`average_samples`
@@ -247,6 +294,16 @@ impl ArmConfig {
             "max_line_distance" => c.max_line_distance = value,
             "record_wrenches" => c.record_wrenches = value != 0.0,
             "line_of_action" => c.line_of_action = value != 0.0,
+            "profile_fraction" => c.profile_fraction = value,
+            "profile_samples" => {
+                if !(value.is_finite() && (1.0..=1e6).contains(&value)) {
+                    return Err(DdafsError::InvalidArgument {
+                        name: "arm.profile_samples",
+                        reason: format!("must be a count from 1 to 1e6, got {value}"),
+                    });
+                }
+                c.profile_samples = value.round() as usize
+            }
             other => {
                 return Err(DdafsError::InvalidArgument {
                     name: "arm",
@@ -545,6 +602,12 @@ impl Robot for ArmRobot {
         // A threshold crossing the stop acts on later (a late stop): the cycles left and
         // the sample that crossed.
         let mut pending: Option<(usize, Wrench)> = None;
+        // The stop-profile check: the forces received after the firing sample, until it
+        // judges (once per stop).
+        let profile = self.config.stop_profile()?;
+        let mut after: Vec<Vector3<f64>> = Vec::new();
+        let mut judged = false;
+        let mut fired_step = 0usize;
         // A generous cap against a profile that never arrives (it always does).
         let cap = ((len / vmax + 4.0 * vmax / a + 1.0) * self.config.control_rate * 4.0) as usize
             + 10_000;
@@ -580,6 +643,9 @@ impl Robot for ArmRobot {
                 Some(measured)
             };
             if let Some(w) = received {
+                if fired.is_some() && profile.is_some() && !judged {
+                    after.push(w.force);
+                }
                 if self.config.record_wrenches {
                     self.wrenches.push(WrenchSample {
                         t: t_now,
@@ -604,6 +670,7 @@ impl Robot for ArmRobot {
                     if left == 0 || arrived {
                         let mean = Wrench::mean(&recent).unwrap_or(crossing);
                         fired = Some((mean, crossing, reported));
+                        fired_step = steps;
                         self.last_truth = touch.map(|t| (t.witness, t.normal));
                         if touch.is_none() {
                             self.faults.free_space_stop();
@@ -613,7 +680,25 @@ impl Robot for ArmRobot {
                     }
                 }
             }
-            if arrived || (fired.is_some() && v <= 0.0) {
+            // The check judges a full window; an arm that stopped sooner holds still and
+            // reads on (at most 4 windows of cycles, in case the samples stop coming).
+            if let (Some(check), true) = (profile.as_ref(), fired.is_some() && !judged) {
+                let gave_up = v <= 0.0 && steps - fired_step >= 4 * check.samples();
+                if check.is_ready(&after) || gave_up {
+                    if check.judge(self.config.threshold, &after)? == StopVerdict::Transient {
+                        // Not a contact: re-arm the guard and carry on with the sweep.
+                        self.faults.transient_stop(self.last_truth.is_some());
+                        fired = None;
+                        pending = None;
+                        self.last_truth = None;
+                        after.clear();
+                    } else {
+                        judged = true;
+                    }
+                }
+            }
+            let settled = judged || profile.is_none();
+            if (arrived && fired.is_none()) || (fired.is_some() && v <= 0.0 && settled) {
                 break;
             }
         }
@@ -688,7 +773,11 @@ impl ArmConfig {
     /// The contact a recorded FT stream of one sweep implies, as the arm computed it live:
     /// the first sample whose |F| exceeds `threshold` fires the stop, and
     /// [`estimate_contact`](Self::estimate_contact) runs on the window ending there, with the
-    /// sample's reported tip. `None` if no sample exceeds the threshold (a free sweep).
+    /// sample's reported tip, unless the stop-profile check ([`Self::stop_profile`]) finds
+    /// the crossing transient over the samples after it (then the scan goes on, as the arm
+    /// re-armed its guard). `None` if no crossing stands (a free sweep). The live arm judges
+    /// the readings after the stop acted (late by the fault's delay, if any) and no later
+    /// than the end of its deceleration; the stream judges those after the crossing.
     /// This is how a log of raw wrenches and tip poses from a robot becomes contacts.
     pub fn contact_from_stream(
         &self,
@@ -696,8 +785,9 @@ impl ArmConfig {
         radius: f64,
     ) -> Result<Option<ddafs_core::Contact>> {
         let window = self.average_samples.max(1);
+        let profile = self.stop_profile()?;
         let mut recent: Vec<Wrench> = Vec::with_capacity(window);
-        for s in samples {
+        for (i, s) in samples.iter().enumerate() {
             let w = Wrench::new(
                 Vector3::new(s.force[0], s.force[1], s.force[2]),
                 Vector3::new(s.torque[0], s.torque[1], s.torque[2]),
@@ -707,6 +797,16 @@ impl ArmConfig {
             }
             recent.push(w);
             if w.force.norm() > self.threshold {
+                if let Some(check) = profile {
+                    let after: Vec<Vector3<f64>> = samples[i + 1..]
+                        .iter()
+                        .take(check.samples())
+                        .map(|a| Vector3::new(a.force[0], a.force[1], a.force[2]))
+                        .collect();
+                    if check.judge(self.threshold, &after)? == StopVerdict::Transient {
+                        continue;
+                    }
+                }
                 let mean = Wrench::mean(&recent).unwrap_or(w);
                 let at = Point3::new(s.tip[0], s.tip[1], s.tip[2]);
                 return self.estimate_contact(&mean, &w, &at, radius).map(Some);
@@ -1094,6 +1194,27 @@ mod tests {
         let w = world(0.0);
         let rng = || ChaCha8Rng::seed_from_u64(0);
         for (cfg, field) in [
+            (
+                ArmConfig {
+                    profile_fraction: 1.5,
+                    ..ArmConfig::default()
+                },
+                "arm.profile_fraction",
+            ),
+            (
+                ArmConfig {
+                    profile_fraction: f64::NAN,
+                    ..ArmConfig::default()
+                },
+                "arm.profile_fraction",
+            ),
+            (
+                ArmConfig {
+                    profile_samples: 0,
+                    ..ArmConfig::default()
+                },
+                "arm.profile_samples",
+            ),
             (
                 ArmConfig {
                     threshold: 0.0,

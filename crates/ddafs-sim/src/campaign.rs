@@ -397,8 +397,11 @@ pub fn ablations(base: &TaskSpec) -> Result<Vec<Ablation>> {
             "paper-stop-rule",
             "stop = { sigmas = 1.0, min_contacts = 0, ... }",
             |t| {
+                // One of the particles' standard deviations, whatever the reported
+                // covariance's inflation.
+                let c = t.consistency.covariance_inflation;
                 if let Some(s) = t.subtasks.last_mut() {
-                    s.stop.sigmas = 1.0;
+                    s.stop.sigmas = 1.0 / c.sqrt();
                     s.stop.min_contacts = 0;
                 }
             },

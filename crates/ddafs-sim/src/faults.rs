@@ -137,6 +137,14 @@ pub struct FaultCounts {
     /// Guarded stops that fired with the tip touching nothing (a spike, a burst, a stale
     /// or held value): contacts that no pose explains.
     pub free_space_stops: usize,
+    /// Guarded stops the stop-profile check judged transient
+    /// ([`crate::ArmConfig::profile_fraction`]); the arm re-armed the guard and went on.
+    #[serde(default)]
+    pub transient_stops: usize,
+    /// Of those, stops that fired while the tip was touching the object: real contacts the
+    /// check threw away (a graze that let go within the window).
+    #[serde(default)]
+    pub rejected_contacts: usize,
 }
 
 impl FaultCounts {
@@ -155,6 +163,8 @@ impl std::ops::AddAssign for FaultCounts {
         self.bursts += o.bursts;
         self.late_stops += o.late_stops;
         self.free_space_stops += o.free_space_stops;
+        self.transient_stops += o.transient_stops;
+        self.rejected_contacts += o.rejected_contacts;
     }
 }
 
@@ -625,6 +635,15 @@ impl FaultState {
     pub(crate) fn free_space_stop(&mut self) {
         self.counts.free_space_stops += 1;
     }
+
+    /// A stop the stop-profile check judged transient; `touching` when the tip was in
+    /// contact as it fired.
+    pub(crate) fn transient_stop(&mut self, touching: bool) {
+        self.counts.transient_stops += 1;
+        if touching {
+            self.counts.rejected_contacts += 1;
+        }
+    }
 }
 
 #[cfg(test)]
@@ -1007,24 +1026,92 @@ mod arm_tests {
     }
 
     #[test]
-    fn a_spike_fires_a_stop_in_free_space() {
+    fn a_spike_fires_a_stop_in_free_space_without_the_profile_check() {
         let f = Faults {
             spike_rate: 5.0,
             ..Faults::none()
         };
         let (clean, _) = run(quiet(Faults::none()), 1, &free());
         assert!(clean.contact.is_none());
-        let mut a = arm(quiet(f), 1);
+        let unchecked = ArmConfig {
+            profile_fraction: 0.0,
+            ..quiet(f)
+        };
+        let mut a = arm(unchecked, 1);
         let o = a.execute(&free()).unwrap();
         assert!(o.contact.is_some(), "a spike stops the sweep as a contact");
         assert!(o.travelled.length() < 0.5 * free().sweep.length());
         let c = a.fault_counts();
-        assert_eq!((c.spikes, c.free_space_stops), (1, 1));
+        assert_eq!((c.spikes, c.free_space_stops, c.transient_stops), (1, 1, 0));
         // The arm had no true contact to report.
         assert!(a.last_true_contact().is_none());
         let w = a.take_wrenches();
         let peak = w.iter().map(|s| force(s).norm()).fold(0.0, f64::max);
         assert!((peak - 100.0).abs() < 1e-9, "{peak}");
+        // The recorded stream gives the same contact.
+        let from_stream = unchecked.contact_from_stream(&w, 0.0125).unwrap();
+        assert_eq!(from_stream, o.contact);
+    }
+
+    #[test]
+    fn the_profile_check_throws_a_spike_away_and_the_sweep_goes_on() {
+        let f = Faults {
+            spike_rate: 5.0,
+            ..Faults::none()
+        };
+        let mut a = arm(quiet(f), 1);
+        let o = a.execute(&free()).unwrap();
+        assert!(o.contact.is_none(), "{o:?}");
+        assert!(!o.blocked);
+        // Re-armed, the sweep reached its planned end.
+        assert!((o.travelled.end() - free().sweep.end()).norm() < 1e-9);
+        // The whole 16 s sweep meets some 80 spikes; each fired a stop and each stop was
+        // thrown away.
+        let c = a.fault_counts();
+        assert!(c.transient_stops > 20, "{c:?}");
+        assert!(c.spikes >= c.transient_stops, "{c:?}");
+        assert_eq!(c.free_space_stops, c.transient_stops, "{c:?}");
+        assert_eq!(c.rejected_contacts, 0);
+        // The stream replays to no contact as well.
+        let w = a.take_wrenches();
+        assert!(w.iter().any(|s| force(s).norm() > 50.0));
+        assert_eq!(quiet(f).contact_from_stream(&w, 0.0125).unwrap(), None);
+        // The pause cost time: the checked sweep is longer than a clean one.
+        let mut clean = arm(quiet(Faults::none()), 1);
+        clean.execute(&free()).unwrap();
+        assert!(a.last_duration() > clean.last_duration() + 0.01);
+        // A real contact passes the check and stops where it did before.
+        for speed in [0.02, 0.05] {
+            let (checked, _) = run(ArmConfig::default(), 4, &towards_face(speed));
+            let mut b = arm(
+                ArmConfig {
+                    profile_fraction: 0.0,
+                    ..ArmConfig::default()
+                },
+                4,
+            );
+            assert_eq!(checked, b.execute(&towards_face(speed)).unwrap());
+            assert!(checked.contact.is_some());
+        }
+    }
+
+    #[test]
+    fn a_burst_that_crosses_the_threshold_is_transient() {
+        // Short bursts loud enough to cross 50 N, about one a second (two in one window
+        // would look like a contact): every stop they fire falls back within the window.
+        let f = Faults {
+            burst_rate: 1.0,
+            burst_duration: 3,
+            burst_sigma: 60.0,
+            ..Faults::none()
+        };
+        let mut a = arm(quiet(f), 5);
+        let o = a.execute(&free()).unwrap();
+        let c = a.fault_counts();
+        assert!(c.bursts >= 5 && c.transient_stops >= 5, "{c:?}");
+        assert!(o.contact.is_none(), "{o:?} {c:?}");
+        assert_eq!(c.transient_stops, c.free_space_stops, "{c:?}");
+        assert_eq!(c.rejected_contacts, 0);
     }
 
     #[test]

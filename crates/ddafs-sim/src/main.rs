@@ -693,8 +693,16 @@ fn print_trials(s: &TrialSummary) {
 /// The fault counts on one line.
 fn fault_line(f: &ddafs_sim::FaultCounts) -> String {
     format!(
-        "{} spikes, {} drops, {} stale, {} saturated samples, {} bursts, {} late stops, {} free-space stops",
-        f.spikes, f.drops, f.stale, f.saturated, f.bursts, f.late_stops, f.free_space_stops
+        "{} spikes, {} drops, {} stale, {} saturated samples, {} bursts, {} late stops, {} free-space stops, {} transient stops ({} while touching)",
+        f.spikes,
+        f.drops,
+        f.stale,
+        f.saturated,
+        f.bursts,
+        f.late_stops,
+        f.free_space_stops,
+        f.transient_stops,
+        f.rejected_contacts
     )
 }
 

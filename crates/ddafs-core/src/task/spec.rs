@@ -647,7 +647,9 @@ impl TaskSpec {
 
     /// Sets the particle count of every particle subtask and, with `paper_mode`, switches
     /// them to the paper's filter: hand-off from the grid, the linear no-contact model
-    /// (Eq. 11–13), pruning only.
+    /// (Eq. 11–13), pruning only, and the particles' own covariance (no
+    /// `covariance_inflation`), with the stop rule's `sigmas` scaled by √inflation so that
+    /// it bounds the particles' spread as before.
     pub fn set_particles(&mut self, particles: usize, paper_mode: bool) -> Result<()> {
         for s in &mut self.subtasks {
             if let EstimatorSpec::Particles {
@@ -675,6 +677,16 @@ impl TaskSpec {
             }
         }
         if paper_mode {
+            // The paper's filter reports the particles' own spread (no inflation); the stop
+            // rule keeps the same bound on that spread (k·√c standard deviations).
+            let c = self.consistency.covariance_inflation;
+            if c != 1.0 {
+                for s in &mut self.subtasks {
+                    if matches!(s.estimator, EstimatorSpec::Particles { .. }) {
+                        s.stop.sigmas *= c.sqrt();
+                    }
+                }
+            }
             // The paper's stop rule and its refusal of an update no particle survives.
             self.consistency = crate::task::consistency::ConsistencySpec::paper();
             self.reprobe = crate::task::reprobe::ReprobeSpec::paper();
