@@ -550,6 +550,8 @@ fn faults_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
                 req.faults = faults.iter().map(|s| s.to_string()).collect();
                 if !robust {
                     req.task = Some(("examples/tasks/rectangle.toml".into(), paper_task.clone()));
+                    // Every stop is a contact, as in the paper.
+                    req.arm = vec!["profile_fraction=0".into()];
                 }
                 let o = run(&req, progress)?;
                 let t = trials(&o)?;
@@ -586,7 +588,7 @@ fn faults_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
         }
         table.rows.push(row);
     }
-    Ok(Section::new("faults", "Force-torque faults, each alone and together, with the robust task and without", "`paper-robot` (27 episodes per seed, seeds 1–3, open-loop S2, ddafs mode) with each simulated fault of the arm alone at its `harsh` level (docs/faults.md), then the whole `harsh` profile; 'robust' is the arm task (`examples/tasks/rectangle-arm.toml`: contacts re-probed before they are taken, stop_sigma 4 mm, the spurious-contact mixture ε = 0.05, covariance inflated 4×, up to 10 contacts), 'without' the paper task (`--task examples/tasks/rectangle.toml`). 'Converged wrong' counts episodes that ended converged, with the consistency diagnostic silent, and the truth outside the estimate's 3σ ellipsoid.", commands, table, figures))
+    Ok(Section::new("faults", "Force-torque faults, each alone and together, with the robust task and without", "`paper-robot` (27 episodes per seed, seeds 1–3, open-loop S2, ddafs mode) with each simulated fault of the arm alone at its `harsh` level (docs/faults.md), then the whole `harsh` profile; 'robust' is the arm task (`examples/tasks/rectangle-arm.toml`: contacts re-probed before they are taken, stop_sigma 4 mm, the spurious-contact mixture ε = 0.05, covariance inflated 4×, up to 10 contacts) on the arm with its stop-profile check (a stop whose force does not last is thrown away), 'without' the paper task (`--task examples/tasks/rectangle.toml`) on the arm without the check (`--arm profile_fraction=0`: every stop is a contact). 'Converged wrong' counts episodes that ended converged, with the consistency diagnostic silent, and the truth outside the estimate's 3σ ellipsoid.", commands, table, figures))
 }
 
 /// Arm settings of the sensing-statistics rows.
