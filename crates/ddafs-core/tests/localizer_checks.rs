@@ -63,8 +63,13 @@ fn tasks_without_the_new_sections_get_the_defaults() {
     assert_eq!(t.checks, ObservationChecks::default());
     assert_eq!(t.consistency.collapse, CollapsePolicy::Reseed);
     assert!(t.consistency.gate);
+    // The paper's task has a [consistency] section (its covariance inflation): add to it.
+    let with = |extra: &str| {
+        PAPER_RECTANGLE_TOML.replace("[consistency]\n", &format!("[consistency]\n{extra}"))
+    };
     let text = format!(
-        "{PAPER_RECTANGLE_TOML}\n[checks]\nstart_tolerance = 0.02\n\n[consistency]\ncollapse = \"error\"\nlevel = 0.99\n"
+        "{}\n[checks]\nstart_tolerance = 0.02\n",
+        with("collapse = \"error\"\nlevel = 0.99\n")
     );
     let t = TaskSpec::from_toml_str(&text).unwrap();
     assert_eq!(t.checks.start_tolerance, 0.02);
@@ -75,16 +80,27 @@ fn tasks_without_the_new_sections_get_the_defaults() {
     let bad = format!("{PAPER_RECTANGLE_TOML}\n[checks]\nreach_tolerance = -0.1\n");
     let e = TaskSpec::from_toml_str(&bad).unwrap_err().to_string();
     assert!(e.contains("checks.reach_tolerance"), "{e}");
-    let bad = format!("{PAPER_RECTANGLE_TOML}\n[consistency]\ncollapse = \"ignore\"\n");
+    let bad = with("collapse = \"ignore\"\n");
     let e = TaskSpec::from_toml_str(&bad).unwrap_err().to_string();
     assert!(e.contains("collapse") || e.contains("ignore"), "{e}");
-    let bad = format!("{PAPER_RECTANGLE_TOML}\n[consistency]\nlevel = 1.5\n");
+    let bad = with("level = 1.5\n");
     let e = TaskSpec::from_toml_str(&bad).unwrap_err().to_string();
     assert!(e.contains("consistency.level"), "{e}");
     // The paper's mode is the paper's stop rule and refusal.
     let p = TaskSpec::paper_rectangle(1000, true).unwrap();
     assert_eq!(p.consistency.collapse, CollapsePolicy::Error);
     assert!(!p.consistency.gate);
+    // The paper's task reports the particles' covariance inflated 4 times and asks for
+    // one reported σ; the paper's filter reports the particles' own and keeps the bound on
+    // their spread (2 σ).
+    let d = TaskSpec::paper_rectangle(1000, false).unwrap();
+    assert_eq!(d.consistency.covariance_inflation, 4.0);
+    let s2 = |t: &TaskSpec| t.subtasks.last().unwrap().stop.sigmas;
+    assert_eq!(s2(&d), 1.0);
+    assert_eq!(p.consistency.covariance_inflation, 1.0);
+    assert_eq!(s2(&p), 2.0);
+    let a = TaskSpec::arm_rectangle(1000, true).unwrap();
+    assert_eq!((a.consistency.covariance_inflation, s2(&a)), (1.0, 3.0));
 }
 
 #[test]

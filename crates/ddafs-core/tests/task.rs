@@ -84,7 +84,9 @@ fn bad_task_files_name_the_field() {
         e.contains("subtasks[0].trigger") && e.contains("first-contact"),
         "{e}"
     );
-    let s2 = &PAPER_RECTANGLE_TOML[PAPER_RECTANGLE_TOML.rfind("[[subtasks]]").unwrap()..];
+    // The last subtask, up to the task's [consistency] section.
+    let s2 = &PAPER_RECTANGLE_TOML[PAPER_RECTANGLE_TOML.rfind("[[subtasks]]").unwrap()
+        ..PAPER_RECTANGLE_TOML.find("[consistency]").unwrap()];
     let e = err_of(&format!(
         "{PAPER_RECTANGLE_TOML}\n{}",
         s2.replace("\"S2\"", "\"S3\"")
