@@ -29,6 +29,7 @@ __all__ = [
     "MAX_NORMAL_ALONG_TRAVEL",
     "__version__",
     "contact_from_wrench",
+    "judge_stop_profile",
     "contact_likelihood",
     "depth_alpha",
     "intersected_area",

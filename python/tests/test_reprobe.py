@@ -107,8 +107,11 @@ def test_with_harsh_faults_the_arm_task_recovers_what_the_paper_loop_loses():
     spurious = 0
     for i in range(8):
         pose = (rng.uniform(0.12, 0.38), rng.uniform(0.12, 0.68), rng.uniform(0, np.pi))
-        # Spikes five times as often as under harsh: most episodes meet one or more.
-        sc = ddafs.Scenario(box, pose, table, sensor="arm", faults={"spike_rate": 0.05})
+        # Spikes five times as often as under harsh: most episodes meet one or more. The
+        # arm's stop-profile check is off, so that every spike reaches the Localizer.
+        sc = ddafs.Scenario(
+            box, pose, table, sensor="arm", faults={"spike_rate": 0.05}, profile_fraction=0.0
+        )
         ep = ddafs.run_episode(arm, sc, 500 + i)
         wins["reprobe"] += ep.success
         spurious += sum(1 for _, kind, _ in ep.event_records if kind == "spurious")

@@ -41,6 +41,7 @@ def test_package_exports_exactly_the_documented_names():
         "motion_cost",
         "WrenchContact",
         "contact_from_wrench",
+        "judge_stop_profile",
         "DEFAULT_LINE_DISTANCE_NOISE",
         "DEFAULT_LINE_DISTANCE_RATIO",
         "MAX_NORMAL_ALONG_TRAVEL",

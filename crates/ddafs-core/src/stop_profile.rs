@@ -216,5 +216,10 @@ mod tests {
         let e = p.judge(50.0, &f).unwrap_err().to_string();
         assert!(e.contains("after") && e.contains("reading 3"), "{e}");
         assert_eq!(StopVerdict::Transient.as_str(), "transient");
+        // Python's `judge_stop_profile(fraction=0.5, samples=10)` spells these out.
+        assert_eq!(
+            (StopProfile::DEFAULT_FRACTION, StopProfile::DEFAULT_SAMPLES),
+            (0.5, 10)
+        );
     }
 }

@@ -258,4 +258,6 @@ fn the_info_task_file_spells_out_the_defaults() {
     // The file's policy is exactly what --policy info builds.
     assert_eq!(t.subtasks[1].policy, d.subtasks[1].policy);
     assert_eq!(t.subtasks[1].estimator, d.subtasks[1].estimator);
+    assert_eq!(t.subtasks[1].stop, d.subtasks[1].stop);
+    assert_eq!(t.consistency, d.consistency);
 }

@@ -210,8 +210,10 @@ fn contact_from_wrench(
 /// readings after the one that fired, oldest first, and the stop's `threshold` (N).
 /// "sustained" when at least half of the first `samples` keep |F| at or above `fraction` ·
 /// threshold (a contact), "transient" otherwise (a spike, a burst), "unjudged" for none.
+/// The defaults are `StopProfile::DEFAULT_FRACTION` and `DEFAULT_SAMPLES`, spelt out for
+/// the signature (a core unit test pins them).
 #[pyfunction]
-#[pyo3(signature = (forces, threshold, fraction=ddafs_core::stop_profile::StopProfile::DEFAULT_FRACTION, samples=ddafs_core::stop_profile::StopProfile::DEFAULT_SAMPLES))]
+#[pyo3(signature = (forces, threshold, fraction=0.5, samples=10))]
 fn judge_stop_profile(
     forces: &Bound<'_, PyAny>,
     threshold: f64,

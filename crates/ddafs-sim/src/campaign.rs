@@ -395,7 +395,7 @@ pub fn ablations(base: &TaskSpec) -> Result<Vec<Ablation>> {
         }),
         (
             "paper-stop-rule",
-            "stop = { sigmas = 1.0, min_contacts = 0, ... }",
+            "stop = { sigmas = 0.5, min_contacts = 0, ... } (1σ of the particles)",
             |t| {
                 // One of the particles' standard deviations, whatever the reported
                 // covariance's inflation.
