@@ -129,6 +129,14 @@ pub enum DdafsError {
         /// The version this build reads.
         supported: u16,
     },
+    /// A triangle mesh that is not a valid object model; `defect` names the problem.
+    #[error("invalid mesh ({defect}): {detail}")]
+    InvalidMesh {
+        /// Which check failed.
+        defect: crate::geometry::MeshDefect,
+        /// What exactly is wrong, with the indices and values.
+        detail: String,
+    },
     /// Any other invalid argument.
     #[error("invalid {name}: {reason}")]
     InvalidArgument {

@@ -32,6 +32,10 @@ pub const MAX_MOVE_STEPS: usize = 10_000;
 /// Most modes an info policy aims candidates at (`policy.modes`).
 pub const MAX_MODES: usize = 1024;
 
+/// Most triangles of a [`Mesh`](crate::geometry::Mesh) (and most vertices): about 100 MB
+/// of vertices, indices, BVH and adjacency at the cap.
+pub const MAX_MESH_TRIANGLES: usize = 1 << 20;
+
 /// `Ok` if `value <= max`, else [`DdafsError::LimitExceeded`] naming `name` and `limit`.
 pub fn check_limit(name: &str, value: f64, limit: &'static str, max: usize) -> Result<()> {
     // NaN (a length ratio of 0/0) is refused too.
