@@ -7,6 +7,7 @@ pub mod mesh;
 pub mod polygon;
 pub mod pose3;
 pub mod sweep;
+pub mod sweep3;
 
 pub use area::{capsule_area_posed, capsule_polygon_area, AreaScratch};
 pub use bounds::Bounds;
@@ -14,3 +15,4 @@ pub use mesh::{Mesh, MeshDefect, MeshFeature, SurfacePoint};
 pub use polygon::{ConvexPolygon, Face};
 pub use pose3::{Point3, Pose3, Symmetry, Vector3};
 pub use sweep::Sweep;
+pub use sweep3::{Sweep3, SweepHit};

@@ -1,0 +1,346 @@
+//! S3's model of a sweep without contact, and of a blocked start: the spatial generalisation
+//! of the paper's depth model (Eq. 5–7, with Eq. 9's linear α).
+//!
+//! A guarded sweep that ran to its end says that the swept sphere, a capsule of radius r
+//! around the segment `start → end`, did not enter the mesh. Its penetration depth at pose q
+//! is
+//!
+//! `δ(q) = clamp(r − min_{s ∈ axis} sd_q(s), 0, λ)`,
+//!
+//! where `sd_q` is the signed distance to the mesh at q (negative inside): how far the
+//! capsule's radius would have to shrink for it to clear the mesh. For the bounding circle of
+//! S1 this is Eq. 5 with ρ replaced by the scale λ. Then, as Eq. 6–7 with Eq. 9:
+//!
+//! `P(NC | q) = ε + (1 − ε) (1 − δ/λ)`,   `P(C | q) = ε + (1 − ε) δ/λ`,
+//!
+//! with a floor ε ≥ 0 (0: the paper's hard model) for a missed or spurious contact.
+
+use parry3d_f64::query::{self, ClosestPoints};
+
+use crate::error::{check_finite, check_positive, DdafsError, Result};
+use crate::geometry::pose3::{Isometry3, Point3};
+use crate::geometry::{Mesh, Sweep3};
+use crate::math::Real;
+
+/// Most axis samples of the inside-depth search (see [`NoContactModel3::depth`]).
+pub const MAX_AXIS_SAMPLES: usize = 64;
+
+/// The 3-D depth model: scale λ (metres) and floor ε.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NoContactModel3 {
+    scale: Real,
+    floor: Real,
+}
+
+impl NoContactModel3 {
+    /// The model with depth scale λ > 0 (metres) and no floor.
+    pub fn new(scale: Real) -> Result<Self> {
+        Ok(Self {
+            scale: check_positive("no_contact.scale", scale)?,
+            floor: 0.0,
+        })
+    }
+
+    /// With the floor ε ∈ [0, 1).
+    pub fn with_floor(mut self, epsilon: Real) -> Result<Self> {
+        check_finite("no_contact.floor", epsilon)?;
+        if !(0.0..1.0).contains(&epsilon) {
+            return Err(DdafsError::InvalidArgument {
+                name: "no_contact.floor",
+                reason: format!("must be in [0, 1), got {epsilon}"),
+            });
+        }
+        self.floor = epsilon;
+        Ok(self)
+    }
+
+    /// λ, metres.
+    pub fn scale(&self) -> Real {
+        self.scale
+    }
+
+    /// ε.
+    pub fn floor(&self) -> Real {
+        self.floor
+    }
+
+    /// The capsule's penetration depth δ ∈ [0, λ] into the mesh at pose `iso`.
+    ///
+    /// Exact (parry3d's segment–mesh closest points) while the axis stays outside the mesh.
+    /// When the axis crosses into the mesh, δ ≥ r; if λ > r, the deepest axis point is found
+    /// by sampling the axis at spacing `h = max(len / MAX_AXIS_SAMPLES, (λ − r) / 8)`, which
+    /// underestimates δ by at most `h / 2` (the signed distance is 1-Lipschitz).
+    pub fn depth(&self, mesh: &Mesh, iso: &Isometry3, sweep: &Sweep3) -> Real {
+        let seg = sweep.local_segment(iso);
+        let r = sweep.radius();
+        let lam = self.scale;
+        let inside = match query::closest_points(
+            &Isometry3::identity(),
+            &seg,
+            &Isometry3::identity(),
+            mesh.trimesh(),
+            r,
+        ) {
+            Ok(ClosestPoints::Disjoint) => {
+                if !mesh.contains(&seg.a) {
+                    return 0.0;
+                }
+                true
+            }
+            Ok(ClosestPoints::WithinMargin(p1, p2)) => {
+                if !mesh.contains(&p1) {
+                    return (r - (p1 - p2).norm()).clamp(0.0, lam);
+                }
+                true
+            }
+            Ok(ClosestPoints::Intersecting) | Err(_) => true,
+        };
+        debug_assert!(inside);
+        if lam <= r {
+            return lam;
+        }
+        let len = seg.length();
+        let h = (len / MAX_AXIS_SAMPLES as Real).max((lam - r) / 8.0);
+        let n = ((len / h).ceil() as usize).clamp(1, MAX_AXIS_SAMPLES);
+        let mut min_sd: Real = 0.0;
+        for i in 0..=n {
+            let s = seg.a + (seg.b - seg.a) * (i as Real / n as Real);
+            min_sd = min_sd.min(mesh.signed_distance(&s));
+            if r - min_sd >= lam {
+                return lam;
+            }
+        }
+        (r - min_sd).clamp(0.0, lam)
+    }
+
+    /// `ln P(NC | q)` for a sweep that ran to its end (Eq. 6 generalised); `−∞` when ε = 0
+    /// and δ = λ.
+    pub fn log_likelihood(&self, mesh: &Mesh, iso: &Isometry3, sweep: &Sweep3) -> Real {
+        let d = self.depth(mesh, iso, sweep);
+        self.log_no_contact(d)
+    }
+
+    /// `ln P(NC | δ)`.
+    pub fn log_no_contact(&self, depth: Real) -> Real {
+        let a = (depth / self.scale).clamp(0.0, 1.0);
+        (self.floor + (1.0 - self.floor) * (1.0 - a)).ln()
+    }
+
+    /// `ln P(C | δ)` (Eq. 7 generalised).
+    pub fn log_contact(&self, depth: Real) -> Real {
+        let a = (depth / self.scale).clamp(0.0, 1.0);
+        (self.floor + (1.0 - self.floor) * a).ln()
+    }
+
+    /// The depth of a sphere of radius `radius` at `centre` (table frame) into the mesh at
+    /// pose `iso`: `clamp(r − sd(c), 0, λ)`.
+    pub fn sphere_depth(
+        &self,
+        mesh: &Mesh,
+        iso: &Isometry3,
+        centre: &Point3,
+        radius: Real,
+    ) -> Real {
+        let c = iso.inverse_transform_point(centre);
+        (radius - mesh.signed_distance(&c)).clamp(0.0, self.scale)
+    }
+
+    /// A blocked start: the tip of radius `radius` could not leave `start` because it
+    /// already touched the object, `ln P(C | δ_start)` with the start sphere's depth.
+    pub fn blocked_log_likelihood(
+        &self,
+        mesh: &Mesh,
+        iso: &Isometry3,
+        start: &Point3,
+        radius: Real,
+    ) -> Real {
+        self.log_contact(self.sphere_depth(mesh, iso, start, radius))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::pose3::{Pose3, Vector3};
+    use crate::models::contact3::tests::inside_brute;
+    use parry3d_f64::query::PointQuery;
+    use parry3d_f64::shape::Triangle;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Signed distance by brute force: every triangle, and ray parity for the sign.
+    fn sd_brute(m: &Mesh, p: &Point3) -> Real {
+        let d = m
+            .triangles()
+            .iter()
+            .map(|&[a, b, c]| {
+                Triangle::new(
+                    m.vertices()[a as usize],
+                    m.vertices()[b as usize],
+                    m.vertices()[c as usize],
+                )
+                .distance_to_local_point(p, false)
+            })
+            .fold(Real::INFINITY, Real::min);
+        if inside_brute(m, p) {
+            -d
+        } else {
+            d
+        }
+    }
+
+    /// Dense samples of a capsule's solid: 31 axis steps × 40 points on spheres of radii r/2 and r.
+    fn capsule_samples(a: &Point3, b: &Point3, r: Real) -> Vec<Point3> {
+        let mut out = Vec::new();
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        for i in 0..=30 {
+            let c = a + (b - a) * (i as Real / 30.0);
+            out.push(c);
+            for shell in 1..=2 {
+                let rr = r * shell as Real / 2.0;
+                for j in 0..40 {
+                    let z = 1.0 - 2.0 * (j as Real + 0.5) / 40.0;
+                    let rho = (1.0 - z * z).sqrt();
+                    let th = golden * j as Real;
+                    out.push(c + Vector3::new(rho * th.cos(), rho * th.sin(), z) * rr);
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn depth_against_brute_force() {
+        let r = 0.005;
+        for mesh in [
+            Mesh::cuboid(0.05, 0.04, 0.03).unwrap(),
+            Mesh::v_block(0.06, 0.04, 0.04, 0.03, 0.02, 0.01).unwrap(),
+        ] {
+            for lam in [0.004, 0.012] {
+                let model = NoContactModel3::new(lam).unwrap();
+                let mut rng = ChaCha8Rng::seed_from_u64(7);
+                let mut kinds = [0usize; 3];
+                for k in 0..25 {
+                    let pose = Pose3::new(
+                        rng.random_range(-0.01..0.01),
+                        rng.random_range(-0.01..0.01),
+                        0.0,
+                        rng.random_range(-0.05..0.05),
+                        rng.random_range(-0.05..0.05),
+                        rng.random_range(-3.0..3.0),
+                    )
+                    .unwrap();
+                    let iso = pose.to_isometry();
+                    // Sweeps across the part at heights that miss, graze and cut it; every
+                    // other one level, skimming the top by less than λ.
+                    let top = mesh.vertices().iter().map(|v| v.z).fold(0.0, Real::max);
+                    let skim = k % 2 == 0;
+                    let z = if skim {
+                        top + r - rng.random_range(0.0..lam)
+                    } else {
+                        rng.random_range(0.0..0.055)
+                    };
+                    let y = rng.random_range(-0.02..0.02);
+                    let a = Point3::new(-0.1, y, z);
+                    let dz = if skim {
+                        0.0
+                    } else {
+                        rng.random_range(-0.02..0.02)
+                    };
+                    let b = Point3::new(0.1, y + rng.random_range(-0.02..0.02), z + dz);
+                    let sweep = Sweep3::new(a, b, r).unwrap();
+                    let got = model.depth(&mesh, &iso, &sweep);
+                    // Reference: r minus the smallest brute signed distance over 400 axis samples.
+                    let (la, lb) = (
+                        iso.inverse_transform_point(&a),
+                        iso.inverse_transform_point(&b),
+                    );
+                    let n = 400;
+                    let min_sd = (0..=n)
+                        .map(|i| sd_brute(&mesh, &(la + (lb - la) * (i as Real / n as Real))))
+                        .fold(Real::INFINITY, Real::min);
+                    let want = (r - min_sd).clamp(0.0, lam);
+                    let h_axis = (lb - la).norm() / n as Real;
+                    let h_model =
+                        ((lb - la).norm() / MAX_AXIS_SAMPLES as Real).max((lam - r) / 8.0);
+                    assert!(
+                        got >= want - h_axis - 1e-9 - if want > r { h_model } else { 0.0 },
+                        "{pose:?} z={z}: {got} vs {want}"
+                    );
+                    assert!(
+                        got <= want + h_axis + 1e-9,
+                        "{pose:?} z={z}: {got} vs {want}"
+                    );
+                    kinds[if want == 0.0 {
+                        0
+                    } else if want < lam {
+                        1
+                    } else {
+                        2
+                    }] += 1;
+                    // The capsule's solid, sampled: it enters the mesh iff δ > 0.
+                    let entered = capsule_samples(&la, &lb, r)
+                        .iter()
+                        .any(|p| inside_brute(&mesh, p));
+                    if got > 0.002 {
+                        assert!(entered, "δ = {got} but no capsule sample is inside");
+                    }
+                    if got == 0.0 {
+                        assert!(!entered, "δ = 0 but a capsule sample is inside");
+                    }
+                    // The likelihood is Eq. 6 with α = δ/λ.
+                    let ll = model.log_likelihood(&mesh, &iso, &sweep);
+                    assert_eq!(ll, (1.0 - got / lam).ln());
+                }
+                assert!(
+                    kinds.iter().all(|&k| k > 0),
+                    "misses, partial and full depths: {kinds:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn axis_wholly_inside_and_blocked_starts() {
+        let mesh = Mesh::cuboid(0.2, 0.2, 0.2).unwrap();
+        let iso = Isometry3::identity();
+        let model = NoContactModel3::new(0.05)
+            .unwrap()
+            .with_floor(0.01)
+            .unwrap();
+        // A short sweep deep inside: the deepest axis point is 0.08 inside, δ = λ.
+        let s = Sweep3::new(
+            Point3::new(-0.01, 0.0, 0.1),
+            Point3::new(0.01, 0.0, 0.1),
+            0.005,
+        )
+        .unwrap();
+        assert_eq!(model.depth(&mesh, &iso, &s), 0.05);
+        assert!((model.log_likelihood(&mesh, &iso, &s) - 0.01f64.ln()).abs() < 1e-12);
+        // Half a centimetre inside the top: δ = r + 0.005.
+        let s = Sweep3::new(
+            Point3::new(-0.01, 0.0, 0.195),
+            Point3::new(0.01, 0.0, 0.195),
+            0.005,
+        )
+        .unwrap();
+        assert!((model.depth(&mesh, &iso, &s) - 0.01).abs() < 1e-9);
+        // Blocked start: a sphere 2 mm into the top face.
+        let start = Point3::new(0.0, 0.0, 0.203);
+        let d = model.sphere_depth(&mesh, &iso, &start, 0.005);
+        assert!((d - 0.002).abs() < 1e-12);
+        let want = (0.01 + 0.99 * 0.002 / 0.05f64).ln();
+        assert!((model.blocked_log_likelihood(&mesh, &iso, &start, 0.005) - want).abs() < 1e-12);
+        // Clear of the object: a blocked start is only the floor.
+        let far = Point3::new(0.5, 0.0, 0.1);
+        assert!(
+            (model.blocked_log_likelihood(&mesh, &iso, &far, 0.005) - 0.01f64.ln()).abs() < 1e-12
+        );
+        assert!(NoContactModel3::new(0.0).is_err());
+        assert!(NoContactModel3::new(0.01).unwrap().with_floor(1.0).is_err());
+        assert!(NoContactModel3::new(0.01)
+            .unwrap()
+            .with_floor(f64::NAN)
+            .is_err());
+    }
+}
