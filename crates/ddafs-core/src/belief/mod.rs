@@ -1,4 +1,5 @@
-//! The estimators: S1's grid over (x, y) and S2's particles over (x, y, yaw).
+//! The estimators: S1's grid over (x, y), S2's particles over (x, y, yaw), and S3's
+//! particles over the 6-DOF pose of a mesh ([`particles3`]).
 //!
 //! Both hold log weights, evaluate their likelihoods in parallel with rayon, and are
 //! transactional: an update that fails (bad input, or every weight vanishing) returns an
@@ -8,11 +9,13 @@
 
 pub mod grid;
 pub mod particles;
+pub mod particles3;
 pub mod proposal;
 pub mod resample;
 pub mod weights;
 
 pub use grid::GridBelief;
 pub use particles::{Evidence, ParticleBelief, UpdateSummary};
+pub use particles3::{Evidence3, Models3, ParticleBelief3};
 pub use proposal::GridPrior;
 pub use resample::ResampleConfig;

@@ -108,10 +108,11 @@ impl Pose3 {
 
     /// The pose as a nalgebra isometry (object frame to table frame).
     pub fn to_isometry(&self) -> Isometry3 {
-        let r = Rotation3::from_matrix_unchecked(self.rotation_matrix());
+        // nalgebra's `from_euler_angles` is this convention (checked against
+        // `rotation_matrix` in the tests), built from half-angles without a matrix.
         Isometry3::from_parts(
             nalgebra::Translation3::new(self.x, self.y, self.z),
-            UnitQuaternion::from_rotation_matrix(&r),
+            UnitQuaternion::from_euler_angles(self.roll, self.pitch, self.yaw),
         )
     }
 
@@ -287,6 +288,8 @@ mod tests {
             assert!((prod - p.rotation_matrix()).amax() < 1e-12);
             // Round trip through the isometry, and agreement with nalgebra's extraction.
             let iso = p.to_isometry();
+            let im = iso.rotation.to_rotation_matrix().into_inner();
+            assert!((im - p.rotation_matrix()).amax() < 1e-12);
             let back = Pose3::from_isometry(&iso);
             for (u, v) in p.to_array().iter().zip(back.to_array()) {
                 assert!((u - v).abs() < 1e-9, "{p:?} -> {back:?}");

@@ -1,0 +1,873 @@
+//! S3's estimator: weighted particles over SE(3), the 6-DOF twin of S2's
+//! [`ParticleBelief`](crate::belief::ParticleBelief), for a [`Mesh`] object.
+//!
+//! The same guarantees as S2: log weights (maximum 0), transactional updates (an update that
+//! fails leaves the belief exactly as it was), the effective sample size, explicit
+//! resampling with a regularising kernel or resample-move (Metropolis–Hastings against the
+//! whole history), and results that are bit-identical whatever the number of rayon threads:
+//! per-particle work is independent, collected in particle order, and every random number of
+//! a move comes from a counter-based generator keyed by the particle's index.
+
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+use nalgebra::{Cholesky, Matrix6, Vector6};
+use rand::Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+
+use crate::belief::weights::{deterministic_sum, max_value, normalized, CHUNK};
+use crate::belief::{ResampleConfig, UpdateSummary};
+use crate::error::{check_positive, DdafsError, Result};
+use crate::geometry::pose3::{rotation_angle, Isometry3, Point3, Pose3, UnitQuaternion, Vector3};
+use crate::geometry::{Mesh, Sweep3};
+use crate::limits::{check_limit, MAX_MOVE_STEPS, MAX_PARTICLES};
+use crate::math::Real;
+use crate::models::{Contact3, ContactModel3, NoContactModel3};
+
+/// One guarded sweep's evidence in 3-D.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Evidence3 {
+    /// The sweep ran to its end without contact: its capsule did not enter the object.
+    Free(Sweep3),
+    /// The sweep stopped in contact: `travelled` is the part the tip swept (start to stop,
+    /// a no-contact capsule), `contact` the measured point and normal, and the tip's centre
+    /// stopped at `travelled.end()` (the stop-position term).
+    Contact {
+        /// The swept part of the sweep, from its start to where the tip stopped.
+        travelled: Sweep3,
+        /// The measured contact.
+        contact: Contact3,
+    },
+    /// The tip could not leave `start`: the sphere there touches the object.
+    Blocked {
+        /// The tip's centre at the blocked start, table frame.
+        start: Point3,
+    },
+}
+
+/// The models an S3 belief weighs evidence with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Models3 {
+    /// Eq. 14–15 in 3-D, with the stop-position term.
+    pub contact: ContactModel3,
+    /// The capsule's depth model (Eq. 5–7 generalised), also for blocked starts.
+    pub no_contact: NoContactModel3,
+}
+
+impl Evidence3 {
+    /// `ln P(evidence | q)` for the mesh at pose `iso`, tip radius `radius`.
+    pub fn log_likelihood(
+        &self,
+        mesh: &Mesh,
+        models: &Models3,
+        iso: &Isometry3,
+        radius: Real,
+    ) -> Real {
+        let reach = mesh.bounding_radius() + radius;
+        match self {
+            Self::Free(s) => {
+                if segment_distance(&iso.translation.vector.into(), s) > reach {
+                    return 0.0;
+                }
+                models.no_contact.log_likelihood(mesh, iso, s)
+            }
+            Self::Contact { travelled, contact } => {
+                let free = if segment_distance(&iso.translation.vector.into(), travelled) > reach {
+                    0.0
+                } else {
+                    models.no_contact.log_likelihood(mesh, iso, travelled)
+                };
+                if free == Real::NEG_INFINITY {
+                    return free;
+                }
+                free + models.contact.log_likelihood(mesh, iso, contact)
+                    + models
+                        .contact
+                        .stop_log_likelihood(mesh, iso, &travelled.end(), radius)
+            }
+            Self::Blocked { start } => models
+                .no_contact
+                .blocked_log_likelihood(mesh, iso, start, radius),
+        }
+    }
+
+    fn radius(&self) -> Option<Real> {
+        match self {
+            Self::Free(s) => Some(s.radius()),
+            Self::Contact { travelled, .. } => Some(travelled.radius()),
+            Self::Blocked { .. } => None,
+        }
+    }
+}
+
+/// Distance from `p` to the sweep's axis segment.
+fn segment_distance(p: &Point3, s: &Sweep3) -> Real {
+    let (a, b) = (s.start(), s.end());
+    let ab = b - a;
+    let t = ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+    (p - (a + ab * t)).norm()
+}
+
+/// The posterior over the 6-DOF pose of a mesh, as weighted particles (S3).
+#[derive(Clone, Debug)]
+pub struct ParticleBelief3 {
+    mesh: Arc<Mesh>,
+    radius: Real,
+    models: Models3,
+    poses: Vec<Isometry3>,
+    log_w: Vec<Real>,
+    log_lik: Vec<Real>,
+    history: Vec<Evidence3>,
+}
+
+impl ParticleBelief3 {
+    /// Particles at `poses` with equal weights, for `mesh`, a tip of radius `radius` and
+    /// `models`. Errors: no poses, more than [`MAX_PARTICLES`], a non-finite pose (checked
+    /// by [`Pose3::new`]), a non-positive radius.
+    pub fn new(mesh: Arc<Mesh>, poses: &[Pose3], radius: Real, models: Models3) -> Result<Self> {
+        check_positive("radius", radius)?;
+        if poses.is_empty() {
+            return Err(DdafsError::NoParticles);
+        }
+        check_limit(
+            "particles",
+            poses.len() as f64,
+            "MAX_PARTICLES",
+            MAX_PARTICLES,
+        )?;
+        let mut isos = Vec::with_capacity(poses.len());
+        for p in poses {
+            let p = Pose3::new(p.x, p.y, p.z, p.roll, p.pitch, p.yaw)?;
+            isos.push(p.to_isometry());
+        }
+        let n = isos.len();
+        Ok(Self {
+            mesh,
+            radius,
+            models,
+            poses: isos,
+            log_w: vec![0.0; n],
+            log_lik: vec![0.0; n],
+            history: Vec::new(),
+        })
+    }
+
+    /// `n` particles drawn uniformly from the box `centre ± half_range` in
+    /// (x, y, z, roll, pitch, yaw) (each half-range non-negative and finite), in draw order.
+    pub fn uniform<R: Rng + ?Sized>(
+        mesh: Arc<Mesh>,
+        centre: &Pose3,
+        half_range: [Real; 6],
+        n: usize,
+        radius: Real,
+        models: Models3,
+        rng: &mut R,
+    ) -> Result<Self> {
+        check_limit("particles", n as f64, "MAX_PARTICLES", MAX_PARTICLES)?;
+        for h in half_range {
+            crate::error::check_finite("half_range", h)?;
+            if h < 0.0 {
+                return Err(DdafsError::InvalidArgument {
+                    name: "half_range",
+                    reason: format!("must be non-negative, got {h}"),
+                });
+            }
+        }
+        let c = centre.to_array();
+        let poses: Vec<Pose3> = (0..n)
+            .map(|_| {
+                let mut v = [0.0; 6];
+                for k in 0..6 {
+                    v[k] = c[k] + half_range[k] * (2.0 * rng.random::<Real>() - 1.0);
+                }
+                Pose3 {
+                    x: v[0],
+                    y: v[1],
+                    z: v[2],
+                    roll: v[3],
+                    pitch: v[4],
+                    yaw: v[5],
+                }
+            })
+            .collect();
+        Self::new(mesh, &poses, radius, models)
+    }
+
+    /// The object.
+    pub fn mesh(&self) -> &Mesh {
+        &self.mesh
+    }
+
+    /// The tip radius.
+    pub fn radius(&self) -> Real {
+        self.radius
+    }
+
+    /// The models.
+    pub fn models(&self) -> Models3 {
+        self.models
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.poses.len()
+    }
+
+    /// Whether there are no particles (never true of a constructed belief).
+    pub fn is_empty(&self) -> bool {
+        self.poses.is_empty()
+    }
+
+    /// Particle `i` as an isometry (object to table frame).
+    pub fn isometry(&self, i: usize) -> Option<&Isometry3> {
+        self.poses.get(i)
+    }
+
+    /// All particles as 6-DOF poses.
+    pub fn poses(&self) -> Vec<Pose3> {
+        self.poses.iter().map(Pose3::from_isometry).collect()
+    }
+
+    /// Log weights, maximum 0.
+    pub fn log_weights(&self) -> &[Real] {
+        &self.log_w
+    }
+
+    /// Per particle, the log-likelihood of the whole history.
+    pub fn log_likelihoods(&self) -> &[Real] {
+        &self.log_lik
+    }
+
+    /// The evidence seen so far.
+    pub fn history(&self) -> &[Evidence3] {
+        &self.history
+    }
+
+    /// Normalised weights.
+    pub fn weights(&self) -> Vec<Real> {
+        normalized(&self.log_w)
+    }
+
+    /// The effective sample size `1 / Σ w²`.
+    pub fn effective_sample_size(&self) -> Real {
+        let w = self.weights();
+        let sq: Vec<Real> = w.iter().map(|v| v * v).collect();
+        1.0 / deterministic_sum(&sq)
+    }
+
+    fn evaluate(&self, e: &Evidence3, poses: &[Isometry3]) -> Vec<Real> {
+        let (mesh, models, r) = (&*self.mesh, &self.models, self.radius);
+        let f = |iso: &Isometry3| {
+            let v = e.log_likelihood(mesh, models, iso, r);
+            if v.is_nan() {
+                Real::NEG_INFINITY
+            } else {
+                v
+            }
+        };
+        if poses.len() <= CHUNK {
+            poses.iter().map(f).collect()
+        } else {
+            poses.par_iter().with_min_len(CHUNK / 8).map(f).collect()
+        }
+    }
+
+    /// Bayes update with one sweep's evidence: each particle's log weight gains the
+    /// evidence's log-likelihood; particles of zero probability are pruned. Errors (the
+    /// belief unchanged): a sweep whose radius is not the belief's, or every weight
+    /// vanishing ([`DdafsError::WeightsVanished`]).
+    pub fn update(&mut self, evidence: Evidence3) -> Result<UpdateSummary> {
+        if let Some(r) = evidence.radius() {
+            if (r - self.radius).abs() > 1e-9 * self.radius {
+                return Err(DdafsError::RadiusMismatch {
+                    sweep: r,
+                    belief: self.radius,
+                });
+            }
+        }
+        let ll = self.evaluate(&evidence, &self.poses);
+        let mut lw: Vec<Real> = self.log_w.iter().zip(&ll).map(|(a, b)| a + b).collect();
+        let m = max_value(&lw);
+        if !m.is_finite() {
+            return Err(DdafsError::WeightsVanished {
+                operation: "a 6-DOF particle update",
+            });
+        }
+        lw.iter_mut().for_each(|v| *v -= m);
+        let keep: Vec<bool> = lw.iter().map(|v| *v > Real::NEG_INFINITY).collect();
+        let n = self.len();
+        let mut poses = Vec::with_capacity(n);
+        let mut log_w = Vec::with_capacity(n);
+        let mut log_lik = Vec::with_capacity(n);
+        for i in 0..n {
+            if keep[i] {
+                poses.push(self.poses[i]);
+                log_w.push(lw[i]);
+                log_lik.push(self.log_lik[i] + ll[i]);
+            }
+        }
+        let pruned = n - poses.len();
+        self.poses = poses;
+        self.log_w = log_w;
+        self.log_lik = log_lik;
+        self.history.push(evidence);
+        Ok(UpdateSummary {
+            in_reach: n,
+            pruned,
+            remaining: self.len(),
+        })
+    }
+
+    /// The index of the heaviest particle (the first on ties).
+    fn heaviest(&self) -> usize {
+        let mut best = 0;
+        for i in 1..self.len() {
+            if self.log_w[i] > self.log_w[best] {
+                best = i;
+            }
+        }
+        best
+    }
+
+    /// The maximum-a-posteriori particle.
+    pub fn map_estimate(&self) -> Pose3 {
+        Pose3::from_isometry(&self.poses[self.heaviest()])
+    }
+
+    /// Each particle's rotation mapped, by the mesh's symmetries, to the copy nearest `reference`.
+    fn aligned_rotations(&self, reference: &UnitQuaternion) -> Vec<UnitQuaternion> {
+        let sym = self.mesh.symmetry().rotations();
+        self.poses
+            .iter()
+            .map(|iso| {
+                let mut best = iso.rotation;
+                let mut best_angle = Real::INFINITY;
+                for s in &sym {
+                    let q = iso.rotation * s;
+                    let a = rotation_angle(&(reference.inverse() * q));
+                    if a < best_angle {
+                        best_angle = a;
+                        best = q;
+                    }
+                }
+                best
+            })
+            .collect()
+    }
+
+    /// The weighted mean on SE(3): the mean position, and the Karcher (geodesic) mean
+    /// rotation, each particle taken modulo the mesh's symmetries to the copy nearest the
+    /// heaviest particle. Angle wrap needs no care: rotations are averaged on SO(3), as
+    /// quaternions in the tangent space of the running mean.
+    pub fn mean(&self) -> Pose3 {
+        Pose3::from_isometry(&self.mean_isometry())
+    }
+
+    /// [`mean`](Self::mean) as an isometry.
+    pub fn mean_isometry(&self) -> Isometry3 {
+        let w = self.weights();
+        let mut t = Vector3::zeros();
+        for (wi, iso) in w.iter().zip(&self.poses) {
+            t += *wi * iso.translation.vector;
+        }
+        let reference = self.poses[self.heaviest()].rotation;
+        let qs = self.aligned_rotations(&reference);
+        let mut mean = reference;
+        for _ in 0..8 {
+            let mut v = Vector3::zeros();
+            for (wi, q) in w.iter().zip(&qs) {
+                v += *wi * (mean.inverse() * q).scaled_axis();
+            }
+            mean *= UnitQuaternion::from_scaled_axis(v);
+            if v.norm() < 1e-14 {
+                break;
+            }
+        }
+        Isometry3::from_parts(t.into(), mean)
+    }
+
+    /// The weighted 6×6 covariance in the tangent space at the mean:
+    /// `(dx, dy, dz)` in the table frame (metres), then the rotation vector of
+    /// `R_meanᵀ · R_i` (radians, about the mean's own axes), each particle modulo the
+    /// mesh's symmetries.
+    pub fn covariance(&self) -> Matrix6<Real> {
+        let w = self.weights();
+        let m = self.mean_isometry();
+        let qs = self.aligned_rotations(&m.rotation);
+        let mut c = Matrix6::zeros();
+        for ((wi, iso), q) in w.iter().zip(&self.poses).zip(&qs) {
+            let dt = iso.translation.vector - m.translation.vector;
+            let dr = (m.rotation.inverse() * q).scaled_axis();
+            let d = Vector6::new(dt.x, dt.y, dt.z, dr.x, dr.y, dr.z);
+            c += *wi * d * d.transpose();
+        }
+        c
+    }
+
+    /// Whether the 1-σ spread is within `max_linear` metres (the largest eigenvalue of the
+    /// position block) and `max_angular` radians (of the rotation block).
+    pub fn is_converged(&self, max_linear: Real, max_angular: Real) -> bool {
+        let c = self.covariance();
+        let lin = c.fixed_view::<3, 3>(0, 0).into_owned();
+        let ang = c.fixed_view::<3, 3>(3, 3).into_owned();
+        let l = nalgebra::SymmetricEigen::new(lin)
+            .eigenvalues
+            .max()
+            .max(0.0)
+            .sqrt();
+        let a = nalgebra::SymmetricEigen::new(ang)
+            .eigenvalues
+            .max()
+            .max(0.0)
+            .sqrt();
+        l <= max_linear && a <= max_angular
+    }
+
+    /// Systematic resampling to `config.particles` (default: the current number), then
+    /// `config`'s regularisation on SE(3): the kernel `h · L`, where `L Lᵀ` is the
+    /// [`covariance`](Self::covariance) with its position and rotation standard deviations
+    /// floored at `min_std_linear` / `min_std_angular` and capped at
+    /// `max_std_noise_scale` × σ_P / σ_n, and `h` Silverman's bandwidth for d = 6. With
+    /// `move_steps = 0` each particle moves once by the kernel (position in the table
+    /// frame, rotation by `R · exp(δ)`) and its likelihood is recomputed; with `k > 0`, each
+    /// makes `k` Metropolis–Hastings random-walk proposals with the kernel, accepted by the
+    /// likelihood of the whole history (a flat prior). Weights become uniform. Errors: an
+    /// invalid `config`; the belief is then unchanged.
+    pub fn resample_with<R: Rng + ?Sized>(
+        &mut self,
+        config: &ResampleConfig,
+        rng: &mut R,
+    ) -> Result<()> {
+        validate_config(config)?;
+        let len = self.len();
+        let n = config.particles.unwrap_or(len);
+        let w = self.weights();
+        let cov = self.covariance();
+        let step = 1.0 / n as Real;
+        let u0 = rng.random::<Real>() * step;
+        let mut idx = Vec::with_capacity(n);
+        let mut acc = w[0];
+        let mut i = 0;
+        for k in 0..n {
+            let u = u0 + k as Real * step;
+            while u > acc && i + 1 < len {
+                i += 1;
+                acc += w[i];
+            }
+            idx.push(i);
+        }
+        self.poses = idx.iter().map(|&i| self.poses[i]).collect();
+        self.log_lik = idx.iter().map(|&i| self.log_lik[i]).collect();
+        self.log_w = vec![0.0; n];
+        if config.jitter_scale <= 0.0 {
+            return Ok(());
+        }
+        let d = 6.0;
+        let h = config.jitter_scale * (4.0 / ((d + 2.0) * n as Real)).powf(1.0 / (d + 4.0));
+        let mut c = cov;
+        for k in 0..6 {
+            let f = if k < 3 {
+                config.min_std_linear
+            } else {
+                config.min_std_angular
+            };
+            c[(k, k)] = c[(k, k)].max(f * f);
+        }
+        let mut l = Cholesky::new(c)
+            .map(|ch| ch.l())
+            .unwrap_or_else(|| Matrix6::from_diagonal(&c.diagonal().map(|v| v.max(0.0).sqrt())))
+            * h;
+        if let Some(k) = config.max_std_noise_scale {
+            for row in 0..6 {
+                let cap = if row < 3 {
+                    k * self.models.contact.sigma_p()
+                } else {
+                    k * self.models.contact.sigma_n()
+                };
+                let sd = l.row(row).norm();
+                if sd > cap {
+                    l.row_mut(row).scale_mut(cap / sd);
+                }
+            }
+        }
+        if config.move_steps > 0 {
+            for _ in 0..config.move_steps {
+                let seed = rng.random::<u64>();
+                self.move_step(&l, seed);
+            }
+            return Ok(());
+        }
+        let moved: Vec<Isometry3> = self
+            .poses
+            .iter()
+            .map(|iso| {
+                let z = Vector6::from_fn(|_, _| rng.sample::<Real, _>(StandardNormal));
+                perturb(iso, &(l * z))
+            })
+            .collect();
+        self.poses = moved;
+        self.refresh_log_likelihoods();
+        Ok(())
+    }
+
+    fn history_log_likelihood(&self, iso: &Isometry3) -> Real {
+        let mut ll = 0.0;
+        for e in &self.history {
+            ll += e.log_likelihood(&self.mesh, &self.models, iso, self.radius);
+            if ll == Real::NEG_INFINITY || ll.is_nan() {
+                return Real::NEG_INFINITY;
+            }
+        }
+        ll
+    }
+
+    fn refresh_log_likelihoods(&mut self) {
+        let ll: Vec<Real> = self
+            .poses
+            .par_iter()
+            .with_min_len(CHUNK / 8)
+            .map(|iso| self.history_log_likelihood(iso))
+            .collect();
+        self.log_lik = ll;
+    }
+
+    /// One Metropolis–Hastings random-walk step per particle; returns the acceptance rate.
+    fn move_step(&mut self, l: &Matrix6<Real>, seed: u64) -> Real {
+        let moved: Vec<Option<(Isometry3, Real)>> = (0..self.len())
+            .into_par_iter()
+            .with_min_len(CHUNK / 8)
+            .map(|i| {
+                let mut r = CounterRng::new(seed, i as u64);
+                let z = Vector6::from_fn(|_, _| r.normal());
+                let cand = perturb(&self.poses[i], &(l * z));
+                let ll = self.history_log_likelihood(&cand);
+                if ll == Real::NEG_INFINITY {
+                    return None;
+                }
+                let u = r.uniform();
+                (u.ln() < ll - self.log_lik[i]).then_some((cand, ll))
+            })
+            .collect();
+        let mut accepted = 0;
+        for (i, m) in moved.into_iter().enumerate() {
+            if let Some((iso, ll)) = m {
+                self.poses[i] = iso;
+                self.log_lik[i] = ll;
+                accepted += 1;
+            }
+        }
+        accepted as Real / self.len().max(1) as Real
+    }
+}
+
+/// `iso` moved by the tangent vector `d = (dx, dy, dz, ω)`: translation plus `d[..3]`,
+/// rotation `R · exp(ω)`.
+fn perturb(iso: &Isometry3, d: &Vector6<Real>) -> Isometry3 {
+    let t = iso.translation.vector + Vector3::new(d[0], d[1], d[2]);
+    let q = iso.rotation * UnitQuaternion::from_scaled_axis(Vector3::new(d[3], d[4], d[5]));
+    Isometry3::from_parts(t.into(), q)
+}
+
+fn validate_config(c: &ResampleConfig) -> Result<()> {
+    for (name, v) in [
+        ("jitter_scale", c.jitter_scale),
+        ("min_std_linear", c.min_std_linear),
+        ("min_std_angular", c.min_std_angular),
+    ] {
+        crate::error::check_finite(name, v)?;
+        if v < 0.0 {
+            return Err(DdafsError::InvalidArgument {
+                name,
+                reason: format!("must be non-negative, got {v}"),
+            });
+        }
+    }
+    if let Some(v) = c.max_std_noise_scale {
+        check_positive("max_std_noise_scale", v)?;
+    }
+    if c.particles == Some(0) {
+        return Err(DdafsError::NoParticles);
+    }
+    if let Some(p) = c.particles {
+        check_limit("particles", p as f64, "MAX_PARTICLES", MAX_PARTICLES)?;
+    }
+    check_limit(
+        "move_steps",
+        c.move_steps as f64,
+        "MAX_MOVE_STEPS",
+        MAX_MOVE_STEPS,
+    )?;
+    Ok(())
+}
+
+/// A counter-based generator (SplitMix64 over seed, particle index and draw count), the
+/// same construction as S2's resample-move: each particle's stream is fixed by its index.
+struct CounterRng {
+    state: u64,
+}
+
+impl CounterRng {
+    fn new(seed: u64, index: u64) -> Self {
+        Self {
+            state: seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03),
+        }
+    }
+
+    fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    fn uniform(&mut self) -> Real {
+        ((self.next_u64() >> 11) as Real + 0.5) * (1.0 / (1u64 << 53) as Real)
+    }
+
+    fn normal(&mut self) -> Real {
+        let u1 = self.uniform();
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (2.0 * PI * u2).cos()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::pose3::{rotation_error, translation_error};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn models() -> Models3 {
+        Models3 {
+            contact: ContactModel3::new(0.001, 0.05)
+                .unwrap()
+                .with_stop_sigma(Some(0.001))
+                .unwrap(),
+            no_contact: NoContactModel3::new(0.003)
+                .unwrap()
+                .with_floor(1e-3)
+                .unwrap(),
+        }
+    }
+
+    fn part() -> Arc<Mesh> {
+        Arc::new(Mesh::l_bracket(0.08, 0.05, 0.05, 0.01).unwrap())
+    }
+
+    fn truth() -> Pose3 {
+        Pose3::new(0.3, 0.2, 0.004, 0.02, -0.015, 0.5).unwrap()
+    }
+
+    /// Probes with the ideal sensor (sphere cast) at the true pose: vertical ones onto the
+    /// foot and the wall's top, horizontal ones onto the wall's faces and the foot's ends.
+    fn probes(mesh: &Mesh, truth: &Pose3, r: Real) -> Vec<Evidence3> {
+        let iso = truth.to_isometry();
+        let local = [
+            // (start, end) in the object frame.
+            ([0.02, 0.0, 0.15], [0.02, 0.0, -0.05]),
+            ([0.03, 0.015, 0.15], [0.03, 0.015, -0.05]),
+            ([-0.035, -0.01, 0.15], [-0.035, -0.01, -0.05]),
+            ([0.1, 0.0, 0.005], [-0.1, 0.0, 0.005]),
+            ([0.1, 0.01, 0.03], [-0.1, 0.01, 0.03]),
+            ([0.0, 0.1, 0.005], [0.0, -0.1, 0.005]),
+            ([-0.01, -0.1, 0.03], [-0.01, 0.1, 0.03]),
+            ([-0.15, 0.01, 0.03], [0.15, 0.01, 0.03]),
+            ([0.02, 0.0, 0.08], [0.12, 0.0, 0.08]),
+        ];
+        local
+            .iter()
+            .map(|(a, b)| {
+                let a = iso * Point3::new(a[0], a[1], a[2]);
+                let b = iso * Point3::new(b[0], b[1], b[2]);
+                let s = Sweep3::new(a, b, r).unwrap();
+                match s.cast(mesh, &iso) {
+                    None => Evidence3::Free(s),
+                    Some(h) if h.travel == 0.0 => Evidence3::Blocked { start: a },
+                    Some(h) => Evidence3::Contact {
+                        travelled: s.truncated(h.travel),
+                        contact: Contact3::new(h.point, Some(h.normal)).unwrap(),
+                    },
+                }
+            })
+            .collect()
+    }
+
+    fn prior(n: usize, seed: u64) -> ParticleBelief3 {
+        let t = truth();
+        let centre = Pose3::new(t.x + 0.002, t.y - 0.003, 0.0, 0.0, 0.0, t.yaw + 0.05).unwrap();
+        ParticleBelief3::uniform(
+            part(),
+            &centre,
+            [0.01, 0.01, 0.01, 0.05, 0.05, 0.15],
+            n,
+            0.004,
+            models(),
+            &mut ChaCha8Rng::seed_from_u64(seed),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn probes_localise_the_bracket_in_6_dof() {
+        let mut b = prior(4000, 1);
+        let t = truth();
+        let mesh = b.mesh().clone();
+        let ev = probes(&mesh, &t, 0.004);
+        assert!(
+            ev.iter()
+                .filter(|e| matches!(e, Evidence3::Contact { .. }))
+                .count()
+                >= 7
+        );
+        assert!(ev.iter().any(|e| matches!(e, Evidence3::Free(_))));
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let cfg = ResampleConfig {
+            move_steps: 2,
+            ..ResampleConfig::default()
+        };
+        for e in ev {
+            b.update(e).unwrap();
+            if b.effective_sample_size() < 0.3 * b.len() as Real {
+                b.resample_with(&cfg, &mut rng).unwrap();
+            }
+        }
+        let m = b.mean();
+        let sym = b.mesh().symmetry();
+        assert!(translation_error(&m, &t) < 0.003, "{m:?}");
+        assert!(rotation_error(&m, &t, &sym) < 0.05, "{m:?}");
+        let c = b.covariance();
+        assert!(c[(0, 0)].sqrt() < 0.005 && c[(5, 5)].sqrt() < 0.1, "{c}");
+    }
+
+    #[test]
+    fn updates_are_transactional() {
+        let mut b = prior(500, 2);
+        let before = (b.poses(), b.log_weights().to_vec(), b.history().len());
+        // A free sweep straight through the object's every particle: every weight vanishes
+        // without a floor.
+        let mut hard = b.models();
+        hard.no_contact = NoContactModel3::new(0.003).unwrap();
+        let t = truth();
+        let level: Vec<Pose3> = b.poses().iter().map(|p| Pose3 { z: t.z, ..*p }).collect();
+        let mut hb = ParticleBelief3::new(b.mesh.clone(), &level, 0.004, hard).unwrap();
+        let before_h = hb.poses();
+        let through = Sweep3::new(
+            Point3::new(t.x - 0.2, t.y, t.z + 0.005),
+            Point3::new(t.x + 0.2, t.y, t.z + 0.005),
+            0.004,
+        )
+        .unwrap();
+        assert!(matches!(
+            hb.update(Evidence3::Free(through)),
+            Err(DdafsError::WeightsVanished { .. })
+        ));
+        assert_eq!(hb.poses(), before_h);
+        assert!(hb.log_weights().iter().all(|&w| w == 0.0));
+        assert!(hb.history().is_empty());
+        // With the floor, the same sweep is a (heavy) penalty, not a veto.
+        assert!(b.clone().update(Evidence3::Free(through)).is_ok());
+        // A sweep of the wrong radius.
+        let wrong = Sweep3::new(through.start(), through.end(), 0.01).unwrap();
+        assert!(matches!(
+            b.update(Evidence3::Free(wrong)),
+            Err(DdafsError::RadiusMismatch { .. })
+        ));
+        assert_eq!(
+            (b.poses(), b.log_weights().to_vec(), b.history().len()),
+            before
+        );
+        // A bad resampling configuration.
+        let bad = ResampleConfig {
+            jitter_scale: -1.0,
+            ..ResampleConfig::default()
+        };
+        assert!(b
+            .resample_with(&bad, &mut ChaCha8Rng::seed_from_u64(0))
+            .is_err());
+        assert_eq!(b.poses(), before.0);
+        assert!(ParticleBelief3::new(part(), &[], 0.004, models()).is_err());
+        assert!(ParticleBelief3::new(part(), &[truth()], 0.0, models()).is_err());
+        let nan = Pose3 {
+            z: f64::NAN,
+            ..truth()
+        };
+        assert!(ParticleBelief3::new(part(), &[nan], 0.004, models()).is_err());
+    }
+
+    #[test]
+    fn mean_and_covariance_on_se3_handle_wrap_and_symmetry() {
+        let mesh = Arc::new(Mesh::cuboid(0.1, 0.1, 0.05).unwrap());
+        assert_eq!(mesh.symmetry().order(), 4);
+        // Yaws straddling ±π, and copies a quarter-turn apart (the same square box).
+        let poses: Vec<Pose3> = [
+            PI - 0.02,
+            -PI + 0.02,
+            PI - 0.02 + PI / 2.0,
+            -PI / 2.0 + 0.02,
+        ]
+        .iter()
+        .map(|&yaw| Pose3::new(0.1, 0.2, 0.0, 0.0, 0.0, yaw).unwrap())
+        .collect();
+        let b = ParticleBelief3::new(mesh, &poses, 0.004, models()).unwrap();
+        let m = b.mean();
+        let target = Pose3::new(0.1, 0.2, 0.0, 0.0, 0.0, PI).unwrap();
+        assert!(
+            rotation_error(&m, &target, &b.mesh().symmetry()) < 1e-9,
+            "{m:?}"
+        );
+        let c = b.covariance();
+        assert!((c[(5, 5)] - 0.02 * 0.02).abs() < 1e-9, "{c}");
+        assert!(c[(0, 0)].abs() < 1e-20 && c[(3, 3)].abs() < 1e-12);
+        assert!(b.is_converged(0.001, 0.03) && !b.is_converged(0.001, 0.01));
+        // Without symmetry, a roll spread is seen in the rotation block.
+        let l = part();
+        let poses: Vec<Pose3> = [-0.1, 0.1]
+            .iter()
+            .map(|&roll| Pose3::new(0.0, 0.0, 0.0, roll, 0.0, 3.0).unwrap())
+            .collect();
+        let b = ParticleBelief3::new(l, &poses, 0.004, models()).unwrap();
+        let c = b.covariance();
+        let m = b.mean();
+        assert!(m.roll.abs() < 1e-12 && (m.yaw - 3.0).abs() < 1e-12, "{m:?}");
+        // The roll axis, seen from the mean (yaw 3), is the body x axis.
+        assert!((c[(3, 3)] - 0.01).abs() < 1e-9, "{c}");
+    }
+
+    #[test]
+    fn identical_on_one_and_two_threads() {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut b = prior(3 * CHUNK, 5);
+                let mesh = b.mesh().clone();
+                let mut rng = ChaCha8Rng::seed_from_u64(6);
+                for e in probes(&mesh, &truth(), 0.004).into_iter().take(4) {
+                    b.update(e).unwrap();
+                }
+                let cfg = ResampleConfig {
+                    move_steps: 1,
+                    ..ResampleConfig::default()
+                };
+                b.resample_with(&cfg, &mut rng).unwrap();
+                b.resample_with(&ResampleConfig::default(), &mut rng)
+                    .unwrap();
+                let ess = b.effective_sample_size();
+                (
+                    b.poses(),
+                    b.log_weights().to_vec(),
+                    b.log_likelihoods().to_vec(),
+                    ess.to_bits(),
+                    b.mean(),
+                )
+            })
+        };
+        let (a, b) = (run(1), run(2));
+        assert!(a == b, "results differ between 1 and 2 threads");
+    }
+}
