@@ -11,6 +11,7 @@ pub mod campaign;
 pub mod episode;
 pub mod faults;
 pub mod ideal;
+pub mod mesh_file;
 pub mod record;
 pub mod report;
 pub mod request;
@@ -29,6 +30,7 @@ pub use episode::{
 };
 pub use faults::{FaultCounts, Faults};
 pub use ideal::{IdealSensor, StopError};
+pub use mesh_file::{read_mesh, MeshFileError, MeshReadOptions};
 pub use robot::{IdealRobot, Robot};
 pub use scenario::{Scenario, SensorKind};
 pub use world::World;
