@@ -45,6 +45,10 @@ Every value type pickles and copies exactly (a :class:`Localizer` through
 in-process or on a ``concurrent.futures`` executor, Dask or Ray (see
 ``docs/python-at-scale.md``).
 
+For the 6-DOF stage (in progress), :class:`Mesh` is a closed triangle mesh (from vertices and
+triangles, :meth:`Mesh.from_file` for STL and OBJ, or :meth:`Mesh.box` and
+:meth:`Mesh.extrude`), with its volume, footprint and bounding radius.
+
 Units are SI (metres, radians); yaw is counter-clockwise. Invalid input raises
 :class:`DdafsError`, a subclass of :class:`ValueError`.
 """
@@ -57,6 +61,7 @@ from ._ddafs import (
     GridBelief,
     GuardedSweep,
     Localizer,
+    Mesh,
     ParticleBelief,
     Rectangle,
     Scenario,
@@ -92,6 +97,7 @@ __all__ = [
     "DdafsError",
     "Rectangle",
     "ConvexPolygon",
+    "Mesh",
     "Sweep",
     "Contact",
     "penetration_depth",

@@ -25,6 +25,7 @@ def test_package_exports_exactly_the_documented_names():
         "DdafsError",
         "Rectangle",
         "ConvexPolygon",
+        "Mesh",
         "Sweep",
         "Contact",
         "penetration_depth",

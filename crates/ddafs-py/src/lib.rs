@@ -11,6 +11,7 @@ mod belief;
 mod campaign;
 mod convert;
 mod error;
+mod mesh;
 mod models;
 mod pickle;
 mod planning;
@@ -28,6 +29,7 @@ fn _ddafs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("DdafsError", m.py().get_type::<DdafsError>())?;
     shapes::register(m)?;
+    mesh::register(m)?;
     models::register(m)?;
     belief::register(m)?;
     planning::register(m)?;

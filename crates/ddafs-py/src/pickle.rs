@@ -65,6 +65,7 @@ pub fn restore(py: Python<'_>, kind: &str, state: &[u8]) -> PyRes<Py<PyAny>> {
             )?
             .into_any()
         }
+        "Mesh" => crate::mesh::restore(py, decode(Kind::Value, state).map_err(to_py)?)?,
         "Rectangle" => {
             let (length, width): (f64, f64) = decode(Kind::Value, state).map_err(to_py)?;
             let inner = ConvexPolygon::rectangle(length, width).map_err(to_py)?;
