@@ -136,6 +136,14 @@ impl PartialEq for Mesh {
     }
 }
 
+/// Largest magnitude of a vertex coordinate, in metres (1000 km): beyond it, volumes and
+/// distances would lose all precision or overflow.
+pub const MAX_COORDINATE: Real = 1e6;
+
+/// Beyond this distance from the origin, a query point is far outside every mesh:
+/// [`Mesh::project`] answers without a query.
+pub const FAR_QUERY: Real = 1e12;
+
 /// Largest symmetry order [`Mesh::new`] looks for.
 pub const MAX_SYMMETRY_ORDER: u32 = 360;
 
@@ -162,10 +170,14 @@ impl Mesh {
             ));
         }
         for (i, v) in vertices.iter().enumerate() {
-            if !(v.x.is_finite() && v.y.is_finite() && v.z.is_finite()) {
+            let ok = |c: Real| c.is_finite() && c.abs() <= MAX_COORDINATE;
+            if !(ok(v.x) && ok(v.y) && ok(v.z)) {
                 return Err(bad(
                     MeshDefect::NonFinite,
-                    format!("vertex {i} is ({}, {}, {})", v.x, v.y, v.z),
+                    format!(
+                        "vertex {i} is ({}, {}, {}); coordinates must be finite and within ±{MAX_COORDINATE} m",
+                        v.x, v.y, v.z
+                    ),
                 ));
             }
         }
@@ -532,8 +544,24 @@ impl Mesh {
 
     /// The closest surface point to `p` (object frame), its signed distance (negative
     /// inside, by parry's angle-weighted pseudo-normals) and the feature it lies on.
+    ///
+    /// A point that is not finite, or farther than [`FAR_QUERY`] from the origin, gets an
+    /// infinite distance (outside) at vertex 0, without a query.
     pub fn project(&self, p: &Point3) -> SurfacePoint {
-        let (proj, (t, loc)) = self.trimesh.project_local_point_and_get_location(p, false);
+        let far = SurfacePoint {
+            point: self.vertices[0],
+            signed_distance: Real::INFINITY,
+            feature: MeshFeature::Vertex(0),
+        };
+        if is_far(p) {
+            return far;
+        }
+        let Some((proj, (t, loc))) = self
+            .trimesh
+            .project_local_point_and_get_location_with_max_dist(p, false, Real::MAX)
+        else {
+            return far;
+        };
         let tri = self.triangles.get(t as usize).copied().unwrap_or([0, 0, 0]);
         let feature = match loc {
             TrianglePointLocation::OnVertex(i) => MeshFeature::Vertex(tri[i as usize % 3]),
@@ -564,7 +592,7 @@ impl Mesh {
 
     /// Whether `p` (object frame) is inside the closed mesh (or on its surface).
     pub fn contains(&self, p: &Point3) -> bool {
-        self.trimesh.contains_local_point(p)
+        !is_far(p) && self.project(p).signed_distance <= 0.0
     }
 
     /// The outward normals of the faces around `feature`: one for a face, the two of an
@@ -641,6 +669,11 @@ impl Mesh {
         }
         sym_axis
     }
+}
+
+/// Whether `p` is non-finite or beyond [`FAR_QUERY`] on some axis (NaN counts as far).
+fn is_far(p: &Point3) -> bool {
+    !(p.x.abs() <= FAR_QUERY && p.y.abs() <= FAR_QUERY && p.z.abs() <= FAR_QUERY)
 }
 
 /// The angle from unit `n` to the cone spanned by the unit normals `ms` (see
@@ -1042,6 +1075,18 @@ mod tests {
         ft.push([a, c, n0]);
         ft.push([c, a, n0 + 1]);
         assert_eq!(defect(Mesh::new(fv, ft)), MeshDefect::NonManifold);
+        let mut huge = v.clone();
+        huge[3].z = 1e300;
+        assert_eq!(defect(Mesh::new(huge, t.clone())), MeshDefect::NonFinite);
+        let tm = Mesh::new(v.clone(), t.clone()).unwrap();
+        for p in [
+            Point3::new(f64::NAN, 0.0, 0.0),
+            Point3::new(1e300, -1e300, 1e300),
+            Point3::new(f64::INFINITY, 0.0, 0.0),
+        ] {
+            assert_eq!(tm.signed_distance(&p), f64::INFINITY);
+            assert!(!tm.contains(&p));
+        }
         let msg = Mesh::new(v, t[..3].to_vec()).unwrap_err().to_string();
         assert!(
             msg.contains("triangle count") && msg.contains("got 3"),
