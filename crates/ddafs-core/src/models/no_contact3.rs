@@ -15,10 +15,8 @@
 //!
 //! with a floor ε ≥ 0 (0: the paper's hard model) for a missed or spurious contact.
 
-use parry3d_f64::query::{self, ClosestPoints};
-
 use crate::error::{check_finite, check_positive, DdafsError, Result};
-use crate::geometry::pose3::{Isometry3, Point3};
+use crate::geometry::pose3::{Isometry3, Point3, Vector3};
 use crate::geometry::{Mesh, Sweep3};
 use crate::math::Real;
 
@@ -66,7 +64,8 @@ impl NoContactModel3 {
 
     /// The capsule's penetration depth δ ∈ [0, λ] into the mesh at pose `iso`.
     ///
-    /// Exact (parry3d's segment–mesh closest points) while the axis stays outside the mesh.
+    /// Exact while the axis stays outside the mesh: the BVH's candidate triangles, then the
+    /// closed-form segment–triangle distance.
     /// When the axis crosses into the mesh, δ ≥ r; if λ > r, the deepest axis point is found
     /// by sampling the axis at spacing `h = max(len / MAX_AXIS_SAMPLES, (λ − r) / 8)`, which
     /// underestimates δ by at most `h / 2` (the signed distance is 1-Lipschitz).
@@ -74,28 +73,24 @@ impl NoContactModel3 {
         let seg = sweep.local_segment(iso);
         let r = sweep.radius();
         let lam = self.scale;
-        let inside = match query::closest_points(
-            &Isometry3::identity(),
-            &seg,
-            &Isometry3::identity(),
-            mesh.trimesh(),
-            r,
-        ) {
-            Ok(ClosestPoints::Disjoint) => {
+        match axis_distance(mesh, &seg.a, &seg.b, r) {
+            AxisDistance::Beyond if !may_be_inside(mesh, &seg.a) => return 0.0,
+            AxisDistance::Within(d) if !may_be_inside(mesh, &seg.a) => {
+                return (r - d).clamp(0.0, lam)
+            }
+            // Without a crossing, the axis is wholly inside or wholly outside.
+            AxisDistance::Beyond => {
                 if !mesh.contains(&seg.a) {
                     return 0.0;
                 }
-                true
             }
-            Ok(ClosestPoints::WithinMargin(p1, p2)) => {
-                if !mesh.contains(&p1) {
-                    return (r - (p1 - p2).norm()).clamp(0.0, lam);
+            AxisDistance::Within(d) => {
+                if !mesh.contains(&seg.a) {
+                    return (r - d).clamp(0.0, lam);
                 }
-                true
             }
-            Ok(ClosestPoints::Intersecting) | Err(_) => true,
-        };
-        debug_assert!(inside);
+            AxisDistance::Crossing => {}
+        }
         if lam <= r {
             return lam;
         }
@@ -156,6 +151,183 @@ impl NoContactModel3 {
     ) -> Real {
         self.log_contact(self.sphere_depth(mesh, iso, start, radius))
     }
+}
+
+/// The distance from a segment to a mesh's surface, if less than a bound.
+enum AxisDistance {
+    /// Every point of the segment is at least the bound from the surface.
+    Beyond,
+    /// The smallest distance, below the bound, without crossing the surface.
+    Within(Real),
+    /// The segment crosses (or touches) the surface.
+    Crossing,
+}
+
+/// Whether `p` is inside the mesh's bounding box (else it is certainly outside the mesh).
+fn may_be_inside(mesh: &Mesh, p: &Point3) -> bool {
+    mesh.trimesh().local_aabb().contains_local_point(p)
+}
+
+/// The segment `a → b`'s distance to the surface, if below `bound`: the triangles whose
+/// bounding boxes, loosened by `bound`, the segment meets (BVH), then the exact closed-form
+/// segment–triangle distance (Ericson, *Real-Time Collision Detection*, 5.1.5 and 5.1.9).
+fn axis_distance(mesh: &Mesh, a: &Point3, b: &Point3, bound: Real) -> AxisDistance {
+    let tm = mesh.trimesh();
+    let d = b - a;
+    let inv = Vector3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+    let hits_box = |mins: &Point3, maxs: &Point3| {
+        let (mut t0, mut t1) = (0.0 as Real, 1.0 as Real);
+        for k in 0..3 {
+            let (lo, hi) = (mins[k] - bound, maxs[k] + bound);
+            if d[k] == 0.0 {
+                if a[k] < lo || a[k] > hi {
+                    return false;
+                }
+                continue;
+            }
+            let (mut u, mut v) = ((lo - a[k]) * inv[k], (hi - a[k]) * inv[k]);
+            if u > v {
+                std::mem::swap(&mut u, &mut v);
+            }
+            t0 = t0.max(u);
+            t1 = t1.min(v);
+            if t0 > t1 {
+                return false;
+            }
+        }
+        true
+    };
+    let whole = tm.local_aabb();
+    if !hits_box(&whole.mins, &whole.maxs) {
+        return AxisDistance::Beyond;
+    }
+    let vs = mesh.vertices();
+    let mut best = bound;
+    for leaf in tm.bvh().leaves(|node| hits_box(&node.mins(), &node.maxs())) {
+        let Some(&[i, j, k]) = mesh.triangles().get(leaf as usize) else {
+            continue;
+        };
+        let (p, q, r) = (vs[i as usize], vs[j as usize], vs[k as usize]);
+        if segment_crosses_triangle(a, b, &p, &q, &r) {
+            return AxisDistance::Crossing;
+        }
+        let mut dd =
+            point_triangle_distance(a, &p, &q, &r).min(point_triangle_distance(b, &p, &q, &r));
+        for (u, v) in [(p, q), (q, r), (r, p)] {
+            dd = dd.min(segment_segment_distance(a, b, &u, &v));
+        }
+        best = best.min(dd);
+    }
+    if best < bound {
+        if best <= 0.0 {
+            AxisDistance::Crossing
+        } else {
+            AxisDistance::Within(best)
+        }
+    } else {
+        AxisDistance::Beyond
+    }
+}
+
+/// Whether segment `a → b` meets the closed triangle `p q r` (Möller–Trumbore, t ∈ [0, 1]).
+fn segment_crosses_triangle(a: &Point3, b: &Point3, p: &Point3, q: &Point3, r: &Point3) -> bool {
+    let dir = b - a;
+    let (e1, e2) = (q - p, r - p);
+    let h = dir.cross(&e2);
+    let det = e1.dot(&h);
+    if det.abs() <= 1e-300 {
+        return false; // parallel: the edge distances cover it
+    }
+    let f = 1.0 / det;
+    let s = a - p;
+    let u = f * s.dot(&h);
+    if !(0.0..=1.0).contains(&u) {
+        return false;
+    }
+    let qv = s.cross(&e1);
+    let v = f * dir.dot(&qv);
+    if v < 0.0 || u + v > 1.0 {
+        return false;
+    }
+    let t = f * e2.dot(&qv);
+    (0.0..=1.0).contains(&t)
+}
+
+/// Distance from `x` to the closed triangle `a b c` (Ericson 5.1.5, Voronoi regions).
+fn point_triangle_distance(x: &Point3, a: &Point3, b: &Point3, c: &Point3) -> Real {
+    let (ab, ac, ax) = (b - a, c - a, x - a);
+    let (d1, d2) = (ab.dot(&ax), ac.dot(&ax));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return ax.norm();
+    }
+    let bx = x - b;
+    let (d3, d4) = (ab.dot(&bx), ac.dot(&bx));
+    if d3 >= 0.0 && d4 <= d3 {
+        return bx.norm();
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return (x - (a + ab * v)).norm();
+    }
+    let cx = x - c;
+    let (d5, d6) = (ab.dot(&cx), ac.dot(&cx));
+    if d6 >= 0.0 && d5 <= d6 {
+        return cx.norm();
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return (x - (a + ac * w)).norm();
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return (x - (b + (c - b) * w)).norm();
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let (v, w) = (vb * denom, vc * denom);
+    (x - (a + ab * v + ac * w)).norm()
+}
+
+/// Distance between segments `p1 q1` and `p2 q2` (Ericson 5.1.9).
+fn segment_segment_distance(p1: &Point3, q1: &Point3, p2: &Point3, q2: &Point3) -> Real {
+    let (d1, d2, r) = (q1 - p1, q2 - p2, p1 - p2);
+    let (a, e, f) = (d1.dot(&d1), d2.dot(&d2), d2.dot(&r));
+    let eps = 1e-300;
+    let (s, t);
+    if a <= eps && e <= eps {
+        return r.norm();
+    }
+    if a <= eps {
+        s = 0.0;
+        t = (f / e).clamp(0.0, 1.0);
+    } else {
+        let c = d1.dot(&r);
+        if e <= eps {
+            t = 0.0;
+            s = (-c / a).clamp(0.0, 1.0);
+        } else {
+            let b = d1.dot(&d2);
+            let denom = a * e - b * b;
+            let mut s0 = if denom > 0.0 {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut t0 = (b * s0 + f) / e;
+            if t0 < 0.0 {
+                t0 = 0.0;
+                s0 = (-c / a).clamp(0.0, 1.0);
+            } else if t0 > 1.0 {
+                t0 = 1.0;
+                s0 = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            s = s0;
+            t = t0;
+        }
+    }
+    ((p1 + d1 * s) - (p2 + d2 * t)).norm()
 }
 
 #[cfg(test)]
@@ -298,6 +470,46 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn closed_form_segment_triangle_distance_matches_parry() {
+        use parry3d_f64::shape::Segment;
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        let mut pt = || {
+            Point3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+        };
+        let id = Isometry3::identity();
+        let mut crossings = 0;
+        for k in 0..2000 {
+            let (a, b, p, q) = (pt(), pt(), pt(), pt());
+            // Every tenth case parallel to the triangle's plane.
+            let r = if k % 10 == 0 { p + (b - a) } else { pt() };
+            let cross = segment_crosses_triangle(&a, &b, &p, &q, &r);
+            let mut d = point_triangle_distance(&a, &p, &q, &r)
+                .min(point_triangle_distance(&b, &p, &q, &r));
+            for (u, v) in [(p, q), (q, r), (r, p)] {
+                d = d.min(segment_segment_distance(&a, &b, &u, &v));
+            }
+            let want = parry3d_f64::query::distance(
+                &id,
+                &Segment::new(a, b),
+                &id,
+                &Triangle::new(p, q, r),
+            )
+            .unwrap();
+            if cross {
+                crossings += 1;
+                assert!(want < 1e-9, "{k}: crossing but parry says {want}");
+            } else {
+                assert!((d - want).abs() < 1e-9, "{k}: {d} vs {want}");
+            }
+        }
+        assert!(crossings > 50, "{crossings}");
     }
 
     #[test]
