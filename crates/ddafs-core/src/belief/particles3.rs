@@ -194,6 +194,47 @@ impl ParticleBelief3 {
         Self::new(mesh, &poses, radius, models)
     }
 
+    /// The hand-off from S2: one particle per particle of `planar` (S2's belief over
+    /// (x, y, yaw)), keeping its x, y, yaw and log weight, with z, roll and pitch drawn
+    /// uniformly from `prior` (`[(z_lo, z_hi), (roll_lo, roll_hi), (pitch_lo, pitch_hi)]`,
+    /// finite, lo ≤ hi), three uniforms per particle in particle order. S2's evidence is not
+    /// carried over: its history is of planar sweeps.
+    pub fn from_planar<R: Rng + ?Sized>(
+        mesh: Arc<Mesh>,
+        planar: &crate::belief::ParticleBelief,
+        prior: [(Real, Real); 3],
+        radius: Real,
+        models: Models3,
+        rng: &mut R,
+    ) -> Result<Self> {
+        for (lo, hi) in prior {
+            crate::error::check_finite("prior", lo)?;
+            crate::error::check_finite("prior", hi)?;
+            if lo > hi {
+                return Err(DdafsError::InvalidArgument {
+                    name: "prior",
+                    reason: format!("range ({lo}, {hi}) has lo > hi"),
+                });
+            }
+        }
+        let draw = |rng: &mut R, (lo, hi): (Real, Real)| lo + (hi - lo) * rng.random::<Real>();
+        let poses: Vec<Pose3> = planar
+            .poses()
+            .iter()
+            .map(|p| Pose3 {
+                x: p.x,
+                y: p.y,
+                z: draw(rng, prior[0]),
+                roll: draw(rng, prior[1]),
+                pitch: draw(rng, prior[2]),
+                yaw: p.yaw,
+            })
+            .collect();
+        let mut b = Self::new(mesh, &poses, radius, models)?;
+        b.log_w = planar.log_weights().to_vec();
+        Ok(b)
+    }
+
     /// The object.
     pub fn mesh(&self) -> &Mesh {
         &self.mesh
@@ -834,6 +875,57 @@ mod tests {
         assert!(m.roll.abs() < 1e-12 && (m.yaw - 3.0).abs() < 1e-12, "{m:?}");
         // The roll axis, seen from the mean (yaw 3), is the body x axis.
         assert!((c[(3, 3)] - 0.01).abs() < 1e-9, "{c}");
+    }
+
+    #[test]
+    fn hand_off_from_s2_keeps_x_y_yaw_and_weights() {
+        use crate::belief::ParticleBelief;
+        use crate::math::Pose2;
+        use crate::models::ContactModel;
+        let mesh = part();
+        let planar: Vec<Pose2> = (0..50)
+            .map(|i| Pose2::new(0.3 + 1e-3 * i as Real, 0.2, 0.1 * i as Real).unwrap())
+            .collect();
+        let w: Vec<Real> = (0..50).map(|i| 1.0 + i as Real).collect();
+        let s2 = ParticleBelief::new(
+            mesh.footprint(),
+            &planar,
+            0.004,
+            Some(&w),
+            ContactModel::PAPER,
+        )
+        .unwrap();
+        let d = 3f64.to_radians();
+        let prior = [(-0.01, 0.01), (-d, d), (-d, d)];
+        let b = ParticleBelief3::from_planar(
+            mesh.clone(),
+            &s2,
+            prior,
+            0.004,
+            models(),
+            &mut ChaCha8Rng::seed_from_u64(3),
+        )
+        .unwrap();
+        assert_eq!(b.len(), 50);
+        assert_eq!(b.log_weights(), s2.log_weights());
+        for (p, q) in b.poses().iter().zip(s2.poses()) {
+            assert!((p.x - q.x).abs() < 1e-12 && (p.y - q.y).abs() < 1e-12);
+            assert!(
+                crate::math::wrap_angle(p.yaw - q.yaw).abs() < 1e-9,
+                "{p:?} {q:?}"
+            );
+            assert!(p.z.abs() <= 0.01 && p.roll.abs() <= d + 1e-12 && p.pitch.abs() <= d + 1e-12);
+        }
+        let zs: Vec<Real> = b.poses().iter().map(|p| p.z).collect();
+        assert!(zs.iter().any(|&z| z > 0.005) && zs.iter().any(|&z| z < -0.005));
+        let bad = [(0.01, -0.01), (-d, d), (-d, d)];
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        assert!(
+            ParticleBelief3::from_planar(mesh.clone(), &s2, bad, 0.004, models(), &mut rng)
+                .is_err()
+        );
+        let nan = [(f64::NAN, 0.0), (-d, d), (-d, d)];
+        assert!(ParticleBelief3::from_planar(mesh, &s2, nan, 0.004, models(), &mut rng).is_err());
     }
 
     #[test]
