@@ -2,8 +2,9 @@
 //!
 //! A small mutation fuzzer on stable Rust for the inputs ddafs must not trust (issue 10):
 //! task TOML ([`targets::TaskToml`]), MCAP logs ([`targets::Mcap`]), rosbag2 bags
-//! ([`targets::Rosbag`]: CDR messages, TF, guarded moves) and checkpoints
-//! ([`targets::Checkpoint`]). No libFuzzer: the
+//! ([`targets::Rosbag`]: CDR messages, TF, guarded moves), checkpoints
+//! ([`targets::Checkpoint`]) and STL and OBJ mesh files ([`targets::MeshFiles`]). No
+//! libFuzzer: the
 //! [`engine`] mutates a corpus ([`mutate`]: byte flips, inserts, deletes, splices, boundary
 //! integers and floats, truncation; numbers in TOML and JSON replaced by NaN, inf, huge,
 //! negative or zero values, tables and lines duplicated; MCAP messages edited and
@@ -82,6 +83,23 @@ mod tests {
         };
         assert!(t.seeds().len() >= 4);
         check(&fuzz(&t, &config("checkpoint")));
+    }
+
+    #[test]
+    fn mesh_target_runs_without_panics() {
+        let _one = serial();
+        let t = targets::MeshFiles;
+        let seeds = t.seeds();
+        assert_eq!(seeds.len(), 9);
+        // Every seed is a valid mesh in one of the formats.
+        for s in &seeds {
+            let o = t.run(s);
+            assert!(
+                matches!(&o, Outcome::Accepted(k) if k.contains("triangles")),
+                "{o:?}"
+            );
+        }
+        check(&fuzz(&t, &config("mesh")));
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! `ddafs-fuzz --seconds N [--target task-toml|mcap|rosbag|checkpoint|all] [--seed S] [--corpus DIR] [--crashes DIR]`
+//! `ddafs-fuzz --seconds N [--target task-toml|mcap|rosbag|checkpoint|mesh|all] [--seed S] [--corpus DIR] [--crashes DIR]`
 //!
 //! Fuzzes each target for N seconds; prints per target the executions, corpus size and
 //! unique error messages; on a failure prints the target and the panic message, saves the
@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use ddafs_fuzz::targets::{Budget, Checkpoint, Mcap, Rosbag, TaskToml};
+use ddafs_fuzz::targets::{Budget, Checkpoint, Mcap, MeshFiles, Rosbag, TaskToml};
 use ddafs_fuzz::{fuzz, Config, Target};
 
 const USAGE: &str = "usage: ddafs-fuzz --seconds N [--target task-toml|mcap|rosbag|checkpoint|all] [--seed S] [--corpus DIR] [--crashes DIR] [--timeout SECONDS] [--verbose] [--reproduce FILE]";
@@ -85,9 +85,10 @@ fn main() -> ExitCode {
             "checkpoint" => Box::new(Checkpoint {
                 budget: Budget::release(),
             }),
+            "mesh" => Box::new(MeshFiles),
             other => {
                 eprintln!(
-                    "error: --reproduce needs --target task-toml, mcap, rosbag or checkpoint, got {other:?}"
+                    "error: --reproduce needs --target task-toml, mcap, rosbag, checkpoint or mesh, got {other:?}"
                 );
                 return ExitCode::from(2);
             }
@@ -109,11 +110,11 @@ fn main() -> ExitCode {
     };
     cfg.duration = Duration::from_secs_f64(seconds);
     let names: Vec<&str> = match target.as_str() {
-        "all" => vec!["task-toml", "mcap", "rosbag", "checkpoint"],
-        "task-toml" | "mcap" | "rosbag" | "checkpoint" => vec![target.as_str()],
+        "all" => vec!["task-toml", "mcap", "rosbag", "checkpoint", "mesh"],
+        "task-toml" | "mcap" | "rosbag" | "checkpoint" | "mesh" => vec![target.as_str()],
         other => {
             eprintln!(
-                "error: unknown target {other:?} (task-toml, mcap, rosbag, checkpoint or all)"
+                "error: unknown target {other:?} (task-toml, mcap, rosbag, checkpoint, mesh or all)"
             );
             return ExitCode::from(2);
         }
@@ -128,6 +129,7 @@ fn main() -> ExitCode {
             "checkpoint" => Box::new(Checkpoint {
                 budget: Budget::release(),
             }),
+            "mesh" => Box::new(MeshFiles),
             _ => {
                 eprintln!("mcap: recording the seed episodes...");
                 Box::new(Mcap::new(Budget::release()))

@@ -910,3 +910,153 @@ impl Target for Checkpoint {
         1 << 20
     }
 }
+
+/// Mesh files: [`ddafs_sim::mesh_file::mesh_from_stl`] and
+/// [`ddafs_sim::mesh_file::mesh_from_obj`] on every input, with and without the scale and
+/// place-on-base options. A mesh that passes validation must have a finite positive volume
+/// and bounding radius, a footprint of positive area, and finite signed distances.
+pub struct MeshFiles;
+
+/// A mesh as binary STL (80-byte header, count, 50 bytes a triangle).
+pub fn binary_stl(mesh: &ddafs_core::geometry::Mesh) -> Vec<u8> {
+    let mut b = vec![0u8; 80];
+    b[..5].copy_from_slice(b"ddafs");
+    b.extend_from_slice(&(mesh.triangles().len() as u32).to_le_bytes());
+    for t in mesh.triangles() {
+        for _ in 0..3 {
+            // The normal is recomputed by the reader: zeros are allowed.
+            b.extend_from_slice(&0f32.to_le_bytes());
+        }
+        for &i in t {
+            let v = mesh.vertices()[i as usize];
+            for c in [v.x, v.y, v.z] {
+                b.extend_from_slice(&(c as f32).to_le_bytes());
+            }
+        }
+        b.extend_from_slice(&[0, 0]);
+    }
+    b
+}
+
+/// A mesh as ASCII STL.
+pub fn ascii_stl(mesh: &ddafs_core::geometry::Mesh) -> Vec<u8> {
+    let mut s = String::from("solid ddafs\n");
+    for t in mesh.triangles() {
+        s.push_str("facet normal 0 0 0\nouter loop\n");
+        for &i in t {
+            let v = mesh.vertices()[i as usize];
+            s.push_str(&format!(
+                "vertex {} {} {}\n",
+                v.x as f32, v.y as f32, v.z as f32
+            ));
+        }
+        s.push_str("endloop\nendfacet\n");
+    }
+    s.push_str("endsolid ddafs\n");
+    s.into_bytes()
+}
+
+/// A mesh as Wavefront OBJ (1-based indices).
+pub fn obj(mesh: &ddafs_core::geometry::Mesh) -> Vec<u8> {
+    let mut s = String::from("# ddafs\no part\n");
+    for v in mesh.vertices() {
+        s.push_str(&format!("v {} {} {}\n", v.x, v.y, v.z));
+    }
+    for t in mesh.triangles() {
+        s.push_str(&format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1));
+    }
+    s.into_bytes()
+}
+
+fn check_mesh(m: &ddafs_core::geometry::Mesh) -> Result<(), String> {
+    let (v, r) = (m.volume(), m.bounding_radius());
+    if !(v.is_finite() && v > 0.0 && r.is_finite() && r > 0.0) {
+        return Err(format!(
+            "a valid mesh has volume {v} and bounding radius {r}"
+        ));
+    }
+    if !(m.footprint().area() > 0.0) {
+        return Err("a valid mesh has an empty footprint".into());
+    }
+    let c = m.centroid();
+    for p in [
+        c,
+        c + ddafs_core::geometry::Vector3::new(10.0 * r, 0.0, 0.0),
+        ddafs_core::geometry::Point3::new(0.0, 0.0, -1.0),
+    ] {
+        let d = m.signed_distance(&p);
+        if !d.is_finite() {
+            return Err(format!("signed distance {d} at {p:?}"));
+        }
+    }
+    Ok(())
+}
+
+impl Target for MeshFiles {
+    fn name(&self) -> &'static str {
+        "mesh"
+    }
+
+    fn extension(&self) -> &'static str {
+        "mesh"
+    }
+
+    fn seeds(&self) -> Vec<Vec<u8>> {
+        use ddafs_core::geometry::Mesh;
+        let mut out = Vec::new();
+        let meshes = [
+            Mesh::cuboid(0.2, 0.1, 0.05),
+            Mesh::l_bracket(0.12, 0.08, 0.06, 0.015),
+            ConvexPolygon::rectangle(0.1, 0.05).and_then(|p| Mesh::extrude(&p, 0.04)),
+        ];
+        for m in meshes.into_iter().flatten() {
+            out.push(binary_stl(&m));
+            out.push(ascii_stl(&m));
+            out.push(obj(&m));
+        }
+        out
+    }
+
+    fn run(&self, input: &[u8]) -> Outcome {
+        use ddafs_sim::mesh_file::{mesh_from_obj, mesh_from_stl, MeshReadOptions};
+        let options = if fnv(input) & 1 == 0 {
+            MeshReadOptions::default()
+        } else {
+            MeshReadOptions {
+                scale: 0.001,
+                place_on_base: true,
+            }
+        };
+        let mut kinds = Vec::new();
+        for (format, read) in [
+            ("stl", mesh_from_stl as fn(&[u8], &MeshReadOptions) -> _),
+            ("obj", mesh_from_obj),
+        ] {
+            match read(input, &options) {
+                Ok(m) => {
+                    if let Err(e) = check_mesh(&m) {
+                        return Outcome::Bug(format!("{format}: {e}"));
+                    }
+                    kinds.push(format!(
+                        "{format}: {} triangles",
+                        m.triangles().len().min(64)
+                    ));
+                }
+                Err(e) => kinds.push(format!("{format}: {}", normalise(&e.to_string()))),
+            }
+        }
+        if kinds.iter().any(|k| k.contains("triangles")) {
+            Outcome::Accepted(kinds.join(" | "))
+        } else {
+            Outcome::Rejected(kinds.join(" | "))
+        }
+    }
+
+    fn mutate(&self, rng: &mut FuzzRng, input: &mut Vec<u8>, corpus: &[Vec<u8>]) {
+        mutate::mutate_bytes(rng, input, corpus);
+    }
+
+    fn max_len(&self) -> usize {
+        1 << 18
+    }
+}
