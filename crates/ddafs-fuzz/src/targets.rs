@@ -975,7 +975,8 @@ fn check_mesh(m: &ddafs_core::geometry::Mesh) -> Result<(), String> {
             "a valid mesh has volume {v} and bounding radius {r}"
         ));
     }
-    if !(m.footprint().area() > 0.0) {
+    let area = m.footprint().area();
+    if area.is_nan() || area <= 0.0 {
         return Err("a valid mesh has an empty footprint".into());
     }
     let c = m.centroid();
