@@ -195,6 +195,148 @@ pub(crate) fn history_log_likelihood(
     base + mx + (sum / k as Real).ln()
 }
 
+/// The order in which [`accept_move`] evaluates the history's terms: blocked starts first
+/// (each is `−∞` unless the pose touches its disc), then every other piece of evidence,
+/// newest first (the newest sweeps are the nearest to the current belief, so the most
+/// selective). The order only decides when a proposal can be rejected early; the sum that
+/// decides acceptance is always taken in history order.
+pub(crate) fn move_evaluation_order(history: &[Evidence]) -> Vec<usize> {
+    let n = history.len();
+    let blocked = (0..n).rev().filter(|&j| history[j].blocked);
+    let others = (0..n).rev().filter(|&j| !history[j].blocked);
+    blocked.chain(others).collect()
+}
+
+/// The sum of `terms` in order, exactly as [`history_log_likelihood`] sums the history
+/// (left to right, stopping at `−∞`).
+#[inline]
+fn ordered_sum(terms: &[Real]) -> Real {
+    let mut ll = 0.0;
+    for &t in terms {
+        ll += t;
+        if ll == Real::NEG_INFINITY {
+            return ll;
+        }
+    }
+    ll
+}
+
+/// Per-particle buffers of [`accept_move`], reused across particles.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct MoveScratch {
+    /// The area kernel's buffers.
+    pub(crate) area: AreaScratch,
+    /// Per piece of evidence: its term if evaluated, else an upper bound of it.
+    terms: Vec<Real>,
+    /// Per piece of evidence with a contact (not blocked): the contact's term.
+    contact: Vec<Real>,
+}
+
+/// The Metropolis–Hastings decision of a resample-move step (no shared-μ grid) for the
+/// proposal `q`, with the same result, bit for bit, as summing every term of the history
+/// with [`Evidence::log_likelihood_in`] in history order and accepting when
+/// `ln_u < ll − old`: `Some(ll)` when the proposal is accepted, `None` otherwise.
+///
+/// It rejects early, without evaluating the remaining terms, once an upper bound of the
+/// sum already fails the test. Each unevaluated term is bounded above: a sweep without
+/// contact by 0 (`ln P(NC | A_int) ≤ 0`, Eq. 11, 13), a blocked start by 0 (`ln P(C | A_int)
+/// ≤ 0`, Eq. 12; `+∞` with the spurious mixture), and a contact's sweep by its contact term
+/// (Eq. 15), which is evaluated first, since the sweep's own no-contact part is `≤ 0`.
+/// Floating-point addition is monotone in each operand, so the history-order sum of the
+/// bounds bounds the history-order sum of the terms, and a proposal rejected early is one
+/// the full evaluation rejects too. A term that is `−∞` or NaN rejects at once (the full
+/// sum would stop there, or end in NaN, which fails the test).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub(crate) fn accept_move(
+    history: &[Evidence],
+    models: &[SweptAreaModel<'_>],
+    order: &[usize],
+    shape: &ConvexPolygon,
+    nc: &NoContactModel,
+    q: (Real, Real, Real, Real, Real),
+    old: Real,
+    ln_u: Real,
+    scr: &mut MoveScratch,
+) -> Option<Real> {
+    let (x, y, yaw, c, s) = q;
+    let n = history.len();
+    let MoveScratch {
+        area,
+        terms,
+        contact,
+    } = scr;
+    terms.clear();
+    terms.resize(n, 0.0);
+    contact.clear();
+    contact.resize(n, 0.0);
+    // The bounds' sum, in any order: only a hint of when the exact test may reject.
+    let mut hint = 0.0;
+    let mut unbounded = 0usize;
+    for (j, e) in history.iter().enumerate() {
+        if e.blocked {
+            if e.spurious.is_some() {
+                terms[j] = Real::INFINITY;
+                unbounded += 1;
+            }
+        } else if let Some(pc) = &e.prepared {
+            let v = ContactModel::log_likelihood_prepared(shape, pc, x, y, yaw, c, s);
+            if v.is_nan() || v == Real::NEG_INFINITY {
+                return None;
+            }
+            contact[j] = v;
+            terms[j] = v;
+            hint += v;
+        }
+    }
+    // Not `ln_u < sum − old` (NaN fails too).
+    let fails = |sum: Real| ln_u.partial_cmp(&(sum - old)) != Some(std::cmp::Ordering::Less);
+    if unbounded == 0 && fails(hint) && fails(ordered_sum(terms)) {
+        return None;
+    }
+    for &j in order {
+        let (e, m) = (&history[j], &models[j]);
+        let t = if e.blocked {
+            e.log_likelihood_in(m, shape, nc, q, area)
+        } else {
+            if !m.in_reach(x, y) {
+                // The term is `0.0 + contact` (or 0.0): its bound already, up to the sign
+                // of a zero.
+                terms[j] = if e.prepared.is_some() {
+                    0.0 + contact[j]
+                } else {
+                    0.0
+                };
+                continue;
+            }
+            let mut v = 0.0;
+            v += m.no_contact_log_likelihood_in_reach(nc, x, y, c, s, area);
+            if e.prepared.is_some() {
+                v += contact[j];
+            }
+            v
+        };
+        if t.is_nan() || t == Real::NEG_INFINITY {
+            return None;
+        }
+        let bound = terms[j];
+        terms[j] = t;
+        if bound == Real::INFINITY {
+            unbounded -= 1;
+            hint += t;
+        } else if t != bound {
+            hint += t - bound;
+        } else {
+            continue;
+        }
+        if unbounded == 0 && fails(hint) && fails(ordered_sum(terms)) {
+            return None;
+        }
+    }
+    let ll = ordered_sum(terms);
+    (ll != Real::NEG_INFINITY && ln_u < ll - old).then_some(ll)
+}
+
 /// What an update did.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct UpdateSummary {
@@ -1257,6 +1399,96 @@ mod tests {
         let mut rng2 = ChaCha8Rng::seed_from_u64(7);
         let b2 = ParticleBelief::from_grid(&g, 4000, ContactModel::PAPER, &mut rng2).unwrap();
         assert_eq!(b.poses(), b2.poses());
+    }
+
+    /// The naive decision `accept_move` must reproduce: every term in history order.
+    fn naive_move(
+        b: &ParticleBelief,
+        q: (Real, Real, Real, Real, Real),
+        old: Real,
+        ln_u: Real,
+    ) -> Option<Real> {
+        let mut scr = AreaScratch::new();
+        let mut ll = 0.0;
+        for e in b.history() {
+            ll += e.log_likelihood(b.shape(), &b.no_contact_model(), q, &mut scr);
+            if ll == Real::NEG_INFINITY {
+                return None;
+            }
+        }
+        (ln_u < ll - old).then_some(ll)
+    }
+
+    #[test]
+    fn early_rejection_decides_exactly_as_the_full_sum() {
+        use rand::Rng;
+        let s = rect();
+        for model in [
+            ContactModel::PAPER.with_vertex_normals(true),
+            ContactModel::PAPER.with_spurious(0.05, 1.0).unwrap(),
+        ] {
+            let truth = Pose2::new(0.5, 0.5, 0.3).unwrap();
+            let mut b = ParticleBelief::new(&s, &[truth], 0.0125, None, model)
+                .unwrap()
+                .with_no_contact_model(NoContactModel::Exponential { area: 2e-4 })
+                .unwrap();
+            let (sn, cs) = truth.yaw.sin_cos();
+            let n = Vector2::new(cs, sn);
+            let p = truth.position() + n * 0.125;
+            let f = p + n * 0.0125;
+            // A contact on the +x face, free sweeps past the object, a blocked start.
+            b.add_evidence(
+                &Sweep::new(f + n * 0.2, f, 0.0125).unwrap(),
+                Some(&Contact::new(p, Some(n)).unwrap()),
+            )
+            .unwrap();
+            for (a, z) in [((0.2, 0.62), (0.8, 0.62)), ((0.3, 0.3), (0.7, 0.45))] {
+                let sw = Sweep::new(Point2::new(a.0, a.1), Point2::new(z.0, z.1), 0.0125).unwrap();
+                b.add_evidence(&sw, None).unwrap();
+            }
+            b.update_blocked(p + n * 0.005).unwrap();
+            let history = b.history().to_vec();
+            let models: Vec<SweptAreaModel<'_>> = history
+                .iter()
+                .map(|e| SweptAreaModel::with_a_max(b.shape(), &e.sweep, e.a_max))
+                .collect();
+            let order = move_evaluation_order(&history);
+            assert_eq!(order[0], 3, "the blocked start comes first");
+            let mut scr = MoveScratch::default();
+            let mut rng = ChaCha8Rng::seed_from_u64(5);
+            let (mut accepted, mut rejected) = (0, 0);
+            for _ in 0..20_000 {
+                let x = 0.5 + 0.03 * (rng.random::<Real>() - 0.5);
+                let y = 0.5 + 0.03 * (rng.random::<Real>() - 0.5);
+                let yaw = 0.3 + 0.2 * (rng.random::<Real>() - 0.5);
+                let (sn, cs) = yaw.sin_cos();
+                let q = (x, y, yaw, cs, sn);
+                let old = naive_move(&b, (0.5, 0.5, 0.3, 0.3f64.cos(), 0.3f64.sin()), -1e9, 0.0)
+                    .unwrap()
+                    - 40.0 * rng.random::<Real>();
+                let ln_u = rng.random::<Real>().ln();
+                let want = naive_move(&b, q, old, ln_u);
+                let got = accept_move(
+                    &history,
+                    &models,
+                    &order,
+                    b.shape(),
+                    &b.no_contact_model(),
+                    q,
+                    old,
+                    ln_u,
+                    &mut scr,
+                );
+                assert_eq!(got.map(Real::to_bits), want.map(Real::to_bits), "{q:?}");
+                if got.is_some() {
+                    accepted += 1;
+                } else {
+                    rejected += 1;
+                }
+            }
+            // Both outcomes are exercised.
+            assert!(accepted > 500 && rejected > 500, "{accepted} / {rejected}");
+        }
     }
 
     #[test]

@@ -5,7 +5,10 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::belief::particles::{history_log_likelihood, prepare_mu_grid, Evidence, ParticleBelief};
+use crate::belief::particles::{
+    accept_move, history_log_likelihood, move_evaluation_order, prepare_mu_grid, Evidence,
+    MoveScratch, ParticleBelief,
+};
 use crate::error::{check_finite, DdafsError, Result};
 use crate::geometry::ConvexPolygon;
 use crate::models::SweptAreaModel;
@@ -242,11 +245,13 @@ impl ParticleBelief {
         let history = &self.history;
         let models = area_models(&shape, history);
         let grid = self.mu_grid().map(|mus| prepare_mu_grid(history, &mus));
+        let order = move_evaluation_order(history);
         let (xs, ys, yaws, lls) = (&self.x, &self.y, &self.yaw, &self.log_lik);
-        let moved: Vec<Option<(Real, Real, Real, Real)>> = (0..xs.len())
+        type Moved = Option<(Real, Real, Real, Real, Real, Real)>;
+        let moved: Vec<Moved> = (0..xs.len())
             .into_par_iter()
             .with_min_len(CHUNK / 4)
-            .map_init(AreaScratch::new, |scr, i| {
+            .map_init(MoveScratch::default, |scr, i| {
                 let mut r = CounterRng::new(seed, i as u64);
                 let z = Vector3::new(r.normal(), r.normal(), r.normal());
                 let d = l * z;
@@ -255,42 +260,43 @@ impl ParticleBelief {
                     return None;
                 }
                 let (s, c) = yaw.sin_cos();
+                let q = (x, y, yaw, c, s);
                 let ll = match &grid {
-                    Some(g) => history_log_likelihood(
-                        history,
-                        &models,
-                        Some(g),
-                        &shape,
-                        &nc,
-                        (x, y, yaw, c, s),
-                        scr,
-                    ),
-                    None => {
-                        let mut ll = 0.0;
-                        for (e, m) in history.iter().zip(&models) {
-                            ll += e.log_likelihood_in(m, &shape, &nc, (x, y, yaw, c, s), scr);
-                            if ll == Real::NEG_INFINITY {
-                                return None;
-                            }
+                    Some(g) => {
+                        let ll = history_log_likelihood(
+                            history,
+                            &models,
+                            Some(g),
+                            &shape,
+                            &nc,
+                            q,
+                            &mut scr.area,
+                        );
+                        if ll == Real::NEG_INFINITY {
+                            return None;
                         }
-                        ll
+                        let u = r.uniform();
+                        (u.ln() < ll - lls[i]).then_some(ll)?
+                    }
+                    // The uniform is the particle's fourth draw either way.
+                    None => {
+                        let ln_u = r.uniform().ln();
+                        accept_move(history, &models, &order, &shape, &nc, q, lls[i], ln_u, scr)?
                     }
                 };
-                if ll == Real::NEG_INFINITY {
-                    return None;
-                }
-                let u = r.uniform();
-                (u.ln() < ll - lls[i]).then_some((x, y, yaw, ll))
+                // The cosine and sine of the wrapped yaw, as `refresh_trig` computes them.
+                let w = wrap_positive(yaw, TAU);
+                Some((x, y, w, w.cos(), w.sin(), ll))
             })
             .collect();
         let mut accepted = 0;
         for (i, m) in moved.into_iter().enumerate() {
-            if let Some((x, y, yaw, ll)) = m {
+            if let Some((x, y, yaw, c, s, ll)) = m {
                 self.x[i] = x;
                 self.y[i] = y;
-                self.yaw[i] = wrap_positive(yaw, TAU);
-                self.cos[i] = self.yaw[i].cos();
-                self.sin[i] = self.yaw[i].sin();
+                self.yaw[i] = yaw;
+                self.cos[i] = c;
+                self.sin[i] = s;
                 self.log_lik[i] = ll;
                 accepted += 1;
             }
