@@ -47,3 +47,65 @@ pub fn approach_sweep(center: Point2) -> (Sweep, Contact) {
         Contact::new(Point2::new(face_x, center.y), Some(Vector2::x())).expect("valid contact");
     (sweep, contact)
 }
+
+/// The S2 part of one recorded episode: the [`Localizer`] as it stood when S2 began (right
+/// after the hand-off) and every observation S2 then took, for replaying S2's sweeps
+/// through the filter on the beliefs a real episode holds.
+#[derive(Clone)]
+pub struct S2Replay {
+    /// The localizer at the start of S2.
+    pub start: Localizer,
+    /// S2's observations, in order.
+    pub observations: Vec<Observation>,
+}
+
+impl S2Replay {
+    /// Runs `task` on the paper's rectangle at `pose` on a square table of side `table_m`
+    /// with the ideal sensor (the campaign's), seeded by `seed`, and keeps S2's part.
+    /// `None` if the episode never reached S2.
+    pub fn record(task: &TaskSpec, table_m: f64, pose: Pose2, seed: u64) -> Option<Self> {
+        let scenario = ddafs_sim::Scenario::paper(table_m, pose).ok()?;
+        let world =
+            ddafs_sim::World::new(scenario.table, scenario.shape.clone(), scenario.pose).ok()?;
+        let sensor = ddafs_sim::IdealSensor {
+            sigma_p: scenario.sigma_p,
+            sigma_n: scenario.sigma_n,
+            stop: ddafs_sim::StopError::default(),
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED);
+        let mut loc = Localizer::new(task, &scenario.shape, scenario.table, seed).ok()?;
+        let mut start = None;
+        let mut observations = Vec::new();
+        while let Some(a) = loc.next_action() {
+            let in_s2 = matches!(loc.subtask(), SubtaskState::Running { index: 1 });
+            if in_s2 && start.is_none() {
+                // The action is pending in the copy: replay returns it again.
+                start = Some(loc.clone());
+            }
+            let obs = sensor.execute(&world, &a.sweep, &mut rng).ok()?;
+            if loc.observe(&obs).is_err() {
+                break;
+            }
+            if in_s2 {
+                observations.push(obs);
+            }
+        }
+        Some(Self {
+            start: start?,
+            observations,
+        })
+    }
+
+    /// Replays S2's sweeps on a copy of the start: plans each and observes it. Returns the
+    /// number of sweeps taken. The copy is taken before timing by callers that exclude it.
+    pub fn replay_on(&self, loc: &mut Localizer) -> usize {
+        let mut n = 0;
+        for obs in &self.observations {
+            if loc.next_action().is_none() || loc.observe(obs).is_err() {
+                break;
+            }
+            n += 1;
+        }
+        n
+    }
+}

@@ -257,3 +257,107 @@ fn the_info_task_file_spells_out_the_defaults() {
     assert_eq!(t.subtasks[1].policy, d.subtasks[1].policy);
     assert_eq!(t.subtasks[1].estimator, d.subtasks[1].estimator);
 }
+
+/// The paper's task with `kld` set on S2's resampling.
+fn kld_task(kld: &str) -> String {
+    PAPER_RECTANGLE_TOML.replace(
+        "resampling = { ess_threshold = 0.5, move_steps = 5 }",
+        &format!("resampling = {{ ess_threshold = 0.5, move_steps = 5, kld = {kld} }}"),
+    )
+}
+
+#[test]
+fn the_kld_count_is_a_task_field_validated_by_name() {
+    // Absent in the shipped tasks: the paper's fixed count.
+    let t = TaskSpec::paper_rectangle(3000, false).unwrap();
+    let EstimatorSpec::Particles { resampling, .. } = &t.subtasks[1].estimator else {
+        panic!()
+    };
+    assert_eq!(resampling.kld, None);
+    assert!(!t.to_toml_string().contains("kld"));
+    let text = kld_task("{ epsilon = 0.1, min_count = 300 }");
+    assert_ne!(text, PAPER_RECTANGLE_TOML);
+    let t = TaskSpec::from_toml_str(&text).unwrap();
+    let EstimatorSpec::Particles { resampling, .. } = &t.subtasks[1].estimator else {
+        panic!()
+    };
+    let k = resampling.kld.unwrap();
+    assert_eq!((k.epsilon, k.min_count), (0.1, 300));
+    assert_eq!(
+        k,
+        ddafs_core::task::KldSpec {
+            epsilon: 0.1,
+            min_count: 300,
+            ..Default::default()
+        }
+    );
+    let back = TaskSpec::from_toml_str(&t.to_toml_string()).unwrap();
+    assert_eq!(back, t);
+    for (bad, field) in [
+        ("{ epsilon = 0.0 }", "kld.epsilon"),
+        ("{ z = -1.0 }", "kld.z"),
+        ("{ bin_linear = nan }", "kld.bin_linear"),
+        ("{ bin_angular_deg = 0.0 }", "kld.bin_angular_deg"),
+        ("{ min_count = 0 }", "kld.min_count"),
+        ("{ min_count = 20000 }", "kld.min_count"),
+    ] {
+        let e = err_of(&kld_task(bad));
+        assert!(
+            e.contains(&format!("subtasks[1].estimator.resampling.{field}")),
+            "{bad}: {e}"
+        );
+    }
+    let e = err_of(&kld_task("{ epsilon = 0.1, typo = 1 }"));
+    assert!(e.contains("typo"), "{e}");
+}
+
+#[test]
+fn a_kld_task_localises_with_fewer_particles_reproducibly() {
+    let shape = ConvexPolygon::rectangle(0.25, 0.15).unwrap();
+    let table = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
+    let truth = Pose2::new(0.62, 0.41, 0.7).unwrap();
+    let mut task = TaskSpec::from_toml_str(&kld_task("{ min_count = 200 }")).unwrap();
+    task.set_particles(3000, false).unwrap();
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut loc = Localizer::new(&task, &shape, table, 3).unwrap();
+            let mut n = 0;
+            while let Some(a) = loc.next_action() {
+                let obs = common::execute(&a, &shape, &truth, 0.0);
+                loc.observe(&obs).unwrap();
+                n += 1;
+                assert!(n < 200, "the loop does not end");
+            }
+            loc
+        })
+    };
+    let loc = run(1);
+    let e = loc.estimate();
+    let err = (e.x - truth.x).hypot(e.y - truth.y);
+    let yaw = ddafs_core::math::wrap_to_period(e.yaw.unwrap() - truth.yaw, std::f64::consts::PI);
+    eprintln!(
+        "kld: {:.3} mm, {:.3}°, {} particles",
+        err * 1e3,
+        yaw.to_degrees(),
+        loc.particles().unwrap().len()
+    );
+    assert!(err < 0.0025 && yaw.abs() < 1f64.to_radians(), "{e:?}");
+    // The converged belief holds far fewer than the cap, at least the floor.
+    let n = loc.particles().unwrap().len();
+    assert!((200..1500).contains(&n), "{n}");
+    assert!(loc
+        .events()
+        .iter()
+        .any(|ev| ev.message == format!("resampled to {n} particles")));
+    // Reproducible, and the same on two threads.
+    let two = run(2);
+    assert_eq!(two.estimate(), e);
+    assert_eq!(
+        two.particles().unwrap().poses(),
+        loc.particles().unwrap().poses()
+    );
+}

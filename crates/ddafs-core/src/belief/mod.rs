@@ -15,4 +15,4 @@ pub mod weights;
 pub use grid::GridBelief;
 pub use particles::{Evidence, ParticleBelief, UpdateSummary};
 pub use proposal::GridPrior;
-pub use resample::ResampleConfig;
+pub use resample::{KldConfig, ResampleConfig};

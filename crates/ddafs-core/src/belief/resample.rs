@@ -48,8 +48,94 @@ pub struct ResampleConfig {
     /// depleted cloud spread over it again.
     pub move_steps: usize,
     /// Number of particles after resampling; `None` keeps the current number. Setting it to
-    /// the initial count lets a belief recover the particles that pruning removed.
+    /// the initial count lets a belief recover the particles that pruning removed. With
+    /// [`kld`](Self::kld), the most particles.
     pub particles: Option<usize>,
+    /// KLD-adaptive particle count ([`KldConfig`]); `None` (the default, the paper's fixed
+    /// count) resamples to [`particles`](Self::particles).
+    #[serde(default)]
+    pub kld: Option<KldConfig>,
+}
+
+/// KLD-sampling (Fox, "Adapting the sample size in particle filters through KLD-sampling",
+/// IJRR 2003): the number of particles after resampling is the smallest that keeps, with
+/// probability `1 − δ`, the Kullback–Leibler divergence between the particles' histogram
+/// and the belief's below `epsilon`, over a histogram of `(x, y, yaw)` bins:
+/// `n = (k − 1) / (2ε) · (1 − 2 / (9(k − 1)) + √(2 / (9(k − 1))) z)³` (Fox's Eq. 13, the
+/// Wilson–Hilferty approximation of the χ² quantile), with `k` the number of bins that a
+/// systematic resampling to the largest count occupies and `z` the standard normal
+/// `1 − δ` quantile; clamped to `[min_particles, particles]`. The count follows the
+/// belief's spread: thin beliefs (converged) get few particles, spread ones many. Changes
+/// results, so it is off unless a task asks for it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KldConfig {
+    /// ε, the bound on the Kullback–Leibler divergence (nats).
+    pub epsilon: Real,
+    /// z, the upper `1 − δ` quantile of the standard normal (2.33 for δ = 0.01).
+    pub z: Real,
+    /// Side of the histogram's x and y bins, metres.
+    pub bin_linear: Real,
+    /// Width of the histogram's yaw bins, radians (yaw taken modulo the shape's symmetry).
+    pub bin_angular: Real,
+    /// The fewest particles kept.
+    pub min_particles: usize,
+}
+
+impl KldConfig {
+    /// Checks every field: ε, z and the bins positive and finite, `min_particles ≥ 1`.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("kld.epsilon", self.epsilon),
+            ("kld.z", self.z),
+            ("kld.bin_linear", self.bin_linear),
+            ("kld.bin_angular", self.bin_angular),
+        ] {
+            crate::error::check_positive(name, v)?;
+        }
+        if self.min_particles == 0 {
+            return Err(DdafsError::InvalidArgument {
+                name: "kld.min_particles",
+                reason: "must be at least 1".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Fox's bound for `k` occupied bins (before clamping): 1 for `k ≤ 1`.
+    pub fn count_for_bins(&self, k: usize) -> usize {
+        if k <= 1 {
+            return 1;
+        }
+        let km1 = (k - 1) as Real;
+        let a = 2.0 / (9.0 * km1);
+        let n = km1 / (2.0 * self.epsilon) * (1.0 - a + a.sqrt() * self.z).powi(3);
+        if n.is_finite() {
+            n.ceil().min(crate::limits::MAX_PARTICLES as Real) as usize
+        } else {
+            crate::limits::MAX_PARTICLES
+        }
+    }
+}
+
+/// Systematic (low-variance) selection of `n` indices by the normalised weights `w`, with
+/// the offset `u01 · (1 / n)`; non-decreasing.
+fn systematic(w: &[Real], n: usize, u01: Real) -> Vec<usize> {
+    let len = w.len();
+    let step = 1.0 / n as Real;
+    let u0 = u01 * step;
+    let mut idx = Vec::with_capacity(n);
+    let mut acc = w[0];
+    let mut i = 0;
+    for k in 0..n {
+        let u = u0 + k as Real * step;
+        while u > acc && i + 1 < len {
+            i += 1;
+            acc += w[i];
+        }
+        idx.push(i);
+    }
+    idx
 }
 
 impl Default for ResampleConfig {
@@ -61,6 +147,7 @@ impl Default for ResampleConfig {
             max_std_noise_scale: Some(0.5),
             move_steps: 0,
             particles: None,
+            kld: None,
         }
     }
 }
@@ -75,6 +162,7 @@ impl ResampleConfig {
             max_std_noise_scale: None,
             move_steps: 0,
             particles: None,
+            kld: None,
         }
     }
 
@@ -104,6 +192,9 @@ impl ResampleConfig {
         if self.particles == Some(0) {
             return Err(DdafsError::NoParticles);
         }
+        if let Some(k) = &self.kld {
+            k.validate()?;
+        }
         Ok(())
     }
 }
@@ -127,22 +218,15 @@ impl ParticleBelief {
     ) -> Result<()> {
         config.validate()?;
         let len = self.len();
-        let n = config.particles.unwrap_or(len);
+        let n_max = config.particles.unwrap_or(len);
         let w = self.weights();
         let cov = self.covariance();
-        let step = 1.0 / n as Real;
-        let u0 = rng.random::<Real>() * step;
-        let mut idx = Vec::with_capacity(n);
-        let mut acc = w[0];
-        let mut i = 0;
-        for k in 0..n {
-            let u = u0 + k as Real * step;
-            while u > acc && i + 1 < len {
-                i += 1;
-                acc += w[i];
-            }
-            idx.push(i);
-        }
+        let u01 = rng.random::<Real>();
+        let n = match &config.kld {
+            None => n_max,
+            Some(k) => self.kld_count(k, &systematic(&w, n_max, u01), n_max),
+        };
+        let idx = systematic(&w, n, u01);
         let mut x: Vec<Real> = idx.iter().map(|&i| self.x[i]).collect();
         let mut y: Vec<Real> = idx.iter().map(|&i| self.y[i]).collect();
         let mut yaw: Vec<Real> = idx.iter().map(|&i| self.yaw[i]).collect();
@@ -204,6 +288,30 @@ impl ParticleBelief {
             self.refresh_log_likelihoods();
         }
         Ok(())
+    }
+
+    /// The KLD-sampling count ([`KldConfig`]) for the resampled indices `idx`
+    /// (non-decreasing), clamped to `[min(min_particles, n_max), n_max]`.
+    fn kld_count(&self, k: &KldConfig, idx: &[usize], n_max: usize) -> usize {
+        let period = self.shape().yaw_period();
+        let mut bins: Vec<(i64, i64, i64)> = Vec::with_capacity(idx.len());
+        let mut last = usize::MAX;
+        for &i in idx {
+            if i == last {
+                continue;
+            }
+            last = i;
+            let yaw = wrap_positive(self.yaw[i], period);
+            bins.push((
+                (self.x[i] / k.bin_linear).floor() as i64,
+                (self.y[i] / k.bin_linear).floor() as i64,
+                (yaw / k.bin_angular).floor() as i64,
+            ));
+        }
+        bins.sort_unstable();
+        bins.dedup();
+        k.count_for_bins(bins.len())
+            .clamp(k.min_particles.min(n_max), n_max)
     }
 
     /// Recomputes every particle's log-likelihood of the whole history.
@@ -353,7 +461,7 @@ mod tests {
     use crate::geometry::ConvexPolygon;
     use crate::math::Pose2;
     use crate::models::ContactModel;
-    use rand::SeedableRng;
+    use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
     fn belief() -> ParticleBelief {
@@ -499,6 +607,115 @@ mod tests {
             belief().with_support(crate::geometry::Bounds::new(0.0, -0.001, 1.0, 0.001).unwrap());
         c.resample(&mut ChaCha8Rng::seed_from_u64(2));
         assert!(c.ys().iter().all(|&y| y.abs() <= 0.001));
+    }
+
+    fn kld() -> KldConfig {
+        KldConfig {
+            epsilon: 0.05,
+            z: 2.33,
+            bin_linear: 0.002,
+            bin_angular: 2f64.to_radians(),
+            min_particles: 50,
+        }
+    }
+
+    #[test]
+    fn kld_count_follows_fox_bound() {
+        let k = kld();
+        assert_eq!(k.count_for_bins(0), 1);
+        assert_eq!(k.count_for_bins(1), 1);
+        // k = 50: 49 / 0.1 · (1 − 2/441 + √(2/441) · 2.33)³ = 749.86…
+        assert_eq!(k.count_for_bins(50), 750);
+        let mut last = 0;
+        for b in [2, 3, 10, 100, 1000, 10_000] {
+            let n = k.count_for_bins(b);
+            assert!(n > last, "{b} bins: {n}");
+            last = n;
+        }
+        // A tighter ε needs more particles.
+        let tight = KldConfig { epsilon: 0.01, ..k };
+        assert!(tight.count_for_bins(50) > 4 * k.count_for_bins(50));
+        for bad in [
+            KldConfig { epsilon: 0.0, ..k },
+            KldConfig { z: f64::NAN, ..k },
+            KldConfig {
+                bin_linear: -1.0,
+                ..k
+            },
+            KldConfig {
+                min_particles: 0,
+                ..k
+            },
+        ] {
+            let cfg = ResampleConfig {
+                kld: Some(bad),
+                ..Default::default()
+            };
+            assert!(matches!(
+                cfg.validate(),
+                Err(DdafsError::InvalidArgument { name, .. }
+                    | DdafsError::NonFinite { name, .. }
+                    | DdafsError::NonPositive { name, .. })
+                    if name.starts_with("kld.")
+            ));
+        }
+    }
+
+    #[test]
+    fn kld_resampling_shrinks_thin_beliefs_and_keeps_spread_ones() {
+        let s = ConvexPolygon::rectangle(0.2, 0.1).unwrap();
+        let cfg = ResampleConfig {
+            particles: Some(4000),
+            kld: Some(kld()),
+            ..ResampleConfig::default()
+        };
+        // Every particle within one bin: the floor.
+        let thin: Vec<Pose2> = (0..4000)
+            .map(|i| Pose2::new(0.5001 + (i % 7) as f64 * 1e-5, 0.5001, 0.01).unwrap())
+            .collect();
+        let mut b = ParticleBelief::new(&s, &thin, 0.01, None, ContactModel::PAPER).unwrap();
+        b.resample_with(&cfg, &mut ChaCha8Rng::seed_from_u64(1))
+            .unwrap();
+        assert_eq!(b.len(), 50);
+        // Spread over 20 cm and all yaws: thousands of bins, so the cap.
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let wide: Vec<Pose2> = (0..4000)
+            .map(|_| {
+                Pose2::new(
+                    0.4 + 0.2 * rng.random::<f64>(),
+                    0.4 + 0.2 * rng.random::<f64>(),
+                    rng.random::<f64>() * TAU,
+                )
+                .unwrap()
+            })
+            .collect();
+        let mut b = ParticleBelief::new(&s, &wide, 0.01, None, ContactModel::PAPER).unwrap();
+        b.resample_with(&cfg, &mut ChaCha8Rng::seed_from_u64(1))
+            .unwrap();
+        assert_eq!(b.len(), 4000);
+        // In between: a cloud of a few millimetres and degrees gets a count in between.
+        let mid: Vec<Pose2> = (0..4000)
+            .map(|_| {
+                Pose2::new(
+                    0.5 + 0.004 * rng.random::<f64>(),
+                    0.5 + 0.004 * rng.random::<f64>(),
+                    0.3 + 0.05 * rng.random::<f64>(),
+                )
+                .unwrap()
+            })
+            .collect();
+        let mut b = ParticleBelief::new(&s, &mid, 0.01, None, ContactModel::PAPER).unwrap();
+        b.resample_with(&cfg, &mut ChaCha8Rng::seed_from_u64(1))
+            .unwrap();
+        assert!(b.len() > 50 && b.len() < 4000, "{}", b.len());
+        // Without KLD, the fixed count, and the same particles as before this option.
+        let mut c = ParticleBelief::new(&s, &mid, 0.01, None, ContactModel::PAPER).unwrap();
+        c.resample_with(
+            &ResampleConfig { kld: None, ..cfg },
+            &mut ChaCha8Rng::seed_from_u64(1),
+        )
+        .unwrap();
+        assert_eq!(c.len(), 4000);
     }
 
     #[test]

@@ -1088,10 +1088,9 @@ impl Localizer {
 
     fn maybe_resample(&mut self, belief: &mut ParticleBelief, count: usize, rs: &ResamplingSpec) {
         if self.resample_quietly(belief, count, rs) {
-            self.event(
-                EventKind::Resample,
-                format!("resampled to {count} particles"),
-            );
+            // `count` unless the count is adaptive.
+            let n = belief.len();
+            self.event(EventKind::Resample, format!("resampled to {n} particles"));
         }
     }
 
@@ -1105,12 +1104,19 @@ impl Localizer {
         if rs.ess_threshold <= 0.0 {
             return false;
         }
-        if belief.effective_sample_size() < rs.ess_threshold * count as Real {
+        // With an adaptive count, the threshold is relative to the particles held.
+        let held = if rs.kld.is_some() {
+            belief.len()
+        } else {
+            count
+        };
+        if belief.effective_sample_size() < rs.ess_threshold * held as Real {
             let cfg = ResampleConfig {
                 jitter_scale: rs.jitter_scale,
                 max_std_noise_scale: Some(rs.max_std_noise_scale),
                 move_steps: rs.move_steps,
                 particles: Some(count),
+                kld: rs.kld.map(|k| k.config()),
                 ..ResampleConfig::default()
             };
             // The configuration was validated with the task.

@@ -16,7 +16,7 @@ pub use reprobe::{ReprobeSpec, Verdict};
 pub use localizer::{Estimate, Event, Localizer, SubtaskState};
 pub use spec::FrictionSpec;
 pub use spec::{
-    DepthModelSpec, Dof, EstimatorSpec, GeometricModel, Handoff, HandoffPrior, Length, MotionSpec,
-    NoContactSpec, PolicySpec, RelativeLength, ResamplingSpec, StopRule, SubtaskSpec, TaskSpec,
-    Trigger, ARM_RECTANGLE_TOML, PAPER_RECTANGLE_TOML,
+    DepthModelSpec, Dof, EstimatorSpec, GeometricModel, Handoff, HandoffPrior, KldSpec, Length,
+    MotionSpec, NoContactSpec, PolicySpec, RelativeLength, ResamplingSpec, StopRule, SubtaskSpec,
+    TaskSpec, Trigger, ARM_RECTANGLE_TOML, PAPER_RECTANGLE_TOML,
 };

@@ -149,6 +149,102 @@ pub struct ResamplingSpec {
     /// Cap on the kernel, in multiples of the contact noise (σ_P, σ_n).
     #[serde(default = "default_one")]
     pub max_std_noise_scale: Real,
+    /// KLD-adaptive particle count after each resampling (Fox 2003,
+    /// [`KldConfig`](crate::belief::KldConfig)), at most `count`:
+    /// `kld = { epsilon = 0.05 }` (the other fields have defaults). Absent (the default):
+    /// the paper's fixed count. Not in the paper; it changes results (see docs/speed.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kld: Option<KldSpec>,
+}
+
+/// The KLD-adaptive particle count of a particle subtask (`resampling.kld = { ... }`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KldSpec {
+    /// ε, the bound on the divergence between the particles' histogram and the belief.
+    #[serde(default = "default_kld_epsilon")]
+    pub epsilon: Real,
+    /// The standard normal quantile `z_{1−δ}` of the bound's confidence (2.33: δ = 0.01).
+    #[serde(default = "default_kld_z")]
+    pub z: Real,
+    /// Side of the x and y bins, metres.
+    #[serde(default = "default_kld_bin_linear")]
+    pub bin_linear: Real,
+    /// Width of the yaw bins, degrees.
+    #[serde(default = "default_kld_bin_deg")]
+    pub bin_angular_deg: Real,
+    /// The fewest particles after a resampling; at most the subtask's `count`.
+    #[serde(default = "default_kld_min")]
+    pub min_count: usize,
+}
+
+fn default_kld_epsilon() -> Real {
+    0.05
+}
+fn default_kld_z() -> Real {
+    2.33
+}
+fn default_kld_bin_linear() -> Real {
+    0.002
+}
+fn default_kld_bin_deg() -> Real {
+    2.0
+}
+fn default_kld_min() -> usize {
+    500
+}
+
+impl Default for KldSpec {
+    fn default() -> Self {
+        Self {
+            epsilon: default_kld_epsilon(),
+            z: default_kld_z(),
+            bin_linear: default_kld_bin_linear(),
+            bin_angular_deg: default_kld_bin_deg(),
+            min_count: default_kld_min(),
+        }
+    }
+}
+
+impl KldSpec {
+    /// The resampler's configuration.
+    pub fn config(&self) -> crate::belief::KldConfig {
+        crate::belief::KldConfig {
+            epsilon: self.epsilon,
+            z: self.z,
+            bin_linear: self.bin_linear,
+            bin_angular: self.bin_angular_deg.to_radians(),
+            min_particles: self.min_count,
+        }
+    }
+
+    /// Checks the fields against the subtask's particle `count`; errors name the field
+    /// under `prefix` (e.g. `subtasks[1].estimator.resampling.kld`).
+    fn validate(&self, prefix: &str, count: usize) -> Result<()> {
+        for (name, v) in [
+            ("epsilon", self.epsilon),
+            ("z", self.z),
+            ("bin_linear", self.bin_linear),
+            ("bin_angular_deg", self.bin_angular_deg),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(spec_error(
+                    &format!("{prefix}.{name}"),
+                    format!("must be positive and finite, got {v}"),
+                ));
+            }
+        }
+        if self.min_count == 0 || self.min_count > count {
+            return Err(spec_error(
+                &format!("{prefix}.min_count"),
+                format!(
+                    "must be within [1, count = {count}], got {}",
+                    self.min_count
+                ),
+            ));
+        }
+        Ok(())
+    }
 }
 
 fn default_ess() -> Real {
@@ -168,6 +264,7 @@ impl Default for ResamplingSpec {
             move_steps: default_moves(),
             jitter_scale: 1.0,
             max_std_noise_scale: 1.0,
+            kld: None,
         }
     }
 }
@@ -180,6 +277,7 @@ impl ResamplingSpec {
             move_steps: 0,
             jitter_scale: 0.0,
             max_std_noise_scale: 1.0,
+            kld: None,
         }
     }
 }
@@ -806,6 +904,9 @@ impl TaskSpec {
                         &f("estimator.resampling.max_std_noise_scale"),
                         r.max_std_noise_scale,
                     )?;
+                    if let Some(k) = &r.kld {
+                        k.validate(&f("estimator.resampling.kld"), *count)?;
+                    }
                     if i == 0 {
                         return Err(spec_error(
                             &f("estimator"),
