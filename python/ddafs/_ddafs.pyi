@@ -249,7 +249,11 @@ class ParticleBelief:
         jitter_scale: float = 1.0,
         particles: Optional[int] = None,
         move_steps: int = 0,
-    ) -> None: ...
+        kld: Optional[dict[str, float]] = None,
+    ) -> None:
+        """Systematic resampling, then jitter or `move_steps` Metropolis–Hastings moves.
+        `kld` (the task file's `resampling.kld` fields; `{}` for the defaults) makes the
+        count adaptive (KLD-sampling, Fox 2003), at most `particles`."""
     def add_evidence(self, sweep: Sweep, contact: Optional[Contact] = None) -> None: ...
     def update_blocked(self, start: _ArrayLike) -> dict[str, int]: ...
     @property

@@ -224,6 +224,32 @@ def test_resample_to_a_chosen_count_recovers_pruned_particles(rng, rect):
         pb.resample(5, jitter_scale=-1.0)
 
 
+def test_resample_with_kld_adapts_the_count_to_the_spread(rng, rect):
+    # A cloud within one 5 mm x 5 deg bin: KLD keeps the floor; a wide one keeps the cap.
+    thin = np.column_stack([0.5 + 1e-4 * rng.random(3000), np.full(3000, 0.5), np.full(3000, 0.01)])
+    pb = ddafs.ParticleBelief(rect, thin, R)
+    pb.resample(3, particles=3000, kld={"min_count": 100})
+    assert len(pb) == 100
+    wide = np.column_stack([0.2 + 0.6 * rng.random(3000), 0.2 + 0.6 * rng.random(3000), 6.28 * rng.random(3000)])
+    pw = ddafs.ParticleBelief(rect, wide, R)
+    pw.resample(3, particles=3000, kld={})
+    assert len(pw) == 3000
+    # Without kld, the fixed count; the same seed gives the same particles.
+    pf = ddafs.ParticleBelief(rect, thin, R)
+    pf.resample(3, particles=3000)
+    assert len(pf) == 3000
+    again = ddafs.ParticleBelief(rect, thin, R)
+    again.resample(3, particles=3000, kld={"min_count": 100})
+    np.testing.assert_array_equal(np.asarray(again.poses), np.asarray(pb.poses))
+    with pytest.raises(ddafs.DdafsError, match="kld.epsilon"):
+        pb.resample(3, kld={"epsilon": 0.0})
+    with pytest.raises(ddafs.DdafsError, match="kld.min_count"):
+        pb.resample(3, kld={"min_count": 0})
+    with pytest.raises(ddafs.DdafsError, match="unknown field"):
+        pb.resample(3, kld={"epsilom": 0.1})
+    assert len(pb) == 100
+
+
 # --------------------------------------------------------------------------- hand-off from S1
 
 

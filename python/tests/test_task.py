@@ -409,3 +409,20 @@ def test_localizer_with_the_info_policy_reports_its_choices(rect):
     assert terms["reward"] == pytest.approx(expect)
     x, y, _ = loc.estimate()
     assert math.hypot(x - TRUTH[0], y - TRUTH[1]) < 0.01
+
+
+def test_the_kld_count_round_trips_and_is_validated_by_name():
+    text = RECTANGLE_TOML.read_text()
+    assert "kld" not in ddafs.TaskSpec.paper_rectangle(PARTICLES).to_toml()
+    kld = ddafs.TaskSpec.from_toml(ROOT / "examples" / "tasks" / "rectangle-kld.toml")
+    toml = kld.to_toml()
+    assert re.search(r"kld\s*=\s*\{[^}]*epsilon\s*=\s*0\.05", toml), toml
+    assert re.search(r"min_count\s*=\s*500", toml), toml
+    assert ddafs.TaskSpec.from_toml(toml).to_toml() == toml
+    bad = text.replace("move_steps = 5 }", "move_steps = 5, kld = { min_count = 0 } }")
+    assert bad != text
+    with pytest.raises(DdafsError, match=r"subtasks\[1\]\.estimator\.resampling\.kld\.min_count"):
+        ddafs.TaskSpec.from_toml(bad)
+    bad = text.replace("move_steps = 5 }", "move_steps = 5, kld = { epsilon = -1.0 } }")
+    with pytest.raises(DdafsError, match=r"resampling\.kld\.epsilon"):
+        ddafs.TaskSpec.from_toml(bad)

@@ -383,7 +383,10 @@ impl PyParticleBelief {
     /// Systematic resampling to `particles` particles (default: the current number), then
     /// regularisation: plain jitter (bandwidth × jitter_scale; 0 for none), or with
     /// move_steps > 0, that many Metropolis–Hastings moves against the whole history.
-    #[pyo3(signature = (seed, jitter_scale=1.0, particles=None, move_steps=0))]
+    /// `kld`, a dict of the task file's `resampling.kld` fields (`{}` for the defaults:
+    /// epsilon, z, bin_linear, bin_angular_deg, min_count), makes the count adaptive
+    /// (KLD-sampling, Fox 2003), at most `particles`.
+    #[pyo3(signature = (seed, jitter_scale=1.0, particles=None, move_steps=0, kld=None))]
     fn resample(
         &mut self,
         py: Python<'_>,
@@ -391,6 +394,7 @@ impl PyParticleBelief {
         jitter_scale: f64,
         particles: Option<usize>,
         move_steps: usize,
+        kld: Option<&Bound<'_, pyo3::types::PyDict>>,
     ) -> PyRes<()> {
         use ddafs_core::limits::{MAX_MOVE_STEPS, MAX_PARTICLES};
         if let Some(p) = particles {
@@ -398,10 +402,22 @@ impl PyParticleBelief {
         }
         convert::count(move_steps, "move_steps", "MAX_MOVE_STEPS", MAX_MOVE_STEPS)?;
         let seed = convert::seed(seed)?;
+        let kld = match kld {
+            None => None,
+            Some(d) => Some(
+                crate::task::replace_section(
+                    &ddafs_core::task::KldSpec::default(),
+                    Some(d),
+                    "kld",
+                )?
+                .config(),
+            ),
+        };
         let cfg = ResampleConfig {
             jitter_scale,
             particles,
             move_steps,
+            kld,
             ..ResampleConfig::default()
         };
         let inner = &mut self.inner;

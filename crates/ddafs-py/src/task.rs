@@ -576,7 +576,7 @@ fn section_to_py<T: serde::Serialize>(py: Python<'_>, section: &T) -> PyRes<Py<P
 
 /// `section` with the fields in `fields` replaced (by serde, so that names and types are
 /// checked as in a task file); errors name `<name>.<field>`.
-fn replace_section<T: serde::Serialize + serde::de::DeserializeOwned>(
+pub(crate) fn replace_section<T: serde::Serialize + serde::de::DeserializeOwned>(
     section: &T,
     fields: Option<&Bound<'_, PyDict>>,
     name: &str,

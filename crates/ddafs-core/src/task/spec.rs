@@ -167,10 +167,11 @@ pub struct KldSpec {
     /// The standard normal quantile `z_{1−δ}` of the bound's confidence (2.33: δ = 0.01).
     #[serde(default = "default_kld_z")]
     pub z: Real,
-    /// Side of the x and y bins, metres.
+    /// Side of the x and y bins, metres (5 mm: σ_P of the paper's sensor, and the success
+    /// threshold).
     #[serde(default = "default_kld_bin_linear")]
     pub bin_linear: Real,
-    /// Width of the yaw bins, degrees.
+    /// Width of the yaw bins, degrees (5°: about σ_n, and the success threshold).
     #[serde(default = "default_kld_bin_deg")]
     pub bin_angular_deg: Real,
     /// The fewest particles after a resampling; at most the subtask's `count`.
@@ -185,10 +186,10 @@ fn default_kld_z() -> Real {
     2.33
 }
 fn default_kld_bin_linear() -> Real {
-    0.002
+    0.005
 }
 fn default_kld_bin_deg() -> Real {
-    2.0
+    5.0
 }
 fn default_kld_min() -> usize {
     500
