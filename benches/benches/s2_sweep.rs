@@ -1,11 +1,14 @@
 //! `s2-sweep`: S2's sweeps of simulated episodes replayed through the filter (plan, then
 //! observe), per scene, particle count and mode, so that the per-sweep cost is measured
 //! on the beliefs real episodes hold (resample-move included) rather than on one
-//! synthetic cloud. Throughput is in sweeps: criterion's time per element is the cost of
-//! one S2 sweep.
+//! synthetic cloud. One criterion iteration is one S2 sweep: each timed replay of an
+//! episode's S2 is divided by its number of sweeps (the copy of the start state is not
+//! timed), so the medians are per sweep, as the campaigns' "S2 ms/sweep".
 #![allow(missing_docs)] // criterion_group! generates undocumented functions.
 
-use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use ddafs_benches::S2Replay;
 use ddafs_core::prelude::*;
 
@@ -16,12 +19,20 @@ const SCENES: [(&str, f64, [f64; 3]); 3] = [
     ("2m-corner", 2.0, [0.55, 1.4, 2.2]),
 ];
 
+/// ddafs mode with the KLD-adaptive particle count (docs/speed.md).
+const KLD_TOML: &str = include_str!("../../examples/tasks/rectangle-kld.toml");
+
 fn s2_sweep(c: &mut Criterion) {
     let mut g = c.benchmark_group("s2-sweep");
     g.sample_size(10);
     for &n in &[2_000usize, 16_000] {
-        for (mode, paper) in [("ddafs", false), ("paper", true)] {
-            let task = TaskSpec::paper_rectangle(n, paper).unwrap();
+        let mut kld = TaskSpec::from_toml_str(KLD_TOML).unwrap();
+        kld.set_particles(n, false).unwrap();
+        for (mode, task) in [
+            ("ddafs", TaskSpec::paper_rectangle(n, false).unwrap()),
+            ("ddafs-kld", kld),
+            ("paper", TaskSpec::paper_rectangle(n, true).unwrap()),
+        ] {
             for (name, table, p) in SCENES {
                 let pose = Pose2::new(p[0], p[1], p[2]).unwrap();
                 let Some(rec) = S2Replay::record(&task, table, pose, 7) else {
@@ -31,14 +42,18 @@ fn s2_sweep(c: &mut Criterion) {
                 if sweeps == 0 {
                     continue;
                 }
-                g.throughput(Throughput::Elements(sweeps as u64));
                 let id = BenchmarkId::new(format!("{mode}-{n}"), name);
                 g.bench_with_input(id, &rec, |b, rec| {
-                    b.iter_batched_ref(
-                        || rec.start.clone(),
-                        |loc| rec.replay_on(loc),
-                        BatchSize::LargeInput,
-                    )
+                    b.iter_custom(|iters| {
+                        let mut total = Duration::ZERO;
+                        for _ in 0..iters {
+                            let mut loc = rec.start.clone();
+                            let t0 = Instant::now();
+                            std::hint::black_box(rec.replay_on(&mut loc));
+                            total += t0.elapsed();
+                        }
+                        total / sweeps as u32
+                    })
                 });
             }
         }

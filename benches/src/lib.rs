@@ -109,3 +109,29 @@ impl S2Replay {
         n
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_replay_of_s2_ends_where_the_episode_ended() {
+        let task = TaskSpec::paper_rectangle(500, false).unwrap();
+        let pose = Pose2::new(0.62, 0.41, 0.7).unwrap();
+        let rec = S2Replay::record(&task, 1.0, pose, 7).unwrap();
+        assert!(matches!(
+            rec.start.subtask(),
+            SubtaskState::Running { index: 1 }
+        ));
+        assert!(!rec.observations.is_empty());
+        let mut a = rec.start.clone();
+        assert_eq!(rec.replay_on(&mut a), rec.observations.len());
+        assert!(a.is_done());
+        // The same state and observations give the same estimate, bit for bit.
+        let mut b = rec.start.clone();
+        rec.replay_on(&mut b);
+        assert_eq!(a.estimate(), b.estimate());
+        let e = a.estimate();
+        assert!((e.x - pose.x).hypot(e.y - pose.y) < 0.01, "{e:?}");
+    }
+}

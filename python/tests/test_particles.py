@@ -245,6 +245,8 @@ def test_resample_with_kld_adapts_the_count_to_the_spread(rng, rect):
         pb.resample(3, kld={"epsilon": 0.0})
     with pytest.raises(ddafs.DdafsError, match="kld.min_count"):
         pb.resample(3, kld={"min_count": 0})
+    with pytest.raises(ddafs.DdafsError, match="kld.min_count"):
+        pb.resample(3, particles=50, kld={"min_count": 100})
     with pytest.raises(ddafs.DdafsError, match="unknown field"):
         pb.resample(3, kld={"epsilom": 0.1})
     assert len(pb) == 100

@@ -416,8 +416,8 @@ def test_the_kld_count_round_trips_and_is_validated_by_name():
     assert "kld" not in ddafs.TaskSpec.paper_rectangle(PARTICLES).to_toml()
     kld = ddafs.TaskSpec.from_toml(ROOT / "examples" / "tasks" / "rectangle-kld.toml")
     toml = kld.to_toml()
-    assert re.search(r"kld\s*=\s*\{[^}]*epsilon\s*=\s*0\.05", toml), toml
-    assert re.search(r"min_count\s*=\s*500", toml), toml
+    assert re.search(r"\[subtasks\.estimator\.resampling\.kld\]\s*epsilon = 0\.05\n", toml), toml
+    assert re.search(r"\nmin_count = 500\n", toml), toml
     assert ddafs.TaskSpec.from_toml(toml).to_toml() == toml
     bad = text.replace("move_steps = 5 }", "move_steps = 5, kld = { min_count = 0 } }")
     assert bad != text

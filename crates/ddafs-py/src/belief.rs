@@ -404,14 +404,16 @@ impl PyParticleBelief {
         let seed = convert::seed(seed)?;
         let kld = match kld {
             None => None,
-            Some(d) => Some(
-                crate::task::replace_section(
+            Some(d) => {
+                let spec = crate::task::replace_section(
                     &ddafs_core::task::KldSpec::default(),
                     Some(d),
                     "kld",
-                )?
-                .config(),
-            ),
+                )?;
+                let most = particles.unwrap_or(self.inner.len());
+                spec.validate("kld", most).map_err(to_py)?;
+                Some(spec.config())
+            }
         };
         let cfg = ResampleConfig {
             jitter_scale,

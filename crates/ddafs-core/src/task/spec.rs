@@ -221,7 +221,7 @@ impl KldSpec {
 
     /// Checks the fields against the subtask's particle `count`; errors name the field
     /// under `prefix` (e.g. `subtasks[1].estimator.resampling.kld`).
-    fn validate(&self, prefix: &str, count: usize) -> Result<()> {
+    pub fn validate(&self, prefix: &str, count: usize) -> Result<()> {
         for (name, v) in [
             ("epsilon", self.epsilon),
             ("z", self.z),
