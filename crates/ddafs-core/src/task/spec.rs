@@ -153,6 +153,7 @@ pub struct ResamplingSpec {
     /// [`KldConfig`](crate::belief::KldConfig)), at most `count`:
     /// `kld = { epsilon = 0.05 }` (the other fields have defaults). Absent (the default):
     /// the paper's fixed count. Not in the paper; it changes results (see docs/speed.md).
+    /// With it, `ess_threshold` is a fraction of the particles held, not of `count`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kld: Option<KldSpec>,
 }
