@@ -18,4 +18,4 @@ pub use grid::GridBelief;
 pub use particles::{Evidence, ParticleBelief, UpdateSummary};
 pub use particles3::{Evidence3, Models3, ParticleBelief3};
 pub use proposal::GridPrior;
-pub use resample::ResampleConfig;
+pub use resample::{KldConfig, ResampleConfig};
