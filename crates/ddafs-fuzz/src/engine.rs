@@ -100,9 +100,9 @@ pub struct Stats {
     pub corpus: usize,
     /// Seeds.
     pub seeds: usize,
-    /// Distinct normalised error messages seen.
+    /// Distinct normalised error messages seen (at most [`MAX_DISTINCT`] kept).
     pub errors: BTreeSet<String>,
-    /// Distinct outcome kinds of accepted inputs.
+    /// Distinct outcome kinds of accepted inputs (at most [`MAX_DISTINCT`] kept).
     pub kinds: BTreeSet<String>,
     /// Failures (the run stops at the first).
     pub failures: Vec<Failure>,
@@ -219,6 +219,10 @@ fn install_hooks(cfg: &Config) {
         });
     });
 }
+
+/// The most distinct error messages, outcome kinds and outcome signatures a run keeps
+/// (about 20 MB of strings); past it, outcomes count as already seen.
+pub const MAX_DISTINCT: usize = 100_000;
 
 /// Normalises an error message for counting: digits become `#`, quoted text `_`, and a
 /// TOML parse error keeps its last line (the reason, not the excerpt of the input).
@@ -347,6 +351,16 @@ pub fn fuzz(target: &dyn Target, cfg: &Config) -> Stats {
     }
     let mut seen: BTreeSet<String> = BTreeSet::new();
     let mut fresh: Vec<Vec<u8>> = Vec::new();
+    // The sets of distinct outcomes are capped, so that a target whose error messages are
+    // nearly all distinct (a third-party parser quoting its input) cannot grow the harness
+    // past the allocation guard in a long run: past the cap an outcome counts as seen.
+    let remember = |set: &mut BTreeSet<String>, key: String| -> bool {
+        if set.len() < MAX_DISTINCT {
+            set.insert(key)
+        } else {
+            false
+        }
+    };
     let mut record = |stats: &mut Stats, input: &[u8], r: Result<Outcome, String>| -> bool {
         stats.execs += 1;
         match r {
@@ -354,15 +368,15 @@ pub fn fuzz(target: &dyn Target, cfg: &Config) -> Stats {
                 match &o {
                     Outcome::Accepted(k) => {
                         stats.accepted += 1;
-                        stats.kinds.insert(k.clone());
+                        remember(&mut stats.kinds, k.clone());
                     }
                     Outcome::Rejected(e) => {
                         stats.rejected += 1;
-                        stats.errors.insert(e.clone());
+                        remember(&mut stats.errors, e.clone());
                     }
                     Outcome::Bug(_) => {}
                 }
-                seen.insert(signature(&o))
+                remember(&mut seen, signature(&o))
             }
             Err(message) => {
                 let saved = save(&cfg.crashes_dir, target.name(), target.extension(), input);
