@@ -907,7 +907,7 @@ fn profile_extrusion(profile: &[Point2], width: Real) -> Result<Mesh> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
@@ -1094,8 +1094,9 @@ mod tests {
         );
     }
 
-    /// Inside test by ray parity against every triangle (brute force).
-    fn inside_brute(m: &Mesh, p: &Point3) -> bool {
+    /// Inside test by ray parity against every triangle (brute force; also the reference of
+    /// the S3 models' tests).
+    pub(crate) fn inside_brute(m: &Mesh, p: &Point3) -> bool {
         let dir = Vector3::new(0.5377, 0.8313, 0.1411).normalize();
         let mut hits = 0;
         for &[a, b, c] in m.triangles() {
@@ -1123,8 +1124,8 @@ mod tests {
         hits % 2 == 1
     }
 
-    /// Dense samples of the surface (barycentric grid of every triangle).
-    fn surface_samples(m: &Mesh, k: usize) -> Vec<Point3> {
+    /// Dense samples of the surface: a barycentric grid of `k` steps on every triangle.
+    pub(crate) fn surface_samples(m: &Mesh, k: usize) -> Vec<Point3> {
         let mut out = Vec::new();
         for &[a, b, c] in m.triangles() {
             let (a, b, c) = (

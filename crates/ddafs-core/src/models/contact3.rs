@@ -143,61 +143,15 @@ pub fn log_gauss(x: Real, sigma: Real) -> Real {
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     use super::*;
     use crate::geometry::mesh::angle_between;
+    use crate::geometry::mesh::tests::{inside_brute, surface_samples};
     use crate::geometry::pose3::Pose3;
     use parry3d_f64::query::PointQuery;
     use parry3d_f64::shape::Triangle;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
-
-    /// Inside test by ray parity against every triangle.
-    pub(crate) fn inside_brute(m: &Mesh, p: &Point3) -> bool {
-        let dir = Vector3::new(0.5377, 0.8313, 0.1411).normalize();
-        let mut hits = 0;
-        for &[a, b, c] in m.triangles() {
-            let (a, b, c) = (
-                m.vertices()[a as usize],
-                m.vertices()[b as usize],
-                m.vertices()[c as usize],
-            );
-            let (e1, e2) = (b - a, c - a);
-            let h = dir.cross(&e2);
-            let det = e1.dot(&h);
-            if det.abs() < 1e-15 {
-                continue;
-            }
-            let s = p - a;
-            let u = s.dot(&h) / det;
-            let q = s.cross(&e1);
-            let v = dir.dot(&q) / det;
-            let t = e2.dot(&q) / det;
-            if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t > 0.0 {
-                hits += 1;
-            }
-        }
-        hits % 2 == 1
-    }
-
-    /// Dense samples of the surface: a barycentric grid of `k` steps on every triangle.
-    fn surface_samples(m: &Mesh, k: usize) -> Vec<Point3> {
-        let mut out = Vec::new();
-        for &[a, b, c] in m.triangles() {
-            let (a, b, c) = (
-                m.vertices()[a as usize],
-                m.vertices()[b as usize],
-                m.vertices()[c as usize],
-            );
-            for i in 0..=k {
-                for j in 0..=k - i {
-                    let (u, v) = (i as Real / k as Real, j as Real / k as Real);
-                    out.push(a + (b - a) * u + (c - a) * v);
-                }
-            }
-        }
-        out
-    }
 
     /// The reference normal term: the minimum angle from `n` to dense convex combinations of
     /// the normals of every triangle within `eps` of the minimum distance (the triangles

@@ -333,8 +333,8 @@ fn segment_segment_distance(p1: &Point3, q1: &Point3, p2: &Point3, q2: &Point3) 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::mesh::tests::inside_brute;
     use crate::geometry::pose3::{Pose3, Vector3};
-    use crate::models::contact3::tests::inside_brute;
     use parry3d_f64::query::PointQuery;
     use parry3d_f64::shape::Triangle;
     use rand::{Rng, SeedableRng};
