@@ -8,13 +8,15 @@
 //! per-particle work is independent, collected in particle order, and every random number of
 //! a move comes from a counter-based generator keyed by the particle's index.
 
-use std::f64::consts::PI;
 use std::sync::Arc;
 
 use nalgebra::{Cholesky, Matrix6, Vector6};
 use rand::Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
+
+// S2's counter-based generator: each particle's stream is fixed by its index.
+use crate::belief::resample::CounterRng;
 
 use crate::belief::weights::{deterministic_sum, max_value, normalized, CHUNK};
 use crate::belief::{ResampleConfig, UpdateSummary};
@@ -642,44 +644,13 @@ fn validate_config(c: &ResampleConfig) -> Result<()> {
     Ok(())
 }
 
-/// A counter-based generator (SplitMix64 over seed, particle index and draw count), the
-/// same construction as S2's resample-move: each particle's stream is fixed by its index.
-struct CounterRng {
-    state: u64,
-}
-
-impl CounterRng {
-    fn new(seed: u64, index: u64) -> Self {
-        Self {
-            state: seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03),
-        }
-    }
-
-    fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn uniform(&mut self) -> Real {
-        ((self.next_u64() >> 11) as Real + 0.5) * (1.0 / (1u64 << 53) as Real)
-    }
-
-    fn normal(&mut self) -> Real {
-        let u1 = self.uniform();
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (2.0 * PI * u2).cos()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::geometry::pose3::{rotation_error, translation_error};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
+    use std::f64::consts::PI;
 
     fn models() -> Models3 {
         Models3 {

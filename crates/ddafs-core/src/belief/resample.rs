@@ -422,13 +422,15 @@ fn area_models<'a>(shape: &'a ConvexPolygon, history: &[Evidence]) -> Vec<SweptA
 }
 
 /// A counter-based generator (SplitMix64 over `seed`, particle index and draw count): each
-/// particle's stream is fixed by its index, whatever thread runs it.
-struct CounterRng {
+/// particle's stream is fixed by its index, whatever thread runs it. S3's resample-move
+/// (`particles3`) draws from it too.
+pub(crate) struct CounterRng {
     state: u64,
 }
 
 impl CounterRng {
-    fn new(seed: u64, index: u64) -> Self {
+    /// The stream of particle `index` under `seed`.
+    pub(crate) fn new(seed: u64, index: u64) -> Self {
         Self {
             state: seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03),
         }
@@ -443,12 +445,12 @@ impl CounterRng {
     }
 
     /// Uniform on (0, 1).
-    fn uniform(&mut self) -> Real {
+    pub(crate) fn uniform(&mut self) -> Real {
         ((self.next_u64() >> 11) as Real + 0.5) * (1.0 / (1u64 << 53) as Real)
     }
 
     /// Standard normal (Box–Muller, one of the pair).
-    fn normal(&mut self) -> Real {
+    pub(crate) fn normal(&mut self) -> Real {
         let u1 = self.uniform();
         let u2 = self.uniform();
         (-2.0 * u1.ln()).sqrt() * (TAU * u2).cos()
