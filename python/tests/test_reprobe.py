@@ -36,7 +36,7 @@ def test_the_section_is_exposed_and_checked():
     assert paper.reprobe["first_contact"] is False and paper.reprobe["surprising"] is False
     arm = ddafs.TaskSpec.arm_rectangle(particles=2000)
     assert arm.reprobe["first_contact"] is True and arm.reprobe["surprising"] is True
-    assert arm.consistency["covariance_inflation"] == 4.0
+    assert arm.consistency["covariance_inflation"] == 9.0
     t = paper.with_reprobe(first_contact=True, tolerance=0.01)
     assert "[reprobe]" in t.to_toml() and ddafs.TaskSpec.from_toml(t.to_toml()).reprobe == t.reprobe
     with pytest.raises(DdafsError, match="reprobe.overshoot"):

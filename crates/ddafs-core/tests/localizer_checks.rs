@@ -90,17 +90,18 @@ fn tasks_without_the_new_sections_get_the_defaults() {
     let p = TaskSpec::paper_rectangle(1000, true).unwrap();
     assert_eq!(p.consistency.collapse, CollapsePolicy::Error);
     assert!(!p.consistency.gate);
-    // The paper's task reports the particles' covariance inflated 4 times and asks for
-    // one reported σ; the paper's filter reports the particles' own and keeps the bound on
-    // their spread (2 σ).
+    // The paper's task reports the particles' covariance inflated 9 times and asks for
+    // 2/3 of a reported σ; the paper's filter reports the particles' own and keeps the
+    // bound on their spread (2 σ).
     let d = TaskSpec::paper_rectangle(1000, false).unwrap();
-    assert_eq!(d.consistency.covariance_inflation, 4.0);
+    assert_eq!(d.consistency.covariance_inflation, 9.0);
     let s2 = |t: &TaskSpec| t.subtasks.last().unwrap().stop.sigmas;
-    assert_eq!(s2(&d), 1.0);
+    assert!((s2(&d) * 3.0 - 2.0).abs() < 1e-15, "{}", s2(&d));
     assert_eq!(p.consistency.covariance_inflation, 1.0);
     assert_eq!(s2(&p), 2.0);
     let a = TaskSpec::arm_rectangle(1000, true).unwrap();
-    assert_eq!((a.consistency.covariance_inflation, s2(&a)), (1.0, 3.0));
+    assert_eq!(a.consistency.covariance_inflation, 1.0);
+    assert!((s2(&a) - 3.6).abs() < 1e-12, "{}", s2(&a));
 }
 
 #[test]

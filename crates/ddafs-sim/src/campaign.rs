@@ -139,6 +139,8 @@ pub struct CellSummary {
     /// ([`EpisodeRecord::truth_sigmas`] > 3): a confident wrong answer that the diagnostic
     /// did not flag.
     pub converged_wrong: usize,
+    /// Those episodes (up to ten, in episode order), to rerun with `ddafs demo`.
+    pub converged_wrong_episodes: Vec<EpisodeBrief>,
     /// Episodes that ended "inconsistent": the diagnostic said the evidence contradicts the
     /// estimate.
     pub inconsistent: usize,
@@ -163,6 +165,22 @@ pub struct EpisodeBrief {
     pub error_translation_m: f64,
     /// Yaw error, degrees.
     pub error_yaw_deg: f64,
+    /// The truth's Mahalanobis distance from the estimate in its reported covariance
+    /// ([`EpisodeRecord::truth_sigmas`]).
+    pub truth_sigmas: f64,
+}
+
+impl EpisodeBrief {
+    /// The brief of an episode's record.
+    pub fn of(r: &EpisodeRecord) -> Self {
+        Self {
+            seed: r.seed,
+            pose_deg: [r.truth.x, r.truth.y, r.truth.yaw.to_degrees()],
+            error_translation_m: r.error_translation,
+            error_yaw_deg: r.error_yaw.to_degrees(),
+            truth_sigmas: r.truth_sigmas,
+        }
+    }
 }
 
 /// A whole campaign.
@@ -278,15 +296,7 @@ pub fn summarise(cell: &Cell, records: &[EpisodeRecord]) -> CellSummary {
         worst: {
             let mut v: Vec<&EpisodeRecord> = records.iter().collect();
             v.sort_by(|a, b| b.error_translation.total_cmp(&a.error_translation));
-            v.iter()
-                .take(5)
-                .map(|r| EpisodeBrief {
-                    seed: r.seed,
-                    pose_deg: [r.truth.x, r.truth.y, r.truth.yaw.to_degrees()],
-                    error_translation_m: r.error_translation,
-                    error_yaw_deg: r.error_yaw.to_degrees(),
-                })
-                .collect()
+            v.iter().take(5).map(|r| EpisodeBrief::of(r)).collect()
         },
         error_samples: records
             .iter()
@@ -307,10 +317,13 @@ pub fn summarise(cell: &Cell, records: &[EpisodeRecord]) -> CellSummary {
             }
             m
         },
-        converged_wrong: records
+        converged_wrong: records.iter().filter(|r| r.is_converged_wrong()).count(),
+        converged_wrong_episodes: records
             .iter()
-            .filter(|r| r.converged && r.truth_sigmas > 3.0)
-            .count(),
+            .filter(|r| r.is_converged_wrong())
+            .take(10)
+            .map(EpisodeBrief::of)
+            .collect(),
     }
 }
 
@@ -395,7 +408,7 @@ pub fn ablations(base: &TaskSpec) -> Result<Vec<Ablation>> {
         }),
         (
             "paper-stop-rule",
-            "stop = { sigmas = 0.5, min_contacts = 0, ... } (1σ of the particles)",
+            "stop = { sigmas = 1/√covariance_inflation, min_contacts = 0, ... } (1σ of the particles)",
             |t| {
                 // One of the particles' standard deviations, whatever the reported
                 // covariance's inflation.

@@ -140,6 +140,16 @@ pub struct WrenchSample {
 }
 
 impl EpisodeRecord {
+    /// A confident wrong answer that the diagnostic did not flag: the task ended
+    /// "converged" with the consistency diagnostic silent at the end and the truth outside
+    /// the estimate's 3σ ellipsoid (`truth_sigmas > 3`). With the task's consistency gate
+    /// on (ddafs), "converged" implies a silent diagnostic; with it off (the paper's stop
+    /// rule) an episode may end "converged" while the diagnostic flags it, and is then not
+    /// counted.
+    pub fn is_converged_wrong(&self) -> bool {
+        self.converged && self.consistency.consistent && self.truth_sigmas > 3.0
+    }
+
     /// Sweeps planned by subtask `index`.
     pub fn sweeps_of(&self, index: usize) -> impl Iterator<Item = &SweepRecord> {
         self.sweeps.iter().filter(move |s| s.subtask == index)
