@@ -342,8 +342,9 @@ class TaskSpec:
     ) -> "TaskSpec":
         """The rectangle task for an arm with a wrist FT sensor and the line-of-action
         wrench model (examples/tasks/rectangle-arm.toml): the paper's task with stop_sigma
-        4 mm and the spurious-contact mixture (0.01); ``policy`` and ``mode`` as for
-        ``paper_rectangle`` ("paper" turns both off)."""
+        4 mm, the spurious-contact mixture (0.05), re-probing, the covariance inflated 9
+        times and the stop at 1.2 reported σ with a budget of 10 contacts; ``policy`` and
+        ``mode`` as for ``paper_rectangle`` ("paper" turns the filter's departures off)."""
     @staticmethod
     def from_toml(text_or_path: Union[str, "os.PathLike[str]"]) -> "TaskSpec":
         """A str naming an existing file (or a path-like) is read; any other str is parsed
@@ -372,7 +373,8 @@ class TaskSpec:
     @property
     def consistency(self) -> dict[str, Union[bool, float, int, str]]:
         """The ``[consistency]`` section: level, surprise_level, window, max_surprising,
-        gate, collapse ("reseed" or "error"), collapse_surprise, covariance_inflation."""
+        gate, collapse ("reseed" or "error"), collapse_surprise, covariance_inflation,
+        peak_sigmas, peak_gain."""
     @property
     def reprobe(self) -> dict[str, Union[bool, float, int]]:
         """The ``[reprobe]`` section: first_contact, surprising, tolerance, back_off,
@@ -453,7 +455,11 @@ class Localizer:
     def consistency(self) -> dict[str, Any]:
         """The consistency diagnostic: contacts, chi2, dof, threshold, p_value, consistent,
         chi2_consistent, last_surprise, max_surprise, recent_surprising, observations,
-        collapses. "converged" is never reported while ``consistent`` is False."""
+        collapses, peak (the peak search of the evidence's likelihood from the estimate:
+        None before S2's first contact or with ``peak_sigmas = 0``, else a dict of
+        log_likelihood, best_log_likelihood, best (x, y, yaw), sigmas (the best pose's
+        distance in reported σ) and missed). "converged" is never reported while
+        ``consistent`` is False; a missed peak makes it False."""
     def fits(self) -> list[dict[str, Any]]:
         """Per S2 observation: observation, contact, log_predictive, log_peak, surprise,
         terms, surprising."""
@@ -632,6 +638,19 @@ class Episode:
     @property
     def collapses(self) -> int:
         """Collapses the guard re-seeded from."""
+    @property
+    def converged(self) -> bool:
+        """The task ended "converged": its stop rule's bounds met with the consistency
+        diagnostic silent (not on a budget, not "inconsistent")."""
+    @property
+    def truth_sigmas(self) -> float:
+        """The truth's Mahalanobis distance from the final estimate in the reported
+        covariance, yaw modulo the symmetry; above 3 the truth is outside the 3σ ellipsoid
+        (inf for a singular covariance and a non-zero error)."""
+    @property
+    def converged_wrong(self) -> bool:
+        """converged, the diagnostic silent at the end and truth_sigmas > 3: a confident
+        wrong answer, as the campaign summaries' ``converged_wrong`` counts."""
     @property
     def sweep_records(self) -> list[SweepRecord]: ...
     @property

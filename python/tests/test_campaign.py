@@ -72,7 +72,7 @@ def test_a_preset_gives_the_cli_fields():
     for k in ("label", "sensor", "table_m", "particles", "mode", "policy", "episodes", "successes",
               "found", "error_translation_m", "error_yaw_rad", "sweeps", "s2_sweeps", "path_length_m",
               "sweep_compute_ms", "s1_sweep_compute_ms", "worst", "faults", "converged",
-              "converged_wrong", "inconsistent", "events"):
+              "converged_wrong", "converged_wrong_episodes", "inconsistent", "events"):
         assert k in c, k
     assert c["episodes"] == 3 and c["sensor"] == "ideal" and c["particles"] == 16000
     # The same episodes as `ddafs campaign`: seeds seed + 1 000 003 k.

@@ -320,3 +320,39 @@ def test_episodes_report_the_finish_reason_and_the_verdict(task):
     assert isinstance(ep.consistent, bool) and ep.collapses == 0
     assert [m for _, _, m in ep.event_records] == [m for _, m in ep.events]
     assert ep.event_records[0][1] == "start"
+
+
+def _mahalanobis(ep, period):
+    est, truth = np.array(ep.estimate), np.array(ep.truth)
+    d = est - truth
+    d[2] = (d[2] + 0.5 * period) % period - 0.5 * period
+    return float(np.sqrt(d @ np.linalg.solve(np.asarray(ep.covariance), d)))
+
+
+def test_episodes_say_whether_they_are_confidently_wrong():
+    # The paper's filter (no inflation, no gate) at few particles is overconfident: some
+    # episodes end "converged" with the truth far outside the reported 3σ ellipsoid.
+    paper = ddafs.TaskSpec.paper_rectangle(particles=300, mode="paper")
+    rect = ddafs.Rectangle(0.25, 0.15)
+    eps = [
+        ddafs.run_episode(paper, ddafs.Scenario(rect, (0.3 + 0.04 * k, 0.55, 0.4 * k), TABLE), seed=k)
+        for k in range(10)
+    ]
+    for ep in eps:
+        assert ep.truth_sigmas == pytest.approx(_mahalanobis(ep, math.pi), rel=1e-9)
+        assert ep.converged == (ep.finish_reason == "converged")
+        assert ep.converged_wrong == (ep.converged and ep.consistent and ep.truth_sigmas > 3.0)
+    assert any(ep.converged_wrong for ep in eps)
+    # The campaign summary counts and lists the same episodes.
+    cell = ddafs.CampaignCell(paper, ddafs.Scenario(rect, (0.5, 0.5, 0.0), TABLE), episodes=8, seed=5)
+    r = ddafs.campaign(cells=[cell], progress=False)
+    (c,) = r.cells
+    e = r.episodes
+    again = [
+        ddafs.run_episode(paper, ddafs.Scenario(rect, (e["truth_x"][k], e["truth_y"][k], e["truth_yaw"][k]), TABLE), seed=int(e["seed"][k]))
+        for k in range(8)
+    ]
+    wrong = [int(e["seed"][k]) for k, ep in enumerate(again) if ep.converged_wrong]
+    assert c["converged_wrong"] == len(wrong)
+    assert [b["seed"] for b in c["converged_wrong_episodes"]] == wrong
+    assert all(b["truth_sigmas"] > 3.0 for b in c["converged_wrong_episodes"])

@@ -589,6 +589,29 @@ impl PyEpisode {
         self.inner.consistency.collapses
     }
 
+    /// Whether the task ended "converged" (its stop rule's bounds met with the consistency
+    /// diagnostic silent; not on a budget, not "inconsistent").
+    #[getter]
+    fn converged(&self) -> bool {
+        self.inner.converged
+    }
+
+    /// The truth's Mahalanobis distance from the final estimate in the estimate's own
+    /// (reported) covariance, yaw modulo the shape's symmetry; above 3 the truth lies
+    /// outside the 3σ ellipsoid (inf for a singular covariance and a non-zero error).
+    #[getter]
+    fn truth_sigmas(&self) -> f64 {
+        self.inner.truth_sigmas
+    }
+
+    /// A confident wrong answer the diagnostic did not flag: "converged", the diagnostic
+    /// silent at the end, and the truth outside the 3σ ellipsoid (`truth_sigmas > 3`), as
+    /// the campaign summaries' `converged_wrong` counts.
+    #[getter]
+    fn converged_wrong(&self) -> bool {
+        self.inner.is_converged_wrong()
+    }
+
     /// The simulated wrist FT stream (sensor "arm"; empty for "ideal"), shape (N, 11): one
     /// row per control period with t (simulated seconds of sweep motion since the episode
     /// began), the sweep's index, the measured force (3, N) and torque (3, N m) in the

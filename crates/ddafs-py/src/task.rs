@@ -78,8 +78,10 @@ impl PyTaskSpec {
 
     /// The rectangle task for an arm with a wrist FT sensor and the line-of-action wrench
     /// model (examples/tasks/rectangle-arm.toml): the paper's task with stop_sigma 4 mm
-    /// (the arm's kinematic error) and the spurious-contact mixture (0.01). policy and mode
-    /// as for paper_rectangle; mode "paper" turns both off.
+    /// (the arm's kinematic error), the spurious-contact mixture (0.05), re-probing, the
+    /// covariance inflated 9 times and the stop at 1.2 reported σ with a budget of 10
+    /// contacts. policy and mode as for paper_rectangle; mode "paper" turns the filter's
+    /// departures off.
     #[staticmethod]
     #[pyo3(signature = (particles=16000, policy="open-loop", mode="ddafs"))]
     fn arm_rectangle(particles: usize, policy: &str, mode: &str) -> PyRes<Self> {
@@ -440,7 +442,8 @@ impl PyLocalizer {
 
     /// The consistency diagnostic as a dict: contacts, chi2, dof, threshold, p_value,
     /// consistent, chi2_consistent, last_surprise, max_surprise, recent_surprising,
-    /// observations, collapses (see docs/controller.md).
+    /// observations, collapses, peak (the peak search: None, or a dict of log_likelihood,
+    /// best_log_likelihood, best (x, y, yaw), sigmas, missed) (see docs/controller.md).
     fn consistency<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, PyDict>> {
         let c = self.inner.consistency();
         let d = PyDict::new(py);
@@ -456,6 +459,18 @@ impl PyLocalizer {
         d.set_item("recent_surprising", c.recent_surprising)?;
         d.set_item("observations", c.observations)?;
         d.set_item("collapses", c.collapses)?;
+        match c.peak {
+            Some(p) => {
+                let pd = PyDict::new(py);
+                pd.set_item("log_likelihood", p.log_likelihood)?;
+                pd.set_item("best_log_likelihood", p.best_log_likelihood)?;
+                pd.set_item("best", (p.best[0], p.best[1], p.best[2]))?;
+                pd.set_item("sigmas", p.sigmas)?;
+                pd.set_item("missed", p.missed)?;
+                d.set_item("peak", pd)?;
+            }
+            None => d.set_item("peak", py.None())?,
+        }
         Ok(d)
     }
 
@@ -488,7 +503,8 @@ impl PyLocalizer {
     /// Every event so far as (observations before it, kind, message); kinds are "start",
     /// "switch", "blocked", "back-off", "resample", "converged", "budget-spent",
     /// "inconsistent", "consistent", "collapse", "not-found", "fallback", "no-gain",
-    /// "policy-error", "ignored" (and "rejected", "lost" from callers).
+    /// "policy-error", "ignored", "reprobe", "confirmed", "spurious" (and "rejected",
+    /// "lost" from callers).
     #[getter]
     fn event_records(&self) -> Vec<(usize, &'static str, String)> {
         self.inner

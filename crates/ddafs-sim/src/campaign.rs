@@ -351,7 +351,7 @@ pub fn ablations(base: &TaskSpec) -> Result<Vec<Ablation>> {
             }
         }
     }
-    let rows: [(&'static str, &'static str, Edit); 9] = [
+    let rows: [(&'static str, &'static str, Edit); 10] = [
         ("ddafs", "(all of ddafs's departures)", |_| {}),
         ("no-contact-handoff", "handoff = \"grid\"", |t| {
             particles(t, |e| {
@@ -405,6 +405,9 @@ pub fn ablations(base: &TaskSpec) -> Result<Vec<Ablation>> {
                     *stop_sigma = None;
                 }
             })
+        }),
+        ("no-peak-search", "[consistency] peak_sigmas = 0", |t| {
+            t.consistency.peak_sigmas = 0.0;
         }),
         (
             "paper-stop-rule",
@@ -549,6 +552,50 @@ mod tests {
             Err(ddafs_core::DdafsError::InvalidArgument { name: "task", reason, .. })
                 if reason.contains("unknown policy \"guess\"")
         ));
+    }
+
+    #[test]
+    fn converged_wrong_counts_only_episodes_the_diagnostic_left_silent() {
+        let mut cells = preset_cells("paper-fig8", "open-loop").unwrap();
+        cells.retain(|c| c.particles == 2000 && c.mode == "paper");
+        let cell = &cells[0];
+        let mut records = Vec::new();
+        for k in 0..6u64 {
+            let mut s = cell.scenario.clone();
+            s.pose = Pose2 {
+                x: 0.3 + 0.07 * k as f64,
+                y: 0.45,
+                yaw: 0.5 * k as f64,
+            };
+            records.push(crate::episode::run_episode(&cell.task, &s, 11 + k).unwrap());
+        }
+        // A converged-wrong episode, then the same one flagged by the diagnostic, then
+        // the same one within 3σ.
+        let mut r = records[0].clone();
+        r.converged = true;
+        r.consistency.consistent = true;
+        r.truth_sigmas = 4.0;
+        let mut flagged = r.clone();
+        flagged.consistency.consistent = false;
+        let mut within = r.clone();
+        within.truth_sigmas = 2.9;
+        assert!(r.is_converged_wrong());
+        assert!(!flagged.is_converged_wrong() && !within.is_converged_wrong());
+        records.extend([r.clone(), flagged, within]);
+        let c = summarise(cell, &records);
+        let expect: Vec<u64> = records
+            .iter()
+            .filter(|r| r.converged && r.consistency.consistent && r.truth_sigmas > 3.0)
+            .map(|r| r.seed)
+            .collect();
+        assert_eq!(c.converged_wrong, expect.len());
+        assert!(c.converged_wrong >= 1);
+        let listed: Vec<u64> = c.converged_wrong_episodes.iter().map(|b| b.seed).collect();
+        assert_eq!(listed, expect);
+        assert!(c
+            .converged_wrong_episodes
+            .iter()
+            .all(|b| b.truth_sigmas > 3.0));
     }
 
     #[test]

@@ -24,10 +24,17 @@
 //!   no pose at all). Its degrees of freedom are the number of residual terms; none are
 //!   taken off for the three estimated DOFs, since the estimate is the posterior of all the
 //!   evidence (free sweeps too), not a least-squares fit of these residuals, which makes
-//!   the test conservative. The evidence is *consistent* while χ² stays at or below the χ²
-//!   quantile at [`ConsistencySpec::level`] (default 0.999) and no more than
-//!   [`ConsistencySpec::max_surprising`] of the last [`ConsistencySpec::window`]
-//!   observations were surprising.
+//!   the test conservative.
+//! - **Peak search** ([`crate::task::peak`]): a local search of the whole evidence's
+//!   likelihood from the estimate; the peak is missed when it finds a pose more than
+//!   [`ConsistencySpec::peak_sigmas`] reported standard deviations away that explains the
+//!   evidence better by more than [`ConsistencySpec::peak_gain`] nats: the particles'
+//!   spread does not cover where the evidence points.
+//!
+//! The evidence is *consistent* while χ² stays at or below the χ² quantile at
+//! [`ConsistencySpec::level`] (default 0.999), no more than
+//! [`ConsistencySpec::max_surprising`] of the last [`ConsistencySpec::window`]
+//! observations were surprising, and the peak search missed no peak.
 //!
 //! With [`ConsistencySpec::gate`] (the default), the Localizer never reports "converged"
 //! while the test says the evidence contradicts the estimate: the subtask keeps sensing if
@@ -45,6 +52,7 @@ use crate::geometry::{AreaScratch, ConvexPolygon, Sweep};
 use crate::math::{wrap_angle_near, Pose2, Real};
 use crate::models::swept_area::{max_sweepable_area, SweptAreaModel};
 use crate::models::{Contact, ContactModel};
+use crate::task::peak::PeakSearch;
 use crate::task::spec::spec_error;
 
 /// What the Localizer does when no particle explains an observation.
@@ -75,6 +83,8 @@ pub enum CollapsePolicy {
 /// collapse = "reseed"      # or "error", the paper's
 /// collapse_surprise = 50.0
 /// covariance_inflation = 1.0
+/// peak_sigmas = 3.0
+/// peak_gain = 1.0
 /// ```
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -118,6 +128,15 @@ pub struct ConsistencySpec {
     /// reported stop and the contact point, which the models take as independent.
     #[serde(default = "default_inflation")]
     pub covariance_inflation: Real,
+    /// The peak search ([`crate::task::peak`]): the evidence is also inconsistent when a
+    /// local search of the evidence's likelihood from the estimate finds a pose more than
+    /// this many reported standard deviations from it (default 3; 0 turns the search off)
+    /// that explains the evidence better by more than `peak_gain` nats.
+    #[serde(default = "default_peak_sigmas")]
+    pub peak_sigmas: Real,
+    /// The log-likelihood gain, nats, above which a distant pose counts (default 1).
+    #[serde(default = "default_peak_gain")]
+    pub peak_gain: Real,
 }
 
 fn default_level() -> Real {
@@ -138,6 +157,12 @@ fn default_collapse_surprise() -> Real {
 fn default_inflation() -> Real {
     1.0
 }
+fn default_peak_sigmas() -> Real {
+    3.0
+}
+fn default_peak_gain() -> Real {
+    1.0
+}
 
 impl Default for ConsistencySpec {
     fn default() -> Self {
@@ -150,6 +175,8 @@ impl Default for ConsistencySpec {
             collapse: CollapsePolicy::Reseed,
             collapse_surprise: default_collapse_surprise(),
             covariance_inflation: default_inflation(),
+            peak_sigmas: default_peak_sigmas(),
+            peak_gain: default_peak_gain(),
         }
     }
 }
@@ -191,6 +218,21 @@ impl ConsistencySpec {
                     "must be finite and at least 1, got {}",
                     self.covariance_inflation
                 ),
+            ));
+        }
+        if !(self.peak_sigmas.is_finite() && self.peak_sigmas >= 0.0) {
+            return Err(spec_error(
+                "consistency.peak_sigmas",
+                format!(
+                    "must be finite and at least 0 (0: off), got {}",
+                    self.peak_sigmas
+                ),
+            ));
+        }
+        if !(self.peak_gain.is_finite() && self.peak_gain >= 0.0) {
+            return Err(spec_error(
+                "consistency.peak_gain",
+                format!("must be finite and at least 0, got {}", self.peak_gain),
             ));
         }
         if !(self.collapse_surprise.is_finite() && self.collapse_surprise > 0.0) {
@@ -251,6 +293,10 @@ pub struct Consistency {
     pub observations: usize,
     /// Collapses the guard has re-seeded from.
     pub collapses: usize,
+    /// The peak search at the estimate ([`crate::task::peak`]); `None` when it is off,
+    /// before S2's first contact, or when no start has a finite likelihood.
+    #[serde(default)]
+    pub peak: Option<PeakSearch>,
 }
 
 /// `ln L_max` of an observation: 0 without a contact; with one, the Gaussian normalising

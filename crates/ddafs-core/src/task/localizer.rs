@@ -1277,7 +1277,29 @@ impl Localizer {
             .take(cs.window)
             .filter(|f| f.surprising)
             .count();
-        let consistent = chi2_consistent && recent <= cs.max_surprising;
+        let peak = if dof > 0 && cs.peak_sigmas > 0.0 {
+            let mean = belief.mean();
+            let cov = belief.covariance();
+            let step = [
+                (3.0 * cov[(0, 0)].max(0.0).sqrt()).max(self.spec.sigma_p),
+                (3.0 * cov[(1, 1)].max(0.0).sqrt()).max(self.spec.sigma_p),
+                (3.0 * cov[(2, 2)].max(0.0).sqrt()).max(self.spec.sigma_n()),
+            ];
+            crate::task::peak::search(
+                belief,
+                &mean,
+                &belief.map_estimate(),
+                step,
+                &(cov * cs.covariance_inflation),
+                self.shape.yaw_period(),
+                cs.peak_gain,
+                cs.peak_sigmas,
+            )
+        } else {
+            None
+        };
+        let consistent =
+            chi2_consistent && recent <= cs.max_surprising && !peak.is_some_and(|p| p.missed);
         Consistency {
             contacts: self.s2_contacts.len(),
             chi2,
@@ -1291,6 +1313,7 @@ impl Localizer {
             recent_surprising: recent,
             observations: self.fits.len(),
             collapses: self.collapses,
+            peak,
         }
     }
 
@@ -1314,6 +1337,7 @@ impl Localizer {
                 recent_surprising: 0,
                 observations: 0,
                 collapses: self.collapses,
+                peak: None,
             },
         }
     }

@@ -4,6 +4,7 @@ pub mod checkpoint;
 pub mod checks;
 pub mod consistency;
 pub mod localizer;
+pub mod peak;
 pub mod reprobe;
 pub mod spec;
 
@@ -11,6 +12,7 @@ pub use checkpoint::CheckpointInfo;
 pub use checks::ObservationChecks;
 pub use consistency::{CollapsePolicy, Consistency, ConsistencySpec, ObservationFit};
 pub use localizer::{EventKind, FinishReason};
+pub use peak::PeakSearch;
 pub use reprobe::{ReprobeSpec, Verdict};
 
 pub use localizer::{Estimate, Event, Localizer, SubtaskState};
