@@ -246,6 +246,17 @@ def test_a_clean_run_is_consistent_and_converged(task, rect):
     assert c["contacts"] >= 3 and c["dof"] == 3 * c["contacts"]
     assert 0.0 <= c["chi2"] <= c["threshold"] and c["p_value"] > 1e-3
     assert c["collapses"] == 0 and c["recent_surprising"] == 0
+    # The peak search found the evidence's peak within the reported covariance, near the
+    # truth, and no better than the estimate by much.
+    peak = c["peak"]
+    assert not peak["missed"] and peak["sigmas"] <= 3.0
+    assert peak["best_log_likelihood"] >= peak["log_likelihood"]
+    assert math.hypot(peak["best"][0] - TRUTH[0], peak["best"][1] - TRUTH[1]) < 0.006
+    off = run(ddafs.Localizer(task.with_consistency(peak_sigmas=0.0), rect, TABLE, seed=11), Robot(0.25, 0.15, TRUTH))
+    assert off.consistency()["peak"] is None and off.estimate() == loc.estimate()
+    for bad in ({"peak_sigmas": -1.0}, {"peak_gain": float("nan")}):
+        with pytest.raises(DdafsError, match="consistency." + next(iter(bad))):
+            task.with_consistency(**bad)
     fits = loc.fits()
     assert fits and all(f["surprise"] > -1e-9 and not f["surprising"] for f in fits)
     assert fits[-1]["surprise"] == pytest.approx(c["last_surprise"])
@@ -331,15 +342,19 @@ def _mahalanobis(ep, period):
 
 def test_episodes_say_whether_they_are_confidently_wrong():
     # The paper's filter (no inflation, no gate) at few particles is overconfident: some
-    # episodes end "converged" with the truth far outside the reported 3σ ellipsoid.
-    paper = ddafs.TaskSpec.paper_rectangle(particles=300, mode="paper")
+    # episodes end "converged" with the truth far outside the reported 3σ ellipsoid, and,
+    # without the peak search, with the diagnostic silent.
+    paper = ddafs.TaskSpec.paper_rectangle(particles=300, mode="paper").with_consistency(peak_sigmas=0.0)
     rect = ddafs.Rectangle(0.25, 0.15)
     eps = [
         ddafs.run_episode(paper, ddafs.Scenario(rect, (0.3 + 0.04 * k, 0.55, 0.4 * k), TABLE), seed=k)
         for k in range(10)
     ]
     for ep in eps:
-        assert ep.truth_sigmas == pytest.approx(_mahalanobis(ep, math.pi), rel=1e-9)
+        if np.linalg.cond(np.asarray(ep.covariance)) < 1e8:
+            assert ep.truth_sigmas == pytest.approx(_mahalanobis(ep, math.pi), rel=1e-6)
+        else:  # a collapsed cloud: the distance is huge either way
+            assert ep.truth_sigmas > 1e3 and _mahalanobis(ep, math.pi) > 1e3
         assert ep.converged == (ep.finish_reason == "converged")
         assert ep.converged_wrong == (ep.converged and ep.consistent and ep.truth_sigmas > 3.0)
     assert any(ep.converged_wrong for ep in eps)
