@@ -69,13 +69,18 @@ pub fn wrap_angle(a: Real) -> Real {
 }
 
 /// Wraps an angle that is already within a few turns of zero to `(-π, π]` by adding or
-/// subtracting whole turns; cheaper than [`wrap_angle`] in inner loops.
+/// subtracting whole turns; cheaper than [`wrap_angle`] in inner loops. An angle more than
+/// four turns from zero goes through [`wrap_angle`] (turn by turn, a huge angle would take
+/// for ever: beyond 2^53 turns, subtracting one changes nothing).
 #[inline(always)]
 pub fn wrap_angle_near(mut a: Real) -> Real {
     const TAU: Real = std::f64::consts::TAU;
     const PI: Real = std::f64::consts::PI;
     if !a.is_finite() {
         return a;
+    }
+    if a.abs() > 4.0 * TAU {
+        return wrap_angle(a);
     }
     while a > PI {
         a -= TAU;
@@ -162,6 +167,12 @@ mod tests {
         for k in -200..200 {
             let a = k as f64 * 0.0777;
             assert!((wrap_angle_near(a) - wrap_angle(a)).abs() < 1e-12, "{a}");
+        }
+        // A huge angle returns (turn by turn, beyond 2^53 turns, it never would).
+        for a in [1e29, -6e30, 3.0e16, 40.0] {
+            let w = wrap_angle_near(a);
+            assert!(w > -PI && w <= PI, "{a} -> {w}");
+            assert_eq!(w, wrap_angle(a));
         }
     }
 

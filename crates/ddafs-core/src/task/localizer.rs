@@ -1000,9 +1000,17 @@ impl Localizer {
                     self.event(
                         EventKind::Inconsistent,
                         format!(
-                            "evidence inconsistent with the estimate: chi2 = {:.1} (limit {:.1}, {} terms, {} contacts, p = {:.1e}); {} of the last {} observations surprising",
+                            "evidence inconsistent with the estimate: chi2 = {:.1} (limit {:.1}, {} terms, {} contacts, p = {:.1e}); {} of the last {} observations surprising{}",
                             verdict.chi2, verdict.threshold, verdict.dof, verdict.contacts, verdict.p_value,
-                            verdict.recent_surprising, cs.window
+                            verdict.recent_surprising, cs.window,
+                            match verdict.peak {
+                                Some(p) if p.missed => format!(
+                                    "; peak missed: a pose {:.1} reported sigma away explains the evidence better by {:.1} nats",
+                                    p.sigmas,
+                                    p.best_log_likelihood - p.log_likelihood
+                                ),
+                                _ => String::new(),
+                            }
                         ),
                     );
                 } else if verdict.consistent && self.inconsistent {

@@ -50,11 +50,16 @@ pub fn history_log_likelihood(belief: &ParticleBelief, q: &Pose2, scr: &mut Area
             return Real::NEG_INFINITY;
         }
     }
+    if !(q.x.is_finite() && q.y.is_finite() && q.yaw.is_finite()) {
+        return Real::NEG_INFINITY;
+    }
     let nc = belief.no_contact_model();
-    let (c, s) = (q.yaw.cos(), q.yaw.sin());
+    // The particles' convention, [0, 2π).
+    let yaw = q.yaw.rem_euclid(std::f64::consts::TAU);
+    let (c, s) = (yaw.cos(), yaw.sin());
     let mut total = 0.0;
     for e in belief.history() {
-        total += e.log_likelihood(belief.shape(), &nc, (q.x, q.y, q.yaw, c, s), scr);
+        total += e.log_likelihood(belief.shape(), &nc, (q.x, q.y, yaw, c, s), scr);
         if total == Real::NEG_INFINITY {
             break;
         }
@@ -163,7 +168,20 @@ pub fn search(
             &mut scr,
         )
     };
-    let step = Vector3::new(step[0], step[1], step[2]);
+    // Steps no longer than a metre and half a turn (a task may set σ_P or σ_n absurdly
+    // large), and never zero.
+    let clamp = |v: Real, max: Real| {
+        if v.is_finite() && v > 0.0 {
+            v.min(max)
+        } else {
+            max
+        }
+    };
+    let step = Vector3::new(
+        clamp(step[0], 1.0),
+        clamp(step[1], 1.0),
+        clamp(step[2], std::f64::consts::PI),
+    );
     let mut best = (
         Vector3::new(estimate.x, estimate.y, estimate.yaw),
         at_estimate,
@@ -280,6 +298,21 @@ mod tests {
                 );
             }
         }
+        // Absurd steps (a task with σ_n = 6e30°, found by the fuzzer, hung the search on
+        // turn-by-turn angle wrapping) are clamped and the search returns.
+        let b = belief_at(off);
+        let found = search(
+            &b,
+            &b.mean(),
+            &b.map_estimate(),
+            [1e30, f64::NAN, 1e29],
+            &(b.covariance() * 9.0),
+            std::f64::consts::PI,
+            1.0,
+            3.0,
+        )
+        .unwrap();
+        assert!(found.best.iter().all(|v| v.is_finite()), "{found:?}");
         // Off the prior's support, no pose is better.
         let b = belief_at(off)
             .with_support(crate::geometry::Bounds::new(0.505, 0.49, 0.52, 0.51).unwrap());
