@@ -135,9 +135,9 @@ pub struct CellSummary {
     /// Episodes whose task ended "converged": the stop rule's bounds met with the
     /// consistency diagnostic silent.
     pub converged: usize,
-    /// Of those, the ones with the truth outside the estimate's 3σ ellipsoid
-    /// ([`EpisodeRecord::truth_sigmas`] > 3): a confident wrong answer that the diagnostic
-    /// did not flag.
+    /// Of those, the ones with the diagnostic still silent at the end and the truth outside
+    /// the estimate's 3σ ellipsoid ([`EpisodeRecord::is_converged_wrong`]): a confident
+    /// wrong answer that the diagnostic did not flag.
     pub converged_wrong: usize,
     /// Those episodes (up to ten, in episode order), to rerun with `ddafs demo`.
     pub converged_wrong_episodes: Vec<EpisodeBrief>,
