@@ -231,6 +231,10 @@ class GridBelief:
     def from_bytes(data: bytes) -> "GridBelief":
         """The belief saved by ``to_bytes``, exactly; DdafsError for invalid bytes."""
     def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
+    def copy(self) -> "GridBelief":
+        """An independent copy (the Rust value cloned, without the pickle round trip)."""
+    def __copy__(self) -> "GridBelief": ...
+    def __deepcopy__(self, memo: Any) -> "GridBelief": ...
 
 @final
 class ParticleBelief:
@@ -320,6 +324,10 @@ class ParticleBelief:
         """The belief saved by ``to_bytes``, exactly (the same later updates give the same
         results); DdafsError for invalid bytes."""
     def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
+    def copy(self) -> "ParticleBelief":
+        """An independent copy (the Rust value cloned, without the pickle round trip)."""
+    def __copy__(self) -> "ParticleBelief": ...
+    def __deepcopy__(self, memo: Any) -> "ParticleBelief": ...
 
 @final
 class TaskSpec:
@@ -487,6 +495,10 @@ class Localizer:
         checkpoint, are truncated or corrupt, have another format version, or replay to
         another state in this build."""
     def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
+    def copy(self) -> "Localizer":
+        """An independent copy (the Rust value cloned, without the pickle round trip)."""
+    def __copy__(self) -> "Localizer": ...
+    def __deepcopy__(self, memo: Any) -> "Localizer": ...
     @property
     def confirming(self) -> bool:
         """Whether a contact is held back for its confirmation sweep (``[reprobe]``)."""

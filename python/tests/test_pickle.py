@@ -245,3 +245,37 @@ def test_a_localizer_checkpointed_while_a_contact_is_held_resumes_identically(re
     assert traces[0] == traces[1] == traces[2]
     assert loc.event_counts()["spurious"] == 1
     assert all(snapshot(c) == snapshot(loc) for c in copies)
+
+
+def test_copy_is_a_clone_independent_of_the_original(rect):
+    """``copy()`` (and so ``copy.copy`` / ``copy.deepcopy``) clones the Rust value: the copy
+    holds the same state as a pickle round trip, and updating one leaves the other as it was."""
+    grid = ddafs.GridBelief((0.0, 0.0, 1.0, 1.0), 0.1, rect, 0.0125)
+    grid.update(ddafs.Sweep((0.05, 0.0), (0.05, 1.0), 0.0125))
+    g = grid.copy()
+    assert g is not grid and np.array_equal(g.log_weights, pickle.loads(pickle.dumps(grid)).log_weights)
+    before = grid.log_weights.copy()
+    g.update(ddafs.Sweep((0.0, 0.5), (0.6, 0.5), 0.0125), ddafs.Contact((0.6, 0.5), (-1.0, 0.0)))
+    assert np.array_equal(grid.log_weights, before) and not np.array_equal(g.log_weights, before)
+
+    p = ddafs.ParticleBelief.from_grid(grid, 400, seed=2)
+    q, r = p.copy(), pickle.loads(pickle.dumps(p))
+    poses, lw = p.poses.copy(), p.log_weights.copy()
+    for b in (q, r):
+        b.update(ddafs.Sweep((0.0, 0.45), (1.0, 0.45), 0.0125))
+        b.resample(seed=3, move_steps=1)
+    assert np.array_equal(q.poses, r.poses) and np.array_equal(q.log_weights, r.log_weights)
+    assert np.array_equal(p.poses, poses) and np.array_equal(p.log_weights, lw)
+    assert p.history_len == 0 and q.history_len == 1
+
+    task = ddafs.TaskSpec.paper_rectangle(particles=300)
+    robot = Robot(0.25, 0.15, TRUTH)
+    loc = ddafs.Localizer(task, rect, TABLE, seed=5)
+    a = loc.next_action()
+    c = loc.copy()
+    t, contact, blocked = robot.execute(a)
+    c.observe(t, contact, blocked=blocked)
+    assert loc.total_sweeps == 0 and c.total_sweeps == 1
+    assert loc.pending() is not None and c.pending() is None
+    loc.observe(t, contact, blocked=blocked)
+    assert snapshot(loc) == snapshot(c)

@@ -178,6 +178,21 @@ impl PyGridBelief {
         crate::pickle::reduce(py, "GridBelief", self.inner.to_bytes())
     }
 
+    /// An independent copy (the Rust value cloned, without the pickle round trip).
+    fn copy(&self) -> Self {
+        Self {
+            inner: self.inner.clone(),
+        }
+    }
+
+    fn __copy__(&self) -> Self {
+        self.copy()
+    }
+
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        self.copy()
+    }
+
     fn __repr__(&self) -> String {
         format!("GridBelief(nx={}, ny={})", self.inner.nx(), self.inner.ny())
     }
@@ -502,6 +517,23 @@ impl PyParticleBelief {
         let inner = &self.inner;
         let state = py.detach(|| inner.to_bytes());
         crate::pickle::reduce(py, "ParticleBelief", state)
+    }
+
+    /// An independent copy (the Rust value cloned, without the pickle round trip): it
+    /// updates and resamples exactly as the original would.
+    fn copy(&self, py: Python<'_>) -> Self {
+        let inner = &self.inner;
+        Self {
+            inner: py.detach(|| inner.clone()),
+        }
+    }
+
+    fn __copy__(&self, py: Python<'_>) -> Self {
+        self.copy(py)
+    }
+
+    fn __deepcopy__(&self, py: Python<'_>, _memo: &Bound<'_, PyAny>) -> Self {
+        self.copy(py)
     }
 
     fn __repr__(&self) -> String {

@@ -551,6 +551,23 @@ impl PyLocalizer {
         crate::pickle::reduce(py, "Localizer", state)
     }
 
+    /// An independent copy (the Rust value cloned, without the checkpoint round trip): it
+    /// plans and updates exactly as the original would, random stream included.
+    fn copy(&self, py: Python<'_>) -> Self {
+        let inner = &self.inner;
+        Self {
+            inner: py.detach(|| inner.clone()),
+        }
+    }
+
+    fn __copy__(&self, py: Python<'_>) -> Self {
+        self.copy(py)
+    }
+
+    fn __deepcopy__(&self, py: Python<'_>, _memo: &Bound<'_, PyAny>) -> Self {
+        self.copy(py)
+    }
+
     /// Whether a contact is held back for its confirmation sweep (the task's `[reprobe]`):
     /// the next action is that sweep, and the belief has not taken the contact yet.
     #[getter]
