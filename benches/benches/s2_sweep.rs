@@ -19,20 +19,25 @@ const SCENES: [(&str, f64, [f64; 3]); 3] = [
     ("2m-corner", 2.0, [0.55, 1.4, 2.2]),
 ];
 
-/// ddafs mode with the KLD-adaptive particle count (docs/speed.md).
-const KLD_TOML: &str = include_str!("../../examples/tasks/rectangle-kld.toml");
+/// ddafs mode with the paper's fixed particle count (the default task adapts it;
+/// docs/speed.md).
+const FIXED_TOML: &str = ddafs_core::task::PAPER_RECTANGLE_FIXED_TOML;
 
 fn s2_sweep(c: &mut Criterion) {
     let mut g = c.benchmark_group("s2-sweep");
     g.sample_size(10);
     for &n in &[2_000usize, 16_000] {
-        let mut kld = TaskSpec::from_toml_str(KLD_TOML).unwrap();
-        kld.set_particles(n, false).unwrap();
-        for (mode, task) in [
+        let mut fixed = TaskSpec::from_toml_str(FIXED_TOML).unwrap();
+        fixed.set_particles(n, false).unwrap();
+        let mut modes = vec![
             ("ddafs", TaskSpec::paper_rectangle(n, false).unwrap()),
-            ("ddafs-kld", kld),
             ("paper", TaskSpec::paper_rectangle(n, true).unwrap()),
-        ] {
+        ];
+        // Up to the adaptive count's floor (2000) the fixed count runs the same filter.
+        if n > 2000 {
+            modes.insert(1, ("ddafs-fixed", fixed));
+        }
+        for (mode, task) in modes {
             for (name, table, p) in SCENES {
                 let pose = Pose2::new(p[0], p[1], p[2]).unwrap();
                 let Some(rec) = S2Replay::record(&task, table, pose, 7) else {

@@ -147,7 +147,7 @@ def test_task_fields_from_toml():
     text = task.to_toml()
     assert "spurious_contact = 0.01" in text
     assert "min = 0.05" in text and "max = 0.6" in text
-    base = (ROOT / "examples" / "tasks" / "rectangle.toml").read_text()
+    base = (ROOT / "examples" / "tasks" / "rectangle-fixed.toml").read_text()
     old = "move_steps = 5 } }"
     assert old in base
     for extra, match in [

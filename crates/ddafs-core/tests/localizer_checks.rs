@@ -362,5 +362,7 @@ fn with_collapse_error_the_paper_filter_refuses_or_locks_on() {
         .find(|e| e.kind == EventKind::Collapse)
         .unwrap();
     assert!(ev.message.contains("re-seeded"), "{}", ev.message);
-    assert!(loc.particles().unwrap().len() == 3000);
+    // Drawn at the cap, then resampled by the task's adaptive count (at least 2000).
+    let n = loc.particles().unwrap().len();
+    assert!((2000..=3000).contains(&n), "{n}");
 }

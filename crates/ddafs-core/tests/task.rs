@@ -1,7 +1,7 @@
 //! Task specs from TOML and the Localizer driven by a hand-written robot.
 
 use ddafs_core::prelude::*;
-use ddafs_core::task::{EstimatorSpec, Handoff, PAPER_RECTANGLE_TOML};
+use ddafs_core::task::{EstimatorSpec, Handoff, PAPER_RECTANGLE_FIXED_TOML, PAPER_RECTANGLE_TOML};
 
 mod common;
 
@@ -262,9 +262,9 @@ fn the_info_task_file_spells_out_the_defaults() {
     assert_eq!(t.consistency, d.consistency);
 }
 
-/// The paper's task with `kld` set on S2's resampling.
+/// The paper's fixed-count task with `kld` set on S2's resampling.
 fn kld_task(kld: &str) -> String {
-    PAPER_RECTANGLE_TOML.replace(
+    PAPER_RECTANGLE_FIXED_TOML.replace(
         "resampling = { ess_threshold = 0.5, move_steps = 5 }",
         &format!("resampling = {{ ess_threshold = 0.5, move_steps = 5, kld = {kld} }}"),
     )
@@ -272,15 +272,41 @@ fn kld_task(kld: &str) -> String {
 
 #[test]
 fn the_kld_count_is_a_task_field_validated_by_name() {
-    // Absent in the shipped tasks: the paper's fixed count.
-    let t = TaskSpec::paper_rectangle(3000, false).unwrap();
-    let EstimatorSpec::Particles { resampling, .. } = &t.subtasks[1].estimator else {
-        panic!()
+    // The paper's task adapts the count, at least 2000 on 10 mm × 10 mm × 10° bins; the
+    // fixed-count task leaves it out.
+    let resampling_of = |t: &TaskSpec| match &t.subtasks[1].estimator {
+        EstimatorSpec::Particles { resampling, .. } => *resampling,
+        _ => panic!("S2 holds particles"),
     };
-    assert_eq!(resampling.kld, None);
-    assert!(!t.to_toml_string().contains("kld"));
+    let t = TaskSpec::paper_rectangle(3000, false).unwrap();
+    let k = resampling_of(&t)
+        .kld
+        .expect("the paper's task adapts the count");
+    assert_eq!(
+        k,
+        ddafs_core::task::KldSpec {
+            epsilon: 0.05,
+            min_count: 2000,
+            bin_linear: 0.01,
+            bin_angular_deg: 10.0,
+            ..Default::default()
+        }
+    );
+    // The paper's filter keeps its fixed count.
+    let p = TaskSpec::paper_rectangle(3000, true).unwrap();
+    assert_eq!(resampling_of(&p).kld, None);
+    let fixed = TaskSpec::from_toml_str(PAPER_RECTANGLE_FIXED_TOML).unwrap();
+    assert_eq!(resampling_of(&fixed).kld, None);
+    assert!(!fixed.to_toml_string().contains("kld"));
+    // Otherwise the two shipped tasks are the same.
+    let mut a = TaskSpec::from_toml_str(PAPER_RECTANGLE_TOML).unwrap();
+    if let EstimatorSpec::Particles { resampling, .. } = &mut a.subtasks[1].estimator {
+        resampling.kld = None;
+    }
+    a.name = fixed.name.clone();
+    assert_eq!(a, fixed);
     let text = kld_task("{ epsilon = 0.1, min_count = 300 }");
-    assert_ne!(text, PAPER_RECTANGLE_TOML);
+    assert_ne!(text, PAPER_RECTANGLE_FIXED_TOML);
     let t = TaskSpec::from_toml_str(&text).unwrap();
     let EstimatorSpec::Particles { resampling, .. } = &t.subtasks[1].estimator else {
         panic!()
@@ -303,7 +329,7 @@ fn the_kld_count_is_a_task_field_validated_by_name() {
         ("{ bin_linear = nan }", "kld.bin_linear"),
         ("{ bin_angular_deg = 0.0 }", "kld.bin_angular_deg"),
         ("{ min_count = 0 }", "kld.min_count"),
-        ("{ min_count = 20000 }", "kld.min_count"),
+        ("{ min_count = 20000000 }", "kld.min_count"),
     ] {
         let e = err_of(&kld_task(bad));
         assert!(
@@ -364,4 +390,43 @@ fn a_kld_task_localises_with_fewer_particles_reproducibly() {
         two.particles().unwrap().poses(),
         loc.particles().unwrap().poses()
     );
+}
+
+#[test]
+fn the_paper_task_runs_as_the_fixed_count_up_to_its_floor_and_adapts_above_it() {
+    let shape = ConvexPolygon::rectangle(0.25, 0.15).unwrap();
+    let table = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
+    let truth = Pose2::new(0.43, 0.58, 2.1).unwrap();
+    let run = |toml: &str, n: usize| {
+        let mut task = TaskSpec::from_toml_str(toml).unwrap();
+        task.set_particles(n, false).unwrap();
+        let mut loc = Localizer::new(&task, &shape, table, 11).unwrap();
+        let mut sweeps = 0;
+        while let Some(a) = loc.next_action() {
+            let obs = common::execute(&a, &shape, &truth, 0.0);
+            loc.observe(&obs).unwrap();
+            sweeps += 1;
+            assert!(sweeps < 200, "the loop does not end");
+        }
+        loc
+    };
+    // At most the floor (2000) particles: the same run, bit for bit.
+    let (a, b) = (
+        run(PAPER_RECTANGLE_TOML, 1500),
+        run(PAPER_RECTANGLE_FIXED_TOML, 1500),
+    );
+    assert_eq!(a.estimate(), b.estimate());
+    assert_eq!(
+        a.particles().unwrap().poses(),
+        b.particles().unwrap().poses()
+    );
+    assert_eq!(a.total_sweeps(), b.total_sweeps());
+    // Above it, the converged belief drops towards the floor and stays accurate.
+    let c = run(PAPER_RECTANGLE_TOML, 8000);
+    let n = c.particles().unwrap().len();
+    assert!((2000..8000).contains(&n), "{n}");
+    let e = c.estimate();
+    let err = (e.x - truth.x).hypot(e.y - truth.y);
+    let yaw = ddafs_core::math::wrap_to_period(e.yaw.unwrap() - truth.yaw, std::f64::consts::PI);
+    assert!(err < 0.005 && yaw.abs() < 5f64.to_radians(), "{e:?}");
 }

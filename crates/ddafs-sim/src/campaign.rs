@@ -351,7 +351,7 @@ pub fn ablations(base: &TaskSpec) -> Result<Vec<Ablation>> {
             }
         }
     }
-    let rows: [(&'static str, &'static str, Edit); 10] = [
+    let rows: [(&'static str, &'static str, Edit); 11] = [
         ("ddafs", "(all of ddafs's departures)", |_| {}),
         ("no-contact-handoff", "handoff = \"grid\"", |t| {
             particles(t, |e| {
@@ -403,6 +403,13 @@ pub fn ablations(base: &TaskSpec) -> Result<Vec<Ablation>> {
             particles(t, |e| {
                 if let EstimatorSpec::Particles { stop_sigma, .. } = e {
                     *stop_sigma = None;
+                }
+            })
+        }),
+        ("fixed-count", "resampling.kld absent (the paper's fixed count)", |t| {
+            particles(t, |e| {
+                if let EstimatorSpec::Particles { resampling, .. } = e {
+                    resampling.kld = None;
                 }
             })
         }),

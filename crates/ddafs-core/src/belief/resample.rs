@@ -223,8 +223,11 @@ impl ParticleBelief {
         let cov = self.covariance();
         let u01 = rng.random::<Real>();
         let n = match &config.kld {
-            None => n_max,
-            Some(k) => self.kld_count(k, &systematic(&w, n_max, u01), n_max),
+            // A floor at or above the cap: the count is the cap, whatever the bins.
+            Some(k) if k.min_particles < n_max => {
+                self.kld_count(k, &systematic(&w, n_max, u01), n_max)
+            }
+            _ => n_max,
         };
         let idx = systematic(&w, n, u01);
         let mut x: Vec<Real> = idx.iter().map(|&i| self.x[i]).collect();

@@ -559,6 +559,12 @@ impl ContactModel {
             let ex = wx - t * f.direction.x;
             let ey = wy - t * f.direction.y;
             let mut e = -(ex * ex + ey * ey) * pc.inv_2sp2;
+            // The normal's term only lowers `e` (it subtracts a square): a face whose point
+            // term alone does not beat the best cannot win, so its normal is not needed.
+            // Exact: `a − b ≤ a` for b ≥ 0 in floating point, and a NaN is never skipped.
+            if e <= best {
+                continue;
+            }
             if let Some(phi) = local_normal {
                 let dn = if pc.vertex_normals && t_raw >= f.length {
                     cone_deviation(phi, f.normal_angle, f.exterior)

@@ -1112,8 +1112,9 @@ impl Localizer {
         if rs.ess_threshold <= 0.0 {
             return false;
         }
-        // With an adaptive count, the threshold is relative to the particles held.
-        let held = if rs.kld.is_some() {
+        // With an adaptive count, the threshold is relative to the particles held; with a
+        // floor at or above the cap the count is fixed, and so is the threshold.
+        let held = if rs.kld.is_some_and(|k| k.min_count < count) {
             belief.len()
         } else {
             count

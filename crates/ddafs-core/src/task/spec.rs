@@ -175,7 +175,8 @@ pub struct KldSpec {
     /// Width of the yaw bins, degrees (5°: about σ_n, and the success threshold).
     #[serde(default = "default_kld_bin_deg")]
     pub bin_angular_deg: Real,
-    /// The fewest particles after a resampling; at most the subtask's `count`.
+    /// The fewest particles after a resampling. At or above the subtask's `count`, the
+    /// count stays `count` (the filter runs exactly as with the fixed count).
     #[serde(default = "default_kld_min")]
     pub min_count: usize,
 }
@@ -220,9 +221,10 @@ impl KldSpec {
         }
     }
 
-    /// Checks the fields against the subtask's particle `count`; errors name the field
-    /// under `prefix` (e.g. `subtasks[1].estimator.resampling.kld`).
-    pub fn validate(&self, prefix: &str, count: usize) -> Result<()> {
+    /// Checks the fields (a floor above the subtask's particle count is allowed: the count
+    /// then stays fixed); errors name the field under `prefix` (e.g.
+    /// `subtasks[1].estimator.resampling.kld`).
+    pub fn validate(&self, prefix: &str) -> Result<()> {
         for (name, v) in [
             ("epsilon", self.epsilon),
             ("z", self.z),
@@ -236,11 +238,12 @@ impl KldSpec {
                 ));
             }
         }
-        if self.min_count == 0 || self.min_count > count {
+        let max = crate::limits::MAX_PARTICLES;
+        if self.min_count == 0 || self.min_count > max {
             return Err(spec_error(
                 &format!("{prefix}.min_count"),
                 format!(
-                    "must be within [1, count = {count}], got {}",
+                    "must be within [1, MAX_PARTICLES = {max}], got {}",
                     self.min_count
                 ),
             ));
@@ -673,8 +676,14 @@ pub(crate) fn spec_error(field: &str, reason: String) -> DdafsError {
     }
 }
 
-/// The paper's rectangle task as TOML (also `examples/tasks/rectangle.toml`).
+/// The paper's rectangle task as TOML (also `examples/tasks/rectangle.toml`): S2's particle
+/// count adapts to the belief's spread (KLD sampling, at least 2000, at most `count`).
 pub const PAPER_RECTANGLE_TOML: &str = include_str!("../../../../examples/tasks/rectangle.toml");
+
+/// [`PAPER_RECTANGLE_TOML`] with the paper's fixed particle count (no `kld` in S2's
+/// resampling; also `examples/tasks/rectangle-fixed.toml`).
+pub const PAPER_RECTANGLE_FIXED_TOML: &str =
+    include_str!("../../../../examples/tasks/rectangle-fixed.toml");
 
 /// The rectangle task for an arm with a wrist FT sensor and the line-of-action wrench
 /// model (also `examples/tasks/rectangle-arm.toml`): the paper's task with the stop noise
@@ -919,7 +928,7 @@ impl TaskSpec {
                         r.max_std_noise_scale,
                     )?;
                     if let Some(k) = &r.kld {
-                        k.validate(&f("estimator.resampling.kld"), *count)?;
+                        k.validate(&f("estimator.resampling.kld"))?;
                     }
                     if i == 0 {
                         return Err(spec_error(
