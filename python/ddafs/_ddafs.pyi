@@ -354,6 +354,13 @@ class TaskSpec:
         times and the stop at 1.2 reported σ with a budget of 10 contacts; ``policy`` and
         ``mode`` as for ``paper_rectangle`` ("paper" turns the filter's departures off)."""
     @staticmethod
+    def builtin(name: str) -> "TaskSpec":
+        """A built-in task by name (``TaskSpec.builtin_names()``): the shipped task files,
+        each under its ``name``, with 16 000 particles; DdafsError for an unknown name."""
+    @staticmethod
+    def builtin_names() -> list[str]:
+        """The names ``TaskSpec.builtin`` takes."""
+    @staticmethod
     def from_toml(text_or_path: Union[str, "os.PathLike[str]"]) -> "TaskSpec":
         """A str naming an existing file (or a path-like) is read; any other str is parsed
         as TOML text. Errors raise DdafsError naming the field and the problem."""

@@ -3,6 +3,7 @@ estimates, an end-to-end S1 -> S2 run, and thread-count determinism."""
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import subprocess
@@ -246,10 +247,15 @@ def test_resample_with_kld_adapts_the_count_to_the_spread(rng, rect):
     with pytest.raises(ddafs.DdafsError, match="kld.min_count"):
         pb.resample(3, kld={"min_count": 0})
     with pytest.raises(ddafs.DdafsError, match="kld.min_count"):
-        pb.resample(3, particles=50, kld={"min_count": 100})
+        pb.resample(3, kld={"min_count": 10**8})
     with pytest.raises(ddafs.DdafsError, match="unknown field"):
         pb.resample(3, kld={"epsilom": 0.1})
     assert len(pb) == 100
+    # A floor above the cap keeps the cap: the fixed count, bit for bit.
+    a, b = copy.deepcopy(pb), copy.deepcopy(pb)
+    a.resample(4, particles=50, kld={"min_count": 100})
+    b.resample(4, particles=50)
+    assert len(a) == 50 and np.array_equal(a.poses, b.poses)
 
 
 # --------------------------------------------------------------------------- hand-off from S1

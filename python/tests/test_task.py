@@ -429,3 +429,19 @@ def test_the_kld_count_round_trips_and_is_validated_by_name():
     bad = text.replace("move_steps = 5 }", "move_steps = 5, kld = { epsilon = -1.0 } }")
     with pytest.raises(DdafsError, match=r"resampling\.kld\.epsilon"):
         ddafs.TaskSpec.from_toml(bad)
+
+
+def test_builtin_tasks_are_the_shipped_files_by_name():
+    names = ddafs.TaskSpec.builtin_names()
+    assert {"paper-rectangle", "paper-rectangle-info", "paper-rectangle-fixed"} <= set(names)
+    files = sorted((ROOT / "examples" / "tasks").glob("*.toml"))
+    assert len(files) == len(names)
+    for f in files:
+        t = ddafs.TaskSpec.from_toml(f)
+        assert t.name in names
+        assert ddafs.TaskSpec.builtin(t.name).to_toml() == t.to_toml()
+    assert ddafs.TaskSpec.builtin("paper-rectangle").to_toml() == ddafs.TaskSpec.paper_rectangle().to_toml()
+    info = ddafs.TaskSpec.builtin("paper-rectangle-info").to_toml()
+    assert 'kind = "info"' in info and 'kind = "info"' not in ddafs.TaskSpec.builtin("paper-rectangle").to_toml()
+    with pytest.raises(DdafsError, match=r'no built-in task "plate"; built-in: .*paper-rectangle-info'):
+        ddafs.TaskSpec.builtin("plate")

@@ -430,3 +430,34 @@ fn the_paper_task_runs_as_the_fixed_count_up_to_its_floor_and_adapts_above_it() 
     let yaw = ddafs_core::math::wrap_to_period(e.yaw.unwrap() - truth.yaw, std::f64::consts::PI);
     assert!(err < 0.005 && yaw.abs() < 5f64.to_radians(), "{e:?}");
 }
+
+#[test]
+fn every_shipped_task_file_is_built_in_under_its_name() {
+    let names = TaskSpec::builtin_names();
+    assert!(names.contains(&"paper-rectangle") && names.contains(&"paper-rectangle-info"));
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/tasks");
+    let mut files = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().and_then(|e| e.to_str()) != Some("toml") {
+            continue;
+        }
+        files += 1;
+        let from_file = TaskSpec::from_toml_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        let built = TaskSpec::builtin(&from_file.name)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert_eq!(built, from_file, "{}", path.display());
+    }
+    assert_eq!(files, names.len());
+    assert_eq!(
+        TaskSpec::builtin("paper-rectangle").unwrap(),
+        TaskSpec::paper_rectangle(16000, false).unwrap()
+    );
+    let e = TaskSpec::builtin("paper-rectangel")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("\"paper-rectangel\"") && e.contains("paper-rectangle-info"),
+        "{e}"
+    );
+}

@@ -425,8 +425,7 @@ impl PyParticleBelief {
                     Some(d),
                     "kld",
                 )?;
-                let most = particles.unwrap_or(self.inner.len());
-                spec.validate("kld", most).map_err(to_py)?;
+                spec.validate("kld").map_err(to_py)?;
                 Some(spec.config())
             }
         };

@@ -91,6 +91,22 @@ impl PyTaskSpec {
         Ok(Self { inner })
     }
 
+    /// A built-in task by name (TaskSpec.builtin_names()): the shipped task files, each
+    /// under its `name`, with 16 000 particles. An unknown name raises DdafsError listing
+    /// the built-in ones.
+    #[staticmethod]
+    fn builtin(name: &str) -> PyRes<Self> {
+        Ok(Self {
+            inner: TaskSpec::builtin(name).map_err(to_py)?,
+        })
+    }
+
+    /// The names TaskSpec.builtin takes.
+    #[staticmethod]
+    fn builtin_names() -> Vec<&'static str> {
+        TaskSpec::builtin_names()
+    }
+
     /// A task from TOML: a str that names an existing file (or an os.PathLike) is read,
     /// any other str is parsed as TOML text. Errors name the field and the problem.
     #[staticmethod]

@@ -20,5 +20,6 @@ pub use spec::FrictionSpec;
 pub use spec::{
     DepthModelSpec, Dof, EstimatorSpec, GeometricModel, Handoff, HandoffPrior, KldSpec, Length,
     MotionSpec, NoContactSpec, PolicySpec, RelativeLength, ResamplingSpec, StopRule, SubtaskSpec,
-    TaskSpec, Trigger, ARM_RECTANGLE_TOML, PAPER_RECTANGLE_FIXED_TOML, PAPER_RECTANGLE_TOML,
+    TaskSpec, Trigger, ARM_RECTANGLE_FRICTIONLESS_TOML, ARM_RECTANGLE_TOML,
+    PAPER_RECTANGLE_FIXED_TOML, PAPER_RECTANGLE_INFO_TOML, PAPER_RECTANGLE_TOML,
 };

@@ -690,7 +690,51 @@ pub const PAPER_RECTANGLE_FIXED_TOML: &str =
 /// widened to the arm's kinematic error and the spurious-contact mixture on.
 pub const ARM_RECTANGLE_TOML: &str = include_str!("../../../../examples/tasks/rectangle-arm.toml");
 
+/// The paper's task with the information-driven S2 policy (also
+/// `examples/tasks/rectangle-info.toml`).
+pub const PAPER_RECTANGLE_INFO_TOML: &str =
+    include_str!("../../../../examples/tasks/rectangle-info.toml");
+
+/// The arm task with the friction-aware contact model and no re-probing (also
+/// `examples/tasks/rectangle-arm-frictionless.toml`).
+pub const ARM_RECTANGLE_FRICTIONLESS_TOML: &str =
+    include_str!("../../../../examples/tasks/rectangle-arm-frictionless.toml");
+
+/// The built-in tasks: each shipped task file under its `name`.
+const BUILTINS: [(&str, &str); 5] = [
+    ("paper-rectangle", PAPER_RECTANGLE_TOML),
+    ("paper-rectangle-info", PAPER_RECTANGLE_INFO_TOML),
+    ("paper-rectangle-fixed", PAPER_RECTANGLE_FIXED_TOML),
+    ("paper-rectangle-arm", ARM_RECTANGLE_TOML),
+    (
+        "paper-rectangle-arm-frictionless",
+        ARM_RECTANGLE_FRICTIONLESS_TOML,
+    ),
+];
+
 impl TaskSpec {
+    /// The names of the built-in tasks, for [`builtin`](Self::builtin): the task files of
+    /// `examples/tasks/`, each under its `name` field.
+    pub fn builtin_names() -> Vec<&'static str> {
+        BUILTINS.iter().map(|(n, _)| *n).collect()
+    }
+
+    /// A built-in task by name (see [`builtin_names`](Self::builtin_names)), as its file
+    /// gives it (16 000 particles). An unknown name is an error that names it and lists the
+    /// built-in ones.
+    pub fn builtin(name: &str) -> Result<Self> {
+        match BUILTINS.iter().find(|(n, _)| *n == name) {
+            Some((_, text)) => Self::from_toml_str(text),
+            None => Err(DdafsError::InvalidArgument {
+                name: "name",
+                reason: format!(
+                    "no built-in task {name:?}; built-in: {}",
+                    Self::builtin_names().join(", ")
+                ),
+            }),
+        }
+    }
+
     /// Parses and validates a task from TOML text. Errors name the field and the problem.
     pub fn from_toml_str(text: &str) -> Result<Self> {
         let spec: TaskSpec = toml::from_str(text).map_err(|e| DdafsError::InvalidArgument {
