@@ -33,8 +33,8 @@ fn s2_sweep(c: &mut Criterion) {
             ("ddafs", TaskSpec::paper_rectangle(n, false).unwrap()),
             ("paper", TaskSpec::paper_rectangle(n, true).unwrap()),
         ];
-        // Up to the adaptive count's floor (2000) the fixed count runs the same filter.
-        if n > 2000 {
+        // Up to the adaptive count's floor (4000) the fixed count runs the same filter.
+        if n > 4000 {
             modes.insert(1, ("ddafs-fixed", fixed));
         }
         for (mode, task) in modes {

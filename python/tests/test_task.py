@@ -412,11 +412,11 @@ def test_localizer_with_the_info_policy_reports_its_choices(rect):
 
 
 def test_the_kld_count_round_trips_and_is_validated_by_name():
-    # The paper's task adapts S2's count (at least 2000, 10 mm x 10 mm x 10 degree bins); the
+    # The paper's task adapts S2's count (at least 4000, 10 mm x 10 mm x 10 degree bins); the
     # fixed-count task and the paper's filter do not.
     toml = ddafs.TaskSpec.paper_rectangle(PARTICLES).to_toml()
     assert re.search(r"\[subtasks\.estimator\.resampling\.kld\]\s*epsilon = 0\.05\n", toml), toml
-    assert re.search(r"\nmin_count = 2000\n", toml) and re.search(r"\nbin_angular_deg = 10\.0\n", toml), toml
+    assert re.search(r"\nmin_count = 4000\n", toml) and re.search(r"\nbin_angular_deg = 10\.0\n", toml), toml
     assert ddafs.TaskSpec.from_toml(toml).to_toml() == toml
     assert "kld" not in ddafs.TaskSpec.paper_rectangle(PARTICLES, mode="paper").to_toml()
     fixed_path = ROOT / "examples" / "tasks" / "rectangle-fixed.toml"

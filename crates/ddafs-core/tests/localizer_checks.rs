@@ -362,7 +362,6 @@ fn with_collapse_error_the_paper_filter_refuses_or_locks_on() {
         .find(|e| e.kind == EventKind::Collapse)
         .unwrap();
     assert!(ev.message.contains("re-seeded"), "{}", ev.message);
-    // Drawn at the cap, then resampled by the task's adaptive count (at least 2000).
-    let n = loc.particles().unwrap().len();
-    assert!((2000..=3000).contains(&n), "{n}");
+    // Drawn at the cap; the task's adaptive count keeps it (its floor, 4000, is above).
+    assert_eq!(loc.particles().unwrap().len(), 3000);
 }

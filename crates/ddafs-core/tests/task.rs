@@ -272,7 +272,7 @@ fn kld_task(kld: &str) -> String {
 
 #[test]
 fn the_kld_count_is_a_task_field_validated_by_name() {
-    // The paper's task adapts the count, at least 2000 on 10 mm × 10 mm × 10° bins; the
+    // The paper's task adapts the count, at least 4000 on 10 mm × 10 mm × 10° bins; the
     // fixed-count task leaves it out.
     let resampling_of = |t: &TaskSpec| match &t.subtasks[1].estimator {
         EstimatorSpec::Particles { resampling, .. } => *resampling,
@@ -286,7 +286,7 @@ fn the_kld_count_is_a_task_field_validated_by_name() {
         k,
         ddafs_core::task::KldSpec {
             epsilon: 0.05,
-            min_count: 2000,
+            min_count: 4000,
             bin_linear: 0.01,
             bin_angular_deg: 10.0,
             ..Default::default()
@@ -410,7 +410,7 @@ fn the_paper_task_runs_as_the_fixed_count_up_to_its_floor_and_adapts_above_it() 
         }
         loc
     };
-    // At most the floor (2000) particles: the same run, bit for bit.
+    // At most the floor (4000) particles: the same run, bit for bit.
     let (a, b) = (
         run(PAPER_RECTANGLE_TOML, 1500),
         run(PAPER_RECTANGLE_FIXED_TOML, 1500),
@@ -424,7 +424,7 @@ fn the_paper_task_runs_as_the_fixed_count_up_to_its_floor_and_adapts_above_it() 
     // Above it, the converged belief drops towards the floor and stays accurate.
     let c = run(PAPER_RECTANGLE_TOML, 8000);
     let n = c.particles().unwrap().len();
-    assert!((2000..8000).contains(&n), "{n}");
+    assert!((4000..8000).contains(&n), "{n}");
     let e = c.estimate();
     let err = (e.x - truth.x).hypot(e.y - truth.y);
     let yaw = ddafs_core::math::wrap_to_period(e.yaw.unwrap() - truth.yaw, std::f64::consts::PI);

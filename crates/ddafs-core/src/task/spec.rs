@@ -677,7 +677,7 @@ pub(crate) fn spec_error(field: &str, reason: String) -> DdafsError {
 }
 
 /// The paper's rectangle task as TOML (also `examples/tasks/rectangle.toml`): S2's particle
-/// count adapts to the belief's spread (KLD sampling, at least 2000, at most `count`).
+/// count adapts to the belief's spread (KLD sampling, at least 4000, at most `count`).
 pub const PAPER_RECTANGLE_TOML: &str = include_str!("../../../../examples/tasks/rectangle.toml");
 
 /// [`PAPER_RECTANGLE_TOML`] with the paper's fixed particle count (no `kld` in S2's
