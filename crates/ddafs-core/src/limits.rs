@@ -142,7 +142,7 @@ mod task_tests {
 
     #[test]
     fn candidate_lists_modes_moves_and_sweep_budgets_are_capped() {
-        let info = include_str!("../../../examples/tasks/rectangle-info.toml");
+        let info = crate::task::PAPER_RECTANGLE_INFO_TOML;
         let offsets = format!("offsets = [{}]", vec!["0.0"; 300].join(", "));
         for (from, to, limit, field) in [
             (

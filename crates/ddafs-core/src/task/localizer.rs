@@ -1112,20 +1112,17 @@ impl Localizer {
         if rs.ess_threshold <= 0.0 {
             return false;
         }
-        // With an adaptive count, the threshold is relative to the particles held; with a
-        // floor at or above the cap the count is fixed, and so is the threshold.
-        let held = if rs.kld.is_some_and(|k| k.min_count < count) {
-            belief.len()
-        } else {
-            count
-        };
+        // A floor at or above the cap leaves the count fixed: no adaptive count then.
+        let kld = rs.kld.filter(|k| k.min_count < count);
+        // With an adaptive count, the threshold is relative to the particles held.
+        let held = if kld.is_some() { belief.len() } else { count };
         if belief.effective_sample_size() < rs.ess_threshold * held as Real {
             let cfg = ResampleConfig {
                 jitter_scale: rs.jitter_scale,
                 max_std_noise_scale: Some(rs.max_std_noise_scale),
                 move_steps: rs.move_steps,
                 particles: Some(count),
-                kld: rs.kld.map(|k| k.config()),
+                kld: kld.map(|k| k.config()),
                 ..ResampleConfig::default()
             };
             // The configuration was validated with the task.
