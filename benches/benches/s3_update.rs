@@ -38,6 +38,7 @@ fn s3_update(c: &mut Criterion) {
         no_contact: NoContactModel3::new(0.003)
             .and_then(|m| m.with_floor(1e-3))
             .expect("valid"),
+        plate: false,
     };
     let truth = Pose3::new(0.5, 0.4, 0.003, 0.02, -0.01, 0.7).expect("finite");
     let iso = truth.to_isometry();

@@ -46,7 +46,7 @@ pub use geometry::{Bounds, ConvexPolygon, Sweep};
 pub use math::{Point2, Pose2, Real, Vector2};
 pub use models::{Contact, ContactModel, DepthModel};
 pub use observation::{GuardedSweep, Observation};
-pub use task::{Estimate, Localizer, SubtaskState, TaskSpec};
+pub use task::{Estimate, Localizer, Localizer3, Observation3, SubtaskState, TaskSpec};
 
 /// The types most programs need.
 pub mod prelude {

@@ -9,8 +9,10 @@ pub mod arm;
 pub mod batch;
 pub mod campaign;
 pub mod episode;
+pub mod episode3;
 pub mod faults;
 pub mod ideal;
+pub mod ideal3;
 pub mod mesh_file;
 pub mod record;
 pub mod report;
@@ -28,8 +30,10 @@ pub use episode::{
     run_episode, run_episode_observed, run_episode_with, EpisodeRecord, SweepRecord, SweepStep,
     WrenchSample,
 };
+pub use episode3::{run_episode3, run_plate6, Episode3Record, Plate6Summary, Scenario3};
 pub use faults::{FaultCounts, Faults};
 pub use ideal::{IdealSensor, StopError};
+pub use ideal3::{IdealSensor3, World3};
 pub use mesh_file::{read_mesh, MeshFileError, MeshReadOptions};
 pub use robot::{IdealRobot, Robot};
 pub use scenario::{Scenario, SensorKind};

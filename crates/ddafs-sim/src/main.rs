@@ -188,7 +188,9 @@ enum Command {
     Campaign {
         /// paper-fig8 (1 m table), paper-fig9 (1 m and 2 m), paper-robot (the robot trials:
         /// 9 poses × 3 runs on a 0.5 × 0.8 m table), paper-robot-random (the same box at
-        /// --episodes random poses) or robot-heldout (other prisms).
+        /// --episodes random poses), robot-heldout (other prisms) or plate-6dof (the 6-DOF
+        /// task on an off-centre V-block on a raised, tilted plate: z ±10 mm, roll and
+        /// pitch ±3°; the 3-D ideal sensor).
         #[arg(long)]
         preset: String,
         /// Episodes per cell (paper-robot: ignored, 9 poses × --runs).
@@ -635,6 +637,10 @@ fn sensing_stats(
     Ok(())
 }
 
+fn print_plate6(s: &ddafs_sim::Plate6Summary) {
+    print!("{}", ddafs_sim::episode3::plate6_table(s));
+}
+
 fn print_trials(s: &TrialSummary) {
     println!("preset {}", s.preset);
     if !s.poses_deg.is_empty() {
@@ -880,6 +886,7 @@ fn campaign(
         match &outcome {
             CampaignOutcome::Study(s) => print_table(s),
             CampaignOutcome::Trials(t) => print_trials(t),
+            CampaignOutcome::Plate6(p) => print_plate6(p),
         }
     }
     if let (Some(dir), CampaignOutcome::Study(summary)) = (plot, &outcome) {

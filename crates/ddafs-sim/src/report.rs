@@ -191,14 +191,14 @@ fn run(req: &CampaignRequest, progress: &(dyn Fn() + Sync)) -> Result<CampaignOu
 fn study(o: &CampaignOutcome) -> Result<&crate::campaign::CampaignSummary> {
     match o {
         CampaignOutcome::Study(s) => Ok(s),
-        CampaignOutcome::Trials(_) => Err(err("expected a simulation preset".into())),
+        _ => Err(err("expected a simulation preset".into())),
     }
 }
 
 fn trials(o: &CampaignOutcome) -> Result<&crate::trials::TrialSummary> {
     match o {
         CampaignOutcome::Trials(t) => Ok(t),
-        CampaignOutcome::Study(_) => Err(err("expected a robot preset".into())),
+        _ => Err(err("expected a robot preset".into())),
     }
 }
 

@@ -101,7 +101,9 @@ impl CampaignRequest {
     /// Runs the request. Errors name the bad argument: an unknown preset, policy, mode or
     /// sensor; `--particles` on a robot preset or matching no cell; an invalid task.
     pub fn run(&self, progress: &(dyn Fn() + Sync)) -> Result<CampaignOutcome> {
-        if is_trial_preset(&self.preset) {
+        if self.preset == PLATE_6DOF {
+            self.run_plate6(progress).map(CampaignOutcome::Plate6)
+        } else if is_trial_preset(&self.preset) {
             self.run_trials(progress).map(CampaignOutcome::Trials)
         } else {
             self.run_study(progress).map(CampaignOutcome::Study)
@@ -110,7 +112,9 @@ impl CampaignRequest {
 
     /// The number of episodes the request runs (for progress bars).
     pub fn total_episodes(&self) -> Result<usize> {
-        if is_trial_preset(&self.preset) {
+        if self.preset == PLATE_6DOF {
+            Ok(self.episodes)
+        } else if is_trial_preset(&self.preset) {
             let n = if self.preset == "paper-robot" {
                 9 * self.runs
             } else {
@@ -120,6 +124,63 @@ impl CampaignRequest {
         } else {
             Ok(self.study_cells()?.len() * self.episodes)
         }
+    }
+
+    /// The `plate-6dof` preset: the task (the built-in one, or `--task`, which must be
+    /// 6-DOF), the sensor (`ideal` by default, or `ideal-exact`) and the V-block.
+    fn run_plate6(&self, progress: &(dyn Fn() + Sync)) -> Result<crate::episode3::Plate6Summary> {
+        for (name, set) in [
+            ("particles", !self.particles.is_empty()),
+            ("mode", self.mode.is_some()),
+            ("policy", self.policy.is_some()),
+            ("arm", !self.arm.is_empty()),
+            ("faults", !self.faults.is_empty()),
+        ] {
+            if set {
+                return Err(arg_error(
+                    match name {
+                        "particles" => "particles",
+                        "mode" => "mode",
+                        "policy" => "policy",
+                        "arm" => "arm",
+                        _ => "faults",
+                    },
+                    format!("preset {PLATE_6DOF} takes no --{name}: its task file sets it"),
+                ));
+            }
+        }
+        let stop = match self.sensor.as_deref() {
+            None | Some("ideal") => crate::StopError::default(),
+            Some("ideal-exact") => crate::StopError::exact(),
+            Some("arm") => {
+                return Err(arg_error(
+                    "sensor",
+                    format!(
+                        "preset {PLATE_6DOF} runs the 3-D ideal sensor; the arm's penalty contact against a mesh is not built yet"
+                    ),
+                ))
+            }
+            Some(other) => {
+                return Err(arg_error(
+                    "sensor",
+                    format!("unknown sensor {other:?} for preset {PLATE_6DOF}; expected \"ideal\" or \"ideal-exact\""),
+                ))
+            }
+        };
+        let task = match &self.task {
+            Some((_, t)) => t.clone(),
+            None => TaskSpec::builtin(PLATE_6DOF)?,
+        };
+        let mesh = std::sync::Arc::new(crate::episode3::plate_part()?);
+        crate::episode3::run_plate6(
+            &task,
+            mesh,
+            stop,
+            self.episodes,
+            self.seed,
+            self.threads,
+            progress,
+        )
     }
 
     fn policy(&self) -> &str {
@@ -261,7 +322,12 @@ pub enum CampaignOutcome {
     Study(CampaignSummary),
     /// A robot-trial preset.
     Trials(TrialSummary),
+    /// The 6-DOF `plate-6dof` preset.
+    Plate6(crate::episode3::Plate6Summary),
 }
+
+/// The 6-DOF preset's name.
+pub const PLATE_6DOF: &str = "plate-6dof";
 
 impl CampaignOutcome {
     /// Every cell's summary with its label (the trial label and sensor, or the table, the
@@ -283,6 +349,7 @@ impl CampaignOutcome {
                 .iter()
                 .map(|c| (format!("{}, {}", c.label, c.sensor), &c.summary))
                 .collect(),
+            CampaignOutcome::Plate6(_) => Vec::new(),
         }
     }
 }

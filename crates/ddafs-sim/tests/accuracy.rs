@@ -19,7 +19,7 @@ fn regression_cells() -> Vec<CellSummary> {
     req.episodes = 30;
     match req.run(&|| {}).unwrap() {
         CampaignOutcome::Study(s) => s.cells,
-        CampaignOutcome::Trials(_) => unreachable!("ablation is a simulation preset"),
+        _ => unreachable!("ablation is a simulation preset"),
     }
 }
 

@@ -25,6 +25,7 @@ use crate::geometry::pose3::{rotation_angle, Isometry3, Point3, Pose3, UnitQuate
 use crate::geometry::{Mesh, Sweep3};
 use crate::limits::{check_limit, MAX_MOVE_STEPS, MAX_PARTICLES};
 use crate::math::Real;
+use crate::models::contact3::log_gauss;
 use crate::models::{Contact3, ContactModel3, NoContactModel3};
 
 /// One guarded sweep's evidence in 3-D.
@@ -55,6 +56,28 @@ pub struct Models3 {
     pub contact: ContactModel3,
     /// The capsule's depth model (Eq. 5–7 generalised), also for blocked starts.
     pub no_contact: NoContactModel3,
+    /// The support plate is part of the scene: the half-space below the object frame's
+    /// z = 0 plane (the object rests on it, raised and tilted with it), which the tip can
+    /// touch and which a free sweep did not enter. The scene's signed distance is then
+    /// `min(sd_mesh, z_local)`, its penetration depth the larger of the two depths.
+    pub plate: bool,
+}
+
+/// The scene's signed distance at `p` (object frame) and whether the plate is the nearer
+/// surface: the mesh's, or with the plate the smaller of it and `p.z`.
+fn scene_distance(mesh: &Mesh, plate: bool, p: &Point3) -> (Real, bool) {
+    let d = mesh.signed_distance(p);
+    if plate && p.z < d {
+        (p.z, true)
+    } else {
+        (d, false)
+    }
+}
+
+/// The plate's penetration depth of the capsule `a → b` (object frame) of radius `r`,
+/// clamped to `[0, lam]`: the axis's lowest point is an end.
+fn plate_depth(a: &Point3, b: &Point3, r: Real, lam: Real) -> Real {
+    (r - a.z.min(b.z)).clamp(0.0, lam)
 }
 
 impl Evidence3 {
@@ -67,30 +90,62 @@ impl Evidence3 {
         radius: Real,
     ) -> Real {
         let reach = mesh.bounding_radius() + radius;
-        match self {
-            Self::Free(s) => {
-                if segment_distance(&iso.translation.vector.into(), s) > reach {
-                    return 0.0;
-                }
-                models.no_contact.log_likelihood(mesh, iso, s)
+        let nc = &models.no_contact;
+        // The capsule's depth into the scene: the mesh's (zero beyond its reach), and the
+        // plate's with the plate.
+        let depth = |s: &Sweep3| {
+            let mesh_depth = if segment_distance(&iso.translation.vector.into(), s) > reach {
+                0.0
+            } else {
+                nc.depth(mesh, iso, s)
+            };
+            if models.plate {
+                let seg = s.local_segment(iso);
+                mesh_depth.max(plate_depth(&seg.a, &seg.b, s.radius(), nc.scale()))
+            } else {
+                mesh_depth
             }
+        };
+        match self {
+            Self::Free(s) => nc.log_no_contact(depth(s)),
             Self::Contact { travelled, contact } => {
-                let free = if segment_distance(&iso.translation.vector.into(), travelled) > reach {
-                    0.0
-                } else {
-                    models.no_contact.log_likelihood(mesh, iso, travelled)
-                };
+                let free = nc.log_no_contact(depth(travelled));
                 if free == Real::NEG_INFINITY {
                     return free;
                 }
-                free + models.contact.log_likelihood(mesh, iso, contact)
-                    + models
-                        .contact
-                        .stop_log_likelihood(mesh, iso, &travelled.end(), radius)
+                if !models.plate {
+                    return free
+                        + models.contact.log_likelihood(mesh, iso, contact)
+                        + models
+                            .contact
+                            .stop_log_likelihood(mesh, iso, &travelled.end(), radius);
+                }
+                // The plate is one more face of the scene: Eq. 15's maximum over features
+                // takes the better of it and the mesh.
+                let p = iso.inverse_transform_point(&contact.point());
+                let mut plate_ll = log_gauss(p.z, models.contact.sigma_p());
+                if let Some(n) = contact.normal() {
+                    let n_local = iso.inverse_transform_vector(&n);
+                    plate_ll += log_gauss(
+                        crate::geometry::mesh::angle_between(&n_local, &Vector3::z()),
+                        models.contact.sigma_n(),
+                    );
+                }
+                let contact_ll = plate_ll.max(models.contact.log_likelihood(mesh, iso, contact));
+                let stop_ll = match models.contact.stop_sigma() {
+                    None => 0.0,
+                    Some(sig) => {
+                        let c = iso.inverse_transform_point(&travelled.end());
+                        log_gauss(scene_distance(mesh, true, &c).0 - radius, sig)
+                    }
+                };
+                free + contact_ll + stop_ll
             }
-            Self::Blocked { start } => models
-                .no_contact
-                .blocked_log_likelihood(mesh, iso, start, radius),
+            Self::Blocked { start } => {
+                let c = iso.inverse_transform_point(start);
+                let d = (radius - scene_distance(mesh, models.plate, &c).0).clamp(0.0, nc.scale());
+                nc.log_contact(d)
+            }
         }
     }
 
@@ -209,6 +264,48 @@ impl ParticleBelief3 {
         models: Models3,
         rng: &mut R,
     ) -> Result<Self> {
+        Self::from_planar_poses(
+            mesh,
+            &planar.poses(),
+            planar.log_weights(),
+            prior,
+            radius,
+            models,
+            rng,
+        )
+    }
+
+    /// As [`from_planar`](Self::from_planar), from planar `poses` and their `log_weights`
+    /// (one each; finite or `−∞`, at least one finite).
+    pub fn from_planar_poses<R: Rng + ?Sized>(
+        mesh: Arc<Mesh>,
+        poses: &[crate::math::Pose2],
+        log_weights: &[Real],
+        prior: [(Real, Real); 3],
+        radius: Real,
+        models: Models3,
+        rng: &mut R,
+    ) -> Result<Self> {
+        if poses.len() != log_weights.len() {
+            return Err(DdafsError::InvalidArgument {
+                name: "log_weights",
+                reason: format!(
+                    "{} log weights for {} poses; one each expected",
+                    log_weights.len(),
+                    poses.len()
+                ),
+            });
+        }
+        if log_weights
+            .iter()
+            .any(|w| w.is_nan() || *w == Real::INFINITY)
+            || !log_weights.iter().any(|w| w.is_finite())
+        {
+            return Err(DdafsError::InvalidArgument {
+                name: "log_weights",
+                reason: "must be finite or -inf, with at least one finite".into(),
+            });
+        }
         for (lo, hi) in prior {
             crate::error::check_finite("prior", lo)?;
             crate::error::check_finite("prior", hi)?;
@@ -220,8 +317,7 @@ impl ParticleBelief3 {
             }
         }
         let draw = |rng: &mut R, (lo, hi): (Real, Real)| lo + (hi - lo) * rng.random::<Real>();
-        let poses: Vec<Pose3> = planar
-            .poses()
+        let poses: Vec<Pose3> = poses
             .iter()
             .map(|p| Pose3 {
                 x: p.x,
@@ -233,7 +329,8 @@ impl ParticleBelief3 {
             })
             .collect();
         let mut b = Self::new(mesh, &poses, radius, models)?;
-        b.log_w = planar.log_weights().to_vec();
+        let m = max_value(log_weights);
+        b.log_w = log_weights.iter().map(|w| w - m).collect();
         Ok(b)
     }
 
@@ -360,6 +457,26 @@ impl ParticleBelief3 {
             pruned,
             remaining: self.len(),
         })
+    }
+
+    /// Adds evidence that the particles' distribution already reflects (a planar
+    /// subtask's sweeps, seen again in 3-D at the hand-off) to the history that
+    /// resample-move judges moves by, without changing the weights: each particle's
+    /// history log-likelihood gains the evidence's, and no particle is pruned. Errors (the
+    /// belief unchanged): a radius that is not the belief's.
+    pub fn extend_history(&mut self, evidence: Evidence3) -> Result<()> {
+        if let Some(r) = evidence.radius() {
+            if (r - self.radius).abs() > 1e-9 * self.radius {
+                return Err(DdafsError::RadiusMismatch {
+                    sweep: r,
+                    belief: self.radius,
+                });
+            }
+        }
+        let ll = self.evaluate(&evidence, &self.poses);
+        self.log_lik.iter_mut().zip(&ll).for_each(|(a, b)| *a += b);
+        self.history.push(evidence);
+        Ok(())
     }
 
     /// The index of the heaviest particle (the first on ties).
@@ -662,6 +779,7 @@ mod tests {
                 .unwrap()
                 .with_floor(1e-3)
                 .unwrap(),
+            plate: false,
         }
     }
 

@@ -65,6 +65,7 @@ pub struct ContactModel3 {
     sigma_p: Real,
     sigma_n: Real,
     stop_sigma: Option<Real>,
+    joint: bool,
 }
 
 impl ContactModel3 {
@@ -74,7 +75,23 @@ impl ContactModel3 {
             sigma_p: check_positive("sigma_p", sigma_p)?,
             sigma_n: check_positive("sigma_n", sigma_n)?,
             stop_sigma: None,
+            joint: false,
         })
+    }
+
+    /// With Eq. 15's maximum over faces of the joint point–normal likelihood: besides the
+    /// closest feature (with its normal cone), every triangle within `|d_closest| + 4 σ_P`
+    /// of the point is scored by its distance and its face normal, and the best score
+    /// counts. Without it (the default), the closest feature alone is scored, which near an
+    /// edge judges a noisy point by the wrong face's normal.
+    pub fn with_joint_faces(mut self, joint: bool) -> Self {
+        self.joint = joint;
+        self
+    }
+
+    /// Whether Eq. 15's joint maximum over faces is on ([`with_joint_faces`](Self::with_joint_faces)).
+    pub fn joint_faces(&self) -> bool {
+        self.joint
     }
 
     /// With a stop-position term of standard deviation `sigma` (metres): the tip that stopped
@@ -109,12 +126,57 @@ impl ContactModel3 {
         let sp = mesh.project(&p);
         let dc = sp.signed_distance;
         let mut ll = log_gauss(dc, self.sigma_p);
-        if let Some(n) = contact.normal {
-            let n_local = iso.inverse_transform_vector(&n);
-            let dn = mesh.normal_cone_angle(sp.feature, &n_local);
-            ll += log_gauss(dn, self.sigma_n);
+        let Some(n) = contact.normal else {
+            return ll;
+        };
+        let n_local = iso.inverse_transform_vector(&n);
+        let dn = mesh.normal_cone_angle(sp.feature, &n_local);
+        ll += log_gauss(dn, self.sigma_n);
+        if !self.joint || !dc.is_finite() {
+            return ll;
         }
-        ll
+        // Eq. 15: the best face by the joint score. A face beyond `bound` scores below the
+        // closest feature's point term alone, hence below `ll` whatever its normal.
+        let bound = dc.abs() + 4.0 * self.sigma_p;
+        let tm = mesh.trimesh();
+        let vs = mesh.vertices();
+        let near = |mins: &Point3, maxs: &Point3| {
+            let mut d2 = 0.0;
+            for k in 0..3 {
+                let e = (mins[k] - p[k]).max(p[k] - maxs[k]).max(0.0);
+                d2 += e * e;
+            }
+            d2 <= bound * bound
+        };
+        let mut best = ll;
+        for leaf in tm.bvh().leaves(|node| near(&node.mins(), &node.maxs())) {
+            let Some(&[i, j, k]) = mesh.triangles().get(leaf as usize) else {
+                continue;
+            };
+            let Some(fnorm) = mesh.face_normal(leaf) else {
+                continue;
+            };
+            let d = crate::models::no_contact3::point_triangle_distance(
+                &p,
+                &vs[i as usize],
+                &vs[j as usize],
+                &vs[k as usize],
+            );
+            if d > bound {
+                continue;
+            }
+            let point_term = log_gauss(d, self.sigma_p);
+            if point_term <= best - log_gauss(0.0, self.sigma_n) {
+                continue;
+            }
+            let score = point_term
+                + log_gauss(
+                    crate::geometry::mesh::angle_between(&n_local, &fnorm),
+                    self.sigma_n,
+                );
+            best = best.max(score);
+        }
+        best
     }
 
     /// The stop-position term: `ln N(sd(c) − r; 0, σ_stop²)` for a tip of radius `radius`

@@ -254,7 +254,7 @@ fn segment_crosses_triangle(a: &Point3, b: &Point3, p: &Point3, q: &Point3, r: &
 }
 
 /// Distance from `x` to the closed triangle `a b c` (Ericson 5.1.5, Voronoi regions).
-fn point_triangle_distance(x: &Point3, a: &Point3, b: &Point3, c: &Point3) -> Real {
+pub(crate) fn point_triangle_distance(x: &Point3, a: &Point3, b: &Point3, c: &Point3) -> Real {
     let (ab, ac, ax) = (b - a, c - a, x - a);
     let (d1, d2) = (ab.dot(&ax), ac.dot(&ax));
     if d1 <= 0.0 && d2 <= 0.0 {

@@ -7,12 +7,14 @@
 //! - [`candidates`]: the face-aimed candidate sweeps (Fig. 7).
 //! - [`reward`]: the greedy reward of Eq. 1 and its motion and computation costs.
 //! - [`info_policy`]: S2's information-driven policy (Eq. 1, horizon 1).
+//! - [`probes3`]: S3's open-loop probes of a mesh's feature points.
 
 pub mod candidates;
 pub mod impact;
 pub mod info_gain;
 pub mod info_policy;
 pub mod open_loop;
+pub mod probes3;
 pub mod raster;
 pub mod reward;
 
@@ -24,5 +26,6 @@ pub use info_gain::{
 };
 pub use info_policy::{Choice, InfoPolicy};
 pub use open_loop::OpenLoopPolicy;
+pub use probes3::{auto_features, Feature, FeaturePolicy};
 pub use raster::RasterPolicy;
 pub use reward::{raw_terms, score, MotionCost, RewardTerms, RewardWeights};

@@ -337,6 +337,15 @@ impl Localizer {
     /// task, or one that does not fit the shape (grid spacing not below its short side).
     pub fn new(spec: &TaskSpec, shape: &ConvexPolygon, table: Bounds, seed: u64) -> Result<Self> {
         spec.validate()?;
+        if spec.is_spatial() {
+            return Err(DdafsError::InvalidArgument {
+                name: "task",
+                reason: format!(
+                    "{:?} ends in a 6-DOF (mesh) subtask; run it with Localizer3 and the mesh",
+                    spec.name
+                ),
+            });
+        }
         spec.validate_for(shape)?;
         let region = match spec.initial_region {
             Some(r) => Bounds::new(r[0], r[1], r[2], r[3])?,

@@ -6,6 +6,7 @@ pub mod consistency;
 pub mod localizer;
 pub mod peak;
 pub mod reprobe;
+pub mod spatial;
 pub mod spec;
 
 pub use checkpoint::CheckpointInfo;
@@ -16,10 +17,11 @@ pub use peak::PeakSearch;
 pub use reprobe::{ReprobeSpec, Verdict};
 
 pub use localizer::{Estimate, Event, Localizer, SubtaskState};
-pub use spec::FrictionSpec;
+pub use spatial::{GuardedSweep3, Localizer3, Observation3, PlateFit};
 pub use spec::{
     DepthModelSpec, Dof, EstimatorSpec, GeometricModel, Handoff, HandoffPrior, KldSpec, Length,
     MotionSpec, NoContactSpec, PolicySpec, RelativeLength, ResamplingSpec, StopRule, SubtaskSpec,
     TaskSpec, Trigger, ARM_RECTANGLE_FRICTIONLESS_TOML, ARM_RECTANGLE_TOML,
-    PAPER_RECTANGLE_FIXED_TOML, PAPER_RECTANGLE_INFO_TOML, PAPER_RECTANGLE_TOML,
+    PAPER_RECTANGLE_FIXED_TOML, PAPER_RECTANGLE_INFO_TOML, PAPER_RECTANGLE_TOML, PLATE_6DOF_TOML,
 };
+pub use spec::{FeatureSpec, FrictionSpec, PriorSpec};

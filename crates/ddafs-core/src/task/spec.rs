@@ -12,7 +12,8 @@ use crate::error::{DdafsError, Result};
 use crate::geometry::ConvexPolygon;
 use crate::math::Real;
 
-/// A degree of freedom of the object's planar pose.
+/// A degree of freedom of the object's pose: the planar three, and the three a 6-DOF
+/// (mesh) subtask adds (roll, pitch and yaw are fixed-axis X, Y, Z angles, REP 103).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Dof {
@@ -22,6 +23,19 @@ pub enum Dof {
     Y,
     /// Rotation about +z.
     Yaw,
+    /// Height of the object's frame (of the surface under it) above the table.
+    Z,
+    /// Rotation about the table's x axis.
+    Roll,
+    /// Rotation about the table's y axis.
+    Pitch,
+}
+
+impl Dof {
+    /// Whether the planar subtasks (S1, S2) can estimate it: x, y and yaw.
+    pub fn is_planar(&self) -> bool {
+        matches!(self, Dof::X | Dof::Y | Dof::Yaw)
+    }
 }
 
 /// A length, absolute or relative to the object.
@@ -78,6 +92,9 @@ pub enum GeometricModel {
     BoundingCircle,
     /// The convex polygon itself (S2; Eq. 10–15).
     Polygon,
+    /// The triangle mesh on its support plate, in 6-DOF (S3;
+    /// [`ParticleBelief3`](crate::belief::ParticleBelief3)).
+    Mesh,
 }
 
 /// The α(d) of S1's circle model.
@@ -339,6 +356,99 @@ pub enum EstimatorSpec {
         #[serde(default, skip_serializing_if = "is_zero")]
         spurious_contact: Real,
     },
+    /// S3's particles over (x, y, z, roll, pitch, yaw) for a mesh
+    /// ([`ParticleBelief3`](crate::belief::ParticleBelief3)), drawn from the previous
+    /// particle subtask's (x, y, yaw) with the other DOFs from the subtask's `prior`.
+    #[serde(rename = "particles-6dof")]
+    Particles6 {
+        /// Number of particles (S2's are resampled to it at the hand-off).
+        count: usize,
+        /// λ of the capsule depth model (Eq. 5–7 generalised), metres.
+        no_contact_scale: Real,
+        /// ε, the floor of the no-contact likelihood, within [0, 1).
+        #[serde(default)]
+        no_contact_floor: Real,
+        /// Stop-position evidence: the noise, metres, of where the tip stopped.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        stop_sigma: Option<Real>,
+        /// The support plate (the object frame's z = 0 plane) is part of the scene the
+        /// models see: the tip can touch it, and a sweep that did not stop did not enter it.
+        #[serde(default = "default_true")]
+        plate: bool,
+        /// Eq. 15's maximum over faces of the joint point–normal likelihood
+        /// ([`ContactModel3::with_joint_faces`](crate::models::ContactModel3::with_joint_faces));
+        /// `false` scores the closest feature alone.
+        #[serde(default = "default_true")]
+        joint_faces: bool,
+        /// Resampling (`kld` is not used by the 6-DOF belief and is refused).
+        #[serde(default)]
+        resampling: ResamplingSpec,
+    },
+}
+
+fn default_true() -> bool {
+    true
+}
+
+/// The prior range, about zero, of the DOFs a 6-DOF subtask adds to the planar estimate
+/// (`prior = { z = [-0.01, 0.01], roll_deg = [-3.0, 3.0], pitch_deg = [-3.0, 3.0] }`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PriorSpec {
+    /// Height of the support surface under the object, metres (lo, hi).
+    pub z: [Real; 2],
+    /// Roll, degrees (lo, hi).
+    pub roll_deg: [Real; 2],
+    /// Pitch, degrees (lo, hi).
+    pub pitch_deg: [Real; 2],
+}
+
+impl PriorSpec {
+    /// The ranges as [`ParticleBelief3::from_planar`](crate::belief::ParticleBelief3::from_planar)
+    /// takes them: z in metres, roll and pitch in radians.
+    pub fn ranges(&self) -> [(Real, Real); 3] {
+        [
+            (self.z[0], self.z[1]),
+            (self.roll_deg[0].to_radians(), self.roll_deg[1].to_radians()),
+            (
+                self.pitch_deg[0].to_radians(),
+                self.pitch_deg[1].to_radians(),
+            ),
+        ]
+    }
+
+    fn validate(&self, field: &str) -> Result<()> {
+        for (name, r, cap) in [
+            ("z", self.z, 1.0),
+            ("roll_deg", self.roll_deg, 90.0),
+            ("pitch_deg", self.pitch_deg, 90.0),
+        ] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1]) {
+                return Err(spec_error(
+                    &format!("{field}.{name}"),
+                    format!("must be a finite range [lo, hi] with lo <= hi, got {r:?}"),
+                ));
+            }
+            if r[0] < -cap || r[1] > cap {
+                return Err(spec_error(
+                    &format!("{field}.{name}"),
+                    format!("{r:?} reaches beyond ±{cap}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A feature point of the 6-DOF open-loop policy, object frame: the probe approaches
+/// `point` along `-normal`, from `standoff` outside to `depth` inside.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeatureSpec {
+    /// The point on the surface (of the mesh, or of the plate at z = 0), metres.
+    pub point: [Real; 3],
+    /// The outward surface normal there (any length but zero).
+    pub normal: [Real; 3],
 }
 
 fn is_zero(v: &Real) -> bool {
@@ -461,6 +571,20 @@ pub enum PolicySpec {
     /// S2's information-driven policy (Eq. 1–3): among face-aimed candidates, the sweep
     /// with the best expected information gain against motion and computation cost.
     Info(InfoPolicySpec),
+    /// S3's open-loop probes: feature points in the object's frame, each approached along
+    /// its inward normal relative to the current (most probable) estimate, in order and
+    /// then again, as S2's open-loop policy does with the faces.
+    Features {
+        /// Distance of the start outside the feature, metres.
+        standoff: Real,
+        /// How far past the feature the sweep runs, metres.
+        depth: Real,
+        /// The features; empty (the default) takes the mesh's own
+        /// ([`crate::planning::probes3::auto_features`]): points on the plate around the
+        /// footprint, on the top surface over it, and on the footprint's sides.
+        #[serde(default)]
+        features: Vec<FeatureSpec>,
+    },
 }
 
 impl PolicySpec {
@@ -470,6 +594,7 @@ impl PolicySpec {
             PolicySpec::Raster { .. } => "raster",
             PolicySpec::OpenLoop { .. } => "open-loop",
             PolicySpec::Info(_) => "info",
+            PolicySpec::Features { .. } => "features",
         }
     }
 }
@@ -632,6 +757,10 @@ pub struct SubtaskSpec {
     pub policy: PolicySpec,
     /// What moves on to the next subtask (ignored for the last).
     pub trigger: Trigger,
+    /// A 6-DOF subtask's prior range of the DOFs no earlier subtask estimated (z, roll,
+    /// pitch); required by `model = "mesh"`, refused elsewhere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prior: Option<PriorSpec>,
 }
 
 /// A localisation task (paper, Section IV-B).
@@ -666,6 +795,11 @@ pub struct TaskSpec {
     /// [`ReprobeSpec`](crate::task::ReprobeSpec)).
     #[serde(default)]
     pub reprobe: crate::task::reprobe::ReprobeSpec,
+    /// For a 6-DOF task: the height of the planar subtasks' sweeps (the tip centre) over
+    /// the support plate as the task last estimated it, as a fraction of the mesh's height
+    /// (0.5 if absent). Refused for a planar task.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planar_height: Option<Real>,
 }
 
 /// A [`DdafsError::InvalidArgument`] naming a task field.
@@ -700,8 +834,14 @@ pub const PAPER_RECTANGLE_INFO_TOML: &str =
 pub const ARM_RECTANGLE_FRICTIONLESS_TOML: &str =
     include_str!("../../../../examples/tasks/rectangle-arm-frictionless.toml");
 
+/// The 6-DOF plate task (also `examples/tasks/plate-6dof.toml`): S1 and S2 as the paper's
+/// task on the mesh's footprint, then S3 over (x, y, z, roll, pitch, yaw) on the mesh and
+/// its support plate, with z ±10 mm and roll and pitch ±3° as its prior; for
+/// [`Localizer3`](crate::task::Localizer3) and any closed mesh.
+pub const PLATE_6DOF_TOML: &str = include_str!("../../../../examples/tasks/plate-6dof.toml");
+
 /// The built-in tasks: each shipped task file under its `name`.
-const BUILTINS: [(&str, &str); 5] = [
+const BUILTINS: [(&str, &str); 6] = [
     ("paper-rectangle", PAPER_RECTANGLE_TOML),
     ("paper-rectangle-info", PAPER_RECTANGLE_INFO_TOML),
     ("paper-rectangle-fixed", PAPER_RECTANGLE_FIXED_TOML),
@@ -710,6 +850,7 @@ const BUILTINS: [(&str, &str); 5] = [
         "paper-rectangle-arm-frictionless",
         ARM_RECTANGLE_FRICTIONLESS_TOML,
     ),
+    ("plate-6dof", PLATE_6DOF_TOML),
 ];
 
 impl TaskSpec {
@@ -779,7 +920,7 @@ impl TaskSpec {
             let (standoff, depth) = match &s.policy {
                 PolicySpec::OpenLoop { standoff, depth } => (*standoff, *depth),
                 PolicySpec::Info(p) => (p.standoff, p.depth),
-                PolicySpec::Raster { .. } => continue,
+                PolicySpec::Raster { .. } | PolicySpec::Features { .. } => continue,
             };
             s.policy = match (policy, &s.policy) {
                 ("open-loop", PolicySpec::OpenLoop { .. }) | ("info", PolicySpec::Info(_)) => {
@@ -847,6 +988,30 @@ impl TaskSpec {
         self.validate()
     }
 
+    /// The number of leading planar subtasks (those whose model is not a mesh).
+    pub fn planar_count(&self) -> usize {
+        self.subtasks
+            .iter()
+            .take_while(|s| s.model != GeometricModel::Mesh)
+            .count()
+    }
+
+    /// Whether the task ends in a 6-DOF (mesh) subtask, which
+    /// [`Localizer3`](crate::task::Localizer3) runs.
+    pub fn is_spatial(&self) -> bool {
+        self.planar_count() < self.subtasks.len()
+    }
+
+    /// The planar part of the task: its planar subtasks and DOFs, without
+    /// `planar_height`; the task itself if it is planar.
+    pub fn planar_part(&self) -> Self {
+        let mut p = self.clone();
+        p.subtasks.truncate(self.planar_count());
+        p.dofs.retain(|d| d.is_planar());
+        p.planar_height = None;
+        p
+    }
+
     /// σ_n in radians.
     pub fn sigma_n(&self) -> Real {
         self.sigma_n_deg.to_radians()
@@ -881,17 +1046,48 @@ impl TaskSpec {
             ));
         }
         // The Localizer runs a grid, optionally followed by one particle subtask that it
-        // enters on S1's first contact; refuse what it would not run as written.
-        if self.subtasks.len() > 2 {
+        // enters on S1's first contact, and a 6-DOF task then one mesh subtask
+        // ([`Localizer3`](crate::task::Localizer3)); refuse what it would not run as written.
+        let planar = self.planar_count();
+        if planar > 2 {
             return Err(spec_error(
                 "subtasks",
                 format!(
-                    "holds {} subtasks; the Localizer runs at most two (a grid, then particles)",
-                    self.subtasks.len()
+                    "holds {planar} planar subtasks; the Localizer runs at most two (a grid, then particles)"
                 ),
             ));
         }
-        if self.subtasks.len() == 2 && self.subtasks[0].trigger != Trigger::FirstContact {
+        if self.subtasks.len() > planar + 1 {
+            return Err(spec_error(
+                "subtasks",
+                format!(
+                    "holds {} subtasks after the planar ones; at most one 6-DOF (mesh) subtask may follow them, last",
+                    self.subtasks.len() - planar
+                ),
+            ));
+        }
+        if self.is_spatial() {
+            if planar != 2 {
+                return Err(spec_error(
+                    &format!("subtasks[{planar}]"),
+                    "a 6-DOF (mesh) subtask needs a grid and a particle subtask before it".into(),
+                ));
+            }
+            if let Some(h) = self.planar_height {
+                if !(h.is_finite() && h > 0.0 && h < 1.0) {
+                    return Err(spec_error(
+                        "planar_height",
+                        format!("must be a fraction of the mesh's height within (0, 1), got {h}"),
+                    ));
+                }
+            }
+        } else if self.planar_height.is_some() {
+            return Err(spec_error(
+                "planar_height",
+                "applies to a 6-DOF task (one with a mesh subtask) only".into(),
+            ));
+        }
+        if self.subtasks.len() >= 2 && self.subtasks[0].trigger != Trigger::FirstContact {
             return Err(spec_error(
                 "subtasks[0].trigger",
                 format!(
@@ -981,10 +1177,97 @@ impl TaskSpec {
                         ));
                     }
                 }
-                (EstimatorSpec::Grid { .. }, m) | (EstimatorSpec::Particles { .. }, m) => {
+                (
+                    EstimatorSpec::Particles6 {
+                        count,
+                        no_contact_scale,
+                        no_contact_floor,
+                        stop_sigma,
+                        resampling: r,
+                        ..
+                    },
+                    GeometricModel::Mesh,
+                ) => {
+                    if *count == 0 {
+                        return Err(spec_error(
+                            &f("estimator.count"),
+                            "must be at least 1".into(),
+                        ));
+                    }
+                    pos(&f("estimator.no_contact_scale"), *no_contact_scale)?;
+                    if !(no_contact_floor.is_finite() && (0.0..1.0).contains(no_contact_floor)) {
+                        return Err(spec_error(
+                            &f("estimator.no_contact_floor"),
+                            format!("must be within [0, 1), got {no_contact_floor}"),
+                        ));
+                    }
+                    if let Some(v) = stop_sigma {
+                        pos(&f("estimator.stop_sigma"), *v)?;
+                    }
+                    if !(0.0..=1.0).contains(&r.ess_threshold) {
+                        return Err(spec_error(
+                            &f("estimator.resampling.ess_threshold"),
+                            format!("must be within [0, 1], got {}", r.ess_threshold),
+                        ));
+                    }
+                    if !(r.jitter_scale.is_finite() && r.jitter_scale >= 0.0) {
+                        return Err(spec_error(
+                            &f("estimator.resampling.jitter_scale"),
+                            format!("must be non-negative, got {}", r.jitter_scale),
+                        ));
+                    }
+                    pos(
+                        &f("estimator.resampling.max_std_noise_scale"),
+                        r.max_std_noise_scale,
+                    )?;
+                    if r.kld.is_some() {
+                        return Err(spec_error(
+                            &f("estimator.resampling.kld"),
+                            "the 6-DOF belief keeps a fixed count; remove `kld`".into(),
+                        ));
+                    }
+                    if i == 0
+                        || !matches!(
+                            self.subtasks[i - 1].estimator,
+                            EstimatorSpec::Particles { .. }
+                        )
+                    {
+                        return Err(spec_error(
+                            &f("estimator"),
+                            "6-DOF particles need a planar particle subtask before them to draw from".into(),
+                        ));
+                    }
+                }
+                (EstimatorSpec::Grid { .. }, m)
+                | (EstimatorSpec::Particles { .. }, m)
+                | (EstimatorSpec::Particles6 { .. }, m) => {
                     return Err(spec_error(
                         &f("model"),
-                        format!("{m:?} does not fit the estimator (grid: bounding-circle, particles: polygon)"),
+                        format!("{m:?} does not fit the estimator (grid: bounding-circle, particles: polygon, particles-6dof: mesh)"),
+                    ));
+                }
+            }
+            match (&s.prior, s.model) {
+                (Some(p), GeometricModel::Mesh) => p.validate(&f("prior"))?,
+                (None, GeometricModel::Mesh) => {
+                    return Err(spec_error(
+                        &f("prior"),
+                        "a mesh subtask needs the prior range of z, roll and pitch".into(),
+                    ))
+                }
+                (Some(_), m) => {
+                    return Err(spec_error(
+                        &f("prior"),
+                        format!("only a mesh subtask takes a prior; this one's model is {m:?}"),
+                    ))
+                }
+                (None, _) => {}
+            }
+            if s.model != GeometricModel::Mesh {
+                if let Some(d) = s.target_dofs.iter().find(|d| !d.is_planar()) {
+                    return Err(spec_error(
+                        &f("target_dofs"),
+                        format!("{d:?} needs a mesh subtask; a planar one estimates x, y and yaw"),
                     ));
                 }
             }
@@ -1012,11 +1295,35 @@ impl TaskSpec {
                     p.build(&unit, self.sigma_p)
                         .map_err(|e| spec_error(&f("policy"), e.to_string()))?;
                 }
+                (
+                    PolicySpec::Features {
+                        standoff,
+                        depth,
+                        features,
+                    },
+                    EstimatorSpec::Particles6 { .. },
+                ) => {
+                    pos(&f("policy.standoff"), *standoff)?;
+                    pos(&f("policy.depth"), *depth)?;
+                    for (k, ft) in features.iter().enumerate() {
+                        let field = f(&format!("policy.features[{k}]"));
+                        if ft.point.iter().chain(&ft.normal).any(|v| !v.is_finite()) {
+                            return Err(spec_error(&field, format!("must be finite, got {ft:?}")));
+                        }
+                        let n2: Real = ft.normal.iter().map(|v| v * v).sum();
+                        if n2 < 1e-18 {
+                            return Err(spec_error(
+                                &format!("{field}.normal"),
+                                "must not be zero".into(),
+                            ));
+                        }
+                    }
+                }
                 (p, _) => {
                     return Err(spec_error(
                         &f("policy"),
                         format!(
-                            "{p:?} does not fit the estimator (grid: raster, particles: open-loop or info)"
+                            "{p:?} does not fit the estimator (grid: raster, particles: open-loop or info, particles-6dof: features)"
                         ),
                     ));
                 }
@@ -1130,6 +1437,31 @@ fn check_subtask_limits(s: &SubtaskSpec, f: &dyn Fn(&str) -> String) -> Result<(
             n(resampling.move_steps),
             "MAX_MOVE_STEPS",
             MAX_MOVE_STEPS,
+        )?;
+    }
+    if let EstimatorSpec::Particles6 {
+        count, resampling, ..
+    } = &s.estimator
+    {
+        check_limit(
+            &f("estimator.count"),
+            n(*count),
+            "MAX_PARTICLES",
+            MAX_PARTICLES,
+        )?;
+        check_limit(
+            &f("estimator.resampling.move_steps"),
+            n(resampling.move_steps),
+            "MAX_MOVE_STEPS",
+            MAX_MOVE_STEPS,
+        )?;
+    }
+    if let PolicySpec::Features { features, .. } = &s.policy {
+        check_limit(
+            &f("policy.features (length)"),
+            n(features.len()),
+            "MAX_CANDIDATE_OFFSETS",
+            MAX_CANDIDATE_OFFSETS,
         )?;
     }
     if let PolicySpec::Info(p) = &s.policy {

@@ -1,0 +1,795 @@
+//! The 6-DOF task runner: the planar subtasks (S1, S2) on the mesh's footprint, then S3's
+//! particles over SE(3) on the mesh and its support plate (the paper's last step, to "the
+//! geometric features of the object", Section IV).
+//!
+//! Every sweep is 3-D. The planar subtasks' sweeps run parallel to the support plate as
+//! the task last estimated it, `planar_height` of the mesh's height above it: a touch of
+//! the plate (a contact whose normal is within 45° of the plate's) is not the object's,
+//! so the planar subtask does not see it; it refits the plate and the same planar sweep
+//! runs again, lifted. Every observation is also kept in 3-D: at the hand-off, S3's
+//! particles are S2's (x, y, yaw) with z, roll and pitch from the subtask's prior; the
+//! plate touches weigh them (evidence S2 never saw), and every planar sweep joins the
+//! history their moves are judged by (evidence S2's weights already hold).
+
+use std::sync::Arc;
+
+use nalgebra::{Matrix3, Matrix6, Vector3 as NVector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::belief::{Evidence3, Models3, ParticleBelief3, ResampleConfig};
+use crate::error::{DdafsError, Result};
+use crate::geometry::pose3::{Point3, Pose3};
+use crate::geometry::{Bounds, Mesh, Sweep, Sweep3};
+use crate::math::{Point2, Real, Vector2};
+use crate::models::{Contact, Contact3, ContactModel3, NoContactModel3};
+use crate::observation::{GuardedSweep, Observation};
+use crate::planning::probes3::{auto_features, Feature, FeaturePolicy};
+use crate::task::localizer::{Event, EventKind, FinishReason, Localizer};
+use crate::task::spec::{EstimatorSpec, MotionSpec, PolicySpec, SubtaskSpec, TaskSpec};
+
+/// Most times one planar sweep is lifted and run again after touching the plate.
+pub const MAX_PLATE_RETRIES: usize = 4;
+
+/// A guarded 3-D sweep for the robot: move the tip from the sweep's start towards its end
+/// at `speed`, stopping at the first contact.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GuardedSweep3 {
+    /// The planned sweep.
+    pub sweep: Sweep3,
+    /// Commanded tip speed, metres per second.
+    pub speed: Real,
+}
+
+/// The outcome of a guarded 3-D sweep.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observation3 {
+    /// The sweep as travelled: from its start to where the tip stopped.
+    pub travelled: Sweep3,
+    /// The contact at the stop, if the sweep ended in one (table frame).
+    pub contact: Option<Contact3>,
+    /// The tip touched something at the start and could not move.
+    pub blocked: bool,
+}
+
+impl Observation3 {
+    /// A sweep that ran its full length without contact.
+    pub fn free(sweep: Sweep3) -> Self {
+        Self {
+            travelled: sweep,
+            contact: None,
+            blocked: false,
+        }
+    }
+
+    /// The observation as evidence for S3.
+    pub fn evidence(&self) -> Evidence3 {
+        if self.blocked {
+            return Evidence3::Blocked {
+                start: self.travelled.start(),
+            };
+        }
+        match self.contact {
+            None => Evidence3::Free(self.travelled),
+            Some(contact) => Evidence3::Contact {
+                travelled: self.travelled,
+                contact,
+            },
+        }
+    }
+}
+
+/// The support plate as the task estimates it: `z = a + b x + c y` (table frame), a ridge
+/// least-squares fit of the plate touches with the prior's z and tilt as its scales.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlateFit {
+    points: Vec<Point3>,
+    coef: [Real; 3],
+    sigma_p: Real,
+    prior_z: Real,
+    prior_tilt: Real,
+}
+
+impl PlateFit {
+    fn new(sigma_p: Real, prior_z: Real, prior_tilt: Real) -> Self {
+        Self {
+            points: Vec::new(),
+            coef: [0.0; 3],
+            sigma_p,
+            prior_z: prior_z.max(1e-4),
+            prior_tilt: prior_tilt.max(1e-4),
+        }
+    }
+
+    /// The plate's height at `(x, y)`.
+    pub fn height(&self, x: Real, y: Real) -> Real {
+        self.coef[0] + self.coef[1] * x + self.coef[2] * y
+    }
+
+    /// The plate touches so far, table frame.
+    pub fn points(&self) -> &[Point3] {
+        &self.points
+    }
+
+    fn add(&mut self, p: Point3, centre: Point2) {
+        self.points.push(p);
+        // Ridge regression about `centre` (the object's estimate): z = a' + b (x − cx) +
+        // c (y − cy), with priors a' ~ N(0, prior_z²), b, c ~ N(0, prior_tilt²).
+        let mut m = Matrix3::zeros();
+        let mut v = NVector3::zeros();
+        let w = 1.0 / (self.sigma_p * self.sigma_p);
+        for q in &self.points {
+            let phi = NVector3::new(1.0, q.x - centre.x, q.y - centre.y);
+            m += phi * phi.transpose() * w;
+            v += phi * q.z * w;
+        }
+        m[(0, 0)] += 1.0 / (self.prior_z * self.prior_z);
+        m[(1, 1)] += 1.0 / (self.prior_tilt * self.prior_tilt);
+        m[(2, 2)] += 1.0 / (self.prior_tilt * self.prior_tilt);
+        if let Some(ch) = m.cholesky() {
+            let c = ch.solve(&v);
+            self.coef = [c[0] - c[1] * centre.x - c[2] * centre.y, c[1], c[2]];
+        }
+    }
+}
+
+/// S3's state: the 6-DOF belief, its policy and counters.
+#[derive(Clone, Debug)]
+struct Stage3 {
+    belief: ParticleBelief3,
+    policy: FeaturePolicy,
+    sweeps: usize,
+    contacts: usize,
+}
+
+/// Runs a 6-DOF [`TaskSpec`] (one whose last subtask is a mesh subtask) for a [`Mesh`] on
+/// its support plate over a table: plans 3-D sweeps and takes their 3-D outcomes.
+///
+/// Cloning copies the whole state: the clone plans and updates exactly as the original.
+#[derive(Clone)]
+pub struct Localizer3 {
+    spec: TaskSpec,
+    mesh: Arc<Mesh>,
+    table: Bounds,
+    planar: Localizer,
+    rng: ChaCha8Rng,
+    plate: PlateFit,
+    /// The planar sweep being run in 3-D, and how often it has been lifted.
+    planar_pending: Option<(GuardedSweep, usize)>,
+    pending: Option<GuardedSweep3>,
+    /// Every planar observation in 3-D except the plate touches.
+    planar_history: Vec<Evidence3>,
+    /// The plate touches, as evidence.
+    plate_evidence: Vec<Evidence3>,
+    s3: Option<Stage3>,
+    events: Vec<Event>,
+    finish: Option<FinishReason>,
+    observations: usize,
+}
+
+impl Localizer3 {
+    /// A localizer for `mesh` on `table`, reproducible from `seed`. Errors: a task that is
+    /// not 6-DOF or is invalid, or whose planar part does not fit the mesh's footprint.
+    pub fn new(spec: &TaskSpec, mesh: Arc<Mesh>, table: Bounds, seed: u64) -> Result<Self> {
+        spec.validate()?;
+        if !spec.is_spatial() {
+            return Err(DdafsError::InvalidArgument {
+                name: "task",
+                reason: format!(
+                    "{:?} has no 6-DOF (mesh) subtask; run it with the planar Localizer",
+                    spec.name
+                ),
+            });
+        }
+        let planar = Localizer::new(&spec.planar_part(), mesh.footprint(), table, seed)?;
+        let sub = spec.subtasks.last().expect("validated: a mesh subtask");
+        let prior = sub.prior.expect("validated: a mesh subtask has a prior");
+        let ranges = prior.ranges();
+        let z = ranges[0].0.abs().max(ranges[0].1.abs());
+        let tilt = [ranges[1], ranges[2]]
+            .iter()
+            .map(|r| r.0.abs().max(r.1.abs()))
+            .fold(0.0, Real::max)
+            .tan();
+        // The features are built now, so that a mesh the policy cannot probe is refused
+        // before the task runs.
+        features_for(sub, &mesh, spec.tip_radius)?;
+        Ok(Self {
+            spec: spec.clone(),
+            mesh,
+            table,
+            planar,
+            // S3's stream is its own: the planar Localizer keeps the seed's.
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5333_5333_5333_5333),
+            plate: PlateFit::new(spec.sigma_p, z, tilt),
+            planar_pending: None,
+            pending: None,
+            planar_history: Vec::new(),
+            plate_evidence: Vec::new(),
+            s3: None,
+            events: Vec::new(),
+            finish: None,
+            observations: 0,
+        })
+    }
+
+    /// The task being run.
+    pub fn spec(&self) -> &TaskSpec {
+        &self.spec
+    }
+
+    /// The object.
+    pub fn mesh(&self) -> &Mesh {
+        &self.mesh
+    }
+
+    /// The planar Localizer running S1 and S2 on the mesh's footprint.
+    pub fn planar(&self) -> &Localizer {
+        &self.planar
+    }
+
+    /// S3's belief, once S3 has started.
+    pub fn particles3(&self) -> Option<&ParticleBelief3> {
+        self.s3.as_ref().map(|s| &s.belief)
+    }
+
+    /// The support plate as estimated from its touches.
+    pub fn plate(&self) -> &PlateFit {
+        &self.plate
+    }
+
+    /// The index of the running subtask (the last once the task has ended).
+    pub fn subtask_index(&self) -> usize {
+        match self.planar.subtask() {
+            _ if self.s3.is_some() || self.finish.is_some() => self.spec.subtasks.len() - 1,
+            crate::task::SubtaskState::Running { index } => index,
+            _ => self.spec.planar_count() - 1,
+        }
+    }
+
+    /// Whether the task has ended.
+    pub fn is_done(&self) -> bool {
+        self.finish.is_some()
+    }
+
+    /// Why the task ended, if it did.
+    pub fn finish_reason(&self) -> Option<FinishReason> {
+        self.finish
+    }
+
+    /// The planar subtasks' events, then S3's (each event's `sweep` counts every 3-D
+    /// observation).
+    pub fn events(&self) -> Vec<Event> {
+        let mut e = self.planar.events().to_vec();
+        e.extend(self.events.iter().cloned());
+        e
+    }
+
+    /// The sweep planned and not yet observed, if any.
+    pub fn pending(&self) -> Option<GuardedSweep3> {
+        self.pending
+    }
+
+    fn event(&mut self, kind: EventKind, message: String) {
+        self.events.push(Event {
+            sweep: self.observations,
+            kind,
+            message,
+        });
+    }
+
+    fn sub3(&self) -> &SubtaskSpec {
+        self.spec.subtasks.last().expect("a mesh subtask")
+    }
+
+    fn mesh_height(&self) -> Real {
+        self.mesh
+            .vertices()
+            .iter()
+            .map(|v| v.z)
+            .fold(Real::NEG_INFINITY, Real::max)
+    }
+
+    /// A planar sweep lifted onto the plate estimate.
+    fn lift(&self, s: &Sweep) -> Result<Sweep3> {
+        let h = self.spec.planar_height.unwrap_or(0.5) * self.mesh_height();
+        let (a, b) = (s.start(), s.end());
+        Sweep3::new(
+            Point3::new(a.x, a.y, self.plate.height(a.x, a.y) + h),
+            Point3::new(b.x, b.y, self.plate.height(b.x, b.y) + h),
+            s.radius(),
+        )
+    }
+
+    /// The next guarded 3-D sweep, or `None` once the task has ended. Calling it twice
+    /// without an observation returns the same sweep.
+    pub fn next_action(&mut self) -> Option<GuardedSweep3> {
+        if self.is_done() {
+            return None;
+        }
+        if let Some(p) = self.pending {
+            return Some(p);
+        }
+        if self.s3.is_none() {
+            match self.planar.next_action() {
+                Some(gs) => {
+                    let tries = match self.planar_pending {
+                        Some((p, k)) if p == gs => k,
+                        _ => 0,
+                    };
+                    match self.lift(&gs.sweep) {
+                        Ok(sweep) => {
+                            self.planar_pending = Some((gs, tries));
+                            let a = GuardedSweep3 {
+                                sweep,
+                                speed: gs.speed,
+                            };
+                            self.pending = Some(a);
+                            return Some(a);
+                        }
+                        Err(e) => {
+                            self.event(EventKind::PolicyError, format!("lifting a sweep: {e}"));
+                            self.finish = Some(FinishReason::PolicyError);
+                            return None;
+                        }
+                    }
+                }
+                None => {
+                    if let Err(e) = self.start_s3() {
+                        self.event(EventKind::PolicyError, format!("S3 hand-off: {e}"));
+                        self.finish = Some(FinishReason::PolicyError);
+                    }
+                    if self.is_done() {
+                        return None;
+                    }
+                }
+            }
+        }
+        let r = self.spec.tip_radius;
+        let table = self.table;
+        let MotionSpec::Guarded { speed } = self.sub3().motion;
+        let s3 = self.s3.as_mut().expect("S3 running");
+        let map = s3.belief.map_estimate().to_isometry();
+        match s3.policy.plan(&map, r, &table) {
+            Some((_, sweep)) => {
+                let a = GuardedSweep3 { sweep, speed };
+                self.pending = Some(a);
+                Some(a)
+            }
+            None => {
+                self.event(
+                    EventKind::PolicyError,
+                    "no feature's probe lies over the table at the estimate".into(),
+                );
+                self.finish = Some(FinishReason::PolicyError);
+                None
+            }
+        }
+    }
+
+    /// Starts S3 once the planar subtasks have ended (or ends the task if S1 found
+    /// nothing).
+    fn start_s3(&mut self) -> Result<()> {
+        if self.planar.finish_reason() == Some(FinishReason::NotFound) {
+            self.finish = Some(FinishReason::NotFound);
+            return Ok(());
+        }
+        let Some(planar) = self.planar.particles() else {
+            self.finish = Some(
+                self.planar
+                    .finish_reason()
+                    .unwrap_or(FinishReason::PolicyError),
+            );
+            return Ok(());
+        };
+        let sub = self.sub3().clone();
+        let EstimatorSpec::Particles6 {
+            count,
+            no_contact_scale,
+            no_contact_floor,
+            stop_sigma,
+            plate,
+            joint_faces,
+            resampling,
+        } = sub.estimator
+        else {
+            unreachable!("validated: the last subtask is particles-6dof");
+        };
+        let models = Models3 {
+            contact: ContactModel3::new(self.spec.sigma_p, self.spec.sigma_n())?
+                .with_stop_sigma(stop_sigma)?
+                .with_joint_faces(joint_faces),
+            no_contact: NoContactModel3::new(no_contact_scale)?.with_floor(no_contact_floor)?,
+            plate,
+        };
+        let prior = sub.prior.expect("validated").ranges();
+        // The footprint may be more symmetric than the mesh (a V-block's rectangle): S2's
+        // yaw is then known only modulo the footprint's period, and each of its particles
+        // stands for every copy. The copies beyond the mesh's own symmetry are added, with
+        // the same weight, for S3's evidence to tell apart.
+        let (poses, log_w) = symmetric_copies(
+            &planar.poses(),
+            planar.log_weights(),
+            self.mesh.footprint().symmetry(),
+            self.mesh.symmetry().order(),
+        );
+        let mut belief = ParticleBelief3::from_planar_poses(
+            self.mesh.clone(),
+            &poses,
+            &log_w,
+            prior,
+            self.spec.tip_radius,
+            models,
+            &mut self.rng,
+        )?;
+        belief.resample_with(
+            &ResampleConfig {
+                jitter_scale: 0.0,
+                particles: Some(count),
+                move_steps: 0,
+                ..resample_config(&resampling)
+            },
+            &mut self.rng,
+        )?;
+        for e in self.planar_history.clone() {
+            belief.extend_history(e)?;
+        }
+        let mut taken = 0;
+        for e in self.plate_evidence.clone() {
+            let backup = belief.clone();
+            match belief.update(e) {
+                Ok(_) => taken += 1,
+                Err(err) => {
+                    belief = backup;
+                    self.event(EventKind::Ignored, format!("plate touch not taken: {err}"));
+                }
+            }
+        }
+        let policy = FeaturePolicy::new(
+            features_for(&sub, &self.mesh, self.spec.tip_radius)?,
+            match sub.policy {
+                PolicySpec::Features { standoff, .. } => standoff,
+                _ => unreachable!("validated"),
+            },
+            match sub.policy {
+                PolicySpec::Features { depth, .. } => depth,
+                _ => unreachable!("validated"),
+            },
+        )?;
+        let mut s3 = Stage3 {
+            belief,
+            policy,
+            sweeps: 0,
+            contacts: 0,
+        };
+        if let Some(msg) = maybe_resample(&mut s3.belief, &resampling, count, &mut self.rng)? {
+            self.event(EventKind::Resample, msg);
+        }
+        self.s3 = Some(s3);
+        self.event(
+            EventKind::Switch,
+            format!(
+                "start {} with {count} particles ({} planar sweeps in its history, {taken} plate touches)",
+                sub.name,
+                self.planar_history.len()
+            ),
+        );
+        Ok(())
+    }
+
+    /// Takes the outcome of the last planned sweep. In the planar subtasks, a touch of the
+    /// plate refits it (the same planar sweep is then planned again, lifted, at most
+    /// [`MAX_PLATE_RETRIES`] times); anything else goes to the planar Localizer, projected
+    /// on the table (the contact's point and the horizontal part of its normal). In S3, the
+    /// observation weighs the 6-DOF particles, which are resampled (resample-move) when
+    /// their effective sample size falls below the threshold, and the stop rule is checked.
+    ///
+    /// Errors: the task has ended; no sweep pending; a radius not the tip's; what the
+    /// planar Localizer refuses; every S3 particle vanishing. On error nothing changes.
+    pub fn observe(&mut self, obs: &Observation3) -> Result<()> {
+        if self.is_done() {
+            return Err(DdafsError::InvalidArgument {
+                name: "observation",
+                reason: "the task has ended".into(),
+            });
+        }
+        let Some(pending) = self.pending else {
+            return Err(DdafsError::InvalidArgument {
+                name: "observation",
+                reason: "no sweep is pending: call next_action first".into(),
+            });
+        };
+        let r = self.spec.tip_radius;
+        if (obs.travelled.radius() - r).abs() > 1e-9 * r {
+            return Err(DdafsError::RadiusMismatch {
+                sweep: obs.travelled.radius(),
+                belief: r,
+            });
+        }
+        if (obs.travelled.start() - pending.sweep.start()).norm() > 1e-6 {
+            return Err(DdafsError::InvalidArgument {
+                name: "observation",
+                reason: format!(
+                    "the sweep starts at {:?}, not at the pending sweep's start {:?}",
+                    obs.travelled.start(),
+                    pending.sweep.start()
+                ),
+            });
+        }
+        if self.s3.is_some() {
+            return self.observe_s3(obs);
+        }
+        let (planned, tries) = self.planar_pending.expect("a planar sweep is pending");
+        if let (Some(c), false) = (obs.contact, obs.blocked) {
+            if is_plate_touch(&c, &obs.travelled) {
+                if tries >= MAX_PLATE_RETRIES {
+                    self.observations += 1;
+                    self.event(
+                        EventKind::PolicyError,
+                        format!("the planar sweep touched the plate {} times", tries + 1),
+                    );
+                    self.finish = Some(FinishReason::PolicyError);
+                    self.pending = None;
+                    return Ok(());
+                }
+                self.observations += 1;
+                let centre = self.planar.estimate().pose().position();
+                self.plate.add(c.point(), centre);
+                self.plate_evidence.push(obs.evidence());
+                self.event(
+                    EventKind::Ignored,
+                    format!(
+                        "the plate at ({:.4}, {:.4}, {:.4}): refitted, the sweep runs again lifted",
+                        c.point().x,
+                        c.point().y,
+                        c.point().z
+                    ),
+                );
+                self.planar_pending = Some((planned, tries + 1));
+                self.pending = None;
+                return Ok(());
+            }
+        }
+        let obs2 = project(obs, &planned.sweep)?;
+        self.planar.observe(&obs2)?;
+        self.observations += 1;
+        self.planar_history.push(obs.evidence());
+        self.pending = None;
+        self.planar_pending = None;
+        if self.planar.is_done() {
+            self.start_s3()?;
+        }
+        Ok(())
+    }
+
+    fn observe_s3(&mut self, obs: &Observation3) -> Result<()> {
+        let sub = self.sub3().clone();
+        let EstimatorSpec::Particles6 {
+            count, resampling, ..
+        } = sub.estimator
+        else {
+            unreachable!("validated")
+        };
+        let backup = self.s3.clone();
+        let s3 = self.s3.as_mut().expect("S3 running");
+        if let Err(e) = s3.belief.update(obs.evidence()) {
+            self.s3 = backup;
+            return Err(e);
+        }
+        s3.sweeps += 1;
+        if obs.contact.is_some() || obs.blocked {
+            s3.contacts += usize::from(obs.contact.is_some());
+        }
+        s3.policy.advance();
+        self.observations += 1;
+        self.pending = None;
+        let msg = maybe_resample(&mut s3.belief, &resampling, count, &mut self.rng);
+        let msg = match msg {
+            Ok(m) => m,
+            Err(e) => {
+                self.s3 = backup;
+                self.observations -= 1;
+                self.pending = Some(GuardedSweep3 {
+                    sweep: obs.travelled,
+                    speed: 0.0,
+                });
+                return Err(e);
+            }
+        };
+        if let Some(m) = msg {
+            self.event(EventKind::Resample, m);
+        }
+        let s3 = self.s3.as_ref().expect("S3 running");
+        let stop = &sub.stop;
+        let k = stop.sigmas;
+        let converged = s3.contacts >= stop.min_contacts
+            && (stop.max_linear.is_some() || stop.max_angular.is_some())
+            && s3.belief.is_converged(
+                stop.max_linear.map_or(Real::INFINITY, |v| v / k),
+                stop.max_angular.map_or(Real::INFINITY, |v| v / k),
+            );
+        let reason = if converged {
+            Some((FinishReason::Converged, EventKind::Converged, "converged"))
+        } else if stop.max_contacts.is_some_and(|m| s3.contacts >= m) {
+            Some((
+                FinishReason::ContactBudget,
+                EventKind::BudgetSpent,
+                "contact budget spent",
+            ))
+        } else if stop.max_sweeps.is_some_and(|m| s3.sweeps >= m) {
+            Some((
+                FinishReason::SweepBudget,
+                EventKind::BudgetSpent,
+                "sweep budget spent",
+            ))
+        } else {
+            None
+        };
+        if let Some((reason, kind, why)) = reason {
+            self.finish = Some(reason);
+            self.event(kind, format!("{} finished: {why}", sub.name));
+        }
+        Ok(())
+    }
+
+    /// The current estimate as a 6-DOF pose: S3's mean once it runs; before, the planar
+    /// estimate at the plate's height (roll and pitch 0).
+    pub fn estimate(&self) -> Pose3 {
+        match &self.s3 {
+            Some(s) => s.belief.mean(),
+            None => {
+                let e = self.planar.estimate().pose();
+                Pose3 {
+                    x: e.x,
+                    y: e.y,
+                    z: self.plate.height(e.x, e.y),
+                    roll: 0.0,
+                    pitch: 0.0,
+                    yaw: e.yaw,
+                }
+            }
+        }
+    }
+
+    /// The covariance of [`estimate`](Self::estimate) in S3 (in the tangent space at the
+    /// mean, [`ParticleBelief3::covariance`]); `None` before S3.
+    pub fn covariance(&self) -> Option<Matrix6<Real>> {
+        self.s3.as_ref().map(|s| s.belief.covariance())
+    }
+
+    /// Sweeps run so far (3-D observations taken, plate touches included).
+    pub fn total_sweeps(&self) -> usize {
+        self.observations
+    }
+}
+
+/// Each planar pose in `k / gcd(k, m)` copies, its yaw stepped by `2π / k`, where `k` is
+/// the footprint's rotational symmetry and `m` the mesh's order about the vertical (the
+/// mesh's symmetries need no copies: its errors are taken modulo them); pose by pose, in
+/// order.
+fn symmetric_copies(
+    poses: &[crate::math::Pose2],
+    log_w: &[Real],
+    footprint_order: u32,
+    mesh_order: u32,
+) -> (Vec<crate::math::Pose2>, Vec<Real>) {
+    let gcd = |mut a: u32, mut b: u32| {
+        while b != 0 {
+            (a, b) = (b, a % b);
+        }
+        a.max(1)
+    };
+    let k = footprint_order.max(1);
+    let copies = k / gcd(k, mesh_order.max(1));
+    let step = std::f64::consts::TAU / k as Real;
+    let mut p = Vec::with_capacity(poses.len() * copies as usize);
+    let mut w = Vec::with_capacity(p.capacity());
+    for (q, lw) in poses.iter().zip(log_w) {
+        for c in 0..copies {
+            p.push(crate::math::Pose2 {
+                yaw: crate::math::wrap_angle(q.yaw + c as Real * step),
+                ..*q
+            });
+            w.push(*lw);
+        }
+    }
+    (p, w)
+}
+
+/// Resamples `belief` if its effective sample size is below the threshold; the event's
+/// message if it did.
+fn maybe_resample(
+    belief: &mut ParticleBelief3,
+    rs: &crate::task::spec::ResamplingSpec,
+    count: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<Option<String>> {
+    if rs.ess_threshold <= 0.0 || belief.effective_sample_size() >= rs.ess_threshold * count as Real
+    {
+        return Ok(None);
+    }
+    belief.resample_with(
+        &ResampleConfig {
+            particles: Some(count),
+            ..resample_config(rs)
+        },
+        rng,
+    )?;
+    Ok(Some(format!("resampled to {count} particles")))
+}
+
+fn resample_config(rs: &crate::task::spec::ResamplingSpec) -> ResampleConfig {
+    ResampleConfig {
+        jitter_scale: rs.jitter_scale,
+        max_std_noise_scale: Some(rs.max_std_noise_scale),
+        move_steps: rs.move_steps,
+        ..ResampleConfig::default()
+    }
+}
+
+/// The mesh subtask's features: the task's, or the mesh's own.
+fn features_for(sub: &SubtaskSpec, mesh: &Mesh, radius: Real) -> Result<Vec<Feature>> {
+    let PolicySpec::Features { features, .. } = &sub.policy else {
+        unreachable!("validated: a mesh subtask has the features policy")
+    };
+    let f = if features.is_empty() {
+        auto_features(mesh, radius)?
+    } else {
+        features.iter().map(Feature::from_spec).collect()
+    };
+    if f.is_empty() {
+        return Err(DdafsError::InvalidArgument {
+            name: "mesh",
+            reason: "no feature of the mesh can be probed (no side, top or plate point)".into(),
+        });
+    }
+    Ok(f)
+}
+
+/// Whether a contact is on the plate (or another surface facing up) rather than on the
+/// object's side: its normal within 45° of +z, or without a normal, its point below the
+/// tip's centre by more than 0.7 tip radii.
+fn is_plate_touch(c: &Contact3, travelled: &Sweep3) -> bool {
+    match c.normal() {
+        Some(n) => n.z > std::f64::consts::FRAC_1_SQRT_2 * n.norm(),
+        None => c.point().z < travelled.end().z - 0.7 * travelled.radius(),
+    }
+}
+
+/// A 3-D observation of a lifted planar sweep, seen by the planar subtasks: its travel
+/// projected on the table (from the planned sweep's start), the contact's point and the
+/// horizontal part of its normal.
+fn project(obs: &Observation3, planned: &Sweep) -> Result<Observation> {
+    let (a, b) = (obs.travelled.start(), obs.travelled.end());
+    let start = planned.start();
+    let travelled = if obs.blocked {
+        Sweep::disc(start, planned.radius())?
+    } else {
+        let end = Point2::new(b.x, b.y);
+        if (end - start).norm() < 1e-12 {
+            Sweep::new(
+                start,
+                start + (planned.end() - start) * 1e-9,
+                planned.radius(),
+            )?
+        } else {
+            Sweep::new(Point2::new(a.x, a.y), end, planned.radius())?
+        }
+    };
+    let contact = match obs.contact {
+        None => None,
+        Some(c) => {
+            let p = c.point();
+            let n = c.normal().and_then(|n| {
+                let h = Vector2::new(n.x, n.y);
+                (h.norm() > 1e-9).then(|| h / h.norm())
+            });
+            Some(Contact::new(Point2::new(p.x, p.y), n)?)
+        }
+    };
+    Ok(Observation {
+        travelled,
+        contact,
+        blocked: obs.blocked,
+    })
+}

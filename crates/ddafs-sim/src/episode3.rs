@@ -1,0 +1,415 @@
+//! One 6-DOF localisation episode: a 6-DOF task ([`Localizer3`]), a mesh on its support
+//! plate at a 6-DOF pose, the 3-D ideal sensor and a seed, run to the end; and the
+//! `plate-6dof` campaign over random poses.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use ddafs_core::geometry::pose3::{rotation_error, translation_error, Pose3};
+use ddafs_core::geometry::{Mesh, Sweep3};
+use ddafs_core::task::{FinishReason, Localizer3};
+use ddafs_core::{Bounds, DdafsError, Result, TaskSpec};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::episode::{MAX_SWEEPS, SUCCESS_ANGULAR, SUCCESS_LINEAR};
+use crate::ideal::StopError;
+use crate::ideal3::{IdealSensor3, World3};
+
+/// A 6-DOF scene: a mesh at a pose on its plate, over a table, with the ideal sensor.
+#[derive(Clone, Debug)]
+pub struct Scenario3 {
+    /// The object.
+    pub mesh: Arc<Mesh>,
+    /// Its true pose: (x, y, z, roll, pitch, yaw); z, roll and pitch are the plate's.
+    pub pose: Pose3,
+    /// The table's outline (the plate covers it).
+    pub table: Bounds,
+    /// The ideal sensor's stop error.
+    pub stop: StopError,
+    /// Contact point noise, metres per axis.
+    pub sigma_p: f64,
+    /// Contact normal noise, radians.
+    pub sigma_n: f64,
+    /// Tip radius, metres (must match the task's).
+    pub tip_radius: f64,
+}
+
+impl Scenario3 {
+    /// The scene with the paper's sensor noise (σ_P = 5 mm, σ_n = 6°), a 12.5 mm tip and the
+    /// default stop error.
+    pub fn new(mesh: Arc<Mesh>, pose: Pose3, table: Bounds) -> Result<Self> {
+        let s = Self {
+            mesh,
+            pose,
+            table,
+            stop: StopError::default(),
+            sigma_p: 0.005,
+            sigma_n: 6f64.to_radians(),
+            tip_radius: 0.0125,
+        };
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Checks the noise, the tip and that the object stands on the table.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("sigma_p", self.sigma_p),
+            ("sigma_n", self.sigma_n),
+            ("tip_radius", self.tip_radius),
+        ] {
+            ddafs_core::error::check_positive(name, v)?;
+        }
+        self.stop.validate()?;
+        World3::new(self.table, self.mesh.clone(), self.pose)?;
+        Ok(())
+    }
+}
+
+/// One sweep of a 6-DOF episode.
+#[derive(Clone, Debug, Serialize)]
+pub struct Sweep3Record {
+    /// Index of the subtask that planned it.
+    pub subtask: usize,
+    /// Planned start and end, table frame.
+    pub planned: [[f64; 3]; 2],
+    /// Where the tip stopped (the planned end if it ran freely).
+    pub stop: [f64; 3],
+    /// The reported contact point and normal, if any.
+    pub contact: Option<[[f64; 3]; 2]>,
+    /// Blocked at its start.
+    pub blocked: bool,
+    /// Estimator time on it (planning and update), seconds.
+    pub compute_s: f64,
+}
+
+/// The record of one 6-DOF episode.
+#[derive(Clone, Debug, Serialize)]
+pub struct Episode3Record {
+    /// The seed.
+    pub seed: u64,
+    /// The true pose (x, y, z, roll, pitch, yaw).
+    pub truth: [f64; 6],
+    /// The final estimate (x, y, z, roll, pitch, yaw).
+    pub estimate: [f64; 6],
+    /// 3-D distance of the origins, metres.
+    pub error_translation: f64,
+    /// Geodesic rotation error modulo the mesh's symmetries, radians.
+    pub error_rotation: f64,
+    /// Within 5 mm and 5°.
+    pub success: bool,
+    /// The task ended with S3 reporting "converged".
+    pub converged: bool,
+    /// Why the task ended.
+    pub finish_reason: Option<&'static str>,
+    /// Whether S1 found the object.
+    pub found: bool,
+    /// Every sweep.
+    pub sweeps: Vec<Sweep3Record>,
+    /// Sweeps of S3.
+    pub s3_sweeps: usize,
+    /// Events, as (sweep, message).
+    pub event_log: Vec<(usize, String)>,
+    /// Total estimator time, seconds.
+    pub compute_time_s: f64,
+    /// The largest S3 time on one sweep, seconds.
+    pub max_s3_compute_s: f64,
+    /// The estimator refused an observation and the episode ended there.
+    pub lost: Option<String>,
+}
+
+fn arr(p: &ddafs_core::geometry::Point3) -> [f64; 3] {
+    [p.x, p.y, p.z]
+}
+
+/// Runs one episode of the 6-DOF `task` in `scenario` with the 3-D ideal sensor,
+/// reproducibly from `seed`.
+pub fn run_episode3(task: &TaskSpec, scenario: &Scenario3, seed: u64) -> Result<Episode3Record> {
+    scenario.validate()?;
+    if (task.tip_radius - scenario.tip_radius).abs() > 1e-12 {
+        return Err(DdafsError::RadiusMismatch {
+            sweep: scenario.tip_radius,
+            belief: task.tip_radius,
+        });
+    }
+    let world = World3::new(scenario.table, scenario.mesh.clone(), scenario.pose)?;
+    let sensor = IdealSensor3 {
+        sigma_p: scenario.sigma_p,
+        sigma_n: scenario.sigma_n,
+        stop: scenario.stop,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x05EE_D0F5_E450_u64);
+    let mut loc = Localizer3::new(task, scenario.mesh.clone(), scenario.table, seed)?;
+    let last = task.subtasks.len() - 1;
+    let mut sweeps = Vec::new();
+    let mut compute = 0.0;
+    let mut max_s3: f64 = 0.0;
+    let mut lost = None;
+    while sweeps.len() < MAX_SWEEPS {
+        let t0 = Instant::now();
+        let subtask = loc.subtask_index();
+        let Some(action) = loc.next_action() else {
+            break;
+        };
+        let plan_s = t0.elapsed().as_secs_f64();
+        let obs = sensor.execute(&world, &action.sweep, &mut rng)?;
+        let t1 = Instant::now();
+        let r = loc.observe(&obs);
+        let c = plan_s + t1.elapsed().as_secs_f64();
+        compute += c;
+        if subtask == last {
+            max_s3 = max_s3.max(c);
+        }
+        sweeps.push(Sweep3Record {
+            subtask,
+            planned: [arr(&action.sweep.start()), arr(&action.sweep.end())],
+            stop: arr(&obs.travelled.end()),
+            contact: obs.contact.map(|c| {
+                [
+                    arr(&c.point()),
+                    c.normal().map_or([0.0; 3], |n| [n.x, n.y, n.z]),
+                ]
+            }),
+            blocked: obs.blocked,
+            compute_s: c,
+        });
+        if let Err(e) = r {
+            lost = Some(e.to_string());
+            break;
+        }
+    }
+    let estimate = loc.estimate();
+    let et = translation_error(&estimate, &scenario.pose);
+    let er = rotation_error(&estimate, &scenario.pose, &scenario.mesh.symmetry());
+    let found = loc.finish_reason() != Some(FinishReason::NotFound);
+    Ok(Episode3Record {
+        seed,
+        truth: scenario.pose.to_array(),
+        estimate: estimate.to_array(),
+        error_translation: et,
+        error_rotation: er,
+        success: found
+            && loc.particles3().is_some()
+            && et <= SUCCESS_LINEAR
+            && er <= SUCCESS_ANGULAR,
+        converged: loc.finish_reason() == Some(FinishReason::Converged),
+        finish_reason: loc.finish_reason().map(|r| r.as_str()),
+        found,
+        s3_sweeps: sweeps.iter().filter(|s| s.subtask == last).count(),
+        sweeps,
+        event_log: loc
+            .events()
+            .iter()
+            .map(|e| (e.sweep, e.message.clone()))
+            .collect(),
+        compute_time_s: compute,
+        max_s3_compute_s: max_s3,
+        lost,
+    })
+}
+
+/// The table of the `plate-6dof` preset: `paper-robot`'s 0.5 × 0.8 m.
+pub const PLATE_TABLE: [f64; 4] = crate::trials::ROBOT_TABLE;
+
+/// The asymmetric non-convex part of the `plate-6dof` preset: a 0.16 × 0.10 × 0.10 m
+/// V-block with a 50 mm wide, 25 mm deep groove 30 mm off centre.
+pub fn plate_part() -> Result<Mesh> {
+    Mesh::v_block(0.16, 0.10, 0.10, 0.05, 0.025, 0.03)
+}
+
+/// A random pose of `mesh` for the `plate-6dof` preset: x, y and yaw as `paper-robot`'s
+/// random poses (uniform over the table, yaw over [0, π), the object wholly on the
+/// table), z uniform in ±10 mm, roll and pitch in ±3°.
+pub fn random_pose3<R: Rng + ?Sized>(mesh: &Arc<Mesh>, table: &Bounds, rng: &mut R) -> Pose3 {
+    let tilt = 3f64.to_radians();
+    loop {
+        let q = Pose3 {
+            x: table.x_min() + rng.random::<f64>() * table.width(),
+            y: table.y_min() + rng.random::<f64>() * table.height(),
+            z: 0.01 * (2.0 * rng.random::<f64>() - 1.0),
+            roll: tilt * (2.0 * rng.random::<f64>() - 1.0),
+            pitch: tilt * (2.0 * rng.random::<f64>() - 1.0),
+            yaw: rng.random::<f64>() * std::f64::consts::PI,
+        };
+        if World3::new(*table, mesh.clone(), q).is_ok() {
+            return q;
+        }
+    }
+}
+
+/// The summary of a `plate-6dof` campaign.
+#[derive(Clone, Debug, Serialize)]
+pub struct Plate6Summary {
+    /// Episodes.
+    pub episodes: usize,
+    /// Within 5 mm (3-D) and 5° (geodesic).
+    pub successes: usize,
+    /// Ended "converged".
+    pub converged: usize,
+    /// Ended "converged" outside 5 mm / 5°.
+    pub converged_wrong: usize,
+    /// Median and largest 3-D error, metres.
+    pub median_translation: f64,
+    /// The largest 3-D error, metres.
+    pub max_translation: f64,
+    /// Median geodesic error, radians.
+    pub median_rotation: f64,
+    /// The largest geodesic error, radians.
+    pub max_rotation: f64,
+    /// Mean sweeps per episode, and of S3.
+    pub mean_sweeps: f64,
+    /// Mean S3 sweeps per episode.
+    pub mean_s3_sweeps: f64,
+    /// Median estimator time per S3 sweep, seconds.
+    pub median_s3_sweep_s: f64,
+    /// Every episode.
+    pub records: Vec<Episode3Record>,
+}
+
+/// Runs the `plate-6dof` campaign: `episodes` random poses ([`random_pose3`], drawn from
+/// `seed`) of `mesh` on [`PLATE_TABLE`], each run with `task` and the ideal sensor with
+/// `stop`; episodes run in parallel on `threads` threads, with results independent of it.
+pub fn run_plate6(
+    task: &TaskSpec,
+    mesh: Arc<Mesh>,
+    stop: StopError,
+    episodes: usize,
+    seed: u64,
+    threads: Option<usize>,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Plate6Summary> {
+    let t = PLATE_TABLE;
+    let table = Bounds::new(t[0], t[1], t[2], t[3])?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6D0F_6D0F);
+    let poses: Vec<Pose3> = (0..episodes)
+        .map(|_| random_pose3(&mesh, &table, &mut rng))
+        .collect();
+    let pool = {
+        let mut b = rayon::ThreadPoolBuilder::new();
+        if let Some(n) = threads {
+            b = b.num_threads(n.max(1));
+        }
+        b.build().map_err(|e| DdafsError::InvalidArgument {
+            name: "threads",
+            reason: e.to_string(),
+        })?
+    };
+    let records: Vec<Episode3Record> = pool.install(|| {
+        poses
+            .par_iter()
+            .enumerate()
+            .map(|(i, pose)| {
+                let mut sc = Scenario3::new(mesh.clone(), *pose, table)?;
+                sc.stop = stop;
+                sc.tip_radius = task.tip_radius;
+                let r = run_episode3(task, &sc, seed.wrapping_add(i as u64));
+                progress();
+                r
+            })
+            .collect::<Result<_>>()
+    })?;
+    Ok(summarise(records))
+}
+
+/// The summary as a Markdown table.
+pub fn plate6_table(s: &Plate6Summary) -> String {
+    format!(
+        "| episodes | success (5 mm, 5°) | converged | converged wrong | median / max error | median / max rotation | sweeps (S3) | S3 time per sweep (median) |\n\
+         |---|---|---|---|---|---|---|---|\n\
+         | {} | {}/{} | {} | {} | {:.2} / {:.2} mm | {:.2} / {:.2}° | {:.1} ({:.1}) | {:.1} ms |\n",
+        s.episodes,
+        s.successes,
+        s.episodes,
+        s.converged,
+        s.converged_wrong,
+        s.median_translation * 1e3,
+        s.max_translation * 1e3,
+        s.median_rotation.to_degrees(),
+        s.max_rotation.to_degrees(),
+        s.mean_sweeps,
+        s.mean_s3_sweeps,
+        s.median_s3_sweep_s * 1e3
+    )
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+fn summarise(records: Vec<Episode3Record>) -> Plate6Summary {
+    let n = records.len().max(1) as f64;
+    let s3_times: Vec<f64> = records
+        .iter()
+        .flat_map(|r| {
+            let last = r.sweeps.iter().map(|s| s.subtask).max().unwrap_or(0);
+            r.sweeps
+                .iter()
+                .filter(move |s| s.subtask == last && last >= 2)
+                .map(|s| s.compute_s)
+        })
+        .collect();
+    Plate6Summary {
+        episodes: records.len(),
+        successes: records.iter().filter(|r| r.success).count(),
+        converged: records.iter().filter(|r| r.converged).count(),
+        converged_wrong: records.iter().filter(|r| r.converged && !r.success).count(),
+        median_translation: median(records.iter().map(|r| r.error_translation).collect()),
+        max_translation: records
+            .iter()
+            .map(|r| r.error_translation)
+            .fold(0.0, f64::max),
+        median_rotation: median(records.iter().map(|r| r.error_rotation).collect()),
+        max_rotation: records.iter().map(|r| r.error_rotation).fold(0.0, f64::max),
+        mean_sweeps: records.iter().map(|r| r.sweeps.len() as f64).sum::<f64>() / n,
+        mean_s3_sweeps: records.iter().map(|r| r.s3_sweeps as f64).sum::<f64>() / n,
+        median_s3_sweep_s: median(s3_times),
+        records,
+    }
+}
+
+/// The pose as an array, for records (re-exported for the Python wrapper).
+pub fn pose_array(p: &Pose3) -> [f64; 6] {
+    p.to_array()
+}
+
+/// A sweep's ends as arrays.
+pub fn sweep_arrays(s: &Sweep3) -> [[f64; 3]; 2] {
+    [arr(&s.start()), arr(&s.end())]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table() -> Bounds {
+        let t = PLATE_TABLE;
+        Bounds::new(t[0], t[1], t[2], t[3]).unwrap()
+    }
+
+    #[test]
+    fn plate_6dof_localises_the_v_block_in_6dof() {
+        let task = TaskSpec::builtin("plate-6dof").unwrap();
+        let mesh = Arc::new(plate_part().unwrap());
+        let pose = Pose3::new(0.26, 0.38, 0.006, 0.03, -0.04, 0.9).unwrap();
+        let sc = Scenario3::new(mesh, pose, table()).unwrap();
+        let rec = run_episode3(&task, &sc, 3).unwrap();
+        eprintln!(
+            "{:?} {:.2} mm {:.2}° in {} sweeps ({} S3); {:?}",
+            rec.finish_reason,
+            rec.error_translation * 1e3,
+            rec.error_rotation.to_degrees(),
+            rec.sweeps.len(),
+            rec.s3_sweeps,
+            rec.event_log
+        );
+        assert!(rec.s3_sweeps > 0);
+        assert!(rec.success, "{rec:?}");
+    }
+}
