@@ -45,9 +45,14 @@ Every value type pickles and copies exactly (a :class:`Localizer` through
 in-process or on a ``concurrent.futures`` executor, Dask or Ray (see
 ``docs/python-at-scale.md``).
 
-For the 6-DOF stage (in progress), :class:`Mesh` is a closed triangle mesh (from vertices and
-triangles, :meth:`Mesh.from_file` for STL and OBJ, or :meth:`Mesh.box` and
-:meth:`Mesh.extrude`), with its volume, footprint and bounding radius.
+For the 6-DOF stage, :class:`Mesh` is a closed triangle mesh (from vertices and triangles,
+:meth:`Mesh.from_file` for STL and OBJ, or :meth:`Mesh.box` and :meth:`Mesh.extrude`), with
+its volume, footprint and bounding radius. A 6-DOF task (``TaskSpec.builtin("plate-6dof")``)
+runs S1 and S2 on the mesh's footprint and then S3 over (x, y, z, roll, pitch, yaw): a
+:class:`Localizer` built with a :class:`Mesh` plans :class:`GuardedSweep3` actions and takes
+:class:`Sweep3` and :class:`Contact3` outcomes, and a :class:`Scenario` built with a
+:class:`Mesh` and a six-number pose runs it in simulation (the 3-D ideal sensor, the object
+on a raised and tilted support plate).
 
 Units are SI (metres, radians); yaw is counter-clockwise. Invalid input raises
 :class:`DdafsError`, a subclass of :class:`ValueError`.
@@ -55,17 +60,20 @@ Units are SI (metres, radians); yaw is counter-clockwise. Invalid input raises
 
 from ._ddafs import (
     Contact,
+    Contact3,
     ConvexPolygon,
     DdafsError,
     Episode,
     GridBelief,
     GuardedSweep,
+    GuardedSweep3,
     Localizer,
     Mesh,
     ParticleBelief,
     Rectangle,
     Scenario,
     Sweep,
+    Sweep3,
     SweepRecord,
     TaskSpec,
     WrenchContact,
@@ -100,6 +108,9 @@ __all__ = [
     "ConvexPolygon",
     "Mesh",
     "Sweep",
+    "Sweep3",
+    "Contact3",
+    "GuardedSweep3",
     "Contact",
     "penetration_depth",
     "intersected_area",

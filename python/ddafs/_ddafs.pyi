@@ -11,17 +11,20 @@ import numpy.typing as npt
 __version__: str
 __all__ = [
     "Contact",
+    "Contact3",
     "ConvexPolygon",
     "DdafsError",
     "Episode",
     "GridBelief",
     "GuardedSweep",
+    "GuardedSweep3",
     "Localizer",
     "Mesh",
     "ParticleBelief",
     "Rectangle",
     "Scenario",
     "Sweep",
+    "Sweep3",
     "SweepRecord",
     "TaskSpec",
     "WrenchContact",
@@ -148,6 +151,37 @@ class Sweep:
     @property
     def length(self) -> float: ...
     def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
+
+@final
+class Sweep3:
+    """A 3-D guarded sweep of the tip's centre from ``start`` to ``end`` (table frame),
+    tip radius ``radius``: what a 6-DOF ``Localizer`` plans and takes back."""
+
+    def __new__(cls, start: _ArrayLike, end: _ArrayLike, radius: float) -> "Sweep3": ...
+    @property
+    def start(self) -> tuple[float, float, float]: ...
+    @property
+    def end(self) -> tuple[float, float, float]: ...
+    @property
+    def radius(self) -> float: ...
+    @property
+    def length(self) -> float: ...
+    def truncated(self, travel: float) -> "Sweep3":
+        """The sweep cut at ``travel`` metres from its start (0 < travel <= length)."""
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]: ...
+
+@final
+class Contact3:
+    """A measured 3-D contact point with an optional outward normal (normalised)."""
+
+    def __new__(
+        cls, point: _ArrayLike, normal: Optional[_ArrayLike] = None
+    ) -> "Contact3": ...
+    @property
+    def point(self) -> tuple[float, float, float]: ...
+    @property
+    def normal(self) -> Optional[tuple[float, float, float]]: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]: ...
 
 @final
 class Contact:
@@ -417,6 +451,18 @@ class GuardedSweep:
     def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
 
 @final
+class GuardedSweep3:
+    """What a 6-DOF ``Localizer.next_action()`` returns: move the tip from ``sweep.start``
+    towards ``sweep.end`` at ``speed`` (m/s), stopping at the first contact."""
+
+    def __new__(cls, sweep: Sweep3, speed: float) -> "GuardedSweep3": ...
+    @property
+    def sweep(self) -> Sweep3: ...
+    @property
+    def speed(self) -> float: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]: ...
+
+@final
 class Localizer:
     """Runs a TaskSpec for one object on one table, driven by any robot::
 
@@ -424,15 +470,24 @@ class Localizer:
             travelled, contact, blocked = robot.execute(action.sweep, action.speed)
             loc.observe(travelled, contact, blocked=blocked)
 
-    ``seed`` (default 0) is an int or a numpy Generator."""
+    ``seed`` (default 0) is an int or a numpy Generator. With a :class:`Mesh` for ``shape``
+    and a 6-DOF task (``TaskSpec.builtin("plate-6dof")``) it plans :class:`GuardedSweep3`
+    and takes :class:`Sweep3` and :class:`Contact3`; the estimate has six numbers."""
 
     def __new__(
-        cls, task: TaskSpec, shape: ConvexPolygon, table: _Bounds, seed: _Seed = ...
+        cls,
+        task: TaskSpec,
+        shape: Union[ConvexPolygon, Mesh],
+        table: _Bounds,
+        seed: _Seed = ...,
     ) -> "Localizer": ...
-    def next_action(self) -> Optional[GuardedSweep]:
+    def next_action(self) -> Union[GuardedSweep, GuardedSweep3, None]:
         """The next guarded sweep (the same one until observed), or None once done."""
     def observe(
-        self, travelled: Sweep, contact: Optional[Contact] = None, blocked: bool = False
+        self,
+        travelled: Union[Sweep, Sweep3],
+        contact: Union[Contact, Contact3, None] = None,
+        blocked: bool = False,
     ) -> None:
         """The outcome of the last planned sweep, in the table frame: ``travelled`` from its
         start to the stop; ``contact`` if it stopped on one; ``blocked`` if the tip could not
@@ -441,12 +496,14 @@ class Localizer:
         the stop, a normal along the motion, a contact on a sweep that ran to its end, or a
         blocked sweep that moved raises DdafsError naming the check (e.g. "'reach'"), and the
         Localizer is unchanged."""
-    def estimate(self) -> tuple[float, float, Optional[float]]:
+    def estimate(self) -> tuple[Optional[float], ...]:
         """(x, y, yaw) in the table frame; yaw is None until a subtask estimates it (S2), and
         is the circular mean modulo the shape's rotational symmetry, in [0, 2 pi / k) (a
-        rectangle's yaw and yaw + pi are the same object: k = 2)."""
+        rectangle's yaw and yaw + pi are the same object: k = 2). A 6-DOF task: (x, y, z,
+        roll, pitch, yaw), S3's mean once it runs."""
     def covariance(self) -> _F64Array:
-        """Covariance of (x, y, yaw), shape (3, 3); yaw row/column zero while unknown."""
+        """Covariance of (x, y, yaw), shape (3, 3); yaw row/column zero while unknown. A
+        6-DOF task: shape (6, 6), S3's in the tangent space at its mean."""
     def subtask(self) -> Union[int, Literal["finished", "not-found"]]:
         """The running subtask's index, or "finished" / "not-found"."""
     def is_done(self) -> bool: ...
@@ -459,6 +516,11 @@ class Localizer:
     def task(self) -> TaskSpec: ...
     @property
     def shape(self) -> ConvexPolygon: ...
+    @property
+    def mesh(self) -> Optional[Mesh]:
+        """The mesh of a 6-DOF task, else None."""
+    def particles3(self) -> Optional[tuple[_F64Array, _F64Array]]:
+        """S3's particles once it runs: (poses (N, 6), weights (N,)), else None."""
     @property
     def region(self) -> _Bounds: ...
     def grid(self) -> Optional[GridBelief]:
@@ -491,7 +553,7 @@ class Localizer:
         from callers)."""
     def event_counts(self) -> dict[str, int]:
         """Events of each kind so far (kinds that did not occur are left out)."""
-    def pending(self) -> Optional[GuardedSweep]:
+    def pending(self) -> Union[GuardedSweep, GuardedSweep3, None]:
         """The planned sweep no observation has answered yet, or None."""
     def checkpoint(self) -> bytes:
         """The Localizer's state as a versioned checkpoint; ``Localizer.restore`` resumes it
@@ -535,7 +597,7 @@ class Scenario:
 
     def __new__(
         cls,
-        shape: ConvexPolygon,
+        shape: Union[ConvexPolygon, Mesh],
         pose: _ArrayLike,
         table: _Bounds,
         sensor: str = "ideal",
@@ -576,7 +638,11 @@ class Scenario:
     @property
     def shape(self) -> ConvexPolygon: ...
     @property
-    def pose(self) -> tuple[float, float, float]: ...
+    def mesh(self) -> Optional[Mesh]:
+        """The mesh of a 6-DOF scenario, else None."""
+    @property
+    def pose(self) -> tuple[float, ...]:
+        """(x, y, yaw), or (x, y, z, roll, pitch, yaw) for a Mesh."""
     @property
     def table(self) -> _Bounds: ...
     @property
@@ -616,21 +682,29 @@ class SweepRecord:
 
 @final
 class Episode:
-    """The record of one ``run_episode``."""
+    """The record of one ``run_episode``. A 6-DOF episode has six-number ``estimate`` and
+    ``truth``, the 3-D ``error_translation`` and the geodesic ``error_rotation``; the
+    planar-only fields (covariance, error_yaw, path_length, state, event_records,
+    consistent, collapses, truth_sigmas, sweep_records, wrenches, faults) raise
+    DdafsError for it."""
 
     @property
-    def estimate(self) -> tuple[float, float, float]:
-        """Final (x, y, yaw); yaw 0.0 if the task ended before estimating it."""
+    def estimate(self) -> tuple[float, ...]:
+        """Final (x, y, yaw), yaw 0.0 if the task ended before estimating it; a 6-DOF task:
+        (x, y, z, roll, pitch, yaw)."""
     @property
     def covariance(self) -> _F64Array: ...
     @property
-    def truth(self) -> tuple[float, float, float]: ...
+    def truth(self) -> tuple[float, ...]: ...
     @property
     def seed(self) -> int: ...
     @property
     def error_translation(self) -> float: ...
     @property
     def error_yaw(self) -> float: ...
+    @property
+    def error_rotation(self) -> float:
+        """Geodesic rotation error modulo the mesh's symmetries (6-DOF), or the yaw error."""
     @property
     def success(self) -> bool: ...
     @property
@@ -672,6 +746,9 @@ class Episode:
         wrong answer, as the campaign summaries' ``converged_wrong`` counts."""
     @property
     def sweep_records(self) -> list[SweepRecord]: ...
+    @property
+    def sweeps3(self) -> list[dict[str, Any]]:
+        """A 6-DOF episode's sweeps: subtask, planned, stop, contact, blocked, compute_s."""
     @property
     def wrenches(self) -> _F64Array:
         """The arm's FT stream, shape (N, 11): t, sweep, force (3), torque (3), tip (3)."""

@@ -80,9 +80,7 @@ fn campaign_plan<'py>(
         )?;
         cd.set_item(
             "scenario",
-            PyScenario {
-                inner: c.cell.scenario.clone(),
-            },
+            PyScenario::planar_scenario(c.cell.scenario.clone()),
         )?;
         cd.set_item("table_m", c.cell.table_m)?;
         cd.set_item("particles", c.cell.particles)?;
@@ -118,7 +116,7 @@ fn cell_episodes(
             "episodes {start}..{stop}: need start <= stop and at most {MAX_EPISODES}"
         )));
     }
-    let s = &scenario.inner;
+    let s = scenario.planar("campaign episodes")?;
     let v = py.detach(|| study_episodes(s, s.table.width(), seed, start..stop));
     Ok(v.iter().map(spec_tuple).collect())
 }
@@ -153,7 +151,7 @@ fn py_run_batch(
     }
     let mut items = Vec::with_capacity(episodes.len());
     for (i, e) in episodes.iter().enumerate() {
-        let s = &scenarios[if scenarios.len() == 1 { 0 } else { i }].inner;
+        let s = scenarios[if scenarios.len() == 1 { 0 } else { i }].planar("a campaign batch")?;
         items.push((s.clone(), spec_from(e)?));
     }
     let t = &task.inner;
@@ -170,10 +168,7 @@ fn py_run_batch(
                 .and_then(|pool| pool.install(|| run_batch(t, &items))),
         })
         .map_err(to_py)?;
-    Ok(records
-        .into_iter()
-        .map(|inner| PyEpisode { inner })
-        .collect())
+    Ok(records.into_iter().map(PyEpisode::planar_episode).collect())
 }
 
 /// The summary of a cell's episodes as JSON text: the fields of one cell of
@@ -206,12 +201,15 @@ fn summarise(
             mode,
             policy,
             task: task.inner.clone(),
-            scenario: scenario.inner.clone(),
+            scenario: scenario.planar("a campaign summary")?.clone(),
         },
         trial,
         episodes: Vec::new(),
     };
-    let records: Vec<ddafs_sim::EpisodeRecord> = episodes.iter().map(|e| e.inner.clone()).collect();
+    let records: Vec<ddafs_sim::EpisodeRecord> = episodes
+        .iter()
+        .map(|e| e.planar("a campaign summary").cloned())
+        .collect::<PyRes<_>>()?;
     let v = py.detach(|| summarise_cell(&cell, &records));
     serde_json::to_string(&v).map_err(|e| invalid(e.to_string()))
 }

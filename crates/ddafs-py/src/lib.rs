@@ -19,6 +19,7 @@ mod record;
 mod sensing;
 mod shapes;
 mod sim;
+mod spatial;
 mod task;
 
 pub use error::DdafsError;
@@ -33,6 +34,7 @@ fn _ddafs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     models::register(m)?;
     belief::register(m)?;
     planning::register(m)?;
+    spatial::register(m)?;
     task::register(m)?;
     sim::register(m)?;
     sensing::register(m)?;

@@ -101,7 +101,11 @@ pub fn restore(py: Python<'_>, kind: &str, state: &[u8]) -> PyRes<Py<PyAny>> {
         }
         "Scenario" => {
             let inner = Scenario::from_bytes(state).map_err(to_py)?;
-            Py::new(py, PyScenario { inner })?.into_any()
+            Py::new(py, PyScenario::planar_scenario(inner))?.into_any()
+        }
+        "Scenario3" => {
+            let s3 = ddafs_sim::Scenario3::from_bytes(state).map_err(to_py)?;
+            Py::new(py, PyScenario::spatial_scenario(s3)?)?.into_any()
         }
         "SweepRecord" => Py::new(
             py,
@@ -112,7 +116,17 @@ pub fn restore(py: Python<'_>, kind: &str, state: &[u8]) -> PyRes<Py<PyAny>> {
         .into_any(),
         "Episode" => {
             let inner = EpisodeRecord::from_bytes(state).map_err(to_py)?;
-            Py::new(py, PyEpisode { inner })?.into_any()
+            Py::new(py, PyEpisode::planar_episode(inner))?.into_any()
+        }
+        "Episode3" => {
+            let r = ddafs_sim::Episode3Record::from_bytes(state).map_err(to_py)?;
+            Py::new(
+                py,
+                PyEpisode {
+                    inner: crate::sim::EpisodeKind::Spatial(Box::new(r)),
+                },
+            )?
+            .into_any()
         }
         "GridBelief" => {
             let inner = GridBelief::from_bytes(state).map_err(to_py)?;
@@ -126,7 +140,13 @@ pub fn restore(py: Python<'_>, kind: &str, state: &[u8]) -> PyRes<Py<PyAny>> {
         }
         "Localizer" => {
             let inner = py.detach(|| Localizer::restore(state)).map_err(to_py)?;
-            Py::new(py, PyLocalizer { inner })?.into_any()
+            Py::new(
+                py,
+                PyLocalizer {
+                    inner: crate::task::LocalizerKind::Planar(inner),
+                },
+            )?
+            .into_any()
         }
         other => {
             return Err(invalid(format!(

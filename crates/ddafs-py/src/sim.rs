@@ -1,7 +1,9 @@
 //! The simulator: `Scenario`, `run_episode`, and its record (`Episode`, `SweepRecord`).
 
 use ddafs_core::Pose2;
-use ddafs_sim::{ArmConfig, EpisodeRecord, Scenario, SensorKind, SweepRecord};
+use ddafs_sim::{
+    ArmConfig, Episode3Record, EpisodeRecord, Scenario, Scenario3, SensorKind, SweepRecord,
+};
 use ddafs_sim::{FaultCounts, Faults};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
@@ -10,6 +12,7 @@ use pyo3::types::PyDict;
 use crate::belief::matrix;
 use crate::convert;
 use crate::error::{invalid, to_py, PyRes};
+use crate::mesh::PyMesh;
 use crate::shapes::{PyContact, PyConvexPolygon, PySweep};
 use crate::task::{bounds, bounds_tuple, py_sweep, state_to_py, PyTaskSpec};
 
@@ -178,10 +181,63 @@ fn fault_counts_dict<'py>(py: Python<'py>, c: &FaultCounts) -> PyResult<Bound<'p
 /// torque_walk, force_range, torque_range, burst_rate, burst_duration, burst_sigma,
 /// late_stop_samples, late_stop_probability, kinematic_sigma), optionally with a
 /// "profile" key applied first; see docs/faults.md.
+///
+/// With a Mesh for `shape`, the scene is 6-DOF: `pose` has six numbers (x, y, z, roll,
+/// pitch, yaw; roll, pitch, yaw fixed-axis X, Y, Z, REP 103), the object rests on a support
+/// plate raised and tilted with it (the table's outline stays `table`; the plate's height
+/// and tilt are the pose's z, roll and pitch) that the tip can touch too, and the sensor is
+/// the 3-D ideal one ("ideal" or "ideal-exact"; `height` is the mesh's own).
 #[pyclass(name = "Scenario", module = "ddafs", frozen)]
 #[derive(Clone)]
 pub struct PyScenario {
+    /// The scene, or a 6-DOF scene's planar view (the mesh's footprint at its (x, y, yaw)).
     pub inner: Scenario,
+    /// The 6-DOF scene, for a mesh.
+    pub spatial: Option<Scenario3>,
+}
+
+impl PyScenario {
+    /// A planar scenario.
+    pub(crate) fn planar_scenario(inner: Scenario) -> Self {
+        Self {
+            inner,
+            spatial: None,
+        }
+    }
+
+    /// A 6-DOF scenario with its planar view.
+    pub(crate) fn spatial_scenario(s: Scenario3) -> PyRes<Self> {
+        let height = s
+            .mesh
+            .vertices()
+            .iter()
+            .map(|v| v.z)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let inner = Scenario {
+            shape: s.mesh.footprint().clone(),
+            pose: Pose2::new(s.pose.x, s.pose.y, s.pose.yaw).map_err(to_py)?,
+            table: s.table,
+            sensor: SensorKind::Ideal(s.stop),
+            sigma_p: s.sigma_p,
+            sigma_n: s.sigma_n,
+            tip_radius: s.tip_radius,
+            height,
+        };
+        Ok(Self {
+            inner,
+            spatial: Some(s),
+        })
+    }
+
+    /// The planar scenario, or an error naming `what` for a 6-DOF one.
+    pub(crate) fn planar(&self, what: &str) -> PyRes<&Scenario> {
+        if self.spatial.is_some() {
+            return Err(invalid(format!(
+                "{what}: a 6-DOF scenario (a Mesh) runs with run_episode only; its campaign is `ddafs campaign --preset plate-6dof`"
+            )));
+        }
+        Ok(&self.inner)
+    }
 }
 
 #[pymethods]
@@ -190,7 +246,7 @@ impl PyScenario {
     #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1, *, threshold=None, stiffness=None, damping=None, friction=None, force_noise=None, torque_noise=None, force_bias=None, torque_bias=None, speed=None, acceleration=None, control_rate=None, sensor_offset=None, tip_height=None, kinematic_sigma=None, average_samples=None, max_line_distance=None, record_wrenches=None, line_of_action=None, profile_fraction=None, profile_samples=None, faults=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        shape: &PyConvexPolygon,
+        shape: &Bound<'_, PyAny>,
         pose: &Bound<'_, PyAny>,
         table: (f64, f64, f64, f64),
         sensor: &str,
@@ -244,6 +300,47 @@ impl PyScenario {
             record_wrenches,
             line_of_action,
         };
+        if let Ok(mesh) = shape.cast::<PyMesh>() {
+            if arm.any() || faults.is_some() {
+                return Err(invalid(format!(
+                    "arm parameters and faults need sensor=\"arm\", which a Mesh scenario does not have yet (the 3-D ideal sensor: sensor=\"ideal\" or \"ideal-exact\"), got sensor={sensor:?}"
+                )));
+            }
+            let stop = match sensor.parse().map_err(to_py)? {
+                SensorKind::Ideal(stop) => stop,
+                SensorKind::Arm(_) => {
+                    return Err(invalid(
+                        "sensor=\"arm\": the arm's penalty contact against a mesh is not built yet; a Mesh scenario takes sensor=\"ideal\" or \"ideal-exact\"",
+                    ))
+                }
+            };
+            let q = convert::vector(pose, "pose")?;
+            if q.len() != 6 {
+                return Err(invalid(format!(
+                    "pose of a Mesh must be (x, y, z, roll, pitch, yaw), got {} value(s)",
+                    q.len()
+                )));
+            }
+            let s3 = Scenario3 {
+                mesh: mesh.get().inner.clone(),
+                pose: ddafs_core::geometry::Pose3::from_slice(&q).map_err(to_py)?,
+                table: bounds(table)?,
+                stop,
+                sigma_p,
+                sigma_n,
+                tip_radius,
+            };
+            s3.validate().map_err(to_py)?;
+            let _ = height;
+            return Self::spatial_scenario(s3);
+        }
+        let Ok(shape) = shape.cast::<PyConvexPolygon>() else {
+            return Err(invalid(format!(
+                "shape must be a ConvexPolygon or a Mesh, got {}",
+                shape.get_type().name()?
+            )));
+        };
+        let shape = shape.get();
         let sensor: SensorKind = match sensor.parse().map_err(to_py)? {
             SensorKind::Arm(_) => {
                 let mut cfg = arm.config()?;
@@ -284,10 +381,10 @@ impl PyScenario {
             height,
         };
         inner.validate().map_err(to_py)?;
-        Ok(Self { inner })
+        Ok(Self::planar_scenario(inner))
     }
 
-    /// The object's shape.
+    /// The object's shape (a Mesh scenario: the mesh's footprint).
     #[getter]
     fn shape(&self) -> PyConvexPolygon {
         PyConvexPolygon {
@@ -295,11 +392,24 @@ impl PyScenario {
         }
     }
 
-    /// The object's true pose (x, y, yaw).
+    /// The mesh of a 6-DOF scenario, else None.
     #[getter]
-    fn pose(&self) -> (f64, f64, f64) {
-        let p = self.inner.pose;
-        (p.x, p.y, p.yaw)
+    fn mesh(&self) -> Option<PyMesh> {
+        self.spatial.as_ref().map(|s| PyMesh {
+            inner: s.mesh.clone(),
+        })
+    }
+
+    /// The object's true pose: (x, y, yaw), or (x, y, z, roll, pitch, yaw) for a Mesh.
+    #[getter]
+    fn pose(&self, py: Python<'_>) -> PyRes<Py<PyAny>> {
+        match &self.spatial {
+            Some(s) => six(py, &s.pose.to_array()),
+            None => {
+                let p = self.inner.pose;
+                Ok((p.x, p.y, p.yaw).into_pyobject(py)?.into_any().unbind())
+            }
+        }
     }
 
     /// The table (x_min, y_min, x_max, y_max).
@@ -374,10 +484,35 @@ impl PyScenario {
     }
 
     fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
-        crate::pickle::reduce(py, "Scenario", self.inner.to_bytes())
+        match &self.spatial {
+            Some(s3) => crate::pickle::reduce(py, "Scenario3", s3.to_bytes()),
+            None => crate::pickle::reduce(py, "Scenario", self.inner.to_bytes()),
+        }
     }
 
     fn __repr__(&self) -> String {
+        if let Some(s3) = &self.spatial {
+            let p = s3.pose.to_array();
+            let t = s3.table.to_array();
+            return format!(
+                "Scenario(mesh=<{} triangles>, pose=({}, {}, {}, {}, {}, {}), table=({}, {}, {}, {}), sensor={:?}, sigma_p={}, sigma_n={}, tip_radius={})",
+                s3.mesh.triangles().len(),
+                p[0],
+                p[1],
+                p[2],
+                p[3],
+                p[4],
+                p[5],
+                t[0],
+                t[1],
+                t[2],
+                t[3],
+                sensor_name(self.inner.sensor),
+                s3.sigma_p,
+                s3.sigma_n,
+                s3.tip_radius
+            );
+        }
         let s = &self.inner;
         let t = s.table.to_array();
         format!(
@@ -469,156 +604,245 @@ impl PySweepRecord {
     }
 }
 
-/// The record of one episode (`run_episode`).
+/// The record of one episode (`run_episode`): of a planar task, or of a 6-DOF task (whose
+/// estimate and truth have six numbers; the fields of the planar sensors and diagnostics
+/// raise DdafsError for it).
 #[pyclass(name = "Episode", module = "ddafs", frozen)]
 pub struct PyEpisode {
-    pub(crate) inner: EpisodeRecord,
+    pub(crate) inner: EpisodeKind,
+}
+
+/// A planar episode's record, or a 6-DOF one's (boxed: planar records are what campaigns
+/// make by the thousand, so they stay inline).
+#[derive(Clone)]
+#[allow(clippy::large_enum_variant)]
+pub(crate) enum EpisodeKind {
+    Planar(EpisodeRecord),
+    Spatial(Box<Episode3Record>),
+}
+
+impl PyEpisode {
+    /// A planar episode.
+    pub(crate) fn planar_episode(inner: EpisodeRecord) -> Self {
+        Self {
+            inner: EpisodeKind::Planar(inner),
+        }
+    }
+
+    /// The planar record, or an error naming `what` for a 6-DOF episode.
+    pub(crate) fn planar(&self, what: &str) -> PyRes<&EpisodeRecord> {
+        match &self.inner {
+            EpisodeKind::Planar(r) => Ok(r),
+            EpisodeKind::Spatial(_) => Err(invalid(format!(
+                "Episode.{what}: a 6-DOF episode has none (it has estimate, truth, error_translation, error_rotation, success, converged, finish_reason, found, sweeps, compute_time_s, events)"
+            ))),
+        }
+    }
 }
 
 #[pymethods]
 impl PyEpisode {
-    /// The final estimate (x, y, yaw); yaw is 0.0 if the task ended before estimating it.
+    /// The final estimate: (x, y, yaw) for a planar task (yaw 0.0 if the task ended before
+    /// estimating it); (x, y, z, roll, pitch, yaw) for a 6-DOF task.
     #[getter]
-    fn estimate(&self) -> (f64, f64, f64) {
-        let p = self.inner.estimate_pose;
-        (p.x, p.y, p.yaw)
+    fn estimate(&self, py: Python<'_>) -> PyRes<Py<PyAny>> {
+        Ok(match &self.inner {
+            EpisodeKind::Planar(r) => {
+                let p = r.estimate_pose;
+                (p.x, p.y, p.yaw).into_pyobject(py)?.into_any().unbind()
+            }
+            EpisodeKind::Spatial(r) => six(py, &r.estimate)?,
+        })
     }
 
-    /// Covariance of the final estimate's (x, y, yaw), shape (3, 3).
+    /// Covariance of the final estimate's (x, y, yaw), shape (3, 3) (planar tasks).
     #[getter]
-    fn covariance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        let c = self.inner.estimate.covariance;
-        matrix::<3, 3>(py, |i, j| c[(i, j)])
+    fn covariance<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, PyArray2<f64>>> {
+        let c = self.planar("covariance")?.estimate.covariance;
+        Ok(matrix::<3, 3>(py, |i, j| c[(i, j)]))
     }
 
-    /// The true pose (x, y, yaw).
+    /// The true pose: (x, y, yaw), or (x, y, z, roll, pitch, yaw) for a 6-DOF task.
     #[getter]
-    fn truth(&self) -> (f64, f64, f64) {
-        let p = self.inner.truth;
-        (p.x, p.y, p.yaw)
+    fn truth(&self, py: Python<'_>) -> PyRes<Py<PyAny>> {
+        Ok(match &self.inner {
+            EpisodeKind::Planar(r) => {
+                let p = r.truth;
+                (p.x, p.y, p.yaw).into_pyobject(py)?.into_any().unbind()
+            }
+            EpisodeKind::Spatial(r) => six(py, &r.truth)?,
+        })
     }
 
     /// The seed it ran with.
     #[getter]
     fn seed(&self) -> u64 {
-        self.inner.seed
+        match &self.inner {
+            EpisodeKind::Planar(r) => r.seed,
+            EpisodeKind::Spatial(r) => r.seed,
+        }
     }
 
-    /// Translation error, metres.
+    /// Translation error, metres: in the plane for a planar task, the 3-D distance of the
+    /// origins for a 6-DOF one.
     #[getter]
     fn error_translation(&self) -> f64 {
-        self.inner.error_translation
+        match &self.inner {
+            EpisodeKind::Planar(r) => r.error_translation,
+            EpisodeKind::Spatial(r) => r.error_translation,
+        }
     }
 
-    /// Yaw error modulo the shape's symmetry, radians (half the period if never estimated).
+    /// Yaw error modulo the shape's symmetry, radians (half the period if never
+    /// estimated); planar tasks (a 6-DOF one has error_rotation).
     #[getter]
-    fn error_yaw(&self) -> f64 {
-        self.inner.error_yaw
+    fn error_yaw(&self) -> PyRes<f64> {
+        Ok(self.planar("error_yaw")?.error_yaw)
+    }
+
+    /// Rotation error, radians: the geodesic angle between the estimated and the true
+    /// rotation modulo the mesh's symmetries (a 6-DOF task), or the yaw error (a planar
+    /// one, where the two agree).
+    #[getter]
+    fn error_rotation(&self) -> f64 {
+        match &self.inner {
+            EpisodeKind::Planar(r) => r.error_yaw,
+            EpisodeKind::Spatial(r) => r.error_rotation,
+        }
     }
 
     /// Error within 5 mm and 5°.
     #[getter]
     fn success(&self) -> bool {
-        self.inner.success
+        match &self.inner {
+            EpisodeKind::Planar(r) => r.success,
+            EpisodeKind::Spatial(r) => r.success,
+        }
     }
 
     /// Number of sweeps executed.
     #[getter]
     fn sweeps(&self) -> usize {
-        self.inner.sweeps.len()
+        match &self.inner {
+            EpisodeKind::Planar(r) => r.sweeps.len(),
+            EpisodeKind::Spatial(r) => r.sweeps.len(),
+        }
     }
 
     /// Total estimator time, seconds.
     #[getter]
     fn compute_time_s(&self) -> f64 {
-        self.inner.compute_time_s
+        match &self.inner {
+            EpisodeKind::Planar(r) => r.compute_time_s,
+            EpisodeKind::Spatial(r) => r.compute_time_s,
+        }
     }
 
-    /// Tip path: sweeps as executed plus straight transfers between them, metres.
+    /// Tip path: sweeps as executed plus straight transfers between them, metres
+    /// (planar tasks).
     #[getter]
-    fn path_length(&self) -> f64 {
-        self.inner.path_length
+    fn path_length(&self) -> PyRes<f64> {
+        Ok(self.planar("path_length")?.path_length)
     }
 
     /// Whether S1 found the object.
     #[getter]
     fn found(&self) -> bool {
-        self.inner.found
+        match &self.inner {
+            EpisodeKind::Planar(r) => r.found,
+            EpisodeKind::Spatial(r) => r.found,
+        }
     }
 
     /// How the task ended: "finished", "not-found", or the index of the subtask still
-    /// running when the episode stopped (the estimator was lost or the sweep cap was hit).
+    /// running when the episode stopped (the estimator was lost or the sweep cap was hit)
+    /// (planar tasks).
     #[getter]
     fn state(&self, py: Python<'_>) -> PyRes<Py<PyAny>> {
-        state_to_py(py, self.inner.state)
+        state_to_py(py, self.planar("state")?.state)
     }
 
     /// Subtask switches and other events, as (observations before it, message).
     #[getter]
     fn events(&self) -> Vec<(usize, String)> {
-        self.inner.event_log.clone()
+        match &self.inner {
+            EpisodeKind::Planar(r) => r.event_log.clone(),
+            EpisodeKind::Spatial(r) => r.event_log.clone(),
+        }
     }
 
     /// Every event as (observations before it, kind, message), kinds as
-    /// `Localizer.event_records`.
+    /// `Localizer.event_records` (planar tasks).
     #[getter]
-    fn event_records(&self) -> Vec<(usize, &'static str, String)> {
-        self.inner
+    fn event_records(&self) -> PyRes<Vec<(usize, &'static str, String)>> {
+        Ok(self
+            .planar("event_records")?
             .events
             .iter()
             .map(|e| (e.sweep, e.kind.as_str(), e.message.clone()))
-            .collect()
+            .collect())
     }
 
     /// Why the task ended (as `Localizer.finish_reason()`), or None if the episode stopped
     /// before it did (lost, or the sweep cap).
     #[getter]
-    fn finish_reason(&self) -> Option<&'static str> {
-        self.inner.finish_reason
+    fn finish_reason(&self) -> Option<String> {
+        match &self.inner {
+            EpisodeKind::Planar(r) => r.finish_reason.map(str::to_string),
+            EpisodeKind::Spatial(r) => r.finish_reason.clone(),
+        }
     }
 
-    /// Whether the consistency diagnostic held at the end (`Localizer.consistency()`).
+    /// Whether the consistency diagnostic held at the end (`Localizer.consistency()`)
+    /// (planar tasks).
     #[getter]
-    fn consistent(&self) -> bool {
-        self.inner.consistency.consistent
+    fn consistent(&self) -> PyRes<bool> {
+        Ok(self.planar("consistent")?.consistency.consistent)
     }
 
-    /// Collapses the guard re-seeded from during the episode.
+    /// Collapses the guard re-seeded from during the episode (planar tasks).
     #[getter]
-    fn collapses(&self) -> usize {
-        self.inner.consistency.collapses
+    fn collapses(&self) -> PyRes<usize> {
+        Ok(self.planar("collapses")?.consistency.collapses)
     }
 
-    /// Whether the task ended "converged" (its stop rule's bounds met with the consistency
-    /// diagnostic silent; not on a budget, not "inconsistent").
+    /// Whether the task ended "converged" (its stop rule's bounds met; for a planar task
+    /// with the consistency diagnostic silent; not on a budget, not "inconsistent").
     #[getter]
     fn converged(&self) -> bool {
-        self.inner.converged
+        match &self.inner {
+            EpisodeKind::Planar(r) => r.converged,
+            EpisodeKind::Spatial(r) => r.converged,
+        }
     }
 
     /// The truth's Mahalanobis distance from the final estimate in the estimate's own
     /// (reported) covariance, yaw modulo the shape's symmetry; above 3 the truth lies
-    /// outside the 3σ ellipsoid (inf for a singular covariance and a non-zero error).
+    /// outside the 3σ ellipsoid (inf for a singular covariance and a non-zero error)
+    /// (planar tasks).
     #[getter]
-    fn truth_sigmas(&self) -> f64 {
-        self.inner.truth_sigmas
+    fn truth_sigmas(&self) -> PyRes<f64> {
+        Ok(self.planar("truth_sigmas")?.truth_sigmas)
     }
 
-    /// A confident wrong answer the diagnostic did not flag: "converged", the diagnostic
-    /// silent at the end, and the truth outside the 3σ ellipsoid (`truth_sigmas > 3`), as
-    /// the campaign summaries' `converged_wrong` counts.
+    /// A confident wrong answer: a planar task's "converged" with the diagnostic silent and
+    /// the truth outside the 3σ ellipsoid (`truth_sigmas > 3`), as the campaign summaries'
+    /// `converged_wrong` counts; a 6-DOF task's "converged" outside 5 mm and 5°.
     #[getter]
     fn converged_wrong(&self) -> bool {
-        self.inner.is_converged_wrong()
+        match &self.inner {
+            EpisodeKind::Planar(r) => r.is_converged_wrong(),
+            EpisodeKind::Spatial(r) => r.converged && !r.success,
+        }
     }
 
     /// The simulated wrist FT stream (sensor "arm"; empty for "ideal"), shape (N, 11): one
     /// row per control period with t (simulated seconds of sweep motion since the episode
     /// began), the sweep's index, the measured force (3, N) and torque (3, N m) in the
-    /// sensor frame, and the tip centre (3, m) in the table frame.
+    /// sensor frame, and the tip centre (3, m) in the table frame (planar tasks).
     #[getter]
     fn wrenches<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, PyArray2<f64>>> {
-        let w = &self.inner.wrenches;
+        let w = &self.planar("wrenches")?.wrenches;
         let flat: Vec<f64> = w
             .iter()
             .flat_map(|s| {
@@ -637,36 +861,94 @@ impl PyEpisode {
     /// What the arm's simulated sensor faults did in the episode: counts of spikes,
     /// drops, stale, saturated (samples), bursts, late_stops, free_space_stops,
     /// transient_stops (stops the stop-profile check threw away) and rejected_contacts (of
-    /// those, with the tip touching); all 0 without faults and for the ideal sensor.
+    /// those, with the tip touching); all 0 without faults and for the ideal sensor
+    /// (planar tasks).
     #[getter]
-    fn faults<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        fault_counts_dict(py, &self.inner.faults)
+    fn faults<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, PyDict>> {
+        fault_counts_dict(py, &self.planar("faults")?.faults)
     }
 
-    /// Every sweep, in order.
+    /// Every sweep, in order (planar tasks; a 6-DOF task's are `sweeps3`).
     #[getter]
-    fn sweep_records(&self) -> Vec<PySweepRecord> {
-        self.inner
+    fn sweep_records(&self) -> PyRes<Vec<PySweepRecord>> {
+        Ok(self
+            .planar("sweep_records")?
             .sweeps
             .iter()
             .map(|s| PySweepRecord { inner: s.clone() })
+            .collect())
+    }
+
+    /// A 6-DOF task's sweeps, in order, as dicts: subtask, planned (start, end), stop,
+    /// contact ((point, normal) or None), blocked, compute_s; empty for a planar task.
+    #[getter]
+    fn sweeps3<'py>(&self, py: Python<'py>) -> PyRes<Vec<Bound<'py, PyDict>>> {
+        let EpisodeKind::Spatial(r) = &self.inner else {
+            return Ok(Vec::new());
+        };
+        r.sweeps
+            .iter()
+            .map(|s| {
+                let d = PyDict::new(py);
+                d.set_item("subtask", s.subtask)?;
+                d.set_item("planned", (s.planned[0], s.planned[1]))?;
+                d.set_item("stop", s.stop)?;
+                d.set_item("contact", s.contact.map(|c| (c[0], c[1])))?;
+                d.set_item("blocked", s.blocked)?;
+                d.set_item("compute_s", s.compute_s)?;
+                Ok(d)
+            })
             .collect()
     }
 
     fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
-        crate::pickle::reduce(py, "Episode", self.inner.to_bytes())
+        match &self.inner {
+            EpisodeKind::Planar(r) => crate::pickle::reduce(py, "Episode", r.to_bytes()),
+            EpisodeKind::Spatial(r) => crate::pickle::reduce(py, "Episode3", r.to_bytes()),
+        }
     }
 
     fn __repr__(&self) -> String {
-        let (x, y, yaw) = self.estimate();
-        format!(
-            "Episode(estimate=({x:.4}, {y:.4}, {yaw:.4}), error_translation={:.4}, error_yaw={:.4}, success={}, sweeps={})",
-            self.inner.error_translation,
-            self.inner.error_yaw,
-            if self.inner.success { "True" } else { "False" },
-            self.inner.sweeps.len()
-        )
+        match &self.inner {
+            EpisodeKind::Planar(r) => {
+                let p = r.estimate_pose;
+                format!(
+                    "Episode(estimate=({:.4}, {:.4}, {:.4}), error_translation={:.4}, error_yaw={:.4}, success={}, sweeps={})",
+                    p.x,
+                    p.y,
+                    p.yaw,
+                    r.error_translation,
+                    r.error_yaw,
+                    if r.success { "True" } else { "False" },
+                    r.sweeps.len()
+                )
+            }
+            EpisodeKind::Spatial(r) => {
+                let e = r.estimate;
+                format!(
+                    "Episode(estimate=({:.4}, {:.4}, {:.4}, {:.4}, {:.4}, {:.4}), error_translation={:.4}, error_rotation={:.4}, success={}, sweeps={})",
+                    e[0],
+                    e[1],
+                    e[2],
+                    e[3],
+                    e[4],
+                    e[5],
+                    r.error_translation,
+                    r.error_rotation,
+                    if r.success { "True" } else { "False" },
+                    r.sweeps.len()
+                )
+            }
+        }
     }
+}
+
+/// Six numbers as a Python tuple.
+fn six(py: Python<'_>, v: &[f64; 6]) -> PyRes<Py<PyAny>> {
+    Ok((v[0], v[1], v[2], v[3], v[4], v[5])
+        .into_pyobject(py)?
+        .into_any()
+        .unbind())
 }
 
 /// Runs one episode of `task` in `scenario` with the simulated robot, reproducibly from
@@ -688,7 +970,21 @@ fn run_episode(
     let profile: ddafs_sim::record::Profile = profile
         .parse()
         .map_err(|e: ddafs_sim::record::RecordError| invalid(e.to_string()))?;
-    let (t, s) = (&task.inner, &scenario.inner);
+    let t = &task.inner;
+    if let Some(s3) = &scenario.spatial {
+        if record.is_some() {
+            return Err(invalid(
+                "record: recording a 6-DOF episode is not supported yet; run it without record",
+            ));
+        }
+        let inner = py
+            .detach(|| ddafs_sim::run_episode3(t, s3, seed))
+            .map_err(to_py)?;
+        return Ok(PyEpisode {
+            inner: EpisodeKind::Spatial(Box::new(inner)),
+        });
+    }
+    let s = &scenario.inner;
     let inner = match record {
         None => py
             .detach(|| ddafs_sim::run_episode(t, s, seed))
@@ -708,7 +1004,7 @@ fn run_episode(
             })
             .map_err(|e| invalid(e.to_string()))?,
     };
-    Ok(PyEpisode { inner })
+    Ok(PyEpisode::planar_episode(inner))
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -2,16 +2,18 @@
 
 use std::path::{Path, PathBuf};
 
-use ddafs_core::task::EstimatorSpec;
+use ddafs_core::task::{EstimatorSpec, FinishReason, Localizer3, Observation3};
 use ddafs_core::{Bounds, GuardedSweep, Localizer, Observation, SubtaskState, Sweep, TaskSpec};
-use numpy::PyArray2;
+use numpy::{PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 
 use crate::belief::{matrix, PyGridBelief, PyParticleBelief};
 use crate::convert::SeedArg;
 use crate::error::{invalid, to_py, PyRes};
+use crate::mesh::PyMesh;
 use crate::shapes::{PyContact, PyConvexPolygon, PySweep};
+use crate::spatial::{PyContact3, PyGuardedSweep3, PySweep3};
 
 /// A subtask state as Python sees it: the running subtask's index, or "finished" /
 /// "not-found".
@@ -303,7 +305,45 @@ impl PyGuardedSweep {
 /// next (S1's grid posterior to S2's particles).
 #[pyclass(name = "Localizer", module = "ddafs")]
 pub struct PyLocalizer {
-    pub(crate) inner: Localizer,
+    pub(crate) inner: LocalizerKind,
+}
+
+/// A planar task's Localizer, or a 6-DOF task's (which runs its planar subtasks on a
+/// planar one inside).
+#[derive(Clone)]
+#[allow(clippy::large_enum_variant)] // one per Python object; boxing buys nothing
+pub(crate) enum LocalizerKind {
+    Planar(Localizer),
+    Spatial(Localizer3),
+}
+
+impl PyLocalizer {
+    /// The planar Localizer: the Localizer itself, or a 6-DOF one's planar subtasks.
+    fn planar(&self) -> &Localizer {
+        match &self.inner {
+            LocalizerKind::Planar(l) => l,
+            LocalizerKind::Spatial(s) => s.planar(),
+        }
+    }
+
+    fn events_all(&self) -> Vec<ddafs_core::task::Event> {
+        match &self.inner {
+            LocalizerKind::Planar(l) => l.events().to_vec(),
+            LocalizerKind::Spatial(s) => s.events(),
+        }
+    }
+}
+
+impl PyLocalizer {
+    /// The planar Localizer, or an error naming `what` for a 6-DOF one.
+    fn planar_only(&self, what: &str) -> PyRes<&Localizer> {
+        match &self.inner {
+            LocalizerKind::Planar(l) => Ok(l),
+            LocalizerKind::Spatial(_) => Err(invalid(format!(
+                "{what} of a 6-DOF Localizer is not supported yet; copy() clones it"
+            ))),
+        }
+    }
 }
 
 #[pymethods]
@@ -313,29 +353,56 @@ impl PyLocalizer {
     fn new(
         py: Python<'_>,
         task: &PyTaskSpec,
-        shape: &PyConvexPolygon,
+        shape: &Bound<'_, PyAny>,
         table: (f64, f64, f64, f64),
         seed: SeedArg,
     ) -> PyRes<Self> {
         let table = bounds(table)?;
-        let (t, s) = (&task.inner, &shape.inner);
+        let t = &task.inner;
+        if let Ok(mesh) = shape.cast::<PyMesh>() {
+            let m = mesh.get().inner.clone();
+            let inner = py
+                .detach(|| Localizer3::new(t, m, table, seed.0))
+                .map_err(to_py)?;
+            return Ok(Self {
+                inner: LocalizerKind::Spatial(inner),
+            });
+        }
+        let Ok(poly) = shape.cast::<PyConvexPolygon>() else {
+            return Err(invalid(format!(
+                "shape must be a ConvexPolygon (a planar task) or a Mesh (a 6-DOF task), got {}",
+                shape.get_type().name()?
+            )));
+        };
+        let s = poly.get().inner.clone();
         let inner = py
-            .detach(|| Localizer::new(t, s, table, seed.0))
+            .detach(|| Localizer::new(t, &s, table, seed.0))
             .map_err(to_py)?;
-        Ok(Self { inner })
+        Ok(Self {
+            inner: LocalizerKind::Planar(inner),
+        })
     }
 
-    /// The next guarded sweep to execute, or None once the task has ended. Calling it twice
-    /// without an observation returns the same sweep.
-    fn next_action(&mut self, py: Python<'_>) -> Option<PyGuardedSweep> {
-        let inner = &mut self.inner;
-        py.detach(|| inner.next_action())
-            .map(|inner| PyGuardedSweep { inner })
+    /// The next guarded sweep to execute (a GuardedSweep, or a GuardedSweep3 for a 6-DOF
+    /// task), or None once the task has ended. Calling it twice without an observation
+    /// returns the same sweep.
+    fn next_action(&mut self, py: Python<'_>) -> PyRes<Option<Py<PyAny>>> {
+        Ok(match &mut self.inner {
+            LocalizerKind::Planar(l) => match py.detach(|| l.next_action()) {
+                Some(inner) => Some(Py::new(py, PyGuardedSweep { inner })?.into_any()),
+                None => None,
+            },
+            LocalizerKind::Spatial(l) => match py.detach(|| l.next_action()) {
+                Some(inner) => Some(Py::new(py, PyGuardedSweep3 { inner })?.into_any()),
+                None => None,
+            },
+        })
     }
 
     /// Takes the outcome of the last planned sweep, in the table frame: `travelled` runs
     /// from its start to where the tip stopped; `contact` is the contact it stopped on, if
-    /// any; `blocked` says the tip could not start (it carries no contact). The outcome is
+    /// any; `blocked` says the tip could not start (it carries no contact). A planar task
+    /// takes a Sweep and a Contact; a 6-DOF task a Sweep3 and a Contact3. The outcome is
     /// checked against the planned sweep (the task's `[checks]`: pending, start, direction,
     /// length, end, reach, normal, blocked); a violation raises DdafsError naming the check.
     /// On error nothing changes.
@@ -343,97 +410,221 @@ impl PyLocalizer {
     fn observe(
         &mut self,
         py: Python<'_>,
-        travelled: &PySweep,
-        contact: Option<&PyContact>,
+        travelled: &Bound<'_, PyAny>,
+        contact: Option<&Bound<'_, PyAny>>,
         blocked: bool,
     ) -> PyRes<()> {
-        if blocked && contact.is_some() {
+        if blocked && contact.is_some_and(|c| !c.is_none()) {
             return Err(invalid(
                 "observation: a blocked sweep carries no contact; pass contact=None",
             ));
         }
-        let obs = Observation {
-            travelled: travelled.inner,
-            contact: contact.map(|c| c.inner),
-            blocked,
-        };
-        let inner = &mut self.inner;
-        py.detach(|| inner.observe(&obs)).map_err(to_py)
+        let contact = contact.filter(|c| !c.is_none());
+        match &mut self.inner {
+            LocalizerKind::Planar(l) => {
+                let t = travelled.cast::<PySweep>().map_err(|_| {
+                    invalid(
+                        "observation: this Localizer runs a planar task; travelled must be a Sweep",
+                    )
+                })?;
+                let c = contact
+                    .map(|c| {
+                        c.cast::<PyContact>().map(|c| c.get().inner).map_err(|_| {
+                            invalid("observation: this Localizer runs a planar task; contact must be a Contact")
+                        })
+                    })
+                    .transpose()?;
+                let obs = Observation {
+                    travelled: t.get().inner,
+                    contact: c,
+                    blocked,
+                };
+                py.detach(|| l.observe(&obs)).map_err(to_py)
+            }
+            LocalizerKind::Spatial(l) => {
+                let t = travelled.cast::<PySweep3>().map_err(|_| {
+                    invalid(
+                        "observation: this Localizer runs a 6-DOF task; travelled must be a Sweep3",
+                    )
+                })?;
+                let c = contact
+                    .map(|c| {
+                        c.cast::<PyContact3>().map(|c| c.get().inner).map_err(|_| {
+                            invalid("observation: this Localizer runs a 6-DOF task; contact must be a Contact3")
+                        })
+                    })
+                    .transpose()?;
+                let obs = Observation3 {
+                    travelled: t.get().inner,
+                    contact: c,
+                    blocked,
+                };
+                py.detach(|| l.observe(&obs)).map_err(to_py)
+            }
+        }
     }
 
-    /// The current estimate (x, y, yaw), table frame: yaw is None until a subtask estimates
-    /// it (S2), and is reduced modulo the shape's rotational symmetry, in [0, 2 pi / k) (a
-    /// rectangle: [0, pi)).
-    fn estimate(&self, py: Python<'_>) -> (f64, f64, Option<f64>) {
-        let inner = &self.inner;
-        let e = py.detach(|| inner.estimate());
-        (e.x, e.y, e.yaw)
+    /// The current estimate, table frame. A planar task: (x, y, yaw), yaw None until a
+    /// subtask estimates it (S2) and reduced modulo the shape's rotational symmetry, in
+    /// [0, 2 pi / k) (a rectangle: [0, pi)). A 6-DOF task: (x, y, z, roll, pitch, yaw), S3's
+    /// mean once it runs, before it the planar estimate at the plate's estimated height
+    /// (yaw 0 before S2).
+    fn estimate(&self, py: Python<'_>) -> PyRes<Py<PyAny>> {
+        Ok(match &self.inner {
+            LocalizerKind::Planar(l) => {
+                let e = py.detach(|| l.estimate());
+                (e.x, e.y, e.yaw).into_pyobject(py)?.into_any().unbind()
+            }
+            LocalizerKind::Spatial(l) => {
+                let e = py.detach(|| l.estimate()).to_array();
+                (e[0], e[1], e[2], e[3], e[4], e[5])
+                    .into_pyobject(py)?
+                    .into_any()
+                    .unbind()
+            }
+        })
     }
 
-    /// Covariance of (x, y, yaw), shape (3, 3); the yaw row and column are zero while yaw
-    /// is unknown.
+    /// Covariance of the estimate. A planar task: (x, y, yaw), shape (3, 3), the yaw row
+    /// and column zero while yaw is unknown. A 6-DOF task: shape (6, 6), S3's in the tangent
+    /// space at its mean ((dx, dy, dz) metres, then the rotation vector about the mean's
+    /// axes, radians); before S3, the planar one's (x, y) and yaw in rows 0, 1 and 5.
     fn covariance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        let inner = &self.inner;
-        let c = py.detach(|| inner.estimate().covariance);
-        matrix::<3, 3>(py, |i, j| c[(i, j)])
+        match &self.inner {
+            LocalizerKind::Planar(l) => {
+                let c = py.detach(|| l.estimate().covariance);
+                matrix::<3, 3>(py, |i, j| c[(i, j)])
+            }
+            LocalizerKind::Spatial(l) => match py.detach(|| l.covariance()) {
+                Some(c) => matrix::<6, 6>(py, |i, j| c[(i, j)]),
+                None => {
+                    let c = py.detach(|| l.planar().estimate().covariance);
+                    let k = |i: usize| match i {
+                        0 => Some(0),
+                        1 => Some(1),
+                        5 => Some(2),
+                        _ => None,
+                    };
+                    matrix::<6, 6>(py, |i, j| match (k(i), k(j)) {
+                        (Some(a), Some(b)) => c[(a, b)],
+                        _ => 0.0,
+                    })
+                }
+            },
+        }
     }
 
     /// The running subtask's index, or "finished" / "not-found" once the task has ended.
     fn subtask(&self, py: Python<'_>) -> PyRes<Py<PyAny>> {
-        state_to_py(py, self.inner.subtask())
+        match &self.inner {
+            LocalizerKind::Planar(l) => state_to_py(py, l.subtask()),
+            LocalizerKind::Spatial(l) => state_to_py(
+                py,
+                match l.finish_reason() {
+                    Some(FinishReason::NotFound) => SubtaskState::NotFound,
+                    Some(_) => SubtaskState::Finished,
+                    None => SubtaskState::Running {
+                        index: l.subtask_index(),
+                    },
+                },
+            ),
+        }
     }
 
     /// Whether the task has ended (finished or not found).
     fn is_done(&self) -> bool {
-        self.inner.is_done()
+        match &self.inner {
+            LocalizerKind::Planar(l) => l.is_done(),
+            LocalizerKind::Spatial(l) => l.is_done(),
+        }
     }
 
     /// What happened so far, as (observations before it, message).
     #[getter]
     fn events(&self) -> Vec<(usize, String)> {
-        self.inner
-            .events()
+        self.events_all()
             .iter()
             .map(|e| (e.sweep, e.message.clone()))
             .collect()
     }
 
-    /// Sweeps observed so far (blocked starts not counted).
+    /// Sweeps observed so far (a planar task: blocked starts not counted; a 6-DOF task:
+    /// every observation, the plate's touches included).
     #[getter]
     fn total_sweeps(&self) -> usize {
-        self.inner.total_sweeps()
+        match &self.inner {
+            LocalizerKind::Planar(l) => l.total_sweeps(),
+            LocalizerKind::Spatial(l) => l.total_sweeps(),
+        }
     }
 
     /// The task being run.
     #[getter]
     fn task(&self) -> PyTaskSpec {
         PyTaskSpec {
-            inner: self.inner.spec().clone(),
+            inner: match &self.inner {
+                LocalizerKind::Planar(l) => l.spec().clone(),
+                LocalizerKind::Spatial(l) => l.spec().clone(),
+            },
         }
     }
 
-    /// The object model.
+    /// The object model of the planar subtasks (a 6-DOF task: the mesh's footprint).
     #[getter]
     fn shape(&self) -> PyConvexPolygon {
         PyConvexPolygon {
-            inner: self.inner.shape().clone(),
+            inner: self.planar().shape().clone(),
         }
+    }
+
+    /// The mesh of a 6-DOF task, else None.
+    #[getter]
+    fn mesh(&self) -> Option<PyMesh> {
+        match &self.inner {
+            LocalizerKind::Planar(_) => None,
+            LocalizerKind::Spatial(l) => Some(PyMesh {
+                inner: l.mesh().clone(),
+            }),
+        }
+    }
+
+    /// S3's 6-DOF particles once S3 runs (a 6-DOF task), as (poses (N, 6): x, y, z, roll,
+    /// pitch, yaw; normalised weights (N,)), else None.
+    #[allow(clippy::type_complexity)]
+    fn particles3<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyRes<Option<(Bound<'py, PyArray2<f64>>, Bound<'py, numpy::PyArray1<f64>>)>> {
+        let LocalizerKind::Spatial(l) = &self.inner else {
+            return Ok(None);
+        };
+        let Some(b) = l.particles3() else {
+            return Ok(None);
+        };
+        let poses = b.poses();
+        let flat: Vec<f64> = poses.iter().flat_map(|p| p.to_array()).collect();
+        let p = numpy::PyArray1::from_vec(py, flat)
+            .reshape([poses.len(), 6])
+            .map_err(|e| invalid(e.to_string()))?;
+        Ok(Some((p, numpy::PyArray1::from_vec(py, b.weights()))))
     }
 
     /// The search region (x_min, y_min, x_max, y_max).
     #[getter]
     fn region(&self) -> (f64, f64, f64, f64) {
-        bounds_tuple(&self.inner.region())
+        bounds_tuple(&self.planar().region())
     }
 
     /// A copy of S1's grid while S1 runs, else None.
     fn grid(&self) -> Option<PyGridBelief> {
-        self.inner.grid().map(|g| PyGridBelief { inner: g.clone() })
+        self.planar()
+            .grid()
+            .map(|g| PyGridBelief { inner: g.clone() })
     }
 
     /// A copy of S2's particles while S2 runs or after it finished, else None.
     fn particles(&self) -> Option<PyParticleBelief> {
-        self.inner
+        self.planar()
             .particles()
             .map(|p| PyParticleBelief { inner: p.clone() })
     }
@@ -442,7 +633,7 @@ impl PyLocalizer {
     /// dict (information, motion, computation, motion_raw, computation_s, p_blocked,
     /// p_contact, reward), or None if it has not chosen one.
     fn last_choice(&self) -> Option<std::collections::HashMap<&'static str, f64>> {
-        self.inner.last_choice().map(|t| {
+        self.planar().last_choice().map(|t| {
             std::collections::HashMap::from([
                 ("information", t.information),
                 ("motion", t.motion),
@@ -461,7 +652,7 @@ impl PyLocalizer {
     /// observations, collapses, peak (the peak search: None, or a dict of log_likelihood,
     /// best_log_likelihood, best (x, y, yaw), sigmas, missed) (see docs/controller.md).
     fn consistency<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, PyDict>> {
-        let c = self.inner.consistency();
+        let c = self.planar().consistency();
         let d = PyDict::new(py);
         d.set_item("contacts", c.contacts)?;
         d.set_item("chi2", c.chi2)?;
@@ -493,7 +684,7 @@ impl PyLocalizer {
     /// How well the belief before each S2 observation predicted it, as a list of dicts
     /// (observation, contact, log_predictive, log_peak, surprise, terms, surprising).
     fn fits<'py>(&self, py: Python<'py>) -> PyRes<Vec<Bound<'py, PyDict>>> {
-        self.inner
+        self.planar()
             .fits()
             .iter()
             .map(|f| {
@@ -513,7 +704,11 @@ impl PyLocalizer {
     /// Why the task ended ("converged", "contact-budget", "sweep-budget", "inconsistent",
     /// "no-gain", "policy-error", "contact", "not-found"), or None while it runs.
     fn finish_reason(&self) -> Option<&'static str> {
-        self.inner.finish_reason().map(|r| r.as_str())
+        match &self.inner {
+            LocalizerKind::Planar(l) => l.finish_reason(),
+            LocalizerKind::Spatial(l) => l.finish_reason(),
+        }
+        .map(|r| r.as_str())
     }
 
     /// Every event so far as (observations before it, kind, message); kinds are "start",
@@ -523,8 +718,7 @@ impl PyLocalizer {
     /// "lost" from callers).
     #[getter]
     fn event_records(&self) -> Vec<(usize, &'static str, String)> {
-        self.inner
-            .events()
+        self.events_all()
             .iter()
             .map(|e| (e.sweep, e.kind.as_str(), e.message.clone()))
             .collect()
@@ -533,21 +727,31 @@ impl PyLocalizer {
     /// The number of events of each kind so far (kinds that did not occur are left out).
     fn event_counts(&self) -> std::collections::BTreeMap<&'static str, usize> {
         let mut m = std::collections::BTreeMap::new();
-        for e in self.inner.events() {
+        for e in &self.events_all() {
             *m.entry(e.kind.as_str()).or_insert(0) += 1;
         }
         m
     }
 
-    /// The sweep `next_action()` planned that no observation has answered yet, or None.
-    fn pending(&self) -> Option<PyGuardedSweep> {
-        self.inner.pending().map(|inner| PyGuardedSweep { inner })
+    /// The sweep `next_action()` planned that no observation has answered yet (a
+    /// GuardedSweep, or a GuardedSweep3 for a 6-DOF task), or None.
+    fn pending(&self, py: Python<'_>) -> PyRes<Option<Py<PyAny>>> {
+        Ok(match &self.inner {
+            LocalizerKind::Planar(l) => match l.pending() {
+                Some(inner) => Some(Py::new(py, PyGuardedSweep { inner })?.into_any()),
+                None => None,
+            },
+            LocalizerKind::Spatial(l) => match l.pending() {
+                Some(inner) => Some(Py::new(py, PyGuardedSweep3 { inner })?.into_any()),
+                None => None,
+            },
+        })
     }
 
     /// The Localizer's state as bytes (a versioned checkpoint): `Localizer.restore(b)`
     /// gives a Localizer in exactly this state (the same next action, the same estimate).
     fn checkpoint<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, pyo3::types::PyBytes>> {
-        let inner = &self.inner;
+        let inner = self.planar_only("checkpoint")?;
         let b = py.detach(|| inner.checkpoint()).map_err(to_py)?;
         Ok(pyo3::types::PyBytes::new(py, &b))
     }
@@ -558,11 +762,13 @@ impl PyLocalizer {
     #[staticmethod]
     fn restore(py: Python<'_>, data: &[u8]) -> PyRes<Self> {
         let inner = py.detach(|| Localizer::restore(data)).map_err(to_py)?;
-        Ok(Self { inner })
+        Ok(Self {
+            inner: LocalizerKind::Planar(inner),
+        })
     }
 
     fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
-        let inner = &self.inner;
+        let inner = self.planar_only("pickling")?;
         let state = py.detach(|| inner.checkpoint());
         crate::pickle::reduce(py, "Localizer", state)
     }
@@ -588,20 +794,31 @@ impl PyLocalizer {
     /// the next action is that sweep, and the belief has not taken the contact yet.
     #[getter]
     fn confirming(&self) -> bool {
-        self.inner.confirming()
+        self.planar().confirming()
     }
 
     fn __repr__(&self) -> String {
-        let state = match self.inner.subtask() {
-            SubtaskState::Running { index } => index.to_string(),
-            SubtaskState::Finished => "'finished'".into(),
-            SubtaskState::NotFound => "'not-found'".into(),
+        let (name, state, sweeps) = match &self.inner {
+            LocalizerKind::Planar(l) => (
+                l.spec().name.clone(),
+                match l.subtask() {
+                    SubtaskState::Running { index } => index.to_string(),
+                    SubtaskState::Finished => "'finished'".into(),
+                    SubtaskState::NotFound => "'not-found'".into(),
+                },
+                l.total_sweeps(),
+            ),
+            LocalizerKind::Spatial(l) => (
+                l.spec().name.clone(),
+                match l.finish_reason() {
+                    Some(FinishReason::NotFound) => "'not-found'".into(),
+                    Some(_) => "'finished'".into(),
+                    None => l.subtask_index().to_string(),
+                },
+                l.total_sweeps(),
+            ),
         };
-        format!(
-            "Localizer(task={:?}, subtask={state}, sweeps={})",
-            self.inner.spec().name,
-            self.inner.total_sweeps()
-        )
+        format!("Localizer(task={name:?}, subtask={state}, sweeps={sweeps})")
     }
 }
 

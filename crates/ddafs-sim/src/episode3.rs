@@ -70,7 +70,7 @@ impl Scenario3 {
 }
 
 /// One sweep of a 6-DOF episode.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct Sweep3Record {
     /// Index of the subtask that planned it.
     pub subtask: usize,
@@ -87,7 +87,7 @@ pub struct Sweep3Record {
 }
 
 /// The record of one 6-DOF episode.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct Episode3Record {
     /// The seed.
     pub seed: u64,
@@ -103,8 +103,8 @@ pub struct Episode3Record {
     pub success: bool,
     /// The task ended with S3 reporting "converged".
     pub converged: bool,
-    /// Why the task ended.
-    pub finish_reason: Option<&'static str>,
+    /// Why the task ended ([`FinishReason::as_str`]).
+    pub finish_reason: Option<String>,
     /// Whether S1 found the object.
     pub found: bool,
     /// Every sweep.
@@ -196,7 +196,7 @@ pub fn run_episode3(task: &TaskSpec, scenario: &Scenario3, seed: u64) -> Result<
             && et <= SUCCESS_LINEAR
             && er <= SUCCESS_ANGULAR,
         converged: loc.finish_reason() == Some(FinishReason::Converged),
-        finish_reason: loc.finish_reason().map(|r| r.as_str()),
+        finish_reason: loc.finish_reason().map(|r| r.as_str().to_string()),
         found,
         s3_sweeps: sweeps.iter().filter(|s| s.subtask == last).count(),
         sweeps,

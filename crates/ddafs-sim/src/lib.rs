@@ -20,6 +20,7 @@ pub mod request;
 pub mod robot;
 pub mod scenario;
 pub mod state;
+pub mod state3;
 pub mod trials;
 pub mod world;
 

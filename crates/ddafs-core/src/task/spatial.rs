@@ -219,7 +219,7 @@ impl Localizer3 {
     }
 
     /// The object.
-    pub fn mesh(&self) -> &Mesh {
+    pub fn mesh(&self) -> &Arc<Mesh> {
         &self.mesh
     }
 
