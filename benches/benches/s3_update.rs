@@ -1,5 +1,7 @@
 //! `s3-update`: one S3 (6-DOF) particle update on a ~1000-triangle non-convex mesh with
-//! 16 000 particles: a contact, a sweep without contact, and one resample-move step.
+//! 16 000 particles: a contact, a sweep without contact, and one resample-move step; with
+//! the exact models (`contact-16k`, ...) and with the mesh's 2 mm distance grid
+//! (`grid-contact-16k`, ...; `distance_grid = 0.002` in a task file).
 #![allow(missing_docs)] // criterion_group! generates undocumented functions.
 
 use std::f64::consts::TAU;
@@ -31,7 +33,7 @@ fn part() -> Mesh {
 fn s3_update(c: &mut Criterion) {
     let mesh = Arc::new(part());
     assert!((990..=1010).contains(&mesh.triangles().len()));
-    let models = Models3 {
+    let exact = Models3 {
         contact: ContactModel3::new(0.001, 0.05)
             .and_then(|m| m.with_stop_sigma(Some(0.001)))
             .expect("valid"),
@@ -39,7 +41,31 @@ fn s3_update(c: &mut Criterion) {
             .and_then(|m| m.with_floor(1e-3))
             .expect("valid"),
         plate: false,
+        grid: None,
     };
+    let h = 0.002;
+    let grid = mesh
+        .distance_grid(h, R + exact.no_contact.scale() + 2.0 * h)
+        .expect("a grid");
+    let gridded = Models3 {
+        grid: Some(grid),
+        ..exact.clone()
+    };
+    let mut g = c.benchmark_group("s3-update");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(N as u64));
+    for (prefix, models) in [("", exact), ("grid-", gridded)] {
+        bench_models(&mut g, prefix, &mesh, models);
+    }
+    g.finish();
+}
+
+fn bench_models(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    prefix: &str,
+    mesh: &Arc<Mesh>,
+    models: Models3,
+) {
     let truth = Pose3::new(0.5, 0.4, 0.003, 0.02, -0.01, 0.7).expect("finite");
     let iso = truth.to_isometry();
     // The hand-off from S2: a few mm and degrees in x, y, yaw; z ±10 mm; roll, pitch ±3°.
@@ -61,7 +87,7 @@ fn s3_update(c: &mut Criterion) {
         R,
     )
     .expect("valid");
-    let hit = s.cast(&mesh, &iso).expect("the probe touches");
+    let hit = s.cast(mesh, &iso).expect("the probe touches");
     let contact = Evidence3::Contact {
         travelled: s.truncated(hit.travel),
         contact: Contact3::new(hit.point, Some(hit.normal)).expect("valid"),
@@ -76,17 +102,14 @@ fn s3_update(c: &mut Criterion) {
         )
         .expect("valid"),
     );
-    let mut g = c.benchmark_group("s3-update");
-    g.sample_size(10);
-    g.throughput(Throughput::Elements(N as u64));
-    g.bench_function("contact-16k", |b| {
+    g.bench_function(format!("{prefix}contact-16k"), |b| {
         b.iter_batched_ref(
             || base.clone(),
             |bel| bel.update(contact).expect("update"),
             BatchSize::LargeInput,
         )
     });
-    g.bench_function("no-contact-16k", |b| {
+    g.bench_function(format!("{prefix}no-contact-16k"), |b| {
         b.iter_batched_ref(
             || base.clone(),
             |bel| bel.update(free).expect("update"),
@@ -101,14 +124,13 @@ fn s3_update(c: &mut Criterion) {
         move_steps: 1,
         ..ResampleConfig::default()
     };
-    g.bench_function("resample-move-1-step-16k", |b| {
+    g.bench_function(format!("{prefix}resample-move-1-step-16k"), |b| {
         b.iter_batched_ref(
             || (after.clone(), ChaCha8Rng::seed_from_u64(2)),
             |(bel, rng)| bel.resample_with(&cfg, rng).expect("resample"),
             BatchSize::LargeInput,
         )
     });
-    g.finish();
 }
 
 criterion_group!(benches, s3_update);

@@ -41,7 +41,7 @@ fn assert_names(text: &str, field: &str) {
     assert!(e.contains(field), "the error should name {field:?}: {e}");
 }
 
-/// The S2 and S3 blocks of the plate task's text, and the text before S2.
+/// The plate task's text cut into its header with S1, S2, S3, and the sections after S3.
 fn split_subtasks(text: &str) -> (String, String, String, String) {
     let parts: Vec<&str> = text.split("[[subtasks]]").collect();
     assert_eq!(parts.len(), 4, "three subtasks in the plate task");
@@ -271,7 +271,7 @@ fn truth5() -> Pose3 {
 /// observations were taken; the number taken.
 fn drive(loc: &mut Localizer3, truth: &Pose3, max: usize) -> usize {
     let iso = truth.to_isometry();
-    let mesh = Arc::new(loc.mesh().clone());
+    let mesh = loc.mesh().clone();
     let table = table();
     let mut k = 0;
     while k < max {
@@ -612,12 +612,10 @@ fn joint_reference(
 const NOISE: [(f64, f64); 2] = [(0.002, 0.1), (0.005, 0.10471975511965977)];
 
 #[test]
-#[ignore = "BUG: ContactModel3::with_joint_faces skips faces farther than |d_closest| + 4 σP, \
-            but such a face can still win when the closest feature's normal disagrees"]
 fn joint_faces_likelihood_is_the_max_over_every_triangle() {
     // A concrete case: 1 mm inside the V-block's -y side, with a normal along +y. The
-    // closest face's normal is 180° off; the top face (50 mm away, 90° off) scores better,
-    // but lies beyond |d| + 4 σP = 21 mm and is never scored.
+    // closest face's normal is 180° off; a face 39 mm away and 90° off scores better,
+    // beyond |d| + 4 σP = 21 mm (a bound that once cut the search short).
     let mesh = Mesh::v_block(0.16, 0.10, 0.10, 0.05, 0.025, 0.03).unwrap();
     let (sp, sn) = (0.005, 6f64.to_radians());
     let iso = Isometry3::identity();
@@ -658,9 +656,9 @@ fn joint_faces_likelihood_is_the_max_over_every_triangle() {
 }
 
 #[test]
-fn joint_faces_likelihood_matches_brute_force_within_its_bound() {
-    // The documented set: every triangle within |d_closest| + 4 σP, and the closest
-    // feature. Checked triangle by triangle without the BVH.
+fn joint_faces_likelihood_matches_brute_force_and_never_loses_to_the_closest_feature() {
+    // Every triangle and the closest feature, checked triangle by triangle without the
+    // BVH; the joint score is never below the closest feature's alone.
     let mut wins = 0;
     for (name, mesh) in test_meshes() {
         for &(sp, sn) in &NOISE {
@@ -669,8 +667,7 @@ fn joint_faces_likelihood_matches_brute_force_within_its_bound() {
             assert!(model.joint_faces() && !plain.joint_faces());
             for (iso, p, n, c) in near_surface_contacts(&mesh, 150, 7) {
                 let got = model.log_likelihood(&mesh, &iso, &c);
-                let bound = mesh.signed_distance(&p).abs() + 4.0 * sp;
-                let want = joint_reference(&mesh, &p, &n, sp, sn, Some(bound));
+                let want = joint_reference(&mesh, &p, &n, sp, sn, None);
                 assert!(
                     (got - want).abs() <= 1e-9,
                     "{name} σP={sp}: p={p:?} n={n:?}: got {got}, want {want}"
@@ -737,6 +734,8 @@ fn models(plate: bool) -> Models3 {
             .with_floor(0.001)
             .unwrap(),
         plate,
+        // The exact models (no distance grid).
+        grid: None,
     }
 }
 
@@ -925,7 +924,7 @@ fn extend_history_keeps_weights_and_adds_likelihoods() {
         [0.01, 0.01, 0.01, 0.05, 0.05, 0.1],
         300,
         r,
-        m,
+        m.clone(),
         &mut ChaCha8Rng::seed_from_u64(2),
     )
     .unwrap();
@@ -1141,6 +1140,52 @@ fn localizer3_clones_run_bit_identically_and_bad_observations_change_nothing() {
     assert!(e.contains("ended"), "{e}");
     assert!(loc.next_action().is_none());
     assert_eq!(loc.estimate().to_array(), est);
+    assert_eq!(loc.total_sweeps(), twin.total_sweeps());
+}
+
+#[test]
+fn localizer3_refuses_an_s3_observation_no_particle_survives() {
+    // Without the no-contact floor, a probe reported free although it runs 30 mm into the
+    // probed feature at every particle leaves no particle: refused, nothing changes, and the
+    // run goes on exactly as a clone that never saw it.
+    let task = TaskSpec::from_toml_str(&edit(
+        &small_task_text(800, 300),
+        "no_contact_floor = 0.001",
+        "no_contact_floor = 0.0",
+    ))
+    .unwrap();
+    let truth = truth5();
+    let mut loc = Localizer3::new(&task, v_block(), table(), 9).unwrap();
+    let mut k = 0;
+    while loc.particles3().is_none() {
+        assert_eq!(drive(&mut loc, &truth, 1), 1, "ended before S3");
+        k += 1;
+        assert!(k < 100);
+    }
+    drive(&mut loc, &truth, 1);
+    let a = loc.next_action().unwrap();
+    let twin = loc.clone();
+    let (est, sweeps, events) = (
+        loc.estimate().to_array(),
+        loc.total_sweeps(),
+        loc.events().len(),
+    );
+    let weights = loc.particles3().unwrap().log_weights().to_vec();
+    let e = loc.observe(&Observation3::free(a.sweep)).unwrap_err();
+    assert!(matches!(e, DdafsError::WeightsVanished { .. }), "{e}");
+    assert_eq!(loc.pending(), Some(a));
+    assert_eq!(loc.next_action(), Some(a));
+    assert_eq!(loc.estimate().to_array(), est);
+    assert_eq!(loc.total_sweeps(), sweeps);
+    assert_eq!(loc.events().len(), events);
+    assert_eq!(loc.particles3().unwrap().log_weights(), &weights[..]);
+    let mut twin = twin;
+    drive(&mut loc, &truth, 4);
+    drive(&mut twin, &truth, 4);
+    assert_eq!(
+        loc.estimate().to_array().map(f64::to_bits),
+        twin.estimate().to_array().map(f64::to_bits)
+    );
     assert_eq!(loc.total_sweeps(), twin.total_sweeps());
 }
 

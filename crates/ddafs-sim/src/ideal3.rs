@@ -127,15 +127,56 @@ impl World3 {
         } else {
             None
         };
+        // The plate covers the table's outline: a touch of its plane counts where the tip's
+        // centre or the touch point is over the table; else the tip, already below the
+        // plane's level, meets the plate's edge where its centre comes over the table.
+        let over = |c: &Point3, p: &Point3| {
+            self.table.contains(&Point2::new(c.x, c.y))
+                || self.table.contains(&Point2::new(p.x, p.y))
+        };
+        let mut plate = None;
         if let Some(t) = t.filter(|t| *t <= len) {
             let centre = start + dir * t;
             let point = centre - n * radius;
-            let over = self.table.contains(&Point2::new(point.x, point.y));
-            if over && best.is_none_or(|b: (f64, _, _, _)| t < b.0) {
-                best = Some((t, centre, point, n));
+            if over(&centre, &point) {
+                plate = Some((t, centre, point, n));
+            } else if let Some(t_in) = self.entry(start, dir, len).filter(|t_in| *t_in > t) {
+                let centre = start + dir * t_in;
+                if (centre - origin).dot(&n) <= radius {
+                    plate = Some((t_in, centre, centre - n * radius, n));
+                }
+            }
+        }
+        if let Some(p) = plate {
+            if best.is_none_or(|b: (f64, _, _, _)| p.0 < b.0) {
+                best = Some(p);
             }
         }
         Ok(best)
+    }
+
+    /// Where the centre moving from `start` along `dir` (unit) first comes over the table
+    /// within `len`, if it does (`0` if it starts over it).
+    fn entry(&self, start: &Point3, dir: &Vector3, len: f64) -> Option<f64> {
+        let t = self.table.to_array();
+        let (lo, hi) = ([t[0], t[1]], [t[2], t[3]]);
+        let (mut t0, mut t1) = (0.0f64, len);
+        for k in 0..2 {
+            let (s, d) = (start[k], dir[k]);
+            if d.abs() < 1e-15 {
+                if s < lo[k] || s > hi[k] {
+                    return None;
+                }
+                continue;
+            }
+            let (mut a, mut b) = ((lo[k] - s) / d, (hi[k] - s) / d);
+            if a > b {
+                std::mem::swap(&mut a, &mut b);
+            }
+            t0 = t0.max(a);
+            t1 = t1.min(b);
+        }
+        (t0 <= t1).then_some(t0)
     }
 }
 

@@ -108,6 +108,7 @@ pub const SECTIONS: &[&str] = &[
     "robot-random",
     "heldout",
     "faults",
+    "plate6",
     "speed",
 ];
 
@@ -618,6 +619,76 @@ const SENSING_ROWS: &[SensingRow] = &[
     ("line of action, harsh faults", &[], &["harsh"]),
 ];
 
+/// The 6-DOF campaign: the plate task with the exact models and with the distance grid on
+/// the ideal sensor (noisy stop), and with the exact stop.
+fn plate6_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
+    let mut table = Table {
+        header: [
+            "task",
+            "sensor",
+            "success (5 mm, 5°)",
+            "converged",
+            "converged outside 5 mm / 5°",
+            "error median / max (mm)",
+            "rotation median / max (°)",
+            "sweeps (of S3)",
+            "S3 time per sweep, median (ms)",
+        ]
+        .iter()
+        .map(|h| h.to_string())
+        .collect(),
+        rows: Vec::new(),
+    };
+    let mut figures = BTreeMap::new();
+    let mut commands = Vec::new();
+    for (task, sensor) in [
+        ("plate-6dof", "ideal"),
+        ("plate-6dof-grid", "ideal"),
+        ("plate-6dof", "ideal-exact"),
+    ] {
+        let mut req = CampaignRequest::new("plate-6dof");
+        if task != "plate-6dof" {
+            req.task = Some((
+                format!("examples/tasks/{task}.toml"),
+                ddafs_core::TaskSpec::builtin(task)?,
+            ));
+        }
+        if sensor != "ideal" {
+            req.sensor = Some(sensor.into());
+        }
+        commands.push(req.command_line());
+        let crate::request::CampaignOutcome::Plate6(p) = req.run(progress)? else {
+            return Err(err("plate-6dof gave no 6-DOF summary".into()));
+        };
+        table.rows.push(vec![
+            task.into(),
+            sensor.into(),
+            format!("{}/{}", p.successes, p.episodes),
+            p.converged.to_string(),
+            p.converged_wrong.to_string(),
+            format!("{} / {}", mm(p.median_translation), mm(p.max_translation)),
+            format!("{} / {}", deg(p.median_rotation), deg(p.max_rotation)),
+            format!("{:.1} ({:.1})", p.mean_sweeps, p.mean_s3_sweeps),
+            format!("{:.1}", p.median_s3_sweep_s * 1e3),
+        ]);
+        let key = format!("{task}.{sensor}");
+        figures.insert(format!("{key}.successes"), p.successes as f64);
+        figures.insert(format!("{key}.converged"), p.converged as f64);
+        figures.insert(format!("{key}.converged_wrong"), p.converged_wrong as f64);
+        figures.insert(format!("{key}.median_mm"), p.median_translation * 1e3);
+        figures.insert(format!("{key}.median_deg"), p.median_rotation.to_degrees());
+        figures.insert(format!("{key}.mean_sweeps"), p.mean_sweeps);
+    }
+    Ok(Section::new(
+        "plate6",
+        "6-DOF: the plate task on an off-centre V-block",
+        "`plate-6dof`: a 0.16 × 0.10 × 0.10 m V-block (a 50 mm wide, 25 mm deep groove 30 mm off centre: non-convex, no rotational symmetry, its footprint a rectangle) on a support plate raised and tilted with it, at 100 random poses: x, y and yaw as `paper-robot-random` (0.5 × 0.8 m table, yaw over 180°), z uniform in ±10 mm, roll and pitch in ±3°. The 3-D ideal sensor (σ_P = 5 mm per axis, σ_n = 6°, the arm's stop error in 3-D unless `ideal-exact`). Success: within 5 mm (3-D distance of the origins) and 5° (geodesic). S3 time is the estimator's wall time per S3 sweep with two episodes running at once on the two cores.",
+        commands,
+        table,
+        figures,
+    ))
+}
+
 fn sensing_section() -> Result<Section> {
     let shape = ddafs_core::ConvexPolygon::rectangle(0.18, 0.10)?;
     let mut table = Table {
@@ -809,6 +880,7 @@ pub fn run_section(id: &str, progress: &(dyn Fn() + Sync)) -> Result<Section> {
         )?,
         "robot" => robot_section(progress)?,
         "faults" => faults_section(progress)?,
+        "plate6" => plate6_section(progress)?,
         "robot-random" => {
             let mut reqs = Vec::new();
             for faults in [false, true] {
@@ -1048,6 +1120,29 @@ pub fn headline(sections: &BTreeMap<String, Section>) -> String {
                 range("ddafs"),
                 paper_mode,
                 paper.into(),
+            ]);
+        }
+    }
+    if sections.contains_key("plate6") {
+        for (key, label) in [
+            (
+                "plate-6dof.ideal",
+                "6-DOF plate task, off-centre V-block, z ±10 mm, roll/pitch ±3°, ideal sensor (noisy stop)",
+            ),
+            (
+                "plate-6dof-grid.ideal",
+                "the same with the 2 mm distance grid (`plate-6dof-grid`)",
+            ),
+        ] {
+            t.rows.push(vec![
+                format!("[{label}](plate6.md)"),
+                format!(
+                    "{} of 100",
+                    fig(sections, "plate6", &format!("{key}.successes"))
+                        .map_or("—".into(), |v| format!("{v:.0}"))
+                ),
+                "—".into(),
+                "— (beyond the paper)".into(),
             ]);
         }
     }

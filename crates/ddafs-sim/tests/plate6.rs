@@ -162,6 +162,38 @@ fn a_vertical_probe_stops_on_the_plate_at_r_over_cos_tilt() {
 }
 
 #[test]
+fn a_sweep_from_the_table_edge_through_the_plate_is_not_free() {
+    // The plate rises towards +y (its normal leans to −y): at the table's far edge
+    // (y = 0.8) the point under a touching tip lies just beyond the edge.
+    let w = World3::new(table(), part(), tilted_pose()).unwrap();
+    let n = w.plate_normal();
+    assert!(n.y < -0.01, "{n:?}");
+    let r = 0.0125;
+    let (x, y) = (0.1, 0.8);
+    let exact = IdealSensor3 {
+        sigma_p: 1e-12,
+        sigma_n: 1e-12,
+        stop: StopError::exact(),
+    };
+    // The tip's centre half a radius over the plate (its sphere in the plate), and then
+    // 5 mm under the plate's surface, moving 0.3 m over the table along −y: for the first
+    // 10 cm its centre stays inside the plate.
+    for dz in [0.5 * r, -0.005] {
+        let start = Point3::new(x, y, w.plate_height(x, y) + dz);
+        let hit = w.cast(&start, &-Vector3::y(), 0.3, r).unwrap();
+        let planned =
+            ddafs_core::geometry::Sweep3::new(start, start - Vector3::y() * 0.3, r).unwrap();
+        let obs = exact
+            .execute(&w, &planned, &mut ChaCha8Rng::seed_from_u64(1))
+            .unwrap();
+        assert!(
+            hit.is_some() && (obs.blocked || obs.contact.is_some()),
+            "dz = {dz}: the cast found {hit:?}, the sensor reported {obs:?}"
+        );
+    }
+}
+
+#[test]
 fn a_probe_onto_the_object_stops_on_the_mesh_not_the_plate() {
     let w = World3::new(table(), part(), tilted_pose()).unwrap();
     let iso: Isometry3 = w.pose().to_isometry();
@@ -261,13 +293,12 @@ fn comparable(r: &ddafs_sim::Episode3Record) -> String {
     )
 }
 
-#[test]
-fn run_plate6_is_identical_on_one_and_two_threads() {
-    let task = short_task(400, 200, 6);
+/// `run_plate6` of `task` with 4 episodes on one and on two threads: identical records.
+fn assert_plate6_thread_count_independent(task: &TaskSpec) {
     let run = |threads: usize| {
         let calls = AtomicUsize::new(0);
         let s = run_plate6(
-            &task,
+            task,
             part(),
             StopError::default(),
             4,
@@ -293,6 +324,10 @@ fn run_plate6_is_identical_on_one_and_two_threads() {
         assert!(!x.sweeps.is_empty());
         assert_eq!(comparable(x), comparable(y), "episode {i} differs");
     }
+    assert!(
+        a.records.iter().any(|r| r.s3_sweeps > 0),
+        "S3 must run in some episode"
+    );
     // Distinct poses per episode.
     assert!(a.records[0].truth != a.records[1].truth);
     assert_eq!(
@@ -308,6 +343,17 @@ fn run_plate6_is_identical_on_one_and_two_threads() {
     let rec = &a.records[2];
     let mut sc = Scenario3::new(part(), Pose3::from_slice(&rec.truth).unwrap(), table()).unwrap();
     sc.stop = StopError::default();
-    let solo = run_episode3(&task, &sc, rec.seed).unwrap();
+    let solo = run_episode3(task, &sc, rec.seed).unwrap();
     assert_eq!(comparable(&solo), comparable(rec));
+}
+
+#[test]
+fn run_plate6_is_identical_on_one_and_two_threads() {
+    assert_plate6_thread_count_independent(&short_task(400, 200, 6));
+}
+
+#[test]
+#[cfg_attr(debug_assertions, ignore = "release only")]
+fn run_plate6_is_identical_on_one_and_two_threads_at_full_counts() {
+    assert_plate6_thread_count_independent(&TaskSpec::builtin("plate-6dof").unwrap());
 }

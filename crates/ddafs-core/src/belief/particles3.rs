@@ -22,7 +22,7 @@ use crate::belief::weights::{deterministic_sum, max_value, normalized, CHUNK};
 use crate::belief::{ResampleConfig, UpdateSummary};
 use crate::error::{check_positive, DdafsError, Result};
 use crate::geometry::pose3::{rotation_angle, Isometry3, Point3, Pose3, UnitQuaternion, Vector3};
-use crate::geometry::{Mesh, Sweep3};
+use crate::geometry::{DistanceGrid, Mesh, Sweep3};
 use crate::limits::{check_limit, MAX_MOVE_STEPS, MAX_PARTICLES};
 use crate::math::Real;
 use crate::models::contact3::log_gauss;
@@ -50,7 +50,7 @@ pub enum Evidence3 {
 }
 
 /// The models an S3 belief weighs evidence with.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Models3 {
     /// Eq. 14–15 in 3-D, with the stop-position term.
     pub contact: ContactModel3,
@@ -61,6 +61,12 @@ pub struct Models3 {
     /// touch and which a free sweep did not enter. The scene's signed distance is then
     /// `min(sd_mesh, z_local)`, its penetration depth the larger of the two depths.
     pub plate: bool,
+    /// The mesh's signed distance from a grid ([`DistanceGrid`], trilinear) instead of
+    /// parry's exact queries: the capsule's depth by sphere tracing the grid, the stop and
+    /// blocked terms from it, and the contact's closest feature as the grid's value and
+    /// gradient ([`ContactModel3::log_likelihood_grid`]; Eq. 15's joint faces, if on, stay
+    /// exact). `None`: the exact models.
+    pub grid: Option<Arc<DistanceGrid>>,
 }
 
 /// The scene's signed distance at `p` (object frame) and whether the plate is the nearer
@@ -89,6 +95,9 @@ impl Evidence3 {
         iso: &Isometry3,
         radius: Real,
     ) -> Real {
+        if let Some(g) = &models.grid {
+            return self.grid_log_likelihood(mesh, g, models, iso, radius);
+        }
         let reach = mesh.bounding_radius() + radius;
         let nc = &models.no_contact;
         // The capsule's depth into the scene: the mesh's (zero beyond its reach), and the
@@ -145,6 +154,79 @@ impl Evidence3 {
                 let c = iso.inverse_transform_point(start);
                 let d = (radius - scene_distance(mesh, models.plate, &c).0).clamp(0.0, nc.scale());
                 nc.log_contact(d)
+            }
+        }
+    }
+
+    /// [`log_likelihood`](Self::log_likelihood) on the distance grid `g`.
+    fn grid_log_likelihood(
+        &self,
+        mesh: &Mesh,
+        g: &DistanceGrid,
+        models: &Models3,
+        iso: &Isometry3,
+        radius: Real,
+    ) -> Real {
+        let nc = &models.no_contact;
+        let lam = nc.scale();
+        let scene = |p: &Point3| {
+            let d = g.sample(p);
+            if models.plate {
+                d.min(p.z)
+            } else {
+                d
+            }
+        };
+        let reach = mesh.bounding_radius() + radius;
+        let depth = |s: &Sweep3| {
+            let (a, b) = (
+                iso.inverse_transform_point(&s.start()),
+                iso.inverse_transform_point(&s.end()),
+            );
+            let r = s.radius();
+            let mut d = if segment_distance(&iso.translation.vector.into(), s) > reach {
+                0.0
+            } else {
+                (r - g.segment_min(&a, &b, r, r - lam)).clamp(0.0, lam)
+            };
+            if models.plate {
+                d = d.max(plate_depth(&a, &b, r, lam));
+            }
+            d
+        };
+        match self {
+            Self::Free(s) => nc.log_no_contact(depth(s)),
+            Self::Contact { travelled, contact } => {
+                let free = nc.log_no_contact(depth(travelled));
+                if free == Real::NEG_INFINITY {
+                    return free;
+                }
+                let (sp, sn) = (models.contact.sigma_p(), models.contact.sigma_n());
+                let p = iso.inverse_transform_point(&contact.point());
+                let n_local = contact.normal().map(|n| iso.inverse_transform_vector(&n));
+                let mesh_ll = models.contact.log_likelihood_grid(mesh, g, iso, contact);
+                let contact_ll = if models.plate {
+                    let mut plate_ll = log_gauss(p.z, sp);
+                    if let Some(n) = n_local {
+                        plate_ll +=
+                            log_gauss(crate::geometry::mesh::angle_between(&n, &Vector3::z()), sn);
+                    }
+                    plate_ll.max(mesh_ll)
+                } else {
+                    mesh_ll
+                };
+                let stop_ll = match models.contact.stop_sigma() {
+                    None => 0.0,
+                    Some(sig) => {
+                        let c = iso.inverse_transform_point(&travelled.end());
+                        log_gauss(scene(&c) - radius, sig)
+                    }
+                };
+                free + contact_ll + stop_ll
+            }
+            Self::Blocked { start } => {
+                let c = iso.inverse_transform_point(start);
+                nc.log_contact((radius - scene(&c)).clamp(0.0, lam))
             }
         }
     }
@@ -345,8 +427,8 @@ impl ParticleBelief3 {
     }
 
     /// The models.
-    pub fn models(&self) -> Models3 {
-        self.models
+    pub fn models(&self) -> &Models3 {
+        &self.models
     }
 
     /// Number of particles.
@@ -780,6 +862,7 @@ mod tests {
                 .with_floor(1e-3)
                 .unwrap(),
             plate: false,
+            grid: None,
         }
     }
 
@@ -878,7 +961,7 @@ mod tests {
         let before = (b.poses(), b.log_weights().to_vec(), b.history().len());
         // A free sweep straight through the object's every particle: every weight vanishes
         // without a floor.
-        let mut hard = b.models();
+        let mut hard = b.models().clone();
         hard.no_contact = NoContactModel3::new(0.003).unwrap();
         let t = truth();
         let level: Vec<Pose3> = b.poses().iter().map(|p| Pose3 { z: t.z, ..*p }).collect();

@@ -116,6 +116,9 @@ pub struct Mesh {
     bounding_radius: Real,
     footprint: ConvexPolygon,
     symmetry: Symmetry,
+    /// The first distance grid built for the mesh ([`Mesh::distance_grid`]), shared by
+    /// every belief that asks for the same spacing and margin.
+    grid: std::sync::OnceLock<std::sync::Arc<crate::geometry::DistanceGrid>>,
 }
 
 impl fmt::Debug for Mesh {
@@ -388,6 +391,7 @@ impl Mesh {
             bounding_radius,
             footprint,
             symmetry: Symmetry::none(),
+            grid: std::sync::OnceLock::new(),
         };
         mesh.symmetry = mesh.detect_symmetry();
         Ok(mesh)
@@ -593,6 +597,32 @@ impl Mesh {
     /// Whether `p` (object frame) is inside the closed mesh (or on its surface).
     pub fn contains(&self, p: &Point3) -> bool {
         !is_far(p) && self.project(p).signed_distance <= 0.0
+    }
+
+    /// The mesh's [`DistanceGrid`](crate::geometry::DistanceGrid) with node `spacing` over
+    /// its box grown by `margin`: the first one built is kept and shared by later calls
+    /// with the same two values (a campaign builds it once per mesh); other values build a
+    /// new one. Errors as [`DistanceGrid::new`](crate::geometry::DistanceGrid::new).
+    pub fn distance_grid(
+        &self,
+        spacing: Real,
+        margin: Real,
+    ) -> Result<std::sync::Arc<crate::geometry::DistanceGrid>> {
+        use crate::geometry::DistanceGrid;
+        let matches = |g: &DistanceGrid| {
+            let aabb = self.trimesh.local_aabb();
+            g.spacing() == spacing && (aabb.mins.x - margin - g.bounds().0.x).abs() < 1e-12
+        };
+        if let Some(g) = self.grid.get() {
+            if matches(g) {
+                return Ok(g.clone());
+            }
+            return Ok(std::sync::Arc::new(DistanceGrid::new(
+                self, spacing, margin,
+            )?));
+        }
+        let g = std::sync::Arc::new(DistanceGrid::new(self, spacing, margin)?);
+        Ok(self.grid.get_or_init(|| g.clone()).clone())
     }
 
     /// The outward normals of the faces around `feature`: one for a face, the two of an

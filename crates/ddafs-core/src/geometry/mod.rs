@@ -3,6 +3,7 @@
 
 pub mod area;
 pub mod bounds;
+pub mod distance_grid;
 pub mod mesh;
 pub mod polygon;
 pub mod pose3;
@@ -11,6 +12,7 @@ pub mod sweep3;
 
 pub use area::{capsule_area_posed, capsule_polygon_area, AreaScratch};
 pub use bounds::Bounds;
+pub use distance_grid::DistanceGrid;
 pub use mesh::{Mesh, MeshDefect, MeshFeature, SurfacePoint};
 pub use polygon::{ConvexPolygon, Face};
 pub use pose3::{Point3, Pose3, Symmetry, Vector3};

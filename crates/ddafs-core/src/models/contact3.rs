@@ -135,9 +135,56 @@ impl ContactModel3 {
         if !self.joint || !dc.is_finite() {
             return ll;
         }
-        // Eq. 15: the best face by the joint score. A face beyond `bound` scores below the
-        // closest feature's point term alone, hence below `ll` whatever its normal.
-        let bound = dc.abs() + 4.0 * self.sigma_p;
+        self.best_face(mesh, &p, &n_local, dc, ll)
+    }
+
+    /// [`log_likelihood`](Self::log_likelihood) with the closest feature's distance and
+    /// normal from the distance grid `grid` (its trilinear value and gradient, the
+    /// direction to the closest feature) instead of parry's projection; with joint faces
+    /// on, Eq. 15's maximum over the faces near the point as in the exact model.
+    pub fn log_likelihood_grid(
+        &self,
+        mesh: &Mesh,
+        grid: &crate::geometry::DistanceGrid,
+        iso: &Isometry3,
+        contact: &Contact3,
+    ) -> Real {
+        let p = iso.inverse_transform_point(&contact.point);
+        let (dc, grad) = grid.sample_gradient(&p);
+        let mut ll = log_gauss(dc, self.sigma_p);
+        let Some(n) = contact.normal else {
+            return ll;
+        };
+        let n_local = iso.inverse_transform_vector(&n);
+        ll += log_gauss(
+            crate::geometry::mesh::angle_between(&n_local, &grad),
+            self.sigma_n,
+        );
+        if !self.joint || !dc.is_finite() {
+            return ll;
+        }
+        self.best_face(mesh, &p, &n_local, dc, ll)
+    }
+
+    /// Eq. 15's maximum over faces of the joint score at the object-frame point `p` with
+    /// unit normal `n`, starting from the closest feature's score `ll`: a face can beat
+    /// `ll` only if its distance is below `d_max` (where the point term alone, with a
+    /// perfect normal, reaches `ll`) and its normal's angle to `n` below `a_max` (likewise
+    /// with a zero distance); the others are skipped on their bounding boxes and on their
+    /// normals' dot product, before any distance is computed.
+    fn best_face(&self, mesh: &Mesh, p: &Point3, n: &Vector3, _dc: Real, ll: Real) -> Real {
+        let lp0 = log_gauss(0.0, self.sigma_p);
+        let ln0 = log_gauss(0.0, self.sigma_n);
+        // A face beats `ll` only if its normal term exceeds `ll − lp0`: its angle to `n` is
+        // below `a_max`.
+        let slack = ln0 - (ll - lp0);
+        if slack <= 0.0 {
+            return ll;
+        }
+        let a_max = self.sigma_n * (2.0 * slack).sqrt();
+        let cos_min = if a_max >= PI { -2.0 } else { a_max.cos() };
+        // log N(d; σ_P) + ln0 > ll  ⇔  d < σ_P √(2 slack).
+        let bound = self.sigma_p * (2.0 * slack).sqrt();
         let tm = mesh.trimesh();
         let vs = mesh.vertices();
         let near = |mins: &Point3, maxs: &Point3| {
@@ -150,14 +197,17 @@ impl ContactModel3 {
         };
         let mut best = ll;
         for leaf in tm.bvh().leaves(|node| near(&node.mins(), &node.maxs())) {
-            let Some(&[i, j, k]) = mesh.triangles().get(leaf as usize) else {
-                continue;
-            };
             let Some(fnorm) = mesh.face_normal(leaf) else {
                 continue;
             };
+            if n.dot(&fnorm) < cos_min {
+                continue;
+            }
+            let Some(&[i, j, k]) = mesh.triangles().get(leaf as usize) else {
+                continue;
+            };
             let d = crate::models::no_contact3::point_triangle_distance(
-                &p,
+                p,
                 &vs[i as usize],
                 &vs[j as usize],
                 &vs[k as usize],
@@ -166,12 +216,12 @@ impl ContactModel3 {
                 continue;
             }
             let point_term = log_gauss(d, self.sigma_p);
-            if point_term <= best - log_gauss(0.0, self.sigma_n) {
+            if point_term <= best - ln0 {
                 continue;
             }
             let score = point_term
                 + log_gauss(
-                    crate::geometry::mesh::angle_between(&n_local, &fnorm),
+                    crate::geometry::mesh::angle_between(n, &fnorm),
                     self.sigma_n,
                 );
             best = best.max(score);

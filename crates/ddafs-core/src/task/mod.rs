@@ -22,6 +22,7 @@ pub use spec::{
     DepthModelSpec, Dof, EstimatorSpec, GeometricModel, Handoff, HandoffPrior, KldSpec, Length,
     MotionSpec, NoContactSpec, PolicySpec, RelativeLength, ResamplingSpec, StopRule, SubtaskSpec,
     TaskSpec, Trigger, ARM_RECTANGLE_FRICTIONLESS_TOML, ARM_RECTANGLE_TOML,
-    PAPER_RECTANGLE_FIXED_TOML, PAPER_RECTANGLE_INFO_TOML, PAPER_RECTANGLE_TOML, PLATE_6DOF_TOML,
+    PAPER_RECTANGLE_FIXED_TOML, PAPER_RECTANGLE_INFO_TOML, PAPER_RECTANGLE_TOML,
+    PLATE_6DOF_GRID_TOML, PLATE_6DOF_TOML,
 };
 pub use spec::{FeatureSpec, FrictionSpec, PriorSpec};

@@ -192,8 +192,16 @@ impl Localizer3 {
             .fold(0.0, Real::max)
             .tan();
         // The features are built now, so that a mesh the policy cannot probe is refused
-        // before the task runs.
+        // before the task runs; so is the distance grid (built once per mesh and spacing).
         features_for(sub, &mesh, spec.tip_radius)?;
+        if let EstimatorSpec::Particles6 {
+            distance_grid: Some(h),
+            no_contact_scale,
+            ..
+        } = sub.estimator
+        {
+            mesh.distance_grid(h, spec.tip_radius + no_contact_scale + 2.0 * h)?;
+        }
         Ok(Self {
             spec: spec.clone(),
             mesh,
@@ -390,10 +398,20 @@ impl Localizer3 {
             stop_sigma,
             plate,
             joint_faces,
+            distance_grid,
             resampling,
         } = sub.estimator
         else {
             unreachable!("validated: the last subtask is particles-6dof");
+        };
+        // The grid reaches past the mesh by the tip, the depth scale and two cells: every
+        // query that can change a likelihood lies inside it.
+        let grid = match distance_grid {
+            None => None,
+            Some(h) => Some(
+                self.mesh
+                    .distance_grid(h, self.spec.tip_radius + no_contact_scale + 2.0 * h)?,
+            ),
         };
         let models = Models3 {
             contact: ContactModel3::new(self.spec.sigma_p, self.spec.sigma_n())?
@@ -401,6 +419,7 @@ impl Localizer3 {
                 .with_joint_faces(joint_faces),
             no_contact: NoContactModel3::new(no_contact_scale)?.with_floor(no_contact_floor)?,
             plate,
+            grid,
         };
         let prior = sub.prior.expect("validated").ranges();
         // The footprint may be more symmetric than the mesh (a V-block's rectangle): S2's
@@ -571,6 +590,7 @@ impl Localizer3 {
             unreachable!("validated")
         };
         let backup = self.s3.clone();
+        let pending = self.pending;
         let s3 = self.s3.as_mut().expect("S3 running");
         if let Err(e) = s3.belief.update(obs.evidence()) {
             self.s3 = backup;
@@ -589,10 +609,7 @@ impl Localizer3 {
             Err(e) => {
                 self.s3 = backup;
                 self.observations -= 1;
-                self.pending = Some(GuardedSweep3 {
-                    sweep: obs.travelled,
-                    speed: 0.0,
-                });
+                self.pending = pending;
                 return Err(e);
             }
         };

@@ -380,6 +380,13 @@ pub enum EstimatorSpec {
         /// `false` scores the closest feature alone.
         #[serde(default = "default_true")]
         joint_faces: bool,
+        /// The mesh's signed distance from a grid of this node spacing (metres;
+        /// [`DistanceGrid`](crate::geometry::DistanceGrid), trilinear) instead of exact
+        /// queries: the no-contact, stop and blocked terms, and the contact's closest
+        /// feature (its normal against the grid's gradient; the joint faces stay exact).
+        /// Absent: the exact models.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        distance_grid: Option<Real>,
         /// Resampling (`kld` is not used by the 6-DOF belief and is refused).
         #[serde(default)]
         resampling: ResamplingSpec,
@@ -840,8 +847,14 @@ pub const ARM_RECTANGLE_FRICTIONLESS_TOML: &str =
 /// [`Localizer3`](crate::task::Localizer3) and any closed mesh.
 pub const PLATE_6DOF_TOML: &str = include_str!("../../../../examples/tasks/plate-6dof.toml");
 
+/// [`PLATE_6DOF_TOML`] with the mesh's signed distance from a 2 mm grid
+/// ([`DistanceGrid`](crate::geometry::DistanceGrid); also
+/// `examples/tasks/plate-6dof-grid.toml`).
+pub const PLATE_6DOF_GRID_TOML: &str =
+    include_str!("../../../../examples/tasks/plate-6dof-grid.toml");
+
 /// The built-in tasks: each shipped task file under its `name`.
-const BUILTINS: [(&str, &str); 6] = [
+const BUILTINS: [(&str, &str); 7] = [
     ("paper-rectangle", PAPER_RECTANGLE_TOML),
     ("paper-rectangle-info", PAPER_RECTANGLE_INFO_TOML),
     ("paper-rectangle-fixed", PAPER_RECTANGLE_FIXED_TOML),
@@ -851,6 +864,7 @@ const BUILTINS: [(&str, &str); 6] = [
         ARM_RECTANGLE_FRICTIONLESS_TOML,
     ),
     ("plate-6dof", PLATE_6DOF_TOML),
+    ("plate-6dof-grid", PLATE_6DOF_GRID_TOML),
 ];
 
 impl TaskSpec {
@@ -1183,6 +1197,7 @@ impl TaskSpec {
                         no_contact_scale,
                         no_contact_floor,
                         stop_sigma,
+                        distance_grid,
                         resampling: r,
                         ..
                     },
@@ -1203,6 +1218,9 @@ impl TaskSpec {
                     }
                     if let Some(v) = stop_sigma {
                         pos(&f("estimator.stop_sigma"), *v)?;
+                    }
+                    if let Some(h) = distance_grid {
+                        pos(&f("estimator.distance_grid"), *h)?;
                     }
                     if !(0.0..=1.0).contains(&r.ess_threshold) {
                         return Err(spec_error(
