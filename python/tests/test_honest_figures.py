@@ -92,7 +92,7 @@ def test_tasks_the_localizer_would_not_run_are_refused():
     rest = re.search(r"\n\[(?!\[?subtasks)", text[start:])
     end = start + rest.start() if rest else len(text)
     three = text[:end] + "\n" + text[start:end] + text[end:]
-    with pytest.raises(DdafsError, match="holds 3 subtasks"):
+    with pytest.raises(DdafsError, match="holds 3 planar subtasks"):
         ddafs.TaskSpec.from_toml(three)
 
 

@@ -92,7 +92,9 @@ fn bad_task_files_name_the_field() {
         s2.replace("\"S2\"", "\"S3\"")
     ));
     assert!(
-        e.contains("subtasks") && e.contains("holds 3 subtasks") && e.contains("at most two"),
+        e.contains("subtasks")
+            && e.contains("holds 3 planar subtasks")
+            && e.contains("at most two"),
         "{e}"
     );
     let e = err_of(&PAPER_RECTANGLE_TOML.replace(

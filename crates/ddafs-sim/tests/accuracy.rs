@@ -109,3 +109,51 @@ fn ddafs_keeps_its_accuracy_and_each_departure_matters() {
     assert!(paper.successes <= 10, "{}", paper.successes);
     assert!(paper.error_translation_m.median > 0.005);
 }
+
+/// The 6-DOF plate task on its first 40 poses (`ddafs campaign --preset plate-6dof
+/// --episodes 40`), with the exact models and with the distance grid; and the joint faces
+/// matter: without them, the V-block's 180° ambiguity costs episodes.
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "release only: cargo test --release -p ddafs-sim --test accuracy"
+)]
+fn the_plate_task_keeps_its_6dof_accuracy() {
+    use ddafs_core::TaskSpec;
+    let run = |task: TaskSpec| {
+        let mut req = CampaignRequest::new("plate-6dof");
+        req.episodes = 40;
+        req.task = Some(("test".into(), task));
+        match req.run(&|| {}).unwrap() {
+            CampaignOutcome::Plate6(p) => p,
+            _ => unreachable!("plate-6dof is the 6-DOF preset"),
+        }
+    };
+    for name in ["plate-6dof", "plate-6dof-grid"] {
+        let p = run(TaskSpec::builtin(name).unwrap());
+        // Today 40/40 (the 100-pose campaign: 99/100), medians 2.2–2.3 mm and 1.5–1.6°.
+        assert!(p.successes >= 39, "{name}: {} of 40", p.successes);
+        assert!(p.converged_wrong <= 1, "{name}: {}", p.converged_wrong);
+        assert!(
+            p.median_translation < 0.003,
+            "{name}: {}",
+            p.median_translation
+        );
+        assert!(
+            p.median_rotation < 2.2f64.to_radians(),
+            "{name}: {}",
+            p.median_rotation
+        );
+    }
+    let closest = TaskSpec::from_toml_str(&ddafs_core::task::PLATE_6DOF_TOML.replace(
+        "plate = true, resampling",
+        "plate = true, joint_faces = false, resampling",
+    ))
+    .unwrap();
+    let p = run(closest);
+    assert!(
+        p.successes <= 38,
+        "without the joint faces {} of 40: the departure no longer shows",
+        p.successes
+    );
+}

@@ -170,7 +170,9 @@ impl DistanceGrid {
     /// The smallest interpolated signed distance along the segment `a → b`: sphere
     /// tracing (steps of the distance above `floor`, at least two cells) finds the lowest
     /// sample, and a golden-section search over the steps on either side of it refines it
-    /// to a tenth of a cell; it stops early once a value is at or below `stop`.
+    /// to a tenth of a cell; it stops early once a value is at or below `stop`. Another
+    /// local minimum between samples can be missed by at most half a step (one cell, the
+    /// distance being 1-Lipschitz); tested against dense sampling.
     pub fn segment_min(&self, a: &Point3, b: &Point3, floor: Real, stop: Real) -> Real {
         let d = b - a;
         let len = d.norm();
@@ -312,6 +314,7 @@ mod tests {
         let g = DistanceGrid::new(&m, 0.002, 0.04).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         let mut checked = 0;
+        let mut errors: Vec<Real> = Vec::new();
         for _ in 0..400 {
             let mut p = || {
                 Point3::new(
@@ -329,11 +332,29 @@ mod tests {
                 continue;
             }
             checked += 1;
-            let v = g.segment_min(&a, &b, r, Real::NEG_INFINITY);
+            // As the depth model calls it: floor r, stop at r − λ (the depth is clamped
+            // at λ below that, so only values above the stop need be exact).
+            let stop = r - 0.005;
+            let v = g.segment_min(&a, &b, r, stop);
             assert!(v >= dense - 1e-5, "{v} below the dense minimum {dense}");
-            assert!(v - dense < 2e-4, "{a:?} {b:?}: {v} vs {dense}");
+            // A minimum between two samples is within half a step (two cells) of the
+            // sampled ones, the distance being 1-Lipschitz: the bound; the refinement
+            // makes the typical error far smaller.
+            let bound = 0.002;
+            if dense > stop + bound {
+                assert!(v - dense <= bound, "{a:?} {b:?}: {v} vs {dense}");
+                errors.push(v - dense);
+            } else {
+                assert!(
+                    v <= stop + bound,
+                    "{a:?} {b:?}: {v} vs {dense}, stop {stop}"
+                );
+            }
         }
         assert!(checked > 50, "{checked}");
+        errors.sort_by(|a, b| a.total_cmp(b));
+        let median = errors[errors.len() / 2];
+        assert!(median < 1e-5, "median error {median}");
     }
 
     #[test]
