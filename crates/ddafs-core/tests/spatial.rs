@@ -57,7 +57,7 @@ fn split_subtasks(text: &str) -> (String, String, String, String) {
 
 const S3_PRIOR: &str =
     "prior = { z = [-0.01, 0.01], roll_deg = [-3.0, 3.0], pitch_deg = [-3.0, 3.0] }\n";
-const S3_RESAMPLING: &str = "resampling = { ess_threshold = 0.5, move_steps = 3 }";
+const S3_RESAMPLING: &str = "resampling = { ess_threshold = 0.5, move_steps = 1 }";
 const S3_POLICY: &str = "policy = { kind = \"features\", standoff = 0.02, depth = 0.03 }";
 
 /// The plate task with fewer particles (S2 `s2`, S3 `s3`), for the dev profile.
@@ -457,7 +457,7 @@ fn particles6_estimator_rules_name_the_field() {
         &edit(
             PLATE_6DOF_TOML,
             S3_RESAMPLING,
-            "resampling = { ess_threshold = 0.5, move_steps = 3, kld = { epsilon = 0.05 } }",
+            "resampling = { ess_threshold = 0.5, move_steps = 1, kld = { epsilon = 0.05 } }",
         ),
         "subtasks[2].estimator.resampling.kld",
     );
@@ -572,7 +572,7 @@ fn particles6_with_a_planar_model_names_the_model() {
     // A planar particle estimator on the mesh model (S3 otherwise as shipped).
     let s3_planar = edit(
         PLATE_6DOF_TOML,
-        "estimator = { kind = \"particles-6dof\", count = 4000, no_contact_scale = 0.005, no_contact_floor = 0.001, stop_sigma = 0.002, plate = true, resampling = { ess_threshold = 0.5, move_steps = 3 } }",
+        "estimator = { kind = \"particles-6dof\", count = 4000, no_contact_scale = 0.005, no_contact_floor = 0.001, stop_sigma = 0.002, plate = true, resampling = { ess_threshold = 0.5, move_steps = 1 } }",
         "estimator = { kind = \"particles\", count = 4000 }",
     );
     assert_names(&s3_planar, "subtasks[2].model");
