@@ -160,9 +160,10 @@ impl FeaturePolicy {
         &self.features
     }
 
-    /// The next probe at the estimate `iso`, for a tip of `radius`: the next feature whose
-    /// probe, at that estimate, starts and ends over `table` (a plate point off the table
-    /// has nothing under it), and its index; `None` if no feature's does.
+    /// The next probe at the estimate `iso`, for a tip of `radius`, and its index: the next
+    /// feature whose probe stays more than two tip radii above the plate (object frame), or
+    /// else starts and ends over `table` (a plate point off the table has nothing under
+    /// it); `None` if there is none.
     pub fn plan(
         &mut self,
         iso: &Isometry3,
@@ -176,8 +177,14 @@ impl FeaturePolicy {
             let Ok(s) = f.probe(iso, self.standoff, self.depth, radius) else {
                 continue;
             };
+            // A probe that comes down to the plate needs the plate under it: the table's
+            // outline. One that stays above it (a side at half height) may start beyond
+            // the table's edge, as an object near the edge needs.
+            let lowest = (f.point - f.normal * (self.depth - radius))
+                .z
+                .min((f.point + f.normal * (self.standoff + radius)).z);
             let on = |p: Point3| table.contains(&crate::math::Point2::new(p.x, p.y));
-            if on(s.start()) && on(s.end()) {
+            if lowest > 2.0 * radius || (on(s.start()) && on(s.end())) {
                 self.next = i;
                 return Some((i, s));
             }
@@ -264,14 +271,40 @@ mod tests {
         let mut seen = Vec::new();
         for _ in 0..n {
             let (i, s) = p.plan(&iso, 0.0125, &table).unwrap();
-            assert!(table.contains(&crate::math::Point2::new(s.start().x, s.start().y)));
+            let low = p.features()[i].point.z < 0.025;
+            let on = |q: Point3| table.contains(&crate::math::Point2::new(q.x, q.y));
+            // Probes down to the plate stay over the table; the sides may start beyond it.
+            assert!(!low || (on(s.start()) && on(s.end())), "{i}: {s:?}");
             seen.push(i);
             p.advance();
         }
-        assert!(seen.len() < n + 1);
         assert!(seen.windows(2).all(|w| w[0] != w[1]));
+        // Some plate point of the object at the corner is off the table and skipped; the
+        // side facing the corner (−x, starting beyond x = 0) is not.
+        let skipped: Vec<usize> = (0..n).filter(|i| !seen.contains(i)).collect();
+        assert!(!skipped.is_empty());
+        assert!(
+            skipped
+                .iter()
+                .all(|&i| p.features()[i].point.z.abs() < 1e-12),
+            "{skipped:?}"
+        );
+        assert!(seen.iter().any(|&i| p.features()[i].normal.x < -0.9));
         let far = Bounds::new(5.0, 5.0, 6.0, 6.0).unwrap();
-        assert!(p.plan(&iso, 0.0125, &far).is_none());
+        // On a table far away only the probes that stay above the plate remain.
+        for _ in 0..n {
+            let (i, _) = p.plan(&iso, 0.0125, &far).unwrap();
+            assert!(p.features()[i].point.z > 0.025, "{i}");
+            p.advance();
+        }
+        let plate_only: Vec<Feature> = p
+            .features()
+            .iter()
+            .copied()
+            .filter(|f| f.point.z.abs() < 1e-12)
+            .collect();
+        let mut q = FeaturePolicy::new(plate_only, 0.03, 0.03).unwrap();
+        assert!(q.plan(&iso, 0.0125, &far).is_none());
         assert!(FeaturePolicy::new(Vec::new(), 0.03, 0.03).is_err());
         assert!(FeaturePolicy::new(p.features().to_vec(), 0.0, 0.03).is_err());
     }
