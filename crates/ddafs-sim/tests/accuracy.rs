@@ -131,7 +131,7 @@ fn the_plate_task_keeps_its_6dof_accuracy() {
     };
     for name in ["plate-6dof", "plate-6dof-grid"] {
         let p = run(TaskSpec::builtin(name).unwrap());
-        // Today 40/40 (the 100-pose campaign: 99/100), medians 2.2–2.3 mm and 1.5–1.6°.
+        // Today 40/40 (the 100-pose campaign: 100/100), medians 2.2–2.3 mm and 1.5–1.6°.
         assert!(p.successes >= 39, "{name}: {} of 40", p.successes);
         assert!(p.converged_wrong <= 1, "{name}: {}", p.converged_wrong);
         assert!(
