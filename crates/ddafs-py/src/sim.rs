@@ -207,12 +207,7 @@ impl PyScenario {
 
     /// A 6-DOF scenario with its planar view.
     pub(crate) fn spatial_scenario(s: Scenario3) -> PyRes<Self> {
-        let height = s
-            .mesh
-            .vertices()
-            .iter()
-            .map(|v| v.z)
-            .fold(f64::NEG_INFINITY, f64::max);
+        let height = s.mesh.height();
         let inner = Scenario {
             shape: s.mesh.footprint().clone(),
             pose: Pose2::new(s.pose.x, s.pose.y, s.pose.yaw).map_err(to_py)?,

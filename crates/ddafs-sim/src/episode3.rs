@@ -311,7 +311,7 @@ pub fn run_plate6(
             })
             .collect::<Result<_>>()
     })?;
-    Ok(summarise(records))
+    Ok(summarise(records, task.subtasks.len() - 1))
 }
 
 /// The summary as a Markdown table.
@@ -343,15 +343,15 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-fn summarise(records: Vec<Episode3Record>) -> Plate6Summary {
+/// The summary of `records`, whose S3 is subtask `s3` of the task.
+fn summarise(records: Vec<Episode3Record>, s3: usize) -> Plate6Summary {
     let n = records.len().max(1) as f64;
     let s3_times: Vec<f64> = records
         .iter()
         .flat_map(|r| {
-            let last = r.sweeps.iter().map(|s| s.subtask).max().unwrap_or(0);
             r.sweeps
                 .iter()
-                .filter(move |s| s.subtask == last && last >= 2)
+                .filter(|s| s.subtask == s3)
                 .map(|s| s.compute_s)
         })
         .collect();

@@ -80,6 +80,26 @@ fn scene_distance(mesh: &Mesh, plate: bool, p: &Point3) -> (Real, bool) {
     }
 }
 
+/// The contact's score on the plate (one more face of the scene, Eq. 14–15): its point's
+/// height over the object frame's z = 0 plane against σ_P, its normal's angle to +z against
+/// σ_n.
+fn plate_contact_log_likelihood(
+    model: &ContactModel3,
+    iso: &Isometry3,
+    contact: &Contact3,
+) -> Real {
+    let p = iso.inverse_transform_point(&contact.point());
+    let mut ll = log_gauss(p.z, model.sigma_p());
+    if let Some(n) = contact.normal() {
+        let n_local = iso.inverse_transform_vector(&n);
+        ll += log_gauss(
+            crate::geometry::mesh::angle_between(&n_local, &Vector3::z()),
+            model.sigma_n(),
+        );
+    }
+    ll
+}
+
 /// The plate's penetration depth of the capsule `a → b` (object frame) of radius `r`,
 /// clamped to `[0, lam]`: the axis's lowest point is an end.
 fn plate_depth(a: &Point3, b: &Point3, r: Real, lam: Real) -> Real {
@@ -131,16 +151,8 @@ impl Evidence3 {
                 }
                 // The plate is one more face of the scene: Eq. 15's maximum over features
                 // takes the better of it and the mesh.
-                let p = iso.inverse_transform_point(&contact.point());
-                let mut plate_ll = log_gauss(p.z, models.contact.sigma_p());
-                if let Some(n) = contact.normal() {
-                    let n_local = iso.inverse_transform_vector(&n);
-                    plate_ll += log_gauss(
-                        crate::geometry::mesh::angle_between(&n_local, &Vector3::z()),
-                        models.contact.sigma_n(),
-                    );
-                }
-                let contact_ll = plate_ll.max(models.contact.log_likelihood(mesh, iso, contact));
+                let contact_ll = plate_contact_log_likelihood(&models.contact, iso, contact)
+                    .max(models.contact.log_likelihood(mesh, iso, contact));
                 let stop_ll = match models.contact.stop_sigma() {
                     None => 0.0,
                     Some(sig) => {
@@ -201,17 +213,9 @@ impl Evidence3 {
                 if free == Real::NEG_INFINITY {
                     return free;
                 }
-                let (sp, sn) = (models.contact.sigma_p(), models.contact.sigma_n());
-                let p = iso.inverse_transform_point(&contact.point());
-                let n_local = contact.normal().map(|n| iso.inverse_transform_vector(&n));
                 let mesh_ll = models.contact.log_likelihood_grid(mesh, g, iso, contact);
                 let contact_ll = if models.plate {
-                    let mut plate_ll = log_gauss(p.z, sp);
-                    if let Some(n) = n_local {
-                        plate_ll +=
-                            log_gauss(crate::geometry::mesh::angle_between(&n, &Vector3::z()), sn);
-                    }
-                    plate_ll.max(mesh_ll)
+                    plate_contact_log_likelihood(&models.contact, iso, contact).max(mesh_ll)
                 } else {
                     mesh_ll
                 };

@@ -23,6 +23,7 @@ pub const MAX_GRID_VOXELS: usize = 1 << 26;
 pub struct DistanceGrid {
     origin: Point3,
     h: Real,
+    margin: Real,
     n: [usize; 3],
     values: Vec<f32>,
 }
@@ -65,6 +66,7 @@ impl DistanceGrid {
         Ok(Self {
             origin,
             h,
+            margin: m,
             n,
             values,
         })
@@ -73,6 +75,11 @@ impl DistanceGrid {
     /// The node spacing, metres.
     pub fn spacing(&self) -> Real {
         self.h
+    }
+
+    /// How far the grid's box reaches past the mesh's, metres.
+    pub fn margin(&self) -> Real {
+        self.margin
     }
 
     /// Nodes along x, y and z.
@@ -371,6 +378,14 @@ mod tests {
         let a = one.install(|| DistanceGrid::new(&m, 0.003, 0.02).unwrap());
         let b = two.install(|| DistanceGrid::new(&m, 0.003, 0.02).unwrap());
         assert_eq!(a, b);
+        // The mesh keeps the first grid and shares it for the same spacing and margin.
+        let g1 = m.distance_grid(0.003, 0.02).unwrap();
+        let g2 = m.distance_grid(0.003, 0.02).unwrap();
+        assert!(std::sync::Arc::ptr_eq(&g1, &g2));
+        assert_eq!(*g1, a);
+        let other = m.distance_grid(0.003, 0.03).unwrap();
+        assert!(!std::sync::Arc::ptr_eq(&g1, &other));
+        assert_eq!(other.margin(), 0.03);
         assert!(DistanceGrid::new(&m, 0.0, 0.02).is_err());
         assert!(DistanceGrid::new(&m, 0.003, -1.0).is_err());
         let e = DistanceGrid::new(&m, 1e-6, 0.02).unwrap_err().to_string();

@@ -517,6 +517,11 @@ impl Mesh {
         self.centroid
     }
 
+    /// The height of the mesh's highest vertex over its base (z = 0), metres.
+    pub fn height(&self) -> Real {
+        self.trimesh.local_aabb().maxs.z
+    }
+
     /// The largest distance of a vertex from the frame's origin, in metres: the radius of
     /// the smallest origin-centred ball that holds the mesh.
     pub fn bounding_radius(&self) -> Real {
@@ -609,10 +614,7 @@ impl Mesh {
         margin: Real,
     ) -> Result<std::sync::Arc<crate::geometry::DistanceGrid>> {
         use crate::geometry::DistanceGrid;
-        let matches = |g: &DistanceGrid| {
-            let aabb = self.trimesh.local_aabb();
-            g.spacing() == spacing && (aabb.mins.x - margin - g.bounds().0.x).abs() < 1e-12
-        };
+        let matches = |g: &DistanceGrid| g.spacing() == spacing && g.margin() == margin;
         if let Some(g) = self.grid.get() {
             if matches(g) {
                 return Ok(g.clone());

@@ -135,7 +135,7 @@ impl ContactModel3 {
         if !self.joint || !dc.is_finite() {
             return ll;
         }
-        self.best_face(mesh, &p, &n_local, dc, ll)
+        self.best_face(mesh, &p, &n_local, ll)
     }
 
     /// [`log_likelihood`](Self::log_likelihood) with the closest feature's distance and
@@ -163,7 +163,7 @@ impl ContactModel3 {
         if !self.joint || !dc.is_finite() {
             return ll;
         }
-        self.best_face(mesh, &p, &n_local, dc, ll)
+        self.best_face(mesh, &p, &n_local, ll)
     }
 
     /// Eq. 15's maximum over faces of the joint score at the object-frame point `p` with
@@ -172,7 +172,7 @@ impl ContactModel3 {
     /// perfect normal, reaches `ll`) and its normal's angle to `n` below `a_max` (likewise
     /// with a zero distance); the others are skipped on their bounding boxes and on their
     /// normals' dot product, before any distance is computed.
-    fn best_face(&self, mesh: &Mesh, p: &Point3, n: &Vector3, _dc: Real, ll: Real) -> Real {
+    fn best_face(&self, mesh: &Mesh, p: &Point3, n: &Vector3, ll: Real) -> Real {
         let lp0 = log_gauss(0.0, self.sigma_p);
         let ln0 = log_gauss(0.0, self.sigma_n);
         // A face beats `ll` only if its normal term exceeds `ll − lp0`: its angle to `n` is

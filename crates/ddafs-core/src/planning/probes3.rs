@@ -58,11 +58,7 @@ impl Feature {
 pub fn auto_features(mesh: &Mesh, radius: Real) -> Result<Vec<Feature>> {
     check_positive("radius", radius)?;
     let fp = mesh.footprint();
-    let top = mesh
-        .vertices()
-        .iter()
-        .map(|v| v.z)
-        .fold(Real::NEG_INFINITY, Real::max);
+    let top = mesh.height();
     let reach = mesh.bounding_radius() + radius + 0.1;
     // Where the tip's sphere, coming along `dir` through `from`, first touches the mesh:
     // the feature point is then one radius short of the sphere's centre along the probe's
@@ -211,6 +207,12 @@ mod tests {
     fn auto_features_lie_on_the_scene_and_cover_every_kind() {
         let m = vblock();
         let f = auto_features(&m, 0.0125).unwrap();
+        let top = m
+            .vertices()
+            .iter()
+            .map(|v| v.z)
+            .fold(Real::NEG_INFINITY, Real::max);
+        assert_eq!(m.height(), top);
         // 4 sides, 3 plate points, centroid + 4 half-way points on top.
         assert_eq!(f.len(), 4 + 3 + 5, "{f:?}");
         for ft in &f {

@@ -290,17 +290,9 @@ impl Localizer3 {
         self.spec.subtasks.last().expect("a mesh subtask")
     }
 
-    fn mesh_height(&self) -> Real {
-        self.mesh
-            .vertices()
-            .iter()
-            .map(|v| v.z)
-            .fold(Real::NEG_INFINITY, Real::max)
-    }
-
     /// A planar sweep lifted onto the plate estimate.
     fn lift(&self, s: &Sweep) -> Result<Sweep3> {
-        let h = self.spec.planar_height.unwrap_or(0.5) * self.mesh_height();
+        let h = self.spec.planar_height.unwrap_or(0.5) * self.mesh.height();
         let (a, b) = (s.start(), s.end());
         Sweep3::new(
             Point3::new(a.x, a.y, self.plate.height(a.x, a.y) + h),

@@ -292,6 +292,31 @@ impl Default for ResamplingSpec {
 }
 
 impl ResamplingSpec {
+    /// Checks the ESS threshold (within [0, 1]), the jitter scale (non-negative) and the
+    /// kernel cap (positive); errors name the field under `prefix`. `kld` is checked by
+    /// the caller, which knows whether its estimator adapts the count.
+    fn validate(&self, prefix: &str) -> Result<()> {
+        if !(0.0..=1.0).contains(&self.ess_threshold) {
+            return Err(spec_error(
+                &format!("{prefix}.ess_threshold"),
+                format!("must be within [0, 1], got {}", self.ess_threshold),
+            ));
+        }
+        if !(self.jitter_scale.is_finite() && self.jitter_scale >= 0.0) {
+            return Err(spec_error(
+                &format!("{prefix}.jitter_scale"),
+                format!("must be non-negative, got {}", self.jitter_scale),
+            ));
+        }
+        if !(self.max_std_noise_scale.is_finite() && self.max_std_noise_scale > 0.0) {
+            return Err(spec_error(
+                &format!("{prefix}.max_std_noise_scale"),
+                format!("must be positive, got {}", self.max_std_noise_scale),
+            ));
+        }
+        Ok(())
+    }
+
     /// The paper's particle filter: prune zero-probability particles, never resample.
     pub fn paper() -> Self {
         Self {
@@ -1165,22 +1190,7 @@ impl TaskSpec {
                         ));
                     }
                     let r = resampling;
-                    if !(0.0..=1.0).contains(&r.ess_threshold) {
-                        return Err(spec_error(
-                            &f("estimator.resampling.ess_threshold"),
-                            format!("must be within [0, 1], got {}", r.ess_threshold),
-                        ));
-                    }
-                    if !(r.jitter_scale.is_finite() && r.jitter_scale >= 0.0) {
-                        return Err(spec_error(
-                            &f("estimator.resampling.jitter_scale"),
-                            format!("must be non-negative, got {}", r.jitter_scale),
-                        ));
-                    }
-                    pos(
-                        &f("estimator.resampling.max_std_noise_scale"),
-                        r.max_std_noise_scale,
-                    )?;
+                    r.validate(&f("estimator.resampling"))?;
                     if let Some(k) = &r.kld {
                         k.validate(&f("estimator.resampling.kld"))?;
                     }
@@ -1222,22 +1232,7 @@ impl TaskSpec {
                     if let Some(h) = distance_grid {
                         pos(&f("estimator.distance_grid"), *h)?;
                     }
-                    if !(0.0..=1.0).contains(&r.ess_threshold) {
-                        return Err(spec_error(
-                            &f("estimator.resampling.ess_threshold"),
-                            format!("must be within [0, 1], got {}", r.ess_threshold),
-                        ));
-                    }
-                    if !(r.jitter_scale.is_finite() && r.jitter_scale >= 0.0) {
-                        return Err(spec_error(
-                            &f("estimator.resampling.jitter_scale"),
-                            format!("must be non-negative, got {}", r.jitter_scale),
-                        ));
-                    }
-                    pos(
-                        &f("estimator.resampling.max_std_noise_scale"),
-                        r.max_std_noise_scale,
-                    )?;
+                    r.validate(&f("estimator.resampling"))?;
                     if r.kld.is_some() {
                         return Err(spec_error(
                             &f("estimator.resampling.kld"),
