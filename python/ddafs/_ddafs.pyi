@@ -556,13 +556,14 @@ class Localizer:
     def pending(self) -> Union[GuardedSweep, GuardedSweep3, None]:
         """The planned sweep no observation has answered yet, or None."""
     def checkpoint(self) -> bytes:
-        """The Localizer's state as a versioned checkpoint; ``Localizer.restore`` resumes it
-        exactly (the same next action, the same estimate). ``pickle`` and ``copy`` use it."""
+        """The Localizer's state (a planar or a 6-DOF task's) as a versioned checkpoint;
+        ``Localizer.restore`` resumes it exactly (the same next action, the same estimate).
+        ``pickle`` and ``copy`` use it."""
     @staticmethod
     def restore(data: bytes) -> "Localizer":
-        """The Localizer saved by ``checkpoint()``. DdafsError for bytes that are not a
-        checkpoint, are truncated or corrupt, have another format version, or replay to
-        another state in this build."""
+        """The Localizer saved by ``checkpoint()``, planar or 6-DOF (the bytes say which).
+        DdafsError for bytes that are not a Localizer checkpoint, are truncated or corrupt,
+        have another format version, or replay to another state in this build."""
     def __reduce__(self) -> tuple[Any, tuple[str, bytes]]: ...
     def copy(self) -> "Localizer":
         """An independent copy (the Rust value cloned, without the pickle round trip)."""
@@ -593,7 +594,16 @@ class Scenario:
     (``StopProfile``): a stop whose force does not keep ``profile_fraction`` (default 0.5)
     of the threshold over half of the ``profile_samples`` (default 10) readings after it is
     thrown away as a transient and the sweep goes on; ``profile_fraction=0`` turns the
-    check off."""
+    check off.
+
+    With a Mesh for ``shape`` the scene is 6-DOF: ``pose`` has six numbers (x, y, z, roll,
+    pitch, yaw), the object rests on a support plate raised and tilted with it that the tip
+    can touch too, and the sensor is the 3-D ideal one or the arm, whose contact physics
+    acts on the mesh and the plate (``tip_height`` unused: each 3-D sweep has its own
+    heights). ``friction_bound`` (default 0.5) is the bound on μ its 3-D contact estimate
+    assumes (``contact_from_wrench_in_cone``; ``friction_cone=False`` gives the raw line of
+    action in 3-D instead). ``height`` is the mesh's own; another value raises
+    DdafsError."""
 
     def __new__(
         cls,
@@ -626,6 +636,8 @@ class Scenario:
         line_of_action: Optional[bool] = None,
         profile_fraction: Optional[float] = None,
         profile_samples: Optional[int] = None,
+        friction_bound: Optional[float] = None,
+        friction_cone: Optional[bool] = None,
         faults: Union[str, dict[str, Union[float, int, bool, str, None]], None] = None,
     ) -> "Scenario": ...
     @property

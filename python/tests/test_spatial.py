@@ -151,10 +151,9 @@ def test_6dof_observations_are_checked_and_leave_the_localizer_unchanged():
     twin.observe(a.sweep)
     assert loc.next_action().sweep.start == twin.next_action().sweep.start
     assert copy.deepcopy(loc).estimate() == loc.estimate()
-    with pytest.raises(ddafs.DdafsError, match="6-DOF"):
-        pickle.dumps(loc)
-    with pytest.raises(ddafs.DdafsError, match="6-DOF"):
-        loc.checkpoint()
+    # A 6-DOF Localizer checkpoints and pickles (test_a_6dof_localizer_checkpointed_* below).
+    assert pickle.loads(pickle.dumps(loc)).estimate() == loc.estimate()
+    assert ddafs.Localizer.restore(loc.checkpoint()).total_sweeps == loc.total_sweeps
 
 
 def test_the_3d_values_validate_and_pickle():
@@ -196,10 +195,11 @@ def test_a_mesh_scenario_has_six_numbers_and_refuses_bad_input():
         ddafs.Scenario(mesh, (0.02, 0.4, 0.0, 0.0, 0.0, 0.0), TABLE)
     with pytest.raises(ddafs.DdafsError, match="not finite"):
         ddafs.Scenario(mesh, (0.25, 0.4, float("nan"), 0.0, 0.0, 0.0), TABLE)
-    with pytest.raises(ddafs.DdafsError, match="arm"):
-        ddafs.Scenario(mesh, pose, TABLE, sensor="arm")
-    with pytest.raises(ddafs.DdafsError, match="arm"):
+    # Arm parameters need the arm; a Mesh's height is its own.
+    with pytest.raises(ddafs.DdafsError, match='need sensor="arm"'):
         ddafs.Scenario(mesh, pose, TABLE, threshold=40.0)
+    with pytest.raises(ddafs.DdafsError, match="height=0.2"):
+        ddafs.Scenario(mesh, pose, TABLE, height=0.2)
     # A planar scenario keeps three numbers and no mesh.
     flat = ddafs.Scenario(ddafs.Rectangle(0.2, 0.1), (0.25, 0.4, 0.3), TABLE)
     assert flat.pose == (0.25, 0.4, 0.3) and flat.mesh is None
@@ -239,3 +239,122 @@ def test_planar_episodes_report_error_rotation_as_the_yaw_error():
     ep = ddafs.run_episode(task, sc, 1)
     assert ep.error_rotation == ep.error_yaw
     assert ep.sweeps3 == []
+
+
+# ---------------------------------------------------------------------------------------
+# Checkpoints and pickles of a 6-DOF Localizer.
+
+
+def state(loc):
+    """Everything a caller sees of a 6-DOF Localizer, to compare exactly."""
+    pending = loc.pending()
+    particles = loc.particles3()
+    return (
+        loc.estimate(),
+        loc.total_sweeps,
+        loc.subtask(),
+        loc.finish_reason(),
+        None if pending is None else (pending.sweep.start, pending.sweep.end, pending.speed),
+        None if particles is None else (particles[0].tobytes(), particles[1].tobytes()),
+        loc.events,
+    )
+
+
+def step(loc, sensor):
+    action = loc.next_action()
+    if action is None:
+        return False
+    travelled, contact, blocked = sensor.execute(action)
+    loc.observe(travelled, contact, blocked=blocked)
+    return True
+
+
+def into_s3(seed=3, sweeps=2):
+    """A 6-DOF Localizer ``sweeps`` sweeps into S3 with a sweep pending, and its sensor."""
+    mesh = vblock()
+    truth = (0.25, 0.4, 0.005, math.radians(2.0), math.radians(-1.5), 0.8)
+    sensor = TracingSensor(mesh, truth)
+    loc = ddafs.Localizer(ddafs.TaskSpec.builtin("plate-6dof"), mesh, TABLE, seed)
+    for _ in range(100):
+        if loc.particles3() is not None:
+            break
+        assert step(loc, sensor), "the task ended before S3"
+    assert loc.particles3() is not None, "S3 not reached"
+    for _ in range(sweeps):
+        assert step(loc, sensor)
+    assert not loc.is_done(), "S3 should not end this early"
+    assert loc.next_action() is not None
+    return loc, sensor
+
+
+def test_a_6dof_localizer_checkpointed_mid_s3_resumes_identically():
+    loc, sensor = into_s3()
+    data = loc.checkpoint()
+    assert isinstance(data, bytes) and data[:8] == b"DDAFS-CK"
+    back = ddafs.Localizer.restore(data)
+    assert back.mesh is not None and back.mesh.volume == loc.mesh.volume
+    assert state(back) == state(loc)
+    assert back.checkpoint() == data
+    a, b = loc.next_action(), back.next_action()
+    assert (a.sweep.start, a.sweep.end, a.speed) == (b.sweep.start, b.sweep.end, b.speed)
+    # Both go on identically for a few sweeps (the same observations, the same results).
+    for _ in range(3):
+        assert step(loc, sensor) == step(back, sensor)
+        assert state(back) == state(loc)
+    assert repr(back) == repr(loc)
+
+
+def test_a_6dof_localizer_pickles_and_the_copy_goes_on_identically():
+    loc, sensor = into_s3(seed=4, sweeps=1)
+    back = pickle.loads(pickle.dumps(loc))
+    assert isinstance(back, ddafs.Localizer)
+    assert state(back) == state(loc)
+    for protocol in range(2, pickle.HIGHEST_PROTOCOL + 1):
+        assert state(pickle.loads(pickle.dumps(loc, protocol=protocol))) == state(loc)
+    for _ in range(2):
+        assert step(loc, sensor) == step(back, sensor)
+        assert state(back) == state(loc)
+    # A fresh one pickles too.
+    fresh = ddafs.Localizer(ddafs.TaskSpec.builtin("plate-6dof"), vblock(), TABLE, 2)
+    again = pickle.loads(pickle.dumps(fresh))
+    assert state(again) == state(fresh)
+    assert again.next_action().sweep.start == fresh.next_action().sweep.start
+
+
+def test_bad_6dof_checkpoints_raise_ddafs_errors():
+    mesh = vblock()
+    loc = ddafs.Localizer(ddafs.TaskSpec.builtin("plate-6dof"), mesh, TABLE, 1)
+    sensor = TracingSensor(mesh, (0.25, 0.4, 0.005, 0.03, -0.02, 0.8))
+    for _ in range(3):
+        assert step(loc, sensor)
+    data = loc.checkpoint()
+    with pytest.raises(ddafs.DdafsError, match="not a ddafs checkpoint"):
+        ddafs.Localizer.restore(b"garbage")
+    with pytest.raises(ddafs.DdafsError, match="truncated"):
+        ddafs.Localizer.restore(data[:-3])
+    for n in (0, 9, 15, len(data) // 2):
+        with pytest.raises(ddafs.DdafsError):
+            ddafs.Localizer.restore(data[:n])
+    bad = bytearray(data)
+    bad[len(data) // 2] ^= 0x10
+    with pytest.raises(ddafs.DdafsError, match="checksum"):
+        ddafs.Localizer.restore(bytes(bad))
+    with pytest.raises(ddafs.DdafsError, match="6-DOF Localizer checkpoint"):
+        ddafs.Localizer.restore(bytes(bad))
+    newer = bytearray(data)
+    newer[8] += 1
+    with pytest.raises(ddafs.DdafsError, match="format version"):
+        ddafs.Localizer.restore(bytes(newer))
+    with pytest.raises(ddafs.DdafsError, match="checksum"):
+        ddafs._ddafs._restore("Localizer", bytes(bad))
+    # Neither kind of Localizer: the error says what the bytes hold.
+    grid = ddafs.GridBelief(TABLE, 0.05, mesh.footprint, 0.0125).to_bytes()
+    with pytest.raises(ddafs.DdafsError, match="holds a GridBelief checkpoint, not a Localizer"):
+        ddafs.Localizer.restore(grid)
+    # The planar kind still restores as a planar Localizer.
+    planar = ddafs.Localizer(ddafs.TaskSpec.paper_rectangle(300), ddafs.Rectangle(0.16, 0.1), TABLE, 1)
+    planar.next_action()
+    back = ddafs.Localizer.restore(planar.checkpoint())
+    assert back.mesh is None and back.estimate() == planar.estimate()
+    # The original is untouched and still checkpoints to the same bytes.
+    assert loc.checkpoint() == data

@@ -51,6 +51,8 @@ pub enum Kind {
     ParticleBelief = 3,
     /// Any other serde value (the Python bindings' pickles of plain values).
     Value = 4,
+    /// A 6-DOF [`Localizer3`](crate::Localizer3) (`Localizer3::checkpoint`).
+    Localizer3 = 5,
 }
 
 impl Kind {
@@ -61,6 +63,7 @@ impl Kind {
             Kind::GridBelief => "a GridBelief checkpoint",
             Kind::ParticleBelief => "a ParticleBelief checkpoint",
             Kind::Value => "a ddafs value",
+            Kind::Localizer3 => "a 6-DOF Localizer checkpoint",
         }
     }
 
@@ -70,9 +73,21 @@ impl Kind {
             2 => Kind::GridBelief,
             3 => Kind::ParticleBelief,
             4 => Kind::Value,
+            5 => Kind::Localizer3,
             _ => return None,
         })
     }
+}
+
+/// The kind a checkpoint's header announces, without checking the rest of it (its
+/// version, length or checksum): `None` for bytes that do not start with [`MAGIC`] or name
+/// no known kind. For callers that take more than one kind (a planar or a 6-DOF
+/// Localizer's bytes); [`open`] still checks everything.
+pub fn kind_of(bytes: &[u8]) -> Option<Kind> {
+    if bytes.len() < HEADER_LEN || bytes[..MAGIC.len()] != MAGIC {
+        return None;
+    }
+    Kind::from_u8(bytes[10])
 }
 
 /// FNV-1a, 64 bits: the envelope's checksum (it detects corruption, not tampering).
@@ -220,6 +235,48 @@ pub fn check_observation(o: &crate::Observation) -> Result<()> {
     check_sweep(&o.travelled)?;
     if let Some(c) = &o.contact {
         check_contact(c)?;
+        if o.blocked {
+            return Err(DdafsError::InvalidArgument {
+                name: "observation",
+                reason: "a blocked sweep carries no contact".into(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Checks a 3-D contact read from a checkpoint: a finite point, and a finite unit normal
+/// (kept as read, as [`check_contact`] does).
+pub fn check_contact3(c: &crate::models::Contact3) -> Result<()> {
+    let p = c.point();
+    crate::error::check_finite("contact.point.x", p.x)?;
+    crate::error::check_finite("contact.point.y", p.y)?;
+    crate::error::check_finite("contact.point.z", p.z)?;
+    if let Some(n) = c.normal() {
+        crate::error::check_finite("contact.normal.x", n.x)?;
+        crate::error::check_finite("contact.normal.y", n.y)?;
+        crate::error::check_finite("contact.normal.z", n.z)?;
+        if (n.norm() - 1.0).abs() > 1e-9 {
+            return Err(DdafsError::InvalidArgument {
+                name: "contact.normal",
+                reason: format!(
+                    "a stored normal must be a unit vector, got |n| = {}",
+                    n.norm()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Checks a 3-D observation read from a checkpoint: its sweep (as
+/// [`Sweep3::new`](crate::geometry::Sweep3::new) would), its contact, and no contact on a
+/// blocked sweep.
+pub fn check_observation3(o: &crate::task::Observation3) -> Result<()> {
+    let s = &o.travelled;
+    crate::geometry::Sweep3::new(s.start(), s.end(), s.radius())?;
+    if let Some(c) = &o.contact {
+        check_contact3(c)?;
         if o.blocked {
             return Err(DdafsError::InvalidArgument {
                 name: "observation",

@@ -12,7 +12,7 @@
 //!   likelihood (Eq. 14–15).
 //! - [`sensing`]: a wrist wrench and a spherical tip's pose turned into a [`Contact`].
 //! - [`belief`]: S1's [`GridBelief`] over (x, y) and S2's [`ParticleBelief`] over (x, y, yaw).
-//! - [`checkpoint`]: a [`Localizer`] or a belief as versioned bytes, and back.
+//! - [`checkpoint`]: a [`Localizer`], a [`Localizer3`] or a belief as versioned bytes, and back.
 //!
 //! ```
 //! use ddafs_core::prelude::*;

@@ -357,6 +357,229 @@ pub fn contact_from_wrench_on_line(
     })
 }
 
+/// Below this sine of the angle between the direction of travel and the force's line, a
+/// touch counts as head-on in [`contact_from_wrench_in_cone`]: the tip barely slides, so
+/// friction has no known direction.
+pub const MIN_SLIDING: Real = 0.05;
+
+/// What [`contact_from_wrench_in_cone`] assumes of the friction and the sensor's noise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrictionCone {
+    /// A bound on the friction coefficient μ between tip and object (the cell's
+    /// calibration: 0.1 for a lubricated steel ball, 0.5 for steel on painted steel); 0
+    /// gives the force's direction as the normal.
+    pub bound: Real,
+    /// Standard deviation per axis of the force reading's error, newtons (noise after
+    /// averaging, and bias).
+    pub force_sigma: Real,
+    /// Standard deviation per axis of the torque reading's error, newton metres.
+    pub torque_sigma: Real,
+}
+
+impl FrictionCone {
+    fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("cone.bound", self.bound),
+            ("cone.force_sigma", self.force_sigma),
+            ("cone.torque_sigma", self.torque_sigma),
+        ] {
+            check_finite(name, v)?;
+            if v < 0.0 {
+                return Err(DdafsError::InvalidArgument {
+                    name,
+                    reason: format!("must be >= 0, got {v}"),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Cells of the angle grid [`contact_from_wrench_in_cone`] integrates over.
+const CONE_CELLS: usize = 256;
+
+/// As [`contact_from_wrench_on_line`], with the normal estimated where Coulomb friction
+/// can put it, given the noise of the reading.
+///
+/// Why: the line of action is placed by the torque about the sensor, and a force error δF
+/// moves it by about `L δF / |F|` at the tip, `L` the lever from the sensor to the contact
+/// (0.2 m: 1 N of noise on a 50 N stop moves it 4 mm, a third of a 12.5 mm tip's radius).
+/// Seen from above, that error lies where a planar estimate throws it away: along the tool
+/// for a horizontal push, where it only tilts the normal out of the horizontal. In 3-D it
+/// tilts the normal by up to 20°, and a push along the tool (a probe onto a top face) has
+/// it across the force too.
+///
+/// Friction bounds the true normal. The force on a sliding tip is `f_n (n − μ t̂)`, `t̂`
+/// the direction of sliding, so `n` lies in the plane of the force and the travel, at an
+/// angle θ of at most atan μ from the force, on the side the tip slides towards; the
+/// angles between the force and the head-on normal (−travel, where the tip would not
+/// slide) cannot occur, since there the tip would slide one way and friction tilt the
+/// force the other. The estimate is the posterior mean of θ over those feasible angles
+/// (uniform prior, `|θ| ≤ atan cone.bound`) given the line-of-action angle, whose
+/// standard deviation follows from the geometry and `cone`'s noise: close to the line of
+/// action where the torque places it well (a horizontal push, seen from above), close to
+/// the force where it does not (a push along the tool). The out-of-plane part of the
+/// line-of-action normal, which friction cannot produce, is dropped. A head-on touch (the
+/// sine of the angle between travel and force below [`MIN_SLIDING`]) has no known sliding:
+/// the normal may lie anywhere in the cone around the force (a tip sliding at the friction
+/// angle is pushed straight back), and the estimate is the posterior mean over the cone's
+/// disc given the line of action's two-dimensional error. The point is the sphere's at
+/// the normal.
+///
+/// Errors as [`contact_from_wrench_on_line`], on a negative or non-finite `cone` field,
+/// and on a zero or non-finite `travel`.
+pub fn contact_from_wrench_in_cone(
+    wrench: &Wrench,
+    tip: &SphereTip,
+    sensor_pose: &Isometry3<Real>,
+    min_force: Real,
+    travel: &Vector3<Real>,
+    cone: &FrictionCone,
+) -> Result<WrenchContact> {
+    cone.validate()?;
+    let base =
+        contact_from_wrench_on_line(wrench, tip, sensor_pose, min_force)?.with_travel(travel)?;
+    let f = sensor_pose.rotation * wrench.force;
+    let fm = f.norm();
+    let fh = f / fm;
+    let u = travel / travel.norm();
+    let max_angle = cone.bound.atan();
+    let centre = sensor_pose * tip.centre;
+    let slide = u - fh * u.dot(&fh);
+    // The line-of-action normal's error: a force error δF moves the line by
+    // F × (c × δF) / |F|² (c the contact from the sensor's origin), a torque error by
+    // δτ / |F|; an angle on the sphere is a move across it divided by r. Its covariance in
+    // the directions `a`, `b` across the force.
+    let c = base.point - sensor_pose.translation.vector;
+    let r = tip.radius;
+    let cov = |a: &Vector3<Real>, b: &Vector3<Real>| {
+        let mut v = 0.0;
+        for k in 0..3 {
+            let e = Vector3::ith(k, 1.0);
+            let shift = f.cross(&c.coords.cross(&e)) / (fm * fm);
+            v += shift.dot(a) * shift.dot(b);
+        }
+        let iso = if a == b {
+            (cone.torque_sigma / fm).powi(2)
+        } else {
+            0.0
+        };
+        (v * cone.force_sigma.powi(2) + iso) / (r * r)
+    };
+    let nl = base.normal;
+    let normal = if max_angle <= 0.0 {
+        fh
+    } else if slide.norm() >= MIN_SLIDING {
+        // The plane of the force and the travel holds the normal and the sliding. In it,
+        // θ is the normal's angle from the force towards `s`; the head-on normal (−u, no
+        // sliding) is at θ_h. A normal at θ slides the tip towards the side of θ − θ_h,
+        // and friction tilts the force away from that side: θ and θ − θ_h have one sign.
+        // The feasible set is [−T, T] without the interval between 0 and θ_h.
+        let s = slide / slide.norm();
+        let theta_l = nl.dot(&s).atan2(nl.dot(&fh));
+        let head = (-u).dot(&s).atan2((-u).dot(&fh));
+        let (lo, hi) = if head < 0.0 { (head, 0.0) } else { (0.0, head) };
+        let m = -fh * theta_l.sin() + s * theta_l.cos();
+        let var = cov(&m, &m);
+        let angle = if var <= 1e-12 {
+            // A noise-free reading: the nearest feasible angle.
+            let t = theta_l.clamp(-max_angle, max_angle);
+            if t > lo && t < hi {
+                if t - lo < hi - t {
+                    lo
+                } else {
+                    hi
+                }
+            } else {
+                t
+            }
+        } else {
+            let (mut sw, mut swt) = (0.0, 0.0);
+            let step = 2.0 * max_angle / CONE_CELLS as Real;
+            for i in 0..CONE_CELLS {
+                let t = -max_angle + (i as Real + 0.5) * step;
+                if t > lo && t < hi {
+                    continue;
+                }
+                let w = (-(t - theta_l).powi(2) / (2.0 * var)).exp();
+                sw += w;
+                swt += w * t;
+            }
+            if sw > 0.0 {
+                swt / sw
+            } else {
+                theta_l.clamp(-max_angle, max_angle)
+            }
+        };
+        fh * angle.cos() + s * angle.sin()
+    } else {
+        // Head-on: no known sliding, so the normal may be anywhere in the cone (a tip that
+        // slides at the friction angle pushes straight back). The posterior mean over the
+        // cone's disc given the line of action's two-dimensional error.
+        let e1 = if fh.x.abs() < 0.9 {
+            fh.cross(&Vector3::x()).normalize()
+        } else {
+            fh.cross(&Vector3::y()).normalize()
+        };
+        let e2 = fh.cross(&e1);
+        let (al, bl) = (
+            nl.dot(&e1).atan2(nl.dot(&fh)),
+            nl.dot(&e2).atan2(nl.dot(&fh)),
+        );
+        let (s11, s12, s22) = (cov(&e1, &e1), cov(&e1, &e2), cov(&e2, &e2));
+        let det = s11 * s22 - s12 * s12;
+        let (a, b) = if det <= 1e-24 {
+            let k = (al * al + bl * bl).sqrt();
+            if k > max_angle {
+                (al * max_angle / k, bl * max_angle / k)
+            } else {
+                (al, bl)
+            }
+        } else {
+            let (i11, i12, i22) = (s22 / det, -s12 / det, s11 / det);
+            let n = CONE_CELLS / 8;
+            let step = 2.0 * max_angle / n as Real;
+            let (mut sw, mut sa, mut sb) = (0.0, 0.0, 0.0);
+            for i in 0..n {
+                for j in 0..n {
+                    let (a, b) = (
+                        -max_angle + (i as Real + 0.5) * step,
+                        -max_angle + (j as Real + 0.5) * step,
+                    );
+                    if a * a + b * b > max_angle * max_angle {
+                        continue;
+                    }
+                    let (da, db) = (a - al, b - bl);
+                    let w = (-0.5 * (i11 * da * da + 2.0 * i12 * da * db + i22 * db * db)).exp();
+                    sw += w;
+                    sa += w * a;
+                    sb += w * b;
+                }
+            }
+            if sw > 0.0 {
+                (sa / sw, sb / sw)
+            } else {
+                (0.0, 0.0)
+            }
+        };
+        (fh + e1 * a.tan() + e2 * b.tan()).normalize()
+    };
+    let point = centre - normal * tip.radius;
+    let h = Vector2::new(normal.x, normal.y);
+    let planar_normal = if h.norm() >= MIN_HORIZONTAL_NORMAL {
+        Some(h)
+    } else {
+        None
+    };
+    Ok(WrenchContact {
+        point,
+        normal,
+        contact: Contact::new(Point2::new(point.x, point.y), planar_normal)?,
+        along_travel: Some(normal.dot(&u)),
+        ..base
+    })
+}
+
 /// The wrench that a point force `force` (table frame) applied at `point` (table frame)
 /// produces at a sensor at `sensor_pose`: force and torque about the sensor origin, in the
 /// sensor frame. The forward model of [`contact_from_wrench`], for simulators and tests.
@@ -600,5 +823,179 @@ mod tests {
         assert_eq!(Wrench::mean(&[]), None);
         let m = Wrench::mean(&[ok, weak]).unwrap();
         assert!((m.force.x - 5.05).abs() < 1e-12);
+    }
+
+    /// A tool pointing straight down, the tip 0.2 m below the sensor.
+    fn down() -> (Isometry3<Real>, SphereTip) {
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let pose = Isometry3::from_parts(Translation3::new(0.3, 0.4, 0.3), rot);
+        (
+            pose,
+            SphereTip::new(Point3::new(0.0, 0.0, 0.2), 0.0125).unwrap(),
+        )
+    }
+
+    /// The force on a tip moving along `u` into a face of normal `n` with kinetic friction
+    /// μ, and its wrench at the sensor.
+    fn sliding(
+        n: &Vector3<Real>,
+        u: &Vector3<Real>,
+        mu: Real,
+        pose: &Isometry3<Real>,
+        tip: &SphereTip,
+    ) -> Wrench {
+        let centre = pose * tip.centre;
+        let p = centre - tip.radius * n;
+        let vt = u - n * u.dot(n);
+        let t = if vt.norm() > 1e-12 {
+            vt.normalize()
+        } else {
+            Vector3::zeros()
+        };
+        wrench_from_point_force(&(50.0 * (n - mu * t)), &p, pose)
+    }
+
+    fn angle(a: &Vector3<Real>, b: &Vector3<Real>) -> Real {
+        a.dot(b).clamp(-1.0, 1.0).acos()
+    }
+
+    #[test]
+    fn the_cone_recovers_sliding_contacts_without_noise() {
+        let (pose, tip) = down();
+        let exact = FrictionCone {
+            bound: 0.2,
+            force_sigma: 0.0,
+            torque_sigma: 0.0,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for k in 0..200 {
+            let a: Real = rng.random::<Real>() * std::f64::consts::TAU;
+            let el: Real = (rng.random::<Real>() - 0.3) * 1.4;
+            let n = Vector3::new(a.cos() * el.cos(), a.sin() * el.cos(), el.sin());
+            // Any approach: head-on to grazing, with the sliding in any direction (some
+            // nearly head-on, where the tip slides less than friction tilts the force).
+            let side = n
+                .cross(&Vector3::new(rng.random(), rng.random(), rng.random()))
+                .normalize();
+            let graze = if k % 3 == 0 {
+                0.03
+            } else {
+                rng.random::<Real>() * 2.0
+            };
+            let u = (-n + side * graze).normalize();
+            let mu = 0.15 * rng.random::<Real>();
+            let w = sliding(&n, &u, mu, &pose, &tip);
+            let c = contact_from_wrench_in_cone(&w, &tip, &pose, 1.0, &u, &exact).unwrap();
+            assert!((c.normal - n).norm() < 1e-9, "{k}: {:?} vs {n:?}", c.normal);
+            assert!((c.point - (pose * tip.centre - tip.radius * n)).norm() < 1e-9);
+            assert!(c.along_travel.unwrap() < 0.0);
+        }
+        // A bound of 0: the force's direction, the frictionless normal.
+        let n = Vector3::new(1.0, 0.0, 0.0);
+        let u = Vector3::new(-1.0, 0.5, 0.0).normalize();
+        let w = sliding(&n, &u, 0.1, &pose, &tip);
+        let zero = FrictionCone {
+            bound: 0.0,
+            ..exact
+        };
+        let c = contact_from_wrench_in_cone(&w, &tip, &pose, 1.0, &u, &zero).unwrap();
+        let f = (pose.rotation * w.force).normalize();
+        assert!(angle(&c.normal, &f) < 1e-12);
+        assert!((angle(&c.normal, &n) - 0.1f64.atan()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_cone_beats_the_line_of_action_along_the_tool() {
+        // Probes straight down onto a level face (the force along the tool: the torque
+        // places the line of action worst), and pushes at a vertical face.
+        let (pose, tip) = down();
+        let cone = FrictionCone {
+            bound: 0.2,
+            force_sigma: 0.5,
+            torque_sigma: 0.01,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let nf = Normal::new(0.0, 0.5).unwrap();
+        let nt = Normal::new(0.0, 0.01).unwrap();
+        for (n, u) in [
+            (Vector3::z(), Vector3::new(0.03, 0.01, -1.0).normalize()),
+            (Vector3::x(), Vector3::new(-1.0, 0.3, 0.0).normalize()),
+        ] {
+            let (mut e_line, mut e_cone) = (0.0, 0.0);
+            let trials = 400;
+            for _ in 0..trials {
+                let mut w = sliding(&n, &u, 0.1, &pose, &tip);
+                w.force += Vector3::new(
+                    nf.sample(&mut rng),
+                    nf.sample(&mut rng),
+                    nf.sample(&mut rng),
+                );
+                w.torque += Vector3::new(
+                    nt.sample(&mut rng),
+                    nt.sample(&mut rng),
+                    nt.sample(&mut rng),
+                );
+                let l = contact_from_wrench_on_line(&w, &tip, &pose, 1.0).unwrap();
+                let c = contact_from_wrench_in_cone(&w, &tip, &pose, 1.0, &u, &cone).unwrap();
+                e_line += angle(&l.normal, &n).powi(2);
+                e_cone += angle(&c.normal, &n).powi(2);
+            }
+            let (rl, rc) = (
+                (e_line / trials as Real).sqrt(),
+                (e_cone / trials as Real).sqrt(),
+            );
+            assert!(
+                rc < 0.6 * rl,
+                "n {n:?}: cone {:.2}° vs line {:.2}°",
+                rc.to_degrees(),
+                rl.to_degrees()
+            );
+            // At most about the friction angle (5.7°), where the line of action is 10° or
+            // more off along the tool.
+            assert!(
+                rc < 1.2 * 0.1f64.atan(),
+                "n {n:?}: cone {:.2}°",
+                rc.to_degrees()
+            );
+        }
+    }
+
+    #[test]
+    fn the_cone_refuses_bad_bounds_and_travel() {
+        let (pose, tip) = down();
+        let n = Vector3::z();
+        let u = -Vector3::z();
+        let w = sliding(&n, &u, 0.1, &pose, &tip);
+        let ok = FrictionCone {
+            bound: 0.2,
+            force_sigma: 0.5,
+            torque_sigma: 0.01,
+        };
+        for (cone, name) in [
+            (FrictionCone { bound: -0.1, ..ok }, "cone.bound"),
+            (
+                FrictionCone {
+                    force_sigma: Real::NAN,
+                    ..ok
+                },
+                "cone.force_sigma",
+            ),
+            (
+                FrictionCone {
+                    torque_sigma: -1.0,
+                    ..ok
+                },
+                "cone.torque_sigma",
+            ),
+        ] {
+            let e = contact_from_wrench_in_cone(&w, &tip, &pose, 1.0, &u, &cone).unwrap_err();
+            assert!(e.to_string().contains(name), "{e}");
+        }
+        let e =
+            contact_from_wrench_in_cone(&w, &tip, &pose, 1.0, &Vector3::zeros(), &ok).unwrap_err();
+        assert!(e.to_string().contains("travel"), "{e}");
+        // Head-on: the line of action within the cone stands.
+        let c = contact_from_wrench_in_cone(&w, &tip, &pose, 1.0, &u, &ok).unwrap();
+        assert!((c.normal - n).norm() < 1e-9);
     }
 }

@@ -5,9 +5,7 @@
 
 use ddafs_core::checkpoint::{check_contact, check_sweep, decode, encode, Kind};
 use ddafs_core::sensing::WrenchContact;
-use ddafs_core::{
-    ConvexPolygon, GridBelief, GuardedSweep, Localizer, ParticleBelief, Point2, TaskSpec,
-};
+use ddafs_core::{ConvexPolygon, GridBelief, GuardedSweep, ParticleBelief, Point2, TaskSpec};
 use ddafs_sim::{EpisodeRecord, Scenario, SweepRecord};
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
@@ -139,14 +137,10 @@ pub fn restore(py: Python<'_>, kind: &str, state: &[u8]) -> PyRes<Py<PyAny>> {
             Py::new(py, PyParticleBelief { inner })?.into_any()
         }
         "Localizer" => {
-            let inner = py.detach(|| Localizer::restore(state)).map_err(to_py)?;
-            Py::new(
-                py,
-                PyLocalizer {
-                    inner: crate::task::LocalizerKind::Planar(inner),
-                },
-            )?
-            .into_any()
+            let inner = py
+                .detach(|| crate::task::LocalizerKind::restore(state))
+                .map_err(to_py)?;
+            Py::new(py, PyLocalizer { inner })?.into_any()
         }
         other => {
             return Err(invalid(format!(

@@ -27,6 +27,7 @@ struct ArmArgs {
     average_samples: Option<usize>,
     record_wrenches: Option<bool>,
     line_of_action: Option<bool>,
+    friction_cone: Option<bool>,
 }
 
 impl ArmArgs {
@@ -35,6 +36,7 @@ impl ArmArgs {
             || self.average_samples.is_some()
             || self.record_wrenches.is_some()
             || self.line_of_action.is_some()
+            || self.friction_cone.is_some()
     }
 
     fn config(&self) -> PyRes<ArmConfig> {
@@ -57,6 +59,9 @@ impl ArmArgs {
         }
         if let Some(b) = self.line_of_action {
             c.line_of_action = b;
+        }
+        if let Some(b) = self.friction_cone {
+            c.friction_cone = b;
         }
         c.validate().map_err(to_py)?;
         Ok(c)
@@ -85,6 +90,8 @@ fn arm_dict<'py>(py: Python<'py>, c: &ArmConfig) -> PyResult<Bound<'py, PyDict>>
     d.set_item("line_of_action", c.line_of_action)?;
     d.set_item("profile_fraction", c.profile_fraction)?;
     d.set_item("profile_samples", c.profile_samples)?;
+    d.set_item("friction_bound", c.friction_bound)?;
+    d.set_item("friction_cone", c.friction_cone)?;
     Ok(d)
 }
 
@@ -172,9 +179,11 @@ fn fault_counts_dict<'py>(py: Python<'py>, c: &FaultCounts) -> PyResult<Bound<'p
 /// force_noise (1 N), torque_noise (0.02 N m), force_bias (0.5 N), torque_bias
 /// (0.01 N m), speed (None: the task's; a given speed must be positive), acceleration
 /// (1 m/s^2), control_rate (1000 Hz), sensor_offset (0.2 m), tip_height (0.05 m), kinematic_sigma (0.001 m),
-/// average_samples (5), max_line_distance (0.01 m), record_wrenches (True) and
+/// average_samples (5), max_line_distance (0.01 m), record_wrenches (True),
 /// line_of_action (True: the friction-aware line-of-action contact estimate; False: the
-/// frictionless one) default as shown). The whole object must lie on the table.
+/// frictionless one), friction_bound (0.5: the bound on the friction coefficient the 3-D
+/// contact estimate of a Mesh scene assumes) and friction_cone (True: that estimate;
+/// False: the raw line of action in 3-D) default as shown). The whole object must lie on the table.
 /// With sensor "arm", `faults` adds simulated sensor faults: a profile name ("none",
 /// "harsh") or a dict of fault parameters (spike_rate, spike_magnitude, spike_duration,
 /// drop_probability, drop_hold, stale_probability, force_drift, torque_drift, force_walk,
@@ -186,7 +195,10 @@ fn fault_counts_dict<'py>(py: Python<'py>, c: &FaultCounts) -> PyResult<Bound<'p
 /// pitch, yaw; roll, pitch, yaw fixed-axis X, Y, Z, REP 103), the object rests on a support
 /// plate raised and tilted with it (the table's outline stays `table`; the plate's height
 /// and tilt are the pose's z, roll and pitch) that the tip can touch too, and the sensor is
-/// the 3-D ideal one ("ideal" or "ideal-exact"; `height` is the mesh's own).
+/// the 3-D ideal one ("ideal" or "ideal-exact") or the arm ("arm", with the same keyword
+/// parameters and faults; its contact physics acts on the mesh and the plate, and
+/// `tip_height` is unused since every 3-D sweep carries its own heights). `height` is the
+/// mesh's own: another value is refused.
 #[pyclass(name = "Scenario", module = "ddafs", frozen)]
 #[derive(Clone)]
 pub struct PyScenario {
@@ -212,7 +224,7 @@ impl PyScenario {
             shape: s.mesh.footprint().clone(),
             pose: Pose2::new(s.pose.x, s.pose.y, s.pose.yaw).map_err(to_py)?,
             table: s.table,
-            sensor: SensorKind::Ideal(s.stop),
+            sensor: s.sensor,
             sigma_p: s.sigma_p,
             sigma_n: s.sigma_n,
             tip_radius: s.tip_radius,
@@ -238,7 +250,7 @@ impl PyScenario {
 #[pymethods]
 impl PyScenario {
     #[new]
-    #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1, *, threshold=None, stiffness=None, damping=None, friction=None, force_noise=None, torque_noise=None, force_bias=None, torque_bias=None, speed=None, acceleration=None, control_rate=None, sensor_offset=None, tip_height=None, kinematic_sigma=None, average_samples=None, max_line_distance=None, record_wrenches=None, line_of_action=None, profile_fraction=None, profile_samples=None, faults=None))]
+    #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1, *, threshold=None, stiffness=None, damping=None, friction=None, force_noise=None, torque_noise=None, force_bias=None, torque_bias=None, speed=None, acceleration=None, control_rate=None, sensor_offset=None, tip_height=None, kinematic_sigma=None, average_samples=None, max_line_distance=None, record_wrenches=None, line_of_action=None, profile_fraction=None, profile_samples=None, friction_bound=None, friction_cone=None, faults=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         shape: &Bound<'_, PyAny>,
@@ -269,6 +281,8 @@ impl PyScenario {
         line_of_action: Option<bool>,
         profile_fraction: Option<f64>,
         profile_samples: Option<usize>,
+        friction_bound: Option<f64>,
+        friction_cone: Option<bool>,
         faults: Option<&Bound<'_, PyAny>>,
     ) -> PyRes<Self> {
         let arm = ArmArgs {
@@ -290,53 +304,14 @@ impl PyScenario {
                 ("max_line_distance", max_line_distance),
                 ("profile_fraction", profile_fraction),
                 ("profile_samples", profile_samples.map(|n| n as f64)),
+                ("friction_bound", friction_bound),
             ],
             average_samples,
             record_wrenches,
             line_of_action,
+            friction_cone,
         };
-        if let Ok(mesh) = shape.cast::<PyMesh>() {
-            if arm.any() || faults.is_some() {
-                return Err(invalid(format!(
-                    "arm parameters and faults need sensor=\"arm\", which a Mesh scenario does not have yet (the 3-D ideal sensor: sensor=\"ideal\" or \"ideal-exact\"), got sensor={sensor:?}"
-                )));
-            }
-            let stop = match sensor.parse().map_err(to_py)? {
-                SensorKind::Ideal(stop) => stop,
-                SensorKind::Arm(_) => {
-                    return Err(invalid(
-                        "sensor=\"arm\": the arm's penalty contact against a mesh is not built yet; a Mesh scenario takes sensor=\"ideal\" or \"ideal-exact\"",
-                    ))
-                }
-            };
-            let q = convert::vector(pose, "pose")?;
-            if q.len() != 6 {
-                return Err(invalid(format!(
-                    "pose of a Mesh must be (x, y, z, roll, pitch, yaw), got {} value(s)",
-                    q.len()
-                )));
-            }
-            let s3 = Scenario3 {
-                mesh: mesh.get().inner.clone(),
-                pose: ddafs_core::geometry::Pose3::from_slice(&q).map_err(to_py)?,
-                table: bounds(table)?,
-                stop,
-                sigma_p,
-                sigma_n,
-                tip_radius,
-            };
-            s3.validate().map_err(to_py)?;
-            let _ = height;
-            return Self::spatial_scenario(s3);
-        }
-        let Ok(shape) = shape.cast::<PyConvexPolygon>() else {
-            return Err(invalid(format!(
-                "shape must be a ConvexPolygon or a Mesh, got {}",
-                shape.get_type().name()?
-            )));
-        };
-        let shape = shape.get();
-        let sensor: SensorKind = match sensor.parse().map_err(to_py)? {
+        let kind: SensorKind = match sensor.parse().map_err(to_py)? {
             SensorKind::Arm(_) => {
                 let mut cfg = arm.config()?;
                 if let Some(f) = faults {
@@ -358,6 +333,39 @@ impl PyScenario {
                 k
             }
         };
+        if let Ok(mesh) = shape.cast::<PyMesh>() {
+            let q = convert::vector(pose, "pose")?;
+            if q.len() != 6 {
+                return Err(invalid(format!(
+                    "pose of a Mesh must be (x, y, z, roll, pitch, yaw), got {} value(s)",
+                    q.len()
+                )));
+            }
+            let s3 = Scenario3 {
+                mesh: mesh.get().inner.clone(),
+                pose: ddafs_core::geometry::Pose3::from_slice(&q).map_err(to_py)?,
+                table: bounds(table)?,
+                sensor: kind,
+                sigma_p,
+                sigma_n,
+                tip_radius,
+            };
+            s3.validate().map_err(to_py)?;
+            if height != 0.1 {
+                return Err(invalid(format!(
+                    "height={height}: a Mesh scenario's height is the mesh's own ({} m); leave height at its default",
+                    s3.mesh.height()
+                )));
+            }
+            return Self::spatial_scenario(s3);
+        }
+        let Ok(shape) = shape.cast::<PyConvexPolygon>() else {
+            return Err(invalid(format!(
+                "shape must be a ConvexPolygon or a Mesh, got {}",
+                shape.get_type().name()?
+            )));
+        };
+        let shape = shape.get();
         let q = convert::vector(pose, "pose")?;
         if q.len() != 3 {
             return Err(invalid(format!(
@@ -369,7 +377,7 @@ impl PyScenario {
             shape: shape.inner.clone(),
             pose: Pose2::new(q[0], q[1], q[2]).map_err(to_py)?,
             table: bounds(table)?,
-            sensor,
+            sensor: kind,
             sigma_p,
             sigma_n,
             tip_radius,

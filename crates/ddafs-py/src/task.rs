@@ -334,14 +334,23 @@ impl PyLocalizer {
     }
 }
 
-impl PyLocalizer {
-    /// The planar Localizer, or an error naming `what` for a 6-DOF one.
-    fn planar_only(&self, what: &str) -> PyRes<&Localizer> {
-        match &self.inner {
-            LocalizerKind::Planar(l) => Ok(l),
-            LocalizerKind::Spatial(_) => Err(invalid(format!(
-                "{what} of a 6-DOF Localizer is not supported yet; copy() clones it"
-            ))),
+impl LocalizerKind {
+    /// The Localizer's checkpoint (a planar or a 6-DOF one's, by its own kind).
+    pub(crate) fn checkpoint(&self) -> ddafs_core::Result<Vec<u8>> {
+        match self {
+            LocalizerKind::Planar(l) => l.checkpoint(),
+            LocalizerKind::Spatial(l) => l.checkpoint(),
+        }
+    }
+
+    /// The Localizer a checkpoint holds, planar or 6-DOF as its header says; bytes of
+    /// neither kind get the planar Localizer's error (which names what they hold).
+    pub(crate) fn restore(data: &[u8]) -> ddafs_core::Result<Self> {
+        match ddafs_core::checkpoint::kind_of(data) {
+            Some(ddafs_core::checkpoint::Kind::Localizer3) => {
+                Localizer3::restore(data).map(LocalizerKind::Spatial)
+            }
+            _ => Localizer::restore(data).map(LocalizerKind::Planar),
         }
     }
 }
@@ -748,27 +757,26 @@ impl PyLocalizer {
         })
     }
 
-    /// The Localizer's state as bytes (a versioned checkpoint): `Localizer.restore(b)`
-    /// gives a Localizer in exactly this state (the same next action, the same estimate).
+    /// The Localizer's state as bytes (a versioned checkpoint, of a planar or a 6-DOF
+    /// task): `Localizer.restore(b)` gives a Localizer in exactly this state (the same next
+    /// action, the same estimate).
     fn checkpoint<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, pyo3::types::PyBytes>> {
-        let inner = self.planar_only("checkpoint")?;
+        let inner = &self.inner;
         let b = py.detach(|| inner.checkpoint()).map_err(to_py)?;
         Ok(pyo3::types::PyBytes::new(py, &b))
     }
 
-    /// The Localizer saved by `checkpoint()`. Raises DdafsError for bytes that are not a
-    /// checkpoint, are truncated or corrupt, come from an incompatible format version, or
-    /// replay to another state in this build.
+    /// The Localizer saved by `checkpoint()`, planar or 6-DOF. Raises DdafsError for
+    /// bytes that are not a Localizer checkpoint, are truncated or corrupt, come from an
+    /// incompatible format version, or replay to another state in this build.
     #[staticmethod]
     fn restore(py: Python<'_>, data: &[u8]) -> PyRes<Self> {
-        let inner = py.detach(|| Localizer::restore(data)).map_err(to_py)?;
-        Ok(Self {
-            inner: LocalizerKind::Planar(inner),
-        })
+        let inner = py.detach(|| LocalizerKind::restore(data)).map_err(to_py)?;
+        Ok(Self { inner })
     }
 
     fn __reduce__(&self, py: Python<'_>) -> PyRes<crate::pickle::Reduced> {
-        let inner = self.planar_only("pickling")?;
+        let inner = &self.inner;
         let state = py.detach(|| inner.checkpoint());
         crate::pickle::reduce(py, "Localizer", state)
     }

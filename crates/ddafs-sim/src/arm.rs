@@ -41,10 +41,17 @@
 //! the overshoot. A reading whose force line passes farther than `max_line_distance` from
 //! the tip centre (the torque check) is reported as a contact without a normal.
 
-use ddafs_core::sensing::{contact_from_wrench, contact_from_wrench_on_line, SphereTip, Wrench};
+use ddafs_core::geometry::Sweep3;
+use ddafs_core::models::Contact3;
+use ddafs_core::sensing::{
+    contact_from_wrench, contact_from_wrench_in_cone, contact_from_wrench_on_line, FrictionCone,
+    SphereTip, Wrench, WrenchContact,
+};
 use ddafs_core::stop_profile::{StopProfile, StopVerdict};
+use ddafs_core::task::GuardedSweep3;
 use ddafs_core::{
-    ConvexPolygon, DdafsError, GuardedSweep, Observation, Point2, Pose2, Result, Sweep,
+    ConvexPolygon, DdafsError, GuardedSweep, Observation, Observation3, Point2, Pose2, Result,
+    Sweep,
 };
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::query::contact;
@@ -56,6 +63,7 @@ use serde::Serialize;
 
 use crate::episode::WrenchSample;
 use crate::faults::{FaultCounts, FaultState, Faults};
+use crate::ideal3::World3;
 use crate::robot::Robot;
 use crate::world::World;
 
@@ -123,6 +131,22 @@ pub struct ArmConfig {
     /// 10 ms at 1 kHz); fewer when the motion ends sooner.
     #[serde(default = "default_profile_samples")]
     pub profile_samples: usize,
+    /// The bound on the friction coefficient the 3-D contact estimate assumes
+    /// ([`ddafs_core::sensing::contact_from_wrench_in_cone`]): the line-of-action normal is
+    /// estimated in the plane of the force and the sliding, within atan of this of the
+    /// force. Default 0.5 (steel on aluminium or painted steel; the simulated default μ is
+    /// 0.1): a bound below the cell's friction is wrong at every sliding contact, one above
+    /// it only loses a little precision (docs/mesh.md measures both); 0 gives the force's
+    /// direction. Only the 6-DOF scene's 3-D contacts use it (with `line_of_action` and
+    /// `friction_cone`); the planar estimate keeps the line of action's horizontal part,
+    /// where its error does not fall.
+    #[serde(default = "default_friction_bound")]
+    pub friction_bound: f64,
+    /// Whether the 6-DOF scene's 3-D contacts use the friction-bounded estimate (default
+    /// true) or, false, the raw line of action (or the frictionless estimate without
+    /// `line_of_action`), for comparison.
+    #[serde(default = "default_true")]
+    pub friction_cone: bool,
     /// Sensor and stop-logic faults ([`Faults`]; default [`Faults::none`]). Set by name
     /// with [`Faults::set`] (`--faults KEY=VALUE`), not [`ArmConfig::set`].
     pub faults: Faults,
@@ -151,6 +175,8 @@ impl Default for ArmConfig {
             line_of_action: true,
             profile_fraction: default_profile_fraction(),
             profile_samples: default_profile_samples(),
+            friction_bound: default_friction_bound(),
+            friction_cone: true,
             faults: Faults::none(),
         }
     }
@@ -162,6 +188,14 @@ fn default_profile_fraction() -> f64 {
 
 fn default_profile_samples() -> usize {
     StopProfile::DEFAULT_SAMPLES
+}
+
+fn default_friction_bound() -> f64 {
+    0.5
+}
+
+fn default_true() -> bool {
+    true
 }
 
 fn check_non_negative(name: &'static str, v: f64) -> Result<()> {
@@ -197,6 +231,7 @@ impl ArmConfig {
         check_positive("arm.tip_height", self.tip_height)?;
         check_non_negative("arm.kinematic_sigma", self.kinematic_sigma)?;
         check_positive("arm.max_line_distance", self.max_line_distance)?;
+        check_non_negative("arm.friction_bound", self.friction_bound)?;
         self.stop_profile()?;
         if self.average_samples == 0 {
             return Err(DdafsError::InvalidArgument {
@@ -237,7 +272,7 @@ impl ArmConfig {
     }
 
     /// The names [`ArmConfig::set`] takes, one per field.
-    pub const FIELDS: [&'static str; 20] = [
+    pub const FIELDS: [&'static str; 22] = [
         "threshold",
         "stiffness",
         "damping",
@@ -258,10 +293,12 @@ impl ArmConfig {
         "line_of_action",
         "profile_fraction",
         "profile_samples",
+        "friction_bound",
+        "friction_cone",
     ];
 
     /// Sets the field `name` (one of [`ArmConfig::FIELDS`]) from a number (`average_samples`
-    /// rounds it, `record_wrenches` and `line_of_action` are true when non-zero) and
+    /// rounds it, `record_wrenches`, `line_of_action` and `friction_cone` are true when non-zero) and
     /// validates the result. `speed` must be positive (`arm.speed must be positive, got 0`
     /// otherwise, as from Python's `Scenario(speed=0)`); leaving it unset keeps the task's
     /// own speed.
@@ -295,6 +332,8 @@ impl ArmConfig {
             "record_wrenches" => c.record_wrenches = value != 0.0,
             "line_of_action" => c.line_of_action = value != 0.0,
             "profile_fraction" => c.profile_fraction = value,
+            "friction_bound" => c.friction_bound = value,
+            "friction_cone" => c.friction_cone = value != 0.0,
             "profile_samples" => {
                 if !(value.is_finite() && (1.0..=1e6).contains(&value)) {
                     return Err(DdafsError::InvalidArgument {
@@ -406,19 +445,49 @@ struct Touch {
     force: Vector3<f64>,
     /// Where it acts, table frame.
     point: Point3<f64>,
-    /// The object's witness point and outward normal (ground truth).
+    /// A second contact's force and point at the same time (the tip in a corner between
+    /// the mesh and its plate), if any.
+    second: Option<(Vector3<f64>, Point3<f64>)>,
+    /// The object's witness point and outward normal (ground truth; the larger force's,
+    /// when there are two).
     witness: Point3<f64>,
     normal: Vector3<f64>,
+}
+
+/// One surface the tip presses into: (force, point of action, witness point, outward
+/// normal), table frame.
+type Part = (Vector3<f64>, Point3<f64>, Point3<f64>, Vector3<f64>);
+
+/// A guarded stop that fired: the window's mean wrench, the firing wrench and the reported
+/// tip centre there.
+type Fired = (Wrench, Wrench, Point3<f64>);
+
+/// What the arm pushes against.
+// A world is a few hundred bytes and one is built per episode.
+#[allow(clippy::large_enum_variant)]
+enum Body {
+    /// The planar scene: the polygon extruded to its height, standing on the table.
+    Prism {
+        prism: Prism,
+        object: Isometry3<f64>,
+        centre: Point2,
+        radius_max: f64,
+    },
+    /// The 6-DOF scene: a mesh resting on its support plate, raised and tilted with it
+    /// over the table's outline ([`World3`]).
+    Mesh {
+        world: World3,
+        object: Isometry3<f64>,
+        inverse: Isometry3<f64>,
+        reach: f64,
+    },
 }
 
 /// The simulated arm: a [`Robot`] whose sweeps are stepped at the control rate with a
 /// penalty contact and a noisy wrist FT sensor.
 pub struct ArmRobot {
     config: ArmConfig,
-    radius_max: f64,
-    centre: Point2,
-    prism: Prism,
-    object: Isometry3<f64>,
+    body: Body,
     force_bias: Vector3<f64>,
     torque_bias: Vector3<f64>,
     rng: ChaCha8Rng,
@@ -445,7 +514,7 @@ impl ArmRobot {
         height: f64,
         tip_radius: f64,
         config: ArmConfig,
-        mut rng: ChaCha8Rng,
+        rng: ChaCha8Rng,
     ) -> Result<Self> {
         config.validate_for(tip_radius, height)?;
         // The faults' streams split off the arm's before it draws anything; the arm's own
@@ -463,14 +532,47 @@ impl ArmRobot {
             Translation3::new(pose.x, pose.y, 0.0),
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), pose.yaw),
         );
-        let force_bias = gauss3(&mut rng, config.force_bias);
-        let torque_bias = gauss3(&mut rng, config.torque_bias);
-        Ok(Self {
-            config,
-            radius_max,
-            centre: pose.position(),
+        let body = Body::Prism {
             prism,
             object,
+            centre: pose.position(),
+            radius_max,
+        };
+        Ok(Self::with_body(config, body, faults, rng))
+    }
+
+    /// An arm acting on the mesh of `world` resting on its plate (the 6-DOF scene), with a
+    /// tip of `tip_radius` and `config` (whose `tip_height` is unused: every 3-D sweep
+    /// carries its own heights); its sensor bias is drawn from `rng` now, its noise as it
+    /// runs. The contact physics is the planar arm's, against the mesh (the closest
+    /// surface point and the side it lies on, by parry3d's pseudo-normals) and against the
+    /// plate (a plane over the table's outline); a tip in a corner touches both at once.
+    /// The kinematic error is drawn per sweep in all three axes. Errors on a bad config.
+    pub fn spatial(
+        world: &World3,
+        tip_radius: f64,
+        config: ArmConfig,
+        rng: ChaCha8Rng,
+    ) -> Result<Self> {
+        config.validate()?;
+        ddafs_core::error::check_positive("tip_radius", tip_radius)?;
+        let faults = FaultState::new(config.faults, &rng);
+        let object = world.pose().to_isometry();
+        let body = Body::Mesh {
+            world: world.clone(),
+            object,
+            inverse: object.inverse(),
+            reach: world.mesh().bounding_radius(),
+        };
+        Ok(Self::with_body(config, body, faults, rng))
+    }
+
+    fn with_body(config: ArmConfig, body: Body, faults: FaultState, mut rng: ChaCha8Rng) -> Self {
+        let force_bias = gauss3(&mut rng, config.force_bias);
+        let torque_bias = gauss3(&mut rng, config.torque_bias);
+        Self {
+            config,
+            body,
             // The tool points down: sensor x along table x, sensor z along table −z.
             force_bias,
             torque_bias,
@@ -481,7 +583,7 @@ impl ArmRobot {
             wrenches: Vec::new(),
             last_truth: None,
             faults,
-        })
+        }
     }
 
     /// What the faults did so far in this arm's episode ([`Faults`]; all zero without).
@@ -501,96 +603,185 @@ impl ArmRobot {
         self.last_truth
     }
 
-    /// The contact physics for a tip centred at `c` moving at `vel` (table frame).
-    fn touch(&self, c: &Point3<f64>, vel: &Vector3<f64>, radius: f64) -> Option<Touch> {
-        let dx = c.x - self.centre.x;
-        let dy = c.y - self.centre.y;
-        let reach = self.radius_max + radius + 1e-3;
-        if dx * dx + dy * dy > reach * reach {
-            return None;
+    /// Executes the guarded 3-D sweep `action` against the mesh and its plate (an arm
+    /// built with [`ArmRobot::spatial`]): the tip moves in a straight line from the
+    /// sweep's start towards its end, stepped at the control rate as a planar sweep is,
+    /// and the contact estimate is the wrench's in 3-D. A start already in contact is
+    /// blocked. Errors for a planar arm, a bad speed, or an unusable reading.
+    pub fn execute3(&mut self, action: &GuardedSweep3) -> Result<Observation3> {
+        if !matches!(self.body, Body::Mesh { .. }) {
+            return Err(DdafsError::InvalidArgument {
+                name: "action",
+                reason: "a 3-D sweep needs the arm of a 6-DOF scene (ArmRobot::spatial); this arm acts on a planar prism".into(),
+            });
         }
-        let (shape, local) = self.prism.shape_and_local();
-        let ball = Ball::new(radius);
-        let tip = Isometry3::translation(c.x, c.y, c.z);
-        let hit = contact(&tip, &ball, &(self.object * local), shape, 0.0)
-            .ok()
-            .flatten()?;
-        if hit.dist >= 0.0 {
-            return None;
-        }
-        let depth = -hit.dist;
-        let n = hit.normal2.into_inner();
-        let rate = -vel.dot(&n);
-        let fn_ = (self.config.stiffness * depth + self.config.damping * rate).max(0.0);
-        let vt = vel - n * vel.dot(&n);
-        let eps = 1e-4;
-        let ft = -vt * (self.config.friction * fn_ / (vt.norm_squared() + eps * eps).sqrt());
-        Some(Touch {
-            force: n * fn_ + ft,
-            point: c - n * radius,
-            witness: hit.point2,
-            normal: n,
-        })
-    }
-
-    fn sensor_pose(&self, reported: &Point3<f64>) -> Isometry3<f64> {
-        self.config.sensor_pose(reported)
-    }
-
-    fn measure(&mut self, touch: Option<&Touch>, true_c: &Point3<f64>) -> Wrench {
-        let pose = self.sensor_pose(true_c);
-        let clean = match touch {
-            Some(t) => ddafs_core::sensing::wrench_from_point_force(&t.force, &t.point, &pose),
-            None => Wrench::new(Vector3::zeros(), Vector3::zeros()),
-        };
-        let nf = gauss3(&mut self.rng, self.config.force_noise);
-        let nt = gauss3(&mut self.rng, self.config.torque_noise);
-        Wrench::new(
-            clean.force + self.force_bias + nf,
-            clean.torque + self.torque_bias + nt,
-        )
-    }
-}
-
-impl Robot for ArmRobot {
-    fn execute(&mut self, action: &GuardedSweep) -> Result<Observation> {
         let planned = action.sweep;
+        let vmax = match self.config.speed {
+            Some(v) => v,
+            None => ddafs_core::error::check_positive("action.speed", action.speed)?,
+        };
         let index = self.sweeps;
         self.sweeps += 1;
         self.last = 0.0;
         self.last_truth = None;
         let r = planned.radius();
-        let z = self.config.tip_height;
-        let vmax = match self.config.speed {
-            Some(v) => v,
-            None => ddafs_core::error::check_positive("action.speed", action.speed)?,
-        };
-        let a = self.config.acceleration;
-        let dt = 1.0 / self.config.control_rate;
-        let kin_sigma = self.config.effective_kinematic_sigma();
-        let kin = if kin_sigma > 0.0 {
-            let x: f64 = StandardNormal.sample(&mut self.rng);
-            let y: f64 = StandardNormal.sample(&mut self.rng);
-            Vector3::new(x, y, 0.0) * kin_sigma
-        } else {
-            Vector3::zeros()
-        };
-        let s0 = planned.start();
+        let kin = gauss3(&mut self.rng, self.config.effective_kinematic_sigma());
+        let start = planned.start();
         let len = planned.length();
         let u = if len > 0.0 {
-            let d = planned.direction();
-            Vector3::new(d.x, d.y, 0.0)
+            planned.direction()
         } else {
             Vector3::zeros()
         };
-        let start = Point3::new(s0.x, s0.y, z);
         if self.touch(&(start + kin), &Vector3::zeros(), r).is_some() {
-            return Ok(Observation {
-                travelled: Sweep::disc(s0, r)?,
+            return Ok(Observation3 {
+                travelled: planned,
                 contact: None,
                 blocked: true,
             });
         }
+        let (s, fired) = self.guarded(index, start, u, len, r, vmax, kin)?;
+        let travelled = Sweep3::new(start, start + u * s, r)?;
+        let Some((mean, firing, at)) = fired else {
+            return Ok(Observation3::free(travelled));
+        };
+        let contact = self.config.estimate_contact3(&mean, &firing, &at, r, &u)?;
+        Ok(Observation3 {
+            travelled,
+            contact: Some(contact),
+            blocked: false,
+        })
+    }
+
+    /// The contact physics for a tip centred at `c` moving at `vel` (table frame).
+    fn touch(&self, c: &Point3<f64>, vel: &Vector3<f64>, radius: f64) -> Option<Touch> {
+        match &self.body {
+            Body::Prism {
+                prism,
+                object,
+                centre,
+                radius_max,
+            } => {
+                let dx = c.x - centre.x;
+                let dy = c.y - centre.y;
+                let reach = radius_max + radius + 1e-3;
+                if dx * dx + dy * dy > reach * reach {
+                    return None;
+                }
+                let (shape, local) = prism.shape_and_local();
+                let ball = Ball::new(radius);
+                let tip = Isometry3::translation(c.x, c.y, c.z);
+                let hit = contact(&tip, &ball, &(object * local), shape, 0.0)
+                    .ok()
+                    .flatten()?;
+                if hit.dist >= 0.0 {
+                    return None;
+                }
+                let n = hit.normal2.into_inner();
+                let (force, point) = self.penalty(-hit.dist, &n, vel, c, radius);
+                Some(Touch {
+                    force,
+                    point,
+                    second: None,
+                    witness: hit.point2,
+                    normal: n,
+                })
+            }
+            Body::Mesh {
+                world,
+                object,
+                inverse,
+                reach,
+            } => {
+                // (force, point, witness, normal) of each surface the tip presses into.
+                let mut parts: Vec<Part> = Vec::with_capacity(2);
+                let origin = Point3::from(object.translation.vector);
+                if (c - origin).norm() <= reach + radius + 1e-3 {
+                    let local = inverse * c;
+                    let sp = world.mesh().project(&local);
+                    let d = sp.signed_distance;
+                    if d < radius {
+                        let away = local - sp.point;
+                        let n_local = if away.norm() > 1e-12 {
+                            // Outward: from the surface towards a centre outside, away
+                            // from one inside.
+                            away.normalize() * d.signum()
+                        } else {
+                            match sp.feature {
+                                ddafs_core::geometry::MeshFeature::Face(t) => {
+                                    world.mesh().face_normal(t).unwrap_or(Vector3::z())
+                                }
+                                _ => Vector3::z(),
+                            }
+                        };
+                        let n = object.rotation * n_local;
+                        let (f, p) = self.penalty(radius - d, &n, vel, c, radius);
+                        parts.push((f, p, object * sp.point, n));
+                    }
+                }
+                // The plate: a plane over the table's outline.
+                let pn = world.plate_normal();
+                let height = (c - origin).dot(&pn);
+                if height < radius {
+                    let foot = c - pn * height;
+                    let table = world.table();
+                    if table.contains(&Point2::new(c.x, c.y))
+                        || table.contains(&Point2::new(foot.x, foot.y))
+                    {
+                        let (f, p) = self.penalty(radius - height, &pn, vel, c, radius);
+                        parts.push((f, p, foot, pn));
+                    }
+                }
+                parts.sort_by(|a, b| b.0.norm().total_cmp(&a.0.norm()));
+                let first = parts.first()?;
+                Some(Touch {
+                    force: first.0,
+                    point: first.1,
+                    second: parts.get(1).map(|q| (q.0, q.1)),
+                    witness: first.2,
+                    normal: first.3,
+                })
+            }
+        }
+    }
+
+    /// The penalty force on a tip centred at `c` moving at `vel`, pressed `depth` into a
+    /// surface of outward normal `n`: `k δ + c δ̇` along the normal (never pulling) and
+    /// Coulomb friction against the sliding velocity; `(force, point of action)`.
+    fn penalty(
+        &self,
+        depth: f64,
+        n: &Vector3<f64>,
+        vel: &Vector3<f64>,
+        c: &Point3<f64>,
+        radius: f64,
+    ) -> (Vector3<f64>, Point3<f64>) {
+        let rate = -vel.dot(n);
+        let fn_ = (self.config.stiffness * depth + self.config.damping * rate).max(0.0);
+        let vt = vel - n * vel.dot(n);
+        let eps = 1e-4;
+        let ft = -vt * (self.config.friction * fn_ / (vt.norm_squared() + eps * eps).sqrt());
+        (n * fn_ + ft, c - n * radius)
+    }
+
+    /// Steps one guarded motion at the control rate: the reported tip from `start` along
+    /// the unit `u` for at most `len` at up to `vmax`, the real one off by `kin`; returns
+    /// the distance travelled when the arm came to rest and, if the guard fired (and the
+    /// stop-profile check kept it), the window's mean wrench, the firing wrench and the
+    /// reported tip centre there. Records the wrenches and the duration.
+    #[allow(clippy::too_many_arguments)]
+    fn guarded(
+        &mut self,
+        index: usize,
+        start: Point3<f64>,
+        u: Vector3<f64>,
+        len: f64,
+        r: f64,
+        vmax: f64,
+        kin: Vector3<f64>,
+    ) -> Result<(f64, Option<Fired>)> {
+        let a = self.config.acceleration;
+        let dt = 1.0 / self.config.control_rate;
         let window = self.config.average_samples;
         let mut recent: Vec<Wrench> = Vec::with_capacity(window);
         let mut s = 0.0_f64;
@@ -705,6 +896,75 @@ impl Robot for ArmRobot {
         let duration = steps as f64 * dt;
         self.last = duration;
         self.elapsed += duration;
+        Ok((s, fired))
+    }
+
+    fn sensor_pose(&self, reported: &Point3<f64>) -> Isometry3<f64> {
+        self.config.sensor_pose(reported)
+    }
+
+    fn measure(&mut self, touch: Option<&Touch>, true_c: &Point3<f64>) -> Wrench {
+        let pose = self.sensor_pose(true_c);
+        let clean = match touch {
+            Some(t) => {
+                let w = ddafs_core::sensing::wrench_from_point_force(&t.force, &t.point, &pose);
+                match t.second {
+                    Some((f, p)) => {
+                        let w2 = ddafs_core::sensing::wrench_from_point_force(&f, &p, &pose);
+                        Wrench::new(w.force + w2.force, w.torque + w2.torque)
+                    }
+                    None => w,
+                }
+            }
+            None => Wrench::new(Vector3::zeros(), Vector3::zeros()),
+        };
+        let nf = gauss3(&mut self.rng, self.config.force_noise);
+        let nt = gauss3(&mut self.rng, self.config.torque_noise);
+        Wrench::new(
+            clean.force + self.force_bias + nf,
+            clean.torque + self.torque_bias + nt,
+        )
+    }
+}
+
+impl Robot for ArmRobot {
+    fn execute(&mut self, action: &GuardedSweep) -> Result<Observation> {
+        let planned = action.sweep;
+        let index = self.sweeps;
+        self.sweeps += 1;
+        self.last = 0.0;
+        self.last_truth = None;
+        let r = planned.radius();
+        let z = self.config.tip_height;
+        let vmax = match self.config.speed {
+            Some(v) => v,
+            None => ddafs_core::error::check_positive("action.speed", action.speed)?,
+        };
+        let kin_sigma = self.config.effective_kinematic_sigma();
+        let kin = if kin_sigma > 0.0 {
+            let x: f64 = StandardNormal.sample(&mut self.rng);
+            let y: f64 = StandardNormal.sample(&mut self.rng);
+            Vector3::new(x, y, 0.0) * kin_sigma
+        } else {
+            Vector3::zeros()
+        };
+        let s0 = planned.start();
+        let len = planned.length();
+        let u = if len > 0.0 {
+            let d = planned.direction();
+            Vector3::new(d.x, d.y, 0.0)
+        } else {
+            Vector3::zeros()
+        };
+        let start = Point3::new(s0.x, s0.y, z);
+        if self.touch(&(start + kin), &Vector3::zeros(), r).is_some() {
+            return Ok(Observation {
+                travelled: Sweep::disc(s0, r)?,
+                contact: None,
+                blocked: true,
+            });
+        }
+        let (s, fired) = self.guarded(index, start, u, len, r, vmax, kin)?;
         let stop = Point2::new(s0.x + u.x * s, s0.y + u.y * s);
         let travelled = planned.with_end(stop)?;
         let Some((mean, firing, at)) = fired else {
@@ -750,6 +1010,58 @@ impl ArmConfig {
         at: &Point3<f64>,
         radius: f64,
     ) -> Result<ddafs_core::Contact> {
+        let (est, plausible) = self.estimate_wrench_contact(mean, firing, at, radius)?;
+        if plausible {
+            Ok(est.contact)
+        } else {
+            ddafs_core::Contact::new(est.contact.point(), None)
+        }
+    }
+
+    /// As [`estimate_contact`](Self::estimate_contact), in 3-D: the contact point and the
+    /// full normal (table frame) for the 6-DOF estimators, for a tip moving along `travel`,
+    /// without a normal for an implausible reading. With `line_of_action` and
+    /// `friction_cone`, the normal is the friction-bounded one ([`ddafs_core::sensing::contact_from_wrench_in_cone`] with
+    /// `friction_bound`): the raw line of action tilts by up to 20° along the tool in 3-D.
+    pub fn estimate_contact3(
+        &self,
+        mean: &Wrench,
+        firing: &Wrench,
+        at: &Point3<f64>,
+        radius: f64,
+        travel: &Vector3<f64>,
+    ) -> Result<Contact3> {
+        if !(self.line_of_action && self.friction_cone) {
+            let (est, plausible) = self.estimate_wrench_contact(mean, firing, at, radius)?;
+            return Contact3::new(est.point, plausible.then_some(est.normal));
+        }
+        let tip = SphereTip::new(Point3::new(0.0, 0.0, self.sensor_offset), radius)?;
+        let pose = self.sensor_pose(at);
+        let min_force = 0.1 * self.threshold;
+        // The reading's error: the noise averaged over the window, and the bias.
+        let n = self.average_samples as f64;
+        let cone = FrictionCone {
+            bound: self.friction_bound,
+            force_sigma: (self.force_noise.powi(2) / n + self.force_bias.powi(2)).sqrt(),
+            torque_sigma: (self.torque_noise.powi(2) / n + self.torque_bias.powi(2)).sqrt(),
+        };
+        let est = match contact_from_wrench_in_cone(mean, &tip, &pose, min_force, travel, &cone) {
+            Ok(c) => c,
+            Err(_) => contact_from_wrench_in_cone(firing, &tip, &pose, min_force, travel, &cone)?,
+        };
+        let plausible = est.line_distance <= self.max_line_distance;
+        Contact3::new(est.point, plausible.then_some(est.normal))
+    }
+
+    /// The wrench reading's contact and whether it is plausible (its force line within
+    /// `max_line_distance` of the tip centre).
+    fn estimate_wrench_contact(
+        &self,
+        mean: &Wrench,
+        firing: &Wrench,
+        at: &Point3<f64>,
+        radius: f64,
+    ) -> Result<(WrenchContact, bool)> {
         let tip = SphereTip::new(Point3::new(0.0, 0.0, self.sensor_offset), radius)?;
         let pose = self.sensor_pose(at);
         let min_force = 0.1 * self.threshold;
@@ -763,11 +1075,8 @@ impl ArmConfig {
             // The window's mean was weaker than the sample that fired: use that sample.
             Err(_) => estimate(firing, &tip, &pose, min_force)?,
         };
-        if est.plausible(self.max_line_distance) {
-            Ok(est.contact)
-        } else {
-            ddafs_core::Contact::new(est.contact.point(), None)
-        }
+        let plausible = est.plausible(self.max_line_distance);
+        Ok((est, plausible))
     }
 
     /// The contact a recorded FT stream of one sweep implies, as the arm computed it live:

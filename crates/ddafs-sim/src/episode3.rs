@@ -14,11 +14,20 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::arm::ArmRobot;
 use crate::episode::{MAX_SWEEPS, SUCCESS_ANGULAR, SUCCESS_LINEAR};
 use crate::ideal::StopError;
 use crate::ideal3::{IdealSensor3, World3};
+use crate::scenario::SensorKind;
 
-/// A 6-DOF scene: a mesh at a pose on its plate, over a table, with the ideal sensor.
+/// The sensor an episode runs.
+enum Sensor3 {
+    Ideal(IdealSensor3),
+    Arm(Box<ArmRobot>),
+}
+
+/// A 6-DOF scene: a mesh at a pose on its plate, over a table, with the 3-D ideal sensor
+/// or the arm.
 #[derive(Clone, Debug)]
 pub struct Scenario3 {
     /// The object.
@@ -27,25 +36,27 @@ pub struct Scenario3 {
     pub pose: Pose3,
     /// The table's outline (the plate covers it).
     pub table: Bounds,
-    /// The ideal sensor's stop error.
-    pub stop: StopError,
-    /// Contact point noise, metres per axis.
+    /// The sensor: the 3-D ideal sensor with its stop error ([`IdealSensor3`]), or the
+    /// arm with its FT sensor against the mesh and the plate ([`ArmRobot::spatial`]; its
+    /// `tip_height` is unused).
+    pub sensor: SensorKind,
+    /// The ideal sensor's contact point noise, metres per axis (unused by the arm).
     pub sigma_p: f64,
-    /// Contact normal noise, radians.
+    /// The ideal sensor's contact normal noise, radians (unused by the arm).
     pub sigma_n: f64,
     /// Tip radius, metres (must match the task's).
     pub tip_radius: f64,
 }
 
 impl Scenario3 {
-    /// The scene with the paper's sensor noise (σ_P = 5 mm, σ_n = 6°), a 12.5 mm tip and the
-    /// default stop error.
+    /// The scene with the ideal sensor at the paper's noise (σ_P = 5 mm, σ_n = 6°), a
+    /// 12.5 mm tip and the default stop error.
     pub fn new(mesh: Arc<Mesh>, pose: Pose3, table: Bounds) -> Result<Self> {
         let s = Self {
             mesh,
             pose,
             table,
-            stop: StopError::default(),
+            sensor: SensorKind::Ideal(StopError::default()),
             sigma_p: 0.005,
             sigma_n: 6f64.to_radians(),
             tip_radius: 0.0125,
@@ -54,7 +65,7 @@ impl Scenario3 {
         Ok(s)
     }
 
-    /// Checks the noise, the tip and that the object stands on the table.
+    /// Checks the noise, the tip, the sensor and that the object stands on the table.
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [
             ("sigma_p", self.sigma_p),
@@ -63,7 +74,10 @@ impl Scenario3 {
         ] {
             ddafs_core::error::check_positive(name, v)?;
         }
-        self.stop.validate()?;
+        match &self.sensor {
+            SensorKind::Ideal(stop) => stop.validate()?,
+            SensorKind::Arm(cfg) => cfg.validate()?,
+        }
         World3::new(self.table, self.mesh.clone(), self.pose)?;
         Ok(())
     }
@@ -125,8 +139,8 @@ fn arr(p: &ddafs_core::geometry::Point3) -> [f64; 3] {
     [p.x, p.y, p.z]
 }
 
-/// Runs one episode of the 6-DOF `task` in `scenario` with the 3-D ideal sensor,
-/// reproducibly from `seed`.
+/// Runs one episode of the 6-DOF `task` in `scenario` with its sensor (the 3-D ideal
+/// sensor, or the arm), reproducibly from `seed`.
 pub fn run_episode3(task: &TaskSpec, scenario: &Scenario3, seed: u64) -> Result<Episode3Record> {
     scenario.validate()?;
     if (task.tip_radius - scenario.tip_radius).abs() > 1e-12 {
@@ -136,12 +150,25 @@ pub fn run_episode3(task: &TaskSpec, scenario: &Scenario3, seed: u64) -> Result<
         });
     }
     let world = World3::new(scenario.table, scenario.mesh.clone(), scenario.pose)?;
-    let sensor = IdealSensor3 {
-        sigma_p: scenario.sigma_p,
-        sigma_n: scenario.sigma_n,
-        stop: scenario.stop,
-    };
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x05EE_D0F5_E450_u64);
+    let mut sensor = match scenario.sensor {
+        SensorKind::Ideal(stop) => Sensor3::Ideal(IdealSensor3 {
+            sigma_p: scenario.sigma_p,
+            sigma_n: scenario.sigma_n,
+            stop,
+        }),
+        SensorKind::Arm(mut cfg) => {
+            // A campaign does not keep the FT streams.
+            cfg.record_wrenches = false;
+            let arm_rng = ChaCha8Rng::seed_from_u64(seed ^ 0xA53D_A53D_0006_u64);
+            Sensor3::Arm(Box::new(ArmRobot::spatial(
+                &world,
+                scenario.tip_radius,
+                cfg,
+                arm_rng,
+            )?))
+        }
+    };
     let mut loc = Localizer3::new(task, scenario.mesh.clone(), scenario.table, seed)?;
     let last = task.subtasks.len() - 1;
     let mut sweeps = Vec::new();
@@ -155,7 +182,10 @@ pub fn run_episode3(task: &TaskSpec, scenario: &Scenario3, seed: u64) -> Result<
             break;
         };
         let plan_s = t0.elapsed().as_secs_f64();
-        let obs = sensor.execute(&world, &action.sweep, &mut rng)?;
+        let obs = match &mut sensor {
+            Sensor3::Ideal(s) => s.execute(&world, &action.sweep, &mut rng)?,
+            Sensor3::Arm(arm) => arm.execute3(&action)?,
+        };
         let t1 = Instant::now();
         let r = loc.observe(&obs);
         let c = plan_s + t1.elapsed().as_secs_f64();
@@ -270,12 +300,12 @@ pub struct Plate6Summary {
 }
 
 /// Runs the `plate-6dof` campaign: `episodes` random poses ([`random_pose3`], drawn from
-/// `seed`) of `mesh` on [`PLATE_TABLE`], each run with `task` and the ideal sensor with
-/// `stop`; episodes run in parallel on `threads` threads, with results independent of it.
+/// `seed`) of `mesh` on [`PLATE_TABLE`], each run with `task` and `sensor` (the 3-D ideal
+/// sensor with its stop error, or the arm); episodes run in parallel on `threads` threads, with results independent of it.
 pub fn run_plate6(
     task: &TaskSpec,
     mesh: Arc<Mesh>,
-    stop: StopError,
+    sensor: SensorKind,
     episodes: usize,
     seed: u64,
     threads: Option<usize>,
@@ -303,7 +333,7 @@ pub fn run_plate6(
             .enumerate()
             .map(|(i, pose)| {
                 let mut sc = Scenario3::new(mesh.clone(), *pose, table)?;
-                sc.stop = stop;
+                sc.sensor = sensor;
                 sc.tip_radius = task.tip_radius;
                 let r = run_episode3(task, &sc, seed.wrapping_add(i as u64));
                 progress();

@@ -641,10 +641,20 @@ fn plate6_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
     };
     let mut figures = BTreeMap::new();
     let mut commands = Vec::new();
-    for (task, sensor) in [
-        ("plate-6dof", "ideal"),
-        ("plate-6dof-grid", "ideal"),
-        ("plate-6dof", "ideal-exact"),
+    // (task, sensor, arm settings, the row's label for them)
+    for (task, sensor, arm, label) in [
+        ("plate-6dof", "ideal", &[][..], ""),
+        ("plate-6dof-grid", "ideal", &[][..], ""),
+        ("plate-6dof", "ideal-exact", &[][..], ""),
+        ("plate-6dof", "arm", &[][..], ""),
+        ("plate-6dof-arm", "arm", &[][..], ""),
+        ("plate-6dof-arm", "arm", &["friction=0.5"][..], " μ 0.5"),
+        (
+            "plate-6dof-arm",
+            "arm",
+            &["friction_cone=0"][..],
+            " raw line of action",
+        ),
     ] {
         let mut req = CampaignRequest::new("plate-6dof");
         if task != "plate-6dof" {
@@ -656,13 +666,15 @@ fn plate6_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
         if sensor != "ideal" {
             req.sensor = Some(sensor.into());
         }
+        req.arm = arm.iter().map(|a| a.to_string()).collect();
+        let sensor = format!("{sensor}{label}");
         commands.push(req.command_line());
         let crate::request::CampaignOutcome::Plate6(p) = req.run(progress)? else {
             return Err(err("plate-6dof gave no 6-DOF summary".into()));
         };
         table.rows.push(vec![
             task.into(),
-            sensor.into(),
+            sensor.clone(),
             format!("{}/{}", p.successes, p.episodes),
             p.converged.to_string(),
             p.converged_wrong.to_string(),

@@ -127,46 +127,41 @@ impl CampaignRequest {
     }
 
     /// The `plate-6dof` preset: the task (the built-in one, or `--task`, which must be
-    /// 6-DOF), the sensor (`ideal` by default, or `ideal-exact`) and the V-block.
+    /// 6-DOF), the sensor (`ideal` by default, `ideal-exact`, or `arm` with its `--arm`
+    /// settings and `--faults`) and the V-block.
     fn run_plate6(&self, progress: &(dyn Fn() + Sync)) -> Result<crate::episode3::Plate6Summary> {
         for (name, set) in [
             ("particles", !self.particles.is_empty()),
             ("mode", self.mode.is_some()),
             ("policy", self.policy.is_some()),
-            ("arm", !self.arm.is_empty()),
-            ("faults", !self.faults.is_empty()),
         ] {
             if set {
                 return Err(arg_error(
                     match name {
                         "particles" => "particles",
                         "mode" => "mode",
-                        "policy" => "policy",
-                        "arm" => "arm",
-                        _ => "faults",
+                        _ => "policy",
                     },
                     format!("preset {PLATE_6DOF} takes no --{name}: its task file sets it"),
                 ));
             }
         }
-        let stop = match self.sensor.as_deref() {
-            None | Some("ideal") => crate::StopError::default(),
-            Some("ideal-exact") => crate::StopError::exact(),
-            Some("arm") => {
-                return Err(arg_error(
-                    "sensor",
-                    format!(
-                        "preset {PLATE_6DOF} runs the 3-D ideal sensor; the arm's penalty contact against a mesh is not built yet"
-                    ),
-                ))
+        let name = self.sensor.as_deref().unwrap_or("ideal");
+        if name != "arm" {
+            for (flag, set) in [
+                ("arm", !self.arm.is_empty()),
+                ("faults", !self.faults.is_empty()),
+            ] {
+                if set {
+                    return Err(arg_error(
+                        if flag == "arm" { "arm" } else { "faults" },
+                        format!("--{flag} settings need --sensor arm on preset {PLATE_6DOF} (its sensor is {name:?})"),
+                    ));
+                }
             }
-            Some(other) => {
-                return Err(arg_error(
-                    "sensor",
-                    format!("unknown sensor {other:?} for preset {PLATE_6DOF}; expected \"ideal\" or \"ideal-exact\""),
-                ))
-            }
-        };
+        }
+        let mut sensor = trial_sensor(name, &self.arm)?;
+        sensor.apply_faults(&self.faults)?;
         let task = match &self.task {
             Some((_, t)) => t.clone(),
             None => TaskSpec::builtin(PLATE_6DOF)?,
@@ -175,7 +170,7 @@ impl CampaignRequest {
         crate::episode3::run_plate6(
             &task,
             mesh,
-            stop,
+            sensor,
             self.episodes,
             self.seed,
             self.threads,

@@ -12,11 +12,11 @@ use ddafs_core::{Bounds, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::episode3::{Episode3Record, Scenario3};
-use crate::ideal::StopError;
+use crate::scenario::SensorKind;
 
 #[derive(Serialize, Deserialize)]
 enum Tagged3 {
-    Scenario3(Scenario3State),
+    Scenario3(Box<Scenario3State>),
     Episode3(Box<Episode3Record>),
 }
 
@@ -26,7 +26,7 @@ struct Scenario3State {
     triangles: Vec<[u32; 3]>,
     pose: [f64; 6],
     table: [f64; 4],
-    stop: StopError,
+    sensor: SensorKind,
     sigma_p: f64,
     sigma_n: f64,
     tip_radius: f64,
@@ -35,7 +35,7 @@ struct Scenario3State {
 impl Scenario3 {
     /// The scenario as bytes; [`Scenario3::from_bytes`] restores it exactly.
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
-        let st = Tagged3::Scenario3(Scenario3State {
+        let st = Tagged3::Scenario3(Box::new(Scenario3State {
             vertices: self
                 .mesh
                 .vertices()
@@ -45,11 +45,11 @@ impl Scenario3 {
             triangles: self.mesh.triangles().to_vec(),
             pose: self.pose.to_array(),
             table: self.table.to_array(),
-            stop: self.stop,
+            sensor: self.sensor,
             sigma_p: self.sigma_p,
             sigma_n: self.sigma_n,
             tip_radius: self.tip_radius,
-        });
+        }));
         encode(Kind::Value, &st)
     }
 
@@ -73,7 +73,7 @@ impl Scenario3 {
             pose: Pose3::from_slice(&st.pose).map_err(|e| bad(e.to_string()))?,
             table: Bounds::new(st.table[0], st.table[1], st.table[2], st.table[3])
                 .map_err(|e| bad(e.to_string()))?,
-            stop: st.stop,
+            sensor: st.sensor,
             sigma_p: st.sigma_p,
             sigma_n: st.sigma_n,
             tip_radius: st.tip_radius,
@@ -117,7 +117,7 @@ mod tests {
         let back = Scenario3::from_bytes(&sc.to_bytes().unwrap()).unwrap();
         assert_eq!(back.pose, sc.pose);
         assert_eq!(back.mesh.triangles(), sc.mesh.triangles());
-        assert_eq!(back.stop, sc.stop);
+        assert_eq!(back.sensor, sc.sensor);
         let task = ddafs_core::TaskSpec::builtin("plate-6dof").unwrap();
         let rec = crate::episode3::run_episode3(&task, &sc, 2).unwrap();
         let b = rec.to_bytes().unwrap();

@@ -156,4 +156,27 @@ fn the_plate_task_keeps_its_6dof_accuracy() {
         "without the joint faces {} of 40: the departure no longer shows",
         p.successes
     );
+    // The arm (its penalty contact against the mesh and the plate, the friction-bounded
+    // 3-D contact estimate) with the arm's task, at μ = 0.1 and 0.5: today 39 of 40 each,
+    // the misses within 5.4 mm and 4.5°, and no flip of the part.
+    for friction in ["0.1", "0.5"] {
+        let mut req = CampaignRequest::new("plate-6dof");
+        req.episodes = 40;
+        req.sensor = Some("arm".into());
+        req.arm = vec![format!("friction={friction}")];
+        req.task = Some((
+            "plate-6dof-arm".into(),
+            TaskSpec::builtin("plate-6dof-arm").unwrap(),
+        ));
+        let CampaignOutcome::Plate6(p) = req.run(&|| {}).unwrap() else {
+            unreachable!("plate-6dof is the 6-DOF preset")
+        };
+        assert!(p.successes >= 37, "arm μ {friction}: {} of 40", p.successes);
+        assert!(
+            p.max_rotation < 10f64.to_radians() && p.max_translation < 0.01,
+            "arm μ {friction}: worst {} mm, {}°",
+            p.max_translation * 1e3,
+            p.max_rotation.to_degrees()
+        );
+    }
 }

@@ -293,21 +293,14 @@ fn comparable(r: &ddafs_sim::Episode3Record) -> String {
     )
 }
 
-/// `run_plate6` of `task` with 4 episodes on one and on two threads: identical records.
-fn assert_plate6_thread_count_independent(task: &TaskSpec) {
+/// `run_plate6` of `task` with 4 episodes on one and on two threads with `sensor`:
+/// identical records.
+fn assert_plate6_thread_count_independent(task: &TaskSpec, sensor: ddafs_sim::SensorKind) {
     let run = |threads: usize| {
         let calls = AtomicUsize::new(0);
-        let s = run_plate6(
-            task,
-            part(),
-            StopError::default(),
-            4,
-            21,
-            Some(threads),
-            &|| {
-                calls.fetch_add(1, Ordering::Relaxed);
-            },
-        )
+        let s = run_plate6(task, part(), sensor, 4, 21, Some(threads), &|| {
+            calls.fetch_add(1, Ordering::Relaxed);
+        })
         .unwrap();
         assert_eq!(
             calls.load(Ordering::Relaxed),
@@ -342,18 +335,28 @@ fn assert_plate6_thread_count_independent(task: &TaskSpec) {
     // The same campaign's episode equals run_episode3 of its pose and seed.
     let rec = &a.records[2];
     let mut sc = Scenario3::new(part(), Pose3::from_slice(&rec.truth).unwrap(), table()).unwrap();
-    sc.stop = StopError::default();
+    sc.sensor = sensor;
     let solo = run_episode3(task, &sc, rec.seed).unwrap();
     assert_eq!(comparable(&solo), comparable(rec));
 }
 
 #[test]
 fn run_plate6_is_identical_on_one_and_two_threads() {
-    assert_plate6_thread_count_independent(&short_task(400, 200, 6));
+    let ideal = ddafs_sim::SensorKind::Ideal(StopError::default());
+    assert_plate6_thread_count_independent(&short_task(400, 200, 6), ideal);
+}
+
+#[test]
+fn run_plate6_with_the_arm_is_identical_on_one_and_two_threads() {
+    let arm = "arm".parse().unwrap();
+    assert_plate6_thread_count_independent(&short_task(400, 200, 6), arm);
 }
 
 #[test]
 #[cfg_attr(debug_assertions, ignore = "release only")]
 fn run_plate6_is_identical_on_one_and_two_threads_at_full_counts() {
-    assert_plate6_thread_count_independent(&TaskSpec::builtin("plate-6dof").unwrap());
+    assert_plate6_thread_count_independent(
+        &TaskSpec::builtin("plate-6dof").unwrap(),
+        ddafs_sim::SensorKind::Ideal(StopError::default()),
+    );
 }

@@ -41,6 +41,12 @@ impl Contact3 {
         Ok(Self { point, normal })
     }
 
+    /// A contact with `normal` kept bit for bit (not normalised again), for a checkpoint's
+    /// replay: the caller checks it ([`check_contact3`](crate::checkpoint::check_contact3)).
+    pub(crate) fn from_stored(point: Point3, normal: Option<Vector3>) -> Self {
+        Self { point, normal }
+    }
+
     /// The measured contact point p_C, table frame.
     pub fn point(&self) -> Point3 {
         self.point

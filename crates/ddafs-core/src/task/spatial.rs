@@ -25,6 +25,7 @@ use crate::math::{Point2, Real, Vector2};
 use crate::models::{Contact, Contact3, ContactModel3, NoContactModel3};
 use crate::observation::{GuardedSweep, Observation};
 use crate::planning::probes3::{auto_features, Feature, FeaturePolicy};
+use crate::task::checkpoint3::Journal3;
 use crate::task::localizer::{Event, EventKind, FinishReason, Localizer};
 use crate::task::spec::{EstimatorSpec, MotionSpec, PolicySpec, SubtaskSpec, TaskSpec};
 
@@ -165,6 +166,8 @@ pub struct Localizer3 {
     events: Vec<Event>,
     finish: Option<FinishReason>,
     observations: usize,
+    /// What [`Localizer3::checkpoint`] saves and replays (see [`crate::task::checkpoint3`]).
+    pub(crate) journal: Journal3,
 }
 
 impl Localizer3 {
@@ -218,6 +221,7 @@ impl Localizer3 {
             events: Vec::new(),
             finish: None,
             observations: 0,
+            journal: Journal3::new(table, seed),
         })
     }
 
@@ -310,6 +314,7 @@ impl Localizer3 {
         if let Some(p) = self.pending {
             return Some(p);
         }
+        self.journal.plan();
         if self.s3.is_none() {
             match self.planar.next_action() {
                 Some(gs) => {
@@ -498,6 +503,16 @@ impl Localizer3 {
     /// Errors: the task has ended; no sweep pending; a radius not the tip's; what the
     /// planar Localizer refuses; every S3 particle vanishing. On error nothing changes.
     pub fn observe(&mut self, obs: &Observation3) -> Result<()> {
+        let before = self.observations;
+        let r = self.observe_unjournaled(obs);
+        // Journaled once taken (an error raised after that, by S3's hand-off, included).
+        if self.observations > before {
+            self.journal.observed(obs);
+        }
+        r
+    }
+
+    fn observe_unjournaled(&mut self, obs: &Observation3) -> Result<()> {
         if self.is_done() {
             return Err(DdafsError::InvalidArgument {
                 name: "observation",
@@ -669,6 +684,11 @@ impl Localizer3 {
     /// Sweeps run so far (3-D observations taken, plate touches included).
     pub fn total_sweeps(&self) -> usize {
         self.observations
+    }
+
+    /// S3's random stream's position, for checkpoint fingerprints.
+    pub(crate) fn rng_word_pos(&self) -> u128 {
+        self.rng.get_word_pos()
     }
 }
 

@@ -878,8 +878,13 @@ pub const PLATE_6DOF_TOML: &str = include_str!("../../../../examples/tasks/plate
 pub const PLATE_6DOF_GRID_TOML: &str =
     include_str!("../../../../examples/tasks/plate-6dof-grid.toml");
 
+/// [`PLATE_6DOF_TOML`] for the arm: the contact normal noise at 12°, the arm's 3-D
+/// normals' error with friction (also `examples/tasks/plate-6dof-arm.toml`).
+pub const PLATE_6DOF_ARM_TOML: &str =
+    include_str!("../../../../examples/tasks/plate-6dof-arm.toml");
+
 /// The built-in tasks: each shipped task file under its `name`.
-const BUILTINS: [(&str, &str); 7] = [
+const BUILTINS: [(&str, &str); 8] = [
     ("paper-rectangle", PAPER_RECTANGLE_TOML),
     ("paper-rectangle-info", PAPER_RECTANGLE_INFO_TOML),
     ("paper-rectangle-fixed", PAPER_RECTANGLE_FIXED_TOML),
@@ -890,6 +895,7 @@ const BUILTINS: [(&str, &str); 7] = [
     ),
     ("plate-6dof", PLATE_6DOF_TOML),
     ("plate-6dof-grid", PLATE_6DOF_GRID_TOML),
+    ("plate-6dof-arm", PLATE_6DOF_ARM_TOML),
 ];
 
 impl TaskSpec {
