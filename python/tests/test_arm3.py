@@ -66,3 +66,17 @@ def test_the_raw_line_of_action_is_selectable_and_differs():
     c_normals = [s["contact"][1] for s in cone.sweeps3 if s["contact"] is not None]
     r_normals = [s["contact"][1] for s in raw.sweeps3 if s["contact"] is not None]
     assert c_normals[0] != r_normals[0]
+
+
+def test_the_info_driven_s3_task_runs_and_its_settings_are_checked():
+    task = ddafs.TaskSpec.builtin("plate-6dof-info")
+    assert "plate-6dof-info" in ddafs.TaskSpec.builtin_names()
+    assert "hypotheses = 256" in task.to_toml()
+    ep = ddafs.run_episode(task, ddafs.Scenario(vblock(), POSE, TABLE), 2)
+    assert ep.success, (ep.error_translation, ep.error_rotation)
+    bad = task.to_toml().replace("hypotheses = 256", "hypotheses = 0")
+    with pytest.raises(ddafs.DdafsError, match=r"policy\.info\.hypotheses"):
+        ddafs.TaskSpec.from_toml(bad)
+    bad = task.to_toml().replace("hypotheses = 256", "hypotheses = 256, max_blocked = 2.0")
+    with pytest.raises(ddafs.DdafsError, match=r"policy\.info\.max_blocked"):
+        ddafs.TaskSpec.from_toml(bad)

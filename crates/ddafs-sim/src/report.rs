@@ -646,6 +646,7 @@ fn plate6_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
         ("plate-6dof", "ideal", &[][..], ""),
         ("plate-6dof-grid", "ideal", &[][..], ""),
         ("plate-6dof", "ideal-exact", &[][..], ""),
+        ("plate-6dof-info", "ideal", &[][..], ""),
         ("plate-6dof", "arm", &[][..], ""),
         ("plate-6dof-arm", "arm", &[][..], ""),
         ("plate-6dof-arm", "arm", &["friction=0.5"][..], " μ 0.5"),
@@ -694,7 +695,7 @@ fn plate6_section(progress: &(dyn Fn() + Sync)) -> Result<Section> {
     Ok(Section::new(
         "plate6",
         "6-DOF: the plate task on an off-centre V-block",
-        "`plate-6dof`: a 0.16 × 0.10 × 0.10 m V-block (a 50 mm wide, 25 mm deep groove 30 mm off centre: non-convex, no rotational symmetry, its footprint a rectangle) on a support plate raised and tilted with it, at 100 random poses: x, y and yaw as `paper-robot-random` (0.5 × 0.8 m table, yaw over 180°), z uniform in ±10 mm, roll and pitch in ±3°. Sensors: the 3-D ideal sensor (σ_P = 5 mm per axis, σ_n = 6°, the arm's stop error in 3-D unless `ideal-exact`), and the arm (1 kHz guarded motion, 50 N stop, its penalty contact against the mesh and the plate, wrist FT noise and bias, kinematic error 1 mm per axis, μ = 0.1 unless stated) with its friction-bounded 3-D contact estimate (bound 0.5) or, 'raw line of action', the planar arm's estimate. `plate-6dof-arm` is `plate-6dof` with σ_n = 12° for the arm's normals. Success: within 5 mm (3-D distance of the origins) and 5° (geodesic). 'Converged outside' counts episodes that ended converged and missed 5 mm / 5°. S3 time is the estimator's wall time per S3 sweep with two episodes running at once on the two cores.",
+        "`plate-6dof`: a 0.16 × 0.10 × 0.10 m V-block (a 50 mm wide, 25 mm deep groove 30 mm off centre: non-convex, no rotational symmetry, its footprint a rectangle) on a support plate raised and tilted with it, at 100 random poses: x, y and yaw as `paper-robot-random` (0.5 × 0.8 m table, yaw over 180°), z uniform in ±10 mm, roll and pitch in ±3°. Sensors: the 3-D ideal sensor (σ_P = 5 mm per axis, σ_n = 6°, the arm's stop error in 3-D unless `ideal-exact`), and the arm (1 kHz guarded motion, 50 N stop, its penalty contact against the mesh and the plate, wrist FT noise and bias, kinematic error 1 mm per axis, μ = 0.1 unless stated) with its friction-bounded 3-D contact estimate (bound 0.5) or, 'raw line of action', the planar arm's estimate. `plate-6dof-arm` is `plate-6dof` with σ_n = 12° for the arm's normals; `plate-6dof-info` chooses S3's probes by Eq. 1 (the features' and one per planar face of the mesh, the gain from 256 particles) instead of their order. Success: within 5 mm (3-D distance of the origins) and 5° (geodesic). 'Converged outside' counts episodes that ended converged and missed 5 mm / 5°. S3 time is the estimator's wall time per S3 sweep with two episodes running at once on the two cores.",
         commands,
         table,
         figures,

@@ -347,6 +347,25 @@ fn run_plate6_is_identical_on_one_and_two_threads() {
 }
 
 #[test]
+fn run_plate6_with_the_info_policy_is_identical_on_one_and_two_threads() {
+    let mut t = short_task(400, 200, 6);
+    let ddafs_core::task::PolicySpec::Features { info, .. } =
+        &mut t.subtasks.last_mut().unwrap().policy
+    else {
+        panic!("S3 has the features policy");
+    };
+    *info = Some(ddafs_core::task::FeatureInfoSpec {
+        hypotheses: 64,
+        faces: true,
+        weights: Default::default(),
+        max_blocked: 0.2,
+    });
+    t.validate().unwrap();
+    let ideal = ddafs_sim::SensorKind::Ideal(StopError::default());
+    assert_plate6_thread_count_independent(&t, ideal);
+}
+
+#[test]
 fn run_plate6_with_the_arm_is_identical_on_one_and_two_threads() {
     let arm = "arm".parse().unwrap();
     assert_plate6_thread_count_independent(&short_task(400, 200, 6), arm);

@@ -149,6 +149,31 @@ impl Sweep3 {
         })
     }
 
+    /// Where along the sweep the tip's sphere first touches `mesh` at pose `iso`, the time
+    /// of impact alone (what [`cast`](Self::cast) finds, without the touch's point and
+    /// normal): `Some(0)` for a start already touching, `None` for a free sweep.
+    pub fn time_of_impact(&self, mesh: &Mesh, iso: &Isometry3) -> Option<Real> {
+        let s_local = iso.inverse_transform_point(&self.start);
+        if mesh.project(&s_local).signed_distance <= self.radius {
+            return Some(0.0);
+        }
+        let len = self.length();
+        let dir_local = iso.inverse_transform_vector(&self.direction());
+        let start_iso = Isometry3::translation(s_local.x, s_local.y, s_local.z);
+        query::cast_shapes(
+            &start_iso,
+            &dir_local,
+            &Ball::new(self.radius),
+            &Isometry3::identity(),
+            &Vector3::zeros(),
+            mesh.trimesh(),
+            ShapeCastOptions::with_max_time_of_impact(len),
+        )
+        .ok()
+        .flatten()
+        .map(|h| h.time_of_impact.clamp(0.0, len))
+    }
+
     /// Whether the capsule's axis passes within `radius` of the mesh's surface, or inside
     /// it, at pose `iso`: `min_{s ∈ axis} sd(s) ≤ r`.
     pub fn touches(&self, mesh: &Mesh, iso: &Isometry3) -> bool {

@@ -97,15 +97,15 @@ pub struct GainReport {
 }
 
 /// The weighted histogram of predicted outcomes: contact bins, then free, then blocked.
-struct Histogram {
+pub(crate) struct Histogram {
     bins: Vec<Real>,
     free: Real,
     blocked: Real,
-    in_reach: usize,
+    pub(crate) in_reach: usize,
 }
 
 impl Histogram {
-    fn new(n: usize) -> Self {
+    pub(crate) fn new(n: usize) -> Self {
         Self {
             bins: vec![0.0; n],
             free: 0.0,
@@ -124,7 +124,7 @@ impl Histogram {
         self.in_reach += other.in_reach;
     }
 
-    fn record(&mut self, w: Real, impact: Impact, resolution: Real) {
+    pub(crate) fn record(&mut self, w: Real, impact: Impact, resolution: Real) {
         match impact {
             Impact::Free => self.free += w,
             Impact::Blocked => self.blocked += w,
@@ -165,8 +165,9 @@ fn entropy_term(p: Real) -> Real {
     }
 }
 
-/// `I = H(Z) − P(contact) · H(K)` from a histogram of total weight `total`.
-fn gain_from(
+/// `I = H(Z) − P(contact) · H(K)` from a histogram of total weight `total`: (gain,
+/// p_contact, p_free, p_blocked).
+pub(crate) fn gain_from(
     hist: &Histogram,
     total: Real,
     resolution: Real,

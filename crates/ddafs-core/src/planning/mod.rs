@@ -8,9 +8,11 @@
 //! - [`reward`]: the greedy reward of Eq. 1 and its motion and computation costs.
 //! - [`info_policy`]: S2's information-driven policy (Eq. 1, horizon 1).
 //! - [`probes3`]: S3's open-loop probes of a mesh's feature points.
+//! - [`info3`]: S3's information-driven policy among probes aimed at the mesh's faces.
 
 pub mod candidates;
 pub mod impact;
+pub mod info3;
 pub mod info_gain;
 pub mod info_policy;
 pub mod open_loop;
@@ -20,12 +22,13 @@ pub mod reward;
 
 pub use candidates::{Candidate, CandidateSet};
 pub use impact::{Impact, ImpactMethod, PreparedSweep};
+pub use info3::{face_features, Choice3, FeatureInfoPolicy};
 pub use info_gain::{
     expected_information_gain, expected_information_gain_grid, expected_information_gains,
     GainConfig, GainReport,
 };
 pub use info_policy::{Choice, InfoPolicy};
 pub use open_loop::OpenLoopPolicy;
-pub use probes3::{auto_features, Feature, FeaturePolicy};
+pub use probes3::{auto_features, probe_fits_table, Feature, FeaturePolicy};
 pub use raster::RasterPolicy;
 pub use reward::{raw_terms, score, MotionCost, RewardTerms, RewardWeights};

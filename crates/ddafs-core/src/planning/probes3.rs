@@ -121,6 +121,26 @@ pub fn auto_features(mesh: &Mesh, radius: Real) -> Result<Vec<Feature>> {
     Ok(out)
 }
 
+/// Whether the probe `s` of feature `f` (with its `standoff` and `depth`, for a tip of
+/// `radius`) can run over `table`: a probe that comes down to the plate needs the plate
+/// under it, the table's outline, at its start and end; one that stays more than two tip
+/// radii above the plate (object frame; a side at half height) may start beyond the
+/// table's edge, as an object near the edge needs.
+pub fn probe_fits_table(
+    f: &Feature,
+    s: &Sweep3,
+    standoff: Real,
+    depth: Real,
+    radius: Real,
+    table: &Bounds,
+) -> bool {
+    let lowest = (f.point - f.normal * (depth - radius))
+        .z
+        .min((f.point + f.normal * (standoff + radius)).z);
+    let on = |p: Point3| table.contains(&crate::math::Point2::new(p.x, p.y));
+    lowest > 2.0 * radius || (on(s.start()) && on(s.end()))
+}
+
 /// S3's open-loop policy: the features in order, each probed at the current estimate, and
 /// then again from the first.
 #[derive(Clone, Debug)]
@@ -173,14 +193,7 @@ impl FeaturePolicy {
             let Ok(s) = f.probe(iso, self.standoff, self.depth, radius) else {
                 continue;
             };
-            // A probe that comes down to the plate needs the plate under it: the table's
-            // outline. One that stays above it (a side at half height) may start beyond
-            // the table's edge, as an object near the edge needs.
-            let lowest = (f.point - f.normal * (self.depth - radius))
-                .z
-                .min((f.point + f.normal * (self.standoff + radius)).z);
-            let on = |p: Point3| table.contains(&crate::math::Point2::new(p.x, p.y));
-            if lowest > 2.0 * radius || (on(s.start()) && on(s.end())) {
+            if probe_fits_table(f, &s, self.standoff, self.depth, radius, table) {
                 self.next = i;
                 return Some((i, s));
             }

@@ -24,6 +24,6 @@ pub use spec::{
     MotionSpec, NoContactSpec, PolicySpec, RelativeLength, ResamplingSpec, StopRule, SubtaskSpec,
     TaskSpec, Trigger, ARM_RECTANGLE_FRICTIONLESS_TOML, ARM_RECTANGLE_TOML,
     PAPER_RECTANGLE_FIXED_TOML, PAPER_RECTANGLE_INFO_TOML, PAPER_RECTANGLE_TOML,
-    PLATE_6DOF_ARM_TOML, PLATE_6DOF_GRID_TOML, PLATE_6DOF_TOML,
+    PLATE_6DOF_ARM_TOML, PLATE_6DOF_GRID_TOML, PLATE_6DOF_INFO_TOML, PLATE_6DOF_TOML,
 };
-pub use spec::{FeatureSpec, FrictionSpec, PriorSpec};
+pub use spec::{FeatureInfoSpec, FeatureSpec, FrictionSpec, PriorSpec};

@@ -24,6 +24,7 @@ use crate::geometry::{Bounds, Mesh, Sweep, Sweep3};
 use crate::math::{Point2, Real, Vector2};
 use crate::models::{Contact, Contact3, ContactModel3, NoContactModel3};
 use crate::observation::{GuardedSweep, Observation};
+use crate::planning::info3::{face_features, Choice3, FeatureInfoPolicy};
 use crate::planning::probes3::{auto_features, Feature, FeaturePolicy};
 use crate::task::checkpoint3::Journal3;
 use crate::task::localizer::{Event, EventKind, FinishReason, Localizer};
@@ -138,9 +139,16 @@ impl PlateFit {
 #[derive(Clone, Debug)]
 struct Stage3 {
     belief: ParticleBelief3,
-    policy: FeaturePolicy,
+    policy: Policy3,
     sweeps: usize,
     contacts: usize,
+}
+
+/// S3's policy: the features in order, or the information-driven choice among them.
+#[derive(Clone, Debug)]
+enum Policy3 {
+    Order(FeaturePolicy),
+    Info(Box<FeatureInfoPolicy>),
 }
 
 /// Runs a 6-DOF [`TaskSpec`] (one whose last subtask is a mesh subtask) for a [`Mesh`] on
@@ -166,6 +174,8 @@ pub struct Localizer3 {
     events: Vec<Event>,
     finish: Option<FinishReason>,
     observations: usize,
+    /// Where the tip stopped after the last observation taken.
+    tip: Option<Point3>,
     /// What [`Localizer3::checkpoint`] saves and replays (see [`crate::task::checkpoint3`]).
     pub(crate) journal: Journal3,
 }
@@ -221,6 +231,7 @@ impl Localizer3 {
             events: Vec::new(),
             finish: None,
             observations: 0,
+            tip: None,
             journal: Journal3::new(table, seed),
         })
     }
@@ -243,6 +254,34 @@ impl Localizer3 {
     /// S3's belief, once S3 has started.
     pub fn particles3(&self) -> Option<&ParticleBelief3> {
         self.s3.as_ref().map(|s| &s.belief)
+    }
+
+    /// What S3's information-driven policy would choose now, with its gain estimated from
+    /// `hypotheses` particles (`None`: the task's count): the candidates' terms of Eq. 1.
+    /// `None` before S3, after the task, with the open-loop policy, or when no candidate
+    /// fits the table. Changes nothing (for studies of the policy, e.g. what the
+    /// sub-sample costs in decisions).
+    pub fn s3_choice(&self, hypotheses: Option<usize>) -> Option<Choice3> {
+        if self.is_done() {
+            return None;
+        }
+        let s3 = self.s3.as_ref()?;
+        let Policy3::Info(p) = &s3.policy else {
+            return None;
+        };
+        let mut p = (**p).clone();
+        if let Some(h) = hypotheses {
+            p.hypotheses = h.max(1);
+        }
+        let map = s3.belief.map_estimate().to_isometry();
+        p.plan(
+            &s3.belief,
+            &self.mesh,
+            &map,
+            self.spec.tip_radius,
+            &self.table,
+            self.tip,
+        )
     }
 
     /// The support plate as estimated from its touches.
@@ -353,10 +392,17 @@ impl Localizer3 {
         let r = self.spec.tip_radius;
         let table = self.table;
         let MotionSpec::Guarded { speed } = self.sub3().motion;
+        let tip = self.tip;
         let s3 = self.s3.as_mut().expect("S3 running");
         let map = s3.belief.map_estimate().to_isometry();
-        match s3.policy.plan(&map, r, &table) {
-            Some((_, sweep)) => {
+        let planned = match &mut s3.policy {
+            Policy3::Order(p) => p.plan(&map, r, &table).map(|(_, s)| s),
+            Policy3::Info(p) => p
+                .plan(&s3.belief, &self.mesh, &map, r, &table, tip)
+                .map(|c| c.sweep),
+        };
+        match planned {
+            Some(sweep) => {
                 let a = GuardedSweep3 { sweep, speed };
                 self.pending = Some(a);
                 Some(a)
@@ -461,17 +507,46 @@ impl Localizer3 {
                 }
             }
         }
-        let policy = FeaturePolicy::new(
-            features_for(&sub, &self.mesh, self.spec.tip_radius)?,
-            match sub.policy {
-                PolicySpec::Features { standoff, .. } => standoff,
-                _ => unreachable!("validated"),
-            },
-            match sub.policy {
-                PolicySpec::Features { depth, .. } => depth,
-                _ => unreachable!("validated"),
-            },
-        )?;
+        let PolicySpec::Features {
+            standoff,
+            depth,
+            info,
+            ..
+        } = sub.policy
+        else {
+            unreachable!("validated: a mesh subtask has the features policy")
+        };
+        let r = self.spec.tip_radius;
+        let features = features_for(&sub, &self.mesh, r)?;
+        let policy = match info {
+            None => Policy3::Order(FeaturePolicy::new(features, standoff, depth)?),
+            Some(i) => {
+                let mut candidates = features;
+                if i.faces {
+                    for f in face_features(&self.mesh, r)? {
+                        let dup = candidates.iter().any(|c| {
+                            (c.point - f.point).norm() < r && c.normal.dot(&f.normal) > 0.99
+                        });
+                        if !dup {
+                            candidates.push(f);
+                        }
+                    }
+                }
+                // The stop's position is what a probe measures along its axis, with the
+                // stop term's spread (S3's stop_sigma), else the contact point's.
+                let sigma = stop_sigma.filter(|s| *s > 0.0).unwrap_or(self.spec.sigma_p);
+                Policy3::Info(Box::new(FeatureInfoPolicy::new(
+                    candidates,
+                    standoff,
+                    depth,
+                    i.hypotheses,
+                    sigma,
+                    i.weights,
+                    i.max_blocked,
+                    plate,
+                )?))
+            }
+        };
         let mut s3 = Stage3 {
             belief,
             policy,
@@ -508,6 +583,7 @@ impl Localizer3 {
         // Journaled once taken (an error raised after that, by S3's hand-off, included).
         if self.observations > before {
             self.journal.observed(obs);
+            self.tip = Some(obs.travelled.end());
         }
         r
     }
@@ -607,7 +683,9 @@ impl Localizer3 {
         if obs.contact.is_some() || obs.blocked {
             s3.contacts += usize::from(obs.contact.is_some());
         }
-        s3.policy.advance();
+        if let Policy3::Order(p) = &mut s3.policy {
+            p.advance();
+        }
         self.observations += 1;
         self.pending = None;
         let msg = maybe_resample(&mut s3.belief, &resampling, count, &mut self.rng);

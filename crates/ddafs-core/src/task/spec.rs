@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{DdafsError, Result};
 use crate::geometry::ConvexPolygon;
 use crate::math::Real;
+use crate::planning::RewardWeights;
 
 /// A degree of freedom of the object's pose: the planar three, and the three a 6-DOF
 /// (mesh) subtask adds (roll, pitch and yaw are fixed-axis X, Y, Z angles, REP 103).
@@ -616,7 +617,40 @@ pub enum PolicySpec {
         /// footprint, on the top surface over it, and on the footprint's sides.
         #[serde(default)]
         features: Vec<FeatureSpec>,
+        /// The information-driven choice among the features (Eq. 1–3) instead of their
+        /// order; absent (the default), the open-loop order.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        info: Option<FeatureInfoSpec>,
     },
+}
+
+/// S3's information-driven choice among its probes
+/// ([`crate::planning::FeatureInfoPolicy`]): candidates are the features and, with
+/// `faces`, a point on each planar face of the mesh; the gain (Eq. 2) is estimated from a
+/// systematic sub-sample of the particles.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeatureInfoSpec {
+    /// Particles the gain is estimated from (default 256).
+    #[serde(default = "default_info_hypotheses")]
+    pub hypotheses: usize,
+    /// Also aim candidates at the mesh's planar faces (default true).
+    #[serde(default = "default_true")]
+    pub faces: bool,
+    /// The weights of Eq. 1 (default 1, 0.1, 0.05).
+    #[serde(default)]
+    pub weights: RewardWeights,
+    /// Candidates whose chance of a blocked start exceeds this are dropped (default 0.2).
+    #[serde(default = "default_info_max_blocked")]
+    pub max_blocked: Real,
+}
+
+fn default_info_hypotheses() -> usize {
+    256
+}
+
+fn default_info_max_blocked() -> Real {
+    0.2
 }
 
 impl PolicySpec {
@@ -883,8 +917,13 @@ pub const PLATE_6DOF_GRID_TOML: &str =
 pub const PLATE_6DOF_ARM_TOML: &str =
     include_str!("../../../../examples/tasks/plate-6dof-arm.toml");
 
+/// [`PLATE_6DOF_TOML`] with S3's information-driven policy (Eq. 1–3) among the features'
+/// and the mesh's faces' probes (also `examples/tasks/plate-6dof-info.toml`).
+pub const PLATE_6DOF_INFO_TOML: &str =
+    include_str!("../../../../examples/tasks/plate-6dof-info.toml");
+
 /// The built-in tasks: each shipped task file under its `name`.
-const BUILTINS: [(&str, &str); 8] = [
+const BUILTINS: [(&str, &str); 9] = [
     ("paper-rectangle", PAPER_RECTANGLE_TOML),
     ("paper-rectangle-info", PAPER_RECTANGLE_INFO_TOML),
     ("paper-rectangle-fixed", PAPER_RECTANGLE_FIXED_TOML),
@@ -896,6 +935,7 @@ const BUILTINS: [(&str, &str); 8] = [
     ("plate-6dof", PLATE_6DOF_TOML),
     ("plate-6dof-grid", PLATE_6DOF_GRID_TOML),
     ("plate-6dof-arm", PLATE_6DOF_ARM_TOML),
+    ("plate-6dof-info", PLATE_6DOF_INFO_TOML),
 ];
 
 impl TaskSpec {
@@ -1319,11 +1359,29 @@ impl TaskSpec {
                         standoff,
                         depth,
                         features,
+                        info,
                     },
                     EstimatorSpec::Particles6 { .. },
                 ) => {
                     pos(&f("policy.standoff"), *standoff)?;
                     pos(&f("policy.depth"), *depth)?;
+                    if let Some(i) = info {
+                        if i.hypotheses == 0 || i.hypotheses > 1 << 20 {
+                            return Err(spec_error(
+                                &f("policy.info.hypotheses"),
+                                format!("must be from 1 to 2^20, got {}", i.hypotheses),
+                            ));
+                        }
+                        if !(0.0..=1.0).contains(&i.max_blocked) {
+                            return Err(spec_error(
+                                &f("policy.info.max_blocked"),
+                                format!("must be within [0, 1], got {}", i.max_blocked),
+                            ));
+                        }
+                        i.weights
+                            .validate()
+                            .map_err(|e| spec_error(&f("policy.info.weights"), e.to_string()))?;
+                    }
                     for (k, ft) in features.iter().enumerate() {
                         let field = f(&format!("policy.features[{k}]"));
                         if ft.point.iter().chain(&ft.normal).any(|v| !v.is_finite()) {
