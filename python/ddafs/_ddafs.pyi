@@ -905,9 +905,14 @@ def run_episode(
     seed: _Seed,
     record: Optional[Union[str, os.PathLike[str]]] = None,
     profile: str = "foxglove",
-) -> Episode: ...
+) -> Episode:
+    """One episode, reproducible from ``seed``; with ``record`` also written as an MCAP file.
+    A 6-DOF scenario (a Mesh) is recorded as a 6-DOF log (profile "foxglove" only; "ros2"
+    raises DdafsError)."""
 def read_episode(path: Union[str, os.PathLike[str]], lenient: bool = False) -> dict[str, Any]:
-    """A recorded episode as a dict of numpy arrays (see the module docs)."""
+    """A recorded episode as a dict of numpy arrays (see the module docs). ``dofs`` is 3 or
+    6; a 6-DOF log's arrays are 3-D (``estimates`` (M, 6), ``covariances`` (M, 6, 6),
+    ``particles`` (K, 7)) and it has ``mesh`` and ``truth``."""
 def replay_log(
     path: Union[str, os.PathLike[str]],
     task: Optional[TaskSpec] = None,
@@ -922,7 +927,9 @@ def replay_log(
     """Re-runs the estimator on a log's /ddafs/observation messages (contacts from its
     /wrench stream with contacts_from_wrenches), or on the guarded moves of a rosbag2 bag
     (an MCAP file of CDR messages or a bag directory; contacts from its WrenchStamped
-    stream, `bag` options as in docs/ros2.md)."""
+    stream, `bag` options as in docs/ros2.md). A 6-DOF log replays through a Localizer3
+    built from its setup (``dofs`` 6, a six-number ``estimate``, ``covariance`` (6, 6) or
+    None, ``finish_reason``)."""
 def plot_episode(
     path: Union[str, os.PathLike[str]], out_dir: Union[str, os.PathLike[str]]
 ) -> list[str]:

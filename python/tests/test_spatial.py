@@ -226,8 +226,11 @@ def test_a_6dof_episode_reports_3d_errors_and_pickles():
     again = ddafs.run_episode(ddafs.TaskSpec.builtin("plate-6dof"), sc, 3)
     assert again.estimate == ep.estimate
     assert ddafs.run_episode(ddafs.TaskSpec.builtin("plate-6dof"), sc, 4).estimate != ep.estimate
-    with pytest.raises(ddafs.DdafsError, match="record"):
-        ddafs.run_episode(ddafs.TaskSpec.builtin("plate-6dof"), sc, 3, record="x.mcap")
+    # It records as a 6-DOF MCAP log (test_record3.py), with the foxglove profile only.
+    with pytest.raises(ddafs.DdafsError, match="rosbag2"):
+        ddafs.run_episode(
+            ddafs.TaskSpec.builtin("plate-6dof"), sc, 3, record="x.mcap", profile="ros2"
+        )
     # The planar campaign machinery refuses a 6-DOF scenario instead of running its view.
     with pytest.raises(ddafs.DdafsError, match="6-DOF"):
         ddafs._ddafs._cell_episodes(sc, 1, 0, 2)

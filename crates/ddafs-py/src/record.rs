@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use ddafs_sim::record::{self, LogContents, ReplayOptions};
+use ddafs_sim::record::{self, Log3Contents, LogContents, RecordError, ReplayOptions};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -36,6 +36,7 @@ fn contents<'py>(py: Python<'py>, log: &LogContents) -> PyRes<Bound<'py, PyDict>
     let n = log.observations.len();
     let secs = |ns: u64| ns as f64 * 1e-9;
     d.set_item("path", log.path.display().to_string())?;
+    d.set_item("dofs", 3)?;
     d.set_item(
         "setup",
         match &log.setup {
@@ -209,6 +210,207 @@ fn contents<'py>(py: Python<'py>, log: &LogContents) -> PyRes<Bound<'py, PyDict>
     Ok(d)
 }
 
+/// The dict of a 6-DOF recording: as [`contents`]'s, in 3-D.
+fn contents3<'py>(py: Python<'py>, log: &Log3Contents) -> PyRes<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let n = log.observations.len();
+    let secs = |ns: u64| ns as f64 * 1e-9;
+    d.set_item("path", log.path.display().to_string())?;
+    d.set_item("dofs", 6)?;
+    d.set_item(
+        "setup",
+        match &log.setup {
+            Some(s) => json_obj(py, s)?,
+            None => py.None().into_bound(py),
+        },
+    )?;
+    d.set_item(
+        "summary",
+        match &log.summary {
+            Some(s) => json_obj(py, s)?,
+            None => py.None().into_bound(py),
+        },
+    )?;
+    d.set_item("counts", log.counts.clone())?;
+    d.set_item("incomplete", log.incomplete.clone())?;
+    match &log.setup {
+        Some(s) => {
+            let m = &s.mesh;
+            let mesh = PyDict::new(py);
+            mesh.set_item(
+                "vertices",
+                array(
+                    py,
+                    m.vertices.iter().flatten().copied().collect(),
+                    &[m.vertices.len(), 3],
+                )?,
+            )?;
+            mesh.set_item(
+                "triangles",
+                PyArray1::from_vec(
+                    py,
+                    m.triangles.iter().flatten().map(|&i| i as i64).collect(),
+                )
+                .reshape([m.triangles.len(), 3])?,
+            )?;
+            d.set_item("mesh", mesh)?;
+            d.set_item("truth", s.truth.map(|t| t.to_vec()))?;
+        }
+        None => {
+            d.set_item("mesh", py.None())?;
+            d.set_item("truth", py.None())?;
+        }
+    }
+    let obs = &log.observations;
+    d.set_item(
+        "t",
+        array(py, obs.iter().map(|(t, _)| secs(*t)).collect(), &[n])?,
+    )?;
+    d.set_item(
+        "duration",
+        array(
+            py,
+            obs.iter().map(|(_, o)| nan_or(o.duration)).collect(),
+            &[n],
+        )?,
+    )?;
+    d.set_item(
+        "subtask",
+        PyArray1::from_vec(
+            py,
+            obs.iter()
+                .map(|(_, o)| o.subtask.map_or(-1, |s| s as i64))
+                .collect(),
+        ),
+    )?;
+    let seg = |s: Option<&record::topics3::Sweep3Msg>| match s {
+        Some(s) => [s.start, s.end].concat(),
+        None => vec![f64::NAN; 6],
+    };
+    d.set_item(
+        "planned",
+        array(
+            py,
+            obs.iter()
+                .flat_map(|(_, o)| seg(o.planned.as_ref()))
+                .collect(),
+            &[n, 2, 3],
+        )?,
+    )?;
+    d.set_item(
+        "travelled",
+        array(
+            py,
+            obs.iter()
+                .flat_map(|(_, o)| seg(Some(&o.travelled)))
+                .collect(),
+            &[n, 2, 3],
+        )?,
+    )?;
+    d.set_item(
+        "contact_point",
+        array(
+            py,
+            obs.iter()
+                .flat_map(|(_, o)| o.contact.map_or([f64::NAN; 3], |c| c.point))
+                .collect(),
+            &[n, 3],
+        )?,
+    )?;
+    d.set_item(
+        "contact_normal",
+        array(
+            py,
+            obs.iter()
+                .flat_map(|(_, o)| o.contact.and_then(|c| c.normal).unwrap_or([f64::NAN; 3]))
+                .collect(),
+            &[n, 3],
+        )?,
+    )?;
+    d.set_item(
+        "has_contact",
+        PyArray1::from_vec(py, obs.iter().map(|(_, o)| o.contact.is_some()).collect()),
+    )?;
+    d.set_item(
+        "blocked",
+        PyArray1::from_vec(py, obs.iter().map(|(_, o)| o.blocked).collect()),
+    )?;
+    let est = &log.estimates;
+    let m = est.len();
+    d.set_item(
+        "estimate_t",
+        array(py, est.iter().map(|(t, _)| secs(*t)).collect(), &[m])?,
+    )?;
+    d.set_item(
+        "estimates",
+        array(
+            py,
+            est.iter().flat_map(|(_, e)| e.pose()).collect(),
+            &[m, 6],
+        )?,
+    )?;
+    d.set_item(
+        "covariances",
+        array(
+            py,
+            est.iter()
+                .flat_map(|(_, e)| match &e.covariance {
+                    Some(c) if c.len() == 36 => c.clone(),
+                    _ => vec![f64::NAN; 36],
+                })
+                .collect(),
+            &[m, 6, 6],
+        )?,
+    )?;
+    d.set_item(
+        "yaw_known",
+        PyArray1::from_vec(py, est.iter().map(|(_, e)| e.yaw_known).collect()),
+    )?;
+    d.set_item(
+        "particles_t",
+        array(
+            py,
+            log.clouds.iter().map(|c| secs(c.t_ns)).collect(),
+            &[log.clouds.len()],
+        )?,
+    )?;
+    let clouds = PyList::empty(py);
+    for c in &log.clouds {
+        let flat: Vec<f64> = c.points.iter().flat_map(|p| p.map(f64::from)).collect();
+        clouds.append(array(py, flat, &[c.points.len(), 7])?)?;
+    }
+    d.set_item("particles", clouds)?;
+    d.set_item(
+        "grids_t",
+        array(
+            py,
+            log.grids.iter().map(|g| secs(g.t_ns)).collect(),
+            &[log.grids.len()],
+        )?,
+    )?;
+    let grids = PyList::empty(py);
+    for g in &log.grids {
+        let flat: Vec<f64> = g.probabilities.iter().map(|p| f64::from(*p)).collect();
+        grids.append(array(py, flat, &[g.ny, g.nx])?)?;
+    }
+    d.set_item("grids", grids)?;
+    if let Some(g) = log.grids.first() {
+        d.set_item("grid_origin", (g.origin[0], g.origin[1]))?;
+        d.set_item("grid_cell", (g.cell[0], g.cell[1]))?;
+    } else {
+        d.set_item("grid_origin", py.None())?;
+        d.set_item("grid_cell", py.None())?;
+    }
+    d.set_item(
+        "events",
+        log.events
+            .iter()
+            .map(|e| (secs(e.t_ns), e.message.clone()))
+            .collect::<Vec<_>>(),
+    )?;
+    Ok(d)
+}
+
 /// Reads a recorded episode (or any MCAP log with ddafs's topics) into a dict of numpy
 /// arrays: per sweep `t` (end time, s), `subtask`, `planned` and `travelled` (N, 2, 2),
 /// `contact_point` and `contact_normal` (N, 2; NaN without), `has_contact`, `blocked`; the
@@ -219,13 +421,32 @@ fn contents<'py>(py: Python<'py>, log: &LogContents) -> PyRes<Bound<'py, PyDict>
 /// `events` as (t, message); `setup`, `summary` (dicts or None), `counts` (messages per
 /// topic) and `incomplete` (why a lenient read stopped early, or None). Chunk CRCs are
 /// checked; a truncated or damaged file raises DdafsError naming it unless `lenient`.
+///
+/// `dofs` is 3 for a planar episode and 6 for a 6-DOF one, whose dict has the same keys in
+/// 3-D: `planned` and `travelled` (N, 2, 3), `contact_point` and `contact_normal` (N, 3),
+/// `duration` (N), `estimates` (M, 6: x, y, z, roll, pitch, yaw), `covariances`
+/// (M, 6, 6; NaN before S3), `yaw_known` (M), `particles` (list of (K, 7): x, y, z, roll,
+/// pitch, yaw, weight), `mesh` ({"vertices": (V, 3), "triangles": (T, 3)}) and `truth` (six
+/// numbers); it has no wrench stream.
 #[pyfunction]
 #[pyo3(signature = (path, lenient=false))]
 fn read_episode<'py>(py: Python<'py>, path: PathBuf, lenient: bool) -> PyRes<Bound<'py, PyDict>> {
+    enum Any {
+        Planar(LogContents),
+        Spatial(Log3Contents),
+    }
     let log = py
-        .detach(|| record::read_log(&path, lenient))
+        .detach(|| match record::read_log(&path, lenient) {
+            Err(RecordError::SpatialLog { .. }) => {
+                record::read_log3(&path, lenient).map(Any::Spatial)
+            }
+            r => r.map(Any::Planar),
+        })
         .map_err(|e| invalid(e.to_string()))?;
-    contents(py, &log)
+    match log {
+        Any::Planar(log) => contents(py, &log),
+        Any::Spatial(log) => contents3(py, &log),
+    }
 }
 
 /// Replays the observations of an MCAP log through a fresh Localizer and returns
@@ -246,6 +467,12 @@ fn read_episode<'py>(py: Python<'py>, path: PathBuf, lenient: bool) -> PyRes<Bou
 /// pose_topic, table_frame, tool_frame, move_topic, moves ("auto", "topic", "motion"),
 /// motion_speed, motion_rest, sweep_height, z_tolerance, max_gap (docs/ros2.md). The
 /// result then has "moves_from_bag" True.
+///
+/// A 6-DOF recording (`run_episode(..., record=path)` of a 6-DOF scenario) replays through
+/// a fresh Localizer3 built from its setup (task, mesh, table, seed; `task`, `table` and
+/// `seed` replace them; `shape`, `contacts_from_wrenches` and `arm` do not apply): the
+/// result has "dofs" 6, "estimate" (x, y, z, roll, pitch, yaw), "covariance" (6, 6, or None
+/// before S3), "subtask" and "finish_reason" instead of "state", and the same other keys.
 #[pyfunction]
 #[pyo3(signature = (path, task=None, shape=None, table=None, seed=None, lenient=false, contacts_from_wrenches=false, arm=None, bag=None))]
 #[allow(clippy::too_many_arguments)]
@@ -294,10 +521,24 @@ fn replay_log<'py>(
         contacts_from_wrenches: from_wrenches,
         bag: bag_opts,
     };
-    let (log, r) = py
-        .detach(|| record::replay_file(&path, &opts))
+    enum Any {
+        Planar(Box<(LogContents, record::ReplayResult)>),
+        Spatial(Box<record::Replay3Result>),
+    }
+    let any = py
+        .detach(|| match record::replay_file(&path, &opts) {
+            Err(RecordError::SpatialLog { .. }) => {
+                record::replay3_file(&path, &opts).map(|(_, r)| Any::Spatial(Box::new(r)))
+            }
+            r => r.map(|lr| Any::Planar(Box::new(lr))),
+        })
         .map_err(|e| invalid(e.to_string()))?;
+    let (log, r) = match any {
+        Any::Planar(lr) => *lr,
+        Any::Spatial(r) => return replay3_dict(py, *r),
+    };
     let d = PyDict::new(py);
+    d.set_item("dofs", 3)?;
     d.set_item("moves_from_bag", log.bag)?;
     let e = r.estimate;
     d.set_item("estimate", (e.x, e.y, e.yaw))?;
@@ -313,6 +554,30 @@ fn replay_log<'py>(
     d.set_item("log_exhausted", r.log_exhausted)?;
     d.set_item("lost", r.lost)?;
     d.set_item("state", crate::task::state_to_py(py, r.state)?)?;
+    d.set_item("seed", r.seed)?;
+    d.set_item("task", r.task_name)?;
+    Ok(d)
+}
+
+/// The result of a 6-DOF replay as `replay_log`'s dict.
+fn replay3_dict(py: Python<'_>, r: record::Replay3Result) -> PyRes<Bound<'_, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("dofs", 6)?;
+    d.set_item("moves_from_bag", false)?;
+    d.set_item("estimate", r.estimate.to_array().to_vec())?;
+    d.set_item(
+        "covariance",
+        r.covariance
+            .map(|c| crate::belief::matrix::<6, 6>(py, |i, j| c[(i, j)])),
+    )?;
+    d.set_item("subtask", r.subtask)?;
+    d.set_item("finish_reason", r.finish_reason)?;
+    d.set_item("observations_used", r.observations_used)?;
+    d.set_item("observations_in_log", r.observations_in_log)?;
+    d.set_item("matches_recording", r.matches_recording)?;
+    d.set_item("plan_mismatches", r.plan_mismatches)?;
+    d.set_item("log_exhausted", r.log_exhausted)?;
+    d.set_item("lost", r.lost)?;
     d.set_item("seed", r.seed)?;
     d.set_item("task", r.task_name)?;
     Ok(d)

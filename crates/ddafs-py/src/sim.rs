@@ -958,7 +958,9 @@ fn six(py: Python<'_>, v: &[f64; 6]) -> PyRes<Py<PyAny>> {
 /// `seed` (an int or a numpy Generator); the GIL is released while it runs. With `record`
 /// (a path), the episode is also written there as an MCAP file (see `read_episode`), with
 /// `profile` "foxglove" (the default) or "ros2" (a rosbag2 MCAP file of standard ROS 2
-/// types in CDR; docs/ros2.md).
+/// types in CDR; docs/ros2.md). A 6-DOF episode (a Mesh scenario) is recorded as a 6-DOF
+/// log (the mesh, the 6-DOF frames, estimates and particles; docs/recording.md), with the
+/// "foxglove" profile only: "ros2" raises DdafsError.
 #[pyfunction]
 #[pyo3(signature = (task, scenario, seed, record=None, profile="foxglove"))]
 fn run_episode(
@@ -975,14 +977,25 @@ fn run_episode(
         .map_err(|e: ddafs_sim::record::RecordError| invalid(e.to_string()))?;
     let t = &task.inner;
     if let Some(s3) = &scenario.spatial {
-        if record.is_some() {
-            return Err(invalid(
-                "record: recording a 6-DOF episode is not supported yet; run it without record",
-            ));
-        }
-        let inner = py
-            .detach(|| ddafs_sim::run_episode3(t, s3, seed))
-            .map_err(to_py)?;
+        let inner = match record {
+            None => py
+                .detach(|| ddafs_sim::run_episode3(t, s3, seed))
+                .map_err(to_py)?,
+            Some(path) => py
+                .detach(|| {
+                    ddafs_sim::record::record_episode3(
+                        t,
+                        s3,
+                        seed,
+                        &path,
+                        ddafs_sim::record::RecordOptions {
+                            profile,
+                            ..Default::default()
+                        },
+                    )
+                })
+                .map_err(|e| invalid(e.to_string()))?,
+        };
         return Ok(PyEpisode {
             inner: EpisodeKind::Spatial(Box::new(inner)),
         });

@@ -7,7 +7,8 @@ use std::time::Instant;
 
 use ddafs_core::geometry::pose3::{rotation_error, translation_error, Pose3};
 use ddafs_core::geometry::{Mesh, Sweep3};
-use ddafs_core::task::{FinishReason, Localizer3};
+use ddafs_core::task::{Event, FinishReason, GuardedSweep3, Localizer3};
+use ddafs_core::Observation3;
 use ddafs_core::{Bounds, DdafsError, Result, TaskSpec};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -18,6 +19,7 @@ use crate::arm::ArmRobot;
 use crate::episode::{MAX_SWEEPS, SUCCESS_ANGULAR, SUCCESS_LINEAR};
 use crate::ideal::StopError;
 use crate::ideal3::{IdealSensor3, World3};
+use crate::robot::Robot;
 use crate::scenario::SensorKind;
 
 /// The sensor an episode runs.
@@ -139,9 +141,62 @@ fn arr(p: &ddafs_core::geometry::Point3) -> [f64; 3] {
     [p.x, p.y, p.z]
 }
 
+/// What an observer of a 6-DOF episode sees after one sweep (see
+/// [`run_episode3_observed`]).
+pub struct Step3<'a> {
+    /// Index of the sweep in the episode, from 0.
+    pub index: usize,
+    /// Simulated time at which the sweep started, seconds: the sum of the durations of the
+    /// sweeps before it (transfers between sweeps are not simulated).
+    pub t_start: f64,
+    /// Simulated time the sweep took, seconds: the arm's guarded motion
+    /// ([`Robot::last_duration`]), or the travelled length over the commanded speed for the
+    /// ideal sensor (0 for a blocked sweep).
+    pub duration_s: f64,
+    /// Index of the subtask that planned it.
+    pub subtask: usize,
+    /// The guarded sweep the estimator planned.
+    pub action: &'a GuardedSweep3,
+    /// What the sensor reported.
+    pub observation: &'a Observation3,
+    /// The sweep's record, as it goes into [`Episode3Record::sweeps`].
+    pub record: &'a Sweep3Record,
+    /// Events the sweep caused (the planar subtasks' and the task's own).
+    pub events: &'a [Event],
+    /// The estimator after it took the observation.
+    pub localizer: &'a Localizer3,
+    /// `Some(reason)` if the estimator refused this observation and the episode ends here.
+    pub lost: Option<&'a str>,
+}
+
 /// Runs one episode of the 6-DOF `task` in `scenario` with its sensor (the 3-D ideal
 /// sensor, or the arm), reproducibly from `seed`.
 pub fn run_episode3(task: &TaskSpec, scenario: &Scenario3, seed: u64) -> Result<Episode3Record> {
+    run_episode3_observed(task, scenario, seed, &mut |_| {})
+}
+
+/// As [`run_episode3`], calling `on_step` after every sweep (including one the estimator
+/// refused) with the sweep, its observation, its events, its simulated time and the
+/// estimator itself; the episode is the same with any observer. Recording
+/// ([`crate::record::record_episode3`]) listens to the loop through it.
+pub fn run_episode3_observed(
+    task: &TaskSpec,
+    scenario: &Scenario3,
+    seed: u64,
+    on_step: &mut dyn FnMut(&Step3<'_>),
+) -> Result<Episode3Record> {
+    run_episode3_full(task, scenario, seed, on_step, &mut |_| {})
+}
+
+/// [`run_episode3_observed`], also calling `on_end` with the estimator once the loop has
+/// ended (after its last `next_action`), before the record is made.
+pub(crate) fn run_episode3_full(
+    task: &TaskSpec,
+    scenario: &Scenario3,
+    seed: u64,
+    on_step: &mut dyn FnMut(&Step3<'_>),
+    on_end: &mut dyn FnMut(&Localizer3),
+) -> Result<Episode3Record> {
     scenario.validate()?;
     if (task.tip_radius - scenario.tip_radius).abs() > 1e-12 {
         return Err(DdafsError::RadiusMismatch {
@@ -175,6 +230,9 @@ pub fn run_episode3(task: &TaskSpec, scenario: &Scenario3, seed: u64) -> Result<
     let mut compute = 0.0;
     let mut max_s3: f64 = 0.0;
     let mut lost = None;
+    let mut t_sim = 0.0;
+    // Events seen so far: the planar Localizer's, and the task's own.
+    let (mut seen_planar, mut seen_own) = (0, 0);
     while sweeps.len() < MAX_SWEEPS {
         let t0 = Instant::now();
         let subtask = loc.subtask_index();
@@ -182,9 +240,20 @@ pub fn run_episode3(task: &TaskSpec, scenario: &Scenario3, seed: u64) -> Result<
             break;
         };
         let plan_s = t0.elapsed().as_secs_f64();
-        let obs = match &mut sensor {
-            Sensor3::Ideal(s) => s.execute(&world, &action.sweep, &mut rng)?,
-            Sensor3::Arm(arm) => arm.execute3(&action)?,
+        let (obs, duration_s) = match &mut sensor {
+            Sensor3::Ideal(s) => {
+                let obs = s.execute(&world, &action.sweep, &mut rng)?;
+                let d = if obs.blocked {
+                    0.0
+                } else {
+                    obs.travelled.length() / action.speed
+                };
+                (obs, d)
+            }
+            Sensor3::Arm(arm) => {
+                let obs = arm.execute3(&action)?;
+                (obs, arm.last_duration())
+            }
         };
         let t1 = Instant::now();
         let r = loc.observe(&obs);
@@ -193,7 +262,7 @@ pub fn run_episode3(task: &TaskSpec, scenario: &Scenario3, seed: u64) -> Result<
         if subtask == last {
             max_s3 = max_s3.max(c);
         }
-        sweeps.push(Sweep3Record {
+        let record = Sweep3Record {
             subtask,
             planned: [arr(&action.sweep.start()), arr(&action.sweep.end())],
             stop: arr(&obs.travelled.end()),
@@ -205,12 +274,37 @@ pub fn run_episode3(task: &TaskSpec, scenario: &Scenario3, seed: u64) -> Result<
             }),
             blocked: obs.blocked,
             compute_s: c,
+        };
+        let why = r.as_ref().err().map(|e| e.to_string());
+        let new_events = {
+            let planar = loc.planar().events();
+            let all = loc.events();
+            let own = &all[planar.len()..];
+            let mut e: Vec<Event> = planar[seen_planar.min(planar.len())..].to_vec();
+            e.extend(own[seen_own.min(own.len())..].iter().cloned());
+            (seen_planar, seen_own) = (planar.len(), own.len());
+            e
+        };
+        on_step(&Step3 {
+            index: sweeps.len(),
+            t_start: t_sim,
+            duration_s,
+            subtask,
+            action: &action,
+            observation: &obs,
+            record: &record,
+            events: if why.is_some() { &[] } else { &new_events },
+            localizer: &loc,
+            lost: why.as_deref(),
         });
-        if let Err(e) = r {
-            lost = Some(e.to_string());
+        t_sim += duration_s;
+        sweeps.push(record);
+        if let Some(why) = why {
+            lost = Some(why);
             break;
         }
     }
+    on_end(&loc);
     let estimate = loc.estimate();
     let et = translation_error(&estimate, &scenario.pose);
     let er = rotation_error(&estimate, &scenario.pose, &scenario.mesh.symmetry());

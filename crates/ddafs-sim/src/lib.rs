@@ -31,7 +31,10 @@ pub use episode::{
     run_episode, run_episode_observed, run_episode_with, EpisodeRecord, SweepRecord, SweepStep,
     WrenchSample,
 };
-pub use episode3::{run_episode3, run_plate6, Episode3Record, Plate6Summary, Scenario3};
+pub use episode3::{
+    run_episode3, run_episode3_observed, run_plate6, Episode3Record, Plate6Summary, Scenario3,
+    Step3,
+};
 pub use faults::{FaultCounts, Faults};
 pub use ideal::{IdealSensor, StopError};
 pub use ideal3::{IdealSensor3, World3};

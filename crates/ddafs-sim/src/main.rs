@@ -1,7 +1,8 @@
 //! `ddafs`: run a localisation episode you can watch, or the paper's simulation study.
 //!
 //! ```text
-//! ddafs demo [--seed S] [--task FILE] [--particles N] [--paper] [--policy open-loop|info]
+//! ddafs demo [--seed S] [--task FILE|NAME] [--particles N] [--paper] [--policy open-loop|info]
+//!            [--pose X Y YAW_DEG | --pose X Y Z ROLL_DEG PITCH_DEG YAW_DEG]
 //!            [--sensor ideal|ideal-exact|arm] [--arm KEY=VALUE ...] [--faults harsh|KEY=VALUE ...]
 //!            [--record OUT.mcap [--profile foxglove|ros2]] [--plot DIR]
 //! ddafs campaign --preset paper-fig8|paper-fig9|ablation [--episodes N] [--seed S] [--threads T]
@@ -18,6 +19,13 @@
 //! ddafs report [--only ID,...] [--check] [--out docs/results] [--readme README.md]
 //! (campaign also takes --plot DIR)
 //! ```
+//!
+//! `--task` takes a task file or a built-in task's name. A 6-DOF task (`--task plate-6dof`,
+//! `plate-6dof-arm`, ...) runs the `plate-6dof` preset's V-block on its plate over the
+//! 0.5 × 0.8 m table, at a random pose drawn from the seed (or `--pose` with six numbers),
+//! with the 3-D ideal sensor or the arm; `--record` writes it as a 6-DOF MCAP log (foxglove
+//! profile only; no `--plot`), which `ddafs replay` recognises from its setup and replays
+//! through a `Localizer3` (docs/recording.md).
 
 use std::process::ExitCode;
 
@@ -49,7 +57,8 @@ enum Command {
         /// Seed of the episode (estimator and sensor noise).
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// A task file (TOML); the paper's rectangle task by default.
+        /// A task file (TOML) or a built-in task's name (e.g. `plate-6dof`: a 6-DOF episode
+        /// of the V-block on its plate); the paper's rectangle task by default.
         #[arg(long)]
         task: Option<std::path::PathBuf>,
         /// S2 particles (with the built-in task).
@@ -62,8 +71,9 @@ enum Command {
         /// if not given.
         #[arg(long)]
         policy: Option<String>,
-        /// True object pose x y yaw_deg.
-        #[arg(long, num_args = 3, value_names = ["X", "Y", "YAW_DEG"], allow_negative_numbers = true)]
+        /// True object pose x y yaw_deg; for a 6-DOF task also x y z roll_deg pitch_deg
+        /// yaw_deg (default: a random pose of the plate-6dof preset, from the seed).
+        #[arg(long, num_args = 3..=6, value_names = ["X", "Y", "YAW_DEG"], allow_negative_numbers = true)]
         pose: Option<Vec<f64>>,
         /// Sensor: `ideal` (the reported stop carries the arm's stop error), `ideal-exact`
         /// (the paper's exact stop) or `arm` (1 kHz guarded motion, 50 N stop, wrist FT sensor
@@ -132,8 +142,9 @@ enum Command {
     /// Re-run the estimator on the observations of an MCAP log, or on the guarded moves of
     /// a rosbag2 bag, and print the estimate.
     Replay {
-        /// The log (a `ddafs demo --record` file, a robot's log with /ddafs/observation, or
-        /// a rosbag2 bag: an MCAP file of CDR messages or a directory with metadata.yaml).
+        /// The log (a `ddafs demo --record` file, planar or 6-DOF, a robot's log with
+        /// /ddafs/observation, or a rosbag2 bag: an MCAP file of CDR messages or a
+        /// directory with metadata.yaml).
         log: std::path::PathBuf,
         /// A task file (TOML) instead of the recorded task.
         #[arg(long)]
@@ -269,13 +280,37 @@ fn demo(
         return Err("--plot reads a foxglove recording: record the ros2 profile without --plot (plot from a foxglove run)".into());
     }
     let mut spec = match task {
+        // A file, or else a built-in task's name.
+        Some(p) if !p.exists() && TaskSpec::builtin(&p.to_string_lossy()).is_ok() => {
+            TaskSpec::builtin(&p.to_string_lossy()).map_err(|e| e.to_string())?
+        }
         Some(p) => load_task(&p)?,
         None => TaskSpec::paper_rectangle(particles, paper).map_err(|e| e.to_string())?,
     };
     if let Some(p) = &policy {
         spec.set_policy(p).map_err(|e| e.to_string())?;
     }
+    if spec.is_spatial() {
+        return demo3(
+            &spec,
+            seed,
+            pose,
+            sensor,
+            arm,
+            faults,
+            record_to,
+            profile,
+            plot,
+            abort_after,
+        );
+    }
     let truth = match pose {
+        Some(v) if v.len() != 3 => {
+            return Err(format!(
+                "--pose takes x y yaw_deg (six numbers for a 6-DOF task), got {} numbers",
+                v.len()
+            ))
+        }
         Some(v) => Pose2::new(v[0], v[1], v[2].to_radians()).map_err(|e| e.to_string())?,
         None => Pose2 {
             x: 0.62,
@@ -420,6 +455,225 @@ fn demo(
     Ok(())
 }
 
+/// `ddafs demo` with a 6-DOF task: the `plate-6dof` preset's V-block on its plate.
+#[allow(clippy::too_many_arguments)]
+fn demo3(
+    spec: &TaskSpec,
+    seed: u64,
+    pose: Option<Vec<f64>>,
+    sensor: &str,
+    arm: &[String],
+    faults: &[String],
+    record_to: Option<std::path::PathBuf>,
+    profile: record::Profile,
+    plot: Option<std::path::PathBuf>,
+    abort_after: Option<usize>,
+) -> Result<(), String> {
+    use ddafs_core::geometry::pose3::Pose3;
+    use rand::SeedableRng;
+    if plot.is_some() {
+        return Err("--plot draws planar episodes; record a 6-DOF one with --record".into());
+    }
+    if profile != record::Profile::Foxglove {
+        return Err("--profile ros2: rosbag2 recording of 6-DOF episodes is not supported; use the foxglove profile".into());
+    }
+    let t = ddafs_sim::episode3::PLATE_TABLE;
+    let table = Bounds::new(t[0], t[1], t[2], t[3]).map_err(|e| e.to_string())?;
+    let mesh = std::sync::Arc::new(ddafs_sim::episode3::plate_part().map_err(|e| e.to_string())?);
+    let truth = match pose.as_deref() {
+        None => {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xDE30_6D0F);
+            Ok(ddafs_sim::episode3::random_pose3(&mesh, &table, &mut rng))
+        }
+        Some([x, y, yaw]) => Pose3::new(*x, *y, 0.0, 0.0, 0.0, yaw.to_radians()),
+        Some([x, y, z, roll, pitch, yaw]) => Pose3::new(
+            *x,
+            *y,
+            *z,
+            roll.to_radians(),
+            pitch.to_radians(),
+            yaw.to_radians(),
+        ),
+        Some(v) => {
+            return Err(format!(
+                "--pose takes x y yaw_deg or x y z roll_deg pitch_deg yaw_deg, got {} numbers",
+                v.len()
+            ))
+        }
+    }
+    .map_err(|e| e.to_string())?;
+    let mut scenario = ddafs_sim::Scenario3::new(mesh, truth, table).map_err(|e| e.to_string())?;
+    scenario.tip_radius = spec.tip_radius;
+    scenario.sensor = sensor
+        .parse()
+        .map_err(|e: ddafs_core::DdafsError| e.to_string())?;
+    if let ddafs_sim::SensorKind::Arm(cfg) = &mut scenario.sensor {
+        cfg.apply(arm).map_err(|e| e.to_string())?;
+    } else if !arm.is_empty() {
+        return Err("--arm needs --sensor arm".into());
+    }
+    if !faults.is_empty() && !matches!(scenario.sensor, ddafs_sim::SensorKind::Arm(_)) {
+        return Err("--faults needs --sensor arm".into());
+    }
+    scenario
+        .sensor
+        .apply_faults(faults)
+        .map_err(|e| e.to_string())?;
+    scenario.validate().map_err(|e| e.to_string())?;
+    let deg = |p: &Pose3| {
+        format!(
+            "({:.4}, {:.4}, {:.4}, {:.2}°, {:.2}°, {:.2}°)",
+            p.x,
+            p.y,
+            p.z,
+            p.roll.to_degrees(),
+            p.pitch.to_degrees(),
+            p.yaw.to_degrees()
+        )
+    };
+    println!(
+        "task {:?}: the plate-6dof V-block on its plate over a {:.1} × {:.1} m table, truth {}, seed {seed}, sensor {sensor}",
+        spec.name,
+        table.width(),
+        table.height(),
+        deg(&truth)
+    );
+    let mut print = |step: &ddafs_sim::Step3<'_>| {
+        let name = &spec.subtasks[step.subtask].name;
+        let o = step.observation;
+        let outcome = match (&o.contact, o.blocked) {
+            (_, true) => "blocked at start".to_string(),
+            (Some(c), _) => {
+                let p = c.point();
+                format!("CONTACT at ({:.4}, {:.4}, {:.4})", p.x, p.y, p.z)
+            }
+            (None, _) => "no contact".to_string(),
+        };
+        let (a, b) = (o.travelled.start(), o.travelled.end());
+        println!(
+            "{name} sweep {:3}: ({:.3}, {:.3}, {:.3}) -> ({:.3}, {:.3}, {:.3})  {outcome}  [{:.2} ms]",
+            step.index,
+            a.x,
+            a.y,
+            a.z,
+            b.x,
+            b.y,
+            b.z,
+            step.record.compute_s * 1e3
+        );
+        for e in step.events {
+            println!("  -- {}", e.message);
+        }
+        if abort_after.is_some_and(|n| step.index + 1 >= n) {
+            std::process::abort();
+        }
+    };
+    let rec = match &record_to {
+        None => ddafs_sim::run_episode3_observed(spec, &scenario, seed, &mut print)
+            .map_err(|e| e.to_string())?,
+        Some(path) => record::record_episode3_with(
+            spec,
+            &scenario,
+            seed,
+            path,
+            RecordOptions::default(),
+            &mut print,
+        )
+        .map_err(|e| e.to_string())?,
+    };
+    if let Some(why) = &rec.lost {
+        println!("  -- estimator lost: {why}");
+    }
+    let e = Pose3::from_slice(&rec.estimate).map_err(|e| e.to_string())?;
+    println!("truth    {}", deg(&truth));
+    println!("estimate {}", deg(&e));
+    println!(
+        "error    {:.2} mm, {:.2}°  -> {}  ({} sweeps, {} of S3; {})",
+        rec.error_translation * 1e3,
+        rec.error_rotation.to_degrees(),
+        if rec.success { "SUCCESS" } else { "FAILURE" },
+        rec.sweeps.len(),
+        rec.s3_sweeps,
+        rec.finish_reason.as_deref().unwrap_or("unfinished")
+    );
+    if let Some(p) = &record_to {
+        println!("recorded {}", p.display());
+    }
+    Ok(())
+}
+
+/// `ddafs replay` of a 6-DOF log.
+fn replay3(log: &std::path::Path, opts: &ReplayOptions, json: bool) -> Result<(), String> {
+    let (contents, r) = record::replay3_file(log, opts).map_err(|e| e.to_string())?;
+    let e = r.estimate;
+    if json {
+        let doc = serde_json::json!({
+            "log": log.display().to_string(),
+            "dofs": 6,
+            "task": r.task_name,
+            "seed": r.seed,
+            "observations_in_log": r.observations_in_log,
+            "observations_used": r.observations_used,
+            "estimate": e.to_array(),
+            "covariance": r.covariance.map(|c| (0..36).map(|k| c[(k / 6, k % 6)]).collect::<Vec<_>>()),
+            "subtask": r.subtask,
+            "finish_reason": r.finish_reason,
+            "log_exhausted": r.log_exhausted,
+            "lost": r.lost,
+            "plan_mismatches": r.plan_mismatches,
+            "matches_recording": r.matches_recording,
+            "incomplete": contents.incomplete,
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())?
+        );
+        return Ok(());
+    }
+    if let Some(why) = &contents.incomplete {
+        println!("warning: {why}");
+    }
+    println!(
+        "replayed {} of {} 6-DOF observations of {} with task {:?}, seed {}",
+        r.observations_used,
+        r.observations_in_log,
+        log.display(),
+        r.task_name,
+        r.seed
+    );
+    if let Some(why) = &r.lost {
+        println!("  -- estimator lost: {why}");
+    }
+    if r.log_exhausted {
+        println!("  -- the log ended before the task did");
+    }
+    if r.plan_mismatches > 0 {
+        println!(
+            "  -- {} recorded sweeps differ from the ones this task plans",
+            r.plan_mismatches
+        );
+    }
+    println!(
+        "estimate ({:.4}, {:.4}, {:.4}, {:.2}°, {:.2}°, {:.2}°){}",
+        e.x,
+        e.y,
+        e.z,
+        e.roll.to_degrees(),
+        e.pitch.to_degrees(),
+        e.yaw.to_degrees(),
+        match &r.finish_reason {
+            Some(f) => format!("  ({f})"),
+            None => String::new(),
+        }
+    );
+    match r.matches_recording {
+        Some(true) => println!("identical to the recorded estimate"),
+        Some(false) => println!("differs from the recorded estimate"),
+        None => {}
+    }
+    Ok(())
+}
+
 #[allow(clippy::too_many_arguments)]
 fn replay(
     log: &std::path::Path,
@@ -470,7 +724,11 @@ fn replay(
         contacts_from_wrenches: from_wrenches,
         bag: bag_opts,
     };
-    let (contents, r) = record::replay_file(log, &opts).map_err(|e| e.to_string())?;
+    let (contents, r) = match record::replay_file(log, &opts) {
+        // A 6-DOF recording: replayed through a Localizer3.
+        Err(record::RecordError::SpatialLog { .. }) => return replay3(log, &opts, json),
+        r => r.map_err(|e| e.to_string())?,
+    };
     let e = r.estimate;
     if json {
         let doc = serde_json::json!({

@@ -41,6 +41,16 @@ impl Contact3 {
         Ok(Self { point, normal })
     }
 
+    /// A contact whose `normal` is already a unit vector, kept bit for bit (not normalised
+    /// again): a recorded contact replayed exactly as the estimator first saw it. Errors on
+    /// non-finite values and a normal whose length is not 1 within 1e-9
+    /// ([`check_contact3`](crate::checkpoint::check_contact3)).
+    pub fn with_unit_normal(point: Point3, normal: Option<Vector3>) -> Result<Self> {
+        let c = Self { point, normal };
+        crate::checkpoint::check_contact3(&c)?;
+        Ok(c)
+    }
+
     /// A contact with `normal` kept bit for bit (not normalised again), for a checkpoint's
     /// replay: the caller checks it ([`check_contact3`](crate::checkpoint::check_contact3)).
     pub(crate) fn from_stored(point: Point3, normal: Option<Vector3>) -> Self {

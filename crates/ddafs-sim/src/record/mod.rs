@@ -22,6 +22,18 @@
 //! | `/ddafs/estimate` | JSON [`topics::EstimateMsg`] | the estimate after each sweep with its 3 × 3 covariance |
 //! | `/ddafs/summary` | JSON [`topics::SummaryMsg`] | how the episode ended |
 //!
+//! # 6-DOF episodes
+//!
+//! [`record_episode3`] (and `ddafs demo --task plate-6dof --record out.mcap`) records a
+//! 6-DOF episode ([`crate::run_episode3`]) on the same topics in 3-D: the mesh as a
+//! triangle list at the true and the estimated pose, the plate, 3-D sweeps and contacts,
+//! 6-DOF frames (roll, pitch, yaw about the fixed axes: R = Rz·Ry·Rx), S3's particles with
+//! float32 fields `x y z roll pitch yaw weight`, and the JSON messages of [`topics3`], the
+//! setup marked `"dofs": 6` and carrying the mesh. [`read_log3`] reads it back (the planar
+//! [`read_log`] refuses it with [`RecordError::SpatialLog`]) and [`replay3`] runs a
+//! [`ddafs_core::Localizer3`] from its setup through its observations, reproducing the
+//! recorded estimate bit for bit. Profile [`Profile::Foxglove`] only.
+//!
 //! # Replay, and logs from a real robot
 //!
 //! [`replay_file`] (and `ddafs replay log.mcap`) reads the observations and runs a
@@ -65,11 +77,14 @@
 pub mod cdr;
 mod plot;
 mod replay;
+mod replay3;
 mod ros2_writer;
 pub mod ros_msgs;
 pub mod rosbag;
 pub mod topics;
+pub mod topics3;
 mod writer;
+mod writer3;
 
 use std::path::PathBuf;
 
@@ -87,9 +102,13 @@ pub use replay::{
     read_log_bytes, MAX_CHUNK_UNCOMPRESSED_BYTES, MAX_COMPRESSION_RATIO, MAX_LOG_BYTES,
     MAX_MESSAGES, MAX_RECORD_BYTES, MAX_UNCOMPRESSED_BYTES,
 };
+pub use replay3::{
+    read_log3, read_log3_bytes, replay3, replay3_file, Cloud3Frame, Log3Contents, Replay3Result,
+};
 pub use ros2_writer::{ros2_topics, Ros2Recorder, ROS2_LIFT_M, ROS2_TRANSFER_S};
 pub use rosbag::{read_bag, BagContents, BagOptions, MoveSource};
 pub use writer::{record_episode, record_episode_with, Profile, RecordOptions, Recorder};
+pub use writer3::{record_episode3, record_episode3_with, Recorder3};
 
 /// Every way recording, reading, replaying or plotting can fail. Each names the file.
 #[derive(Debug, Error)]
@@ -183,6 +202,13 @@ pub enum RecordError {
         path: PathBuf,
         /// What failed.
         reason: String,
+    },
+    /// A 6-DOF recording (its `/ddafs/setup` has `"dofs": 6`) given to a reader of planar
+    /// logs: read it with [`read_log3`], replay it with [`replay3_file`].
+    #[error("{}: a 6-DOF log (its /ddafs/setup has \"dofs\": 6), which this reader of planar logs does not take: `ddafs replay` and Python's read_episode and replay_log read both (Rust: read_log3, replay3_file); plots are of planar episodes only", path.display())]
+    SpatialLog {
+        /// The file.
+        path: PathBuf,
     },
     /// The episode itself refused its inputs.
     #[error(transparent)]

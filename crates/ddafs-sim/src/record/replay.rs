@@ -50,7 +50,7 @@ fn uncompressed_budget(len: usize) -> u64 {
         .clamp(MAX_RECORD_BYTES, MAX_UNCOMPRESSED_BYTES)
 }
 
-fn limit_error(
+pub(crate) fn limit_error(
     path: &Path,
     what: String,
     value: u64,
@@ -361,7 +361,7 @@ pub struct LogContents {
     pub bag: bool,
 }
 
-fn bad(path: &Path, topic: &str, index: usize, reason: impl ToString) -> RecordError {
+pub(crate) fn bad(path: &Path, topic: &str, index: usize, reason: impl ToString) -> RecordError {
     RecordError::BadMessage {
         path: path.to_path_buf(),
         topic: topic.to_string(),
@@ -576,7 +576,7 @@ pub(crate) fn raw_messages(
     }
 }
 
-fn f32_at(d: &[u8], off: usize) -> Option<f32> {
+pub(crate) fn f32_at(d: &[u8], off: usize) -> Option<f32> {
     d.get(off..off + 4)
         .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
 }
@@ -632,7 +632,12 @@ fn cloud(path: &Path, index: usize, t_ns: u64, pc: &PointCloud) -> Result<CloudF
     Ok(CloudFrame { t_ns, points })
 }
 
-fn grid(path: &Path, index: usize, t_ns: u64, g: &Grid) -> Result<GridFrame, RecordError> {
+pub(crate) fn grid(
+    path: &Path,
+    index: usize,
+    t_ns: u64,
+    g: &Grid,
+) -> Result<GridFrame, RecordError> {
     let nx = g.column_count as usize;
     let rs = g.row_stride as usize;
     let cs = g.cell_stride as usize;
@@ -722,6 +727,18 @@ pub fn read_log_bytes(path: &Path, buf: &[u8], lenient: bool) -> Result<LogConte
     log_from_raw(path, raw, incomplete)
 }
 
+/// Whether a `/ddafs/setup` message is a 6-DOF recording's (`"dofs": 6`).
+pub(crate) fn is_setup3(encoding: &str, data: &[u8]) -> bool {
+    #[derive(serde::Deserialize)]
+    struct Dofs {
+        #[serde(default)]
+        dofs: Option<u32>,
+    }
+    encoding == "json"
+        && serde_json::from_slice::<Dofs>(data)
+            .is_ok_and(|d| d.dofs == Some(super::topics3::DOFS_6))
+}
+
 /// The messages ddafs knows among `raw`, decoded.
 fn log_from_raw(
     path: &Path,
@@ -766,6 +783,11 @@ fn log_from_raw(
             }};
         }
         match topic.as_str() {
+            SETUP if is_setup3(&encoding, &data) => {
+                return Err(RecordError::SpatialLog {
+                    path: path.to_path_buf(),
+                })
+            }
             SETUP => log.setup = Some(json!()),
             OBSERVATION => log.observations.push((t, json!())),
             ESTIMATE_JSON => log.estimates.push((t, json!())),

@@ -104,7 +104,7 @@ pub(crate) fn nanos(t: f64) -> u64 {
     }
 }
 
-fn stamp(ns: u64) -> Option<Timestamp> {
+pub(crate) fn stamp(ns: u64) -> Option<Timestamp> {
     Some(Timestamp::new(
         (ns / 1_000_000_000).min(u32::MAX as u64) as u32,
         (ns % 1_000_000_000) as u32,
@@ -127,7 +127,7 @@ fn pose(x: f64, y: f64, z: f64, yaw: f64) -> Option<Pose> {
     })
 }
 
-fn color(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
+pub(crate) fn color(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
     Some(Color { r, g, b, a })
 }
 
@@ -219,7 +219,7 @@ pub struct Recorder {
     error: Option<RecordError>,
 }
 
-fn json_channel(
+pub(crate) fn json_channel(
     ctx: &Arc<Context>,
     topic: &str,
     name: &str,
@@ -651,11 +651,11 @@ impl Recorder {
     }
 }
 
-fn at(ns: u64) -> PartialMetadata {
+pub(crate) fn at(ns: u64) -> PartialMetadata {
     PartialMetadata { log_time: Some(ns) }
 }
 
-fn log_msg(e: &Event, ns: u64) -> Log {
+pub(crate) fn log_msg(e: &Event, ns: u64) -> Log {
     Log {
         timestamp: stamp(ns),
         level: log::Level::Info as i32,
@@ -666,7 +666,7 @@ fn log_msg(e: &Event, ns: u64) -> Log {
     }
 }
 
-fn field(name: &str, offset: u32) -> PackedElementField {
+pub(crate) fn field(name: &str, offset: u32) -> PackedElementField {
     PackedElementField {
         name: name.into(),
         offset,
@@ -674,7 +674,7 @@ fn field(name: &str, offset: u32) -> PackedElementField {
     }
 }
 
-fn grid_msg(g: &ddafs_core::GridBelief, ns: u64) -> Grid {
+pub(crate) fn grid_msg(g: &ddafs_core::GridBelief, ns: u64) -> Grid {
     let (dx, dy) = g.cell_size();
     let b = g.bounds();
     let mut data = Vec::with_capacity(4 * g.len());
