@@ -10,6 +10,8 @@
 //!                [--sensor ideal|ideal-exact|arm]
 //! ddafs campaign --preset paper-robot|paper-robot-random|robot-heldout [--runs R] [--episodes N] [--sensor ideal|arm|both]
 //!                [--policy open-loop|info] [--arm KEY=VALUE ...] [--faults harsh|KEY=VALUE ...]
+//! ddafs campaign --preset plate-6dof [--episodes N] [--seed S] [--task FILE]
+//!                [--sensor ideal|ideal-exact|arm|both] [--arm KEY=VALUE ...] [--faults ...]
 //! ddafs sensing-stats [--contacts N] [--seed S] [--json] [--arm KEY=VALUE ...] [--faults ...]
 //!            [--record OUT.mcap] [--plot DIR]
 //! ddafs replay LOG.mcap|BAG [--task FILE] [--rectangle L W | --polygon X,Y,...] [--table X0 Y0 X1 Y1]
@@ -201,7 +203,7 @@ enum Command {
         /// 9 poses × 3 runs on a 0.5 × 0.8 m table), paper-robot-random (the same box at
         /// --episodes random poses), robot-heldout (other prisms) or plate-6dof (the 6-DOF
         /// task on an off-centre V-block on a raised, tilted plate: z ±10 mm, roll and
-        /// pitch ±3°; the 3-D ideal sensor).
+        /// pitch ±3°; the 3-D ideal sensor, the arm, or both).
         #[arg(long)]
         preset: String,
         /// Episodes per cell (paper-robot: ignored, 9 poses × --runs).
@@ -211,8 +213,9 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         runs: usize,
         /// Sensor: ideal (stop with the arm's stop error), ideal-exact (the paper's exact
-        /// stop), arm, or both (ideal and arm; robot presets); default ideal for paper-fig*,
-        /// arm for paper-robot and paper-robot-random, both for robot-heldout.
+        /// stop), arm, or both (ideal and arm; robot presets and plate-6dof); default ideal
+        /// for paper-fig* and plate-6dof, arm for paper-robot and paper-robot-random, both
+        /// for robot-heldout.
         #[arg(long)]
         sensor: Option<String>,
         /// An arm parameter, key=value (repeatable), e.g. `--arm friction=0.3`; see
@@ -1145,6 +1148,12 @@ fn campaign(
             CampaignOutcome::Study(s) => print_table(s),
             CampaignOutcome::Trials(t) => print_trials(t),
             CampaignOutcome::Plate6(p) => print_plate6(p),
+            CampaignOutcome::Plate6Sensors(v) => {
+                for (sensor, p) in v {
+                    println!("{sensor}:");
+                    print_plate6(p);
+                }
+            }
         }
     }
     if let (Some(dir), CampaignOutcome::Study(summary)) = (plot, &outcome) {

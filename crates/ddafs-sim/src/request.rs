@@ -101,7 +101,20 @@ impl CampaignRequest {
     /// Runs the request. Errors name the bad argument: an unknown preset, policy, mode or
     /// sensor; `--particles` on a robot preset or matching no cell; an invalid task.
     pub fn run(&self, progress: &(dyn Fn() + Sync)) -> Result<CampaignOutcome> {
-        if self.preset == PLATE_6DOF {
+        if self.preset == PLATE_6DOF && self.sensor.as_deref() == Some("both") {
+            // The same poses and seeds with the ideal sensor and then the arm (its settings
+            // and faults apply to the arm alone).
+            let mut ideal = self.clone();
+            ideal.sensor = Some("ideal".into());
+            ideal.arm.clear();
+            ideal.faults.clear();
+            let mut arm = self.clone();
+            arm.sensor = Some("arm".into());
+            Ok(CampaignOutcome::Plate6Sensors(vec![
+                ("ideal".into(), ideal.run_plate6(progress)?),
+                ("arm".into(), arm.run_plate6(progress)?),
+            ]))
+        } else if self.preset == PLATE_6DOF {
             self.run_plate6(progress).map(CampaignOutcome::Plate6)
         } else if is_trial_preset(&self.preset) {
             self.run_trials(progress).map(CampaignOutcome::Trials)
@@ -113,7 +126,11 @@ impl CampaignRequest {
     /// The number of episodes the request runs (for progress bars).
     pub fn total_episodes(&self) -> Result<usize> {
         if self.preset == PLATE_6DOF {
-            Ok(self.episodes)
+            Ok(if self.sensor.as_deref() == Some("both") {
+                2 * self.episodes
+            } else {
+                self.episodes
+            })
         } else if is_trial_preset(&self.preset) {
             let n = if self.preset == "paper-robot" {
                 9 * self.runs
@@ -128,7 +145,7 @@ impl CampaignRequest {
 
     /// The `plate-6dof` preset: the task (the built-in one, or `--task`, which must be
     /// 6-DOF), the sensor (`ideal` by default, `ideal-exact`, or `arm` with its `--arm`
-    /// settings and `--faults`) and the V-block.
+    /// settings and `--faults`; `both` is [`CampaignRequest::run`]'s) and the V-block.
     fn run_plate6(&self, progress: &(dyn Fn() + Sync)) -> Result<crate::episode3::Plate6Summary> {
         for (name, set) in [
             ("particles", !self.particles.is_empty()),
@@ -319,6 +336,9 @@ pub enum CampaignOutcome {
     Trials(TrialSummary),
     /// The 6-DOF `plate-6dof` preset.
     Plate6(crate::episode3::Plate6Summary),
+    /// The 6-DOF preset with `--sensor both`: the ideal sensor's summary and the arm's, on
+    /// the same poses and seeds, with their sensor's name.
+    Plate6Sensors(Vec<(String, crate::episode3::Plate6Summary)>),
 }
 
 /// The 6-DOF preset's name.
@@ -344,7 +364,7 @@ impl CampaignOutcome {
                 .iter()
                 .map(|c| (format!("{}, {}", c.label, c.sensor), &c.summary))
                 .collect(),
-            CampaignOutcome::Plate6(_) => Vec::new(),
+            CampaignOutcome::Plate6(_) | CampaignOutcome::Plate6Sensors(_) => Vec::new(),
         }
     }
 }

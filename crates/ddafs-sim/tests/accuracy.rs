@@ -156,6 +156,21 @@ fn the_plate_task_keeps_its_6dof_accuracy() {
         "without the joint faces {} of 40: the departure no longer shows",
         p.successes
     );
+    // --sensor both: the ideal sensor's and the arm's, on the same poses.
+    let mut req = CampaignRequest::new("plate-6dof");
+    req.episodes = 6;
+    req.sensor = Some("both".into());
+    req.arm = vec!["friction=0.3".into()];
+    assert_eq!(req.total_episodes().unwrap(), 12);
+    let CampaignOutcome::Plate6Sensors(v) = req.run(&|| {}).unwrap() else {
+        unreachable!("--sensor both gives both summaries")
+    };
+    assert_eq!(v.len(), 2);
+    assert_eq!((v[0].0.as_str(), v[1].0.as_str()), ("ideal", "arm"));
+    for i in 0..6 {
+        assert_eq!(v[0].1.records[i].truth, v[1].1.records[i].truth);
+    }
+    assert_ne!(v[0].1.records[0].estimate, v[1].1.records[0].estimate);
     // The arm (its penalty contact against the mesh and the plate, the friction-bounded
     // 3-D contact estimate) with the arm's task, at μ = 0.1 and 0.5: today 39 of 40 each,
     // the misses within 5.4 mm and 4.5°, and no flip of the part.
