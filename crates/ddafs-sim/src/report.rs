@@ -1209,22 +1209,29 @@ pub fn headline(sections: &BTreeMap<String, Section>) -> String {
 /// Replaces the block between [`HEADLINE_BEGIN`] and [`HEADLINE_END`] in `readme` with
 /// `block`. Errors if the markers are missing.
 pub fn splice_headline(readme: &str, block: &str) -> Result<String> {
+    splice_block(readme, HEADLINE_BEGIN, block)
+}
+
+/// The marker of the README's copy of the `plate6` section's table (ended by
+/// [`HEADLINE_END`]), which `ddafs report` rewrites when the README has it.
+pub const PLATE6_BEGIN: &str =
+    "<!-- ddafs report: plate6 (generated from docs/results/plate6.json) -->";
+
+/// Replaces the block between `begin` and the next [`HEADLINE_END`] in `readme` with
+/// `block`. Errors if the markers are missing.
+pub fn splice_block(readme: &str, begin: &str, block: &str) -> Result<String> {
     let a = readme
-        .find(HEADLINE_BEGIN)
-        .ok_or_else(|| err(format!("README has no line {HEADLINE_BEGIN:?}")))?;
-    let b = readme
+        .find(begin)
+        .ok_or_else(|| err(format!("README has no line {begin:?}")))?;
+    let b = readme[a..]
         .find(HEADLINE_END)
-        .filter(|&b| b > a)
+        .map(|b| a + b)
         .ok_or_else(|| {
             err(format!(
-                "README has no line {HEADLINE_END:?} after the begin marker"
+                "README has no line {HEADLINE_END:?} after {begin:?}"
             ))
         })?;
-    Ok(format!(
-        "{}{HEADLINE_BEGIN}\n{block}{}",
-        &readme[..a],
-        &readme[b..]
-    ))
+    Ok(format!("{}{begin}\n{block}{}", &readme[..a], &readme[b..]))
 }
 
 #[cfg(test)]
@@ -1282,6 +1289,18 @@ mod tests {
             format!("intro\n{HEADLINE_BEGIN}\nnew table\n{HEADLINE_END}\nrest\n")
         );
         assert!(splice_headline("no markers", "x").is_err());
+        // Two blocks: each ends at its own end marker.
+        let two = format!(
+            "a\n{PLATE6_BEGIN}\nold 6\n{HEADLINE_END}\nb\n{HEADLINE_BEGIN}\nold h\n{HEADLINE_END}\nc\n"
+        );
+        let out = splice_block(&two, PLATE6_BEGIN, "new 6\n").unwrap();
+        assert_eq!(
+            out,
+            format!("a\n{PLATE6_BEGIN}\nnew 6\n{HEADLINE_END}\nb\n{HEADLINE_BEGIN}\nold h\n{HEADLINE_END}\nc\n")
+        );
+        let out = splice_headline(&out, "new h\n").unwrap();
+        assert!(out.contains("new 6") && out.contains("new h") && !out.contains("old"));
+        assert!(splice_block("a\n<!-- /ddafs report -->\n", PLATE6_BEGIN, "x").is_err());
         let mut sections = BTreeMap::new();
         let mut f = section(&[
             ("1m.16000.ddafs.successes", 95.0),
