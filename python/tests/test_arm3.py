@@ -77,6 +77,6 @@ def test_the_info_driven_s3_task_runs_and_its_settings_are_checked():
     bad = task.to_toml().replace("hypotheses = 256", "hypotheses = 0")
     with pytest.raises(ddafs.DdafsError, match=r"policy\.info\.hypotheses"):
         ddafs.TaskSpec.from_toml(bad)
-    bad = task.to_toml().replace("hypotheses = 256", "hypotheses = 256, max_blocked = 2.0")
+    bad = task.to_toml().replace("max_blocked = 0.2", "max_blocked = 2.0")
     with pytest.raises(ddafs.DdafsError, match=r"policy\.info\.max_blocked"):
         ddafs.TaskSpec.from_toml(bad)

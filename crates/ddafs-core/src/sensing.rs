@@ -395,6 +395,19 @@ impl FrictionCone {
     }
 }
 
+/// The angle of `[−t, t]` without the open interval `(lo, hi)` (which holds 0) nearest
+/// `theta`.
+fn feasible_nearest(theta: Real, t: Real, lo: Real, hi: Real) -> Real {
+    let c = theta.clamp(-t, t);
+    if !(c > lo && c < hi) {
+        return c;
+    }
+    // The ends of the gap that lie in [−t, t] (0 always does).
+    let ends = [lo, hi].into_iter().filter(|e| (-t..=t).contains(e));
+    ends.min_by(|a, b| (c - a).abs().total_cmp(&(c - b).abs()))
+        .unwrap_or(0.0)
+}
+
 /// Cells of the angle grid [`contact_from_wrench_in_cone`] integrates over.
 const CONE_CELLS: usize = 256;
 
@@ -442,7 +455,9 @@ pub fn contact_from_wrench_in_cone(
     let f = sensor_pose.rotation * wrench.force;
     let fm = f.norm();
     let fh = f / fm;
-    let u = travel / travel.norm();
+    // Scaled first, as `with_travel` does: a tiny or huge vector keeps its direction.
+    let u = travel / travel.amax();
+    let u = u / u.norm();
     let max_angle = cone.bound.atan();
     let centre = sensor_pose * tip.centre;
     let slide = u - fh * u.dot(&fh);
@@ -481,34 +496,34 @@ pub fn contact_from_wrench_in_cone(
         let (lo, hi) = if head < 0.0 { (head, 0.0) } else { (0.0, head) };
         let m = -fh * theta_l.sin() + s * theta_l.cos();
         let var = cov(&m, &m);
+        // The feasible angle nearest the line of action's: the MAP estimate, and what a
+        // noise-free reading gives.
+        let nearest = feasible_nearest(theta_l, max_angle, lo, hi);
         let angle = if var <= 1e-12 {
-            // A noise-free reading: the nearest feasible angle.
-            let t = theta_l.clamp(-max_angle, max_angle);
-            if t > lo && t < hi {
-                if t - lo < hi - t {
-                    lo
-                } else {
-                    hi
-                }
-            } else {
-                t
-            }
+            nearest
         } else {
-            let (mut sw, mut swt) = (0.0, 0.0);
+            // Log weights relative to the largest, so that a sharp posterior does not
+            // underflow to nothing.
             let step = 2.0 * max_angle / CONE_CELLS as Real;
-            for i in 0..CONE_CELLS {
-                let t = -max_angle + (i as Real + 0.5) * step;
-                if t > lo && t < hi {
-                    continue;
-                }
-                let w = (-(t - theta_l).powi(2) / (2.0 * var)).exp();
+            let cells: Vec<Real> = (0..CONE_CELLS)
+                .map(|i| -max_angle + (i as Real + 0.5) * step)
+                .filter(|t| !(*t > lo && *t < hi))
+                .collect();
+            let logw = |t: Real| -(t - theta_l).powi(2) / (2.0 * var);
+            let top = cells
+                .iter()
+                .map(|&t| logw(t))
+                .fold(Real::NEG_INFINITY, Real::max);
+            let (mut sw, mut swt) = (0.0, 0.0);
+            for &t in &cells {
+                let w = (logw(t) - top).exp();
                 sw += w;
                 swt += w * t;
             }
-            if sw > 0.0 {
+            if sw > 0.0 && top.is_finite() {
                 swt / sw
             } else {
-                theta_l.clamp(-max_angle, max_angle)
+                nearest
             }
         };
         fh * angle.cos() + s * angle.sin()
@@ -539,27 +554,42 @@ pub fn contact_from_wrench_in_cone(
             let (i11, i12, i22) = (s22 / det, -s12 / det, s11 / det);
             let n = CONE_CELLS / 8;
             let step = 2.0 * max_angle / n as Real;
-            let (mut sw, mut sa, mut sb) = (0.0, 0.0, 0.0);
+            let mut cells = Vec::with_capacity(n * n);
             for i in 0..n {
                 for j in 0..n {
                     let (a, b) = (
                         -max_angle + (i as Real + 0.5) * step,
                         -max_angle + (j as Real + 0.5) * step,
                     );
-                    if a * a + b * b > max_angle * max_angle {
-                        continue;
+                    if a * a + b * b <= max_angle * max_angle {
+                        let (da, db) = (a - al, b - bl);
+                        let lw = -0.5 * (i11 * da * da + 2.0 * i12 * da * db + i22 * db * db);
+                        cells.push((a, b, lw));
                     }
-                    let (da, db) = (a - al, b - bl);
-                    let w = (-0.5 * (i11 * da * da + 2.0 * i12 * da * db + i22 * db * db)).exp();
-                    sw += w;
-                    sa += w * a;
-                    sb += w * b;
                 }
             }
-            if sw > 0.0 {
+            // Relative to the largest log weight: a sharp posterior does not underflow.
+            let top = cells
+                .iter()
+                .map(|c| c.2)
+                .fold(Real::NEG_INFINITY, Real::max);
+            let (mut sw, mut sa, mut sb) = (0.0, 0.0, 0.0);
+            for &(a, b, lw) in &cells {
+                let w = (lw - top).exp();
+                sw += w;
+                sa += w * a;
+                sb += w * b;
+            }
+            if sw > 0.0 && top.is_finite() {
                 (sa / sw, sb / sw)
             } else {
-                (0.0, 0.0)
+                // The line of action's own angles, moved into the disc.
+                let k = (al * al + bl * bl).sqrt();
+                if k > max_angle {
+                    (al * max_angle / k, bl * max_angle / k)
+                } else {
+                    (al, bl)
+                }
             }
         };
         (fh + e1 * a.tan() + e2 * b.tan()).normalize()
@@ -957,6 +987,39 @@ mod tests {
                 "n {n:?}: cone {:.2}°",
                 rc.to_degrees()
             );
+        }
+    }
+
+    #[test]
+    fn the_nearest_feasible_angle_stays_in_the_cone() {
+        // The gap reaches beyond the cone: only [0, T] is feasible.
+        assert_eq!(feasible_nearest(-0.19, 0.197, -0.3, 0.0), 0.0);
+        assert_eq!(feasible_nearest(0.1, 0.197, -0.3, 0.0), 0.1);
+        assert_eq!(feasible_nearest(0.5, 0.197, -0.3, 0.0), 0.197);
+        // A gap inside the cone: the nearer end.
+        assert_eq!(feasible_nearest(0.03, 0.197, 0.0, 0.05), 0.05);
+        assert_eq!(feasible_nearest(0.01, 0.197, 0.0, 0.05), 0.0);
+        assert_eq!(feasible_nearest(-0.1, 0.197, 0.0, 0.05), -0.1);
+    }
+
+    #[test]
+    fn the_cone_takes_travel_of_any_scale_and_sharp_readings() {
+        let (pose, tip) = down();
+        let n = Vector3::new(1.0, 0.0, 0.0);
+        let u = Vector3::new(-1.0, 0.4, 0.0).normalize();
+        let w = sliding(&n, &u, 0.1, &pose, &tip);
+        // A reading far sharper than its grid (the weights must not underflow): the
+        // noise-free answer.
+        let sharp = FrictionCone {
+            bound: 0.2,
+            force_sigma: 1e-7,
+            torque_sigma: 1e-9,
+        };
+        for scale in [1e-170, 1.0, 1e200] {
+            let c =
+                contact_from_wrench_in_cone(&w, &tip, &pose, 1.0, &(u * scale), &sharp).unwrap();
+            assert!((c.normal - n).norm() < 1e-3, "{scale}: {:?}", c.normal);
+            assert!(c.along_travel.unwrap() < 0.0);
         }
     }
 

@@ -458,3 +458,28 @@ fn restored_after_plate_touches_goes_on_identically() {
     resume_and_compare(&mut loc, 4);
     assert!(!loc.plate().points().is_empty());
 }
+
+#[test]
+fn an_info_policy_localizer3_restores_mid_s3_and_chooses_alike() {
+    // S3 choosing its probes by Eq. 1 (the task's `policy.info`): the restored one plans
+    // the same probes, tip position included, to the end.
+    let text = small_task(1000, 500).to_toml_string().replace(
+        "[subtasks.policy]\nkind = \"features\"",
+        "[subtasks.policy]\nkind = \"features\"\ninfo = { hypotheses = 64 }",
+    );
+    let task = TaskSpec::from_toml_str(&text).unwrap();
+    let ddafs_core::task::PolicySpec::Features { info, .. } = &task.subtasks.last().unwrap().policy
+    else {
+        panic!("S3 has the features policy");
+    };
+    assert_eq!(info.unwrap().hypotheses, 64, "{text}");
+    let mut loc = Localizer3::new(&task, v_block(), table(), 5).unwrap();
+    run_until(&mut loc, |l| l.particles3().is_some());
+    step(&mut loc);
+    step(&mut loc);
+    let choice = loc.s3_choice(None).expect("the info policy chooses");
+    assert_eq!(loc.s3_choice(None), Some(choice.clone()));
+    let mut restored = resume_and_compare(&mut loc, 200);
+    assert!(loc.is_done() && restored.is_done());
+    assert!(restored.next_action().is_none());
+}

@@ -463,3 +463,21 @@ fn every_shipped_task_file_is_built_in_under_its_name() {
         "{e}"
     );
 }
+
+#[test]
+fn every_builtin_task_round_trips_through_toml() {
+    for name in TaskSpec::builtin_names() {
+        let t = TaskSpec::builtin(name).unwrap();
+        let back =
+            TaskSpec::from_toml_str(&t.to_toml_string()).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(back, t, "{name}");
+    }
+    // The info policy's settings survive, and a bad one is named.
+    let info = TaskSpec::builtin("plate-6dof-info").unwrap();
+    let text = info.to_toml_string();
+    assert!(text.contains("hypotheses = 256"), "{text}");
+    let e = TaskSpec::from_toml_str(&text.replace("hypotheses = 256", "hypotheses = 0"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("policy.info.hypotheses"), "{e}");
+}

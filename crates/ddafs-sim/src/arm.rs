@@ -40,6 +40,14 @@
 //! The observation's `travelled` ends where the controller believes the tip stopped, after
 //! the overshoot. A reading whose force line passes farther than `max_line_distance` from
 //! the tip centre (the torque check) is reported as a contact without a normal.
+//!
+//! **The 6-DOF scene** ([`ArmRobot::spatial`], [`ArmRobot::execute3`]): the same stepping,
+//! stop and sensor along any 3-D sweep (no `tip_height`: each sweep has its heights), the
+//! penalty contact against the mesh (the tip centre's closest surface point and side, by
+//! parry3d's pseudo-normals) and against the support plate (the object frame's z = 0 plane
+//! over the table's outline), both at once in a corner; the kinematic error in all three
+//! axes; and the 3-D contact estimate bounded by friction
+//! ([`ArmConfig::estimate_contact3`]: `friction_bound`, `friction_cone`).
 
 use ddafs_core::geometry::Sweep3;
 use ddafs_core::models::Contact3;

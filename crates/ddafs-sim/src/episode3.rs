@@ -92,7 +92,7 @@ pub struct Sweep3Record {
     pub subtask: usize,
     /// Planned start and end, table frame.
     pub planned: [[f64; 3]; 2],
-    /// Where the tip stopped (the planned end if it ran freely).
+    /// Where the tip stopped (the planned end if it ran freely, the start if blocked).
     pub stop: [f64; 3],
     /// The reported contact point and normal, if any.
     pub contact: Option<[[f64; 3]; 2]>,
@@ -265,7 +265,12 @@ pub(crate) fn run_episode3_full(
         let record = Sweep3Record {
             subtask,
             planned: [arr(&action.sweep.start()), arr(&action.sweep.end())],
-            stop: arr(&obs.travelled.end()),
+            // A blocked sweep never left its start.
+            stop: arr(&if obs.blocked {
+                obs.travelled.start()
+            } else {
+                obs.travelled.end()
+            }),
             contact: obs.contact.map(|c| {
                 [
                     arr(&c.point()),

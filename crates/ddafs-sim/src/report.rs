@@ -1212,6 +1212,9 @@ pub fn splice_headline(readme: &str, block: &str) -> Result<String> {
     splice_block(readme, HEADLINE_BEGIN, block)
 }
 
+/// What every begin marker of a generated README block starts with.
+const REPORT_MARKER: &str = "<!-- ddafs report:";
+
 /// The marker of the README's copy of the `plate6` section's table (ended by
 /// [`HEADLINE_END`]), which `ddafs report` rewrites when the README has it.
 pub const PLATE6_BEGIN: &str =
@@ -1231,6 +1234,13 @@ pub fn splice_block(readme: &str, begin: &str, block: &str) -> Result<String> {
                 "README has no line {HEADLINE_END:?} after {begin:?}"
             ))
         })?;
+    // Another block's begin marker before this one's end: this one lost its end marker,
+    // and splicing would swallow the other block.
+    if readme[a + begin.len()..b].contains(REPORT_MARKER) {
+        return Err(err(format!(
+            "README's block {begin:?} has no {HEADLINE_END:?} before the next block"
+        )));
+    }
     Ok(format!("{}{begin}\n{block}{}", &readme[..a], &readme[b..]))
 }
 
@@ -1301,6 +1311,10 @@ mod tests {
         let out = splice_headline(&out, "new h\n").unwrap();
         assert!(out.contains("new 6") && out.contains("new h") && !out.contains("old"));
         assert!(splice_block("a\n<!-- /ddafs report -->\n", PLATE6_BEGIN, "x").is_err());
+        // A block that lost its end marker does not swallow the next one.
+        let lost =
+            format!("a\n{PLATE6_BEGIN}\nold 6\nb\n{HEADLINE_BEGIN}\nold h\n{HEADLINE_END}\n");
+        assert!(splice_block(&lost, PLATE6_BEGIN, "x").is_err());
         let mut sections = BTreeMap::new();
         let mut f = section(&[
             ("1m.16000.ddafs.successes", 95.0),

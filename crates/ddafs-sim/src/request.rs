@@ -104,6 +104,8 @@ impl CampaignRequest {
         if self.preset == PLATE_6DOF && self.sensor.as_deref() == Some("both") {
             // The same poses and seeds with the ideal sensor and then the arm (its settings
             // and faults apply to the arm alone).
+            // The arm's settings and faults are checked before the ideal run starts.
+            trial_sensor("arm", &self.arm)?.apply_faults(&self.faults)?;
             let mut ideal = self.clone();
             ideal.sensor = Some("ideal".into());
             ideal.arm.clear();

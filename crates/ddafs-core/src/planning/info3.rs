@@ -254,8 +254,8 @@ impl FeatureInfoPolicy {
     /// The best probe for `belief` of `mesh`, aimed at the estimate `iso`, for a tip of
     /// `radius` last at `tip`: among the candidates whose probe fits `table` (as the
     /// open-loop policy's), the one of highest reward (Eq. 1) whose chance of a blocked
-    /// start is at most `max_blocked`; `None` if there is none. Deterministic whatever the
-    /// thread count.
+    /// start is at most `max_blocked` (if none is, the one least likely blocked); `None`
+    /// if no candidate fits the table. Deterministic whatever the thread count.
     pub fn plan(
         &self,
         belief: &ParticleBelief3,
@@ -314,9 +314,16 @@ impl FeatureInfoPolicy {
                 }
             })
             .collect();
-        let keep: Vec<usize> = (0..terms.len())
+        let mut keep: Vec<usize> = (0..terms.len())
             .filter(|&k| terms[k].p_blocked <= self.max_blocked)
             .collect();
+        if keep.is_empty() {
+            // Every probe is likely to start inside the scene at some particle: the least
+            // likely one (the first on ties), rather than none.
+            let k = (0..terms.len())
+                .min_by(|&a, &b| terms[a].p_blocked.total_cmp(&terms[b].p_blocked))?;
+            keep.push(k);
+        }
         let mut kept: Vec<RewardTerms> = keep.iter().map(|&k| terms[k]).collect();
         let best = score(&mut kept, &self.weights)?;
         for (j, &k) in keep.iter().enumerate() {

@@ -259,7 +259,7 @@ impl Localizer3 {
     /// What S3's information-driven policy would choose now, with its gain estimated from
     /// `hypotheses` particles (`None`: the task's count): the candidates' terms of Eq. 1.
     /// `None` before S3, after the task, with the open-loop policy, or when no candidate
-    /// fits the table. Changes nothing (for studies of the policy, e.g. what the
+    /// fits the table (when every one is likely blocked, the least likely is chosen). Changes nothing (for studies of the policy, e.g. what the
     /// sub-sample costs in decisions).
     pub fn s3_choice(&self, hypotheses: Option<usize>) -> Option<Choice3> {
         if self.is_done() {
@@ -583,7 +583,12 @@ impl Localizer3 {
         // Journaled once taken (an error raised after that, by S3's hand-off, included).
         if self.observations > before {
             self.journal.observed(obs);
-            self.tip = Some(obs.travelled.end());
+            // A blocked sweep never left its start.
+            self.tip = Some(if obs.blocked {
+                obs.travelled.start()
+            } else {
+                obs.travelled.end()
+            });
         }
         r
     }
