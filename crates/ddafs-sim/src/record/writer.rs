@@ -202,7 +202,7 @@ pub struct Recorder {
     path: PathBuf,
     // Dropped before `handle`: channels first, then the writer closes.
     ch: Channels,
-    handle: Option<McapWriterHandle<BufWriter<File>>>,
+    handle: Option<McapHandle>,
     _ctx: Arc<Context>,
     opts: RecordOptions,
     shape: ConvexPolygon,
@@ -232,6 +232,88 @@ pub(crate) fn json_channel(
         .map_err(|e| e.to_string())
 }
 
+/// The writer of a recording's MCAP file.
+pub(crate) type McapHandle = McapWriterHandle<BufWriter<File>>;
+
+/// Opens the MCAP file of a recording at `path` (created or truncated) with ddafs's writer
+/// options (zstd chunks, the `ddafs` profile and library); returns it with the context its
+/// channels are built on.
+pub(crate) fn open_mcap(path: &Path) -> Result<(Arc<Context>, McapHandle), RecordError> {
+    let file = File::create(path).map_err(|source| RecordError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let ctx = Context::new();
+    let options = McapWriteOptions::new()
+        .compression(Some(McapCompression::Zstd))
+        .compression_threads(0)
+        .profile("ddafs")
+        .library(format!("ddafs {}", env!("CARGO_PKG_VERSION")));
+    let handle = ctx
+        .mcap_writer_with_options(options)
+        .create(BufWriter::new(file))
+        .map_err(|e| RecordError::Write {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+    Ok((ctx, handle))
+}
+
+/// Writes the `ddafs` metadata record: the task's TOML, the seed, `extra` entries and the
+/// setup message as JSON.
+pub(crate) fn write_setup_metadata<T: serde::Serialize>(
+    handle: Option<&McapHandle>,
+    path: &Path,
+    task_toml: &str,
+    seed: u64,
+    extra: &[(&str, String)],
+    setup: &T,
+) -> Result<(), RecordError> {
+    let write_err = |reason: String| RecordError::Write {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let mut meta = std::collections::BTreeMap::new();
+    meta.insert("task_toml".to_string(), task_toml.to_string());
+    meta.insert("seed".to_string(), seed.to_string());
+    for (k, v) in extra {
+        meta.insert(k.to_string(), v.clone());
+    }
+    meta.insert(
+        "setup".to_string(),
+        serde_json::to_string(setup).map_err(|e| write_err(e.to_string()))?,
+    );
+    if let Some(h) = handle {
+        h.write_metadata("ddafs", meta)
+            .map_err(|e| write_err(e.to_string()))?;
+    }
+    Ok(())
+}
+
+/// Logs `msg` as JSON on `ch` at `ns`. Serialising these plain structs cannot fail; the
+/// message is skipped if it somehow does.
+pub(crate) fn log_json<T: serde::Serialize>(ch: &RawChannel, msg: &T, ns: u64) {
+    if let Ok(bytes) = serde_json::to_vec(msg) {
+        ch.log_with_meta(&bytes, at(ns));
+    }
+}
+
+/// Flushes `handle` (ending the current chunk), keeping the first error in `error`.
+pub(crate) fn flush_mcap(
+    handle: Option<&McapHandle>,
+    path: &Path,
+    error: &mut Option<RecordError>,
+) {
+    if let Some(h) = handle {
+        if let Err(e) = h.flush() {
+            error.get_or_insert(RecordError::Write {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            });
+        }
+    }
+}
+
 impl Recorder {
     /// Starts a recording of `task` in `scenario` with `seed` at `path` (created or
     /// truncated), writing the setup at t = 0.
@@ -252,20 +334,7 @@ impl Recorder {
             path: path.to_path_buf(),
             reason,
         };
-        let file = File::create(path).map_err(|source| RecordError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let ctx = Context::new();
-        let options = McapWriteOptions::new()
-            .compression(Some(McapCompression::Zstd))
-            .compression_threads(0)
-            .profile("ddafs")
-            .library(format!("ddafs {}", env!("CARGO_PKG_VERSION")));
-        let handle = ctx
-            .mcap_writer_with_options(options)
-            .create(BufWriter::new(file))
-            .map_err(|e| write_err(e.to_string()))?;
+        let (ctx, handle) = open_mcap(path)?;
         let mk = |t: &str, n: &str, s: String| json_channel(&ctx, t, n, s).map_err(write_err);
         let ch = Channels {
             tf: ctx.channel_builder(TF).build(),
@@ -301,17 +370,7 @@ impl Recorder {
         };
         let setup = setup_msg(task, scenario, seed, opts);
         r.json(&r.ch.setup, &setup, 0);
-        let mut meta = std::collections::BTreeMap::new();
-        meta.insert("task_toml".to_string(), setup.task_toml.clone());
-        meta.insert("seed".to_string(), seed.to_string());
-        meta.insert(
-            "setup".to_string(),
-            serde_json::to_string(&setup).map_err(|e| write_err(e.to_string()))?,
-        );
-        if let Some(h) = &r.handle {
-            h.write_metadata("ddafs", meta)
-                .map_err(|e| write_err(e.to_string()))?;
-        }
+        write_setup_metadata(r.handle.as_ref(), path, &setup.task_toml, seed, &[], &setup)?;
         r.ch.tf.log_with_meta(&r.frames(0, None, None), at(0));
         r.ch.scene.log_with_meta(&r.scene(0, None), at(0));
         r.flush();
@@ -322,21 +381,11 @@ impl Recorder {
     }
 
     fn json<T: serde::Serialize>(&self, ch: &RawChannel, msg: &T, ns: u64) {
-        // Serialising these plain structs cannot fail; skip the message if it somehow does.
-        if let Ok(bytes) = serde_json::to_vec(msg) {
-            ch.log_with_meta(&bytes, at(ns));
-        }
+        log_json(ch, msg, ns);
     }
 
     fn flush(&mut self) {
-        if let Some(h) = &self.handle {
-            if let Err(e) = h.flush() {
-                self.error.get_or_insert(RecordError::Write {
-                    path: self.path.clone(),
-                    reason: e.to_string(),
-                });
-            }
-        }
+        flush_mcap(self.handle.as_ref(), &self.path, &mut self.error);
     }
 
     fn frames(&self, ns: u64, tip: Option<Point2>, est: Option<Pose2>) -> FrameTransforms {

@@ -2,8 +2,6 @@
 //! recording's style ([`super::Recorder`]): Foxglove's protobuf schemas and ddafs's JSON
 //! topics, the JSON ones 3-D ([`super::topics3`]).
 
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -17,13 +15,14 @@ use foxglove::messages::{
     LinePrimitive, Log, Point3, PointCloud, Pose, PoseInFrame, Quaternion, SceneEntity,
     SceneUpdate, SpherePrimitive, TriangleListPrimitive, Vector3,
 };
-use foxglove::{Channel, Context, McapCompression, McapWriteOptions, McapWriterHandle, RawChannel};
+use foxglove::{Channel, Context, RawChannel};
 use nalgebra::{UnitQuaternion, Vector3 as NVector3};
 
 use super::topics::*;
 use super::topics3::*;
 use super::writer::{
-    at, color, field, grid_msg, json_channel, log_msg, nanos, stamp, Profile, RecordOptions,
+    at, color, field, flush_mcap, grid_msg, json_channel, log_json, log_msg, nanos, open_mcap,
+    stamp, write_setup_metadata, McapHandle, Profile, RecordOptions,
 };
 use super::RecordError;
 use crate::episode3::{run_episode3_full, Episode3Record, Scenario3, Step3};
@@ -148,7 +147,7 @@ pub struct Recorder3 {
     path: PathBuf,
     // Dropped before `handle`: channels first, then the writer closes.
     ch: Channels3,
-    handle: Option<McapWriterHandle<BufWriter<File>>>,
+    handle: Option<McapHandle>,
     _ctx: Arc<Context>,
     opts: RecordOptions,
     world: World3,
@@ -193,20 +192,7 @@ impl Recorder3 {
             path: path.to_path_buf(),
             reason,
         };
-        let file = File::create(path).map_err(|source| RecordError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let ctx = Context::new();
-        let options = McapWriteOptions::new()
-            .compression(Some(McapCompression::Zstd))
-            .compression_threads(0)
-            .profile("ddafs")
-            .library(format!("ddafs {}", env!("CARGO_PKG_VERSION")));
-        let handle = ctx
-            .mcap_writer_with_options(options)
-            .create(BufWriter::new(file))
-            .map_err(|e| write_err(e.to_string()))?;
+        let (ctx, handle) = open_mcap(path)?;
         let mk = |t: &str, n: &str, s: String| json_channel(&ctx, t, n, s).map_err(write_err);
         let ch = Channels3 {
             tf: ctx.channel_builder(TF).build(),
@@ -242,18 +228,14 @@ impl Recorder3 {
         };
         let setup = setup3_msg(task, scenario, seed, opts);
         r.json(&r.ch.setup, &setup, 0);
-        let mut meta = std::collections::BTreeMap::new();
-        meta.insert("task_toml".to_string(), setup.task_toml.clone());
-        meta.insert("seed".to_string(), seed.to_string());
-        meta.insert("dofs".to_string(), DOFS_6.to_string());
-        meta.insert(
-            "setup".to_string(),
-            serde_json::to_string(&setup).map_err(|e| write_err(e.to_string()))?,
-        );
-        if let Some(h) = &r.handle {
-            h.write_metadata("ddafs", meta)
-                .map_err(|e| write_err(e.to_string()))?;
-        }
+        write_setup_metadata(
+            r.handle.as_ref(),
+            path,
+            &setup.task_toml,
+            seed,
+            &[("dofs", DOFS_6.to_string())],
+            &setup,
+        )?;
         r.ch.tf.log_with_meta(&r.frames(0, None, None), at(0));
         r.ch.scene.log_with_meta(&r.scene(0, None), at(0));
         r.flush();
@@ -264,21 +246,11 @@ impl Recorder3 {
     }
 
     fn json<T: serde::Serialize>(&self, ch: &RawChannel, msg: &T, ns: u64) {
-        // Serialising these plain structs cannot fail; skip the message if it somehow does.
-        if let Ok(bytes) = serde_json::to_vec(msg) {
-            ch.log_with_meta(&bytes, at(ns));
-        }
+        log_json(ch, msg, ns);
     }
 
     fn flush(&mut self) {
-        if let Some(h) = &self.handle {
-            if let Err(e) = h.flush() {
-                self.error.get_or_insert(RecordError::Write {
-                    path: self.path.clone(),
-                    reason: e.to_string(),
-                });
-            }
-        }
+        flush_mcap(self.handle.as_ref(), &self.path, &mut self.error);
     }
 
     fn frames(
