@@ -4,38 +4,17 @@
 //! errors, and a checkpoint that replays to another state is refused. The sensor is the
 //! exact one of `tests/spatial.rs` (a sphere cast against the mesh and the plate).
 
-use std::sync::Arc;
+mod plate;
+use plate::{sense, small_task, table, v_block};
 
 use ciborium::value::Value;
 use ddafs_core::checkpoint::{checksum, kind_of, seal, Kind, FORMAT_VERSION, HEADER_LEN};
-use ddafs_core::geometry::pose3::Isometry3;
-use ddafs_core::geometry::{Mesh, Point3, Pose3, Sweep3, Vector3};
-use ddafs_core::models::Contact3;
-use ddafs_core::task::{Localizer3, Observation3, PLATE_6DOF_TOML};
-use ddafs_core::{Bounds, DdafsError, Localizer, Point2, TaskSpec};
+use ddafs_core::geometry::{Pose3, Sweep3, Vector3};
+use ddafs_core::task::{Localizer3, Observation3};
+use ddafs_core::{DdafsError, Localizer, TaskSpec};
 
 // ---------------------------------------------------------------------------------------
 // Helpers (as in tests/spatial.rs).
-
-/// The plate task with fewer particles (S2 `s2`, S3 `s3`), for the dev profile.
-fn small_task(s2: usize, s3: usize) -> TaskSpec {
-    let t = PLATE_6DOF_TOML.replacen("count = 16000,", &format!("count = {s2},"), 1);
-    let t = t.replacen(
-        "count = 4000, no_contact_scale",
-        &format!("count = {s3}, no_contact_scale"),
-        1,
-    );
-    assert_ne!(t, PLATE_6DOF_TOML);
-    TaskSpec::from_toml_str(&t).unwrap()
-}
-
-fn v_block() -> Arc<Mesh> {
-    Arc::new(Mesh::v_block(0.16, 0.10, 0.10, 0.05, 0.025, 0.03).unwrap())
-}
-
-fn table() -> Bounds {
-    Bounds::new(0.0, 0.0, 0.5, 0.8).unwrap()
-}
 
 fn truth() -> Pose3 {
     Pose3::new(
@@ -47,46 +26,6 @@ fn truth() -> Pose3 {
         0.8,
     )
     .unwrap()
-}
-
-/// The exact sensor: the tip's sphere cast along `planned` against the mesh at `iso` and
-/// against the plate (the object frame's z = 0 plane, over the table), whichever it
-/// touches first.
-fn sense(mesh: &Mesh, iso: &Isometry3, table: &Bounds, planned: &Sweep3) -> Observation3 {
-    let r = planned.radius();
-    let (s, dir, len) = (planned.start(), planned.direction(), planned.length());
-    let mut best = planned
-        .cast(mesh, iso)
-        .map(|h| (h.travel, h.point, h.normal));
-    let n = iso * Vector3::z();
-    let z0 = (s - Point3::from(iso.translation.vector)).dot(&n);
-    let dz = dir.dot(&n);
-    let t = if z0 <= r {
-        Some(0.0)
-    } else if dz < 0.0 {
-        Some((z0 - r) / -dz)
-    } else {
-        None
-    };
-    if let Some(t) = t.filter(|t| *t <= len) {
-        let point = s + dir * t - n * r;
-        if table.contains(&Point2::new(point.x, point.y)) && best.is_none_or(|b| t < b.0) {
-            best = Some((t, point, n));
-        }
-    }
-    match best {
-        None => Observation3::free(*planned),
-        Some((t, _, _)) if t <= 0.0 => Observation3 {
-            travelled: *planned,
-            contact: None,
-            blocked: true,
-        },
-        Some((t, point, normal)) => Observation3 {
-            travelled: planned.truncated(t),
-            contact: Some(Contact3::new(point, Some(normal)).unwrap()),
-            blocked: false,
-        },
-    }
 }
 
 /// One step: plan, sense, observe. False once the task has ended.

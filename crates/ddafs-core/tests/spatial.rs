@@ -4,15 +4,17 @@
 //! exact in-test sensor (a sphere cast against the mesh and a closed-form cast against the
 //! plate).
 
+mod plate;
+use plate::{sense, small_task, small_task_text, table, v_block};
+
 use std::f64::consts::PI;
-use std::sync::Arc;
 
 use ddafs_core::belief::{Evidence3, Models3, ParticleBelief3};
 use ddafs_core::geometry::pose3::{rotation_error, translation_error, Isometry3};
 use ddafs_core::geometry::{Mesh, Point3, Pose3, Sweep3, Vector3};
 use ddafs_core::models::{Contact3, ContactModel3, NoContactModel3};
 use ddafs_core::task::{FinishReason, Localizer3, Observation3, PLATE_6DOF_TOML};
-use ddafs_core::{Bounds, DdafsError, Localizer, Point2, TaskSpec};
+use ddafs_core::{DdafsError, Localizer, TaskSpec};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -59,28 +61,6 @@ const S3_PRIOR: &str =
     "prior = { z = [-0.01, 0.01], roll_deg = [-3.0, 3.0], pitch_deg = [-3.0, 3.0] }\n";
 const S3_RESAMPLING: &str = "resampling = { ess_threshold = 0.5, move_steps = 1 }";
 const S3_POLICY: &str = "policy = { kind = \"features\", standoff = 0.02, depth = 0.03 }";
-
-/// The plate task with fewer particles (S2 `s2`, S3 `s3`), for the dev profile.
-fn small_task_text(s2: usize, s3: usize) -> String {
-    let t = edit(PLATE_6DOF_TOML, "count = 16000,", &format!("count = {s2},"));
-    edit(
-        &t,
-        "count = 4000, no_contact_scale",
-        &format!("count = {s3}, no_contact_scale"),
-    )
-}
-
-fn small_task(s2: usize, s3: usize) -> TaskSpec {
-    TaskSpec::from_toml_str(&small_task_text(s2, s3)).unwrap()
-}
-
-fn v_block() -> Arc<Mesh> {
-    Arc::new(Mesh::v_block(0.16, 0.10, 0.10, 0.05, 0.025, 0.03).unwrap())
-}
-
-fn table() -> Bounds {
-    Bounds::new(0.0, 0.0, 0.5, 0.8).unwrap()
-}
 
 fn log_gauss(x: f64, sigma: f64) -> f64 {
     -0.5 * (x / sigma).powi(2) - sigma.ln() - 0.5 * (2.0 * PI).ln()
@@ -213,46 +193,6 @@ fn test_meshes() -> Vec<(&'static str, Mesh)> {
             Mesh::l_bracket(0.08, 0.05, 0.05, 0.01).unwrap(),
         ),
     ]
-}
-
-/// The exact sensor: the tip's sphere cast along `planned` against the mesh at `iso`
-/// (`Sweep3::cast`) and against the plate (the object frame's z = 0 plane, over the
-/// table), whichever it touches first; the true contact point and normal.
-fn sense(mesh: &Mesh, iso: &Isometry3, table: &Bounds, planned: &Sweep3) -> Observation3 {
-    let r = planned.radius();
-    let (s, dir, len) = (planned.start(), planned.direction(), planned.length());
-    let mut best = planned
-        .cast(mesh, iso)
-        .map(|h| (h.travel, h.point, h.normal));
-    let n = iso * Vector3::z();
-    let z0 = (s - Point3::from(iso.translation.vector)).dot(&n);
-    let dz = dir.dot(&n);
-    let t = if z0 <= r {
-        Some(0.0)
-    } else if dz < 0.0 {
-        Some((z0 - r) / -dz)
-    } else {
-        None
-    };
-    if let Some(t) = t.filter(|t| *t <= len) {
-        let point = s + dir * t - n * r;
-        if table.contains(&Point2::new(point.x, point.y)) && best.is_none_or(|b| t < b.0) {
-            best = Some((t, point, n));
-        }
-    }
-    match best {
-        None => Observation3::free(*planned),
-        Some((t, _, _)) if t <= 0.0 => Observation3 {
-            travelled: *planned,
-            contact: None,
-            blocked: true,
-        },
-        Some((t, point, normal)) => Observation3 {
-            travelled: planned.truncated(t),
-            contact: Some(Contact3::new(point, Some(normal)).unwrap()),
-            blocked: false,
-        },
-    }
 }
 
 fn truth5() -> Pose3 {
