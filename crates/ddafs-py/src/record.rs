@@ -34,7 +34,6 @@ fn nan_or(v: Option<f64>) -> f64 {
 fn contents<'py>(py: Python<'py>, log: &LogContents) -> PyRes<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let n = log.observations.len();
-    let secs = |ns: u64| ns as f64 * 1e-9;
     d.set_item("path", log.path.display().to_string())?;
     d.set_item("dofs", 3)?;
     d.set_item(
@@ -143,41 +142,12 @@ fn contents<'py>(py: Python<'py>, log: &LogContents) -> PyRes<Bound<'py, PyDict>
             &[m, 3, 3],
         )?,
     )?;
-    d.set_item(
-        "particles_t",
-        array(
-            py,
-            log.clouds.iter().map(|c| secs(c.t_ns)).collect(),
-            &[log.clouds.len()],
-        )?,
-    )?;
-    let clouds = PyList::empty(py);
-    for c in &log.clouds {
-        let flat: Vec<f64> = c.points.iter().flat_map(|p| p.map(f64::from)).collect();
-        clouds.append(array(py, flat, &[c.points.len(), 4])?)?;
-    }
-    d.set_item("particles", clouds)?;
-    d.set_item(
-        "grids_t",
-        array(
-            py,
-            log.grids.iter().map(|g| secs(g.t_ns)).collect(),
-            &[log.grids.len()],
-        )?,
-    )?;
-    let grids = PyList::empty(py);
-    for g in &log.grids {
-        let flat: Vec<f64> = g.probabilities.iter().map(|p| f64::from(*p)).collect();
-        grids.append(array(py, flat, &[g.ny, g.nx])?)?;
-    }
-    d.set_item("grids", grids)?;
-    if let Some(g) = log.grids.first() {
-        d.set_item("grid_origin", (g.origin[0], g.origin[1]))?;
-        d.set_item("grid_cell", (g.cell[0], g.cell[1]))?;
-    } else {
-        d.set_item("grid_origin", py.None())?;
-        d.set_item("grid_cell", py.None())?;
-    }
+    let clouds: Vec<(u64, &[[f32; 4]])> = log
+        .clouds
+        .iter()
+        .map(|c| (c.t_ns, c.points.as_slice()))
+        .collect();
+    set_clouds_and_grids(py, &d, &clouds, &log.grids)?;
     let w = &log.wrenches;
     let k = w.len();
     d.set_item(
@@ -214,7 +184,6 @@ fn contents<'py>(py: Python<'py>, log: &LogContents) -> PyRes<Bound<'py, PyDict>
 fn contents3<'py>(py: Python<'py>, log: &Log3Contents) -> PyRes<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let n = log.observations.len();
-    let secs = |ns: u64| ns as f64 * 1e-9;
     d.set_item("path", log.path.display().to_string())?;
     d.set_item("dofs", 6)?;
     d.set_item(
@@ -366,41 +335,12 @@ fn contents3<'py>(py: Python<'py>, log: &Log3Contents) -> PyRes<Bound<'py, PyDic
         "yaw_known",
         PyArray1::from_vec(py, est.iter().map(|(_, e)| e.yaw_known).collect()),
     )?;
-    d.set_item(
-        "particles_t",
-        array(
-            py,
-            log.clouds.iter().map(|c| secs(c.t_ns)).collect(),
-            &[log.clouds.len()],
-        )?,
-    )?;
-    let clouds = PyList::empty(py);
-    for c in &log.clouds {
-        let flat: Vec<f64> = c.points.iter().flat_map(|p| p.map(f64::from)).collect();
-        clouds.append(array(py, flat, &[c.points.len(), 7])?)?;
-    }
-    d.set_item("particles", clouds)?;
-    d.set_item(
-        "grids_t",
-        array(
-            py,
-            log.grids.iter().map(|g| secs(g.t_ns)).collect(),
-            &[log.grids.len()],
-        )?,
-    )?;
-    let grids = PyList::empty(py);
-    for g in &log.grids {
-        let flat: Vec<f64> = g.probabilities.iter().map(|p| f64::from(*p)).collect();
-        grids.append(array(py, flat, &[g.ny, g.nx])?)?;
-    }
-    d.set_item("grids", grids)?;
-    if let Some(g) = log.grids.first() {
-        d.set_item("grid_origin", (g.origin[0], g.origin[1]))?;
-        d.set_item("grid_cell", (g.cell[0], g.cell[1]))?;
-    } else {
-        d.set_item("grid_origin", py.None())?;
-        d.set_item("grid_cell", py.None())?;
-    }
+    let clouds: Vec<(u64, &[[f32; 7]])> = log
+        .clouds
+        .iter()
+        .map(|c| (c.t_ns, c.points.as_slice()))
+        .collect();
+    set_clouds_and_grids(py, &d, &clouds, &log.grids)?;
     d.set_item(
         "events",
         log.events
@@ -602,4 +542,56 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(replay_log, m)?)?;
     m.add_function(wrap_pyfunction!(plot_episode, m)?)?;
     Ok(())
+}
+
+/// `particles_t` and `particles` (one (K, N) array per cloud: the fields of the log's
+/// particle clouds), `grids_t`, `grids` ((ny, nx) node probabilities), and the grids'
+/// `grid_origin` and `grid_cell` (None without grids) of a `read_episode` dict.
+fn set_clouds_and_grids<const N: usize>(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    clouds: &[(u64, &[[f32; N]])],
+    grids: &[ddafs_sim::record::GridFrame],
+) -> PyResult<()> {
+    d.set_item(
+        "particles_t",
+        array(
+            py,
+            clouds.iter().map(|c| secs(c.0)).collect(),
+            &[clouds.len()],
+        )?,
+    )?;
+    let list = PyList::empty(py);
+    for (_, points) in clouds {
+        let flat: Vec<f64> = points.iter().flat_map(|p| p.map(f64::from)).collect();
+        list.append(array(py, flat, &[points.len(), N])?)?;
+    }
+    d.set_item("particles", list)?;
+    d.set_item(
+        "grids_t",
+        array(
+            py,
+            grids.iter().map(|g| secs(g.t_ns)).collect(),
+            &[grids.len()],
+        )?,
+    )?;
+    let list = PyList::empty(py);
+    for g in grids {
+        let flat: Vec<f64> = g.probabilities.iter().map(|p| f64::from(*p)).collect();
+        list.append(array(py, flat, &[g.ny, g.nx])?)?;
+    }
+    d.set_item("grids", list)?;
+    if let Some(g) = grids.first() {
+        d.set_item("grid_origin", (g.origin[0], g.origin[1]))?;
+        d.set_item("grid_cell", (g.cell[0], g.cell[1]))?;
+    } else {
+        d.set_item("grid_origin", py.None())?;
+        d.set_item("grid_cell", py.None())?;
+    }
+    Ok(())
+}
+
+/// A log time in seconds.
+fn secs(ns: u64) -> f64 {
+    ns as f64 * 1e-9
 }
