@@ -361,6 +361,55 @@ pub struct LogContents {
     pub bag: bool,
 }
 
+/// The index of the next message on `topic` (0 for its first), counted in `counts`.
+pub(crate) fn next_index(counts: &mut BTreeMap<String, usize>, topic: &str) -> usize {
+    let c = counts.entry(topic.to_string()).or_insert(0);
+    *c += 1;
+    *c - 1
+}
+
+/// Message `index` of `topic` decoded from JSON; an error naming the message for another
+/// encoding or a body that does not parse.
+pub(crate) fn decode_json<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    topic: &str,
+    index: usize,
+    encoding: &str,
+    data: &[u8],
+) -> Result<T, RecordError> {
+    if encoding != "json" {
+        return Err(bad(
+            path,
+            topic,
+            index,
+            format!("message encoding {encoding:?}, expected \"json\""),
+        ));
+    }
+    serde_json::from_slice(data).map_err(|e| bad(path, topic, index, e))
+}
+
+/// Message `index` of `topic` decoded as the protobuf schema `name`; an error naming the
+/// message for another encoding or schema, or a body that does not decode.
+pub(crate) fn decode_proto<T: Decode>(
+    path: &Path,
+    topic: &str,
+    index: usize,
+    encoding: &str,
+    schema: &str,
+    name: &str,
+    data: &[u8],
+) -> Result<T, RecordError> {
+    if encoding != "protobuf" || schema != name {
+        return Err(bad(
+            path,
+            topic,
+            index,
+            format!("expected protobuf {name}, got {encoding} {schema}"),
+        ));
+    }
+    T::decode(data).map_err(|e| bad(path, topic, index, e))
+}
+
 pub(crate) fn bad(path: &Path, topic: &str, index: usize, reason: impl ToString) -> RecordError {
     RecordError::BadMessage {
         path: path.to_path_buf(),
@@ -751,36 +800,16 @@ fn log_from_raw(
         ..Default::default()
     };
     for (topic, schema, encoding, t, data) in raw {
-        let index = {
-            let c = log.counts.entry(topic.clone()).or_insert(0);
-            *c += 1;
-            *c - 1
-        };
+        let index = next_index(&mut log.counts, &topic);
         macro_rules! json {
-            () => {{
-                if encoding != "json" {
-                    return Err(bad(
-                        path,
-                        &topic,
-                        index,
-                        format!("message encoding {encoding:?}, expected \"json\""),
-                    ));
-                }
-                serde_json::from_slice(&data).map_err(|e| bad(path, &topic, index, e))?
-            }};
+            () => {
+                decode_json(path, &topic, index, &encoding, &data)?
+            };
         }
         macro_rules! proto {
-            ($t:ty, $name:expr) => {{
-                if encoding != "protobuf" || schema != $name {
-                    return Err(bad(
-                        path,
-                        &topic,
-                        index,
-                        format!("expected protobuf {}, got {encoding} {schema}", $name),
-                    ));
-                }
-                <$t>::decode(&data[..]).map_err(|e| bad(path, &topic, index, e))?
-            }};
+            ($t:ty, $name:expr) => {
+                decode_proto::<$t>(path, &topic, index, &encoding, &schema, $name, &data)?
+            };
         }
         match topic.as_str() {
             SETUP if is_setup3(&encoding, &data) => {

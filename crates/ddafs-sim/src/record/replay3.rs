@@ -10,10 +10,12 @@ use ddafs_core::geometry::{Mesh, Sweep3};
 use ddafs_core::models::Contact3;
 use ddafs_core::{Bounds, Localizer3, Observation3};
 use foxglove::messages::{Grid, Log, PointCloud};
-use foxglove::Decode;
 use nalgebra::Matrix6;
 
-use super::replay::{bad, f32_at, grid, is_setup3, limit_error, raw_messages, Raw};
+use super::replay::{
+    bad, decode_json, decode_proto, f32_at, grid, is_setup3, limit_error, next_index, raw_messages,
+    Raw,
+};
 use super::topics::*;
 use super::topics3::*;
 use super::{GridFrame, LogEvent, RecordError, ReplayOptions, MAX_LOG_BYTES};
@@ -171,36 +173,16 @@ fn log3_from_raw(
         ..Default::default()
     };
     for (topic, schema, encoding, t, data) in raw {
-        let index = {
-            let c = log.counts.entry(topic.clone()).or_insert(0);
-            *c += 1;
-            *c - 1
-        };
+        let index = next_index(&mut log.counts, &topic);
         macro_rules! json {
-            () => {{
-                if encoding != "json" {
-                    return Err(bad(
-                        path,
-                        &topic,
-                        index,
-                        format!("message encoding {encoding:?}, expected \"json\""),
-                    ));
-                }
-                serde_json::from_slice(&data).map_err(|e| bad(path, &topic, index, e))?
-            }};
+            () => {
+                decode_json(path, &topic, index, &encoding, &data)?
+            };
         }
         macro_rules! proto {
-            ($t:ty, $name:expr) => {{
-                if encoding != "protobuf" || schema != $name {
-                    return Err(bad(
-                        path,
-                        &topic,
-                        index,
-                        format!("expected protobuf {}, got {encoding} {schema}", $name),
-                    ));
-                }
-                <$t>::decode(&data[..]).map_err(|e| bad(path, &topic, index, e))?
-            }};
+            ($t:ty, $name:expr) => {
+                decode_proto::<$t>(path, &topic, index, &encoding, &schema, $name, &data)?
+            };
         }
         match topic.as_str() {
             SETUP if !is_setup3(&encoding, &data) => {
