@@ -322,21 +322,7 @@ fn demo(
         },
     };
     let mut scenario = Scenario::paper(1.0, truth).map_err(|e| e.to_string())?;
-    scenario.sensor = sensor
-        .parse()
-        .map_err(|e: ddafs_core::DdafsError| e.to_string())?;
-    if let ddafs_sim::SensorKind::Arm(cfg) = &mut scenario.sensor {
-        cfg.apply(arm).map_err(|e| e.to_string())?;
-    } else if !arm.is_empty() {
-        return Err("--arm needs --sensor arm".into());
-    }
-    if !faults.is_empty() && !matches!(scenario.sensor, ddafs_sim::SensorKind::Arm(_)) {
-        return Err("--faults needs --sensor arm".into());
-    }
-    scenario
-        .sensor
-        .apply_faults(faults)
-        .map_err(|e| e.to_string())?;
+    scenario.sensor = demo_sensor(sensor, arm, faults)?;
     scenario.validate().map_err(|e| e.to_string())?;
     println!(
         "task {:?}: a 0.25 × 0.15 m rectangle on a {:.1} m table, truth ({:.4}, {:.4}, {:.1}°), seed {seed}, sensor {sensor}",
@@ -507,21 +493,7 @@ fn demo3(
     .map_err(|e| e.to_string())?;
     let mut scenario = ddafs_sim::Scenario3::new(mesh, truth, table).map_err(|e| e.to_string())?;
     scenario.tip_radius = spec.tip_radius;
-    scenario.sensor = sensor
-        .parse()
-        .map_err(|e: ddafs_core::DdafsError| e.to_string())?;
-    if let ddafs_sim::SensorKind::Arm(cfg) = &mut scenario.sensor {
-        cfg.apply(arm).map_err(|e| e.to_string())?;
-    } else if !arm.is_empty() {
-        return Err("--arm needs --sensor arm".into());
-    }
-    if !faults.is_empty() && !matches!(scenario.sensor, ddafs_sim::SensorKind::Arm(_)) {
-        return Err("--faults needs --sensor arm".into());
-    }
-    scenario
-        .sensor
-        .apply_faults(faults)
-        .map_err(|e| e.to_string())?;
+    scenario.sensor = demo_sensor(sensor, arm, faults)?;
     scenario.validate().map_err(|e| e.to_string())?;
     let deg = |p: &Pose3| {
         format!(
@@ -1284,4 +1256,26 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// `ddafs demo`'s sensor: `--sensor` by name, with `--arm` settings and `--faults`, which
+/// need the arm.
+fn demo_sensor(
+    sensor: &str,
+    arm: &[String],
+    faults: &[String],
+) -> Result<ddafs_sim::SensorKind, String> {
+    let mut kind: ddafs_sim::SensorKind = sensor
+        .parse()
+        .map_err(|e: ddafs_core::DdafsError| e.to_string())?;
+    if let ddafs_sim::SensorKind::Arm(cfg) = &mut kind {
+        cfg.apply(arm).map_err(|e| e.to_string())?;
+    } else if !arm.is_empty() {
+        return Err("--arm needs --sensor arm".into());
+    }
+    if !faults.is_empty() && !matches!(kind, ddafs_sim::SensorKind::Arm(_)) {
+        return Err("--faults needs --sensor arm".into());
+    }
+    kind.apply_faults(faults).map_err(|e| e.to_string())?;
+    Ok(kind)
 }
