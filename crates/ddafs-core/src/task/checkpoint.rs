@@ -227,16 +227,23 @@ impl Localizer {
         }
         let now = loc.fingerprint();
         if now != st.fingerprint {
-            return Err(bad(format!(
-                "it replays to another state in this build (ddafs {}) than the one it was \
-                 written in (ddafs {}): {}",
-                env!("CARGO_PKG_VERSION"),
-                st.ddafs,
-                describe_difference(&st.fingerprint, &now)
+            return Err(bad(replays_elsewhere(
+                &st.ddafs,
+                &describe_difference(&st.fingerprint, &now),
             )));
         }
         Ok(loc)
     }
+}
+
+/// Why a checkpoint written by ddafs `written_in` is refused when its replay ends in
+/// another state than the saved one: `difference` says how they differ.
+pub(crate) fn replays_elsewhere(written_in: &str, difference: &str) -> String {
+    format!(
+        "it replays to another state in this build (ddafs {}) than the one it was written in \
+         (ddafs {written_in}): {difference}",
+        env!("CARGO_PKG_VERSION")
+    )
 }
 
 fn describe_difference(saved: &Fingerprint, now: &Fingerprint) -> String {

@@ -38,6 +38,7 @@ use crate::error::Result;
 use crate::geometry::pose3::{Point3, Vector3};
 use crate::geometry::{Bounds, Mesh, Sweep3};
 use crate::models::Contact3;
+use crate::task::checkpoint::replays_elsewhere;
 use crate::task::checkpoint::MAX_JOURNAL;
 use crate::task::spec::TaskSpec;
 
@@ -272,12 +273,9 @@ impl Localizer3 {
         }
         let now = loc.fingerprint();
         if now != st.fingerprint {
-            return Err(bad(format!(
-                "it replays to another state in this build (ddafs {}) than the one it was \
-                 written in (ddafs {}): {}",
-                env!("CARGO_PKG_VERSION"),
-                st.ddafs,
-                describe_difference(&st.fingerprint, &now)
+            return Err(bad(replays_elsewhere(
+                &st.ddafs,
+                &describe_difference(&st.fingerprint, &now),
             )));
         }
         Ok(loc)
