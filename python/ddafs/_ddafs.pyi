@@ -870,6 +870,9 @@ def contact_from_wrench(
     min_force: float = 1.0,
     model: str = "frictionless",
     travel: Optional[_ArrayLike] = None,
+    friction_bound: float = 0.5,
+    force_sigma: float = 0.67,
+    torque_sigma: float = 0.0134,
 ) -> WrenchContact:
     """Contact point and normal from a wrist wrench on a spherical tip.
 
@@ -884,7 +887,12 @@ def contact_from_wrench(
     ``model="frictionless"`` (default): the normal is the force's direction. ``model="line"``:
     the contact is where the force's line of action meets the sphere, which undoes the
     friction tilt (up to atan mu) of a sliding tip: use it for guarded sweeps. With ``travel``,
-    ``opposes_travel`` flags a force of the wrong sign and ``plausible()`` includes it."""
+    ``opposes_travel`` flags a force of the wrong sign and ``plausible()`` includes it.
+    ``model="cone"`` (needs ``travel``): the line of action's normal kept where Coulomb
+    friction can put it (in the plane of force and travel, within atan ``friction_bound`` of
+    the force), the posterior mean given the reading's errors per axis ``force_sigma`` (N)
+    and ``torque_sigma`` (N m); the defaults are the simulated arm's. Use it for 3-D
+    normals: the raw line of action tilts them by up to 20 degrees along the tool."""
 
 def judge_stop_profile(
     forces: _ArrayLike,

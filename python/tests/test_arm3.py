@@ -80,3 +80,40 @@ def test_the_info_driven_s3_task_runs_and_its_settings_are_checked():
     bad = task.to_toml().replace("max_blocked = 0.2", "max_blocked = 2.0")
     with pytest.raises(ddafs.DdafsError, match=r"policy\.info\.max_blocked"):
         ddafs.TaskSpec.from_toml(bad)
+
+
+def _sliding_wrench(n, u, mu, lever=0.2, r=0.0125):
+    """The wrench at a sensor `lever` above a tip moving along `u` into a face of normal
+    `n` with kinetic friction mu (sensor axes = table axes, tip at (0, 0, -lever))."""
+    import numpy as np
+
+    n, u = np.asarray(n, float), np.asarray(u, float)
+    vt = u - n * u.dot(n)
+    t = vt / np.linalg.norm(vt) if np.linalg.norm(vt) > 1e-12 else np.zeros(3)
+    f = 50.0 * (n - mu * t)
+    p = np.array([0.0, 0.0, -lever]) - r * n
+    return f, np.cross(p, f)
+
+
+def test_the_cone_model_recovers_a_sliding_contact_and_checks_its_input():
+    import numpy as np
+
+    n = np.array([0.0, 0.0, 1.0])
+    u = np.array([0.05, 0.02, -1.0])
+    u /= np.linalg.norm(u)
+    f, tau = _sliding_wrench(n, u, 0.1)
+    centre = (0.0, 0.0, -0.2)
+    cone = ddafs.contact_from_wrench(
+        f, tau, centre, 0.0125, model="cone", travel=u, force_sigma=0.0, torque_sigma=0.0
+    )
+    assert np.allclose(cone.normal, n, atol=1e-9)
+    assert cone.along_travel < 0.0
+    # The frictionless model reads the friction tilt (atan 0.1) as the normal.
+    free = ddafs.contact_from_wrench(f, tau, centre, 0.0125)
+    assert math.degrees(math.acos(np.dot(free.normal, n))) == pytest.approx(5.71, abs=0.01)
+    with pytest.raises(ddafs.DdafsError, match="travel"):
+        ddafs.contact_from_wrench(f, tau, centre, 0.0125, model="cone")
+    with pytest.raises(ddafs.DdafsError, match="cone.bound"):
+        ddafs.contact_from_wrench(f, tau, centre, 0.0125, model="cone", travel=u, friction_bound=-1.0)
+    with pytest.raises(ddafs.DdafsError, match="cone"):
+        ddafs.contact_from_wrench(f, tau, centre, 0.0125, model="conic", travel=u)

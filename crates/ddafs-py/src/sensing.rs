@@ -1,8 +1,8 @@
 //! `contact_from_wrench`: a wrist FT reading and a spherical tip turned into a contact.
 
 use ddafs_core::sensing::{
-    contact_from_wrench as core_contact, contact_from_wrench_on_line, SphereTip, Wrench,
-    WrenchContact,
+    contact_from_wrench as core_contact, contact_from_wrench_in_cone, contact_from_wrench_on_line,
+    FrictionCone, SphereTip, Wrench, WrenchContact,
 };
 use ddafs_core::stop_profile::StopProfile;
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -157,9 +157,14 @@ impl PyWrenchContact {
 /// line of action enters the sphere (friction-aware), with the sphere's normal there: the
 /// model to use for a tip that slides along the object. `travel` (table frame, 2 or 3
 /// values, any length) is the direction in which the tip was moving; with it
-/// `opposes_travel` flags a force with the wrong sign.
+/// `opposes_travel` flags a force with the wrong sign. `model="cone"` (needs `travel`) keeps
+/// the line of action's normal where Coulomb friction can put it, within atan
+/// `friction_bound` of the force, as the posterior mean given the reading's errors
+/// (`force_sigma` N and `torque_sigma` N m per axis; the defaults are the arm's: 1 N and
+/// 0.02 N m of noise averaged over 5 samples, with 0.5 N and 0.01 N m of bias):
+/// `contact_from_wrench_in_cone`, the arm's estimate in 3-D.
 #[pyfunction]
-#[pyo3(signature = (force, torque, tip_centre, tip_radius, sensor_position=None, sensor_rotation=None, min_force=1.0, model="frictionless", travel=None))]
+#[pyo3(signature = (force, torque, tip_centre, tip_radius, sensor_position=None, sensor_rotation=None, min_force=1.0, model="frictionless", travel=None, friction_bound=0.5, force_sigma=0.67, torque_sigma=0.0134))]
 #[allow(clippy::too_many_arguments)]
 fn contact_from_wrench(
     force: &Bound<'_, PyAny>,
@@ -171,13 +176,16 @@ fn contact_from_wrench(
     min_force: f64,
     model: &str,
     travel: Option<&Bound<'_, PyAny>>,
+    friction_bound: f64,
+    force_sigma: f64,
+    torque_sigma: f64,
 ) -> PyRes<PyWrenchContact> {
     let estimate = match model {
         "frictionless" => core_contact,
-        "line" => contact_from_wrench_on_line,
+        "line" | "cone" => contact_from_wrench_on_line,
         other => {
             return Err(invalid(format!(
-                "unknown model {other:?}; expected \"frictionless\" or \"line\""
+                "unknown model {other:?}; expected \"frictionless\", \"line\" or \"cone\""
             )))
         }
     };
@@ -193,14 +201,34 @@ fn contact_from_wrench(
         None => UnitQuaternion::identity(),
     };
     let pose = Isometry3::from_parts(Translation3::from(t), r);
+    let travel = match travel {
+        Some(t) => {
+            let v = convert::vector(t, "travel")?;
+            Some(match v.len() {
+                2 => Vector3::new(v[0], v[1], 0.0),
+                3 => Vector3::new(v[0], v[1], v[2]),
+                n => return Err(invalid(format!("travel must have 2 or 3 values, got {n}"))),
+            })
+        }
+        None => None,
+    };
+    if model == "cone" {
+        let Some(t) = travel else {
+            return Err(invalid(
+                "model=\"cone\" needs travel: the direction the tip was moving",
+            ));
+        };
+        let cone = FrictionCone {
+            bound: friction_bound,
+            force_sigma,
+            torque_sigma,
+        };
+        let inner =
+            contact_from_wrench_in_cone(&w, &tip, &pose, min_force, &t, &cone).map_err(to_py)?;
+        return Ok(PyWrenchContact { inner });
+    }
     let mut inner = estimate(&w, &tip, &pose, min_force).map_err(to_py)?;
     if let Some(t) = travel {
-        let v = convert::vector(t, "travel")?;
-        let t = match v.len() {
-            2 => Vector3::new(v[0], v[1], 0.0),
-            3 => Vector3::new(v[0], v[1], v[2]),
-            n => return Err(invalid(format!("travel must have 2 or 3 values, got {n}"))),
-        };
         inner = inner.with_travel(&t).map_err(to_py)?;
     }
     Ok(PyWrenchContact { inner })
