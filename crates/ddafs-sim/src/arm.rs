@@ -701,8 +701,9 @@ impl ArmRobot {
                 inverse,
                 reach,
             } => {
-                // (force, point, witness, normal) of each surface the tip presses into.
-                let mut parts: Vec<Part> = Vec::with_capacity(2);
+                // (force, point, witness, normal) of the mesh and of the plate, if the tip
+                // presses into them (no allocation: this runs at the control rate).
+                let (mut on_mesh, mut on_plate): (Option<Part>, Option<Part>) = (None, None);
                 let origin = Point3::from(object.translation.vector);
                 if (c - origin).norm() <= reach + radius + 1e-3 {
                     let local = inverse * c;
@@ -724,7 +725,7 @@ impl ArmRobot {
                         };
                         let n = object.rotation * n_local;
                         let (f, p) = self.penalty(radius - d, &n, vel, c, radius);
-                        parts.push((f, p, object * sp.point, n));
+                        on_mesh = Some((f, p, object * sp.point, n));
                     }
                 }
                 // The plate: a plane over the table's outline.
@@ -737,15 +738,19 @@ impl ArmRobot {
                         || table.contains(&Point2::new(foot.x, foot.y))
                     {
                         let (f, p) = self.penalty(radius - height, &pn, vel, c, radius);
-                        parts.push((f, p, foot, pn));
+                        on_plate = Some((f, p, foot, pn));
                     }
                 }
-                parts.sort_by(|a, b| b.0.norm().total_cmp(&a.0.norm()));
-                let first = parts.first()?;
+                // The larger force first (the mesh's on a tie).
+                let (first, second) = match (on_mesh, on_plate) {
+                    (Some(m), Some(p)) if p.0.norm() > m.0.norm() => (p, Some(m)),
+                    (Some(m), p) => (m, p),
+                    (None, p) => (p?, None),
+                };
                 Some(Touch {
                     force: first.0,
                     point: first.1,
-                    second: parts.get(1).map(|q| (q.0, q.1)),
+                    second: second.map(|q| (q.0, q.1)),
                     witness: first.2,
                     normal: first.3,
                 })
