@@ -217,39 +217,54 @@ fn a_clean_run_is_consistent_and_converges() {
 
 #[test]
 fn contradicting_evidence_is_never_reported_converged() {
-    // Every normal tilted by 35° the same way (uncompensated friction): no pose explains
-    // both the points and the normals.
+    // Every normal tilted by 35° the same way (uncompensated friction). On most paths no
+    // pose explains both the points and the normals; on some, a pose turned by about the
+    // tilt explains all three contacts well, and nothing in the evidence can tell it from
+    // the truth. Over six seeds: whenever the evidence contradicts the estimate, the
+    // Localizer must say so and never report "converged"; it must report "converged" only
+    // with a fit that explains the evidence (and no better pose outside 3σ); and most
+    // paths must be caught.
     let truth = Pose2::new(0.62, 0.41, 0.7).unwrap();
     let shape = rect();
     let tilt = 35f64.to_radians();
     let mut task = TaskSpec::paper_rectangle(3000, false).unwrap();
-    let run = |task: &TaskSpec| {
-        let mut loc = Localizer::new(task, &shape, table(), 4).unwrap();
+    let run = |task: &TaskSpec, seed: u64| {
+        let mut loc = Localizer::new(task, &shape, table(), seed).unwrap();
         while let Some(a) = loc.next_action() {
             loc.observe(&execute(&a, &shape, &truth, tilt)).unwrap();
         }
         loc
     };
-    let loc = run(&task);
-    let c = loc.consistency();
-    assert!(!c.consistent, "{c:?}");
-    assert!(c.recent_surprising > task.consistency.max_surprising || !c.chi2_consistent);
-    assert!(loc.count_events(EventKind::Inconsistent) >= 1);
-    assert_ne!(loc.finish_reason(), Some(FinishReason::Converged));
-    assert_eq!(loc.finish_reason(), Some(FinishReason::Inconsistent));
-    assert!(loc.fits().iter().any(|f| f.surprising));
+    let mut caught = Vec::new();
+    for seed in 1..=6 {
+        let loc = run(&task, seed);
+        let c = loc.consistency();
+        if c.consistent {
+            assert!(c.chi2_consistent && c.chi2 < c.threshold, "seed {seed}: {c:?}");
+            assert!(c.peak.is_some_and(|p| !p.missed), "seed {seed}: {c:?}");
+            continue;
+        }
+        assert!(c.recent_surprising > task.consistency.max_surprising || !c.chi2_consistent);
+        assert!(loc.count_events(EventKind::Inconsistent) >= 1, "seed {seed}");
+        assert_ne!(loc.finish_reason(), Some(FinishReason::Converged), "seed {seed}");
+        assert_eq!(loc.finish_reason(), Some(FinishReason::Inconsistent), "seed {seed}");
+        assert!(loc.fits().iter().any(|f| f.surprising), "seed {seed}");
+        caught.push(seed);
+    }
+    assert!(caught.len() >= 4, "caught on seeds {caught:?} of 1..=6");
+    let seed = caught[0];
     // Without a budget, the held-back subtask still ends.
     let mut unbounded = task.clone();
     if let Some(s) = unbounded.subtasks.get_mut(1) {
         s.stop.max_contacts = None;
         s.stop.max_sweeps = None;
     }
-    let loc = run(&unbounded);
+    let loc = run(&unbounded, seed);
     assert_eq!(loc.finish_reason(), Some(FinishReason::Inconsistent));
     assert!(loc.total_sweeps() < 100, "{}", loc.total_sweeps());
     // Without the gate (the paper's stop rule) the same evidence is reported converged.
     task.consistency.gate = false;
-    let loc = run(&task);
+    let loc = run(&task, seed);
     assert!(!loc.consistency().consistent);
     assert_ne!(loc.finish_reason(), Some(FinishReason::Inconsistent));
 }

@@ -85,11 +85,26 @@ impl Evidence {
         m: &SweptAreaModel<'_>,
         shape: &ConvexPolygon,
         nc: &NoContactModel,
+        q: (Real, Real, Real, Real, Real),
+        scr: &mut AreaScratch,
+    ) -> Real {
+        self.log_likelihood_reach(m, shape, nc, q, m.in_reach(q.0, q.1), scr)
+    }
+
+    /// As [`log_likelihood_in`](Self::log_likelihood_in) with `in_reach =
+    /// m.in_reach(x, y)` already known, so that a loop tests it once.
+    #[inline(always)]
+    pub(crate) fn log_likelihood_reach(
+        &self,
+        m: &SweptAreaModel<'_>,
+        shape: &ConvexPolygon,
+        nc: &NoContactModel,
         (x, y, yaw, c, s): (Real, Real, Real, Real, Real),
+        in_reach: bool,
         scr: &mut AreaScratch,
     ) -> Real {
         if self.blocked {
-            let l = if m.in_reach(x, y) {
+            let l = if in_reach {
                 let a = m.area(x, y, c, s, scr);
                 nc.contact_log_likelihood(a, self.a_max)
             } else {
@@ -101,7 +116,7 @@ impl Evidence {
             };
         }
         let mut v = 0.0;
-        if m.in_reach(x, y) {
+        if in_reach {
             v += m.no_contact_log_likelihood_in_reach(nc, x, y, c, s, scr);
         }
         if let Some(pc) = &self.prepared {
@@ -740,7 +755,7 @@ impl ParticleBelief {
                 reach += usize::from(in_reach);
                 // Out of reach, a free sweep says nothing: skip the evaluation.
                 let v = if in_reach || e.prepared.is_some() || e.blocked {
-                    e.log_likelihood_in(&model, shape, nc, (x, y, yaws[i], c, s), scr)
+                    e.log_likelihood_reach(&model, shape, nc, (x, y, yaws[i], c, s), in_reach, scr)
                 } else {
                     0.0
                 };

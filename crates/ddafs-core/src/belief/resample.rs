@@ -364,13 +364,17 @@ impl ParticleBelief {
             .with_min_len(CHUNK / 4)
             .map_init(MoveScratch::default, |scr, i| {
                 let mut r = CounterRng::new(seed, i as u64);
-                let z = Vector3::new(r.normal(), r.normal(), r.normal());
+                let z = Vector3::new(r.fast_normal(), r.fast_normal(), r.fast_normal());
                 let d = l * z;
-                let (x, y, yaw) = (xs[i] + d[0], ys[i] + d[1], yaws[i] + d[2]);
+                let (x, y) = (xs[i] + d[0], ys[i] + d[1]);
                 if support.is_some_and(|b| !b.contains(&Point2::new(x, y))) {
                     return None;
                 }
-                let (s, c) = yaw.sin_cos();
+                // The proposal's yaw wrapped to [0, 2π) before its cosine and sine: the models
+                // are periodic in the yaw, and an accepted pose is stored wrapped.
+                let yaw = wrap_positive(yaws[i] + d[2], TAU);
+                // As `refresh_trig` computes them, so that a restored belief matches.
+                let (c, s) = (yaw.cos(), yaw.sin());
                 let q = (x, y, yaw, c, s);
                 let ll = match &grid {
                     Some(g) => {
@@ -395,9 +399,7 @@ impl ParticleBelief {
                         accept_move(history, &models, &order, &shape, &nc, q, lls[i], ln_u, scr)?
                     }
                 };
-                // The cosine and sine of the wrapped yaw, as `refresh_trig` computes them.
-                let w = wrap_positive(yaw, TAU);
-                Some((x, y, w, w.cos(), w.sin(), ll))
+                Some((x, y, yaw, c, s, ll))
             })
             .collect();
         let mut accepted = 0;
@@ -452,11 +454,34 @@ impl CounterRng {
         ((self.next_u64() >> 11) as Real + 0.5) * (1.0 / (1u64 << 53) as Real)
     }
 
+    /// Standard normal by the ziggurat method (`rand_distr::StandardNormal`): about one
+    /// 64-bit draw and no transcendental call in 98.8% of the draws.
+    pub(crate) fn fast_normal(&mut self) -> Real {
+        self.sample(StandardNormal)
+    }
+
     /// Standard normal (Box–Muller, one of the pair).
     pub(crate) fn normal(&mut self) -> Real {
         let u1 = self.uniform();
         let u2 = self.uniform();
         (-2.0 * u1.ln()).sqrt() * (TAU * u2).cos()
+    }
+}
+
+impl rand::RngCore for CounterRng {
+    fn next_u32(&mut self) -> u32 {
+        (self.next_u64() >> 32) as u32
+    }
+
+    fn next_u64(&mut self) -> u64 {
+        CounterRng::next_u64(self)
+    }
+
+    fn fill_bytes(&mut self, dst: &mut [u8]) {
+        for chunk in dst.chunks_mut(8) {
+            let b = CounterRng::next_u64(self).to_le_bytes();
+            chunk.copy_from_slice(&b[..chunk.len()]);
+        }
     }
 }
 
@@ -742,5 +767,52 @@ mod tests {
             })
         };
         assert_eq!(run(1), run(2));
+    }
+
+    #[test]
+    fn counter_rng_fast_normal_is_standard_normal_and_reproducible() {
+        // Moments and tails of 200 000 draws over many particle streams.
+        let n = 200_000u64;
+        let (mut s1, mut s2, mut s4, mut tail) = (0.0, 0.0, 0.0, 0u64);
+        for i in 0..n {
+            let z = CounterRng::new(7, i).fast_normal();
+            s1 += z;
+            s2 += z * z;
+            s4 += z.powi(4);
+            tail += u64::from(z.abs() > 3.0);
+        }
+        let nf = n as f64;
+        let (m, v) = (s1 / nf, s2 / nf);
+        assert!(m.abs() < 0.01, "mean {m}");
+        assert!((v - 1.0).abs() < 0.01, "variance {v}");
+        assert!((s4 / nf - 3.0).abs() < 0.06, "fourth moment {}", s4 / nf);
+        // P(|z| > 3) = 0.0027: 540 expected, sd 23.
+        assert!((440..=640).contains(&tail), "{tail}");
+        // A stream depends on its seed and index only.
+        let a: Vec<f64> = (0..5)
+            .map(|_| CounterRng::new(3, 11).fast_normal())
+            .collect();
+        let mut r = CounterRng::new(3, 11);
+        let b: Vec<f64> = (0..5).map(|_| r.fast_normal()).collect();
+        assert!(a.iter().all(|&x| x == a[0]));
+        assert_eq!(b[0], a[0]);
+        assert_ne!(b[0], b[1]);
+    }
+
+    #[test]
+    fn moved_yaws_are_wrapped_and_their_trig_cached() {
+        let (mut b, _) = depleted();
+        let cfg = ResampleConfig {
+            move_steps: 3,
+            ..ResampleConfig::default()
+        };
+        b.resample_with(&cfg, &mut ChaCha8Rng::seed_from_u64(9))
+            .unwrap();
+        for i in 0..b.len() {
+            let yaw = b.yaws()[i];
+            assert!((0.0..TAU).contains(&yaw), "{yaw}");
+            assert_eq!(b.cos[i], yaw.cos());
+            assert_eq!(b.sin[i], yaw.sin());
+        }
     }
 }

@@ -184,13 +184,20 @@ fn strip_area(vs: &[[Real; 2]], r: Real) -> Real {
     let mut p = vs[n - 1];
     for &q in vs {
         let dy = q[1] - p[1];
-        if dy != 0.0 {
-            let ya = p[1].clamp(-r, r);
-            let yb = q[1].clamp(-r, r);
-            let k = (q[0] - p[0]) / dy;
-            let xa = p[0] + (ya - p[1]) * k;
-            let xb = p[0] + (yb - p[1]) * k;
-            s += 0.5 * (xa + xb) * (yb - ya);
+        let ya = p[1].clamp(-r, r);
+        let yb = q[1].clamp(-r, r);
+        // An edge wholly beyond one side of the strip is clamped to a horizontal piece
+        // (`dy = 0` after clamping): it adds nothing. An edge wholly inside needs no
+        // clamping: its term is the trapezoid's, with no division.
+        if ya != yb {
+            if ya == p[1] && yb == q[1] {
+                s += 0.5 * (p[0] + q[0]) * dy;
+            } else {
+                let k = (q[0] - p[0]) / dy;
+                let xa = p[0] + (ya - p[1]) * k;
+                let xb = p[0] + (yb - p[1]) * k;
+                s += 0.5 * (xa + xb) * (yb - ya);
+            }
         }
         p = q;
     }
@@ -274,6 +281,10 @@ struct AngleSum {
 }
 
 impl AngleSum {
+    /// 2^500 and 2^-500: rescaling by them is exact.
+    const HI: Real = 3.273_390_607_896_142e150;
+    const LO: Real = 3.054_936_363_499_605e-151;
+
     fn new() -> Self {
         Self {
             re: 1.0,
@@ -284,12 +295,16 @@ impl AngleSum {
     }
 
     /// Adds the signed angle from `u` to `v`.
+    ///
+    /// The product is rescaled by a power of two (exact) only when its magnitude leaves
+    /// `[2^-500, 2^500]`, so that no division is needed; a zero factor (a vertex at the
+    /// centre) carries no angle and is skipped.
     #[inline(always)]
     fn add(&mut self, u: [Real; 2], v: [Real; 2]) {
         let zr = u[0] * v[0] + u[1] * v[1];
         let zi = cross(u[0], u[1], v[0], v[1]);
-        let nr = self.re * zr - self.im * zi;
-        let ni = self.re * zi + self.im * zr;
+        let mut nr = self.re * zr - self.im * zi;
+        let mut ni = self.re * zi + self.im * zr;
         if self.im >= 0.0 && ni < 0.0 && zi > 0.0 {
             self.turns += 1;
         } else if self.im < 0.0 && ni >= 0.0 && zi < 0.0 {
@@ -297,8 +312,19 @@ impl AngleSum {
         }
         let m = nr.abs().max(ni.abs());
         if m > 0.0 {
-            self.re = nr / m;
-            self.im = ni / m;
+            if !(Self::LO..=Self::HI).contains(&m) {
+                let k = if m > Self::HI { Self::LO } else { Self::HI };
+                nr *= k;
+                ni *= k;
+                if !(Self::LO..=Self::HI).contains(&nr.abs().max(ni.abs())) {
+                    // Beyond 2^±1000 (a degenerate, huge or tiny polygon): normalise.
+                    let m = nr.abs().max(ni.abs());
+                    nr /= m;
+                    ni /= m;
+                }
+            }
+            self.re = nr;
+            self.im = ni;
         }
         self.used = true;
     }
@@ -329,8 +355,9 @@ fn triangle_disc_piece(a: [Real; 2], b: [Real; 2], r2: Real, angle: &mut AngleSu
         return 0.0;
     }
     let sq = disc.sqrt();
-    let t1 = (-qb - sq) / qa;
-    let t2 = (-qb + sq) / qa;
+    let inv = 1.0 / qa;
+    let t1 = (-qb - sq) * inv;
+    let t2 = (-qb + sq) * inv;
     if t1 >= 1.0 || t2 <= 0.0 {
         angle.add(a, b);
         return 0.0;
@@ -467,6 +494,27 @@ mod tests {
         // The disc inside a large polygon: the angles sum to a full turn.
         let big = vec![[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]];
         assert!((disc_polygon_area(&big, 0.0, 1.0) - std::f64::consts::PI).abs() < 1e-14);
+    }
+
+    #[test]
+    fn angle_sum_rescales_by_exact_powers_of_two() {
+        assert_eq!(AngleSum::HI, 2f64.powi(500));
+        assert_eq!(AngleSum::LO, 2f64.powi(-500));
+        // Many tiny factors: the product would underflow without rescaling.
+        let mut a = AngleSum::new();
+        let step = 0.1f64;
+        for _ in 0..40 {
+            let u = [1e-30, 0.0];
+            let v = [1e-30 * step.cos(), 1e-30 * step.sin()];
+            a.add(u, v);
+        }
+        assert!((a.total() - 4.0).abs() < 1e-12, "{}", a.total());
+        // And many huge ones, past a full turn.
+        let mut a = AngleSum::new();
+        for _ in 0..70 {
+            a.add([1e30, 0.0], [1e30 * step.cos(), 1e30 * step.sin()]);
+        }
+        assert!((a.total() - 7.0).abs() < 1e-12, "{}", a.total());
     }
 
     #[test]

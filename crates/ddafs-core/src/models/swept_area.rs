@@ -4,7 +4,7 @@ use std::f64::consts::PI;
 
 use crate::geometry::area::{capsule_area_posed, AreaScratch};
 use crate::geometry::{ConvexPolygon, Sweep};
-use crate::math::{point_segment_distance_sq, Pose2, Real};
+use crate::math::{Pose2, Real};
 
 /// The sweep's data, precomputed once, for evaluating `A_int(q; τ)` at many poses.
 ///
@@ -15,8 +15,6 @@ pub struct SweptAreaModel<'a> {
     shape: &'a ConvexPolygon,
     sx: Real,
     sy: Real,
-    fx: Real,
-    fy: Real,
     c: Real,
     s: Real,
     length: Real,
@@ -39,8 +37,6 @@ impl<'a> SweptAreaModel<'a> {
             shape,
             sx: sweep.start().x,
             sy: sweep.start().y,
-            fx: sweep.end().x,
-            fy: sweep.end().y,
             c: d.x,
             s: d.y,
             length: sweep.length(),
@@ -58,7 +54,19 @@ impl<'a> SweptAreaModel<'a> {
     /// Whether a pose at `(x, y)` can touch the sweep at all (centre within `ρ + r`).
     #[inline]
     pub fn in_reach(&self, x: Real, y: Real) -> bool {
-        point_segment_distance_sq(x, y, self.sx, self.sy, self.fx, self.fy) < self.reach_sq
+        // In the sweep frame (the same products as the area's, so that an inlined caller
+        // computes them once): the distance to the segment from (0, 0) to (L, 0).
+        let (tx, ty) = self.local(x, y);
+        let dx = tx - tx.clamp(0.0, self.length);
+        dx * dx + ty * ty < self.reach_sq
+    }
+
+    /// `(x, y)` in the sweep frame: S at the origin, F at `(L, 0)`.
+    #[inline(always)]
+    fn local(&self, x: Real, y: Real) -> (Real, Real) {
+        let wx = x - self.sx;
+        let wy = y - self.sy;
+        (wx * self.c + wy * self.s, -wx * self.s + wy * self.c)
     }
 
     /// `A_int` for the pose `(x, y, yaw)` given by `cos(yaw)`, `sin(yaw)`.
@@ -82,10 +90,7 @@ impl<'a> SweptAreaModel<'a> {
         // Rotation of the object frame relative to the sweep frame, and its origin there.
         let cp = cy * self.c + sy * self.s;
         let sp = sy * self.c - cy * self.s;
-        let wx = x - self.sx;
-        let wy = y - self.sy;
-        let tx = wx * self.c + wy * self.s;
-        let ty = -wx * self.s + wy * self.c;
+        let (tx, ty) = self.local(x, y);
         capsule_area_posed(
             self.shape.vertices(),
             (cp, sp),
