@@ -153,7 +153,7 @@ mod task_tests {
             ),
             ("modes = 3", "modes = 100000", "MAX_MODES", "policy.modes"),
             (
-                "move_steps = 3",
+                "move_steps = 5",
                 "move_steps = 1000000000",
                 "MAX_MOVE_STEPS",
                 "resampling.move_steps",

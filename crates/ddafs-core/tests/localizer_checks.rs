@@ -240,14 +240,28 @@ fn contradicting_evidence_is_never_reported_converged() {
         let loc = run(&task, seed);
         let c = loc.consistency();
         if c.consistent {
-            assert!(c.chi2_consistent && c.chi2 < c.threshold, "seed {seed}: {c:?}");
+            assert!(
+                c.chi2_consistent && c.chi2 < c.threshold,
+                "seed {seed}: {c:?}"
+            );
             assert!(c.peak.is_some_and(|p| !p.missed), "seed {seed}: {c:?}");
             continue;
         }
         assert!(c.recent_surprising > task.consistency.max_surprising || !c.chi2_consistent);
-        assert!(loc.count_events(EventKind::Inconsistent) >= 1, "seed {seed}");
-        assert_ne!(loc.finish_reason(), Some(FinishReason::Converged), "seed {seed}");
-        assert_eq!(loc.finish_reason(), Some(FinishReason::Inconsistent), "seed {seed}");
+        assert!(
+            loc.count_events(EventKind::Inconsistent) >= 1,
+            "seed {seed}"
+        );
+        assert_ne!(
+            loc.finish_reason(),
+            Some(FinishReason::Converged),
+            "seed {seed}"
+        );
+        assert_eq!(
+            loc.finish_reason(),
+            Some(FinishReason::Inconsistent),
+            "seed {seed}"
+        );
         assert!(loc.fits().iter().any(|f| f.surprising), "seed {seed}");
         caught.push(seed);
     }
