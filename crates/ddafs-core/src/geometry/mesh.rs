@@ -107,6 +107,9 @@ pub struct Mesh {
     triangles: Vec<[u32; 3]>,
     trimesh: TriMesh,
     face_normals: Vec<Vector3>,
+    /// Per triangle, the unit outward normals of its edges `a → b`, `b → c`, `c → a` in its
+    /// plane (`(end − start) × n`): the triangle lies on their inner side.
+    edge_normals: Vec<[Vector3; 3]>,
     /// Undirected edge (ascending vertices) to its two triangles.
     edge_faces: HashMap<(u32, u32), [u32; 2]>,
     /// For each vertex, its triangles in order around it.
@@ -379,10 +382,31 @@ impl Mesh {
                         format!("parry refused the mesh: {e:?}"),
                     )
                 })?;
+        let edge_normals = triangles
+            .iter()
+            .zip(&face_normals)
+            .map(|(&[a, b, c], n)| {
+                let (pa, pb, pc) = (
+                    vertices[a as usize],
+                    vertices[b as usize],
+                    vertices[c as usize],
+                );
+                [(pa, pb), (pb, pc), (pc, pa)].map(|(u, v)| {
+                    let m = (v - u).cross(n);
+                    let l = m.norm();
+                    if l > 0.0 {
+                        m / l
+                    } else {
+                        Vector3::zeros()
+                    }
+                })
+            })
+            .collect();
         let mut mesh = Self {
             vertices,
             triangles,
             trimesh,
+            edge_normals,
             face_normals,
             edge_faces,
             vertex_rings,
@@ -546,6 +570,13 @@ impl Mesh {
         self.face_normals.get(t as usize).copied()
     }
 
+    /// The unit outward normals, in its plane, of triangle `t`'s edges `a → b`, `b → c`,
+    /// `c → a` (zero for a degenerate edge), if `t` is in range: separating axes for cheap
+    /// lower bounds of distances to the triangle.
+    pub(crate) fn edge_normals(&self, t: u32) -> Option<&[Vector3; 3]> {
+        self.edge_normals.get(t as usize)
+    }
+
     /// The parry3d mesh (with pseudo-normals), for parry's queries.
     pub fn trimesh(&self) -> &TriMesh {
         &self.trimesh
@@ -651,8 +682,33 @@ impl Mesh {
     /// face normals). Zero when `n` is in the cone. The spatial twin of S2's vertex-aware
     /// normals (Eq. 15's Δ_fn).
     pub fn normal_cone_angle(&self, feature: MeshFeature, n: &Vector3) -> Real {
-        let ms = self.feature_normals(feature);
-        cone_angle(&ms, n)
+        // The feature's normals as `feature_normals` lists them, without allocating for a
+        // face, an edge or a vertex of at most `RING` triangles.
+        const RING: usize = 16;
+        let normal = |t: u32| self.face_normals.get(t as usize).copied();
+        match feature {
+            MeshFeature::Face(t) => match normal(t) {
+                Some(m) => cone_angle(&[m], n),
+                None => cone_angle(&[], n),
+            },
+            MeshFeature::Edge(u, v) => match self.edge_faces.get(&(u.min(v), u.max(v))) {
+                Some(&[a, b]) => cone_angle(
+                    &[self.face_normals[a as usize], self.face_normals[b as usize]],
+                    n,
+                ),
+                None => cone_angle(&[], n),
+            },
+            MeshFeature::Vertex(v) => match self.vertex_rings.get(v as usize) {
+                Some(ring) if ring.len() <= RING => {
+                    let mut ms = [Vector3::zeros(); RING];
+                    for (m, &t) in ms.iter_mut().zip(ring) {
+                        *m = self.face_normals[t as usize];
+                    }
+                    cone_angle(&ms[..ring.len()], n)
+                }
+                _ => cone_angle(&self.feature_normals(feature), n),
+            },
+        }
     }
 
     fn detect_symmetry(&self) -> Symmetry {

@@ -154,6 +154,7 @@ impl NoContactModel3 {
 }
 
 /// The distance from a segment to a mesh's surface, if less than a bound.
+#[derive(Clone, Copy, Debug, PartialEq)]
 enum AxisDistance {
     /// Every point of the segment is at least the bound from the surface.
     Beyond,
@@ -171,17 +172,33 @@ fn may_be_inside(mesh: &Mesh, p: &Point3) -> bool {
 /// The segment `a → b`'s distance to the surface, if below `bound`: the triangles whose
 /// bounding boxes, loosened by `bound`, the segment meets (BVH), then the exact closed-form
 /// segment–triangle distance (Ericson, *Real-Time Collision Detection*, 5.1.5 and 5.1.9).
+///
+/// Three exact shortcuts, which give the result of testing every such triangle bit for bit
+/// (the minimum does not depend on the order):
+/// - the crossing is looked for first, among the triangles whose boxes, loosened only by a
+///   slack far above the rounding of the box test, the segment meets (a triangle the
+///   segment crosses is among them, and among the candidates within `bound`);
+/// - the BVH is walked with a shrinking bound: once a triangle at distance `best` is found,
+///   a box is loosened only by `prune = min(bound, best + slack)`, with a slack far above the
+///   rounding of the box test, so that no triangle that could lower the minimum, and none
+///   the segment crosses, is skipped;
+/// - a triangle is skipped when a separating axis (its plane's normal, its edges' normals
+///   in its plane, or the normal to the segment in its plane) puts the part of the segment
+///   inside its loosened box more than `prune + slack` from it: its distance then exceeds
+///   `prune`, and the segment cannot cross it.
 fn axis_distance(mesh: &Mesh, a: &Point3, b: &Point3, bound: Real) -> AxisDistance {
+    use parry3d_f64::partitioning::TraversalAction;
     let tm = mesh.trimesh();
     let d = b - a;
     let inv = Vector3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
-    let hits_box = |mins: &Point3, maxs: &Point3| {
+    // The parameter interval of the segment inside the box loosened by `bound`, if any.
+    let clip = |mins: &Point3, maxs: &Point3, bound: Real| {
         let (mut t0, mut t1) = (0.0 as Real, 1.0 as Real);
         for k in 0..3 {
             let (lo, hi) = (mins[k] - bound, maxs[k] + bound);
             if d[k] == 0.0 {
                 if a[k] < lo || a[k] > hi {
-                    return false;
+                    return None;
                 }
                 continue;
             }
@@ -192,41 +209,133 @@ fn axis_distance(mesh: &Mesh, a: &Point3, b: &Point3, bound: Real) -> AxisDistan
             t0 = t0.max(u);
             t1 = t1.min(v);
             if t0 > t1 {
-                return false;
+                return None;
             }
         }
-        true
+        Some((t0, t1))
     };
     let whole = tm.local_aabb();
-    if !hits_box(&whole.mins, &whole.maxs) {
+    if clip(&whole.mins, &whole.maxs, bound).is_none() {
         return AxisDistance::Beyond;
     }
+    let scale = a
+        .coords
+        .amax()
+        .max(b.coords.amax())
+        .max(whole.mins.coords.amax())
+        .max(whole.maxs.coords.amax());
+    let slack = (1e-9 * scale).min(bound);
     let vs = mesh.vertices();
-    let mut best = bound;
-    for leaf in tm.bvh().leaves(|node| hits_box(&node.mins(), &node.maxs())) {
-        let Some(&[i, j, k]) = mesh.triangles().get(leaf as usize) else {
-            continue;
-        };
-        let (p, q, r) = (vs[i as usize], vs[j as usize], vs[k as usize]);
-        if segment_crosses_triangle(a, b, &p, &q, &r) {
-            return AxisDistance::Crossing;
+    let tris = mesh.triangles();
+    let tri = |leaf: u32| {
+        let &[i, j, k] = tris.get(leaf as usize)?;
+        Some((vs[i as usize], vs[j as usize], vs[k as usize]))
+    };
+    // First the crossing alone, on the triangles whose boxes loosened by the slack (not
+    // `bound`) the segment meets: a triangle the segment crosses is one of them.
+    let mut crossing = false;
+    tm.bvh().traverse(|node| {
+        if clip(&node.mins(), &node.maxs(), slack).is_none() {
+            return TraversalAction::Prune;
         }
-        let mut dd =
-            point_triangle_distance(a, &p, &q, &r).min(point_triangle_distance(b, &p, &q, &r));
-        for (u, v) in [(p, q), (q, r), (r, p)] {
-            dd = dd.min(segment_segment_distance(a, b, &u, &v));
+        match node.leaf_data().and_then(tri) {
+            Some((p, q, r)) if segment_crosses_triangle(a, b, &p, &q, &r) => {
+                crossing = true;
+                TraversalAction::EarlyExit
+            }
+            _ => TraversalAction::Continue,
         }
-        best = best.min(dd);
+    });
+    if crossing {
+        return AxisDistance::Crossing;
     }
-    if best < bound {
-        if best <= 0.0 {
-            AxisDistance::Crossing
-        } else {
-            AxisDistance::Within(best)
+    let mut best = bound;
+    tm.bvh().traverse(|node| {
+        let prune = bound.min(best + slack);
+        let Some((t0, t1)) = clip(&node.mins(), &node.maxs(), prune) else {
+            return TraversalAction::Prune;
+        };
+        let Some(leaf) = node.leaf_data() else {
+            return TraversalAction::Continue;
+        };
+        let Some((p, q, r)) = tri(leaf) else {
+            return TraversalAction::Continue;
+        };
+        if let (Some(n), Some(ms)) = (mesh.face_normal(leaf), mesh.edge_normals(leaf)) {
+            let (a0, b0) = (a + d * t0, a + d * t1);
+            if separated(&a0, &b0, &d, [&p, &q, &r], &n, ms, prune + slack) {
+                return TraversalAction::Continue;
+            }
         }
+        // Found in the first pass unless the segment lies in the triangle's plane to within
+        // rounding, where the test is ill-conditioned: kept, as in the plain scan.
+        if segment_crosses_triangle(a, b, &p, &q, &r) {
+            crossing = true;
+            return TraversalAction::EarlyExit;
+        }
+        let mut dd = point_triangle_distance_sq(a, &p, &q, &r)
+            .min(point_triangle_distance_sq(b, &p, &q, &r));
+        for (u, v) in [(p, q), (q, r), (r, p)] {
+            dd = dd.min(segment_segment_distance_sq(a, b, &u, &v));
+        }
+        // min √x = √min x: √ is monotone and correctly rounded.
+        best = best.min(dd.sqrt());
+        if best <= 0.0 {
+            crossing = true;
+            return TraversalAction::EarlyExit;
+        }
+        TraversalAction::Continue
+    });
+    if crossing {
+        AxisDistance::Crossing
+    } else if best < bound {
+        AxisDistance::Within(best)
     } else {
         AxisDistance::Beyond
     }
+}
+
+/// Whether a separating axis puts the segment `a0 → b0` (direction `d`) more than `gap`
+/// from the triangle `v` with unit normal `n` and in-plane unit edge normals `ms` (edge `k`
+/// from `v[k]`): every point of the triangle is on the inner side of each axis's plane
+/// through it, so an axis's least separation over the segment's two ends (linear along
+/// it) is a lower bound of the distance.
+#[inline]
+fn separated(
+    a0: &Point3,
+    b0: &Point3,
+    d: &Vector3,
+    v: [&Point3; 3],
+    n: &Vector3,
+    ms: &[Vector3; 3],
+    gap: Real,
+) -> bool {
+    // The plane: both ends on one side, farther than `gap`.
+    let (sa, sb) = (n.dot(&(a0 - v[0])), n.dot(&(b0 - v[0])));
+    if sa.min(sb) > gap || -(sa.max(sb)) > gap {
+        return true;
+    }
+    for (m, p) in ms.iter().zip(v) {
+        if m.dot(&(a0 - p)).min(m.dot(&(b0 - p))) > gap {
+            return true;
+        }
+    }
+    // The normal to the segment in the triangle's plane: the segment projects to a point.
+    let w = d.cross(n);
+    let wl = w.norm();
+    if wl > 0.0 {
+        let w = w / wl;
+        let s = w.dot(&a0.coords);
+        let (x, y, z) = (
+            w.dot(&v[0].coords),
+            w.dot(&v[1].coords),
+            w.dot(&v[2].coords),
+        );
+        if s - x.max(y).max(z) > gap || x.min(y).min(z) - s > gap {
+            return true;
+        }
+    }
+    false
 }
 
 /// Whether segment `a → b` meets the closed triangle `p q r` (Möller–Trumbore, t ∈ [0, 1]).
@@ -255,49 +364,62 @@ fn segment_crosses_triangle(a: &Point3, b: &Point3, p: &Point3, q: &Point3, r: &
 
 /// Distance from `x` to the closed triangle `a b c` (Ericson 5.1.5, Voronoi regions).
 pub(crate) fn point_triangle_distance(x: &Point3, a: &Point3, b: &Point3, c: &Point3) -> Real {
+    point_triangle_distance_sq(x, a, b, c).sqrt()
+}
+
+/// The square of [`point_triangle_distance`] (its square root is that distance, bit for bit).
+#[inline]
+fn point_triangle_distance_sq(x: &Point3, a: &Point3, b: &Point3, c: &Point3) -> Real {
     let (ab, ac, ax) = (b - a, c - a, x - a);
     let (d1, d2) = (ab.dot(&ax), ac.dot(&ax));
     if d1 <= 0.0 && d2 <= 0.0 {
-        return ax.norm();
+        return ax.norm_squared();
     }
     let bx = x - b;
     let (d3, d4) = (ab.dot(&bx), ac.dot(&bx));
     if d3 >= 0.0 && d4 <= d3 {
-        return bx.norm();
+        return bx.norm_squared();
     }
     let vc = d1 * d4 - d3 * d2;
     if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
         let v = d1 / (d1 - d3);
-        return (x - (a + ab * v)).norm();
+        return (x - (a + ab * v)).norm_squared();
     }
     let cx = x - c;
     let (d5, d6) = (ab.dot(&cx), ac.dot(&cx));
     if d6 >= 0.0 && d5 <= d6 {
-        return cx.norm();
+        return cx.norm_squared();
     }
     let vb = d5 * d2 - d1 * d6;
     if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
         let w = d2 / (d2 - d6);
-        return (x - (a + ac * w)).norm();
+        return (x - (a + ac * w)).norm_squared();
     }
     let va = d3 * d6 - d5 * d4;
     if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
         let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return (x - (b + (c - b) * w)).norm();
+        return (x - (b + (c - b) * w)).norm_squared();
     }
     let denom = 1.0 / (va + vb + vc);
     let (v, w) = (vb * denom, vc * denom);
-    (x - (a + ab * v + ac * w)).norm()
+    (x - (a + ab * v + ac * w)).norm_squared()
 }
 
 /// Distance between segments `p1 q1` and `p2 q2` (Ericson 5.1.9).
+#[cfg(test)]
 fn segment_segment_distance(p1: &Point3, q1: &Point3, p2: &Point3, q2: &Point3) -> Real {
+    segment_segment_distance_sq(p1, q1, p2, q2).sqrt()
+}
+
+/// The square of the distance between segments `p1 q1` and `p2 q2`.
+#[inline]
+fn segment_segment_distance_sq(p1: &Point3, q1: &Point3, p2: &Point3, q2: &Point3) -> Real {
     let (d1, d2, r) = (q1 - p1, q2 - p2, p1 - p2);
     let (a, e, f) = (d1.dot(&d1), d2.dot(&d2), d2.dot(&r));
     let eps = 1e-300;
     let (s, t);
     if a <= eps && e <= eps {
-        return r.norm();
+        return r.norm_squared();
     }
     if a <= eps {
         s = 0.0;
@@ -327,7 +449,7 @@ fn segment_segment_distance(p1: &Point3, q1: &Point3, p2: &Point3, q2: &Point3) 
             t = t0;
         }
     }
-    ((p1 + d1 * s) - (p2 + d2 * t)).norm()
+    ((p1 + d1 * s) - (p2 + d2 * t)).norm_squared()
 }
 
 #[cfg(test)]
@@ -470,6 +592,126 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The axis distance without the shrinking bound: every triangle whose box, loosened
+    /// by `bound`, the segment meets (the reference the BVH walk must reproduce bit for bit).
+    fn axis_distance_every_candidate(
+        mesh: &Mesh,
+        a: &Point3,
+        b: &Point3,
+        bound: Real,
+    ) -> AxisDistance {
+        let d = b - a;
+        let inv = Vector3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+        let hits_box = |mins: &Point3, maxs: &Point3| {
+            let (mut t0, mut t1) = (0.0 as Real, 1.0 as Real);
+            for k in 0..3 {
+                let (lo, hi) = (mins[k] - bound, maxs[k] + bound);
+                if d[k] == 0.0 {
+                    if a[k] < lo || a[k] > hi {
+                        return false;
+                    }
+                    continue;
+                }
+                let (mut u, mut v) = ((lo - a[k]) * inv[k], (hi - a[k]) * inv[k]);
+                if u > v {
+                    std::mem::swap(&mut u, &mut v);
+                }
+                t0 = t0.max(u);
+                t1 = t1.min(v);
+                if t0 > t1 {
+                    return false;
+                }
+            }
+            true
+        };
+        let vs = mesh.vertices();
+        let mut best = bound;
+        for &[i, j, k] in mesh.triangles() {
+            let (p, q, r) = (vs[i as usize], vs[j as usize], vs[k as usize]);
+            let mins = p.inf(&q).inf(&r);
+            let maxs = p.sup(&q).sup(&r);
+            if !hits_box(&mins, &maxs) {
+                continue;
+            }
+            if segment_crosses_triangle(a, b, &p, &q, &r) {
+                return AxisDistance::Crossing;
+            }
+            let mut dd =
+                point_triangle_distance(a, &p, &q, &r).min(point_triangle_distance(b, &p, &q, &r));
+            for (u, v) in [(p, q), (q, r), (r, p)] {
+                dd = dd.min(segment_segment_distance(a, b, &u, &v));
+            }
+            best = best.min(dd);
+        }
+        if best <= 0.0 {
+            AxisDistance::Crossing
+        } else if best < bound {
+            AxisDistance::Within(best)
+        } else {
+            AxisDistance::Beyond
+        }
+    }
+
+    #[test]
+    fn shrinking_bound_walk_matches_every_candidate() {
+        // A wavy non-convex prism (the bench's part, coarser) and a V-block.
+        let outline: Vec<crate::math::Point2> = (0..60)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as Real / 60.0;
+                let r = 0.05 + 0.012 * (5.0 * a).sin();
+                crate::math::Point2::new(r * a.cos(), r * a.sin())
+            })
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        let mut kinds = [0usize; 3];
+        for mesh in [
+            Mesh::prism(&outline, 0.03).unwrap(),
+            Mesh::v_block(0.06, 0.04, 0.04, 0.03, 0.02, 0.01).unwrap(),
+        ] {
+            for k in 0..400 {
+                let pose = Pose3::new(
+                    rng.random_range(-0.01..0.01),
+                    rng.random_range(-0.01..0.01),
+                    rng.random_range(-0.01..0.01),
+                    rng.random_range(-0.06..0.06),
+                    rng.random_range(-0.06..0.06),
+                    rng.random_range(-3.0..3.0),
+                )
+                .unwrap();
+                let iso = pose.to_isometry();
+                let z = rng.random_range(0.0..0.045);
+                let y = rng.random_range(-0.06..0.06);
+                // Long sweeps across, short ones ending near the surface, vertical ones.
+                let (a, b) = match k % 3 {
+                    0 => (
+                        Point3::new(-0.15, y, z),
+                        Point3::new(0.15, y + rng.random_range(-0.03..0.03), z),
+                    ),
+                    1 => (
+                        Point3::new(-0.15, y, z),
+                        Point3::new(rng.random_range(-0.07..0.0), y, z),
+                    ),
+                    _ => (Point3::new(0.0, y, 0.1), Point3::new(0.0, y, z)),
+                };
+                let (la, lb) = (
+                    iso.inverse_transform_point(&a),
+                    iso.inverse_transform_point(&b),
+                );
+                for bound in [0.001, 0.004, 0.02] {
+                    let got = axis_distance(&mesh, &la, &lb, bound);
+                    let want = axis_distance_every_candidate(&mesh, &la, &lb, bound);
+                    assert_eq!(got, want, "{pose:?} {a:?} {b:?} {bound}");
+                    kinds[match got {
+                        AxisDistance::Beyond => 0,
+                        AxisDistance::Within(_) => 1,
+                        AxisDistance::Crossing => 2,
+                    }] += 1;
+                }
+            }
+        }
+        assert!(kinds.iter().all(|&k| k > 50), "{kinds:?}");
     }
 
     #[test]
