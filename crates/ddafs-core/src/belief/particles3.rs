@@ -106,6 +106,19 @@ fn plate_depth(a: &Point3, b: &Point3, r: Real, lam: Real) -> Real {
     (r - a.z.min(b.z)).clamp(0.0, lam)
 }
 
+/// One of the (at most three) factors of a piece of evidence's likelihood, which a
+/// resample-move evaluates separately, the most selective first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Part {
+    /// The sweep's no-contact term (Eq. 6 generalised: the capsule of a free sweep, or the
+    /// travelled part of a contact's), or a blocked start's contact term (Eq. 7).
+    Sweep,
+    /// A contact's point and normal term (Eq. 14–15 in 3-D).
+    Contact,
+    /// A contact's stop-position term.
+    Stop,
+}
+
 impl Evidence3 {
     /// `ln P(evidence | q)` for the mesh at pose `iso`, tip radius `radius`.
     pub fn log_likelihood(
@@ -115,8 +128,35 @@ impl Evidence3 {
         iso: &Isometry3,
         radius: Real,
     ) -> Real {
+        match self {
+            Self::Contact { .. } => {
+                let free = self.part(Part::Sweep, mesh, models, iso, radius);
+                if free == Real::NEG_INFINITY {
+                    return free;
+                }
+                combine(
+                    free,
+                    self.part(Part::Contact, mesh, models, iso, radius),
+                    self.part(Part::Stop, mesh, models, iso, radius),
+                )
+            }
+            _ => self.part(Part::Sweep, mesh, models, iso, radius),
+        }
+    }
+
+    /// The factor `part` of [`log_likelihood`](Self::log_likelihood) (0 for a part the
+    /// evidence does not have): a contact's log-likelihood is
+    /// `combine(sweep, contact, stop)`, any other evidence's its sweep part.
+    fn part(
+        &self,
+        part: Part,
+        mesh: &Mesh,
+        models: &Models3,
+        iso: &Isometry3,
+        radius: Real,
+    ) -> Real {
         if let Some(g) = &models.grid {
-            return self.grid_log_likelihood(mesh, g, models, iso, radius);
+            return self.grid_part(part, mesh, g, models, iso, radius);
         }
         let reach = mesh.bounding_radius() + radius;
         let nc = &models.no_contact;
@@ -135,44 +175,45 @@ impl Evidence3 {
                 mesh_depth
             }
         };
-        match self {
-            Self::Free(s) => nc.log_no_contact(depth(s)),
-            Self::Contact { travelled, contact } => {
-                let free = nc.log_no_contact(depth(travelled));
-                if free == Real::NEG_INFINITY {
-                    return free;
-                }
+        match (self, part) {
+            (Self::Free(s), Part::Sweep) => nc.log_no_contact(depth(s)),
+            (Self::Contact { travelled, .. }, Part::Sweep) => nc.log_no_contact(depth(travelled)),
+            (Self::Contact { contact, .. }, Part::Contact) => {
                 if !models.plate {
-                    return free
-                        + models.contact.log_likelihood(mesh, iso, contact)
-                        + models
-                            .contact
-                            .stop_log_likelihood(mesh, iso, &travelled.end(), radius);
+                    return models.contact.log_likelihood(mesh, iso, contact);
                 }
                 // The plate is one more face of the scene: Eq. 15's maximum over features
                 // takes the better of it and the mesh.
-                let contact_ll = plate_contact_log_likelihood(&models.contact, iso, contact)
-                    .max(models.contact.log_likelihood(mesh, iso, contact));
-                let stop_ll = match models.contact.stop_sigma() {
+                plate_contact_log_likelihood(&models.contact, iso, contact)
+                    .max(models.contact.log_likelihood(mesh, iso, contact))
+            }
+            (Self::Contact { travelled, .. }, Part::Stop) => {
+                if !models.plate {
+                    return models
+                        .contact
+                        .stop_log_likelihood(mesh, iso, &travelled.end(), radius);
+                }
+                match models.contact.stop_sigma() {
                     None => 0.0,
                     Some(sig) => {
                         let c = iso.inverse_transform_point(&travelled.end());
                         log_gauss(scene_distance(mesh, true, &c).0 - radius, sig)
                     }
-                };
-                free + contact_ll + stop_ll
+                }
             }
-            Self::Blocked { start } => {
+            (Self::Blocked { start }, Part::Sweep) => {
                 let c = iso.inverse_transform_point(start);
                 let d = (radius - scene_distance(mesh, models.plate, &c).0).clamp(0.0, nc.scale());
                 nc.log_contact(d)
             }
+            _ => 0.0,
         }
     }
 
-    /// [`log_likelihood`](Self::log_likelihood) on the distance grid `g`.
-    fn grid_log_likelihood(
+    /// [`part`](Self::part) on the distance grid `g`.
+    fn grid_part(
         &self,
+        part: Part,
         mesh: &Mesh,
         g: &DistanceGrid,
         models: &Models3,
@@ -206,32 +247,56 @@ impl Evidence3 {
             }
             d
         };
-        match self {
-            Self::Free(s) => nc.log_no_contact(depth(s)),
-            Self::Contact { travelled, contact } => {
-                let free = nc.log_no_contact(depth(travelled));
-                if free == Real::NEG_INFINITY {
-                    return free;
-                }
+        match (self, part) {
+            (Self::Free(s), Part::Sweep) => nc.log_no_contact(depth(s)),
+            (Self::Contact { travelled, .. }, Part::Sweep) => nc.log_no_contact(depth(travelled)),
+            (Self::Contact { contact, .. }, Part::Contact) => {
                 let mesh_ll = models.contact.log_likelihood_grid(mesh, g, iso, contact);
-                let contact_ll = if models.plate {
+                if models.plate {
                     plate_contact_log_likelihood(&models.contact, iso, contact).max(mesh_ll)
                 } else {
                     mesh_ll
-                };
-                let stop_ll = match models.contact.stop_sigma() {
-                    None => 0.0,
-                    Some(sig) => {
-                        let c = iso.inverse_transform_point(&travelled.end());
-                        log_gauss(scene(&c) - radius, sig)
-                    }
-                };
-                free + contact_ll + stop_ll
+                }
             }
-            Self::Blocked { start } => {
+            (Self::Contact { travelled, .. }, Part::Stop) => match models.contact.stop_sigma() {
+                None => 0.0,
+                Some(sig) => {
+                    let c = iso.inverse_transform_point(&travelled.end());
+                    log_gauss(scene(&c) - radius, sig)
+                }
+            },
+            (Self::Blocked { start }, Part::Sweep) => {
                 let c = iso.inverse_transform_point(start);
                 nc.log_contact((radius - scene(&c)).clamp(0.0, lam))
             }
+            _ => 0.0,
+        }
+    }
+
+    /// An upper bound of [`part`](Self::part) over every pose: a no-contact term's value at
+    /// zero depth (`ln P(NC | δ) ≤ ln P(NC | 0)`, Eq. 6), a blocked start's at full depth
+    /// (Eq. 7), a contact's Gaussians at zero error (Eq. 14–15: each factor, and Eq. 15's
+    /// maximum over faces, is at most its peak), the stop term's likewise. Every part is
+    /// a monotone function of its error, so the bound holds for the computed values too.
+    fn part_bound(&self, part: Part, models: &Models3) -> Real {
+        let nc = &models.no_contact;
+        let cm = &models.contact;
+        match (self, part) {
+            (Self::Free(_) | Self::Contact { .. }, Part::Sweep) => nc.log_no_contact(0.0),
+            (Self::Blocked { .. }, Part::Sweep) => nc.log_contact(nc.scale()),
+            (Self::Contact { contact, .. }, Part::Contact) => {
+                let lp = log_gauss(0.0, cm.sigma_p());
+                if contact.normal().is_some() {
+                    lp + log_gauss(0.0, cm.sigma_n())
+                } else {
+                    lp
+                }
+            }
+            (Self::Contact { .. }, Part::Stop) => match cm.stop_sigma() {
+                None => 0.0,
+                Some(sig) => log_gauss(0.0, sig),
+            },
+            _ => 0.0,
         }
     }
 
@@ -242,6 +307,12 @@ impl Evidence3 {
             Self::Blocked { .. } => None,
         }
     }
+}
+
+/// A contact's log-likelihood from its three parts, in the order the update adds them.
+#[inline]
+fn combine(sweep: Real, contact: Real, stop: Real) -> Real {
+    sweep + contact + stop
 }
 
 /// Distance from `p` to the sweep's axis segment.
@@ -779,20 +850,32 @@ impl ParticleBelief3 {
     }
 
     /// One Metropolis–Hastings random-walk step per particle; returns the acceptance rate.
+    ///
+    /// Each proposal is judged by [`accept_move`], which gives the decision of summing the
+    /// whole history ([`history_log_likelihood`](Self::history_log_likelihood)) bit for bit,
+    /// but rejects early once an upper bound of the sum fails the test.
     fn move_step(&mut self, l: &Matrix6<Real>, seed: u64) -> Real {
+        let plan = MovePlan::new(&self.history, &self.models);
         let moved: Vec<Option<(Isometry3, Real)>> = (0..self.len())
             .into_par_iter()
             .with_min_len(CHUNK / 8)
-            .map(|i| {
+            .map_init(Vec::new, |parts, i| {
                 let mut r = CounterRng::new(seed, i as u64);
                 let z = Vector6::from_fn(|_, _| r.normal());
                 let cand = perturb(&self.poses[i], &(l * z));
-                let ll = self.history_log_likelihood(&cand);
-                if ll == Real::NEG_INFINITY {
-                    return None;
-                }
-                let u = r.uniform();
-                (u.ln() < ll - self.log_lik[i]).then_some((cand, ll))
+                let ln_u = r.uniform().ln();
+                let ll = accept_move(
+                    &self.history,
+                    &plan,
+                    &self.mesh,
+                    &self.models,
+                    self.radius,
+                    &cand,
+                    self.log_lik[i],
+                    ln_u,
+                    parts,
+                )?;
+                Some((cand, ll))
             })
             .collect();
         let mut accepted = 0;
@@ -805,6 +888,118 @@ impl ParticleBelief3 {
         }
         accepted as Real / self.len().max(1) as Real
     }
+}
+
+/// The history's parts in the order a resample-move evaluates them, and their bounds.
+struct MovePlan {
+    /// `(evidence index, part)`: every contact's point and normal term (σ_P, the most
+    /// selective), then every stop term, then blocked starts, then the sweeps' no-contact
+    /// terms (the most costly, and bounded by 0 the least tightly); each group newest first.
+    order: Vec<(usize, Part)>,
+    /// Per piece of evidence, the bounds of its sweep, contact and stop parts.
+    bounds: Vec<[Real; 3]>,
+}
+
+impl MovePlan {
+    fn new(history: &[Evidence3], models: &Models3) -> Self {
+        let n = history.len();
+        let mut order = Vec::with_capacity(3 * n);
+        let contacts = |j: &usize| matches!(history[*j], Evidence3::Contact { .. });
+        order.extend((0..n).rev().filter(contacts).map(|j| (j, Part::Contact)));
+        order.extend((0..n).rev().filter(contacts).map(|j| (j, Part::Stop)));
+        order.extend(
+            (0..n)
+                .rev()
+                .filter(|&j| matches!(history[j], Evidence3::Blocked { .. }))
+                .map(|j| (j, Part::Sweep)),
+        );
+        order.extend(
+            (0..n)
+                .rev()
+                .filter(|&j| !matches!(history[j], Evidence3::Blocked { .. }))
+                .map(|j| (j, Part::Sweep)),
+        );
+        let bounds = history
+            .iter()
+            .map(|e| [Part::Sweep, Part::Contact, Part::Stop].map(|p| e.part_bound(p, models)))
+            .collect();
+        Self { order, bounds }
+    }
+}
+
+#[inline]
+fn part_index(p: Part) -> usize {
+    match p {
+        Part::Sweep => 0,
+        Part::Contact => 1,
+        Part::Stop => 2,
+    }
+}
+
+/// The history's log-likelihood from its parts (each evaluated or bounded), summed exactly
+/// as [`ParticleBelief3::history_log_likelihood`] sums the terms: in history order, a
+/// contact's term `combine(sweep, contact, stop)`, stopping at `−∞` or NaN (`−∞`).
+fn ordered_sum(history: &[Evidence3], parts: &[[Real; 3]]) -> Real {
+    let mut ll = 0.0;
+    for (e, p) in history.iter().zip(parts) {
+        ll += match e {
+            Evidence3::Contact { .. } => combine(p[0], p[1], p[2]),
+            _ => p[0],
+        };
+        if ll == Real::NEG_INFINITY || ll.is_nan() {
+            return Real::NEG_INFINITY;
+        }
+    }
+    ll
+}
+
+/// The Metropolis–Hastings decision for the proposal `cand` of a particle whose history
+/// log-likelihood is `old`, with `ln_u` the log of its uniform: `Some(ll)` (the proposal's
+/// history log-likelihood) when `ln_u < ll − old`, else `None`; the same decision and value,
+/// bit for bit, as evaluating every term with [`Evidence3::log_likelihood`] and summing in
+/// history order.
+///
+/// The parts are evaluated in `plan`'s order, each unevaluated one standing at its upper
+/// bound ([`Evidence3::part_bound`]). Floating-point addition and subtraction are monotone
+/// in each operand, so the history-order sum with the bounds bounds the exact sum: once it
+/// fails the test, so would the exact one, and the proposal is rejected without evaluating
+/// the rest. A part that is `−∞` or NaN rejects at once (the exact sum is then `−∞`).
+#[allow(clippy::too_many_arguments)]
+fn accept_move(
+    history: &[Evidence3],
+    plan: &MovePlan,
+    mesh: &Mesh,
+    models: &Models3,
+    radius: Real,
+    cand: &Isometry3,
+    old: Real,
+    ln_u: Real,
+    parts: &mut Vec<[Real; 3]>,
+) -> Option<Real> {
+    // Not `ln_u < sum − old` (NaN fails too).
+    let fails = |sum: Real| ln_u.partial_cmp(&(sum - old)) != Some(std::cmp::Ordering::Less);
+    parts.clear();
+    parts.extend_from_slice(&plan.bounds);
+    // The bounds' sum in any order, kept up to date: only a hint of when the exact,
+    // history-order test may reject.
+    let mut hint: Real = parts.iter().flatten().sum();
+    for &(j, part) in &plan.order {
+        let k = part_index(part);
+        let v = history[j].part(part, mesh, models, cand, radius);
+        if v.is_nan() || v == Real::NEG_INFINITY {
+            return None;
+        }
+        hint += v - parts[j][k];
+        parts[j][k] = v;
+        if fails(hint) && fails(ordered_sum(history, parts)) {
+            return None;
+        }
+    }
+    let ll = ordered_sum(history, parts);
+    if ll == Real::NEG_INFINITY || fails(ll) {
+        return None;
+    }
+    Some(ll)
 }
 
 /// `iso` moved by the tangent vector `d = (dx, dy, dz, ω)`: translation plus `d[..3]`,
@@ -1102,6 +1297,71 @@ mod tests {
         );
         let nan = [(f64::NAN, 0.0), (-d, d), (-d, d)];
         assert!(ParticleBelief3::from_planar(mesh, &s2, nan, 0.004, models(), &mut rng).is_err());
+    }
+
+    #[test]
+    fn early_rejection_matches_the_full_history() {
+        let mesh = part();
+        let t = truth();
+        let mut ev = probes(&mesh, &t, 0.004);
+        // A blocked start: the tip's sphere 1 mm into the foot's top.
+        let iso = t.to_isometry();
+        ev.push(Evidence3::Blocked {
+            start: iso * Point3::new(0.02, 0.0, 0.01 + 0.003),
+        });
+        let mut rng = ChaCha8Rng::seed_from_u64(31);
+        for (plate, gridded) in [(false, false), (true, false), (false, true), (true, true)] {
+            let mut m = models();
+            m.plate = plate;
+            if gridded {
+                m.grid = Some(mesh.distance_grid(0.002, 0.02).unwrap());
+            }
+            m.contact = m.contact.with_joint_faces(plate);
+            let mut b = ParticleBelief3::new(mesh.clone(), &[t], 0.004, m.clone()).unwrap();
+            b.history = ev.clone();
+            let plan = MovePlan::new(&b.history, &m);
+            let (mut acc, mut rej) = (0, 0);
+            let mut parts = Vec::new();
+            for _ in 0..300 {
+                let d = Vector6::from_fn(|k, _| {
+                    let s = if k < 3 { 0.002 } else { 0.02 };
+                    s * rng.sample::<Real, _>(StandardNormal)
+                });
+                let cand = perturb(&iso, &d);
+                let full = b.history_log_likelihood(&cand);
+                let old = if full.is_finite() {
+                    full + rng.random_range(-3.0..3.0)
+                } else {
+                    rng.random_range(-50.0..0.0)
+                };
+                let ln_u = rng.random::<Real>().ln();
+                let want = (full != Real::NEG_INFINITY && ln_u < full - old).then_some(full);
+                let got = accept_move(
+                    &b.history, &plan, &mesh, &m, 0.004, &cand, old, ln_u, &mut parts,
+                );
+                assert_eq!(
+                    got.map(Real::to_bits),
+                    want.map(Real::to_bits),
+                    "{plate} {gridded} {cand:?}"
+                );
+                if want.is_some() {
+                    acc += 1;
+                } else {
+                    rej += 1;
+                }
+                // Every part, evaluated, is below its bound.
+                for (e, bounds) in b.history.iter().zip(&plan.bounds) {
+                    for (k, p) in [Part::Sweep, Part::Contact, Part::Stop]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        let v = e.part(p, &mesh, &m, &cand, 0.004);
+                        assert!(v <= bounds[k], "{e:?} {p:?}: {v} > {}", bounds[k]);
+                    }
+                }
+            }
+            assert!(acc > 20 && rej > 20, "{acc} accepted, {rej} rejected");
+        }
     }
 
     #[test]
