@@ -596,10 +596,7 @@ impl Mesh {
         if is_far(p) {
             return far;
         }
-        let Some((proj, (t, loc))) = self
-            .trimesh
-            .project_local_point_and_get_location_with_max_dist(p, false, Real::MAX)
-        else {
+        let Some((proj, (t, loc))) = self.project_with_location(p) else {
             return far;
         };
         let tri = self.triangles.get(t as usize).copied().unwrap_or([0, 0, 0]);
@@ -623,6 +620,72 @@ impl Mesh {
             signed_distance: if proj.is_inside { -d } else { d },
             feature,
         }
+    }
+
+    /// parry3d's `project_local_point_and_get_location_with_max_dist(p, false, ∞)` on the
+    /// mesh, bit for bit: the same best-first BVH search (`Bvh::find_best`, the same node
+    /// and leaf costs) and the same inside test by pseudo-normals, but a triangle is
+    /// skipped before its projection when a lower bound of its distance (the plane's
+    /// distance and the in-plane distance to its edges' lines, `√(h² + e²)`) exceeds the
+    /// best distance so far by more than a slack far above the rounding: its projection
+    /// could not have been the new best.
+    fn project_with_location(
+        &self,
+        p: &Point3,
+    ) -> Option<(
+        parry3d_f64::query::PointProjection,
+        (u32, TrianglePointLocation),
+    )> {
+        use parry3d_f64::partitioning::BvhNode;
+        let tm = &self.trimesh;
+        let slack = 1e-9 * (p.coords.amax() + self.bounding_radius);
+        let (t, (_, (mut proj, loc))) = tm.bvh().find_best(
+            Real::MAX,
+            |node: &BvhNode, _| node.aabb().distance_to_local_point(p, true),
+            |t, best| {
+                if let (Some(&[i, _, _]), Some(n), Some(ms), Some(tri)) = (
+                    self.triangles.get(t as usize),
+                    self.face_normals.get(t as usize),
+                    self.edge_normals.get(t as usize),
+                    self.triangles.get(t as usize),
+                ) {
+                    let h = n.dot(&(p - self.vertices[i as usize]));
+                    let mut e: Real = 0.0;
+                    for (m, &v) in ms.iter().zip(tri) {
+                        e = e.max(m.dot(&(p - self.vertices[v as usize])));
+                    }
+                    let gap = best + slack;
+                    if h * h + e * e > gap * gap {
+                        return None;
+                    }
+                }
+                let proj = tm
+                    .triangle(t)
+                    .project_local_point_and_get_location(p, false);
+                Some((nalgebra::distance(&proj.0.point, p), proj))
+            },
+        )?;
+        if let Some(pn) = tm.pseudo_normals_if_oriented() {
+            let pseudo_normal = match loc {
+                TrianglePointLocation::OnFace(..) | TrianglePointLocation::OnSolid => {
+                    Some(tm.triangle(t).scaled_normal())
+                }
+                TrianglePointLocation::OnEdge(i, _) => pn
+                    .edges_pseudo_normal
+                    .get(t as usize)
+                    .map(|e| e[i as usize]),
+                TrianglePointLocation::OnVertex(i) => tm
+                    .indices()
+                    .get(t as usize)
+                    .and_then(|idx| pn.vertices_pseudo_normal.get(idx[i as usize] as usize))
+                    .copied(),
+            };
+            if let Some(pseudo_normal) = pseudo_normal {
+                let dpt = p - proj.point;
+                proj.is_inside = dpt.dot(&pseudo_normal) <= 0.0;
+            }
+        }
+        Some((proj, (t, loc)))
     }
 
     /// Signed distance of `p` (object frame) to the surface: positive outside.
@@ -1261,6 +1324,54 @@ pub(crate) mod tests {
                 );
                 assert_eq!(m.contains(&p), inside_brute(&m, &p));
             }
+        }
+    }
+
+    #[test]
+    fn projection_matches_parry_bit_for_bit() {
+        let outline: Vec<Point2> = (0..80)
+            .map(|i| {
+                let a = TAU * i as Real / 80.0;
+                let r = 0.05 + 0.012 * (5.0 * a).sin();
+                Point2::new(r * a.cos(), r * a.sin())
+            })
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(19);
+        for m in [
+            Mesh::prism(&outline, 0.03).unwrap(),
+            Mesh::l_bracket(0.12, 0.06, 0.08, 0.015).unwrap(),
+            Mesh::cuboid(0.2, 0.1, 0.05).unwrap(),
+        ] {
+            let r = m.bounding_radius();
+            let mut inside = 0;
+            for k in 0..600 {
+                // Near the surface (a vertex pushed off), or anywhere around the part.
+                let p = if k % 2 == 0 {
+                    let v = m.vertices()[rng.random_range(0..m.vertices().len())];
+                    v + Vector3::new(
+                        rng.random_range(-0.005..0.005),
+                        rng.random_range(-0.005..0.005),
+                        rng.random_range(-0.005..0.005),
+                    )
+                } else {
+                    Point3::new(
+                        rng.random_range(-1.5 * r..1.5 * r),
+                        rng.random_range(-1.5 * r..1.5 * r),
+                        rng.random_range(-0.5 * r..1.5 * r),
+                    )
+                };
+                let got = m.project_with_location(&p).unwrap();
+                let want = m
+                    .trimesh()
+                    .project_local_point_and_get_location_with_max_dist(&p, false, Real::MAX)
+                    .unwrap();
+                assert_eq!(got.0.point, want.0.point, "{p:?}");
+                assert_eq!(got.0.is_inside, want.0.is_inside, "{p:?}");
+                assert_eq!(got.1 .0, want.1 .0, "{p:?}");
+                assert_eq!(format!("{:?}", got.1 .1), format!("{:?}", want.1 .1));
+                inside += got.0.is_inside as usize;
+            }
+            assert!(inside > 30, "{inside}");
         }
     }
 
