@@ -38,6 +38,47 @@ pub enum ImpactMethod {
     Parry,
 }
 
+/// Outcome code of the batched kernel ([`PreparedSweep::impact_codes`]): the tip is
+/// blocked at the start.
+pub(crate) const CODE_BLOCKED: Real = -1.0;
+/// Outcome code of the batched kernel: the sweep runs free. Any other code is the
+/// distance travelled to the contact, in `[0, length]`.
+pub(crate) const CODE_FREE: Real = Real::INFINITY;
+
+/// Poses per call of the batched kernel ([`PreparedSweep::impact_codes`]): its per-pose
+/// state stays on the stack.
+pub(crate) const LANES: usize = 64;
+
+/// One face of the polygon, unpacked into plain numbers for the batched kernel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct FaceConsts {
+    ax: Real,
+    ay: Real,
+    nx: Real,
+    ny: Real,
+    dx: Real,
+    dy: Real,
+    len: Real,
+}
+
+impl FaceConsts {
+    /// The faces of a polygon, unpacked.
+    pub(crate) fn table(faces: &[Face]) -> Vec<FaceConsts> {
+        faces
+            .iter()
+            .map(|f| FaceConsts {
+                ax: f.a.x,
+                ay: f.a.y,
+                nx: f.normal.x,
+                ny: f.normal.y,
+                dx: f.direction.x,
+                dy: f.direction.y,
+                len: f.length,
+            })
+            .collect()
+    }
+}
+
 /// A sweep prepared for many impact queries: start, unit direction and length.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PreparedSweep {
@@ -169,6 +210,109 @@ impl PreparedSweep {
         }
     }
 
+    /// The analytic time of impact of up to [`LANES`] poses (structure of arrays: `x`,
+    /// `y`, `cos(yaw)`, `sin(yaw)`) as outcome codes in `out`: [`CODE_BLOCKED`],
+    /// [`CODE_FREE`] or the contact distance. Only the first `out.len()` poses are read;
+    /// the inputs must be at least that long, and `out` at most [`LANES`] long.
+    ///
+    /// The same arithmetic as [`impact_analytic`](Self::impact_analytic), evaluated for
+    /// every face without early exits, face by face over all poses, so that the inner
+    /// loops have no data-dependent branches and are vectorised: the results are
+    /// bit-identical (tested). The first face hit in face order is kept (a ray enters a
+    /// convex set once, so there is at most one), else the nearest vertex circle, exactly
+    /// as there.
+    pub(crate) fn impact_codes(
+        &self,
+        faces: &[FaceConsts],
+        (x, y, c, s): (&[Real], &[Real], &[Real], &[Real]),
+        out: &mut [Real],
+    ) {
+        let n = out.len().min(LANES);
+        let (x, y, c, s) = (&x[..n], &y[..n], &c[..n], &s[..n]);
+        let (sx, sy, ux, uy) = (self.sx, self.sy, self.ux, self.uy);
+        let r = self.radius;
+        let length = self.length;
+        let r2 = r * r;
+        // Start and direction in each pose's object frame.
+        let mut ox = [0.0; LANES];
+        let mut oy = [0.0; LANES];
+        let mut vx = [0.0; LANES];
+        let mut vy = [0.0; LANES];
+        for i in 0..n {
+            let (c, s) = (c[i], s[i]);
+            let dx = sx - x[i];
+            let dy = sy - y[i];
+            ox[i] = c * dx + s * dy;
+            oy[i] = -s * dx + c * dy;
+            vx[i] = c * ux + s * uy;
+            vy[i] = -s * ux + c * uy;
+        }
+        let (ox, oy, vx, vy) = (&ox[..n], &oy[..n], &vx[..n], &vy[..n]);
+        // Blocked test (`signed_distance_to_faces(..) <= r`): the least squared distance
+        // to a face the start lies outside of, or NOT_OUTSIDE if it lies inside every
+        // face line. Then the first face hit, and the nearest vertex-circle hit.
+        const NOT_OUTSIDE: Real = -1.0;
+        let mut min_d2 = [NOT_OUTSIDE; LANES];
+        let mut tf = [Real::INFINITY; LANES];
+        let mut best = [Real::INFINITY; LANES];
+        let (min_d2s, tfs, bests) = (&mut min_d2[..n], &mut tf[..n], &mut best[..n]);
+        for f in faces {
+            for i in 0..n {
+                let (ox, oy, vx, vy) = (ox[i], oy[i], vx[i], vy[i]);
+                let wx = ox - f.ax;
+                let wy = oy - f.ay;
+                let h = wx * f.nx + wy * f.ny;
+                let p = (wx * f.dx + wy * f.dy).clamp(0.0, f.len);
+                let ex = wx - p * f.dx;
+                let ey = wy - p * f.dy;
+                let d2 = ex * ex + ey * ey;
+                let m = min_d2s[i];
+                min_d2s[i] = if h > 0.0 && (m < 0.0 || d2 < m) {
+                    d2
+                } else {
+                    m
+                };
+                // Entry through the face offset by r.
+                let dn = vx * f.nx + vy * f.ny;
+                let t = (h - r) / -dn;
+                let along = (wx + t * vx) * f.dx + (wy + t * vy) * f.dy;
+                let tfi = tfs[i];
+                let hit = (dn < 0.0)
+                    & (h > r)
+                    & (t <= length)
+                    & (along >= 0.0)
+                    & (along <= f.len)
+                    & (tfi == Real::INFINITY);
+                tfs[i] = if hit { t } else { tfi };
+                // Entry into the vertex's circle: t² + 2 b t + c = 0.
+                let b = wx * vx + wy * vy;
+                let cc = wx * wx + wy * wy - r2;
+                let disc = b * b - cc;
+                let tc = -b - disc.sqrt();
+                let bi = bests[i];
+                let circle = (b < 0.0) & (disc >= 0.0) & (tc >= 0.0) & (tc < bi);
+                bests[i] = if circle { tc } else { bi };
+            }
+        }
+        let reach2 = self.block_reach2;
+        for i in 0..n {
+            let m = min_d2s[i];
+            let near = ox[i] * ox[i] + oy[i] * oy[i] <= reach2;
+            let blocked = near & ((m < 0.0) | (m.sqrt() <= r));
+            out[i] = if blocked {
+                CODE_BLOCKED
+            } else if length <= 0.0 {
+                CODE_FREE
+            } else if tfs[i] < Real::INFINITY {
+                tfs[i]
+            } else if bests[i] <= length {
+                bests[i]
+            } else {
+                CODE_FREE
+            };
+        }
+    }
+
     /// The time of impact from parry's shape cast of a ball against the polygon.
     pub fn impact_parry(
         &self,
@@ -258,6 +402,77 @@ mod tests {
                 Impact::Blocked
             );
         }
+    }
+
+    #[test]
+    fn batched_codes_are_bit_identical_to_the_per_pose_kernel() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        let nine: Vec<Point2> = (0..9)
+            .map(|k| {
+                let a = k as Real * std::f64::consts::TAU / 9.0;
+                Point2::new(0.09 * a.cos(), 0.07 * a.sin())
+            })
+            .collect();
+        let shapes = [
+            ConvexPolygon::rectangle(0.25, 0.15).unwrap(),
+            ConvexPolygon::new(vec![
+                Point2::new(0.1, 0.0),
+                Point2::new(-0.05, 0.08),
+                Point2::new(-0.04, -0.07),
+            ])
+            .unwrap(),
+            ConvexPolygon::new(nine).unwrap(),
+        ];
+        let code = |i: Impact| match i {
+            Impact::Blocked => CODE_BLOCKED,
+            Impact::Free => CODE_FREE,
+            Impact::Contact(t) => t,
+        };
+        let mut kinds = [0usize; 3];
+        for shape in &shapes {
+            let table = FaceConsts::table(shape.faces());
+            for round in 0..300 {
+                let a = Point2::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3));
+                // Some zero-length sweeps (discs), some short, most long.
+                let b = match round % 10 {
+                    0 => a,
+                    1 => a + Vector2::new(rng.random_range(-0.02..0.02), 0.01),
+                    _ => Point2::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3)),
+                };
+                let sw = Sweep::new(a, b, rng.random_range(0.005..0.03)).unwrap();
+                let p = if round % 2 == 0 {
+                    PreparedSweep::for_shape(&sw, shape)
+                } else {
+                    PreparedSweep::new(&sw)
+                };
+                let n = rng.random_range(1..=LANES);
+                let (mut x, mut y, mut c, mut s) = (vec![], vec![], vec![], vec![]);
+                for _ in 0..n {
+                    let yaw: Real = rng.random_range(0.0..std::f64::consts::TAU);
+                    x.push(rng.random_range(-0.2..0.2));
+                    y.push(rng.random_range(-0.2..0.2));
+                    c.push(yaw.cos());
+                    s.push(yaw.sin());
+                }
+                let mut out = vec![0.0; n];
+                p.impact_codes(&table, (&x, &y, &c, &s), &mut out);
+                for i in 0..n {
+                    let want = p.impact_analytic(shape.faces(), (x[i], y[i], c[i], s[i]));
+                    kinds[match want {
+                        Impact::Contact(_) => 0,
+                        Impact::Free => 1,
+                        Impact::Blocked => 2,
+                    }] += 1;
+                    assert_eq!(
+                        out[i].to_bits(),
+                        code(want).to_bits(),
+                        "{want:?} vs {}",
+                        out[i]
+                    );
+                }
+            }
+        }
+        assert!(kinds.iter().all(|&k| k > 1000), "{kinds:?}");
     }
 
     #[test]

@@ -30,7 +30,7 @@ use crate::belief::{GridBelief, ParticleBelief};
 use crate::error::{check_positive, DdafsError, Result};
 use crate::geometry::Sweep;
 use crate::math::{point_segment_distance, point_segment_distance_sq, Real};
-use crate::planning::impact::{Impact, ImpactMethod, PreparedSweep};
+use crate::planning::impact::{FaceConsts, Impact, ImpactMethod, PreparedSweep, CODE_FREE, LANES};
 
 /// Below this many hypotheses the pass stays on the calling thread.
 const PARALLEL_MIN: usize = 2 * CHUNK;
@@ -96,44 +96,70 @@ pub struct GainReport {
     pub hypotheses: usize,
 }
 
-/// The weighted histogram of predicted outcomes: contact bins, then free, then blocked.
+/// The weighted histogram of predicted outcomes: contact bins, then free, then blocked, in
+/// one array (so that recording an outcome is one indexed add).
 pub(crate) struct Histogram {
-    bins: Vec<Real>,
-    free: Real,
-    blocked: Real,
+    slots: Vec<Real>,
     pub(crate) in_reach: usize,
 }
 
 impl Histogram {
     pub(crate) fn new(n: usize) -> Self {
         Self {
-            bins: vec![0.0; n],
-            free: 0.0,
-            blocked: 0.0,
+            slots: vec![0.0; n.max(1) + 2],
             in_reach: 0,
         }
     }
 
+    /// Number of contact bins.
+    fn bins(&self) -> usize {
+        self.slots.len() - 2
+    }
+
+    fn free(&self) -> Real {
+        self.slots[self.bins()]
+    }
+
+    fn blocked(&self) -> Real {
+        self.slots[self.bins() + 1]
+    }
+
+    fn add_free(&mut self, w: Real) {
+        let j = self.bins();
+        self.slots[j] += w;
+    }
+
     fn add(&mut self, other: &Histogram) {
-        self.bins
+        self.slots
             .iter_mut()
-            .zip(&other.bins)
+            .zip(&other.slots)
             .for_each(|(a, b)| *a += b);
-        self.free += other.free;
-        self.blocked += other.blocked;
         self.in_reach += other.in_reach;
     }
 
     pub(crate) fn record(&mut self, w: Real, impact: Impact, resolution: Real) {
-        match impact {
-            Impact::Free => self.free += w,
-            Impact::Blocked => self.blocked += w,
-            Impact::Contact(t) => {
-                let n = self.bins.len();
-                let j = ((t / resolution) as usize).min(n - 1);
-                self.bins[j] += w;
-            }
-        }
+        let n = self.bins();
+        let j = match impact {
+            Impact::Free => n,
+            Impact::Blocked => n + 1,
+            Impact::Contact(t) => ((t / resolution) as usize).min(n - 1),
+        };
+        self.slots[j] += w;
+    }
+
+    /// Records an outcome code of [`PreparedSweep::impact_codes`]: the same slot as
+    /// [`record`](Self::record) of the impact it encodes.
+    #[inline]
+    fn record_code(&mut self, w: Real, code: Real, resolution: Real) {
+        let n = self.bins();
+        let j = if code == CODE_FREE {
+            n
+        } else if code < 0.0 {
+            n + 1
+        } else {
+            ((code / resolution) as usize).min(n - 1)
+        };
+        self.slots[j] += w;
     }
 }
 
@@ -175,12 +201,12 @@ pub(crate) fn gain_from(
 ) -> (Real, Real, Real, Real) {
     let (ker, hk) = noise_kernel(resolution, noise);
     let k = ker.len() / 2;
-    let n = hist.bins.len();
-    let mut h = entropy_term(hist.free / total) + entropy_term(hist.blocked / total);
+    let n = hist.bins();
+    let mut h = entropy_term(hist.free() / total) + entropy_term(hist.blocked() / total);
     let mut p_contact = 0.0;
     // Convolve only where the histogram has mass: most bins are empty.
     let mut observed = vec![0.0; n + 2 * k];
-    for (j, &w) in hist.bins.iter().enumerate() {
+    for (j, &w) in hist.slots[..n].iter().enumerate() {
         if w > 0.0 {
             p_contact += w;
             for (o, kv) in observed[j..j + 2 * k + 1].iter_mut().zip(&ker) {
@@ -194,21 +220,20 @@ pub(crate) fn gain_from(
         .sum::<Real>();
     let p_contact = p_contact / total;
     let gain = (h - p_contact * hk).max(0.0);
-    (gain, p_contact, hist.free / total, hist.blocked / total)
+    (gain, p_contact, hist.free() / total, hist.blocked() / total)
 }
 
-/// Runs `eval(i, hists)` for every hypothesis in fixed chunks, in parallel for many, and
-/// sums the chunk histograms in order (so the sum does not depend on the thread count).
-fn accumulate<N, F>(n: usize, new_set: &N, eval: F) -> Vec<Histogram>
+/// Runs `eval(lo, hi, hists)` for every fixed chunk `lo..hi` of `n` hypotheses, in
+/// parallel for many, and sums the chunk histograms in order (so the sum does not depend
+/// on the thread count).
+fn accumulate_chunks<N, F>(n: usize, new_set: &N, eval: F) -> Vec<Histogram>
 where
     N: Fn() -> Vec<Histogram> + Sync,
-    F: Fn(usize, &mut [Histogram]) + Sync,
+    F: Fn(usize, usize, &mut [Histogram]) + Sync,
 {
     let chunk = |c: usize| {
         let mut h = new_set();
-        for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-            eval(i, &mut h);
-        }
+        eval(c * CHUNK, ((c + 1) * CHUNK).min(n), &mut h);
         h
     };
     let chunks = n.div_ceil(CHUNK);
@@ -224,6 +249,70 @@ where
         }
     }
     total
+}
+
+/// Runs `eval(i, hists)` for every hypothesis in fixed chunks (see [`accumulate_chunks`]).
+fn accumulate<N, F>(n: usize, new_set: &N, eval: F) -> Vec<Histogram>
+where
+    N: Fn() -> Vec<Histogram> + Sync,
+    F: Fn(usize, &mut [Histogram]) + Sync,
+{
+    accumulate_chunks(n, new_set, |lo, hi, h| (lo..hi).for_each(|i| eval(i, h)))
+}
+
+/// Hypotheses per block of the batched pass: the outcome codes of one sweep over a block
+/// stay on the stack, and a block that no particle of reaches costs only distance tests.
+const BLOCK: usize = LANES;
+
+/// The sweeps of one batched pass, with the constants every block needs.
+struct Batch<'a> {
+    faces: Vec<FaceConsts>,
+    prepared: &'a [PreparedSweep],
+    /// Per sweep: start and end, for the reach test.
+    ends: &'a [(Real, Real, Real, Real)],
+    reach2: Real,
+    resolution: Real,
+}
+
+impl Batch<'_> {
+    /// Records the outcome of every sweep for the poses `lo..hi` of the structure of
+    /// arrays `soa` (x, y, cos, sin), hypothesis `i` weighing `weights[i]`. Per sweep, the
+    /// histogram receives the same additions in the same (index) order as the
+    /// per-hypothesis pass, so the sums are bit-identical to it.
+    fn run(
+        &self,
+        soa: (&[Real], &[Real], &[Real], &[Real]),
+        weights: &[Real],
+        lo: usize,
+        hi: usize,
+        hs: &mut [Histogram],
+    ) {
+        let mut near = [false; BLOCK];
+        let mut codes = [CODE_FREE; BLOCK];
+        let mut b = lo;
+        while b < hi {
+            let e = (b + BLOCK).min(hi);
+            let m = e - b;
+            let blk = (&soa.0[b..e], &soa.1[b..e], &soa.2[b..e], &soa.3[b..e]);
+            let wb = &weights[b..e];
+            for ((h, p), &(ax, ay, bx, by)) in hs.iter_mut().zip(self.prepared).zip(self.ends) {
+                let mut any = false;
+                for ((nr, &x), &y) in near[..m].iter_mut().zip(blk.0).zip(blk.1) {
+                    *nr = !(point_segment_distance_sq(x, y, ax, ay, bx, by) > self.reach2);
+                    any |= *nr;
+                }
+                if any {
+                    p.impact_codes(&self.faces, blk, &mut codes[..m]);
+                }
+                for ((&nr, &code), &w) in near[..m].iter().zip(&codes[..m]).zip(wb) {
+                    let code = if nr { code } else { CODE_FREE };
+                    h.in_reach += usize::from(nr);
+                    h.record_code(w, code, self.resolution);
+                }
+            }
+            b = e;
+        }
+    }
 }
 
 fn bins_for(sweep: &Sweep, resolution: Real) -> Result<usize> {
@@ -315,7 +404,7 @@ pub fn expected_information_gains(
             let h = &mut hs[j];
             let (ax, ay, bx, by) = ends[j];
             if point_segment_distance_sq(x, y, ax, ay, bx, by) > reach2 {
-                h.free += w;
+                h.add_free(w);
                 continue;
             }
             h.in_reach += 1;
@@ -328,15 +417,37 @@ pub fn expected_information_gains(
         }
     };
     let new_set = || -> Vec<Histogram> { bins.iter().map(|&b| Histogram::new(b)).collect() };
+    // The analytic time of impact runs in the batched (vectorised) kernel, bit-identical
+    // to the per-hypothesis pass `one`; parry's stays per hypothesis.
+    let batch = Batch {
+        faces: FaceConsts::table(faces),
+        prepared: &prepared,
+        ends: &ends,
+        reach2,
+        resolution: res,
+    };
+    let batched_pass =
+        |soa: (&[Real], &[Real], &[Real], &[Real]), weights: &[Real]| -> Option<Vec<Histogram>> {
+            (method == ImpactMethod::Analytic).then(|| {
+                accumulate_chunks(weights.len(), &new_set, |lo, hi, h| {
+                    batch.run(soa, weights, lo, hi, h)
+                })
+            })
+        };
     let (hists, total, n) = match config.max_hypotheses {
         Some(m) if m < weights.len() => {
             let idx = subsample(&weights, m);
             let w = 1.0 / idx.len() as Real;
-            let h = accumulate(idx.len(), &new_set, |t, h| one(idx[t], w, h));
+            let gather = |v: &[Real]| -> Vec<Real> { idx.iter().map(|&i| v[i]).collect() };
+            let (gx, gy, gc, gs) = (gather(xs), gather(ys), gather(cs), gather(ss));
+            let h = batched_pass((&gx, &gy, &gc, &gs), &vec![w; idx.len()])
+                .unwrap_or_else(|| accumulate(idx.len(), &new_set, |t, h| one(idx[t], w, h)));
             (h, 1.0, idx.len())
         }
         _ => {
-            let h = accumulate(weights.len(), &new_set, |i, h| one(i, weights[i], h));
+            let h = batched_pass((xs, ys, cs, ss), &weights).unwrap_or_else(|| {
+                accumulate(weights.len(), &new_set, |i, h| one(i, weights[i], h))
+            });
             (h, weights.iter().sum::<Real>(), weights.len())
         }
     };
@@ -390,14 +501,14 @@ pub fn expected_information_gain_grid(
         }
         let c = centres[i];
         if point_segment_distance(c.x, c.y, s0.x, s0.y, e.x, e.y) > rr {
-            h.free += w;
+            h.add_free(w);
             return;
         }
         h.in_reach += 1;
         let d = s0 - c;
         let cc = d.norm_squared() - rr * rr;
         if cc <= 0.0 {
-            h.blocked += w;
+            h.record(w, Impact::Blocked, res);
             return;
         }
         let bq = d.dot(&u);
@@ -406,7 +517,7 @@ pub fn expected_information_gain_grid(
         if bq < 0.0 && disc >= 0.0 && t <= len {
             h.record(w, Impact::Contact(t.max(0.0)), res);
         } else {
-            h.free += w;
+            h.add_free(w);
         }
     });
     let hist = &hists[0];
@@ -527,6 +638,119 @@ mod tests {
             .install(|| expected_information_gain(&b, &s, &cfg).unwrap());
         assert_eq!(one, two);
         assert!(one.gain > 0.5);
+    }
+
+    /// The gains by the straightforward per-hypothesis pass: every particle's time of
+    /// impact by `impact_analytic`, recorded in index order within the fixed chunks.
+    fn reference_gains(
+        b: &ParticleBelief,
+        sweeps: &[Sweep],
+        cfg: &GainConfig,
+    ) -> Vec<(Real, Real, Real, Real, usize)> {
+        let w = b.weights();
+        let (idx, w, total): (Vec<usize>, Vec<Real>, Real) = match cfg.max_hypotheses {
+            Some(m) if m < w.len() => {
+                let idx = subsample(&w, m);
+                let n = idx.len();
+                (idx, vec![1.0 / n as Real; n], 1.0)
+            }
+            _ => ((0..w.len()).collect(), w.clone(), w.iter().sum()),
+        };
+        let reach = b.shape().bounding_radius() + b.radius();
+        sweeps
+            .iter()
+            .map(|s| {
+                let p = PreparedSweep::for_shape(s, b.shape());
+                let bins = bins_for(s, cfg.resolution).unwrap();
+                let new_set = || vec![Histogram::new(bins)];
+                let h = accumulate(idx.len(), &new_set, |t, h| {
+                    let i = idx[t];
+                    let d2 = point_segment_distance_sq(
+                        b.x[i],
+                        b.y[i],
+                        s.start().x,
+                        s.start().y,
+                        s.end().x,
+                        s.end().y,
+                    );
+                    if d2 > reach * reach {
+                        h[0].record(w[t], Impact::Free, cfg.resolution);
+                        return;
+                    }
+                    h[0].in_reach += 1;
+                    let q = (b.x[i], b.y[i], b.cos[i], b.sin[i]);
+                    let imp = p.impact_analytic(b.shape().faces(), q);
+                    h[0].record(w[t], imp, cfg.resolution);
+                });
+                let (g, pc, pf, pb) = gain_from(&h[0], total, cfg.resolution, cfg.noise);
+                (g, pc, pf, pb, h[0].in_reach)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn batched_gains_are_bit_identical_to_the_reference() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let shapes = [
+            ConvexPolygon::rectangle(0.25, 0.15).unwrap(),
+            ConvexPolygon::new(vec![
+                Point2::new(0.1, 0.0),
+                Point2::new(0.03, 0.09),
+                Point2::new(-0.08, 0.05),
+                Point2::new(-0.07, -0.06),
+                Point2::new(0.04, -0.08),
+            ])
+            .unwrap(),
+        ];
+        for (si, shape) in shapes.iter().enumerate() {
+            // More than two chunks and a partial block; unequal weights.
+            let n = 2 * CHUNK + 2 * 64 + 37;
+            let poses: Vec<Pose2> = (0..n)
+                .map(|_| {
+                    Pose2::new(
+                        0.5 + rng.random_range(-0.15..0.15),
+                        0.5 + rng.random_range(-0.15..0.15),
+                        rng.random_range(0.0..std::f64::consts::TAU),
+                    )
+                    .unwrap()
+                })
+                .collect();
+            let weights: Vec<Real> = (0..n).map(|_| rng.random_range(0.01..1.0)).collect();
+            let b = ParticleBelief::new(shape, &poses, 0.0125, Some(&weights), ContactModel::PAPER)
+                .unwrap();
+            let mut sweeps = vec![
+                // Far from every particle.
+                Sweep::new(Point2::new(3.0, 3.0), Point2::new(3.5, 3.0), 0.0125).unwrap(),
+                // A disc at the centre (blocked for most).
+                Sweep::disc(Point2::new(0.5, 0.5), 0.0125).unwrap(),
+            ];
+            for _ in 0..6 {
+                let a = Point2::new(rng.random_range(0.1..0.9), rng.random_range(0.1..0.9));
+                let e = Point2::new(rng.random_range(0.1..0.9), rng.random_range(0.1..0.9));
+                sweeps.push(Sweep::new(a, e, 0.0125).unwrap());
+            }
+            for cfg in [
+                GainConfig::new(0.005).unwrap(),
+                GainConfig {
+                    resolution: 0.003,
+                    noise: 0.007,
+                    ..GainConfig::new(0.005).unwrap()
+                },
+                GainConfig {
+                    max_hypotheses: Some(1000),
+                    ..GainConfig::new(0.005).unwrap()
+                },
+            ] {
+                let got = expected_information_gains(&b, &sweeps, &cfg).unwrap();
+                let want = reference_gains(&b, &sweeps, &cfg);
+                for (g, w) in got.iter().zip(&want) {
+                    let g = (g.gain, g.p_contact, g.p_free, g.p_blocked, g.in_reach);
+                    assert_eq!(g, *w, "shape {si}, {cfg:?}");
+                }
+                assert!(got.iter().any(|g| g.gain > 0.3), "{got:?}");
+            }
+        }
     }
 
     #[test]
