@@ -49,6 +49,37 @@ pub(crate) const CODE_FREE: Real = Real::INFINITY;
 /// state stays on the stack.
 pub(crate) const LANES: usize = 64;
 
+/// Per-pose working arrays of the batched kernel, kept by the caller across calls so
+/// that they are not initialised at every call.
+pub(crate) struct KernelScratch {
+    ox: [Real; LANES],
+    oy: [Real; LANES],
+    vx: [Real; LANES],
+    vy: [Real; LANES],
+    px: [Real; LANES],
+    py: [Real; LANES],
+    acc: [Real; LANES],
+    pack: [u8; LANES],
+    blocked: [bool; LANES],
+}
+
+impl KernelScratch {
+    /// Zeroed arrays.
+    pub(crate) fn new() -> Self {
+        Self {
+            ox: [0.0; LANES],
+            oy: [0.0; LANES],
+            vx: [0.0; LANES],
+            vy: [0.0; LANES],
+            px: [0.0; LANES],
+            py: [0.0; LANES],
+            acc: [0.0; LANES],
+            pack: [0; LANES],
+            blocked: [false; LANES],
+        }
+    }
+}
+
 /// One face of the polygon, unpacked into plain numbers for the batched kernel.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct FaceConsts {
@@ -215,17 +246,19 @@ impl PreparedSweep {
     /// [`CODE_FREE`] or the contact distance. Only the first `out.len()` poses are read;
     /// the inputs must be at least that long, and `out` at most [`LANES`] long.
     ///
-    /// The same arithmetic as [`impact_analytic`](Self::impact_analytic), evaluated for
-    /// every face without early exits, face by face over all poses, so that the inner
-    /// loops have no data-dependent branches and are vectorised: the results are
-    /// bit-identical (tested). The first face hit in face order is kept (a ray enters a
-    /// convex set once, so there is at most one), else the nearest vertex circle, exactly
-    /// as there.
+    /// The same arithmetic as [`impact_analytic`](Self::impact_analytic), bit-identical
+    /// (tested), organised for many poses: the face hits are evaluated for every face
+    /// without early exits, face by face over all poses, so that the loop has no
+    /// data-dependent branches and is vectorised; the first face hit in face order is
+    /// kept (a ray enters a convex set once, so there is at most one). The blocked test
+    /// runs only on the poses whose centre lies within ρ + r of the start, and the vertex
+    /// circles only on the poses neither blocked nor hit on a face, each set packed first.
     pub(crate) fn impact_codes(
         &self,
         faces: &[FaceConsts],
         (x, y, c, s): (&[Real], &[Real], &[Real], &[Real]),
         out: &mut [Real],
+        scratch: &mut KernelScratch,
     ) {
         let n = out.len().min(LANES);
         let (x, y, c, s) = (&x[..n], &y[..n], &c[..n], &s[..n]);
@@ -233,11 +266,20 @@ impl PreparedSweep {
         let r = self.radius;
         let length = self.length;
         let r2 = r * r;
-        // Start and direction in each pose's object frame.
-        let mut ox = [0.0; LANES];
-        let mut oy = [0.0; LANES];
-        let mut vx = [0.0; LANES];
-        let mut vy = [0.0; LANES];
+        let KernelScratch {
+            ox,
+            oy,
+            vx,
+            vy,
+            px,
+            py,
+            acc,
+            pack,
+            blocked,
+        } = scratch;
+        // Start and direction in each pose's object frame, and the poses whose centre
+        // lies within ρ + r of the start (the only ones that can be blocked), packed.
+        let reach2 = self.block_reach2;
         for i in 0..n {
             let (c, s) = (c[i], s[i]);
             let dx = sx - x[i];
@@ -247,69 +289,98 @@ impl PreparedSweep {
             vx[i] = c * ux + s * uy;
             vy[i] = -s * ux + c * uy;
         }
+        let mut packed = 0;
+        for i in 0..n {
+            blocked[i] = false;
+            pack[packed] = i as u8;
+            packed += usize::from(ox[i] * ox[i] + oy[i] * oy[i] <= reach2);
+        }
         let (ox, oy, vx, vy) = (&ox[..n], &oy[..n], &vx[..n], &vy[..n]);
-        // Blocked test (`signed_distance_to_faces(..) <= r`): the least squared distance
-        // to a face the start lies outside of, or NOT_OUTSIDE if it lies inside every
-        // face line. Then the first face hit, and the nearest vertex-circle hit.
+        // Blocked test (`signed_distance_to_faces(..) <= r`) of the packed poses: the least
+        // squared distance to a face the start lies outside of, or NOT_OUTSIDE if it lies
+        // inside every face line.
         const NOT_OUTSIDE: Real = -1.0;
-        let mut min_d2 = [NOT_OUTSIDE; LANES];
-        let mut tf = [Real::INFINITY; LANES];
-        let mut best = [Real::INFINITY; LANES];
-        let (min_d2s, tfs, bests) = (&mut min_d2[..n], &mut tf[..n], &mut best[..n]);
-        for f in faces {
+        for (k, &i) in pack[..packed].iter().enumerate() {
+            px[k] = ox[usize::from(i)];
+            py[k] = oy[usize::from(i)];
+            acc[k] = NOT_OUTSIDE;
+        }
+        {
+            let (px, py, min_d2s) = (&px[..packed], &py[..packed], &mut acc[..packed]);
+            for f in faces {
+                for k in 0..packed {
+                    let wx = px[k] - f.ax;
+                    let wy = py[k] - f.ay;
+                    let h = wx * f.nx + wy * f.ny;
+                    let p = (wx * f.dx + wy * f.dy).clamp(0.0, f.len);
+                    let ex = wx - p * f.dx;
+                    let ey = wy - p * f.dy;
+                    let d2 = ex * ex + ey * ey;
+                    let m = min_d2s[k];
+                    min_d2s[k] = if (h > 0.0) & ((m < 0.0) | (d2 < m)) {
+                        d2
+                    } else {
+                        m
+                    };
+                }
+            }
+            for (&i, &m) in pack[..packed].iter().zip(min_d2s.iter()) {
+                blocked[usize::from(i)] = (m < 0.0) | (m.sqrt() <= r);
+            }
+        }
+        let blocked = &blocked[..n];
+        let out = &mut out[..n];
+        if length <= 0.0 {
+            for (o, &b) in out.iter_mut().zip(blocked) {
+                *o = if b { CODE_BLOCKED } else { CODE_FREE };
+            }
+            return;
+        }
+        // The first face hit, for every pose: entry through a face offset by r.
+        // (Faces in reverse order, each hit overwriting: the first hit in face order
+        // stays.)
+        let tfs = &mut acc[..n];
+        tfs.fill(Real::INFINITY);
+        for f in faces.iter().rev() {
             for i in 0..n {
                 let (ox, oy, vx, vy) = (ox[i], oy[i], vx[i], vy[i]);
                 let wx = ox - f.ax;
                 let wy = oy - f.ay;
                 let h = wx * f.nx + wy * f.ny;
-                let p = (wx * f.dx + wy * f.dy).clamp(0.0, f.len);
-                let ex = wx - p * f.dx;
-                let ey = wy - p * f.dy;
-                let d2 = ex * ex + ey * ey;
-                let m = min_d2s[i];
-                min_d2s[i] = if h > 0.0 && (m < 0.0 || d2 < m) {
-                    d2
-                } else {
-                    m
-                };
-                // Entry through the face offset by r.
                 let dn = vx * f.nx + vy * f.ny;
                 let t = (h - r) / -dn;
                 let along = (wx + t * vx) * f.dx + (wy + t * vy) * f.dy;
                 let tfi = tfs[i];
-                let hit = (dn < 0.0)
-                    & (h > r)
-                    & (t <= length)
-                    & (along >= 0.0)
-                    & (along <= f.len)
-                    & (tfi == Real::INFINITY);
+                let hit = (dn < 0.0) & (h > r) & (t <= length) & (along >= 0.0) & (along <= f.len);
                 tfs[i] = if hit { t } else { tfi };
-                // Entry into the vertex's circle: t² + 2 b t + c = 0.
+            }
+        }
+        for ((o, &b), &t) in out.iter_mut().zip(blocked).zip(tfs.iter()) {
+            *o = if b { CODE_BLOCKED } else { t };
+        }
+        // The nearest vertex-circle hit (t² + 2 b t + c = 0) of the poses neither blocked
+        // nor hit on a face. Few rays pass within r of a vertex: the root is taken (and
+        // branched on) only for the circles the ray meets, a branch rarely taken.
+        for (i, o) in out.iter_mut().enumerate() {
+            if *o != Real::INFINITY {
+                continue;
+            }
+            let (ox, oy, vx, vy) = (ox[i], oy[i], vx[i], vy[i]);
+            let mut best = Real::INFINITY;
+            for f in faces {
+                let wx = ox - f.ax;
+                let wy = oy - f.ay;
                 let b = wx * vx + wy * vy;
                 let cc = wx * wx + wy * wy - r2;
                 let disc = b * b - cc;
-                let tc = -b - disc.sqrt();
-                let bi = bests[i];
-                let circle = (b < 0.0) & (disc >= 0.0) & (tc >= 0.0) & (tc < bi);
-                bests[i] = if circle { tc } else { bi };
+                if (b < 0.0) & (disc >= 0.0) {
+                    let tc = -b - disc.sqrt();
+                    if tc >= 0.0 && tc < best {
+                        best = tc;
+                    }
+                }
             }
-        }
-        let reach2 = self.block_reach2;
-        for i in 0..n {
-            let m = min_d2s[i];
-            let near = ox[i] * ox[i] + oy[i] * oy[i] <= reach2;
-            let blocked = near & ((m < 0.0) | (m.sqrt() <= r));
-            out[i] = if blocked {
-                CODE_BLOCKED
-            } else if length <= 0.0 {
-                CODE_FREE
-            } else if tfs[i] < Real::INFINITY {
-                tfs[i]
-            } else if bests[i] <= length {
-                bests[i]
-            } else {
-                CODE_FREE
-            };
+            *o = if best <= length { best } else { CODE_FREE };
         }
     }
 
@@ -429,6 +500,7 @@ mod tests {
             Impact::Contact(t) => t,
         };
         let mut kinds = [0usize; 3];
+        let mut scratch = KernelScratch::new();
         for shape in &shapes {
             let table = FaceConsts::table(shape.faces());
             for round in 0..300 {
@@ -455,7 +527,7 @@ mod tests {
                     s.push(yaw.sin());
                 }
                 let mut out = vec![0.0; n];
-                p.impact_codes(&table, (&x, &y, &c, &s), &mut out);
+                p.impact_codes(&table, (&x, &y, &c, &s), &mut out, &mut scratch);
                 for i in 0..n {
                     let want = p.impact_analytic(shape.faces(), (x[i], y[i], c[i], s[i]));
                     kinds[match want {

@@ -25,12 +25,14 @@
 
 use rayon::prelude::*;
 
-use crate::belief::weights::CHUNK;
+use crate::belief::weights::{max_value, normalized, CHUNK};
 use crate::belief::{GridBelief, ParticleBelief};
 use crate::error::{check_positive, DdafsError, Result};
 use crate::geometry::Sweep;
 use crate::math::{point_segment_distance, point_segment_distance_sq, Real};
-use crate::planning::impact::{FaceConsts, Impact, ImpactMethod, PreparedSweep, CODE_FREE, LANES};
+use crate::planning::impact::{
+    FaceConsts, Impact, ImpactMethod, KernelScratch, PreparedSweep, CODE_FREE, LANES,
+};
 
 /// Below this many hypotheses the pass stays on the calling thread.
 const PARALLEL_MIN: usize = 2 * CHUNK;
@@ -96,8 +98,12 @@ pub struct GainReport {
     pub hypotheses: usize,
 }
 
+/// Spare slots of a [`Histogram`] (a power of two): additions of zero land there.
+const SPARE: usize = 8;
+
 /// The weighted histogram of predicted outcomes: contact bins, then free, then blocked, in
-/// one array (so that recording an outcome is one indexed add).
+/// one array (so that recording an outcome is one indexed add), then [`SPARE`] slots that
+/// only ever hold zero.
 pub(crate) struct Histogram {
     slots: Vec<Real>,
     pub(crate) in_reach: usize,
@@ -106,14 +112,14 @@ pub(crate) struct Histogram {
 impl Histogram {
     pub(crate) fn new(n: usize) -> Self {
         Self {
-            slots: vec![0.0; n.max(1) + 2],
+            slots: vec![0.0; n.max(1) + 2 + SPARE],
             in_reach: 0,
         }
     }
 
     /// Number of contact bins.
     fn bins(&self) -> usize {
-        self.slots.len() - 2
+        self.slots.len() - 2 - SPARE
     }
 
     fn free(&self) -> Real {
@@ -147,19 +153,35 @@ impl Histogram {
         self.slots[j] += w;
     }
 
-    /// Records an outcome code of [`PreparedSweep::impact_codes`]: the same slot as
-    /// [`record`](Self::record) of the impact it encodes.
-    #[inline]
-    fn record_code(&mut self, w: Real, code: Real, resolution: Real) {
+    /// Records the outcome codes of [`PreparedSweep::impact_codes`] of a block of
+    /// hypotheses (free where not `near`), with the same additions in the same order as
+    /// [`record`](Self::record) of each: the free and blocked sums are kept in registers
+    /// (adding an exact zero where the outcome is another), and a contact adds to its bin
+    /// while another outcome adds zero to a spare slot, so that the loop does not branch
+    /// on the outcome nor wait on a store to the same slot.
+    fn record_codes(&mut self, near: &[bool], codes: &[Real], weights: &[Real], resolution: Real) {
         let n = self.bins();
-        let j = if code == CODE_FREE {
-            n
-        } else if code < 0.0 {
-            n + 1
-        } else {
-            ((code / resolution) as usize).min(n - 1)
-        };
-        self.slots[j] += w;
+        let mut free = self.slots[n];
+        let mut blocked = self.slots[n + 1];
+        let mut in_reach = 0;
+        for (t, ((&nr, &code), &w)) in near.iter().zip(codes).zip(weights).enumerate() {
+            let is_free = !nr | (code == CODE_FREE);
+            let is_blocked = nr & (code < 0.0);
+            let contact = !(is_free | is_blocked);
+            free += if is_free { w } else { 0.0 };
+            blocked += if is_blocked { w } else { 0.0 };
+            in_reach += usize::from(nr);
+            let bin = ((code / resolution) as usize).min(n - 1);
+            let j = if contact {
+                bin
+            } else {
+                n + 2 + (t & (SPARE - 1))
+            };
+            self.slots[j] += if contact { w } else { 0.0 };
+        }
+        self.slots[n] = free;
+        self.slots[n + 1] = blocked;
+        self.in_reach += in_reach;
     }
 }
 
@@ -289,6 +311,7 @@ impl Batch<'_> {
     ) {
         let mut near = [false; BLOCK];
         let mut codes = [CODE_FREE; BLOCK];
+        let mut scratch = KernelScratch::new();
         let mut b = lo;
         while b < hi {
             let e = (b + BLOCK).min(hi);
@@ -302,13 +325,9 @@ impl Batch<'_> {
                     any |= *nr;
                 }
                 if any {
-                    p.impact_codes(&self.faces, blk, &mut codes[..m]);
+                    p.impact_codes(&self.faces, blk, &mut codes[..m], &mut scratch);
                 }
-                for ((&nr, &code), &w) in near[..m].iter().zip(&codes[..m]).zip(wb) {
-                    let code = if nr { code } else { CODE_FREE };
-                    h.in_reach += usize::from(nr);
-                    h.record_code(w, code, self.resolution);
-                }
+                h.record_codes(&near[..m], &codes[..m], wb, self.resolution);
             }
             b = e;
         }
@@ -327,6 +346,29 @@ fn bins_for(sweep: &Sweep, resolution: Real) -> Result<usize> {
         });
     }
     Ok(b as usize)
+}
+
+/// [`ParticleBelief::weights`] (`normalized` of the log weights) computed in parallel
+/// over the fixed chunks for many particles: the same exponentials, the same chunked sum
+/// and the same divisions, so the same values whatever the thread count.
+fn normalized_weights(log_w: &[Real]) -> Vec<Real> {
+    if log_w.len() < PARALLEL_MIN {
+        return normalized(log_w);
+    }
+    let m = max_value(log_w);
+    let mut w = vec![0.0; log_w.len()];
+    let partial: Vec<Real> = w
+        .par_chunks_mut(CHUNK)
+        .zip(log_w.par_chunks(CHUNK))
+        .map(|(wc, lc)| {
+            wc.iter_mut().zip(lc).for_each(|(v, &l)| *v = (l - m).exp());
+            wc.iter().sum::<Real>()
+        })
+        .collect();
+    let total: Real = partial.iter().sum();
+    w.par_chunks_mut(CHUNK)
+        .for_each(|c| c.iter_mut().for_each(|v| *v /= total));
+    w
 }
 
 /// Indices of at most `m` particles by systematic sampling on the weights, with equal
@@ -389,7 +431,7 @@ pub fn expected_information_gains(
     let reach = shape.bounding_radius() + belief.radius();
     let reach2 = reach * reach;
     let (xs, ys, cs, ss) = (&belief.x, &belief.y, &belief.cos, &belief.sin);
-    let weights = belief.weights();
+    let weights = normalized_weights(&belief.log_w);
     let method = config.method;
     let res = config.resolution;
     let k = sweeps.len();
@@ -445,10 +487,16 @@ pub fn expected_information_gains(
             (h, 1.0, idx.len())
         }
         _ => {
-            let h = batched_pass((xs, ys, cs, ss), &weights).unwrap_or_else(|| {
-                accumulate(weights.len(), &new_set, |i, h| one(i, weights[i], h))
-            });
-            (h, weights.iter().sum::<Real>(), weights.len())
+            // The weights' (sequential) sum runs beside the pass.
+            let (h, total) = rayon::join(
+                || {
+                    batched_pass((xs, ys, cs, ss), &weights).unwrap_or_else(|| {
+                        accumulate(weights.len(), &new_set, |i, h| one(i, weights[i], h))
+                    })
+                },
+                || weights.iter().sum::<Real>(),
+            );
+            (h, total, weights.len())
         }
     };
     Ok(hists
