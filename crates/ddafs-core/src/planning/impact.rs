@@ -6,7 +6,9 @@
 //! sweep first touches the object where its centre enters the polygon inflated by r. The
 //! analytic form here ray-casts the centre against the inflated polygon: each face offset by
 //! r along its outward normal and each vertex's circle of radius r. It agrees with parry's
-//! shape cast to rounding (tested), and costs a few tens of nanoseconds per particle.
+//! shape cast to rounding (tested), and costs a few tens of nanoseconds per particle. The
+//! expected information gain (Eq. 2) runs it batched over blocks of particles
+//! (`impact_codes`, crate-internal), with the same arithmetic and bit-identical results.
 
 use parry2d_f64::query::{cast_shapes, ShapeCastOptions};
 use parry2d_f64::shape::Ball;
@@ -361,10 +363,13 @@ impl PreparedSweep {
         // The nearest vertex-circle hit (t² + 2 b t + c = 0) of the poses neither blocked
         // nor hit on a face. Few rays pass within r of a vertex: the root is taken (and
         // branched on) only for the circles the ray meets, a branch rarely taken.
-        for (i, o) in out.iter_mut().enumerate() {
-            if *o != Real::INFINITY {
-                continue;
-            }
+        let mut packed = 0;
+        for (i, &o) in out.iter().enumerate() {
+            pack[packed] = i as u8;
+            packed += usize::from(o == Real::INFINITY);
+        }
+        for &i in &pack[..packed] {
+            let i = usize::from(i);
             let (ox, oy, vx, vy) = (ox[i], oy[i], vx[i], vy[i]);
             let mut best = Real::INFINITY;
             for f in faces {
@@ -380,7 +385,7 @@ impl PreparedSweep {
                     }
                 }
             }
-            *o = if best <= length { best } else { CODE_FREE };
+            out[i] = if best <= length { best } else { CODE_FREE };
         }
     }
 

@@ -21,7 +21,10 @@
 //! I = ln 2.
 //!
 //! The per-hypothesis pass runs in parallel over fixed chunks whose histograms are summed
-//! in chunk order, so the result does not depend on the thread count.
+//! in chunk order, so the result does not depend on the thread count. With the analytic
+//! time of impact, each chunk runs in blocks of 64 particles, sweep by sweep, through a
+//! vectorised kernel; every histogram receives the same additions in the same order as a
+//! particle-by-particle pass, so the gains are bit-identical to it (tested).
 
 use rayon::prelude::*;
 
@@ -321,7 +324,7 @@ impl Batch<'_> {
             for ((h, p), &(ax, ay, bx, by)) in hs.iter_mut().zip(self.prepared).zip(self.ends) {
                 let mut any = false;
                 for ((nr, &x), &y) in near[..m].iter_mut().zip(blk.0).zip(blk.1) {
-                    *nr = !(point_segment_distance_sq(x, y, ax, ay, bx, by) > self.reach2);
+                    *nr = point_segment_distance_sq(x, y, ax, ay, bx, by) <= self.reach2;
                     any |= *nr;
                 }
                 if any {
