@@ -6,7 +6,9 @@
 //! sweep first touches the object where its centre enters the polygon inflated by r. The
 //! analytic form here ray-casts the centre against the inflated polygon: each face offset by
 //! r along its outward normal and each vertex's circle of radius r. It agrees with parry's
-//! shape cast to rounding (tested), and costs a few tens of nanoseconds per particle.
+//! shape cast to rounding (tested), and costs a few tens of nanoseconds per particle. The
+//! expected information gain (Eq. 2) runs it batched over blocks of particles
+//! (`impact_codes`, crate-internal), with the same arithmetic and bit-identical results.
 
 use parry2d_f64::query::{cast_shapes, ShapeCastOptions};
 use parry2d_f64::shape::Ball;
@@ -36,6 +38,78 @@ pub enum ImpactMethod {
     Analytic,
     /// parry's `cast_shapes` of a ball against the polygon (the reference).
     Parry,
+}
+
+/// Outcome code of the batched kernel ([`PreparedSweep::impact_codes`]): the tip is
+/// blocked at the start.
+pub(crate) const CODE_BLOCKED: Real = -1.0;
+/// Outcome code of the batched kernel: the sweep runs free. Any other code is the
+/// distance travelled to the contact, in `[0, length]`.
+pub(crate) const CODE_FREE: Real = Real::INFINITY;
+
+/// Poses per call of the batched kernel ([`PreparedSweep::impact_codes`]): its per-pose
+/// state stays on the stack.
+pub(crate) const LANES: usize = 64;
+
+/// Per-pose working arrays of the batched kernel, kept by the caller across calls so
+/// that they are not initialised at every call.
+pub(crate) struct KernelScratch {
+    ox: [Real; LANES],
+    oy: [Real; LANES],
+    vx: [Real; LANES],
+    vy: [Real; LANES],
+    px: [Real; LANES],
+    py: [Real; LANES],
+    acc: [Real; LANES],
+    pack: [u8; LANES],
+    blocked: [bool; LANES],
+}
+
+impl KernelScratch {
+    /// Zeroed arrays.
+    pub(crate) fn new() -> Self {
+        Self {
+            ox: [0.0; LANES],
+            oy: [0.0; LANES],
+            vx: [0.0; LANES],
+            vy: [0.0; LANES],
+            px: [0.0; LANES],
+            py: [0.0; LANES],
+            acc: [0.0; LANES],
+            pack: [0; LANES],
+            blocked: [false; LANES],
+        }
+    }
+}
+
+/// One face of the polygon, unpacked into plain numbers for the batched kernel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct FaceConsts {
+    ax: Real,
+    ay: Real,
+    nx: Real,
+    ny: Real,
+    dx: Real,
+    dy: Real,
+    len: Real,
+}
+
+impl FaceConsts {
+    /// The faces of a polygon, unpacked.
+    pub(crate) fn table(faces: &[Face]) -> Vec<FaceConsts> {
+        faces
+            .iter()
+            .map(|f| FaceConsts {
+                ax: f.a.x,
+                ay: f.a.y,
+                nx: f.normal.x,
+                ny: f.normal.y,
+                dx: f.direction.x,
+                dy: f.direction.y,
+                len: f.length,
+            })
+            .collect()
+    }
 }
 
 /// A sweep prepared for many impact queries: start, unit direction and length.
@@ -169,6 +243,152 @@ impl PreparedSweep {
         }
     }
 
+    /// The analytic time of impact of up to [`LANES`] poses (structure of arrays: `x`,
+    /// `y`, `cos(yaw)`, `sin(yaw)`) as outcome codes in `out`: [`CODE_BLOCKED`],
+    /// [`CODE_FREE`] or the contact distance. Only the first `out.len()` poses are read;
+    /// the inputs must be at least that long, and `out` at most [`LANES`] long.
+    ///
+    /// The same arithmetic as [`impact_analytic`](Self::impact_analytic), bit-identical
+    /// (tested), organised for many poses: the face hits are evaluated for every face
+    /// without early exits, face by face over all poses, so that the loop has no
+    /// data-dependent branches and is vectorised; the first face hit in face order is
+    /// kept (a ray enters a convex set once, so there is at most one). The blocked test
+    /// runs only on the poses whose centre lies within ρ + r of the start, and the vertex
+    /// circles only on the poses neither blocked nor hit on a face, each set packed first.
+    pub(crate) fn impact_codes(
+        &self,
+        faces: &[FaceConsts],
+        (x, y, c, s): (&[Real], &[Real], &[Real], &[Real]),
+        out: &mut [Real],
+        scratch: &mut KernelScratch,
+    ) {
+        let n = out.len().min(LANES);
+        let (x, y, c, s) = (&x[..n], &y[..n], &c[..n], &s[..n]);
+        let (sx, sy, ux, uy) = (self.sx, self.sy, self.ux, self.uy);
+        let r = self.radius;
+        let length = self.length;
+        let r2 = r * r;
+        let KernelScratch {
+            ox,
+            oy,
+            vx,
+            vy,
+            px,
+            py,
+            acc,
+            pack,
+            blocked,
+        } = scratch;
+        // Start and direction in each pose's object frame, and the poses whose centre
+        // lies within ρ + r of the start (the only ones that can be blocked), packed.
+        let reach2 = self.block_reach2;
+        for i in 0..n {
+            let (c, s) = (c[i], s[i]);
+            let dx = sx - x[i];
+            let dy = sy - y[i];
+            ox[i] = c * dx + s * dy;
+            oy[i] = -s * dx + c * dy;
+            vx[i] = c * ux + s * uy;
+            vy[i] = -s * ux + c * uy;
+        }
+        let mut packed = 0;
+        for i in 0..n {
+            blocked[i] = false;
+            pack[packed] = i as u8;
+            packed += usize::from(ox[i] * ox[i] + oy[i] * oy[i] <= reach2);
+        }
+        let (ox, oy, vx, vy) = (&ox[..n], &oy[..n], &vx[..n], &vy[..n]);
+        // Blocked test (`signed_distance_to_faces(..) <= r`) of the packed poses: the least
+        // squared distance to a face the start lies outside of, or NOT_OUTSIDE if it lies
+        // inside every face line.
+        const NOT_OUTSIDE: Real = -1.0;
+        for (k, &i) in pack[..packed].iter().enumerate() {
+            px[k] = ox[usize::from(i)];
+            py[k] = oy[usize::from(i)];
+            acc[k] = NOT_OUTSIDE;
+        }
+        {
+            let (px, py, min_d2s) = (&px[..packed], &py[..packed], &mut acc[..packed]);
+            for f in faces {
+                for k in 0..packed {
+                    let wx = px[k] - f.ax;
+                    let wy = py[k] - f.ay;
+                    let h = wx * f.nx + wy * f.ny;
+                    let p = (wx * f.dx + wy * f.dy).clamp(0.0, f.len);
+                    let ex = wx - p * f.dx;
+                    let ey = wy - p * f.dy;
+                    let d2 = ex * ex + ey * ey;
+                    let m = min_d2s[k];
+                    min_d2s[k] = if (h > 0.0) & ((m < 0.0) | (d2 < m)) {
+                        d2
+                    } else {
+                        m
+                    };
+                }
+            }
+            for (&i, &m) in pack[..packed].iter().zip(min_d2s.iter()) {
+                blocked[usize::from(i)] = (m < 0.0) | (m.sqrt() <= r);
+            }
+        }
+        let blocked = &blocked[..n];
+        let out = &mut out[..n];
+        if length <= 0.0 {
+            for (o, &b) in out.iter_mut().zip(blocked) {
+                *o = if b { CODE_BLOCKED } else { CODE_FREE };
+            }
+            return;
+        }
+        // The first face hit, for every pose: entry through a face offset by r.
+        // (Faces in reverse order, each hit overwriting: the first hit in face order
+        // stays.)
+        let tfs = &mut acc[..n];
+        tfs.fill(Real::INFINITY);
+        for f in faces.iter().rev() {
+            for i in 0..n {
+                let (ox, oy, vx, vy) = (ox[i], oy[i], vx[i], vy[i]);
+                let wx = ox - f.ax;
+                let wy = oy - f.ay;
+                let h = wx * f.nx + wy * f.ny;
+                let dn = vx * f.nx + vy * f.ny;
+                let t = (h - r) / -dn;
+                let along = (wx + t * vx) * f.dx + (wy + t * vy) * f.dy;
+                let tfi = tfs[i];
+                let hit = (dn < 0.0) & (h > r) & (t <= length) & (along >= 0.0) & (along <= f.len);
+                tfs[i] = if hit { t } else { tfi };
+            }
+        }
+        for ((o, &b), &t) in out.iter_mut().zip(blocked).zip(tfs.iter()) {
+            *o = if b { CODE_BLOCKED } else { t };
+        }
+        // The nearest vertex-circle hit (t² + 2 b t + c = 0) of the poses neither blocked
+        // nor hit on a face. Few rays pass within r of a vertex: the root is taken (and
+        // branched on) only for the circles the ray meets, a branch rarely taken.
+        let mut packed = 0;
+        for (i, &o) in out.iter().enumerate() {
+            pack[packed] = i as u8;
+            packed += usize::from(o == Real::INFINITY);
+        }
+        for &i in &pack[..packed] {
+            let i = usize::from(i);
+            let (ox, oy, vx, vy) = (ox[i], oy[i], vx[i], vy[i]);
+            let mut best = Real::INFINITY;
+            for f in faces {
+                let wx = ox - f.ax;
+                let wy = oy - f.ay;
+                let b = wx * vx + wy * vy;
+                let cc = wx * wx + wy * wy - r2;
+                let disc = b * b - cc;
+                if (b < 0.0) & (disc >= 0.0) {
+                    let tc = -b - disc.sqrt();
+                    if tc >= 0.0 && tc < best {
+                        best = tc;
+                    }
+                }
+            }
+            out[i] = if best <= length { best } else { CODE_FREE };
+        }
+    }
+
     /// The time of impact from parry's shape cast of a ball against the polygon.
     pub fn impact_parry(
         &self,
@@ -258,6 +478,78 @@ mod tests {
                 Impact::Blocked
             );
         }
+    }
+
+    #[test]
+    fn batched_codes_are_bit_identical_to_the_per_pose_kernel() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        let nine: Vec<Point2> = (0..9)
+            .map(|k| {
+                let a = k as Real * std::f64::consts::TAU / 9.0;
+                Point2::new(0.09 * a.cos(), 0.07 * a.sin())
+            })
+            .collect();
+        let shapes = [
+            ConvexPolygon::rectangle(0.25, 0.15).unwrap(),
+            ConvexPolygon::new(vec![
+                Point2::new(0.1, 0.0),
+                Point2::new(-0.05, 0.08),
+                Point2::new(-0.04, -0.07),
+            ])
+            .unwrap(),
+            ConvexPolygon::new(nine).unwrap(),
+        ];
+        let code = |i: Impact| match i {
+            Impact::Blocked => CODE_BLOCKED,
+            Impact::Free => CODE_FREE,
+            Impact::Contact(t) => t,
+        };
+        let mut kinds = [0usize; 3];
+        let mut scratch = KernelScratch::new();
+        for shape in &shapes {
+            let table = FaceConsts::table(shape.faces());
+            for round in 0..300 {
+                let a = Point2::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3));
+                // Some zero-length sweeps (discs), some short, most long.
+                let b = match round % 10 {
+                    0 => a,
+                    1 => a + Vector2::new(rng.random_range(-0.02..0.02), 0.01),
+                    _ => Point2::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3)),
+                };
+                let sw = Sweep::new(a, b, rng.random_range(0.005..0.03)).unwrap();
+                let p = if round % 2 == 0 {
+                    PreparedSweep::for_shape(&sw, shape)
+                } else {
+                    PreparedSweep::new(&sw)
+                };
+                let n = rng.random_range(1..=LANES);
+                let (mut x, mut y, mut c, mut s) = (vec![], vec![], vec![], vec![]);
+                for _ in 0..n {
+                    let yaw: Real = rng.random_range(0.0..std::f64::consts::TAU);
+                    x.push(rng.random_range(-0.2..0.2));
+                    y.push(rng.random_range(-0.2..0.2));
+                    c.push(yaw.cos());
+                    s.push(yaw.sin());
+                }
+                let mut out = vec![0.0; n];
+                p.impact_codes(&table, (&x, &y, &c, &s), &mut out, &mut scratch);
+                for i in 0..n {
+                    let want = p.impact_analytic(shape.faces(), (x[i], y[i], c[i], s[i]));
+                    kinds[match want {
+                        Impact::Contact(_) => 0,
+                        Impact::Free => 1,
+                        Impact::Blocked => 2,
+                    }] += 1;
+                    assert_eq!(
+                        out[i].to_bits(),
+                        code(want).to_bits(),
+                        "{want:?} vs {}",
+                        out[i]
+                    );
+                }
+            }
+        }
+        assert!(kinds.iter().all(|&k| k > 1000), "{kinds:?}");
     }
 
     #[test]
