@@ -355,13 +355,18 @@ fn truncated_corrupt_and_foreign_files_give_errors_that_name_the_file() {
         check(&d.join("missing.mcap"), false),
         Some(RecordError::Io { .. })
     ));
-    // A flipped byte in a chunk's compressed records: the chunk CRC catches it.
+    // A flipped byte in the middle of the file, inside a chunk: the chunk's CRC catches it
+    // or, when the flip lands in a record's length, the size cap does. Either is a typed
+    // error that names the file (which byte the middle is depends on the episode).
     let mut c = bytes.clone();
     let mid = c.len() / 2;
     c[mid] ^= 0x5a;
     let p = write("flipped.mcap", &c);
     assert!(
-        matches!(check(&p, false), Some(RecordError::Corrupt { .. })),
+        matches!(
+            check(&p, false),
+            Some(RecordError::Corrupt { .. } | RecordError::LimitExceeded { .. })
+        ),
         "{:?}",
         check(&p, false)
     );
