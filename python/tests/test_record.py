@@ -274,7 +274,9 @@ def test_corrupt_and_foreign_files_raise_errors_that_name_them(recorded, tmp_pat
     data[len(data) // 2] ^= 0x5A
     bad = tmp_path / "flipped.mcap"
     bad.write_bytes(bytes(data))
-    with pytest.raises(DdafsError, match=r"flipped\.mcap.*corrupt (MCAP|.*CRC)"):
+    # The chunk's CRC catches the flip or, when it lands in a record's length, the size cap
+    # does (which one depends on the episode's bytes): a typed error naming the file.
+    with pytest.raises(DdafsError, match=r"flipped\.mcap.*(corrupt (MCAP|.*CRC)|MAX_RECORD_BYTES)"):
         ddafs.read_episode(bad)
     with pytest.raises(DdafsError, match=r"flipped\.mcap"):
         ddafs.replay_log(bad)
