@@ -38,12 +38,25 @@ pub fn max_value(values: &[Real]) -> Real {
 /// Normalised probabilities `exp(l_i) / Σ exp(l_j)` from log weights whose maximum is finite.
 pub fn normalized(log_weights: &[Real]) -> Vec<Real> {
     let m = max_value(log_weights);
-    let mut w: Vec<Real> = if log_weights.len() < PARALLEL_MIN {
-        log_weights.iter().map(|&l| (l - m).exp()).collect()
-    } else {
-        log_weights.par_iter().map(|&l| (l - m).exp()).collect()
+    let mut w = vec![0.0; log_weights.len()];
+    // The exponentials and their per-chunk sums in one pass, the chunk sums then added in
+    // order: the same total as `deterministic_sum` of the exponentials.
+    let fill = |(wc, lc): (&mut [Real], &[Real])| {
+        wc.iter_mut().zip(lc).for_each(|(v, &l)| *v = (l - m).exp());
+        wc.iter().sum::<Real>()
     };
-    let total = deterministic_sum(&w);
+    let partial: Vec<Real> = if w.len() < PARALLEL_MIN {
+        w.chunks_mut(CHUNK)
+            .zip(log_weights.chunks(CHUNK))
+            .map(fill)
+            .collect()
+    } else {
+        w.par_chunks_mut(CHUNK)
+            .zip(log_weights.par_chunks(CHUNK))
+            .map(fill)
+            .collect()
+    };
+    let total: Real = partial.iter().sum();
     if w.len() < PARALLEL_MIN {
         w.iter_mut().for_each(|v| *v /= total);
     } else {
@@ -95,5 +108,18 @@ mod tests {
         let h = entropy(&[0.25; 4]);
         assert!((h - 4f64.ln()).abs() < 1e-15);
         assert_eq!(max_value(&[]), Real::NEG_INFINITY);
+    }
+
+    #[test]
+    fn normalisation_sums_as_deterministic_sum_on_both_paths() {
+        for n in [5, 3 * CHUNK + 17, PARALLEL_MIN + 3 * CHUNK + 5] {
+            let l: Vec<Real> = (0..n)
+                .map(|i| -((i * 7919 % 1000) as Real) * 0.01)
+                .collect();
+            let e: Vec<Real> = l.iter().map(|&v| v.exp()).collect();
+            let total = deterministic_sum(&e);
+            let want: Vec<Real> = e.iter().map(|v| v / total).collect();
+            assert_eq!(normalized(&l), want, "n = {n}");
+        }
     }
 }

@@ -169,6 +169,40 @@ fn may_be_inside(mesh: &Mesh, p: &Point3) -> bool {
     mesh.trimesh().local_aabb().contains_local_point(p)
 }
 
+/// The parameter interval `[t0, t1] ⊂ [0, 1]` of the segment `a + t d` (with `inv` the
+/// componentwise inverse of `d`) inside the box `[mins, maxs]` loosened by `bound` on every
+/// side, if the segment meets it (the slab test).
+#[inline]
+fn segment_box_interval(
+    a: &Point3,
+    d: &Vector3,
+    inv: &Vector3,
+    mins: &Point3,
+    maxs: &Point3,
+    bound: Real,
+) -> Option<(Real, Real)> {
+    let (mut t0, mut t1) = (0.0 as Real, 1.0 as Real);
+    for k in 0..3 {
+        let (lo, hi) = (mins[k] - bound, maxs[k] + bound);
+        if d[k] == 0.0 {
+            if a[k] < lo || a[k] > hi {
+                return None;
+            }
+            continue;
+        }
+        let (mut u, mut v) = ((lo - a[k]) * inv[k], (hi - a[k]) * inv[k]);
+        if u > v {
+            std::mem::swap(&mut u, &mut v);
+        }
+        t0 = t0.max(u);
+        t1 = t1.min(v);
+        if t0 > t1 {
+            return None;
+        }
+    }
+    Some((t0, t1))
+}
+
 /// The segment `a → b`'s distance to the surface, if below `bound`: the triangles whose
 /// bounding boxes, loosened by `bound`, the segment meets (BVH), then the exact closed-form
 /// segment–triangle distance (Ericson, *Real-Time Collision Detection*, 5.1.5 and 5.1.9).
@@ -191,28 +225,8 @@ fn axis_distance(mesh: &Mesh, a: &Point3, b: &Point3, bound: Real) -> AxisDistan
     let tm = mesh.trimesh();
     let d = b - a;
     let inv = Vector3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
-    // The parameter interval of the segment inside the box loosened by `bound`, if any.
     let clip = |mins: &Point3, maxs: &Point3, bound: Real| {
-        let (mut t0, mut t1) = (0.0 as Real, 1.0 as Real);
-        for k in 0..3 {
-            let (lo, hi) = (mins[k] - bound, maxs[k] + bound);
-            if d[k] == 0.0 {
-                if a[k] < lo || a[k] > hi {
-                    return None;
-                }
-                continue;
-            }
-            let (mut u, mut v) = ((lo - a[k]) * inv[k], (hi - a[k]) * inv[k]);
-            if u > v {
-                std::mem::swap(&mut u, &mut v);
-            }
-            t0 = t0.max(u);
-            t1 = t1.min(v);
-            if t0 > t1 {
-                return None;
-            }
-        }
-        Some((t0, t1))
+        segment_box_interval(a, &d, &inv, mins, maxs, bound)
     };
     let whole = tm.local_aabb();
     if clip(&whole.mins, &whole.maxs, bound).is_none() {
@@ -605,26 +619,7 @@ mod tests {
         let d = b - a;
         let inv = Vector3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
         let hits_box = |mins: &Point3, maxs: &Point3| {
-            let (mut t0, mut t1) = (0.0 as Real, 1.0 as Real);
-            for k in 0..3 {
-                let (lo, hi) = (mins[k] - bound, maxs[k] + bound);
-                if d[k] == 0.0 {
-                    if a[k] < lo || a[k] > hi {
-                        return false;
-                    }
-                    continue;
-                }
-                let (mut u, mut v) = ((lo - a[k]) * inv[k], (hi - a[k]) * inv[k]);
-                if u > v {
-                    std::mem::swap(&mut u, &mut v);
-                }
-                t0 = t0.max(u);
-                t1 = t1.min(v);
-                if t0 > t1 {
-                    return false;
-                }
-            }
-            true
+            segment_box_interval(a, &d, &inv, mins, maxs, bound).is_some()
         };
         let vs = mesh.vertices();
         let mut best = bound;

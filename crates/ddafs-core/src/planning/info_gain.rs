@@ -28,7 +28,7 @@
 
 use rayon::prelude::*;
 
-use crate::belief::weights::{max_value, normalized, CHUNK};
+use crate::belief::weights::CHUNK;
 use crate::belief::{GridBelief, ParticleBelief};
 use crate::error::{check_positive, DdafsError, Result};
 use crate::geometry::Sweep;
@@ -351,29 +351,6 @@ fn bins_for(sweep: &Sweep, resolution: Real) -> Result<usize> {
     Ok(b as usize)
 }
 
-/// [`ParticleBelief::weights`] (`normalized` of the log weights) computed in parallel
-/// over the fixed chunks for many particles: the same exponentials, the same chunked sum
-/// and the same divisions, so the same values whatever the thread count.
-fn normalized_weights(log_w: &[Real]) -> Vec<Real> {
-    if log_w.len() < PARALLEL_MIN {
-        return normalized(log_w);
-    }
-    let m = max_value(log_w);
-    let mut w = vec![0.0; log_w.len()];
-    let partial: Vec<Real> = w
-        .par_chunks_mut(CHUNK)
-        .zip(log_w.par_chunks(CHUNK))
-        .map(|(wc, lc)| {
-            wc.iter_mut().zip(lc).for_each(|(v, &l)| *v = (l - m).exp());
-            wc.iter().sum::<Real>()
-        })
-        .collect();
-    let total: Real = partial.iter().sum();
-    w.par_chunks_mut(CHUNK)
-        .for_each(|c| c.iter_mut().for_each(|v| *v /= total));
-    w
-}
-
 /// Indices of at most `m` particles by systematic sampling on the weights, with equal
 /// weights (deterministic: the comb starts half a tooth in).
 pub(crate) fn subsample(weights: &[Real], m: usize) -> Vec<usize> {
@@ -434,7 +411,7 @@ pub fn expected_information_gains(
     let reach = shape.bounding_radius() + belief.radius();
     let reach2 = reach * reach;
     let (xs, ys, cs, ss) = (&belief.x, &belief.y, &belief.cos, &belief.sin);
-    let weights = normalized_weights(&belief.log_w);
+    let weights = belief.weights();
     let method = config.method;
     let res = config.resolution;
     let k = sweeps.len();
