@@ -7,6 +7,7 @@
 //! bit-identical whatever the number of threads: per-element work is independent, and
 //! every floating-point reduction runs over fixed-size chunks in a fixed order.
 
+pub mod gaussian;
 pub mod grid;
 pub mod particles;
 pub mod particles3;
@@ -14,6 +15,7 @@ pub mod proposal;
 pub mod resample;
 pub mod weights;
 
+pub use gaussian::GaussianBelief;
 pub use grid::GridBelief;
 pub use particles::{Evidence, ParticleBelief, UpdateSummary};
 pub use particles3::{Evidence3, Models3, ParticleBelief3};

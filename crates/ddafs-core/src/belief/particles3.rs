@@ -485,7 +485,39 @@ impl ParticleBelief3 {
                 yaw: p.yaw,
             })
             .collect();
-        let mut b = Self::new(mesh, &poses, radius, models)?;
+        Self::from_poses(mesh, &poses, log_weights, radius, models)
+    }
+
+    /// A belief of the 6-DOF `poses` with their `log_weights` (one each; finite or `−∞`,
+    /// at least one finite).
+    pub fn from_poses(
+        mesh: Arc<Mesh>,
+        poses: &[Pose3],
+        log_weights: &[Real],
+        radius: Real,
+        models: Models3,
+    ) -> Result<Self> {
+        if poses.len() != log_weights.len() {
+            return Err(DdafsError::InvalidArgument {
+                name: "log_weights",
+                reason: format!(
+                    "{} log weights for {} poses; one each expected",
+                    log_weights.len(),
+                    poses.len()
+                ),
+            });
+        }
+        if log_weights
+            .iter()
+            .any(|w| w.is_nan() || *w == Real::INFINITY)
+            || !log_weights.iter().any(|w| w.is_finite())
+        {
+            return Err(DdafsError::InvalidArgument {
+                name: "log_weights",
+                reason: "must be finite or -inf, with at least one finite".into(),
+            });
+        }
+        let mut b = Self::new(mesh, poses, radius, models)?;
         let m = max_value(log_weights);
         b.log_w = log_weights.iter().map(|w| w - m).collect();
         Ok(b)

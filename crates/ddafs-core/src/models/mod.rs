@@ -13,9 +13,11 @@ pub mod contact;
 pub mod contact3;
 pub mod no_contact3;
 pub mod swept_area;
+pub mod table;
 
 pub use circle::{penetration_depth, AlphaTable, DepthModel};
 pub use contact::{Contact, ContactModel, Friction, ReportedPoint, Spurious};
 pub use contact3::{Contact3, ContactModel3};
 pub use no_contact3::NoContactModel3;
 pub use swept_area::{intersected_area, max_sweepable_area, NoContactModel, SweptAreaModel};
+pub use table::{EdgeTouch, ScalarMeasurement, TableMeasurement, TopProbe};

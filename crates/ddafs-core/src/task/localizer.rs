@@ -24,7 +24,7 @@ use crate::task::consistency::{
 };
 use crate::task::reprobe::Verdict;
 use crate::task::spec::{
-    DepthModelSpec, EstimatorSpec, Handoff, HandoffPrior, MotionSpec, NoContactSpec, PolicySpec,
+    DepthModelSpec, EstimatorSpec, Handoff, HandoffPrior, NoContactSpec, PolicySpec,
     ResamplingSpec, SubtaskSpec, TaskSpec, Trigger,
 };
 
@@ -113,11 +113,14 @@ pub enum EventKind {
     /// A confirmation sweep ran through the held contact's place: the held stop was a
     /// transient, and was taken as free travel (`spurious`).
     Spurious,
+    /// A subtask was skipped: its target DOFs already met its stop rule when it would
+    /// have started (`skipped`).
+    Skipped,
 }
 
 impl EventKind {
     /// Every kind, in order.
-    pub const ALL: [EventKind; 20] = [
+    pub const ALL: [EventKind; 21] = [
         EventKind::Start,
         EventKind::Switch,
         EventKind::Blocked,
@@ -138,6 +141,7 @@ impl EventKind {
         EventKind::Reprobe,
         EventKind::Confirmed,
         EventKind::Spurious,
+        EventKind::Skipped,
     ];
 
     /// The kind's name, kebab-case (`"collapse"`, `"back-off"`, ...).
@@ -163,6 +167,7 @@ impl EventKind {
             EventKind::Reprobe => "reprobe",
             EventKind::Confirmed => "confirmed",
             EventKind::Spurious => "spurious",
+            EventKind::Skipped => "skipped",
         }
     }
 }
@@ -487,8 +492,7 @@ impl Localizer {
     }
 
     fn speed(&self) -> Real {
-        let MotionSpec::Guarded { speed } = self.spec.subtasks[self.index].motion;
-        speed
+        self.spec.subtasks[self.index].motion.speed()
     }
 
     /// The next guarded sweep to execute, or `None` once the task has ended. Calling it

@@ -13,7 +13,7 @@
 
 use std::sync::Arc;
 
-use nalgebra::{Matrix3, Matrix6, Vector3 as NVector3};
+use nalgebra::{Isometry3, Matrix3, Matrix6, Vector3 as NVector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -28,7 +28,8 @@ use crate::planning::info3::{face_features, Choice3, FeatureInfoPolicy};
 use crate::planning::probes3::{auto_features, Feature, FeaturePolicy};
 use crate::task::checkpoint3::Journal3;
 use crate::task::localizer::{Event, EventKind, FinishReason, Localizer};
-use crate::task::spec::{EstimatorSpec, MotionSpec, PolicySpec, SubtaskSpec, TaskSpec};
+use crate::task::spec::{EstimatorSpec, PolicySpec, SubtaskSpec, TaskSpec};
+use crate::task::table::{poses_on_top, TableChain, TableEstimate};
 
 /// Most times one planar sweep is lifted and run again after touching the plate.
 pub const MAX_PLATE_RETRIES: usize = 4;
@@ -87,6 +88,8 @@ impl Observation3 {
 pub struct PlateFit {
     points: Vec<Point3>,
     coef: [Real; 3],
+    /// The table top's estimate the fit refines, if the table's subtasks made one.
+    base: Option<[Real; 3]>,
     sigma_p: Real,
     prior_z: Real,
     prior_tilt: Real,
@@ -97,6 +100,7 @@ impl PlateFit {
         Self {
             points: Vec::new(),
             coef: [0.0; 3],
+            base: None,
             sigma_p,
             prior_z: prior_z.max(1e-4),
             prior_tilt: prior_tilt.max(1e-4),
@@ -113,8 +117,21 @@ impl PlateFit {
         &self.points
     }
 
+    /// Makes the table's top estimate (`z` at the table's `centre`, `roll`, `pitch`, with
+    /// their covariance) the plate's: the fit then refines it, with its spread as the
+    /// prior's scales.
+    pub(crate) fn set_prior_top(&mut self, top: [Real; 3], cov: [[Real; 3]; 3], centre: [Real; 2]) {
+        let (b, c) = crate::models::table::top_slopes(top[1], top[2]);
+        let base = [top[0] - b * centre[0] - c * centre[1], b, c];
+        self.base = Some(base);
+        self.coef = base;
+        self.prior_z = cov[0][0].max(0.0).sqrt().max(1e-4);
+        self.prior_tilt = cov[1][1].max(cov[2][2]).max(0.0).sqrt().tan().max(1e-4);
+    }
+
     fn add(&mut self, p: Point3, centre: Point2) {
         self.points.push(p);
+        let base = self.base.unwrap_or([0.0; 3]);
         // Ridge regression about `centre` (the object's estimate): z = a' + b (x − cx) +
         // c (y − cy), with priors a' ~ N(0, prior_z²), b, c ~ N(0, prior_tilt²).
         let mut m = Matrix3::zeros();
@@ -123,14 +140,18 @@ impl PlateFit {
         for q in &self.points {
             let phi = NVector3::new(1.0, q.x - centre.x, q.y - centre.y);
             m += phi * phi.transpose() * w;
-            v += phi * q.z * w;
+            v += phi * (q.z - (base[0] + base[1] * q.x + base[2] * q.y)) * w;
         }
         m[(0, 0)] += 1.0 / (self.prior_z * self.prior_z);
         m[(1, 1)] += 1.0 / (self.prior_tilt * self.prior_tilt);
         m[(2, 2)] += 1.0 / (self.prior_tilt * self.prior_tilt);
         if let Some(ch) = m.cholesky() {
             let c = ch.solve(&v);
-            self.coef = [c[0] - c[1] * centre.x - c[2] * centre.y, c[1], c[2]];
+            let fit = [c[0] - c[1] * centre.x - c[2] * centre.y, c[1], c[2]];
+            self.coef = match self.base {
+                None => fit,
+                Some(b) => [b[0] + fit[0], b[1] + fit[1], b[2] + fit[2]],
+            };
         }
     }
 }
@@ -178,6 +199,11 @@ pub struct Localizer3 {
     tip: Option<Point3>,
     /// What [`Localizer3::checkpoint`] saves and replays (see [`crate::task::checkpoint3`]).
     pub(crate) journal: Journal3,
+    /// The table's subtasks, run first, if the task has any.
+    table_chain: Option<Box<TableChain>>,
+    /// What they estimated once they ended: the object's subtasks then run in this table
+    /// frame, and their sweeps and observations are mapped to and from the robot frame.
+    table_estimate: Option<TableEstimate>,
 }
 
 impl Localizer3 {
@@ -195,6 +221,7 @@ impl Localizer3 {
             });
         }
         let planar = Localizer::new(&spec.planar_part(), mesh.footprint(), table, seed)?;
+        let table_chain = TableChain::new(spec, table)?.map(Box::new);
         let sub = spec.subtasks.last().expect("validated: a mesh subtask");
         let prior = sub.prior.expect("validated: a mesh subtask has a prior");
         let ranges = prior.ranges();
@@ -233,7 +260,55 @@ impl Localizer3 {
             observations: 0,
             tip: None,
             journal: Journal3::new(table, seed),
+            table_chain,
+            table_estimate: None,
         })
+    }
+
+    /// The table's subtasks' estimate: their current one while they run, the one the
+    /// object's subtasks use once they ended; `None` if the task has no table subtask.
+    pub fn table_estimate(&self) -> Option<TableEstimate> {
+        match (&self.table_estimate, &self.table_chain) {
+            (Some(e), _) => Some(e.clone()),
+            (None, Some(c)) => Some(c.estimate()),
+            (None, None) => None,
+        }
+    }
+
+    /// Whether the table's subtasks are running.
+    fn in_table(&self) -> bool {
+        self.table_chain.as_ref().is_some_and(|c| !c.is_done())
+    }
+
+    /// The table frame in the robot frame, once the table's subtasks ended.
+    fn frame(&self) -> Option<Isometry3<Real>> {
+        self.table_estimate.as_ref().map(|e| e.frame())
+    }
+
+    /// Ends the table's subtasks: their estimate places the object's subtasks, and the
+    /// top's posterior (if they estimated it) becomes the plate's prior.
+    fn finish_table(&mut self) {
+        let Some(chain) = &self.table_chain else {
+            return;
+        };
+        let est = chain.estimate();
+        if let (Some(top), Some(cov)) = (est.top, est.top_cov) {
+            let c = self.table.center();
+            self.plate.set_prior_top(top, cov, [c.x, c.y]);
+        }
+        self.table_estimate = Some(est);
+    }
+
+    /// An action of the object's subtasks (table frame) in the robot frame.
+    fn to_robot(&self, a: GuardedSweep3) -> GuardedSweep3 {
+        match self.frame() {
+            None => a,
+            Some(f) => GuardedSweep3 {
+                sweep: Sweep3::new(f * a.sweep.start(), f * a.sweep.end(), a.sweep.radius())
+                    .expect("an isometry keeps a valid sweep valid"),
+                speed: a.speed,
+            },
+        }
     }
 
     /// The task being run.
@@ -291,8 +366,16 @@ impl Localizer3 {
 
     /// The index of the running subtask (the last once the task has ended).
     pub fn subtask_index(&self) -> usize {
+        if let Some(c) = self.table_chain.as_ref().filter(|c| !c.is_done()) {
+            return c.index();
+        }
+        self.spec.table_count() + self.object_subtask_index()
+    }
+
+    fn object_subtask_index(&self) -> usize {
+        let n = self.spec.subtasks.len() - self.spec.table_count();
         match self.planar.subtask() {
-            _ if self.s3.is_some() || self.finish.is_some() => self.spec.subtasks.len() - 1,
+            _ if self.s3.is_some() || self.finish.is_some() => n - 1,
             crate::task::SubtaskState::Running { index } => index,
             _ => self.spec.planar_count() - 1,
         }
@@ -311,14 +394,21 @@ impl Localizer3 {
     /// The planar subtasks' events, then S3's (each event's `sweep` counts every 3-D
     /// observation).
     pub fn events(&self) -> Vec<Event> {
-        let mut e = self.planar.events().to_vec();
+        let mut e = self
+            .table_chain
+            .as_ref()
+            .map_or_else(Vec::new, |c| c.events().to_vec());
+        e.extend(self.planar.events().iter().cloned());
         e.extend(self.events.iter().cloned());
         e
     }
 
     /// The sweep planned and not yet observed, if any.
     pub fn pending(&self) -> Option<GuardedSweep3> {
-        self.pending
+        if self.in_table() {
+            return self.table_chain.as_ref().and_then(|c| c.pending());
+        }
+        self.pending.map(|a| self.to_robot(a))
     }
 
     fn event(&mut self, kind: EventKind, message: String) {
@@ -350,6 +440,31 @@ impl Localizer3 {
         if self.is_done() {
             return None;
         }
+        if self.in_table() {
+            let chain = self.table_chain.as_mut().expect("in the table's subtasks");
+            let had = chain.pending().is_some();
+            match chain.next_action() {
+                Ok(Some(a)) => {
+                    if !had {
+                        self.journal.plan();
+                    }
+                    return Some(a);
+                }
+                Ok(None) => self.finish_table(),
+                Err(e) => {
+                    self.event(EventKind::PolicyError, format!("table subtask: {e}"));
+                    self.finish = Some(FinishReason::PolicyError);
+                    return None;
+                }
+            }
+        } else if self.table_chain.is_some() && self.table_estimate.is_none() {
+            self.finish_table();
+        }
+        self.next_object_action().map(|a| self.to_robot(a))
+    }
+
+    /// The object's subtasks' next sweep, table frame.
+    fn next_object_action(&mut self) -> Option<GuardedSweep3> {
         if let Some(p) = self.pending {
             return Some(p);
         }
@@ -391,7 +506,7 @@ impl Localizer3 {
         }
         let r = self.spec.tip_radius;
         let table = self.table;
-        let MotionSpec::Guarded { speed } = self.sub3().motion;
+        let speed = self.sub3().motion.speed();
         let tip = self.tip;
         let s3 = self.s3.as_mut().expect("S3 running");
         let map = s3.belief.map_estimate().to_isometry();
@@ -475,15 +590,33 @@ impl Localizer3 {
             self.mesh.footprint().symmetry(),
             self.mesh.symmetry().order(),
         );
-        let mut belief = ParticleBelief3::from_planar_poses(
-            self.mesh.clone(),
-            &poses,
-            &log_w,
-            prior,
-            self.spec.tip_radius,
-            models,
-            &mut self.rng,
-        )?;
+        let top = self
+            .table_estimate
+            .as_ref()
+            .and_then(|e| e.top.zip(e.top_cov));
+        let mut belief = match top {
+            // The table's subtasks estimated the top: z, roll and pitch are drawn from it.
+            Some((top, cov)) => {
+                let c = self.table.center();
+                let poses3 = poses_on_top(&poses, top, cov, [c.x, c.y], &mut self.rng)?;
+                ParticleBelief3::from_poses(
+                    self.mesh.clone(),
+                    &poses3,
+                    &log_w,
+                    self.spec.tip_radius,
+                    models,
+                )?
+            }
+            None => ParticleBelief3::from_planar_poses(
+                self.mesh.clone(),
+                &poses,
+                &log_w,
+                prior,
+                self.spec.tip_radius,
+                models,
+                &mut self.rng,
+            )?,
+        };
         belief.resample_with(
             &ResampleConfig {
                 jitter_scale: 0.0,
@@ -600,6 +733,44 @@ impl Localizer3 {
                 reason: "the task has ended".into(),
             });
         }
+        if self.in_table() {
+            let r = self.spec.tip_radius;
+            if (obs.travelled.radius() - r).abs() > 1e-9 * r {
+                return Err(DdafsError::RadiusMismatch {
+                    sweep: obs.travelled.radius(),
+                    belief: r,
+                });
+            }
+            let chain = self.table_chain.as_mut().expect("in the table's subtasks");
+            chain.observe(obs)?;
+            self.observations += 1;
+            return Ok(());
+        }
+        match self.frame() {
+            Some(f) => {
+                let inv = f.inverse();
+                let local = Observation3 {
+                    travelled: Sweep3::new(
+                        inv * obs.travelled.start(),
+                        inv * obs.travelled.end(),
+                        obs.travelled.radius(),
+                    )?,
+                    contact: match obs.contact {
+                        None => None,
+                        Some(c) => {
+                            Some(Contact3::new(inv * c.point(), c.normal().map(|n| inv * n))?)
+                        }
+                    },
+                    blocked: obs.blocked,
+                };
+                self.observe_object(&local)
+            }
+            None => self.observe_object(obs),
+        }
+    }
+
+    /// Takes an observation of the object's subtasks, table frame.
+    fn observe_object(&mut self, obs: &Observation3) -> Result<()> {
         let Some(pending) = self.pending else {
             return Err(DdafsError::InvalidArgument {
                 name: "observation",
@@ -742,6 +913,23 @@ impl Localizer3 {
     /// The current estimate as a 6-DOF pose: S3's mean once it runs; before, the planar
     /// estimate at the plate's height (roll and pitch 0).
     pub fn estimate(&self) -> Pose3 {
+        let local = self.estimate_in_table();
+        match &self.table_estimate {
+            None => local,
+            Some(e) => Pose3 {
+                x: e.pose[0] + e.pose[2].cos() * local.x - e.pose[2].sin() * local.y,
+                y: e.pose[1] + e.pose[2].sin() * local.x + e.pose[2].cos() * local.y,
+                z: local.z,
+                roll: local.roll,
+                pitch: local.pitch,
+                yaw: crate::math::wrap_angle(local.yaw + e.pose[2]),
+            },
+        }
+    }
+
+    /// [`estimate`](Self::estimate) in the table frame the table's subtasks estimated
+    /// (the same as `estimate` for a task without them).
+    pub fn estimate_in_table(&self) -> Pose3 {
         match &self.s3 {
             Some(s) => s.belief.mean(),
             None => {
@@ -761,7 +949,22 @@ impl Localizer3 {
     /// The covariance of [`estimate`](Self::estimate) in S3 (in the tangent space at the
     /// mean, [`ParticleBelief3::covariance`]); `None` before S3.
     pub fn covariance(&self) -> Option<Matrix6<Real>> {
-        self.s3.as_ref().map(|s| s.belief.covariance())
+        let c = self.s3.as_ref().map(|s| s.belief.covariance())?;
+        Some(match &self.table_estimate {
+            None => c,
+            Some(e) => {
+                // The touches measured the object in the robot frame: its covariance turns
+                // with the table frame (a rotation about z changes only x and y, and adds
+                // to the yaw: R_z(γ) R_z(ψ) R_y(θ) R_x(φ) = R_z(γ + ψ) R_y(θ) R_x(φ)).
+                let mut j = Matrix6::identity();
+                let (sn, cs) = e.pose[2].sin_cos();
+                j[(0, 0)] = cs;
+                j[(0, 1)] = -sn;
+                j[(1, 0)] = sn;
+                j[(1, 1)] = cs;
+                j * c * j.transpose()
+            }
+        })
     }
 
     /// Sweeps run so far (3-D observations taken, plate touches included).

@@ -30,12 +30,50 @@ pub enum Dof {
     Roll,
     /// Rotation about the table's y axis.
     Pitch,
+    /// The table's offset along the robot's x axis from where the task was told it stands
+    /// (`table_x`; the table frame is placed in the robot frame by `table_x`, `table_y`
+    /// and `table_yaw`).
+    #[serde(rename = "table_x")]
+    TableX,
+    /// The table's offset along the robot's y axis (`table_y`).
+    #[serde(rename = "table_y")]
+    TableY,
+    /// The table's rotation about the robot's z axis (`table_yaw`).
+    #[serde(rename = "table_yaw")]
+    TableYaw,
 }
 
 impl Dof {
     /// Whether the planar subtasks (S1, S2) can estimate it: x, y and yaw.
     pub fn is_planar(&self) -> bool {
         matches!(self, Dof::X | Dof::Y | Dof::Yaw)
+    }
+
+    /// Whether it is one of the table's pose in the robot frame (`table_x`, `table_y`,
+    /// `table_yaw`), which only a `table-edges` subtask observes.
+    pub fn is_table(&self) -> bool {
+        matches!(self, Dof::TableX | Dof::TableY | Dof::TableYaw)
+    }
+
+    /// Whether it is an angle (radians; the stop rule's `max_angular` bounds it), else a
+    /// length (metres; `max_linear`).
+    pub fn is_angular(&self) -> bool {
+        matches!(self, Dof::Yaw | Dof::Roll | Dof::Pitch | Dof::TableYaw)
+    }
+
+    /// Its name as task files write it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Dof::X => "x",
+            Dof::Y => "y",
+            Dof::Yaw => "yaw",
+            Dof::Z => "z",
+            Dof::Roll => "roll",
+            Dof::Pitch => "pitch",
+            Dof::TableX => "table_x",
+            Dof::TableY => "table_y",
+            Dof::TableYaw => "table_yaw",
+        }
     }
 }
 
@@ -96,6 +134,36 @@ pub enum GeometricModel {
     /// The triangle mesh on its support plate, in 6-DOF (S3;
     /// [`ParticleBelief3`](crate::belief::ParticleBelief3)).
     Mesh,
+    /// The table's four vertical sides, touched by horizontal sweeps below its top
+    /// ([`EdgeTouch`](crate::models::EdgeTouch)); observes `table_x`, `table_y` and
+    /// `table_yaw`.
+    TableEdges,
+    /// The table top, the plane the object stands on, touched by vertical probes
+    /// ([`TopProbe`](crate::models::TopProbe)); observes its height and tilt, which are the
+    /// object's `z`, `roll` and `pitch`.
+    SupportPlane,
+}
+
+impl GeometricModel {
+    /// The DOFs the model can observe.
+    pub fn observes(&self) -> &'static [Dof] {
+        match self {
+            GeometricModel::BoundingCircle => &[Dof::X, Dof::Y],
+            GeometricModel::Polygon => &[Dof::X, Dof::Y, Dof::Yaw],
+            GeometricModel::Mesh => &[Dof::X, Dof::Y, Dof::Z, Dof::Roll, Dof::Pitch, Dof::Yaw],
+            GeometricModel::TableEdges => &[Dof::TableX, Dof::TableY, Dof::TableYaw],
+            GeometricModel::SupportPlane => &[Dof::Z, Dof::Roll, Dof::Pitch],
+        }
+    }
+
+    /// Whether it is one of the table's models (`table-edges`, `support-plane`), whose
+    /// subtasks come before the object's.
+    pub fn is_table(&self) -> bool {
+        matches!(
+            self,
+            GeometricModel::TableEdges | GeometricModel::SupportPlane
+        )
+    }
 }
 
 /// The α(d) of S1's circle model.
@@ -417,6 +485,25 @@ pub enum EstimatorSpec {
         #[serde(default)]
         resampling: ResamplingSpec,
     },
+    /// A Gaussian over the model's parameters
+    /// ([`GaussianBelief`](crate::belief::GaussianBelief)): the maximum a posteriori
+    /// estimate of all the subtask's evidence by Gauss–Newton, with its Laplace covariance;
+    /// exact for a linear model, and for the table's models (nearly linear) after a few
+    /// iterations. For `table-edges` and `support-plane` subtasks.
+    LinearGaussian {
+        /// The noise, metres, of the tip's stop position, which the models then use instead
+        /// of the sensed contact point (whose noise is the task's `sigma_p`). Absent: the
+        /// contact point.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        stop_sigma: Option<Real>,
+        /// Gauss–Newton iterations per update (default 5, from 1 to 50).
+        #[serde(default = "default_gauss_newton")]
+        iterations: usize,
+    },
+}
+
+fn default_gauss_newton() -> usize {
+    5
 }
 
 fn default_true() -> bool {
@@ -450,7 +537,7 @@ impl PriorSpec {
         ]
     }
 
-    fn validate(&self, field: &str) -> Result<()> {
+    pub(crate) fn validate(&self, field: &str) -> Result<()> {
         for (name, r, cap) in [
             ("z", self.z, 1.0),
             ("roll_deg", self.roll_deg, 90.0),
@@ -470,6 +557,76 @@ impl PriorSpec {
             }
         }
         Ok(())
+    }
+}
+
+/// The prior range of the table's pose in the robot frame, about where the task was told
+/// it stands (the `[table]` section: `x = [-0.03, 0.03]`, `y = [...]`, `yaw_deg = [...]`);
+/// each DOF is uniform over its range, which the table's subtasks take as a Gaussian of the
+/// same mean and variance.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TablePriorSpec {
+    /// `table_x`, metres (lo, hi).
+    pub x: [Real; 2],
+    /// `table_y`, metres (lo, hi).
+    pub y: [Real; 2],
+    /// `table_yaw`, degrees (lo, hi).
+    pub yaw_deg: [Real; 2],
+}
+
+impl TablePriorSpec {
+    /// The ranges of `table_x`, `table_y` (metres) and `table_yaw` (radians).
+    pub fn ranges(&self) -> [(Real, Real); 3] {
+        [
+            (self.x[0], self.x[1]),
+            (self.y[0], self.y[1]),
+            (self.yaw_deg[0].to_radians(), self.yaw_deg[1].to_radians()),
+        ]
+    }
+
+    pub(crate) fn validate(&self, field: &str) -> Result<()> {
+        for (name, r, cap) in [
+            ("x", self.x, 0.5),
+            ("y", self.y, 0.5),
+            ("yaw_deg", self.yaw_deg, 45.0),
+        ] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1]) {
+                return Err(spec_error(
+                    &format!("{field}.{name}"),
+                    format!("must be a finite range [lo, hi] with lo <= hi, got {r:?}"),
+                ));
+            }
+            if r[0] < -cap || r[1] > cap {
+                return Err(spec_error(
+                    &format!("{field}.{name}"),
+                    format!("{r:?} reaches beyond ±{cap}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One of the table's four sides, table frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TableEdge {
+    /// The side at `x = x_min` (outward normal −x).
+    XMin,
+    /// The side at `x = x_max` (+x).
+    XMax,
+    /// The side at `y = y_min` (−y).
+    YMin,
+    /// The side at `y = y_max` (+y).
+    YMax,
+}
+
+impl TableEdge {
+    /// Whether the side runs along the table's x axis (`y-min`, `y-max`): its touches
+    /// measure `table_y` and, two or more, `table_yaw`.
+    pub fn along_x(&self) -> bool {
+        matches!(self, TableEdge::YMin | TableEdge::YMax)
     }
 }
 
@@ -538,7 +695,8 @@ impl FrictionSpec {
     }
 }
 
-/// The motion mode: a guarded point-to-point sweep (the only one the paper uses).
+/// The motion mode: a guarded point-to-point sweep (the only one the paper uses), or a
+/// guarded vertical probe.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum MotionSpec {
@@ -547,6 +705,21 @@ pub enum MotionSpec {
         /// Commanded tip speed, metres per second.
         speed: Real,
     },
+    /// A guarded vertical move down onto a surface (the support plane's probes), stopping
+    /// at the first contact.
+    Probe {
+        /// Commanded tip speed, metres per second.
+        speed: Real,
+    },
+}
+
+impl MotionSpec {
+    /// The commanded tip speed, metres per second.
+    pub fn speed(&self) -> Real {
+        match self {
+            MotionSpec::Guarded { speed } | MotionSpec::Probe { speed } => *speed,
+        }
+    }
 }
 
 /// When a subtask has done its job.
@@ -622,6 +795,34 @@ pub enum PolicySpec {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         info: Option<FeatureInfoSpec>,
     },
+    /// A `table-edges` subtask's touches: `touches` horizontal sweeps at each of `edges`,
+    /// spread along it `margin` in from its ends, each aimed square at the side as
+    /// currently estimated, from `standoff` beyond three standard deviations of its
+    /// position outside it to as far inside, `below_top` under the table top's nominal
+    /// height (the tip's centre).
+    EdgeTouches {
+        /// The sides touched, in order.
+        edges: Vec<TableEdge>,
+        /// Touches per side (at least 1; two on one side observe `table_yaw`).
+        touches: usize,
+        /// Metres beyond the side's 3σ band where a sweep starts.
+        standoff: Real,
+        /// Metres under the top's nominal height that the tip's centre sweeps at.
+        below_top: Real,
+        /// Metres from a side's ends within which no touch is planned.
+        margin: Real,
+    },
+    /// A `support-plane` subtask's vertical probes: `probes` points on the table (its
+    /// corners `margin` in, then the middles of its sides, then its centre), each probed
+    /// from `standoff` above the top's 3σ band to as far below it.
+    TopProbes {
+        /// The number of probes (3 to 9).
+        probes: usize,
+        /// Metres from the table's sides within which no probe is planned.
+        margin: Real,
+        /// Metres beyond the top's 3σ band where a probe starts and ends.
+        standoff: Real,
+    },
 }
 
 /// S3's information-driven choice among its probes
@@ -661,6 +862,8 @@ impl PolicySpec {
             PolicySpec::OpenLoop { .. } => "open-loop",
             PolicySpec::Info(_) => "info",
             PolicySpec::Features { .. } => "features",
+            PolicySpec::EdgeTouches { .. } => "edge-touches",
+            PolicySpec::TopProbes { .. } => "top-probes",
         }
     }
 }
@@ -861,6 +1064,11 @@ pub struct TaskSpec {
     /// [`ReprobeSpec`](crate::task::ReprobeSpec)).
     #[serde(default)]
     pub reprobe: crate::task::reprobe::ReprobeSpec,
+    /// The prior range of the table's pose in the robot frame (the `[table]` section);
+    /// required when a subtask targets `table_x`, `table_y` or `table_yaw`, refused
+    /// otherwise. Absent: the table stands exactly where the task was told.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub table: Option<TablePriorSpec>,
     /// For a 6-DOF task: the height of the planar subtasks' sweeps (the tip centre) over
     /// the support plate as the task last estimated it, as a fraction of the mesh's height
     /// (0.5 if absent). Refused for a planar task.
@@ -922,8 +1130,14 @@ pub const PLATE_6DOF_ARM_TOML: &str =
 pub const PLATE_6DOF_INFO_TOML: &str =
     include_str!("../../../../examples/tasks/plate-6dof-info.toml");
 
+/// The human subjects' chain for the arm (also `examples/tasks/human-experiment.toml`):
+/// the table's long side, a short side and its top, then S1, S2 and S3 on the mesh in the
+/// table frame they estimated.
+pub const HUMAN_EXPERIMENT_TOML: &str =
+    include_str!("../../../../examples/tasks/human-experiment.toml");
+
 /// The built-in tasks: each shipped task file under its `name`.
-const BUILTINS: [(&str, &str); 9] = [
+const BUILTINS: [(&str, &str); 10] = [
     ("paper-rectangle", PAPER_RECTANGLE_TOML),
     ("paper-rectangle-info", PAPER_RECTANGLE_INFO_TOML),
     ("paper-rectangle-fixed", PAPER_RECTANGLE_FIXED_TOML),
@@ -936,6 +1150,7 @@ const BUILTINS: [(&str, &str); 9] = [
     ("plate-6dof-grid", PLATE_6DOF_GRID_TOML),
     ("plate-6dof-arm", PLATE_6DOF_ARM_TOML),
     ("plate-6dof-info", PLATE_6DOF_INFO_TOML),
+    ("human-experiment", HUMAN_EXPERIMENT_TOML),
 ];
 
 impl TaskSpec {
@@ -1005,7 +1220,10 @@ impl TaskSpec {
             let (standoff, depth) = match &s.policy {
                 PolicySpec::OpenLoop { standoff, depth } => (*standoff, *depth),
                 PolicySpec::Info(p) => (p.standoff, p.depth),
-                PolicySpec::Raster { .. } | PolicySpec::Features { .. } => continue,
+                PolicySpec::Raster { .. }
+                | PolicySpec::Features { .. }
+                | PolicySpec::EdgeTouches { .. }
+                | PolicySpec::TopProbes { .. } => continue,
             };
             s.policy = match (policy, &s.policy) {
                 ("open-loop", PolicySpec::OpenLoop { .. }) | ("info", PolicySpec::Info(_)) => {
@@ -1073,24 +1291,45 @@ impl TaskSpec {
         self.validate()
     }
 
-    /// The number of leading planar subtasks (those whose model is not a mesh).
-    pub fn planar_count(&self) -> usize {
+    /// The number of leading table subtasks (`table-edges` and `support-plane`), which
+    /// [`Localizer3`](crate::task::Localizer3) runs before the object's.
+    pub fn table_count(&self) -> usize {
         self.subtasks
             .iter()
-            .take_while(|s| s.model != GeometricModel::Mesh)
+            .take_while(|s| s.model.is_table())
+            .count()
+    }
+
+    /// The number of planar subtasks after the table's (those whose model is not a mesh).
+    pub fn planar_count(&self) -> usize {
+        self.subtasks[self.table_count()..]
+            .iter()
+            .take_while(|s| s.model != GeometricModel::Mesh && !s.model.is_table())
             .count()
     }
 
     /// Whether the task ends in a 6-DOF (mesh) subtask, which
     /// [`Localizer3`](crate::task::Localizer3) runs.
     pub fn is_spatial(&self) -> bool {
-        self.planar_count() < self.subtasks.len()
+        self.subtasks
+            .iter()
+            .any(|s| s.model == GeometricModel::Mesh)
     }
 
-    /// The planar part of the task: its planar subtasks and DOFs, without
-    /// `planar_height`; the task itself if it is planar.
-    pub fn planar_part(&self) -> Self {
+    /// The object's part of the task: its subtasks after the table's, its object DOFs,
+    /// without the `[table]` prior; the task itself if it has no table subtask.
+    pub fn object_part(&self) -> Self {
         let mut p = self.clone();
+        p.subtasks.drain(..self.table_count());
+        p.dofs.retain(|d| !d.is_table());
+        p.table = None;
+        p
+    }
+
+    /// The planar part of the task: its planar subtasks (after the table's) and DOFs,
+    /// without `planar_height` and the `[table]` prior; the task itself if it is planar.
+    pub fn planar_part(&self) -> Self {
+        let mut p = self.object_part();
         p.subtasks.truncate(self.planar_count());
         p.dofs.retain(|d| d.is_planar());
         p.planar_height = None;
@@ -1130,6 +1369,31 @@ impl TaskSpec {
                 "must hold at least one subtask".into(),
             ));
         }
+        let tables = self.table_count();
+        crate::task::chain_checks::validate_table_part(self, tables)?;
+        if tables > 0 {
+            return self.object_part().validate_object(tables);
+        }
+        self.validate_object(0)
+    }
+
+    /// [`validate`](Self::validate)'s checks of the object's subtasks, for the object part
+    /// of a task whose first `offset` subtasks (the table's) were removed: field names
+    /// count from the whole task's first subtask.
+    fn validate_object(&self, offset: usize) -> Result<()> {
+        let pos = |field: &str, v: Real| -> Result<()> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(spec_error(field, format!("must be positive, got {v}")))
+            }
+        };
+        if self.subtasks.is_empty() {
+            return Err(spec_error(
+                "subtasks",
+                "must hold at least one subtask after the table's".into(),
+            ));
+        }
         // The Localizer runs a grid, optionally followed by one particle subtask that it
         // enters on S1's first contact, and a 6-DOF task then one mesh subtask
         // ([`Localizer3`](crate::task::Localizer3)); refuse what it would not run as written.
@@ -1154,7 +1418,7 @@ impl TaskSpec {
         if self.is_spatial() {
             if planar != 2 {
                 return Err(spec_error(
-                    &format!("subtasks[{planar}]"),
+                    &format!("subtasks[{}]", planar + offset),
                     "a 6-DOF (mesh) subtask needs a grid and a particle subtask before it".into(),
                 ));
             }
@@ -1174,7 +1438,7 @@ impl TaskSpec {
         }
         if self.subtasks.len() >= 2 && self.subtasks[0].trigger != Trigger::FirstContact {
             return Err(spec_error(
-                "subtasks[0].trigger",
+                &format!("subtasks[{offset}].trigger"),
                 format!(
                     "{:?}: the grid hands off to the particles on its first contact only; use \"first-contact\"",
                     self.subtasks[0].trigger
@@ -1182,15 +1446,18 @@ impl TaskSpec {
             ));
         }
         for (i, s) in self.subtasks.iter().enumerate() {
-            let f = |name: &str| format!("subtasks[{i}].{name}");
+            let f = |name: &str| format!("subtasks[{}].{name}", i + offset);
             // The caps on sizes that drive allocation come first: nothing below is built
             // from a size above them.
             check_subtask_limits(s, &f)?;
             if let Some(d) = s.target_dofs.iter().find(|d| !self.dofs.contains(d)) {
-                return Err(spec_error(
-                    &f("target_dofs"),
-                    format!("{d:?} is not one of the task's dofs {:?}", self.dofs),
-                ));
+                let why = if d.is_table() {
+                    "only a table-edges subtask, before the object's, observes the table's pose"
+                        .to_string()
+                } else {
+                    format!("it is not one of the task's dofs {:?}", self.dofs)
+                };
+                return Err(spec_error(&f("target_dofs"), format!("{d:?}: {why}")));
             }
             match (&s.estimator, s.model) {
                 (EstimatorSpec::Grid { spacing, .. }, GeometricModel::BoundingCircle) => {
@@ -1297,6 +1564,14 @@ impl TaskSpec {
                         ));
                     }
                 }
+                (EstimatorSpec::LinearGaussian { .. }, m) => {
+                    return Err(spec_error(
+                        &f("estimator"),
+                        format!(
+                            "a linear-gaussian estimator runs the table's subtasks (table-edges, support-plane), which come before the object's; this one's model is {m:?}"
+                        ),
+                    ));
+                }
                 (EstimatorSpec::Grid { .. }, m)
                 | (EstimatorSpec::Particles { .. }, m)
                 | (EstimatorSpec::Particles6 { .. }, m) => {
@@ -1329,6 +1604,26 @@ impl TaskSpec {
                         format!("{d:?} needs a mesh subtask; a planar one estimates x, y and yaw"),
                     ));
                 }
+            }
+            crate::task::chain_checks::check_estimator_holds(s, &f)?;
+            if let Some(d) = s
+                .target_dofs
+                .iter()
+                .find(|d| !s.model.observes().contains(d))
+            {
+                let what = if d.is_table() {
+                    "only a table-edges subtask, before the object's, observes the table's pose"
+                        .to_string()
+                } else {
+                    format!("it observes {:?}", s.model.observes())
+                };
+                return Err(spec_error(
+                    &f("target_dofs"),
+                    format!(
+                        "{d:?} cannot be observed by the {:?} model: {what}",
+                        s.model
+                    ),
+                ));
             }
             match (&s.policy, &s.estimator) {
                 (PolicySpec::Raster { pitch }, EstimatorSpec::Grid { .. }) => {
@@ -1405,7 +1700,12 @@ impl TaskSpec {
                     ));
                 }
             }
-            let MotionSpec::Guarded { speed } = s.motion;
+            let MotionSpec::Guarded { speed } = s.motion else {
+                return Err(spec_error(
+                    &f("motion"),
+                    format!("{:?}: the object's subtasks sweep with guarded motion; vertical probes are the support plane's", s.motion),
+                ));
+            };
             pos(&f("motion.speed"), speed)?;
             if let Some(v) = s.stop.max_linear {
                 pos(&f("stop.max_linear"), v)?;
@@ -1436,6 +1736,7 @@ impl TaskSpec {
                     "'converged' needs stop.max_linear or stop.max_angular".into(),
                 ));
             }
+            crate::task::chain_checks::check_trigger_can_fire(s, i + 1 < self.subtasks.len(), &f)?;
         }
         Ok(())
     }

@@ -1,0 +1,363 @@
+//! The checks of a task's chain of subtasks that [`TaskSpec::validate`] applies beyond
+//! each subtask's own fields: the table's subtasks (`table-edges`, `support-plane`) and
+//! their `[table]` prior, which DOFs each estimator can hold, and triggers that could never
+//! fire. Errors name the field.
+
+use super::spec::{
+    spec_error, Dof, EstimatorSpec, GeometricModel, MotionSpec, PolicySpec, SubtaskSpec, TaskSpec,
+    Trigger,
+};
+use crate::error::Result;
+use crate::math::Real;
+
+/// The most touches per side and probes of the top a table subtask plans.
+pub const MAX_TABLE_TOUCHES: usize = 16;
+
+/// Checks the task's table subtasks (its first `tables`) and its `[table]` prior.
+pub(crate) fn validate_table_part(spec: &TaskSpec, tables: usize) -> Result<()> {
+    if let Some(i) = (tables..spec.subtasks.len()).find(|&i| spec.subtasks[i].model.is_table()) {
+        return Err(spec_error(
+            &format!("subtasks[{i}].model"),
+            format!(
+                "{:?}: the table's subtasks come first, before the object's ({:?} precedes it)",
+                spec.subtasks[i].model,
+                spec.subtasks[i - 1].name
+            ),
+        ));
+    }
+    let table_dofs = spec.dofs.iter().any(|d| d.is_table());
+    match (&spec.table, table_dofs) {
+        (Some(t), true) => t.validate("table")?,
+        (None, true) => {
+            return Err(spec_error(
+                "table",
+                "the task's dofs hold the table's pose (table_x, table_y, table_yaw): give its prior range, [table] x, y and yaw_deg".into(),
+            ))
+        }
+        (Some(_), false) => {
+            return Err(spec_error(
+                "table",
+                "applies when the task's dofs hold table_x, table_y or table_yaw".into(),
+            ))
+        }
+        (None, false) => {}
+    }
+    if tables == 0 {
+        return Ok(());
+    }
+    if !spec.is_spatial() {
+        return Err(spec_error(
+            "subtasks[0].model",
+            "the table's subtasks sweep and probe in 3-D: they need a 6-DOF task (a mesh subtask last), which Localizer3 runs".into(),
+        ));
+    }
+    for (i, s) in spec.subtasks[..tables].iter().enumerate() {
+        let f = |name: &str| format!("subtasks[{i}].{name}");
+        validate_table_subtask(spec, s, &f, i + 1 < spec.subtasks.len())?;
+    }
+    Ok(())
+}
+
+fn validate_table_subtask(
+    spec: &TaskSpec,
+    s: &SubtaskSpec,
+    f: &dyn Fn(&str) -> String,
+    not_last: bool,
+) -> Result<()> {
+    let pos = |field: &str, v: Real| -> Result<()> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(spec_error(field, format!("must be positive, got {v}")))
+        }
+    };
+    if s.target_dofs.is_empty() {
+        return Err(spec_error(
+            &f("target_dofs"),
+            "must name at least one DOF".into(),
+        ));
+    }
+    if let Some(d) = s.target_dofs.iter().find(|d| !spec.dofs.contains(d)) {
+        return Err(spec_error(
+            &f("target_dofs"),
+            format!("{d:?} is not one of the task's dofs {:?}", spec.dofs),
+        ));
+    }
+    if let Some(d) = s
+        .target_dofs
+        .iter()
+        .find(|d| !s.model.observes().contains(d))
+    {
+        return Err(spec_error(
+            &f("target_dofs"),
+            format!(
+                "{d:?} cannot be observed by the {:?} model: it observes {:?}",
+                s.model,
+                s.model.observes()
+            ),
+        ));
+    }
+    match &s.estimator {
+        EstimatorSpec::LinearGaussian {
+            stop_sigma,
+            iterations,
+        } => {
+            if let Some(v) = stop_sigma {
+                pos(&f("estimator.stop_sigma"), *v)?;
+            }
+            if !(1..=50).contains(iterations) {
+                return Err(spec_error(
+                    &f("estimator.iterations"),
+                    format!("must be from 1 to 50, got {iterations}"),
+                ));
+            }
+        }
+        e => {
+            return Err(spec_error(
+                &f("estimator"),
+                format!(
+                "the {:?} model takes a linear-gaussian estimator; {} holds the object's DOFs only",
+                s.model,
+                estimator_name(e)
+            ),
+            ))
+        }
+    }
+    let probe = matches!(s.motion, MotionSpec::Probe { .. });
+    match (s.model, probe) {
+        (GeometricModel::TableEdges, true) => {
+            return Err(spec_error(
+                &f("motion"),
+                "the table's sides are touched by horizontal guarded sweeps (kind = \"guarded\")"
+                    .into(),
+            ))
+        }
+        (GeometricModel::SupportPlane, false) => {
+            return Err(spec_error(
+                &f("motion"),
+                "the table top is touched by vertical probes (kind = \"probe\")".into(),
+            ))
+        }
+        _ => {}
+    }
+    pos(&f("motion.speed"), s.motion.speed())?;
+    match (&s.policy, s.model) {
+        (
+            PolicySpec::EdgeTouches {
+                edges,
+                touches,
+                standoff,
+                below_top,
+                margin,
+            },
+            GeometricModel::TableEdges,
+        ) => {
+            if edges.is_empty() {
+                return Err(spec_error(
+                    &f("policy.edges"),
+                    "must name at least one side".into(),
+                ));
+            }
+            if let Some(k) = (1..edges.len()).find(|&k| edges[..k].contains(&edges[k])) {
+                return Err(spec_error(
+                    &f(&format!("policy.edges[{k}]")),
+                    format!("{:?} is named twice", edges[k]),
+                ));
+            }
+            if !(1..=MAX_TABLE_TOUCHES).contains(touches) {
+                return Err(spec_error(
+                    &f("policy.touches"),
+                    format!("must be from 1 to {MAX_TABLE_TOUCHES}, got {touches}"),
+                ));
+            }
+            pos(&f("policy.standoff"), *standoff)?;
+            pos(&f("policy.below_top"), *below_top)?;
+            if *below_top <= spec.tip_radius {
+                return Err(spec_error(
+                    &f("policy.below_top"),
+                    format!(
+                        "{below_top} m: the tip (radius {} m) would sweep over the top, not against the side; more than the radius expected",
+                        spec.tip_radius
+                    ),
+                ));
+            }
+            if !(margin.is_finite() && *margin >= 0.0) {
+                return Err(spec_error(
+                    &f("policy.margin"),
+                    format!("must be non-negative, got {margin}"),
+                ));
+            }
+            for d in &s.target_dofs {
+                let seen = match d {
+                    Dof::TableX => edges.iter().any(|e| !e.along_x()),
+                    Dof::TableY => edges.iter().any(|e| e.along_x()),
+                    _ => *touches >= 2,
+                };
+                if !seen {
+                    let why = match d {
+                        Dof::TableX => "no touched side observes it (x-min or x-max)",
+                        Dof::TableY => "no touched side observes it (y-min or y-max)",
+                        _ => "it needs two or more touches of one side (touches >= 2)",
+                    };
+                    return Err(spec_error(
+                        &f("policy"),
+                        format!("{d:?} is targeted but {why}"),
+                    ));
+                }
+            }
+        }
+        (
+            PolicySpec::TopProbes {
+                probes,
+                margin,
+                standoff,
+            },
+            GeometricModel::SupportPlane,
+        ) => {
+            if !(3..=9).contains(probes) {
+                return Err(spec_error(
+                    &f("policy.probes"),
+                    format!("must be from 3 to 9 (the height and two tilts), got {probes}"),
+                ));
+            }
+            pos(&f("policy.standoff"), *standoff)?;
+            if !(margin.is_finite() && *margin >= 0.0) {
+                return Err(spec_error(
+                    &f("policy.margin"),
+                    format!("must be non-negative, got {margin}"),
+                ));
+            }
+        }
+        (p, m) => {
+            return Err(spec_error(
+                &f("policy"),
+                format!(
+                    "{} does not fit the {m:?} model (table-edges: edge-touches, support-plane: top-probes)",
+                    p.name()
+                ),
+            ))
+        }
+    }
+    match (&s.prior, s.model) {
+        (Some(p), GeometricModel::SupportPlane) => p.validate(&f("prior"))?,
+        (None, GeometricModel::SupportPlane) => {
+            return Err(spec_error(
+                &f("prior"),
+                "a support-plane subtask needs the prior range of the top's height and tilt (z, roll_deg, pitch_deg)".into(),
+            ))
+        }
+        (Some(_), m) => {
+            return Err(spec_error(
+                &f("prior"),
+                format!("a {m:?} subtask takes no prior; the [table] section gives the table's"),
+            ))
+        }
+        (None, _) => {}
+    }
+    if let Some(v) = s.stop.max_linear {
+        pos(&f("stop.max_linear"), v)?;
+    }
+    if let Some(v) = s.stop.max_angular {
+        pos(&f("stop.max_angular"), v)?;
+    }
+    pos(&f("stop.sigmas"), s.stop.sigmas)?;
+    if s.stop.max_sweeps == Some(0) {
+        return Err(spec_error(
+            &f("stop.max_sweeps"),
+            "must be at least 1".into(),
+        ));
+    }
+    if s.stop.max_contacts == Some(0) {
+        return Err(spec_error(
+            &f("stop.max_contacts"),
+            "must be at least 1".into(),
+        ));
+    }
+    if s.trigger == Trigger::FirstContact {
+        return Err(spec_error(
+            &f("trigger"),
+            "a table subtask hands on when its stop rule is met: use \"converged\"".into(),
+        ));
+    }
+    check_trigger_can_fire(s, not_last, f)
+}
+
+fn estimator_name(e: &EstimatorSpec) -> &'static str {
+    match e {
+        EstimatorSpec::Grid { .. } => "a grid",
+        EstimatorSpec::Particles { .. } => "particles",
+        EstimatorSpec::Particles6 { .. } => "particles-6dof",
+        EstimatorSpec::LinearGaussian { .. } => "linear-gaussian",
+    }
+}
+
+/// Checks that a subtask's estimator can hold its target DOFs: a grid holds the object's x
+/// and y (S1), particles its x, y and yaw (S2), 6-DOF particles all six.
+pub(crate) fn check_estimator_holds(s: &SubtaskSpec, f: &dyn Fn(&str) -> String) -> Result<()> {
+    let holds: &[Dof] = match s.estimator {
+        EstimatorSpec::Grid { .. } => &[Dof::X, Dof::Y],
+        EstimatorSpec::Particles { .. } => &[Dof::X, Dof::Y, Dof::Yaw],
+        EstimatorSpec::Particles6 { .. } => GeometricModel::Mesh.observes(),
+        EstimatorSpec::LinearGaussian { .. } => return Ok(()),
+    };
+    if let Some(d) = s.target_dofs.iter().find(|d| !holds.contains(d)) {
+        return Err(spec_error(
+            &f("target_dofs"),
+            format!(
+                "{d:?}: {} holds {:?} only",
+                estimator_name(&s.estimator),
+                holds
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks that a subtask's trigger can fire (`not_last`: the trigger of the last subtask
+/// is never used): `converged` needs a bound on a DOF it targets, and no more contacts
+/// than its budget allows.
+pub(crate) fn check_trigger_can_fire(
+    s: &SubtaskSpec,
+    not_last: bool,
+    f: &dyn Fn(&str) -> String,
+) -> Result<()> {
+    if !not_last || s.trigger != Trigger::Converged {
+        return Ok(());
+    }
+    let linear = s.target_dofs.iter().any(|d| !d.is_angular());
+    let angular = s.target_dofs.iter().any(|d| d.is_angular());
+    let bounded =
+        (s.stop.max_linear.is_some() && linear) || (s.stop.max_angular.is_some() && angular);
+    if !bounded {
+        return Err(spec_error(
+            &f("trigger"),
+            format!(
+                "'converged' can never fire: the stop rule bounds {} but the subtask targets {:?}",
+                match (s.stop.max_linear.is_some(), s.stop.max_angular.is_some()) {
+                    (true, true) => "lengths and angles",
+                    (true, false) => "lengths only (max_linear)",
+                    (false, true) => "angles only (max_angular)",
+                    (false, false) => "nothing",
+                },
+                s.target_dofs
+            ),
+        ));
+    }
+    for (name, cap) in [
+        ("stop.max_contacts", s.stop.max_contacts),
+        ("stop.max_sweeps", s.stop.max_sweeps),
+    ] {
+        if let Some(c) = cap {
+            if s.stop.min_contacts > c {
+                return Err(spec_error(
+                    &f("trigger"),
+                    format!(
+                        "'converged' can never fire: stop.min_contacts = {} exceeds {name} = {c}",
+                        s.stop.min_contacts
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,662 @@
+//! The table's subtasks (the human subjects' first steps, paper Section III, Table II):
+//! the table's pose in the robot frame from touches of its sides (`table-edges`), then the
+//! top's height and tilt from vertical probes (`support-plane`), each a
+//! [`GaussianBelief`] with its own policy and stop rule. [`TableChain`] runs them in the
+//! task's order; [`Localizer3`](crate::task::Localizer3) runs it before the object's
+//! subtasks and then places them in the table frame it estimated.
+//!
+//! Each subtask starts from the posterior the earlier ones left over its model's
+//! parameters (the table's pose, or its top), the `[table]` prior or the subtask's `prior`
+//! before any, and hands its posterior on. A subtask whose target DOFs already meet its stop
+//! rule's bounds when it would start is skipped (a `skipped` event).
+
+use nalgebra::{DMatrix, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+use super::localizer::{Event, EventKind};
+use super::spatial::{GuardedSweep3, Observation3};
+use super::spec::{
+    Dof, EstimatorSpec, GeometricModel, PolicySpec, SubtaskSpec, TableEdge, TaskSpec,
+};
+use crate::belief::GaussianBelief;
+use crate::error::{DdafsError, Result};
+use crate::geometry::{Bounds, Sweep3};
+use crate::math::Real;
+use crate::models::table::{edge_outward, top_slopes, EdgeTouch, TableMeasurement, TopProbe};
+use crate::models::ScalarMeasurement;
+
+/// Normalised leave-one-out residual beyond which a probe of the top is taken for a touch
+/// of something on it (the object) and dropped.
+pub const TOP_OUTLIER_SIGMAS: Real = 5.0;
+
+/// The table's pose in the robot frame and the top's height and tilt, as the table's
+/// subtasks estimated them: means and covariances.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TableEstimate {
+    /// (`table_x`, `table_y`, `table_yaw`).
+    pub pose: [Real; 3],
+    /// Their covariance.
+    pub pose_cov: [[Real; 3]; 3],
+    /// The top (`z` at the table's centre, `roll`, `pitch`, table frame), if a
+    /// support-plane subtask ran.
+    pub top: Option<[Real; 3]>,
+    /// Its covariance.
+    pub top_cov: Option<[[Real; 3]; 3]>,
+}
+
+impl TableEstimate {
+    /// The table frame in the robot frame.
+    pub fn frame(&self) -> Isometry3<Real> {
+        planar_isometry(self.pose)
+    }
+}
+
+/// The isometry of a planar pose (x, y, yaw).
+pub fn planar_isometry(p: [Real; 3]) -> Isometry3<Real> {
+    Isometry3::from_parts(
+        Translation3::new(p[0], p[1], 0.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), p[2]),
+    )
+}
+
+fn to_array3(m: &DMatrix<Real>) -> [[Real; 3]; 3] {
+    let mut a = [[0.0; 3]; 3];
+    for (i, row) in a.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = m[(i, j)];
+        }
+    }
+    a
+}
+
+/// What a planned sweep of a table subtask aims at.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Aim {
+    /// A side, at table-frame position `along` on it.
+    Edge { edge: TableEdge, along: Real },
+    /// The top, at table-frame `(x, y)`.
+    Top { x: Real, y: Real },
+}
+
+/// The running subtask.
+#[derive(Clone, Debug)]
+struct Running {
+    index: usize,
+    belief: GaussianBelief<TableMeasurement>,
+    aims: Vec<Aim>,
+    next: usize,
+    sweeps: usize,
+    contacts: usize,
+}
+
+/// Runs a task's table subtasks in order.
+#[derive(Clone, Debug)]
+pub struct TableChain {
+    subtasks: Vec<SubtaskSpec>,
+    table: Bounds,
+    tip_radius: Real,
+    sigma_p: Real,
+    pose: GaussianBelief<TableMeasurement>,
+    top: Option<GaussianBelief<TableMeasurement>>,
+    running: Option<Running>,
+    started: usize,
+    pending: Option<(GuardedSweep3, Aim)>,
+    events: Vec<Event>,
+    observations: usize,
+}
+
+impl TableChain {
+    /// The chain of `spec`'s table subtasks (its first [`TaskSpec::table_count`]) over
+    /// `table` (the table's outline in its own frame); `None` if it has none. Errors: an
+    /// invalid task.
+    pub fn new(spec: &TaskSpec, table: Bounds) -> Result<Option<Self>> {
+        let n = spec.table_count();
+        if n == 0 {
+            return Ok(None);
+        }
+        spec.validate()?;
+        let ranges = spec.table.map(|t| t.ranges()).unwrap_or([(0.0, 0.0); 3]);
+        let pose = GaussianBelief::from_ranges(
+            vec![Dof::TableX, Dof::TableY, Dof::TableYaw],
+            &ranges,
+            50,
+        )?;
+        let mut chain = Self {
+            subtasks: spec.subtasks[..n].to_vec(),
+            table,
+            tip_radius: spec.tip_radius,
+            sigma_p: spec.sigma_p,
+            pose,
+            top: None,
+            running: None,
+            started: 0,
+            pending: None,
+            events: Vec::new(),
+            observations: 0,
+        };
+        chain.start_next()?;
+        Ok(Some(chain))
+    }
+
+    fn event(&mut self, kind: EventKind, message: String) {
+        self.events.push(Event {
+            sweep: self.observations,
+            kind,
+            message,
+        });
+    }
+
+    /// Whether every table subtask has ended.
+    pub fn is_done(&self) -> bool {
+        self.running.is_none()
+    }
+
+    /// The index of the running subtask (the number of table subtasks once done).
+    pub fn index(&self) -> usize {
+        self.running
+            .as_ref()
+            .map_or(self.subtasks.len(), |r| r.index)
+    }
+
+    /// The chain's events.
+    pub fn events(&self) -> &[Event] {
+        &self.events
+    }
+
+    /// The sweep planned and not yet observed, robot frame.
+    pub fn pending(&self) -> Option<GuardedSweep3> {
+        self.pending.map(|(a, _)| a)
+    }
+
+    /// The sweeps observed.
+    pub fn observations(&self) -> usize {
+        self.observations
+    }
+
+    /// The current estimate: the running subtask's belief over its model, the others' as
+    /// they were handed on.
+    pub fn estimate(&self) -> TableEstimate {
+        let (mut pose, mut top) = (&self.pose, self.top.as_ref());
+        if let Some(r) = &self.running {
+            match self.subtasks[r.index].model {
+                GeometricModel::TableEdges => pose = &r.belief,
+                _ => top = Some(&r.belief),
+            }
+        }
+        let m = pose.mean();
+        TableEstimate {
+            pose: [m[0], m[1], m[2]],
+            pose_cov: to_array3(pose.covariance()),
+            top: top.map(|t| [t.mean()[0], t.mean()[1], t.mean()[2]]),
+            top_cov: top.map(|t| to_array3(t.covariance())),
+        }
+    }
+
+    /// The belief a subtask of `model` starts from.
+    fn belief_for(&self, sub: &SubtaskSpec) -> Result<GaussianBelief<TableMeasurement>> {
+        let EstimatorSpec::LinearGaussian { iterations, .. } = sub.estimator else {
+            unreachable!("validated: a table subtask is linear-gaussian")
+        };
+        match sub.model {
+            GeometricModel::TableEdges => {
+                let mut b = self.pose.clone();
+                b.set_iterations(iterations)?;
+                Ok(b)
+            }
+            _ => match &self.top {
+                Some(t) => {
+                    let mut b = t.clone();
+                    b.set_iterations(iterations)?;
+                    Ok(b)
+                }
+                None => {
+                    let r = sub
+                        .prior
+                        .expect("validated: support-plane has a prior")
+                        .ranges();
+                    GaussianBelief::from_ranges(vec![Dof::Z, Dof::Roll, Dof::Pitch], &r, iterations)
+                }
+            },
+        }
+    }
+
+    /// Whether `belief` meets the uncertainty bounds of `sub`'s stop rule on its targets.
+    fn bounds_met(sub: &SubtaskSpec, belief: &GaussianBelief<TableMeasurement>) -> bool {
+        sub.target_dofs.iter().all(|d| {
+            let bound = if d.is_angular() {
+                sub.stop.max_angular
+            } else {
+                sub.stop.max_linear
+            };
+            match (bound, belief.std_of(*d)) {
+                (Some(b), Some(s)) => sub.stop.sigmas * s <= b,
+                (None, _) => true,
+                (_, None) => false,
+            }
+        })
+    }
+
+    /// Starts the next subtask, skipping those whose bounds already hold.
+    fn start_next(&mut self) -> Result<()> {
+        while self.started < self.subtasks.len() {
+            let i = self.started;
+            self.started += 1;
+            let sub = self.subtasks[i].clone();
+            let belief = self.belief_for(&sub)?;
+            if Self::bounds_met(&sub, &belief) {
+                self.event(
+                    EventKind::Skipped,
+                    format!(
+                        "{}: its target DOFs {:?} already meet its stop rule",
+                        sub.name, sub.target_dofs
+                    ),
+                );
+                continue;
+            }
+            let aims = self.aims(&sub);
+            self.event(
+                EventKind::Start,
+                format!("start {} ({} planned touches)", sub.name, aims.len()),
+            );
+            self.running = Some(Running {
+                index: i,
+                belief,
+                aims,
+                next: 0,
+                sweeps: 0,
+                contacts: 0,
+            });
+            return Ok(());
+        }
+        self.running = None;
+        Ok(())
+    }
+
+    /// The touches `sub`'s policy plans, in order.
+    fn aims(&self, sub: &SubtaskSpec) -> Vec<Aim> {
+        let t = &self.table;
+        match &sub.policy {
+            PolicySpec::EdgeTouches {
+                edges,
+                touches,
+                margin,
+                ..
+            } => {
+                let mut v = Vec::new();
+                for e in edges {
+                    let (lo, hi) = if e.along_x() {
+                        (t.x_min(), t.x_max())
+                    } else {
+                        (t.y_min(), t.y_max())
+                    };
+                    let (a, b) = (
+                        lo + margin.min(0.5 * (hi - lo)),
+                        hi - margin.min(0.5 * (hi - lo)),
+                    );
+                    for k in 0..*touches {
+                        let along = if *touches == 1 {
+                            0.5 * (a + b)
+                        } else {
+                            a + (b - a) * k as Real / (*touches - 1) as Real
+                        };
+                        v.push(Aim::Edge { edge: *e, along });
+                    }
+                }
+                v
+            }
+            PolicySpec::TopProbes { probes, margin, .. } => {
+                let m = margin.min(0.5 * t.width()).min(0.5 * t.height());
+                let (x0, x1, y0, y1) = (t.x_min() + m, t.x_max() - m, t.y_min() + m, t.y_max() - m);
+                let (xm, ym) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+                let pattern = [
+                    (x0, y0),
+                    (x1, y0),
+                    (x1, y1),
+                    (x0, y1),
+                    (xm, y0),
+                    (x1, ym),
+                    (xm, y1),
+                    (x0, ym),
+                    (xm, ym),
+                ];
+                // The planned probes first, then the rest of the pattern for those dropped.
+                let _ = probes;
+                pattern.iter().map(|&(x, y)| Aim::Top { x, y }).collect()
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    /// The top's height at table-frame `(x, y)` under the current estimate (0 before any
+    /// support-plane subtask), and its standard deviation.
+    fn top_height(&self, x: Real, y: Real) -> (Real, Real) {
+        let top = match &self.running {
+            Some(r) if self.subtasks[r.index].model == GeometricModel::SupportPlane => {
+                Some(&r.belief)
+            }
+            _ => self.top.as_ref(),
+        };
+        match top {
+            None => (0.0, 0.0),
+            Some(b) => {
+                let c = self.table.center();
+                let m = TableMeasurement::Top(TopProbe {
+                    x,
+                    y,
+                    z: 0.0,
+                    centre: [c.x, c.y],
+                    offset: 0.0,
+                    sigma: 1.0,
+                });
+                (m.predict(b.mean()), b.predictive_std(&m))
+            }
+        }
+    }
+
+    /// The next sweep (robot frame), or `None` once every table subtask has ended.
+    /// Calling it twice without an observation returns the same sweep.
+    pub fn next_action(&mut self) -> Result<Option<GuardedSweep3>> {
+        if let Some((a, _)) = self.pending {
+            return Ok(Some(a));
+        }
+        loop {
+            let Some(run) = &self.running else {
+                return Ok(None);
+            };
+            let sub = self.subtasks[run.index].clone();
+            let exhausted = match &sub.policy {
+                PolicySpec::TopProbes { .. } => run.next >= run.aims.len(),
+                // The sides' touches run twice at most.
+                _ => run.next >= 2 * run.aims.len(),
+            };
+            let budget = sub.stop.max_sweeps.is_some_and(|m| run.sweeps >= m);
+            if exhausted || budget || run.aims.is_empty() {
+                let why = if budget {
+                    "its sweep budget is spent"
+                } else {
+                    "its touches are spent"
+                };
+                self.event(
+                    EventKind::BudgetSpent,
+                    format!("{}: {why} before its stop rule was met", sub.name),
+                );
+                self.finish_running()?;
+                continue;
+            }
+            let aim = run.aims[run.next % run.aims.len()];
+            let sweep = self.plan(&sub, aim)?;
+            let action = GuardedSweep3 {
+                sweep,
+                speed: sub.motion.speed(),
+            };
+            self.pending = Some((action, aim));
+            return Ok(Some(action));
+        }
+    }
+
+    /// The sweep for `aim` under the current estimate, robot frame.
+    fn plan(&self, sub: &SubtaskSpec, aim: Aim) -> Result<Sweep3> {
+        let r = self.tip_radius;
+        let est = self.estimate();
+        let frame = est.frame();
+        match (aim, &sub.policy) {
+            (
+                Aim::Edge { edge, along },
+                PolicySpec::EdgeTouches {
+                    standoff,
+                    below_top,
+                    ..
+                },
+            ) => {
+                let t = &self.table;
+                let (coord, p) = match edge {
+                    TableEdge::XMin => (t.x_min(), [t.x_min(), along]),
+                    TableEdge::XMax => (t.x_max(), [t.x_max(), along]),
+                    TableEdge::YMin => (t.y_min(), [along, t.y_min()]),
+                    TableEdge::YMax => (t.y_max(), [along, t.y_max()]),
+                };
+                let n = edge_outward(edge);
+                // The side's spread at the aim point, across it.
+                let world = frame * Point3::new(p[0], p[1], 0.0);
+                let m = TableMeasurement::Edge(EdgeTouch {
+                    x: world.x,
+                    y: world.y,
+                    edge,
+                    coordinate: coord,
+                    offset: 0.0,
+                    sigma: 1.0,
+                });
+                let running = &self.running.as_ref().expect("running").belief;
+                let spread = 3.0 * running.predictive_std(&m);
+                let (h, _) = self.top_height(p[0], p[1]);
+                let z = h - below_top;
+                let out = r + standoff + spread;
+                let inside = standoff + spread;
+                let start = Point3::new(p[0] + n[0] * out, p[1] + n[1] * out, z);
+                let end = Point3::new(p[0] - n[0] * inside, p[1] - n[1] * inside, z);
+                Sweep3::new(frame * start, frame * end, r)
+            }
+            (Aim::Top { x, y }, PolicySpec::TopProbes { standoff, .. }) => {
+                let (h, s) = self.top_height(x, y);
+                // Before any estimate of the top, its spread is the prior's.
+                let b = &self.running.as_ref().expect("running").belief;
+                let c = self.table.center();
+                let m = TableMeasurement::Top(TopProbe {
+                    x,
+                    y,
+                    z: 0.0,
+                    centre: [c.x, c.y],
+                    offset: 0.0,
+                    sigma: 1.0,
+                });
+                let (h, s) = if s > 0.0 {
+                    (h, s)
+                } else {
+                    (m.predict(b.mean()), b.predictive_std(&m))
+                };
+                let band = 3.0 * s + standoff;
+                let start = Point3::new(x, y, h + r + band);
+                let end = Point3::new(x, y, h + r - band);
+                Sweep3::new(frame * start, frame * end, r)
+            }
+            _ => Err(DdafsError::InvalidArgument {
+                name: "task",
+                reason: format!("{}: its policy does not plan table touches", sub.name),
+            }),
+        }
+    }
+
+    /// Takes the outcome of the pending sweep (robot frame). A touch becomes a measurement
+    /// of the running subtask's belief; a sweep without one, or blocked at its start, is
+    /// counted and logged, and the next touch is planned. Errors (nothing changes): no
+    /// sweep pending, or a sweep that is not the pending one.
+    pub fn observe(&mut self, obs: &Observation3) -> Result<()> {
+        let Some((action, aim)) = self.pending else {
+            return Err(DdafsError::InvalidArgument {
+                name: "observation",
+                reason: "no table sweep is pending: call next_action first".into(),
+            });
+        };
+        if (obs.travelled.start() - action.sweep.start()).norm() > 1e-6 {
+            return Err(DdafsError::InvalidArgument {
+                name: "observation",
+                reason: format!(
+                    "the sweep starts at {:?}, not at the pending sweep's start {:?}",
+                    obs.travelled.start(),
+                    action.sweep.start()
+                ),
+            });
+        }
+        let index = self.running.as_ref().expect("a sweep is pending").index;
+        let sub = self.subtasks[index].clone();
+        let EstimatorSpec::LinearGaussian { stop_sigma, .. } = sub.estimator else {
+            unreachable!("validated")
+        };
+        let frame = self.estimate().frame();
+        let measurement = match (obs.contact, obs.blocked) {
+            (_, true) | (None, _) => None,
+            (Some(c), false) => {
+                // The stop position (the tip's centre) with its noise, or the sensed point.
+                let (p, offset, sigma) = match stop_sigma {
+                    Some(s) => (obs.travelled.end(), self.tip_radius, s),
+                    None => (c.point(), 0.0, self.sigma_p),
+                };
+                Some(match aim {
+                    Aim::Edge { edge, .. } => {
+                        let t = &self.table;
+                        let coord = match edge {
+                            TableEdge::XMin => t.x_min(),
+                            TableEdge::XMax => t.x_max(),
+                            TableEdge::YMin => t.y_min(),
+                            TableEdge::YMax => t.y_max(),
+                        };
+                        TableMeasurement::Edge(EdgeTouch::new(
+                            [p.x, p.y],
+                            edge,
+                            coord,
+                            offset,
+                            sigma,
+                        )?)
+                    }
+                    Aim::Top { .. } => {
+                        let q = frame.inverse() * p;
+                        let c = self.table.center();
+                        TableMeasurement::Top(TopProbe::new(
+                            [q.x, q.y, q.z],
+                            [c.x, c.y],
+                            offset,
+                            sigma,
+                        )?)
+                    }
+                })
+            }
+        };
+        let mut run = self.running.clone().expect("running");
+        let mut notes = Vec::new();
+        if let Some(m) = measurement {
+            run.belief.update(m)?;
+            run.contacts += 1;
+            if let Aim::Top { .. } = aim {
+                // A probe that touched something on the top (the object) stands out once
+                // the others fix the plane.
+                if run.belief.evidence().len() >= 4 {
+                    let loo = run.belief.leave_one_out();
+                    if let Some((k, v)) = loo
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, v)| v.is_finite())
+                        .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+                    {
+                        if v.abs() > TOP_OUTLIER_SIGMAS {
+                            let dropped = run.belief.remove(k)?;
+                            run.contacts -= 1;
+                            notes.push(format!(
+                                "probe {k} of {} at {:.4} m is {v:.1}σ off the top the others fit: dropped (something on the table)",
+                                sub.name,
+                                dropped.value()
+                            ));
+                        }
+                    }
+                }
+            }
+        } else {
+            notes.push(format!(
+                "{}: the sweep {}; nothing taken",
+                sub.name,
+                if obs.blocked {
+                    "was blocked at its start"
+                } else {
+                    "touched nothing"
+                }
+            ));
+        }
+        run.sweeps += 1;
+        run.next += 1;
+        self.observations += 1;
+        self.pending = None;
+        let planned = match &sub.policy {
+            PolicySpec::TopProbes { probes, .. } => *probes,
+            PolicySpec::EdgeTouches { edges, touches, .. } => edges.len() * touches,
+            _ => 0,
+        };
+        let done = run.contacts >= sub.stop.min_contacts.max(1)
+            && Self::bounds_met(&sub, &run.belief)
+            && run.contacts >= planned.min(run.aims.len());
+        self.running = Some(run);
+        for n in notes {
+            self.event(EventKind::Ignored, n);
+        }
+        if done {
+            self.event(EventKind::Switch, format!("{} met its stop rule", sub.name));
+            self.finish_running()?;
+        }
+        Ok(())
+    }
+
+    /// Hands the running subtask's posterior on and starts the next.
+    fn finish_running(&mut self) -> Result<()> {
+        if let Some(run) = self.running.take() {
+            match self.subtasks[run.index].model {
+                GeometricModel::TableEdges => self.pose = run.belief,
+                _ => self.top = Some(run.belief),
+            }
+        }
+        self.start_next()
+    }
+}
+
+impl GaussianBelief<TableMeasurement> {
+    /// The standard deviation of `m`'s prediction under the belief, without its noise.
+    pub fn predictive_std(&self, m: &TableMeasurement) -> Real {
+        let s = self.innovation_scale(m);
+        (s - m.sigma() * m.sigma()).max(0.0).sqrt()
+    }
+}
+
+/// The object's `(z, roll, pitch)` for an object at table-frame planar pose `(x, y, yaw)`
+/// standing on the top `(z, roll, pitch)` (at the table's `centre`): its height there, and
+/// the top's normal expressed as the object's fixed-axis angles at that yaw.
+pub fn pose_on_top(top: [Real; 3], centre: [Real; 2], x: Real, y: Real, yaw: Real) -> [Real; 3] {
+    let (b, c) = top_slopes(top[1], top[2]);
+    let z = top[0] + b * (x - centre[0]) + c * (y - centre[1]);
+    let n = Vector3::new(-b, -c, 1.0).normalize();
+    let (s, co) = yaw.sin_cos();
+    // The normal in the object's yawed frame: R_z(−yaw) n = (sin p cos r, −sin r, cos p cos r).
+    let (nx, ny, nz) = (co * n.x + s * n.y, -s * n.x + co * n.y, n.z);
+    [z, (-ny).clamp(-1.0, 1.0).asin(), nx.atan2(nz)]
+}
+
+/// Draws, for each table-frame planar pose, the object's `(z, roll, pitch)` from the top's
+/// Gaussian posterior `N(top, cov)` ([`pose_on_top`] of a drawn top).
+pub fn poses_on_top<R: rand::Rng + ?Sized>(
+    poses: &[crate::math::Pose2],
+    top: [Real; 3],
+    cov: [[Real; 3]; 3],
+    centre: [Real; 2],
+    rng: &mut R,
+) -> Result<Vec<crate::geometry::pose3::Pose3>> {
+    use rand_distr::{Distribution, StandardNormal};
+    let m = nalgebra::Matrix3::from_fn(|i, j| cov[i][j]);
+    let l = m
+        .cholesky()
+        .ok_or_else(|| DdafsError::InvalidArgument {
+            name: "top covariance",
+            reason: format!("{cov:?} is not positive definite"),
+        })?
+        .l();
+    Ok(poses
+        .iter()
+        .map(|p| {
+            let e = nalgebra::Vector3::from_fn(|_, _| StandardNormal.sample(rng));
+            let t = nalgebra::Vector3::from(top) + l * e;
+            let [z, roll, pitch] = pose_on_top([t[0], t[1], t[2]], centre, p.x, p.y, p.yaw);
+            crate::geometry::pose3::Pose3 {
+                x: p.x,
+                y: p.y,
+                z,
+                roll,
+                pitch,
+                yaw: p.yaw,
+            }
+        })
+        .collect())
+}
