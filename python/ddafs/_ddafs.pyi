@@ -519,6 +519,10 @@ class Localizer:
     @property
     def mesh(self) -> Optional[Mesh]:
         """The mesh of a 6-DOF task, else None."""
+    def table_estimate(self) -> Optional[dict[str, Any]]:
+        """What the table's subtasks estimated (their current estimate while they run), or
+        None for a task without them: "pose" (table_x, table_y, table_yaw), "pose_covariance"
+        (3, 3), "top" ((z, roll, pitch) at the table's centre, or None), "top_covariance"."""
     def particles3(self) -> Optional[tuple[_F64Array, _F64Array]]:
         """S3's particles once it runs: (poses (N, 6), weights (N,)), else None."""
     @property

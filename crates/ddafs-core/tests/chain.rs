@@ -425,7 +425,7 @@ fn an_inconsistent_chain_is_refused_naming_the_field() {
         1,
     ));
     assert!(e.contains("subtasks[2].motion"), "{e}");
-    let e = err(&base.replacen("below_top = 0.05", "below_top = 0.01", 1));
+    let e = err(&base.replacen("below_top = 0.06", "below_top = 0.01", 1));
     assert!(e.contains("subtasks[0].policy.below_top"), "{e}");
     // An object subtask's errors still count from the whole task.
     let e = err(&base.replacen("count = 1500,", "count = 0,", 1));
@@ -451,4 +451,38 @@ fn the_builtin_is_the_shipped_file_and_round_trips() {
     assert_eq!(o.table_count(), 0);
     o.validate().unwrap();
     assert_eq!(t.planar_part().subtasks.len(), 2);
+}
+
+#[test]
+fn a_checkpoint_in_the_table_subtasks_resumes_identically() {
+    let spec = small();
+    let scene = Scene::new([0.012, 0.02, -1.4f64.to_radians()], pose(0.3, 0.35, 2.0));
+    let mut loc = Localizer3::new(&spec, scene.mesh.clone(), table(), 11).unwrap();
+    run(&mut loc, &scene, 4, |_| true);
+    assert_eq!(loc.subtask_index(), 1, "in the short side's subtask");
+    let bytes = loc.checkpoint().unwrap();
+    let mut back = Localizer3::restore(&bytes).unwrap();
+    assert_eq!(back.table_estimate(), loc.table_estimate());
+    assert_eq!(back.events(), loc.events());
+    for _ in 0..12 {
+        let (a, b) = (loc.next_action().unwrap(), back.next_action().unwrap());
+        assert_eq!(a, b);
+        let obs = scene.sense(&a.sweep);
+        loc.observe(&obs).unwrap();
+        back.observe(&obs).unwrap();
+    }
+    assert!(loc.subtask_index() >= 3);
+    assert_eq!(back.table_estimate(), loc.table_estimate());
+    assert_eq!(back.estimate(), loc.estimate());
+    // A refused observation leaves the chain unchanged.
+    let a = loc.next_action().unwrap();
+    let before = loc.clone().checkpoint().unwrap();
+    let bad = Sweep3::new(
+        a.sweep.start() + Vector3::new(0.01, 0.0, 0.0),
+        a.sweep.end(),
+        a.sweep.radius(),
+    )
+    .unwrap();
+    assert!(loc.observe(&Observation3::free(bad)).is_err());
+    assert_eq!(loc.checkpoint().unwrap(), before);
 }

@@ -618,6 +618,40 @@ impl PyLocalizer {
         Ok(Some((p, numpy::PyArray1::from_vec(py, b.weights()))))
     }
 
+    /// What the table's subtasks estimated (a task with `table-edges` or `support-plane`
+    /// subtasks; their current estimate while they run), else None: a dict with "pose"
+    /// (table_x, table_y, table_yaw: the table frame in the robot frame), "pose_covariance"
+    /// (3, 3), "top" ((z at the table's centre, roll, pitch), table frame, or None) and
+    /// "top_covariance" ((3, 3) or None).
+    fn table_estimate<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyRes<Option<Bound<'py, pyo3::types::PyDict>>> {
+        let LocalizerKind::Spatial(l) = &self.inner else {
+            return Ok(None);
+        };
+        let Some(e) = l.table_estimate() else {
+            return Ok(None);
+        };
+        let mat =
+            |m: [[f64; 3]; 3]| numpy::PyArray2::from_vec2(py, &m.map(|r| r.to_vec()).to_vec());
+        let d = pyo3::types::PyDict::new(py);
+        d.set_item("pose", (e.pose[0], e.pose[1], e.pose[2]))?;
+        d.set_item(
+            "pose_covariance",
+            mat(e.pose_cov).map_err(|x| invalid(x.to_string()))?,
+        )?;
+        d.set_item("top", e.top.map(|t| (t[0], t[1], t[2])))?;
+        match e.top_cov {
+            Some(c) => d.set_item(
+                "top_covariance",
+                mat(c).map_err(|x| invalid(x.to_string()))?,
+            )?,
+            None => d.set_item("top_covariance", py.None())?,
+        }
+        Ok(Some(d))
+    }
+
     /// The search region (x_min, y_min, x_max, y_max).
     #[getter]
     fn region(&self) -> (f64, f64, f64, f64) {
