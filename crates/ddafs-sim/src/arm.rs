@@ -44,10 +44,14 @@
 //! **The 6-DOF scene** ([`ArmRobot::spatial`], [`ArmRobot::execute3`]): the same stepping,
 //! stop and sensor along any 3-D sweep (no `tip_height`: each sweep has its heights), the
 //! penalty contact against the mesh (the tip centre's closest surface point and side, by
-//! parry3d's pseudo-normals) and against the support plate (the object frame's z = 0 plane
-//! over the table's outline), both at once in a corner; the kinematic error in all three
-//! axes; and the 3-D contact estimate bounded by friction
-//! ([`ArmConfig::estimate_contact3`]: `friction_bound`, `friction_cone`).
+//! parry3d's pseudo-normals) and against the table (its top, the support plate: the object
+//! frame's z = 0 plane over the table's outline; below it, the table's vertical sides,
+//! edges and corners, [`World3`]), both at once in a corner; the kinematic error in all
+//! three axes; and the 3-D contact estimate bounded by friction
+//! ([`ArmConfig::estimate_contact3`]: `friction_bound`, `friction_cone`). Sweeps, contacts,
+//! the true contact and the FT sensor's pose are in the robot frame: the table may stand at
+//! a planar pose in it ([`World3::with_table_pose`]); the physics runs in the table's frame
+//! and its forces are turned into the robot's before the wrist sensor measures them.
 
 use ddafs_core::geometry::Sweep3;
 use ddafs_core::models::Contact3;
@@ -449,9 +453,10 @@ impl Prism {
 /// What the contact physics gives at one tip position.
 #[derive(Clone, Copy, Debug)]
 struct Touch {
-    /// Force on the tip, table frame.
+    /// Force on the tip (the planar scene's table frame; the 6-DOF scene's robot frame
+    /// once [`ArmRobot::touch`] returns it).
     force: Vector3<f64>,
-    /// Where it acts, table frame.
+    /// Where it acts, in the same frame.
     point: Point3<f64>,
     /// A second contact's force and point at the same time (the tip in a corner between
     /// the mesh and its plate), if any.
@@ -463,7 +468,7 @@ struct Touch {
 }
 
 /// One surface the tip presses into: (force, point of action, witness point, outward
-/// normal), table frame.
+/// normal), in the frame of the computation (the table's).
 type Part = (Vector3<f64>, Point3<f64>, Point3<f64>, Vector3<f64>);
 
 /// A guarded stop that fired: the window's mean wrench, the firing wrench and the reported
@@ -554,8 +559,9 @@ impl ArmRobot {
     /// carries its own heights); its sensor bias is drawn from `rng` now, its noise as it
     /// runs. The contact physics is the planar arm's, against the mesh (the closest
     /// surface point and the side it lies on, by parry3d's pseudo-normals) and against the
-    /// plate (a plane over the table's outline); a tip in a corner touches both at once.
-    /// The kinematic error is drawn per sweep in all three axes. Errors on a bad config.
+    /// table (the plate, a plane over the table's outline, and under it the table's sides,
+    /// edges and corners); a tip in a corner touches both at once. The kinematic error is
+    /// drawn per sweep in all three axes, in the robot frame. Errors on a bad config.
     pub fn spatial(
         world: &World3,
         tip_radius: f64,
@@ -581,7 +587,7 @@ impl ArmRobot {
         Self {
             config,
             body,
-            // The tool points down: sensor x along table x, sensor z along table −z.
+            // The tool points down: sensor x along robot x, sensor z along robot −z.
             force_bias,
             torque_bias,
             rng,
@@ -604,17 +610,18 @@ impl ArmRobot {
         &self.config
     }
 
-    /// The true contact (object witness point and outward normal, table frame) at the
+    /// The true contact (object or table witness point and outward normal, robot frame; the
+    /// table frame of a planar scene, whose table is the robot's frame) at the
     /// moment the last sweep's guarded stop fired, if it did: ground truth for measuring
     /// the sensing error.
     pub fn last_true_contact(&self) -> Option<(Point3<f64>, Vector3<f64>)> {
         self.last_truth
     }
 
-    /// Executes the guarded 3-D sweep `action` against the mesh and its plate (an arm
-    /// built with [`ArmRobot::spatial`]): the tip moves in a straight line from the
+    /// Executes the guarded 3-D sweep `action` (robot frame) against the mesh and the table
+    /// (an arm built with [`ArmRobot::spatial`]): the tip moves in a straight line from the
     /// sweep's start towards its end, stepped at the control rate as a planar sweep is,
-    /// and the contact estimate is the wrench's in 3-D. A start already in contact is
+    /// and the contact estimate is the wrench's in 3-D (robot frame). A start already in contact is
     /// blocked. Errors for a planar arm, a bad speed, or an unusable reading.
     pub fn execute3(&mut self, action: &GuardedSweep3) -> Result<Observation3> {
         if !matches!(self.body, Body::Mesh { .. }) {
@@ -661,7 +668,8 @@ impl ArmRobot {
         })
     }
 
-    /// The contact physics for a tip centred at `c` moving at `vel` (table frame).
+    /// The contact physics for a tip centred at `c` moving at `vel`: the planar scene's
+    /// table frame, the 6-DOF scene's robot frame (the result too).
     fn touch(&self, c: &Point3<f64>, vel: &Vector3<f64>, radius: f64) -> Option<Touch> {
         match &self.body {
             Body::Prism {
@@ -695,67 +703,95 @@ impl ArmRobot {
                     normal: n,
                 })
             }
-            Body::Mesh {
-                world,
-                object,
-                inverse,
-                reach,
-            } => {
-                // (force, point, witness, normal) of the mesh and of the plate, if the tip
-                // presses into them (no allocation: this runs at the control rate).
-                let (mut on_mesh, mut on_plate): (Option<Part>, Option<Part>) = (None, None);
-                let origin = Point3::from(object.translation.vector);
-                if (c - origin).norm() <= reach + radius + 1e-3 {
-                    let local = inverse * c;
-                    let sp = world.mesh().project(&local);
-                    let d = sp.signed_distance;
-                    if d < radius {
-                        let away = local - sp.point;
-                        let n_local = if away.norm() > 1e-12 {
-                            // Outward: from the surface towards a centre outside, away
-                            // from one inside.
-                            away.normalize() * d.signum()
-                        } else {
-                            match sp.feature {
-                                ddafs_core::geometry::MeshFeature::Face(t) => {
-                                    world.mesh().face_normal(t).unwrap_or(Vector3::z())
-                                }
-                                _ => Vector3::z(),
-                            }
-                        };
-                        let n = object.rotation * n_local;
-                        let (f, p) = self.penalty(radius - d, &n, vel, c, radius);
-                        on_mesh = Some((f, p, object * sp.point, n));
-                    }
+            Body::Mesh { world, .. } => match world.placement() {
+                None => self.touch_table_frame(c, vel, radius),
+                Some(p) => {
+                    // The physics in the table frame, the result back in the robot frame
+                    // (the FT sensor is on the robot's wrist).
+                    let ct = p.inverse_transform_point(c);
+                    let vt = p.inverse_transform_vector(vel);
+                    self.touch_table_frame(&ct, &vt, radius).map(|t| Touch {
+                        force: p * t.force,
+                        point: p * t.point,
+                        second: t.second.map(|(f, q)| (p * f, p * q)),
+                        witness: p * t.witness,
+                        normal: p * t.normal,
+                    })
                 }
-                // The plate: a plane over the table's outline.
-                let pn = world.plate_normal();
-                let height = (c - origin).dot(&pn);
-                if height < radius {
-                    let foot = c - pn * height;
-                    let table = world.table();
-                    if table.contains(&Point2::new(c.x, c.y))
-                        || table.contains(&Point2::new(foot.x, foot.y))
-                    {
-                        let (f, p) = self.penalty(radius - height, &pn, vel, c, radius);
-                        on_plate = Some((f, p, foot, pn));
+            },
+        }
+    }
+
+    /// The 6-DOF scene's contact physics for a tip centred at `c` moving at `vel`, both in
+    /// the table frame (the result too).
+    fn touch_table_frame(&self, c: &Point3<f64>, vel: &Vector3<f64>, radius: f64) -> Option<Touch> {
+        let Body::Mesh {
+            world,
+            object,
+            inverse,
+            reach,
+        } = &self.body
+        else {
+            return None;
+        };
+        // (force, point, witness, normal) of the mesh and of the table (its plate, or a
+        // side, edge or corner), if the tip presses into them (no allocation: this runs at
+        // the control rate).
+        let (mut on_mesh, mut on_plate): (Option<Part>, Option<Part>) = (None, None);
+        let origin = Point3::from(object.translation.vector);
+        if (c - origin).norm() <= reach + radius + 1e-3 {
+            let local = inverse * c;
+            let sp = world.mesh().project(&local);
+            let d = sp.signed_distance;
+            if d < radius {
+                let away = local - sp.point;
+                let n_local = if away.norm() > 1e-12 {
+                    // Outward: from the surface towards a centre outside, away
+                    // from one inside.
+                    away.normalize() * d.signum()
+                } else {
+                    match sp.feature {
+                        ddafs_core::geometry::MeshFeature::Face(t) => {
+                            world.mesh().face_normal(t).unwrap_or(Vector3::z())
+                        }
+                        _ => Vector3::z(),
                     }
-                }
-                // The larger force first (the mesh's on a tie).
-                let (first, second) = match (on_mesh, on_plate) {
-                    (Some(m), Some(p)) if p.0.norm() > m.0.norm() => (p, Some(m)),
-                    (Some(m), p) => (m, p),
-                    (None, p) => (p?, None),
                 };
-                Some(Touch {
-                    force: first.0,
-                    point: first.1,
-                    second: second.map(|q| (q.0, q.1)),
-                    witness: first.2,
-                    normal: first.3,
-                })
+                let n = object.rotation * n_local;
+                let (f, p) = self.penalty(radius - d, &n, vel, c, radius);
+                on_mesh = Some((f, p, object * sp.point, n));
             }
         }
+        // The table: its plate over the outline (the tip's centre over it, or above the
+        // plate's level with its foot over it), else its sides, edges and corners.
+        let pn = world.plate_normal_table();
+        let height = (c - origin).dot(&pn);
+        if height < radius {
+            let foot = c - pn * height;
+            let table = world.table();
+            if table.contains(&Point2::new(c.x, c.y))
+                || (height >= 0.0 && table.contains(&Point2::new(foot.x, foot.y)))
+            {
+                let (f, p) = self.penalty(radius - height, &pn, vel, c, radius);
+                on_plate = Some((f, p, foot, pn));
+            } else if let Some((depth, n, witness)) = world.side_contact(c, radius) {
+                let (f, p) = self.penalty(depth, &n, vel, c, radius);
+                on_plate = Some((f, p, witness, n));
+            }
+        }
+        // The larger force first (the mesh's on a tie).
+        let (first, second) = match (on_mesh, on_plate) {
+            (Some(m), Some(p)) if p.0.norm() > m.0.norm() => (p, Some(m)),
+            (Some(m), p) => (m, p),
+            (None, p) => (p?, None),
+        };
+        Some(Touch {
+            force: first.0,
+            point: first.1,
+            second: second.map(|q| (q.0, q.1)),
+            witness: first.2,
+            normal: first.3,
+        })
     }
 
     /// The penalty force on a tip centred at `c` moving at `vel`, pressed `depth` into a
@@ -1001,9 +1037,10 @@ impl Robot for ArmRobot {
 }
 
 impl ArmConfig {
-    /// The FT sensor's pose in the table frame when the controller reports the tip centre
-    /// at `reported`: `sensor_offset` up the tool, sensor x along table x and sensor z along
-    /// table −z (the tool points down).
+    /// The FT sensor's pose in the robot frame (the table frame of a planar scene) when
+    /// the controller reports the tip centre at `reported`: `sensor_offset` up the tool,
+    /// sensor x along robot x and sensor z along robot −z (the tool points down; the
+    /// sensor is on the robot's wrist, whatever the table's pose).
     pub fn sensor_pose(&self, reported: &Point3<f64>) -> Isometry3<f64> {
         Isometry3::from_parts(
             Translation3::new(reported.x, reported.y, reported.z + self.sensor_offset),
@@ -1032,7 +1069,7 @@ impl ArmConfig {
     }
 
     /// As [`estimate_contact`](Self::estimate_contact), in 3-D: the contact point and the
-    /// full normal (table frame) for the 6-DOF estimators, for a tip moving along `travel`,
+    /// full normal (robot frame) for the 6-DOF estimators, for a tip moving along `travel`,
     /// without a normal for an implausible reading. With `line_of_action` and
     /// `friction_cone`, the normal is the friction-bounded one ([`ddafs_core::sensing::contact_from_wrench_in_cone`] with
     /// `friction_bound`): the raw line of action tilts by up to 20° along the tool in 3-D.

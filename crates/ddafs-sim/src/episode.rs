@@ -135,7 +135,8 @@ pub struct WrenchSample {
     pub force: [f64; 3],
     /// Torque at the wrist, sensor frame, newton metres (as measured).
     pub torque: [f64; 3],
-    /// The tip centre in the table frame, metres.
+    /// The tip centre as the controller reports it, robot frame (a planar scene's table
+    /// frame), metres.
     pub tip: [f64; 3],
 }
 
