@@ -1,6 +1,7 @@
 //! One 6-DOF localisation episode: a 6-DOF task ([`Localizer3`]), a mesh on its support
-//! plate at a 6-DOF pose, the 3-D ideal sensor and a seed, run to the end; and the
-//! `plate-6dof` campaign over random poses.
+//! plate at a 6-DOF pose on a table (itself at a planar pose in the robot frame), the 3-D
+//! ideal sensor or the arm, and a seed, run to the end; and the `plate-6dof` campaign over
+//! random poses.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -9,7 +10,7 @@ use ddafs_core::geometry::pose3::{rotation_error, translation_error, Pose3};
 use ddafs_core::geometry::{Mesh, Sweep3};
 use ddafs_core::task::{Event, FinishReason, GuardedSweep3, Localizer3};
 use ddafs_core::Observation3;
-use ddafs_core::{Bounds, DdafsError, Result, TaskSpec};
+use ddafs_core::{Bounds, DdafsError, Pose2, Result, TaskSpec};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -18,7 +19,7 @@ use serde::Serialize;
 use crate::arm::ArmRobot;
 use crate::episode::{MAX_SWEEPS, SUCCESS_ANGULAR, SUCCESS_LINEAR};
 use crate::ideal::StopError;
-use crate::ideal3::{IdealSensor3, World3};
+use crate::ideal3::{pose_in_robot_frame, IdealSensor3, World3};
 use crate::robot::Robot;
 use crate::scenario::SensorKind;
 
@@ -28,16 +29,22 @@ enum Sensor3 {
     Arm(Box<ArmRobot>),
 }
 
-/// A 6-DOF scene: a mesh at a pose on its plate, over a table, with the 3-D ideal sensor
-/// or the arm.
+/// A 6-DOF scene: a mesh at a pose on its plate, over a table standing at a planar pose in
+/// the robot frame, with the 3-D ideal sensor or the arm.
 #[derive(Clone, Debug)]
 pub struct Scenario3 {
     /// The object.
     pub mesh: Arc<Mesh>,
-    /// Its true pose: (x, y, z, roll, pitch, yaw); z, roll and pitch are the plate's.
+    /// Its true pose in the table frame: (x, y, z, roll, pitch, yaw); z, roll and pitch
+    /// are the plate's ([`Scenario3::true_pose_robot`] gives it in the robot frame).
     pub pose: Pose3,
-    /// The table's outline (the plate covers it).
+    /// The table's outline, table frame (the plate covers it; the table is a solid under
+    /// it with vertical sides at the outline's edges).
     pub table: Bounds,
+    /// The table's pose in the robot frame (x, y, yaw): a robot-frame point is
+    /// `table_pose ∘ p_table`. The identity ([`Pose2::default`]) by default, and for
+    /// scenarios saved before it existed.
+    pub table_pose: Pose2,
     /// The sensor: the 3-D ideal sensor with its stop error ([`IdealSensor3`]), or the
     /// arm with its FT sensor against the mesh and the plate ([`ArmRobot::spatial`]; its
     /// `tip_height` is unused).
@@ -58,6 +65,7 @@ impl Scenario3 {
             mesh,
             pose,
             table,
+            table_pose: Pose2::default(),
             sensor: SensorKind::Ideal(StopError::default()),
             sigma_p: 0.005,
             sigma_n: 6f64.to_radians(),
@@ -67,7 +75,28 @@ impl Scenario3 {
         Ok(s)
     }
 
-    /// Checks the noise, the tip, the sensor and that the object stands on the table.
+    /// The scene with its table at `table_pose` in the robot frame. Errors: a non-finite
+    /// coordinate, named `table_pose.x`, `table_pose.y` or `table_pose.yaw`.
+    pub fn with_table_pose(mut self, table_pose: Pose2) -> Result<Self> {
+        self.table_pose = table_pose;
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// The object's true pose in the robot frame: the table's pose composed with the
+    /// table-frame pose ([`crate::ideal3::pose_in_robot_frame`]); `pose` itself for the
+    /// identity table pose. This is what an episode compares the estimate with.
+    pub fn true_pose_robot(&self) -> Pose3 {
+        pose_in_robot_frame(&self.table_pose, &self.pose)
+    }
+
+    /// The scene's world: the table, the object on its plate, the table at its pose.
+    pub fn world(&self) -> Result<World3> {
+        World3::new(self.table, self.mesh.clone(), self.pose)?.with_table_pose(self.table_pose)
+    }
+
+    /// Checks the noise, the tip, the sensor, the table's pose and that the object stands
+    /// on the table.
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [
             ("sigma_p", self.sigma_p),
@@ -80,7 +109,7 @@ impl Scenario3 {
             SensorKind::Ideal(stop) => stop.validate()?,
             SensorKind::Arm(cfg) => cfg.validate()?,
         }
-        World3::new(self.table, self.mesh.clone(), self.pose)?;
+        self.world()?;
         Ok(())
     }
 }
@@ -90,11 +119,11 @@ impl Scenario3 {
 pub struct Sweep3Record {
     /// Index of the subtask that planned it.
     pub subtask: usize,
-    /// Planned start and end, table frame.
+    /// Planned start and end, robot frame.
     pub planned: [[f64; 3]; 2],
     /// Where the tip stopped (the planned end if it ran freely, the start if blocked).
     pub stop: [f64; 3],
-    /// The reported contact point and normal, if any.
+    /// The reported contact point and normal, if any (robot frame).
     pub contact: Option<[[f64; 3]; 2]>,
     /// Blocked at its start.
     pub blocked: bool,
@@ -107,9 +136,12 @@ pub struct Sweep3Record {
 pub struct Episode3Record {
     /// The seed.
     pub seed: u64,
-    /// The true pose (x, y, z, roll, pitch, yaw).
+    /// The true pose (x, y, z, roll, pitch, yaw), robot frame
+    /// ([`Scenario3::true_pose_robot`]: the scenario's own pose for the identity table
+    /// pose).
     pub truth: [f64; 6],
-    /// The final estimate (x, y, z, roll, pitch, yaw).
+    /// The final estimate (x, y, z, roll, pitch, yaw), as the localizer reports it (robot
+    /// frame).
     pub estimate: [f64; 6],
     /// 3-D distance of the origins, metres.
     pub error_translation: f64,
@@ -204,7 +236,7 @@ pub(crate) fn run_episode3_full(
             belief: task.tip_radius,
         });
     }
-    let world = World3::new(scenario.table, scenario.mesh.clone(), scenario.pose)?;
+    let world = scenario.world()?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x05EE_D0F5_E450_u64);
     let mut sensor = match scenario.sensor {
         SensorKind::Ideal(stop) => Sensor3::Ideal(IdealSensor3 {
@@ -311,12 +343,13 @@ pub(crate) fn run_episode3_full(
     }
     on_end(&loc);
     let estimate = loc.estimate();
-    let et = translation_error(&estimate, &scenario.pose);
-    let er = rotation_error(&estimate, &scenario.pose, &scenario.mesh.symmetry());
+    let truth = scenario.true_pose_robot();
+    let et = translation_error(&estimate, &truth);
+    let er = rotation_error(&estimate, &truth, &scenario.mesh.symmetry());
     let found = loc.finish_reason() != Some(FinishReason::NotFound);
     Ok(Episode3Record {
         seed,
-        truth: scenario.pose.to_array(),
+        truth: truth.to_array(),
         estimate: estimate.to_array(),
         error_translation: et,
         error_rotation: er,

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use ddafs_core::checkpoint::{corrupt, decode, encode, Kind};
 use ddafs_core::geometry::pose3::{Point3, Pose3};
 use ddafs_core::geometry::Mesh;
-use ddafs_core::{Bounds, Result};
+use ddafs_core::{Bounds, Pose2, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::episode3::{Episode3Record, Scenario3};
@@ -30,6 +30,10 @@ struct Scenario3State {
     sigma_p: f64,
     sigma_n: f64,
     tip_radius: f64,
+    /// The table's pose (x, y, yaw); absent from scenarios saved before it existed, which
+    /// restore with the identity.
+    #[serde(default)]
+    table_pose: [f64; 3],
 }
 
 impl Scenario3 {
@@ -49,6 +53,7 @@ impl Scenario3 {
             sigma_p: self.sigma_p,
             sigma_n: self.sigma_n,
             tip_radius: self.tip_radius,
+            table_pose: [self.table_pose.x, self.table_pose.y, self.table_pose.yaw],
         }));
         encode(Kind::Value, &st)
     }
@@ -77,6 +82,11 @@ impl Scenario3 {
             sigma_p: st.sigma_p,
             sigma_n: st.sigma_n,
             tip_radius: st.tip_radius,
+            table_pose: Pose2 {
+                x: st.table_pose[0],
+                y: st.table_pose[1],
+                yaw: st.table_pose[2],
+            },
         };
         s.validate().map_err(|e| bad(e.to_string()))?;
         Ok(s)
@@ -128,5 +138,80 @@ mod tests {
         cut.truncate(b.len() / 2);
         assert!(Episode3Record::from_bytes(&cut).is_err());
         assert!(Scenario3::from_bytes(&[]).is_err());
+    }
+
+    /// The payload of a 6-DOF scenario as saved before the table had a pose.
+    #[derive(Serialize)]
+    struct Scenario3StateV0 {
+        vertices: Vec<[f64; 3]>,
+        triangles: Vec<[u32; 3]>,
+        pose: [f64; 6],
+        table: [f64; 4],
+        sensor: SensorKind,
+        sigma_p: f64,
+        sigma_n: f64,
+        tip_radius: f64,
+    }
+
+    #[derive(Serialize)]
+    enum Tagged3V0 {
+        Scenario3(Box<Scenario3StateV0>),
+    }
+
+    #[test]
+    fn scenarios_saved_without_a_table_pose_load_with_the_identity_and_bad_ones_are_refused() {
+        let t = crate::episode3::PLATE_TABLE;
+        let mesh = crate::episode3::plate_part().unwrap();
+        let old = |table_pose: Option<[f64; 3]>| {
+            let st = Scenario3StateV0 {
+                vertices: mesh.vertices().iter().map(|v| [v.x, v.y, v.z]).collect(),
+                triangles: mesh.triangles().to_vec(),
+                pose: [0.25, 0.4, 0.004, 0.01, -0.02, 1.0],
+                table: t,
+                sensor: SensorKind::Ideal(crate::ideal::StopError::default()),
+                sigma_p: 0.005,
+                sigma_n: 0.1,
+                tip_radius: 0.0125,
+            };
+            match table_pose {
+                None => encode(Kind::Value, &Tagged3V0::Scenario3(Box::new(st))).unwrap(),
+                Some(tp) => {
+                    let mut sc = Scenario3::from_bytes(
+                        &encode(Kind::Value, &Tagged3V0::Scenario3(Box::new(st))).unwrap(),
+                    )
+                    .unwrap();
+                    sc.table_pose = Pose2 {
+                        x: tp[0],
+                        y: tp[1],
+                        yaw: tp[2],
+                    };
+                    // Bypass the constructor's check to save a bad pose.
+                    encode(
+                        Kind::Value,
+                        &Tagged3::Scenario3(Box::new(Scenario3State {
+                            vertices: sc.mesh.vertices().iter().map(|v| [v.x, v.y, v.z]).collect(),
+                            triangles: sc.mesh.triangles().to_vec(),
+                            pose: sc.pose.to_array(),
+                            table: sc.table.to_array(),
+                            sensor: sc.sensor,
+                            sigma_p: sc.sigma_p,
+                            sigma_n: sc.sigma_n,
+                            tip_radius: sc.tip_radius,
+                            table_pose: tp,
+                        })),
+                    )
+                    .unwrap()
+                }
+            }
+        };
+        let sc = Scenario3::from_bytes(&old(None)).unwrap();
+        assert_eq!(sc.table_pose, Pose2::default());
+        assert_eq!(sc.pose.to_array(), [0.25, 0.4, 0.004, 0.01, -0.02, 1.0]);
+        let e = Scenario3::from_bytes(&old(Some([0.0, f64::NAN, 0.0])))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("table_pose.y"), "{e}");
+        let ok = Scenario3::from_bytes(&old(Some([0.01, 0.02, 0.03]))).unwrap();
+        assert_eq!(ok.table_pose, Pose2::new(0.01, 0.02, 0.03).unwrap());
     }
 }

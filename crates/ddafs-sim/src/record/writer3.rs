@@ -186,8 +186,8 @@ impl Recorder3 {
         if opts.profile != Profile::Foxglove {
             return Err(ros2_unsupported());
         }
-        let world = World3::new(scenario.table, scenario.mesh.clone(), scenario.pose)
-            .map_err(RecordError::Episode)?;
+        placed_table_unsupported(scenario)?;
+        let world = scenario.world().map_err(RecordError::Episode)?;
         let write_err = |reason: String| RecordError::Write {
             path: path.to_path_buf(),
             reason,
@@ -327,7 +327,7 @@ impl Recorder3 {
             [(a[0], a[1]), (a[2], a[1]), (a[2], a[3]), (a[0], a[3])].map(|(x, y)| Point3 {
                 x,
                 y,
-                z: self.world.plate_height(x, y),
+                z: self.world.plate_height_table(x, y),
             })
         };
         let lowest = corners.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
@@ -634,6 +634,22 @@ impl Recorder3 {
     }
 }
 
+/// The recording draws the sweeps, contacts and estimates in the table's frame, which is
+/// the robot's only for the identity table pose: a placed table is refused for now.
+fn placed_table_unsupported(scenario: &Scenario3) -> Result<(), RecordError> {
+    let p = scenario.table_pose;
+    if p.x != 0.0 || p.y != 0.0 || p.yaw != 0.0 {
+        return Err(RecordError::InvalidOption {
+            name: "table_pose",
+            reason: format!(
+                "recording a 6-DOF episode on a table at a pose other than the identity is not supported yet, got ({}, {}, {})",
+                p.x, p.y, p.yaw
+            ),
+        });
+    }
+    Ok(())
+}
+
 fn ros2_unsupported() -> RecordError {
     RecordError::InvalidOption {
         name: "profile",
@@ -742,6 +758,7 @@ pub fn record_episode3_with(
         return Err(ros2_unsupported());
     }
     scenario.validate().map_err(RecordError::Episode)?;
+    placed_table_unsupported(scenario)?;
     task.validate().map_err(RecordError::Episode)?;
     if !task.is_spatial() {
         return Err(RecordError::Episode(
