@@ -11,6 +11,7 @@ pub mod campaign;
 pub mod episode;
 pub mod episode3;
 pub mod faults;
+pub mod human_experiment;
 pub mod ideal;
 pub mod ideal3;
 pub mod mesh_file;
@@ -36,6 +37,7 @@ pub use episode3::{
     Step3,
 };
 pub use faults::{FaultCounts, Faults};
+pub use human_experiment::human_experiment_scene;
 pub use ideal::{IdealSensor, StopError};
 pub use ideal3::{IdealSensor3, World3};
 pub use mesh_file::{read_mesh, MeshFileError, MeshReadOptions};
