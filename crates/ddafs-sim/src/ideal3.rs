@@ -475,7 +475,9 @@ pub struct IdealSensor3 {
 }
 
 impl IdealSensor3 {
-    /// Executes the guarded sweep `planned` in `world`.
+    /// Executes the guarded sweep `planned` (robot frame) in `world`: the observation's
+    /// sweep and contact are in the robot frame too, the kinematic offset and the point
+    /// noise drawn along the robot's axes.
     pub fn execute<R: Rng + ?Sized>(
         &self,
         world: &World3,
