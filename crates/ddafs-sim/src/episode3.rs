@@ -263,8 +263,8 @@ pub(crate) fn run_episode3_full(
     let mut max_s3: f64 = 0.0;
     let mut lost = None;
     let mut t_sim = 0.0;
-    // Events seen so far: the planar Localizer's, and the task's own.
-    let (mut seen_planar, mut seen_own) = (0, 0);
+    // Events seen so far: the table's subtasks', the planar Localizer's, and the task's own.
+    let (mut seen_table, mut seen_planar, mut seen_own) = (0, 0, 0);
     while sweeps.len() < MAX_SWEEPS {
         let t0 = Instant::now();
         let subtask = loc.subtask_index();
@@ -314,12 +314,16 @@ pub(crate) fn run_episode3_full(
         };
         let why = r.as_ref().err().map(|e| e.to_string());
         let new_events = {
+            // `events()` is the table's subtasks' events, then the planar Localizer's,
+            // then the task's own: each part grows at its end.
+            let table = loc.table_chain().map_or(&[][..], |c| c.events());
             let planar = loc.planar().events();
             let all = loc.events();
-            let own = &all[planar.len()..];
-            let mut e: Vec<Event> = planar[seen_planar.min(planar.len())..].to_vec();
+            let own = &all[table.len() + planar.len()..];
+            let mut e: Vec<Event> = table[seen_table.min(table.len())..].to_vec();
+            e.extend(planar[seen_planar.min(planar.len())..].iter().cloned());
             e.extend(own[seen_own.min(own.len())..].iter().cloned());
-            (seen_planar, seen_own) = (planar.len(), own.len());
+            (seen_table, seen_planar, seen_own) = (table.len(), planar.len(), own.len());
             e
         };
         on_step(&Step3 {
@@ -506,7 +510,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// The summary of `records`, whose S3 is subtask `s3` of the task.
-fn summarise(records: Vec<Episode3Record>, s3: usize) -> Plate6Summary {
+pub(crate) fn summarise(records: Vec<Episode3Record>, s3: usize) -> Plate6Summary {
     let n = records.len().max(1) as f64;
     let s3_times: Vec<f64> = records
         .iter()

@@ -99,3 +99,54 @@ pub fn human_experiment_scene<R: Rng + ?Sized>(rng: &mut R) -> Result<Scenario3>
         ),
     })
 }
+
+/// Runs the `human-experiment` campaign: `episodes` random scenes
+/// ([`human_experiment_scene`], drawn in order from `seed`), each run with `task` (the
+/// built-in `human-experiment` by default in `ddafs campaign`) and `sensor` (the arm at its
+/// defaults if `None`), episode `i` with seed `seed + i`; episodes run in parallel on
+/// `threads` threads, with results independent of it. Success is within 5 mm and 5° of
+/// the object's true pose in the robot frame.
+pub fn run_human_experiment(
+    task: &ddafs_core::TaskSpec,
+    sensor: Option<SensorKind>,
+    episodes: usize,
+    seed: u64,
+    threads: Option<usize>,
+    progress: &(dyn Fn() + Sync),
+) -> Result<crate::episode3::Plate6Summary> {
+    use rand::SeedableRng;
+    use rayon::prelude::*;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x4855_4D41_4E45_5850);
+    let scenes = (0..episodes)
+        .map(|_| {
+            let mut s = human_experiment_scene(&mut rng)?;
+            if let Some(k) = sensor {
+                s.sensor = k;
+            }
+            s.tip_radius = task.tip_radius;
+            Ok(s)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let pool = {
+        let mut b = rayon::ThreadPoolBuilder::new();
+        if let Some(n) = threads {
+            b = b.num_threads(n.max(1));
+        }
+        b.build().map_err(|e| DdafsError::InvalidArgument {
+            name: "threads",
+            reason: e.to_string(),
+        })?
+    };
+    let records = pool.install(|| {
+        scenes
+            .par_iter()
+            .enumerate()
+            .map(|(i, sc)| {
+                let r = crate::episode3::run_episode3(task, sc, seed.wrapping_add(i as u64));
+                progress();
+                r
+            })
+            .collect::<Result<Vec<_>>>()
+    })?;
+    Ok(crate::episode3::summarise(records, task.subtasks.len() - 1))
+}

@@ -492,6 +492,17 @@ fn demo3(
     }
     .map_err(|e| e.to_string())?;
     let mut scenario = ddafs_sim::Scenario3::new(mesh, truth, table).map_err(|e| e.to_string())?;
+    if spec.table_count() > 0 {
+        // The human experiment's scene: the table placed at a random pose in the robot
+        // frame and its top at a random height and tilt, the part anywhere on it (from the
+        // seed); `--pose` sets the part's pose on the table.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xDE30_7AB1);
+        let scene = ddafs_sim::human_experiment_scene(&mut rng).map_err(|e| e.to_string())?;
+        let pose = if pose.is_some() { truth } else { scene.pose };
+        scenario = ddafs_sim::Scenario3::new(scene.mesh.clone(), pose, scene.table)
+            .and_then(|s| s.with_table_pose(scene.table_pose))
+            .map_err(|e| e.to_string())?;
+    }
     scenario.tip_radius = spec.tip_radius;
     scenario.sensor = demo_sensor(sensor, arm, faults)?;
     scenario.validate().map_err(|e| e.to_string())?;
@@ -506,13 +517,19 @@ fn demo3(
             p.yaw.to_degrees()
         )
     };
+    let tp = scenario.table_pose;
     println!(
-        "task {:?}: the plate-6dof V-block on its plate over a {:.1} × {:.1} m table, truth {}, seed {seed}, sensor {sensor}",
+        "task {:?}: the plate-6dof V-block on its plate over a {:.1} × {:.1} m table at ({:.4}, {:.4}, {:.2}°) in the robot frame, the part at {} on it, seed {seed}, sensor {sensor}",
         spec.name,
         table.width(),
         table.height(),
-        deg(&truth)
+        tp.x,
+        tp.y,
+        tp.yaw.to_degrees(),
+        deg(&scenario.pose),
     );
+    // The truth the estimate is scored against: the part in the robot frame.
+    let truth = scenario.true_pose_robot();
     let mut print = |step: &ddafs_sim::Step3<'_>| {
         let name = &spec.subtasks[step.subtask].name;
         let o = step.observation;

@@ -118,6 +118,8 @@ impl CampaignRequest {
             ]))
         } else if self.preset == PLATE_6DOF {
             self.run_plate6(progress).map(CampaignOutcome::Plate6)
+        } else if self.preset == HUMAN_EXPERIMENT {
+            self.run_human(progress).map(CampaignOutcome::Plate6)
         } else if is_trial_preset(&self.preset) {
             self.run_trials(progress).map(CampaignOutcome::Trials)
         } else {
@@ -127,7 +129,9 @@ impl CampaignRequest {
 
     /// The number of episodes the request runs (for progress bars).
     pub fn total_episodes(&self) -> Result<usize> {
-        if self.preset == PLATE_6DOF {
+        if self.preset == HUMAN_EXPERIMENT {
+            Ok(self.episodes)
+        } else if self.preset == PLATE_6DOF {
             Ok(if self.sensor.as_deref() == Some("both") {
                 2 * self.episodes
             } else {
@@ -190,6 +194,56 @@ impl CampaignRequest {
             &task,
             mesh,
             sensor,
+            self.episodes,
+            self.seed,
+            self.threads,
+            progress,
+        )
+    }
+
+    /// The `human-experiment` preset: the task (the built-in one, or `--task`, a 6-DOF task
+    /// that may begin with the table's subtasks), the sensor (`arm` by default with its
+    /// `--arm` settings and `--faults`, or `ideal`, `ideal-exact`) and the human
+    /// experiment's random scenes.
+    fn run_human(&self, progress: &(dyn Fn() + Sync)) -> Result<crate::episode3::Plate6Summary> {
+        for (name, set) in [
+            ("particles", !self.particles.is_empty()),
+            ("mode", self.mode.is_some()),
+            ("policy", self.policy.is_some()),
+        ] {
+            if set {
+                return Err(arg_error(
+                    match name {
+                        "particles" => "particles",
+                        "mode" => "mode",
+                        _ => "policy",
+                    },
+                    format!("preset {HUMAN_EXPERIMENT} takes no --{name}: its task file sets it"),
+                ));
+            }
+        }
+        let name = self.sensor.as_deref().unwrap_or("arm");
+        if name != "arm" && (!self.arm.is_empty() || !self.faults.is_empty()) {
+            return Err(arg_error(
+                if self.arm.is_empty() { "faults" } else { "arm" },
+                format!("--arm and --faults need the arm on preset {HUMAN_EXPERIMENT} (its sensor is {name:?})"),
+            ));
+        }
+        let mut sensor = trial_sensor(name, &self.arm)?;
+        sensor.apply_faults(&self.faults)?;
+        let task = match &self.task {
+            Some((_, t)) => t.clone(),
+            None => TaskSpec::builtin(HUMAN_EXPERIMENT)?,
+        };
+        if !task.is_spatial() {
+            return Err(arg_error(
+                "task",
+                format!("preset {HUMAN_EXPERIMENT} runs a 6-DOF task (a mesh subtask last); {:?} is planar", task.name),
+            ));
+        }
+        crate::human_experiment::run_human_experiment(
+            &task,
+            Some(sensor),
             self.episodes,
             self.seed,
             self.threads,
@@ -345,6 +399,9 @@ pub enum CampaignOutcome {
 
 /// The 6-DOF preset's name.
 pub const PLATE_6DOF: &str = "plate-6dof";
+
+/// The human experiment's preset: the table's subtasks, then the part, with the arm.
+pub const HUMAN_EXPERIMENT: &str = "human-experiment";
 
 impl CampaignOutcome {
     /// Every cell's summary with its label (the trial label and sensor, or the table, the

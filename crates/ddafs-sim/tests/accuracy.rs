@@ -200,3 +200,41 @@ fn the_plate_task_keeps_its_6dof_accuracy() {
         );
     }
 }
+
+/// The human experiment's chain with the arm (`ddafs campaign --preset human-experiment
+/// --episodes 40`): the table's sides and top, then S1, S2 and S3, scored against the
+/// part's pose in the robot frame on a table placed within ±3 cm and ±3°. Today 40 of 40
+/// (100 of 100 on seeds 1, 2 and 3, and at μ = 0.5), none converged wrong.
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "release only: cargo test --release -p ddafs-sim --test accuracy"
+)]
+fn the_human_experiment_chain_keeps_its_accuracy() {
+    let mut req = CampaignRequest::new("human-experiment");
+    req.episodes = 40;
+    let CampaignOutcome::Plate6(p) = req.run(&|| {}).unwrap() else {
+        unreachable!("human-experiment is a 6-DOF preset")
+    };
+    assert!(p.successes >= 38, "{} of 40", p.successes);
+    assert!(
+        p.converged_wrong <= 1,
+        "{} converged wrong",
+        p.converged_wrong
+    );
+    assert!(
+        p.max_translation < 0.008,
+        "worst {} mm",
+        p.max_translation * 1e3
+    );
+    // Every episode ran the table's three subtasks before S1.
+    for r in &p.records {
+        let switches = r
+            .event_log
+            .iter()
+            .filter(|(_, m)| m.contains("met its stop rule"))
+            .count();
+        assert!(switches >= 2, "seed {}: {:?}", r.seed, r.event_log);
+        assert_ne!(r.truth[..2], [0.0, 0.0]);
+    }
+}

@@ -275,6 +275,11 @@ impl Localizer3 {
         }
     }
 
+    /// The table's subtasks, if the task has any (their events, their estimate).
+    pub fn table_chain(&self) -> Option<&TableChain> {
+        self.table_chain.as_deref()
+    }
+
     /// Whether the table's subtasks are running.
     fn in_table(&self) -> bool {
         self.table_chain.as_ref().is_some_and(|c| !c.is_done())

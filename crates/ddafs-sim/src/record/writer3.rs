@@ -160,7 +160,7 @@ pub struct Recorder3 {
     t_end: f64,
     last_grid: Option<GridBelief>,
     /// Events written so far: the planar Localizer's and the task's own.
-    seen_events: (usize, usize),
+    seen_events: (usize, usize, usize),
     last_estimate: Option<Estimate3Msg>,
     final_estimate: Option<Estimate3Msg>,
     error: Option<RecordError>,
@@ -221,7 +221,7 @@ impl Recorder3 {
             contact_points: Vec::new(),
             t_end: 0.0,
             last_grid: None,
-            seen_events: (0, 0),
+            seen_events: (0, 0, 0),
             last_estimate: None,
             final_estimate: None,
             error: None,
@@ -536,9 +536,11 @@ impl Recorder3 {
             let t = if e.sweep == 0 { 0 } else { ns };
             self.ch.events.log_with_meta(&log_msg(e, t), at(t));
         }
+        let table = loc.table_chain().map_or(0, |c| c.events().len());
         self.seen_events = (
+            table,
             planar.events().len(),
-            loc.events().len() - planar.events().len(),
+            loc.events().len() - table - planar.events().len(),
         );
         self.flush();
     }
@@ -547,19 +549,23 @@ impl Recorder3 {
     /// `next_action` may have changed it) and the events it raised after the last sweep.
     pub fn on_end(&mut self, loc: &Localizer3) {
         let ns = nanos(self.t_end);
+        // `events()` is the table's subtasks' events, the planar Localizer's, then the
+        // task's own: each part grows at its end.
+        let table = loc.table_chain().map_or(&[][..], |c| c.events());
         let planar = loc.planar().events();
         let all = loc.events();
-        let own = &all[planar.len()..];
-        let (sp, so) = self.seen_events;
-        let fresh: Vec<Event> = planar[sp.min(planar.len())..]
+        let own = &all[table.len() + planar.len()..];
+        let (st, sp, so) = self.seen_events;
+        let fresh: Vec<Event> = table[st.min(table.len())..]
             .iter()
+            .chain(&planar[sp.min(planar.len())..])
             .chain(&own[so.min(own.len())..])
             .cloned()
             .collect();
         for e in &fresh {
             self.ch.events.log_with_meta(&log_msg(e, ns), at(ns));
         }
-        self.seen_events = (planar.len(), own.len());
+        self.seen_events = (table.len(), planar.len(), own.len());
         let sweeps = self.last_estimate.as_ref().map_or(0, |e| e.sweeps);
         self.final_estimate = Some(estimate3_msg(loc, sweeps));
     }
