@@ -603,7 +603,13 @@ class Scenario:
     heights). ``friction_bound`` (default 0.5) is the bound on μ its 3-D contact estimate
     assumes (``contact_from_wrench_in_cone``; ``friction_cone=False`` gives the raw line of
     action in 3-D instead). ``height`` is the mesh's own; another value raises
-    DdafsError."""
+    DdafsError.
+
+    ``table_pose`` (keyword-only, 6-DOF only; DdafsError for a planar scene) is the
+    table's planar pose (x, y, yaw) in the robot frame, (0, 0, 0) by default: ``pose`` and
+    ``table`` stay in the table's frame, while sweeps, contacts and an episode's ``truth``
+    and ``estimate`` are in the robot's. The table is a solid under the plate whose
+    vertical sides the tip can touch too."""
 
     def __new__(
         cls,
@@ -639,6 +645,7 @@ class Scenario:
         friction_bound: Optional[float] = None,
         friction_cone: Optional[bool] = None,
         faults: Union[str, dict[str, Union[float, int, bool, str, None]], None] = None,
+        table_pose: Optional[tuple[float, float, float]] = None,
     ) -> "Scenario": ...
     @property
     def stop_error(self) -> Optional[dict[str, float]]:
@@ -657,6 +664,10 @@ class Scenario:
         """(x, y, yaw), or (x, y, z, roll, pitch, yaw) for a Mesh."""
     @property
     def table(self) -> _Bounds: ...
+    @property
+    def table_pose(self) -> Optional[tuple[float, float, float]]:
+        """The table's pose (x, y, yaw) in the robot frame of a 6-DOF scenario ((0, 0, 0)
+        unless given), else None."""
     @property
     def sensor(self) -> str: ...
     @property

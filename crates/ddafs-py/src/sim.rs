@@ -198,7 +198,11 @@ fn fault_counts_dict<'py>(py: Python<'py>, c: &FaultCounts) -> PyResult<Bound<'p
 /// the 3-D ideal one ("ideal" or "ideal-exact") or the arm ("arm", with the same keyword
 /// parameters and faults; its contact physics acts on the mesh and the plate, and
 /// `tip_height` is unused since every 3-D sweep carries its own heights). `height` is the
-/// mesh's own: another value is refused.
+/// mesh's own: another value is refused. `table_pose` (keyword-only, 6-DOF only) is the
+/// table's planar pose (x, y, yaw) in the robot frame, (0, 0, 0) by default: `pose` and
+/// `table` stay in the table's frame, the sweeps, contacts and the episode's truth and
+/// estimate are in the robot's; the table is a solid under the plate with vertical sides
+/// that the tip can touch too.
 #[pyclass(name = "Scenario", module = "ddafs", frozen)]
 #[derive(Clone)]
 pub struct PyScenario {
@@ -250,7 +254,7 @@ impl PyScenario {
 #[pymethods]
 impl PyScenario {
     #[new]
-    #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1, *, threshold=None, stiffness=None, damping=None, friction=None, force_noise=None, torque_noise=None, force_bias=None, torque_bias=None, speed=None, acceleration=None, control_rate=None, sensor_offset=None, tip_height=None, kinematic_sigma=None, average_samples=None, max_line_distance=None, record_wrenches=None, line_of_action=None, profile_fraction=None, profile_samples=None, friction_bound=None, friction_cone=None, faults=None))]
+    #[pyo3(signature = (shape, pose, table, sensor="ideal", sigma_p=0.005, sigma_n=6.0_f64.to_radians(), tip_radius=0.0125, height=0.1, *, threshold=None, stiffness=None, damping=None, friction=None, force_noise=None, torque_noise=None, force_bias=None, torque_bias=None, speed=None, acceleration=None, control_rate=None, sensor_offset=None, tip_height=None, kinematic_sigma=None, average_samples=None, max_line_distance=None, record_wrenches=None, line_of_action=None, profile_fraction=None, profile_samples=None, friction_bound=None, friction_cone=None, faults=None, table_pose=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         shape: &Bound<'_, PyAny>,
@@ -284,6 +288,7 @@ impl PyScenario {
         friction_bound: Option<f64>,
         friction_cone: Option<bool>,
         faults: Option<&Bound<'_, PyAny>>,
+        table_pose: Option<(f64, f64, f64)>,
     ) -> PyRes<Self> {
         let arm = ArmArgs {
             f: vec![
@@ -349,6 +354,7 @@ impl PyScenario {
                 sigma_p,
                 sigma_n,
                 tip_radius,
+                table_pose: table_pose.map_or(Pose2::default(), |(x, y, yaw)| Pose2 { x, y, yaw }),
             };
             s3.validate().map_err(to_py)?;
             if height != 0.1 {
@@ -365,6 +371,11 @@ impl PyScenario {
                 shape.get_type().name()?
             )));
         };
+        if table_pose.is_some() {
+            return Err(invalid(
+                "table_pose needs a 6-DOF scenario (a Mesh for shape); a planar scene's table is the robot's frame".to_string(),
+            ));
+        }
         let shape = shape.get();
         let q = convert::vector(pose, "pose")?;
         if q.len() != 3 {
@@ -415,10 +426,19 @@ impl PyScenario {
         }
     }
 
-    /// The table (x_min, y_min, x_max, y_max).
+    /// The table (x_min, y_min, x_max, y_max), in its own frame.
     #[getter]
     fn table(&self) -> (f64, f64, f64, f64) {
         bounds_tuple(&self.inner.table)
+    }
+
+    /// The table's pose (x, y, yaw) in the robot frame of a 6-DOF scenario ((0, 0, 0)
+    /// unless given), else None.
+    #[getter]
+    fn table_pose(&self) -> Option<(f64, f64, f64)> {
+        self.spatial
+            .as_ref()
+            .map(|s| (s.table_pose.x, s.table_pose.y, s.table_pose.yaw))
     }
 
     /// The sensor model's name.
@@ -497,8 +517,15 @@ impl PyScenario {
         if let Some(s3) = &self.spatial {
             let p = s3.pose.to_array();
             let t = s3.table.to_array();
+            let tp = s3.table_pose;
+            // The table's pose only when it is not the identity (the repr of older scenes).
+            let placed = if tp == Pose2::default() {
+                String::new()
+            } else {
+                format!(", table_pose=({}, {}, {})", tp.x, tp.y, tp.yaw)
+            };
             return format!(
-                "Scenario(mesh=<{} triangles>, pose=({}, {}, {}, {}, {}, {}), table=({}, {}, {}, {}), sensor={:?}, sigma_p={}, sigma_n={}, tip_radius={})",
+                "Scenario(mesh=<{} triangles>, pose=({}, {}, {}, {}, {}, {}), table=({}, {}, {}, {}), sensor={:?}, sigma_p={}, sigma_n={}, tip_radius={}{placed})",
                 s3.mesh.triangles().len(),
                 p[0],
                 p[1],
@@ -665,7 +692,8 @@ impl PyEpisode {
         Ok(matrix::<3, 3>(py, |i, j| c[(i, j)]))
     }
 
-    /// The true pose: (x, y, yaw), or (x, y, z, roll, pitch, yaw) for a 6-DOF task.
+    /// The true pose: (x, y, yaw), or (x, y, z, roll, pitch, yaw) for a 6-DOF task, in the
+    /// robot frame (the scenario's pose on its table at `table_pose`).
     #[getter]
     fn truth(&self, py: Python<'_>) -> PyRes<Py<PyAny>> {
         Ok(match &self.inner {
