@@ -542,9 +542,9 @@ fn the_human_experiment_scenes_keep_their_ranges_and_their_seed() {
     assert_ne!(scenes[0].table_pose, other[0].table_pose);
 }
 
-#[test]
-fn an_episode_on_a_placed_table_scores_against_the_robot_frame_truth() {
-    let task = ddafs_core::TaskSpec::from_toml_str(
+/// The plate task with few particles and S3 cut to three sweeps, for the dev profile.
+fn short_task() -> ddafs_core::TaskSpec {
+    ddafs_core::TaskSpec::from_toml_str(
         &ddafs_core::task::PLATE_6DOF_TOML
             .replacen("count = 16000,", "count = 1000,", 1)
             .replacen("min_count = 4000", "min_count = 500", 1)
@@ -559,7 +559,12 @@ fn an_episode_on_a_placed_table_scores_against_the_robot_frame_truth() {
                 1,
             ),
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn an_episode_on_a_placed_table_scores_against_the_robot_frame_truth() {
+    let task = short_task();
     let tp = Pose2::new(0.01, -0.02, 0.03).unwrap();
     let pose = Pose3::new(0.26, 0.38, 0.006, 0.03, -0.04, 0.9).unwrap();
     let sc = Scenario3::new(part(), pose, table())
@@ -605,4 +610,32 @@ fn recording_an_episode_on_a_placed_table_is_refused_before_any_file_is_made() {
         "{e}"
     );
     assert!(!path.exists());
+}
+
+#[test]
+fn a_human_experiment_scene_runs_an_arm_episode_to_its_end() {
+    let sc = human_experiment_scene(&mut ChaCha8Rng::seed_from_u64(3)).unwrap();
+    let rec = ddafs_sim::run_episode3(&short_task(), &sc, 1).unwrap();
+    assert_eq!(rec.truth, sc.true_pose_robot().to_array());
+    assert!(!rec.sweeps.is_empty());
+    // Every contact the arm reported lies on the part or the table, in the robot frame:
+    // within a few mm of the part's surface, or on or under the plate's level.
+    let w = sc.world().unwrap();
+    let object = w.pose_robot().to_isometry();
+    let mut contacts = 0;
+    for s in &rec.sweeps {
+        if let Some([p, _]) = s.contact {
+            let p = Point3::new(p[0], p[1], p[2]);
+            let on_part = sc
+                .mesh
+                .project(&object.inverse_transform_point(&p))
+                .signed_distance
+                .abs()
+                < 0.006;
+            let on_table = p.z < w.plate_height(p.x, p.y) + 0.006;
+            assert!(on_part || on_table, "{p:?} in sweep {s:?}");
+            contacts += 1;
+        }
+    }
+    assert!(contacts > 0);
 }
