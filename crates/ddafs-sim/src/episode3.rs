@@ -46,7 +46,7 @@ pub struct Scenario3 {
     /// scenarios saved before it existed.
     pub table_pose: Pose2,
     /// The sensor: the 3-D ideal sensor with its stop error ([`IdealSensor3`]), or the
-    /// arm with its FT sensor against the mesh and the plate ([`ArmRobot::spatial`]; its
+    /// arm with its FT sensor against the mesh and the table ([`ArmRobot::spatial`]; its
     /// `tip_height` is unused).
     pub sensor: SensorKind,
     /// The ideal sensor's contact point noise, metres per axis (unused by the arm).
