@@ -633,8 +633,7 @@ impl PyLocalizer {
         let Some(e) = l.table_estimate() else {
             return Ok(None);
         };
-        let mat =
-            |m: [[f64; 3]; 3]| numpy::PyArray2::from_vec2(py, &m.map(|r| r.to_vec()).to_vec());
+        let mat = |m: [[f64; 3]; 3]| numpy::PyArray2::from_vec2(py, m.map(|r| r.to_vec()).as_ref());
         let d = pyo3::types::PyDict::new(py);
         d.set_item("pose", (e.pose[0], e.pose[1], e.pose[2]))?;
         d.set_item(
