@@ -57,7 +57,10 @@ fn same_state(a: &mut Localizer3, b: &mut Localizer3) {
         }
         _ => panic!("S3 runs in only one of them"),
     }
-    assert_eq!(a.planar().estimate(), b.planar().estimate());
+    assert_eq!(
+        a.planar().map(|p| p.estimate()),
+        b.planar().map(|p| p.estimate())
+    );
     assert_eq!(a.next_action(), b.next_action());
 }
 
@@ -141,7 +144,7 @@ fn restored_in_s1_s2_and_s3_goes_on_identically() {
     // S2, one sweep in, nothing pending.
     run_until(&mut loc, |l| l.subtask_index() == 1);
     step(&mut loc);
-    assert!(loc.planar().particles().is_some() && loc.particles3().is_none());
+    assert!(loc.planar().unwrap().particles().is_some() && loc.particles3().is_none());
     assert!(loc.pending().is_none());
     resume_and_compare(&mut loc, 2);
     // S3, three sweeps in, a sweep pending: both run to the end identically.

@@ -384,10 +384,10 @@ fn mesh_subtask_position_rules_name_the_field() {
     // The mesh subtask right after the grid (no particle subtask before it).
     let e = err_of(&format!("{head}{s3}{tail}"));
     assert!(e.contains("subtasks[1]"), "{e}");
-    // The mesh subtask alone.
+    // The mesh subtask alone is a single 6-DOF stage (tests/single_stage.rs): valid.
     let header = head.split("[[subtasks]]").next().unwrap();
-    let e = err_of(&format!("{header}{s3}{tail}"));
-    assert!(e.contains("subtasks"), "{e}");
+    let single = TaskSpec::from_toml_str(&format!("{header}{s3}{tail}")).unwrap();
+    assert_eq!((single.subtasks.len(), single.planar_count()), (1, 0));
 }
 
 #[test]
@@ -1155,7 +1155,7 @@ fn localizer3_plate_touches_refit_the_plate_and_rerun_the_sweep() {
         let on_plate = obs
             .contact
             .filter(|c| iso.inverse_transform_point(&c.point()).z.abs() < 1e-9);
-        let planar_events = loc.planar().events().len();
+        let planar_events = loc.planar().unwrap().events().len();
         loc.observe(&obs).unwrap();
         let Some(c) = on_plate else {
             if loc.particles3().is_some() {
@@ -1168,7 +1168,7 @@ fn localizer3_plate_touches_refit_the_plate_and_rerun_the_sweep() {
         assert_eq!(loc.plate().points().len(), before + 1);
         assert_eq!(loc.plate().points()[before], c.point());
         // The planar subtask did not see it.
-        assert_eq!(loc.planar().events().len(), planar_events);
+        assert_eq!(loc.planar().unwrap().events().len(), planar_events);
         // The same planar sweep (the same ends in x, y), planned again higher where the
         // plate was touched.
         let again = loc.next_action().unwrap();

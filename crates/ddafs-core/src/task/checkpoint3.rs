@@ -171,9 +171,9 @@ impl Localizer3 {
     fn fingerprint(&self) -> Fingerprint3 {
         Fingerprint3 {
             rng_word_pos: split(self.rng_word_pos()),
-            planar_rng_word_pos: split(self.planar().rng_word_pos()),
+            planar_rng_word_pos: split(self.planar().map_or(0, |p| p.rng_word_pos())),
             observations: self.total_sweeps(),
-            planar_sweeps: self.planar().total_sweeps(),
+            planar_sweeps: self.planar().map_or(0, |p| p.total_sweeps()),
             plate_touches: self.plate().points().len(),
             events: self.events().len(),
             s3: self.particles3().is_some(),

@@ -8,6 +8,7 @@ pub mod consistency;
 pub mod localizer;
 pub mod peak;
 pub mod reprobe;
+pub mod single_stage;
 pub mod spatial;
 pub mod spec;
 pub mod table;
@@ -28,5 +29,8 @@ pub use spec::{
     TaskSpec, Trigger, ARM_RECTANGLE_FRICTIONLESS_TOML, ARM_RECTANGLE_TOML, HUMAN_EXPERIMENT_TOML,
     PAPER_RECTANGLE_FIXED_TOML, PAPER_RECTANGLE_INFO_TOML, PAPER_RECTANGLE_TOML,
     PLATE_6DOF_ARM_TOML, PLATE_6DOF_GRID_TOML, PLATE_6DOF_INFO_TOML, PLATE_6DOF_TOML,
+    SINGLE_6DOF_TOML,
 };
-pub use spec::{FeatureInfoSpec, FeatureSpec, FrictionSpec, PriorSpec, TableEdge, TablePriorSpec};
+pub use spec::{
+    Exploration, FeatureInfoSpec, FeatureSpec, FrictionSpec, PriorSpec, TableEdge, TablePriorSpec,
+};

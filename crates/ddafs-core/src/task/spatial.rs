@@ -10,6 +10,12 @@
 //! particles are S2's (x, y, yaw) with z, roll and pitch from the subtask's prior; the
 //! plate touches weigh them (evidence S2 never saw), and every planar sweep joins the
 //! history their moves are judged by (evidence S2's weights already hold).
+//!
+//! A task whose object part is the mesh subtask alone is a single 6-DOF stage
+//! ([`crate::task::single_stage`]): S3 starts at the first sweep from a prior over the whole
+//! search region and, with `explore = "raster"`, sweeps S1's raster (lifted as the planar
+//! sweeps are) until its first contact with the object; every raster sweep weighs its
+//! particles as any S3 sweep does.
 
 use std::sync::Arc;
 
@@ -28,7 +34,8 @@ use crate::planning::info3::{face_features, Choice3, FeatureInfoPolicy};
 use crate::planning::probes3::{auto_features, Feature, FeaturePolicy};
 use crate::task::checkpoint3::Journal3;
 use crate::task::localizer::{Event, EventKind, FinishReason, Localizer};
-use crate::task::spec::{EstimatorSpec, PolicySpec, SubtaskSpec, TaskSpec};
+use crate::task::single_stage::{region_poses, ExploreRaster};
+use crate::task::spec::{EstimatorSpec, Exploration, PolicySpec, SubtaskSpec, TaskSpec};
 use crate::task::table::{poses_on_top, TableChain, TableEstimate};
 
 /// Most times one planar sweep is lifted and run again after touching the plate.
@@ -161,6 +168,8 @@ impl PlateFit {
 struct Stage3 {
     belief: ParticleBelief3,
     policy: Policy3,
+    /// A single stage's raster, until its first contact with the object.
+    explore: Option<ExploreRaster>,
     sweeps: usize,
     contacts: usize,
 }
@@ -173,7 +182,9 @@ enum Policy3 {
 }
 
 /// Runs a 6-DOF [`TaskSpec`] (one whose last subtask is a mesh subtask) for a [`Mesh`] on
-/// its support plate over a table: plans 3-D sweeps and takes their 3-D outcomes.
+/// its support plate over a table: plans 3-D sweeps and takes their 3-D outcomes. The
+/// mesh subtask follows S1 and S2, or is the object's only subtask (a single 6-DOF stage,
+/// [`crate::task::single_stage`]).
 ///
 /// Cloning copies the whole state: the clone plans and updates exactly as the original.
 #[derive(Clone)]
@@ -181,7 +192,10 @@ pub struct Localizer3 {
     spec: TaskSpec,
     mesh: Arc<Mesh>,
     table: Bounds,
-    planar: Localizer,
+    /// The search region: the task's `initial_region`, or the table.
+    region: Bounds,
+    /// The planar Localizer running S1 and S2; `None` for a single 6-DOF stage.
+    planar: Option<Localizer>,
     rng: ChaCha8Rng,
     plate: PlateFit,
     /// The planar sweep being run in 3-D, and how often it has been lifted.
@@ -208,7 +222,8 @@ pub struct Localizer3 {
 
 impl Localizer3 {
     /// A localizer for `mesh` on `table`, reproducible from `seed`. Errors: a task that is
-    /// not 6-DOF or is invalid, or whose planar part does not fit the mesh's footprint.
+    /// not 6-DOF or is invalid, whose planar part does not fit the mesh's footprint, or
+    /// whose exploration raster has too many columns for it.
     pub fn new(spec: &TaskSpec, mesh: Arc<Mesh>, table: Bounds, seed: u64) -> Result<Self> {
         spec.validate()?;
         if !spec.is_spatial() {
@@ -220,9 +235,27 @@ impl Localizer3 {
                 ),
             });
         }
-        let planar = Localizer::new(&spec.planar_part(), mesh.footprint(), table, seed)?;
+        let planar = match spec.planar_count() {
+            0 => None,
+            _ => Some(Localizer::new(
+                &spec.planar_part(),
+                mesh.footprint(),
+                table,
+                seed,
+            )?),
+        };
+        let region = match spec.initial_region {
+            Some(r) => Bounds::new(r[0], r[1], r[2], r[3])?,
+            None => table,
+        };
         let table_chain = TableChain::new(spec, table)?.map(Box::new);
         let sub = spec.subtasks.last().expect("validated: a mesh subtask");
+        // A single stage's raster is built now, so that one too fine for the region is
+        // refused before the task runs.
+        let field = format!("subtasks[{}].policy", spec.subtasks.len() - 1);
+        if let Some(Exploration::Raster) = sub.policy.exploration(&field)? {
+            ExploreRaster::new(region, mesh.footprint())?;
+        }
         let prior = sub.prior.expect("validated: a mesh subtask has a prior");
         let ranges = prior.ranges();
         let z = ranges[0].0.abs().max(ranges[0].1.abs());
@@ -246,6 +279,7 @@ impl Localizer3 {
             spec: spec.clone(),
             mesh,
             table,
+            region,
             planar,
             // S3's stream is its own: the planar Localizer keeps the seed's.
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5333_5333_5333_5333),
@@ -321,9 +355,21 @@ impl Localizer3 {
         &self.mesh
     }
 
-    /// The planar Localizer running S1 and S2 on the mesh's footprint.
-    pub fn planar(&self) -> &Localizer {
-        &self.planar
+    /// The planar Localizer running S1 and S2 on the mesh's footprint; `None` for a single
+    /// 6-DOF stage (a task whose object part is the mesh subtask alone).
+    pub fn planar(&self) -> Option<&Localizer> {
+        self.planar.as_ref()
+    }
+
+    /// The search region: the task's `initial_region`, or the table (the table frame).
+    pub fn region(&self) -> Bounds {
+        self.region
+    }
+
+    /// Whether a single stage is still exploring: sweeping its raster, before its first
+    /// contact with the object.
+    pub fn is_exploring(&self) -> bool {
+        !self.is_done() && self.s3.as_ref().is_some_and(|s| s.explore.is_some())
     }
 
     /// S3's belief, once S3 has started.
@@ -333,11 +379,12 @@ impl Localizer3 {
 
     /// What S3's information-driven policy would choose now, with its gain estimated from
     /// `hypotheses` particles (`None`: the task's count): the candidates' terms of Eq. 1.
-    /// `None` before S3, after the task, with the open-loop policy, or when no candidate
-    /// fits the table (when every one is likely blocked, the least likely is chosen). Changes nothing (for studies of the policy, e.g. what the
+    /// `None` before S3, while a single stage explores, after the task, with the open-loop
+    /// policy, or when no candidate fits the table (when every one is likely blocked, the
+    /// least likely is chosen). Changes nothing (for studies of the policy, e.g. what the
     /// sub-sample costs in decisions).
     pub fn s3_choice(&self, hypotheses: Option<usize>) -> Option<Choice3> {
-        if self.is_done() {
+        if self.is_done() || self.is_exploring() {
             return None;
         }
         let s3 = self.s3.as_ref()?;
@@ -374,7 +421,10 @@ impl Localizer3 {
 
     fn object_subtask_index(&self) -> usize {
         let n = self.spec.subtasks.len() - self.spec.table_count();
-        match self.planar.subtask() {
+        let Some(planar) = &self.planar else {
+            return n - 1;
+        };
+        match planar.subtask() {
             _ if self.s3.is_some() || self.finish.is_some() => n - 1,
             crate::task::SubtaskState::Running { index } => index,
             _ => self.spec.planar_count() - 1,
@@ -391,14 +441,16 @@ impl Localizer3 {
         self.finish
     }
 
-    /// The planar subtasks' events, then S3's (each event's `sweep` counts every 3-D
-    /// observation).
+    /// The table subtasks' events, the planar subtasks', then S3's (each event's `sweep`
+    /// counts every 3-D observation).
     pub fn events(&self) -> Vec<Event> {
         let mut e = self
             .table_chain
             .as_ref()
             .map_or_else(Vec::new, |c| c.events().to_vec());
-        e.extend(self.planar.events().iter().cloned());
+        if let Some(p) = &self.planar {
+            e.extend(p.events().iter().cloned());
+        }
         e.extend(self.events.iter().cloned());
         e
     }
@@ -470,8 +522,16 @@ impl Localizer3 {
         }
         self.journal.plan();
         if self.s3.is_none() {
-            match self.planar.next_action() {
-                Some(gs) => {
+            match self.planar.as_mut().map(Localizer::next_action) {
+                // A single stage starts at its first sweep (after the table's subtasks).
+                None => {
+                    if let Err(e) = self.start_single() {
+                        self.event(EventKind::PolicyError, format!("single stage: {e}"));
+                        self.finish = Some(FinishReason::PolicyError);
+                        return None;
+                    }
+                }
+                Some(Some(gs)) => {
                     let tries = match self.planar_pending {
                         Some((p, k)) if p == gs => k,
                         _ => 0,
@@ -493,7 +553,7 @@ impl Localizer3 {
                         }
                     }
                 }
-                None => {
+                Some(None) => {
                     if let Err(e) = self.start_s3() {
                         self.event(EventKind::PolicyError, format!("S3 hand-off: {e}"));
                         self.finish = Some(FinishReason::PolicyError);
@@ -508,6 +568,9 @@ impl Localizer3 {
         let table = self.table;
         let speed = self.sub3().motion.speed();
         let tip = self.tip;
+        if let Some(x) = &self.s3.as_ref().expect("S3 running").explore {
+            return self.next_raster_leg(x.leg(r), speed);
+        }
         let s3 = self.s3.as_mut().expect("S3 running");
         let map = s3.belief.map_estimate().to_isometry();
         let planned = match &mut s3.policy {
@@ -533,31 +596,44 @@ impl Localizer3 {
         }
     }
 
-    /// Starts S3 once the planar subtasks have ended (or ends the task if S1 found
-    /// nothing).
-    fn start_s3(&mut self) -> Result<()> {
-        if self.planar.finish_reason() == Some(FinishReason::NotFound) {
-            self.finish = Some(FinishReason::NotFound);
-            return Ok(());
-        }
-        let Some(planar) = self.planar.particles() else {
-            self.finish = Some(
-                self.planar
-                    .finish_reason()
-                    .unwrap_or(FinishReason::PolicyError),
+    /// A single stage's next raster sweep: `leg` lifted onto the plate estimate; `None`
+    /// (and the task ends, not found) once the raster is complete.
+    fn next_raster_leg(&mut self, leg: Option<Sweep>, speed: Real) -> Option<GuardedSweep3> {
+        let Some(leg) = leg else {
+            self.event(
+                EventKind::NotFound,
+                format!(
+                    "{}'s raster covered the search region without touching the object: object not found",
+                    self.sub3().name
+                ),
             );
-            return Ok(());
+            self.finish = Some(FinishReason::NotFound);
+            return None;
         };
-        let sub = self.sub3().clone();
+        match self.lift(&leg) {
+            Ok(sweep) => {
+                let a = GuardedSweep3 { sweep, speed };
+                self.pending = Some(a);
+                Some(a)
+            }
+            Err(e) => {
+                self.event(EventKind::PolicyError, format!("lifting a sweep: {e}"));
+                self.finish = Some(FinishReason::PolicyError);
+                None
+            }
+        }
+    }
+
+    /// The mesh subtask's estimator models.
+    fn models3(&self, sub: &SubtaskSpec) -> Result<Models3> {
         let EstimatorSpec::Particles6 {
-            count,
             no_contact_scale,
             no_contact_floor,
             stop_sigma,
             plate,
             joint_faces,
             distance_grid,
-            resampling,
+            ..
         } = sub.estimator
         else {
             unreachable!("validated: the last subtask is particles-6dof");
@@ -571,14 +647,163 @@ impl Localizer3 {
                     .distance_grid(h, self.spec.tip_radius + no_contact_scale + 2.0 * h)?,
             ),
         };
-        let models = Models3 {
+        Ok(Models3 {
             contact: ContactModel3::new(self.spec.sigma_p, self.spec.sigma_n())?
                 .with_stop_sigma(stop_sigma)?
                 .with_joint_faces(joint_faces),
             no_contact: NoContactModel3::new(no_contact_scale)?.with_floor(no_contact_floor)?,
             plate,
             grid,
+        })
+    }
+
+    /// The mesh subtask's policy: its features in order, or the information-driven choice
+    /// among them (and the mesh's faces).
+    fn policy3(&self, sub: &SubtaskSpec) -> Result<Policy3> {
+        let EstimatorSpec::Particles6 {
+            stop_sigma, plate, ..
+        } = sub.estimator
+        else {
+            unreachable!("validated: the last subtask is particles-6dof");
         };
+        let PolicySpec::Features {
+            standoff,
+            depth,
+            info,
+            ..
+        } = sub.policy
+        else {
+            unreachable!("validated: a mesh subtask has the features policy")
+        };
+        let r = self.spec.tip_radius;
+        let features = features_for(sub, &self.mesh, r)?;
+        Ok(match info {
+            None => Policy3::Order(FeaturePolicy::new(features, standoff, depth)?),
+            Some(i) => {
+                let mut candidates = features;
+                if i.faces {
+                    for f in face_features(&self.mesh, r)? {
+                        let dup = candidates.iter().any(|c| {
+                            (c.point - f.point).norm() < r && c.normal.dot(&f.normal) > 0.99
+                        });
+                        if !dup {
+                            candidates.push(f);
+                        }
+                    }
+                }
+                // The stop's position is what a probe measures along its axis, with the
+                // stop term's spread (S3's stop_sigma), else the contact point's.
+                let sigma = stop_sigma.filter(|s| *s > 0.0).unwrap_or(self.spec.sigma_p);
+                Policy3::Info(Box::new(FeatureInfoPolicy::new(
+                    candidates,
+                    standoff,
+                    depth,
+                    i.hypotheses,
+                    sigma,
+                    i.weights,
+                    i.max_blocked,
+                    plate,
+                )?))
+            }
+        })
+    }
+
+    /// Starts a single 6-DOF stage: its particles drawn from the prior over the whole
+    /// search region (x and y uniform over it, yaw over the full turn; z, roll and pitch
+    /// from the table top's posterior if the table's subtasks estimated it, else uniform
+    /// over the subtask's prior), from S3's own stream; its raster if it explores.
+    fn start_single(&mut self) -> Result<()> {
+        let sub = self.sub3().clone();
+        let EstimatorSpec::Particles6 { count, .. } = sub.estimator else {
+            unreachable!("validated: the last subtask is particles-6dof");
+        };
+        let models = self.models3(&sub)?;
+        let poses = region_poses(&self.region, count, &mut self.rng);
+        let log_w = vec![0.0; count];
+        let top = self
+            .table_estimate
+            .as_ref()
+            .and_then(|e| e.top.zip(e.top_cov));
+        let r = self.spec.tip_radius;
+        let belief = match top {
+            Some((top, cov)) => {
+                let c = self.table.center();
+                let poses3 = poses_on_top(&poses, top, cov, [c.x, c.y], &mut self.rng)?;
+                ParticleBelief3::from_poses(self.mesh.clone(), &poses3, &log_w, r, models)?
+            }
+            None => ParticleBelief3::from_planar_poses(
+                self.mesh.clone(),
+                &poses,
+                &log_w,
+                sub.prior.expect("validated").ranges(),
+                r,
+                models,
+                &mut self.rng,
+            )?,
+        };
+        let policy = self.policy3(&sub)?;
+        let field = format!("subtasks[{}].policy", self.spec.subtasks.len() - 1);
+        let explore = match sub.policy.exploration(&field)? {
+            None => None,
+            Some(Exploration::Raster) => {
+                Some(ExploreRaster::new(self.region, self.mesh.footprint())?)
+            }
+        };
+        let how = match &explore {
+            None => "probing the features of its estimate from the first sweep".to_string(),
+            Some(x) => format!(
+                "exploring by a raster of {} legs until its first contact",
+                x.legs()
+            ),
+        };
+        self.s3 = Some(Stage3 {
+            belief,
+            policy,
+            explore,
+            sweeps: 0,
+            contacts: 0,
+        });
+        let b = self.region;
+        self.event(
+            EventKind::Start,
+            format!(
+                "start {} with {count} particles over x [{:.3}, {:.3}], y [{:.3}, {:.3}] and the full turn of yaw, {how}",
+                sub.name,
+                b.x_min(),
+                b.x_max(),
+                b.y_min(),
+                b.y_max()
+            ),
+        );
+        Ok(())
+    }
+
+    /// Starts S3 once the planar subtasks have ended (or ends the task if S1 found
+    /// nothing).
+    fn start_s3(&mut self) -> Result<()> {
+        let Some(planar_loc) = &self.planar else {
+            unreachable!("S3's hand-off follows the planar subtasks");
+        };
+        if planar_loc.finish_reason() == Some(FinishReason::NotFound) {
+            self.finish = Some(FinishReason::NotFound);
+            return Ok(());
+        }
+        let Some(planar) = planar_loc.particles() else {
+            self.finish = Some(
+                planar_loc
+                    .finish_reason()
+                    .unwrap_or(FinishReason::PolicyError),
+            );
+            return Ok(());
+        };
+        let sub = self.sub3().clone();
+        let EstimatorSpec::Particles6 {
+            count, resampling, ..
+        } = sub.estimator
+        else {
+            unreachable!("validated: the last subtask is particles-6dof");
+        };
+        let models = self.models3(&sub)?;
         let prior = sub.prior.expect("validated").ranges();
         // The footprint may be more symmetric than the mesh (a V-block's rectangle): S2's
         // yaw is then known only modulo the footprint's period, and each of its particles
@@ -640,49 +865,11 @@ impl Localizer3 {
                 }
             }
         }
-        let PolicySpec::Features {
-            standoff,
-            depth,
-            info,
-            ..
-        } = sub.policy
-        else {
-            unreachable!("validated: a mesh subtask has the features policy")
-        };
-        let r = self.spec.tip_radius;
-        let features = features_for(&sub, &self.mesh, r)?;
-        let policy = match info {
-            None => Policy3::Order(FeaturePolicy::new(features, standoff, depth)?),
-            Some(i) => {
-                let mut candidates = features;
-                if i.faces {
-                    for f in face_features(&self.mesh, r)? {
-                        let dup = candidates.iter().any(|c| {
-                            (c.point - f.point).norm() < r && c.normal.dot(&f.normal) > 0.99
-                        });
-                        if !dup {
-                            candidates.push(f);
-                        }
-                    }
-                }
-                // The stop's position is what a probe measures along its axis, with the
-                // stop term's spread (S3's stop_sigma), else the contact point's.
-                let sigma = stop_sigma.filter(|s| *s > 0.0).unwrap_or(self.spec.sigma_p);
-                Policy3::Info(Box::new(FeatureInfoPolicy::new(
-                    candidates,
-                    standoff,
-                    depth,
-                    i.hypotheses,
-                    sigma,
-                    i.weights,
-                    i.max_blocked,
-                    plate,
-                )?))
-            }
-        };
+        let policy = self.policy3(&sub)?;
         let mut s3 = Stage3 {
             belief,
             policy,
+            explore: None,
             sweeps: 0,
             contacts: 0,
         };
@@ -811,7 +998,13 @@ impl Localizer3 {
                     return Ok(());
                 }
                 self.observations += 1;
-                let centre = self.planar.estimate().pose().position();
+                let centre = self
+                    .planar
+                    .as_ref()
+                    .expect("a planar sweep is pending")
+                    .estimate()
+                    .pose()
+                    .position();
                 self.plate.add(c.point(), centre);
                 self.plate_evidence.push(obs.evidence());
                 self.event(
@@ -829,12 +1022,14 @@ impl Localizer3 {
             }
         }
         let obs2 = project(obs, &planned.sweep)?;
-        self.planar.observe(&obs2)?;
+        let planar = self.planar.as_mut().expect("a planar sweep is pending");
+        planar.observe(&obs2)?;
+        let done = planar.is_done();
         self.observations += 1;
         self.planar_history.push(obs.evidence());
         self.pending = None;
         self.planar_pending = None;
-        if self.planar.is_done() {
+        if done {
             self.start_s3()?;
         }
         Ok(())
@@ -859,7 +1054,8 @@ impl Localizer3 {
         if obs.contact.is_some() || obs.blocked {
             s3.contacts += usize::from(obs.contact.is_some());
         }
-        if let Policy3::Order(p) = &mut s3.policy {
+        let exploring = s3.explore.is_some();
+        if let (Policy3::Order(p), false) = (&mut s3.policy, exploring) {
             p.advance();
         }
         self.observations += 1;
@@ -876,6 +1072,12 @@ impl Localizer3 {
         };
         if let Some(m) = msg {
             self.event(EventKind::Resample, m);
+        }
+        if exploring {
+            self.explored(obs, &sub.name);
+            if self.is_done() {
+                return Ok(());
+            }
         }
         let s3 = self.s3.as_ref().expect("S3 running");
         let stop = &sub.stop;
@@ -910,8 +1112,52 @@ impl Localizer3 {
         Ok(())
     }
 
+    /// A single stage's raster after its sweep `obs` was taken by the belief: a contact
+    /// with the object ends the exploration (the features follow); a touch of the plate
+    /// refits it and the leg runs again lifted (at most [`MAX_PLATE_RETRIES`] times, then
+    /// the task ends with a policy error, as S1's); a free or blocked sweep moves on to
+    /// the next leg.
+    fn explored(&mut self, obs: &Observation3, name: &str) {
+        let s3 = self.s3.as_mut().expect("S3 running");
+        let x = s3.explore.as_mut().expect("exploring");
+        match (obs.contact, obs.blocked) {
+            (Some(c), false) if is_plate_touch(&c, &obs.travelled) => {
+                let tries = x.touched_plate();
+                let m = s3.belief.mean();
+                self.plate.add(c.point(), Point2::new(m.x, m.y));
+                if tries > MAX_PLATE_RETRIES {
+                    self.event(
+                        EventKind::PolicyError,
+                        format!("{name}'s raster sweep touched the plate {tries} times"),
+                    );
+                    self.finish = Some(FinishReason::PolicyError);
+                }
+            }
+            (Some(c), false) => {
+                s3.explore = None;
+                let p = c.point();
+                self.event(
+                    EventKind::Switch,
+                    format!(
+                        "{name} touched the object at ({:.4}, {:.4}, {:.4}): the raster ends, the features follow",
+                        p.x, p.y, p.z
+                    ),
+                );
+            }
+            (_, true) => {
+                x.swept();
+                self.event(
+                    EventKind::Blocked,
+                    format!("{name}'s raster sweep blocked at its start"),
+                );
+            }
+            (None, false) => x.swept(),
+        }
+    }
+
     /// The current estimate as a 6-DOF pose: S3's mean once it runs; before, the planar
-    /// estimate at the plate's height (roll and pitch 0).
+    /// estimate at the plate's height (roll and pitch 0), or for a single stage before its
+    /// first sweep, the search region's centre on the plate (yaw 0).
     pub fn estimate(&self) -> Pose3 {
         let local = self.estimate_in_table();
         match &self.table_estimate {
@@ -930,10 +1176,21 @@ impl Localizer3 {
     /// [`estimate`](Self::estimate) in the table frame the table's subtasks estimated
     /// (the same as `estimate` for a task without them).
     pub fn estimate_in_table(&self) -> Pose3 {
-        match &self.s3 {
-            Some(s) => s.belief.mean(),
-            None => {
-                let e = self.planar.estimate().pose();
+        match (&self.s3, &self.planar) {
+            (Some(s), _) => s.belief.mean(),
+            (None, None) => {
+                let c = self.region.center();
+                Pose3 {
+                    x: c.x,
+                    y: c.y,
+                    z: self.plate.height(c.x, c.y),
+                    roll: 0.0,
+                    pitch: 0.0,
+                    yaw: 0.0,
+                }
+            }
+            (None, Some(planar)) => {
+                let e = planar.estimate().pose();
                 Pose3 {
                     x: e.x,
                     y: e.y,

@@ -794,6 +794,13 @@ pub enum PolicySpec {
         /// order; absent (the default), the open-loop order.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         info: Option<FeatureInfoSpec>,
+        /// How a single-stage mesh subtask (one with no planar subtask before it) sweeps
+        /// until its first contact with the object, as written in task files (see
+        /// [`Exploration`]): `"raster"`, S1's boustrophedon over the search region. Absent
+        /// (the default), the features are probed from the first sweep. Refused on a mesh
+        /// subtask that follows S2, whose particles already place the object.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        explore: Option<String>,
     },
     /// A `table-edges` subtask's touches: `touches` horizontal sweeps at each of `edges`,
     /// spread along it `margin` in from its ends, each aimed square at the side as
@@ -844,6 +851,64 @@ pub struct FeatureInfoSpec {
     /// Candidates whose chance of a blocked start exceeds this are dropped (default 0.2).
     #[serde(default = "default_info_max_blocked")]
     pub max_blocked: Real,
+}
+
+/// How a single-stage mesh subtask explores before its first contact with the object (the
+/// `features` policy's `explore` field).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Exploration {
+    /// `"raster"`: S1's boustrophedon raster over the search region (the task's
+    /// `initial_region`, or the table), its columns one footprint short side apart, swept at
+    /// the planar sweep height (`planar_height`) over the plate as estimated.
+    Raster,
+}
+
+impl Exploration {
+    /// Every exploration, in the order errors list them.
+    pub const ALL: [Exploration; 1] = [Exploration::Raster];
+
+    /// The name task files give it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Exploration::Raster => "raster",
+        }
+    }
+
+    /// The exploration named `name`; an unknown name is an error naming `field` and the
+    /// known names.
+    pub fn parse(field: &str, name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|e| e.as_str() == name)
+            .ok_or_else(|| {
+                spec_error(
+                    field,
+                    format!(
+                        "unknown exploration {name:?}; expected {}",
+                        Self::ALL
+                            .iter()
+                            .map(|e| format!("{:?}", e.as_str()))
+                            .collect::<Vec<_>>()
+                            .join(" or ")
+                    ),
+                )
+            })
+    }
+}
+
+impl PolicySpec {
+    /// A `features` policy's exploration before its first contact (`None`: none, or not a
+    /// `features` policy). Errors: an unknown `explore` name (`field` names the policy,
+    /// e.g. `subtasks[0].policy`).
+    pub fn exploration(&self, field: &str) -> Result<Option<Exploration>> {
+        match self {
+            PolicySpec::Features {
+                explore: Some(name),
+                ..
+            } => Exploration::parse(&format!("{field}.explore"), name).map(Some),
+            _ => Ok(None),
+        }
+    }
 }
 
 fn default_info_hypotheses() -> usize {
@@ -1071,7 +1136,8 @@ pub struct TaskSpec {
     pub table: Option<TablePriorSpec>,
     /// For a 6-DOF task: the height of the planar subtasks' sweeps (the tip centre) over
     /// the support plate as the task last estimated it, as a fraction of the mesh's height
-    /// (0.5 if absent). Refused for a planar task.
+    /// (0.5 if absent); a single-stage task's exploration raster sweeps at it too. Refused
+    /// for a planar task.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub planar_height: Option<Real>,
 }
@@ -1136,8 +1202,14 @@ pub const PLATE_6DOF_INFO_TOML: &str =
 pub const HUMAN_EXPERIMENT_TOML: &str =
     include_str!("../../../../examples/tasks/human-experiment.toml");
 
+/// The decoupling study's baseline (issue 12; also `examples/tasks/single-6dof.toml`):
+/// `plate-6dof-arm`'s S3 alone, a single 6-DOF particle stage with S2's budget (16 000
+/// particles) over the whole table from the first sweep, exploring by S1's raster until
+/// its first contact with the object, then probing the features of its estimate.
+pub const SINGLE_6DOF_TOML: &str = include_str!("../../../../examples/tasks/single-6dof.toml");
+
 /// The built-in tasks: each shipped task file under its `name`.
-const BUILTINS: [(&str, &str); 10] = [
+const BUILTINS: [(&str, &str); 11] = [
     ("paper-rectangle", PAPER_RECTANGLE_TOML),
     ("paper-rectangle-info", PAPER_RECTANGLE_INFO_TOML),
     ("paper-rectangle-fixed", PAPER_RECTANGLE_FIXED_TOML),
@@ -1151,6 +1223,7 @@ const BUILTINS: [(&str, &str); 10] = [
     ("plate-6dof-arm", PLATE_6DOF_ARM_TOML),
     ("plate-6dof-info", PLATE_6DOF_INFO_TOML),
     ("human-experiment", HUMAN_EXPERIMENT_TOML),
+    ("single-6dof", SINGLE_6DOF_TOML),
 ];
 
 impl TaskSpec {
@@ -1396,7 +1469,8 @@ impl TaskSpec {
         }
         // The Localizer runs a grid, optionally followed by one particle subtask that it
         // enters on S1's first contact, and a 6-DOF task then one mesh subtask
-        // ([`Localizer3`](crate::task::Localizer3)); refuse what it would not run as written.
+        // ([`Localizer3`](crate::task::Localizer3)), or the mesh subtask alone (a single
+        // 6-DOF stage over the whole search region); refuse what it would not run as written.
         let planar = self.planar_count();
         if planar > 2 {
             return Err(spec_error(
@@ -1416,10 +1490,10 @@ impl TaskSpec {
             ));
         }
         if self.is_spatial() {
-            if planar != 2 {
+            if planar == 1 {
                 return Err(spec_error(
                     &format!("subtasks[{}]", planar + offset),
-                    "a 6-DOF (mesh) subtask needs a grid and a particle subtask before it".into(),
+                    "a 6-DOF (mesh) subtask needs a grid and a particle subtask before it, or none (a single 6-DOF stage over the whole search region)".into(),
                 ));
             }
             if let Some(h) = self.planar_height {
@@ -1552,15 +1626,16 @@ impl TaskSpec {
                             "the 6-DOF belief keeps a fixed count; remove `kld`".into(),
                         ));
                     }
-                    if i == 0
-                        || !matches!(
+                    // First, they are a single stage drawn from the whole search region.
+                    if i > 0
+                        && !matches!(
                             self.subtasks[i - 1].estimator,
                             EstimatorSpec::Particles { .. }
                         )
                     {
                         return Err(spec_error(
                             &f("estimator"),
-                            "6-DOF particles need a planar particle subtask before them to draw from".into(),
+                            "6-DOF particles need a planar particle subtask before them to draw from, or none (a single 6-DOF stage)".into(),
                         ));
                     }
                 }
@@ -1655,11 +1730,24 @@ impl TaskSpec {
                         depth,
                         features,
                         info,
+                        ..
                     },
                     EstimatorSpec::Particles6 { .. },
                 ) => {
                     pos(&f("policy.standoff"), *standoff)?;
                     pos(&f("policy.depth"), *depth)?;
+                    if let Some(e) = s.policy.exploration(&f("policy"))? {
+                        if i > 0 {
+                            return Err(spec_error(
+                                &f("policy.explore"),
+                                format!(
+                                    "{:?}: only a single-stage mesh subtask (no planar subtask before it) explores; after {:?} the features are aimed at its particles",
+                                    e.as_str(),
+                                    self.subtasks[i - 1].name
+                                ),
+                            ));
+                        }
+                    }
                     if let Some(i) = info {
                         if i.hypotheses == 0 || i.hypotheses > 1 << 20 {
                             return Err(spec_error(
