@@ -486,3 +486,69 @@ fn a_checkpoint_in_the_table_subtasks_resumes_identically() {
     assert!(loc.observe(&Observation3::free(bad)).is_err());
     assert_eq!(loc.checkpoint().unwrap(), before);
 }
+
+#[test]
+fn a_single_stage_after_the_table_subtasks_draws_its_prior_on_the_estimated_top() {
+    // The human experiment's table subtasks, then its S3 alone, exploring.
+    let text = small_text();
+    let parts: Vec<&str> = text.split("[[subtasks]]").collect();
+    let s3 = parts.last().unwrap().replacen(
+        "kind = \"features\",",
+        "kind = \"features\", explore = \"raster\",",
+        1,
+    );
+    let single = format!("{}[[subtasks]]{s3}", parts[..=3].join("[[subtasks]]"));
+    let spec = TaskSpec::from_toml_str(&single).unwrap();
+    assert_eq!((spec.table_count(), spec.planar_count()), (3, 0));
+    let scene = Scene::new([0.01, -0.008, 1f64.to_radians()], pose(0.5, 0.3, 0.4));
+    let mut loc = Localizer3::new(&spec, scene.mesh.clone(), table(), 3).unwrap();
+    assert!(loc.planar().is_none());
+    // The table's subtasks, up to the single stage's first sweep.
+    let mut n = 0;
+    let a = loop {
+        let a = loc.next_action().unwrap();
+        if loc.particles3().is_some() {
+            break a;
+        }
+        loc.observe(&scene.sense(&a.sweep)).unwrap();
+        n += 1;
+        assert!(n < 40, "the table's subtasks did not end");
+    };
+    let b = loc.particles3().unwrap();
+    assert_eq!(loc.subtask_index(), 3);
+    assert!(loc.is_exploring());
+    let top = loc.table_estimate().unwrap();
+    assert!(top.top.is_some());
+    // x and y over the table, yaw over the turn; z, roll and pitch on the top as the
+    // table's subtasks estimated it (each particle's height the top's under it, within
+    // what the top's posterior spreads), not the prior's ±10 mm and ±2°.
+    let poses = b.poses();
+    let lo = |f: fn(&Pose3) -> f64| poses.iter().map(f).fold(f64::INFINITY, f64::min);
+    let hi = |f: fn(&Pose3) -> f64| poses.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+    assert!(lo(|p| p.x) < 0.01 && hi(|p| p.x) > 0.79);
+    assert!(lo(|p| p.y) < 0.01 && hi(|p| p.y) > 0.59);
+    assert!(lo(|p| p.yaw) < -3.1 && hi(|p| p.yaw) > 3.1);
+    let (mut dz2, mut dt2) = (0.0, 0.0);
+    for p in &poses {
+        let dz = p.z - scene.top_height(p.x, p.y);
+        // The top's tilt is 1.8°: the object's roll and pitch are its tilt at its yaw.
+        let dt = (p.roll.powi(2) + p.pitch.powi(2)).sqrt().to_degrees() - 1.8;
+        assert!(dz.abs() < 0.008 && dt.abs() < 1.0, "{p:?}: {dz} m, {dt}°");
+        dz2 += dz * dz;
+        dt2 += dt * dt;
+    }
+    let n = poses.len() as f64;
+    let (dz, dt) = ((dz2 / n).sqrt(), (dt2 / n).sqrt());
+    eprintln!("rms height {dz} m, tilt {dt}° off the true top");
+    // The prior alone would put them 5.8 mm (z) and about 1° (tilt) off, rms.
+    assert!(dz < 0.0025 && dt < 0.4, "rms {dz} m, {dt}°");
+    // Its first sweep is the raster's first leg (x = 0.05 in the table frame), planned in
+    // the robot frame.
+    let inv = top.frame().inverse();
+    let (s, e) = (inv * a.sweep.start(), inv * a.sweep.end());
+    assert!(
+        (s.x - 0.05).abs() < 1e-9 && (e.x - 0.05).abs() < 1e-9,
+        "{s:?} {e:?}"
+    );
+    assert!(s.y.abs() < 1e-9 && (e.y - 0.6).abs() < 1e-9);
+}

@@ -178,15 +178,15 @@ fn the_prior_spans_the_table_and_the_turn() {
     let (y0, y1) = span(&|p| p.y);
     let (a0, a1) = span(&|p| p.yaw);
     assert!(
-        x0 >= 0.0 && x0 < 0.005 && x1 <= 0.5 && x1 > 0.495,
+        (0.0..0.005).contains(&x0) && (0.495..=0.5).contains(&x1),
         "x {x0} {x1}"
     );
     assert!(
-        y0 >= 0.0 && y0 < 0.005 && y1 <= 0.8 && y1 > 0.795,
+        (0.0..0.005).contains(&y0) && (0.795..=0.8).contains(&y1),
         "y {y0} {y1}"
     );
     assert!(
-        a0 >= -PI && a0 < -PI + 0.01 && a1 <= PI && a1 > PI - 0.01,
+        (-PI..-PI + 0.01).contains(&a0) && (PI - 0.01..=PI).contains(&a1),
         "yaw {a0} {a1}"
     );
     // Uniform over x: each fifth of the table holds about a fifth of the particles.

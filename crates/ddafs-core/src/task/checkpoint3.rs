@@ -16,7 +16,8 @@
 //! and is accepted as long as the observation is taken again.
 //!
 //! The checkpoint records a fingerprint of the state it was taken in (both random streams'
-//! positions, the counts of observations, planar sweeps, plate touches and events, whether
+//! positions, the counts of observations, planar sweeps, plate touches and events (a single
+//! 6-DOF stage has no planar Localizer: its stream's position and sweeps count 0), whether
 //! S3 runs, the finish reason and the estimate's bits). A checkpoint that replays to
 //! another state, e.g. one written by a version of ddafs whose estimators have since
 //! changed, is refused with [`DdafsError::CorruptCheckpoint`] rather than resumed silently.

@@ -91,15 +91,15 @@ mod tests {
         let (y0, y1) = span(&|q| q.y);
         let (a0, a1) = span(&|q| q.yaw);
         assert!(
-            x0 >= -0.2 && x0 < -0.19 && x1 <= 0.3 && x1 > 0.29,
+            (-0.2..-0.19).contains(&x0) && (0.29..=0.3).contains(&x1),
             "{x0} {x1}"
         );
         assert!(
-            y0 >= 0.1 && y0 < 0.11 && y1 <= 0.9 && y1 > 0.89,
+            (0.1..0.11).contains(&y0) && (0.89..=0.9).contains(&y1),
             "{y0} {y1}"
         );
         let pi = std::f64::consts::PI;
-        assert!(a0 >= -pi && a0 < -pi + 0.01 && a1 < pi && a1 > pi - 0.01);
+        assert!((-pi..-pi + 0.01).contains(&a0) && (pi - 0.01..pi).contains(&a1));
         // Reproducible from the stream.
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         assert_eq!(region_poses(&region, 4000, &mut rng), p);
