@@ -470,3 +470,57 @@ fn a_bad_explore_names_the_field() {
         "{e}"
     );
 }
+
+#[test]
+fn a_raster_leg_that_touches_the_plate_runs_again_lifted() {
+    // The plate raised 10 mm and tilted 2° in roll and pitch (the prior's edges), rising
+    // towards the raster's first column: the plate there is higher than the planar sweep.
+    let truth = Pose3::new(
+        0.42,
+        0.70,
+        0.01,
+        (-2f64).to_radians(),
+        2f64.to_radians(),
+        0.2,
+    )
+    .unwrap();
+    let mesh = v_block();
+    let mut loc = Localizer3::new(&small(300), mesh.clone(), table(), 9).unwrap();
+    let iso = truth.to_isometry();
+    let (mut touches, mut k) = (0, 0);
+    while loc.is_exploring() || k == 0 {
+        let a = loc.next_action().unwrap();
+        let obs = sense(&mesh, &iso, &table(), &a.sweep);
+        let plate = obs.contact.filter(|c| c.normal().unwrap().z > 0.7);
+        let before = loc.plate().points().len();
+        let weights = loc.particles3().map(|b| b.log_weights().to_vec());
+        loc.observe(&obs).unwrap();
+        k += 1;
+        assert!(k < 40 && !loc.is_done(), "{:?}", loc.events());
+        if let Some(c) = plate {
+            touches += 1;
+            // Refitted, and the same leg planned again, higher where it touched.
+            assert_eq!(loc.plate().points().len(), before + 1);
+            let again = loc.next_action().unwrap();
+            let (s0, e0) = (a.sweep.start(), a.sweep.end());
+            let (s1, e1) = (again.sweep.start(), again.sweep.end());
+            assert_eq!((s0.x, s0.y, e0.x, e0.y), (s1.x, s1.y, e1.x, e1.y));
+            let p = c.point();
+            let lift = |s: &ddafs_core::geometry::Point3, e: &ddafs_core::geometry::Point3| {
+                let t = ((p.x - s.x) * (e.x - s.x) + (p.y - s.y) * (e.y - s.y))
+                    / ((e.x - s.x).powi(2) + (e.y - s.y).powi(2));
+                s.z + t * (e.z - s.z)
+            };
+            assert!(lift(&s1, &e1) > lift(&s0, &e0) + 1e-4);
+            // The touch weighed the 6-DOF particles (the plate is in their model), and
+            // it is no first contact with the object: the raster goes on.
+            assert_ne!(
+                weights.as_deref(),
+                loc.particles3().map(|b| b.log_weights())
+            );
+            assert!(loc.is_exploring());
+        }
+    }
+    assert!(touches >= 1, "the plate was never touched");
+    eprintln!("{touches} plate touches, the object met at sweep {k}");
+}
