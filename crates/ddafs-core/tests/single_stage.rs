@@ -344,11 +344,14 @@ fn run(n: usize, seed: u64) -> (Localizer3, usize) {
 fn it_runs_to_its_end_reproducibly_on_one_and_two_threads() {
     let t0 = std::time::Instant::now();
     let (a, k) = run(500, 11);
-    eprintln!(
-        "single stage, 500 particles: {k} sweeps in {:?}",
-        t0.elapsed()
-    );
     let reason = a.finish_reason().unwrap();
+    let (e, t) = (a.estimate(), truth());
+    eprintln!(
+        "single stage, 500 particles: {reason:?} after {k} sweeps in {:?}, {:.1} mm and {:.1}° of yaw off",
+        t0.elapsed(),
+        1e3 * ((e.x - t.x).powi(2) + (e.y - t.y).powi(2) + (e.z - t.z).powi(2)).sqrt(),
+        ddafs_core::math::wrap_angle(e.yaw - t.yaw).to_degrees()
+    );
     assert!(
         matches!(reason, FinishReason::Converged | FinishReason::SweepBudget),
         "{reason:?}: {:?}",
