@@ -16,7 +16,8 @@
 //! and is accepted as long as the observation is taken again.
 //!
 //! The checkpoint records a fingerprint of the state it was taken in (both random streams'
-//! positions, the counts of observations, planar sweeps, plate touches and events, whether
+//! positions, the counts of observations, planar sweeps, plate touches and events (a single
+//! 6-DOF stage has no planar Localizer: its stream's position and sweeps count 0), whether
 //! S3 runs, the finish reason and the estimate's bits). A checkpoint that replays to
 //! another state, e.g. one written by a version of ddafs whose estimators have since
 //! changed, is refused with [`DdafsError::CorruptCheckpoint`] rather than resumed silently.
@@ -171,9 +172,9 @@ impl Localizer3 {
     fn fingerprint(&self) -> Fingerprint3 {
         Fingerprint3 {
             rng_word_pos: split(self.rng_word_pos()),
-            planar_rng_word_pos: split(self.planar().rng_word_pos()),
+            planar_rng_word_pos: split(self.planar().map_or(0, |p| p.rng_word_pos())),
             observations: self.total_sweeps(),
-            planar_sweeps: self.planar().total_sweeps(),
+            planar_sweeps: self.planar().map_or(0, |p| p.total_sweeps()),
             plate_touches: self.plate().points().len(),
             events: self.events().len(),
             s3: self.particles3().is_some(),
