@@ -318,10 +318,11 @@ pub(crate) enum LocalizerKind {
 }
 
 impl PyLocalizer {
-    /// The planar Localizer: the Localizer itself, or a 6-DOF one's planar subtasks.
-    fn planar(&self) -> &Localizer {
+    /// The planar Localizer: the Localizer itself, or a 6-DOF one's planar subtasks (None
+    /// for a 6-DOF task without them, a single 6-DOF stage).
+    fn planar(&self) -> Option<&Localizer> {
         match &self.inner {
-            LocalizerKind::Planar(l) => l,
+            LocalizerKind::Planar(l) => Some(l),
             LocalizerKind::Spatial(s) => s.planar(),
         }
     }
@@ -507,7 +508,11 @@ impl PyLocalizer {
             LocalizerKind::Spatial(l) => match py.detach(|| l.covariance()) {
                 Some(c) => matrix::<6, 6>(py, |i, j| c[(i, j)]),
                 None => {
-                    let c = py.detach(|| l.planar().estimate().covariance);
+                    let Some(p) = l.planar() else {
+                        // A single 6-DOF stage before its first sweep: nothing known yet.
+                        return matrix::<6, 6>(py, |i, j| if i == j { f64::INFINITY } else { 0.0 });
+                    };
+                    let c = py.detach(|| p.estimate().covariance);
                     let k = |i: usize| match i {
                         0 => Some(0),
                         1 => Some(1),
@@ -582,7 +587,10 @@ impl PyLocalizer {
     #[getter]
     fn shape(&self) -> PyConvexPolygon {
         PyConvexPolygon {
-            inner: self.planar().shape().clone(),
+            inner: match &self.inner {
+                LocalizerKind::Planar(l) => l.shape().clone(),
+                LocalizerKind::Spatial(l) => l.mesh().footprint().clone(),
+            },
         }
     }
 
@@ -654,20 +662,23 @@ impl PyLocalizer {
     /// The search region (x_min, y_min, x_max, y_max).
     #[getter]
     fn region(&self) -> (f64, f64, f64, f64) {
-        bounds_tuple(&self.planar().region())
+        match &self.inner {
+            LocalizerKind::Planar(l) => bounds_tuple(&l.region()),
+            LocalizerKind::Spatial(l) => bounds_tuple(&l.region()),
+        }
     }
 
     /// A copy of S1's grid while S1 runs, else None.
     fn grid(&self) -> Option<PyGridBelief> {
         self.planar()
-            .grid()
+            .and_then(|p| p.grid())
             .map(|g| PyGridBelief { inner: g.clone() })
     }
 
     /// A copy of S2's particles while S2 runs or after it finished, else None.
     fn particles(&self) -> Option<PyParticleBelief> {
         self.planar()
-            .particles()
+            .and_then(|p| p.particles())
             .map(|p| PyParticleBelief { inner: p.clone() })
     }
 
@@ -675,7 +686,7 @@ impl PyLocalizer {
     /// dict (information, motion, computation, motion_raw, computation_s, p_blocked,
     /// p_contact, reward), or None if it has not chosen one.
     fn last_choice(&self) -> Option<std::collections::HashMap<&'static str, f64>> {
-        self.planar().last_choice().map(|t| {
+        self.planar().and_then(|p| p.last_choice()).map(|t| {
             std::collections::HashMap::from([
                 ("information", t.information),
                 ("motion", t.motion),
@@ -694,7 +705,12 @@ impl PyLocalizer {
     /// observations, collapses, peak (the peak search: None, or a dict of log_likelihood,
     /// best_log_likelihood, best (x, y, yaw), sigmas, missed) (see docs/controller.md).
     fn consistency<'py>(&self, py: Python<'py>) -> PyRes<Bound<'py, PyDict>> {
-        let c = self.planar().consistency();
+        let Some(planar) = self.planar() else {
+            return Err(invalid(
+                "the task has no planar subtasks (a single 6-DOF stage): no consistency diagnostic",
+            ));
+        };
+        let c = planar.consistency();
         let d = PyDict::new(py);
         d.set_item("contacts", c.contacts)?;
         d.set_item("chi2", c.chi2)?;
@@ -727,7 +743,7 @@ impl PyLocalizer {
     /// (observation, contact, log_predictive, log_peak, surprise, terms, surprising).
     fn fits<'py>(&self, py: Python<'py>) -> PyRes<Vec<Bound<'py, PyDict>>> {
         self.planar()
-            .fits()
+            .map_or(&[][..], |p| p.fits())
             .iter()
             .map(|f| {
                 let d = PyDict::new(py);
@@ -835,7 +851,7 @@ impl PyLocalizer {
     /// the next action is that sweep, and the belief has not taken the contact yet.
     #[getter]
     fn confirming(&self) -> bool {
-        self.planar().confirming()
+        self.planar().is_some_and(|p| p.confirming())
     }
 
     fn __repr__(&self) -> String {

@@ -317,7 +317,7 @@ pub(crate) fn run_episode3_full(
             // `events()` is the table's subtasks' events, then the planar Localizer's,
             // then the task's own: each part grows at its end.
             let table = loc.table_chain().map_or(&[][..], |c| c.events());
-            let planar = loc.planar().events();
+            let planar = loc.planar().map_or(&[][..], |p| p.events());
             let all = loc.events();
             let own = &all[table.len() + planar.len()..];
             let mut e: Vec<Event> = table[seen_table.min(table.len())..].to_vec();

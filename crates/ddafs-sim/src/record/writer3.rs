@@ -497,7 +497,7 @@ impl Recorder3 {
             .log_with_meta(&self.scene(ns, Some(em.yaw_known)), at(ns));
         self.last_estimate = Some(em);
         let planar = loc.planar();
-        if let Some(g) = planar.grid() {
+        if let Some(g) = planar.and_then(|p| p.grid()) {
             self.ch.grid.log_with_meta(&grid_msg(g, ns), at(ns));
             self.last_grid = Some(g.clone());
         } else if let Some(mut g) = self.last_grid.take() {
@@ -519,7 +519,7 @@ impl Recorder3 {
                 &cloud6_msg(pts, poses.len(), ns, self.opts.max_cloud_points),
                 at(ns),
             );
-        } else if let Some(p) = planar.particles() {
+        } else if let Some(p) = planar.and_then(|p| p.particles()) {
             let w = p.weights();
             let (xs, ys, yaws) = (p.xs(), p.ys(), p.yaws());
             let plate = loc.plate();
@@ -537,11 +537,8 @@ impl Recorder3 {
             self.ch.events.log_with_meta(&log_msg(e, t), at(t));
         }
         let table = loc.table_chain().map_or(0, |c| c.events().len());
-        self.seen_events = (
-            table,
-            planar.events().len(),
-            loc.events().len() - table - planar.events().len(),
-        );
+        let planar = planar.map_or(0, |p| p.events().len());
+        self.seen_events = (table, planar, loc.events().len() - table - planar);
         self.flush();
     }
 
@@ -552,7 +549,7 @@ impl Recorder3 {
         // `events()` is the table's subtasks' events, the planar Localizer's, then the
         // task's own: each part grows at its end.
         let table = loc.table_chain().map_or(&[][..], |c| c.events());
-        let planar = loc.planar().events();
+        let planar = loc.planar().map_or(&[][..], |p| p.events());
         let all = loc.events();
         let own = &all[table.len() + planar.len()..];
         let (st, sp, so) = self.seen_events;
@@ -667,7 +664,7 @@ fn ros2_unsupported() -> RecordError {
 pub(crate) fn estimate3_msg(loc: &Localizer3, sweeps: usize) -> Estimate3Msg {
     let e = loc.estimate();
     let s3 = loc.covariance();
-    let planar = loc.planar().estimate();
+    let planar = loc.planar().map(|p| p.estimate());
     Estimate3Msg {
         sweeps,
         subtask: loc.subtask_index(),
@@ -677,11 +674,11 @@ pub(crate) fn estimate3_msg(loc: &Localizer3, sweeps: usize) -> Estimate3Msg {
         roll: e.roll,
         pitch: e.pitch,
         yaw: e.yaw,
-        yaw_known: s3.is_some() || planar.yaw.is_some(),
+        yaw_known: s3.is_some() || planar.as_ref().is_some_and(|p| p.yaw.is_some()),
         covariance: s3.map(|c| (0..36).map(|k| c[(k / 6, k % 6)]).collect()),
         planar_covariance: match s3 {
             Some(_) => None,
-            None => Some(std::array::from_fn(|k| planar.covariance[(k / 3, k % 3)])),
+            None => planar.map(|p| std::array::from_fn(|k| p.covariance[(k / 3, k % 3)])),
         },
     }
 }
