@@ -431,6 +431,13 @@ pub struct Plate6Summary {
     pub mean_s3_sweeps: f64,
     /// Median estimator time per S3 sweep, seconds.
     pub median_s3_sweep_s: f64,
+    /// Mean path of the tip per episode, metres: each sweep's travel to its stop, and the
+    /// straight move from each stop to the next sweep's start.
+    pub mean_path_m: f64,
+    /// Mean estimator time per episode, seconds (planning and updates, every subtask).
+    pub mean_compute_s: f64,
+    /// The estimator's time over all sweeps divided by the sweeps, seconds.
+    pub mean_compute_per_sweep_s: f64,
     /// Every episode.
     pub records: Vec<Episode3Record>,
 }
@@ -510,6 +517,24 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// The summary of `records`, whose S3 is subtask `s3` of the task.
+/// The tip's path in an episode: each sweep from its start to its stop, and the straight
+/// move from each stop to the next sweep's start, metres.
+pub fn path_length(r: &Episode3Record) -> f64 {
+    let d = |a: &[f64; 3], b: &[f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    let mut total = 0.0;
+    let mut last: Option<[f64; 3]> = None;
+    for s in &r.sweeps {
+        if let Some(p) = last {
+            total += d(&p, &s.planned[0]);
+        }
+        total += d(&s.planned[0], &s.stop);
+        last = Some(s.stop);
+    }
+    total
+}
+
 pub(crate) fn summarise(records: Vec<Episode3Record>, s3: usize) -> Plate6Summary {
     let n = records.len().max(1) as f64;
     let s3_times: Vec<f64> = records
@@ -536,6 +561,10 @@ pub(crate) fn summarise(records: Vec<Episode3Record>, s3: usize) -> Plate6Summar
         mean_sweeps: records.iter().map(|r| r.sweeps.len() as f64).sum::<f64>() / n,
         mean_s3_sweeps: records.iter().map(|r| r.s3_sweeps as f64).sum::<f64>() / n,
         median_s3_sweep_s: median(s3_times),
+        mean_path_m: records.iter().map(path_length).sum::<f64>() / n,
+        mean_compute_s: records.iter().map(|r| r.compute_time_s).sum::<f64>() / n,
+        mean_compute_per_sweep_s: records.iter().map(|r| r.compute_time_s).sum::<f64>()
+            / (records.iter().map(|r| r.sweeps.len()).sum::<usize>().max(1) as f64),
         records,
     }
 }

@@ -48,6 +48,26 @@ fn the_campaign_localises_the_part_in_the_robot_frame_reproducibly() {
         let first_s1 = r.sweeps.iter().position(|s| s.subtask == 3).unwrap();
         assert!(r.sweeps[..first_s1].iter().all(|s| s.subtask < 3));
     }
+    // The summary's path and compute: the tip's path is at least its sweeps' travel and
+    // at least the straight line from the first start to the last stop.
+    let norm =
+        |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+    let mut paths = 0.0;
+    for r in &a.records {
+        let p = ddafs_sim::episode3::path_length(r);
+        let travel: f64 = r.sweeps.iter().map(|s| norm(&s.planned[0], &s.stop)).sum();
+        let line = norm(&r.sweeps[0].planned[0], &r.sweeps.last().unwrap().stop);
+        assert!(
+            p >= travel - 1e-12 && p >= line - 1e-12 && p > travel,
+            "{p} {travel} {line}"
+        );
+        paths += p;
+    }
+    assert!((a.mean_path_m - paths / 2.0).abs() < 1e-12);
+    let compute: f64 = a.records.iter().map(|r| r.compute_time_s).sum();
+    let sweeps: usize = a.records.iter().map(|r| r.sweeps.len()).sum();
+    assert!((a.mean_compute_s - compute / 2.0).abs() < 1e-12);
+    assert!((a.mean_compute_per_sweep_s - compute / sweeps as f64).abs() < 1e-12);
     // Another seed, other scenes.
     let c = run_human_experiment(&task, None, 1, 6, Some(2), &|| {}).unwrap();
     assert_ne!(c.records[0].truth, a.records[0].truth);
