@@ -1208,8 +1208,18 @@ pub const HUMAN_EXPERIMENT_TOML: &str =
 /// its first contact with the object, then probing the features of its estimate.
 pub const SINGLE_6DOF_TOML: &str = include_str!("../../../../examples/tasks/single-6dof.toml");
 
+/// [`SINGLE_6DOF_TOML`] over the human experiment's whole uncertainty (its table grown by
+/// 6 cm; also `examples/tasks/single-6dof-human.toml`), the decoupling table's baseline.
+pub const SINGLE_6DOF_HUMAN_TOML: &str =
+    include_str!("../../../../examples/tasks/single-6dof-human.toml");
+
+/// [`SINGLE_6DOF_HUMAN_TOML`] with ten times the particles (160 000; also
+/// `examples/tasks/single-6dof-human-10x.toml`).
+pub const SINGLE_6DOF_HUMAN_10X_TOML: &str =
+    include_str!("../../../../examples/tasks/single-6dof-human-10x.toml");
+
 /// The built-in tasks: each shipped task file under its `name`.
-const BUILTINS: [(&str, &str); 11] = [
+const BUILTINS: [(&str, &str); 13] = [
     ("paper-rectangle", PAPER_RECTANGLE_TOML),
     ("paper-rectangle-info", PAPER_RECTANGLE_INFO_TOML),
     ("paper-rectangle-fixed", PAPER_RECTANGLE_FIXED_TOML),
@@ -1224,6 +1234,8 @@ const BUILTINS: [(&str, &str); 11] = [
     ("plate-6dof-info", PLATE_6DOF_INFO_TOML),
     ("human-experiment", HUMAN_EXPERIMENT_TOML),
     ("single-6dof", SINGLE_6DOF_TOML),
+    ("single-6dof-human", SINGLE_6DOF_HUMAN_TOML),
+    ("single-6dof-human-10x", SINGLE_6DOF_HUMAN_10X_TOML),
 ];
 
 impl TaskSpec {
