@@ -460,16 +460,7 @@ pub fn run_plate6(
     let poses: Vec<Pose3> = (0..episodes)
         .map(|_| random_pose3(&mesh, &table, &mut rng))
         .collect();
-    let pool = {
-        let mut b = rayon::ThreadPoolBuilder::new();
-        if let Some(n) = threads {
-            b = b.num_threads(n.max(1));
-        }
-        b.build().map_err(|e| DdafsError::InvalidArgument {
-            name: "threads",
-            reason: e.to_string(),
-        })?
-    };
+    let pool = episode_pool(threads)?;
     let records: Vec<Episode3Record> = pool.install(|| {
         poses
             .par_iter()
@@ -517,6 +508,19 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// The summary of `records`, whose S3 is subtask `s3` of the task.
+/// The pool the 6-DOF campaigns run their episodes on: `threads` threads (at least 1), or
+/// rayon's default.
+pub(crate) fn episode_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        b = b.num_threads(n.max(1));
+    }
+    b.build().map_err(|e| DdafsError::InvalidArgument {
+        name: "threads",
+        reason: e.to_string(),
+    })
+}
+
 /// The tip's path in an episode: each sweep from its start to its stop, and the straight
 /// move from each stop to the next sweep's start, metres.
 pub fn path_length(r: &Episode3Record) -> f64 {

@@ -127,16 +127,7 @@ pub fn run_human_experiment(
             Ok(s)
         })
         .collect::<Result<Vec<_>>>()?;
-    let pool = {
-        let mut b = rayon::ThreadPoolBuilder::new();
-        if let Some(n) = threads {
-            b = b.num_threads(n.max(1));
-        }
-        b.build().map_err(|e| DdafsError::InvalidArgument {
-            name: "threads",
-            reason: e.to_string(),
-        })?
-    };
+    let pool = crate::episode3::episode_pool(threads)?;
     let records = pool.install(|| {
         scenes
             .par_iter()

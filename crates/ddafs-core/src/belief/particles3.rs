@@ -443,26 +443,7 @@ impl ParticleBelief3 {
         models: Models3,
         rng: &mut R,
     ) -> Result<Self> {
-        if poses.len() != log_weights.len() {
-            return Err(DdafsError::InvalidArgument {
-                name: "log_weights",
-                reason: format!(
-                    "{} log weights for {} poses; one each expected",
-                    log_weights.len(),
-                    poses.len()
-                ),
-            });
-        }
-        if log_weights
-            .iter()
-            .any(|w| w.is_nan() || *w == Real::INFINITY)
-            || !log_weights.iter().any(|w| w.is_finite())
-        {
-            return Err(DdafsError::InvalidArgument {
-                name: "log_weights",
-                reason: "must be finite or -inf, with at least one finite".into(),
-            });
-        }
+        check_log_weights(poses.len(), log_weights)?;
         for (lo, hi) in prior {
             crate::error::check_finite("prior", lo)?;
             crate::error::check_finite("prior", hi)?;
@@ -485,7 +466,7 @@ impl ParticleBelief3 {
                 yaw: p.yaw,
             })
             .collect();
-        Self::from_poses(mesh, &poses, log_weights, radius, models)
+        Self::with_log_weights(mesh, &poses, log_weights, radius, models)
     }
 
     /// A belief of the 6-DOF `poses` with their `log_weights` (one each; finite or `−∞`,
@@ -497,26 +478,18 @@ impl ParticleBelief3 {
         radius: Real,
         models: Models3,
     ) -> Result<Self> {
-        if poses.len() != log_weights.len() {
-            return Err(DdafsError::InvalidArgument {
-                name: "log_weights",
-                reason: format!(
-                    "{} log weights for {} poses; one each expected",
-                    log_weights.len(),
-                    poses.len()
-                ),
-            });
-        }
-        if log_weights
-            .iter()
-            .any(|w| w.is_nan() || *w == Real::INFINITY)
-            || !log_weights.iter().any(|w| w.is_finite())
-        {
-            return Err(DdafsError::InvalidArgument {
-                name: "log_weights",
-                reason: "must be finite or -inf, with at least one finite".into(),
-            });
-        }
+        check_log_weights(poses.len(), log_weights)?;
+        Self::with_log_weights(mesh, poses, log_weights, radius, models)
+    }
+
+    /// [`from_poses`](Self::from_poses) once the log weights are checked.
+    fn with_log_weights(
+        mesh: Arc<Mesh>,
+        poses: &[Pose3],
+        log_weights: &[Real],
+        radius: Real,
+        models: Models3,
+    ) -> Result<Self> {
         let mut b = Self::new(mesh, poses, radius, models)?;
         let m = max_value(log_weights);
         b.log_w = log_weights.iter().map(|w| w - m).collect();
@@ -1071,6 +1044,30 @@ fn validate_config(c: &ResampleConfig) -> Result<()> {
         "MAX_MOVE_STEPS",
         MAX_MOVE_STEPS,
     )?;
+    Ok(())
+}
+
+/// Checks log weights for `n` poses: one each, finite or `−∞`, at least one finite.
+fn check_log_weights(n: usize, log_weights: &[Real]) -> Result<()> {
+    if n != log_weights.len() {
+        return Err(DdafsError::InvalidArgument {
+            name: "log_weights",
+            reason: format!(
+                "{} log weights for {n} poses; one each expected",
+                log_weights.len()
+            ),
+        });
+    }
+    if log_weights
+        .iter()
+        .any(|w| w.is_nan() || *w == Real::INFINITY)
+        || !log_weights.iter().any(|w| w.is_finite())
+    {
+        return Err(DdafsError::InvalidArgument {
+            name: "log_weights",
+            reason: "must be finite or -inf, with at least one finite".into(),
+        });
+    }
     Ok(())
 }
 
