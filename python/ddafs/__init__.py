@@ -43,7 +43,8 @@ Every value type pickles and copies exactly (a :class:`Localizer` through
 :meth:`Localizer.checkpoint`, so a controller can resume mid-task bit-identically), and
 :func:`campaign` runs the CLI's presets or custom :class:`CampaignCell` s in batches,
 in-process or on a ``concurrent.futures`` executor, Dask or Ray (see
-``docs/python-at-scale.md``).
+``docs/python-at-scale.md``); :func:`decoupling` runs the decoupling study (the chain
+against one 6-DOF particle stage, ``ddafs campaign --preset decoupling``).
 
 For the 6-DOF stage, :class:`Mesh` is a closed triangle mesh (from vertices and triangles,
 :meth:`Mesh.from_file` for STL and OBJ, or :meth:`Mesh.box` and :meth:`Mesh.extrude`), with
@@ -96,6 +97,7 @@ from ._ddafs import (
     run_episode,
 )
 from .campaign import CampaignCell, CampaignError, CampaignResult, campaign
+from .decoupling import decoupling, decoupling_rows
 from ._ddafs import (
     DEFAULT_LINE_DISTANCE_NOISE,
     DEFAULT_LINE_DISTANCE_RATIO,
@@ -141,6 +143,8 @@ __all__ = [
     "CampaignCell",
     "CampaignResult",
     "CampaignError",
+    "decoupling",
+    "decoupling_rows",
     "DEFAULT_LINE_DISTANCE_NOISE",
     "DEFAULT_LINE_DISTANCE_RATIO",
     "MAX_NORMAL_ALONG_TRAVEL",

@@ -55,6 +55,8 @@ __all__ = [
     "_run_batch",
     "_summarise_cell",
     "_task_labels",
+    "_decoupling_rows",
+    "_run_decoupling",
 ]
 
 _ArrayLike = npt.ArrayLike
@@ -995,3 +997,13 @@ def _summarise_cell(
     sensor: Optional[str] = None,
 ) -> str: ...
 def _task_labels(task: TaskSpec) -> tuple[int, str]: ...
+def _decoupling_rows() -> list[tuple[str, TaskSpec]]: ...
+def _run_decoupling(
+    rows: Sequence[tuple[str, TaskSpec]],
+    episodes: int = 100,
+    seed: int = 1,
+    sensor: Optional[str] = None,
+    arm: list[str] = ...,
+    faults: list[str] = ...,
+    threads: Optional[int] = None,
+) -> str: ...

@@ -236,7 +236,54 @@ fn task_labels(task: &PyTaskSpec) -> (usize, String) {
     (particles, policy)
 }
 
+/// The `decoupling` preset's rows, in order: (row name, task).
+#[pyfunction]
+#[pyo3(name = "_decoupling_rows")]
+fn decoupling_rows() -> PyRes<Vec<(String, PyTaskSpec)>> {
+    let rows = ddafs_sim::decoupling::decoupling_rows().map_err(to_py)?;
+    Ok(rows
+        .into_iter()
+        .map(|(n, t)| (n, PyTaskSpec { inner: t }))
+        .collect())
+}
+
+/// Runs the decoupling campaign (`ddafs campaign --preset decoupling`) on `rows` (name,
+/// 6-DOF task) over the human experiment's scenes from `seed`, with the GIL released;
+/// returns the summary as JSON text (the CLI's `--json` document).
+#[pyfunction]
+#[pyo3(name = "_run_decoupling")]
+#[pyo3(signature = (rows, episodes=100, seed=1, sensor=None, arm=Vec::new(), faults=Vec::new(), threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn run_decoupling(
+    py: Python<'_>,
+    rows: Vec<(String, PyRef<'_, PyTaskSpec>)>,
+    episodes: usize,
+    seed: u64,
+    sensor: Option<String>,
+    arm: Vec<String>,
+    faults: Vec<String>,
+    threads: Option<usize>,
+) -> PyRes<String> {
+    let mut r = CampaignRequest::new(ddafs_sim::decoupling::DECOUPLING);
+    r.episodes = crate::convert::count(episodes, "episodes", "MAX_EPISODES", MAX_EPISODES)?;
+    r.seed = seed;
+    r.sensor = sensor;
+    r.arm = arm;
+    r.faults = faults;
+    r.threads = threads;
+    let rows: Vec<(String, ddafs_core::TaskSpec)> = rows
+        .iter()
+        .map(|(n, t)| (n.clone(), t.inner.clone()))
+        .collect();
+    let summary = py
+        .detach(|| r.run_decoupling_rows(&rows, &|| {}))
+        .map_err(to_py)?;
+    serde_json::to_string(&summary).map_err(|e| invalid(e.to_string()))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(decoupling_rows, m)?)?;
+    m.add_function(wrap_pyfunction!(run_decoupling, m)?)?;
     m.add_function(wrap_pyfunction!(campaign_plan, m)?)?;
     m.add_function(wrap_pyfunction!(cell_episodes, m)?)?;
     m.add_function(wrap_pyfunction!(py_episode_seed, m)?)?;

@@ -24,6 +24,11 @@ mod task;
 
 pub use error::DdafsError;
 
+/// The heap meter counts what the extension holds live, for the decoupling campaign's
+/// peak memory per row (`ddafs.decoupling`).
+#[global_allocator]
+static HEAP: ddafs_heap::HeapMeter = ddafs_heap::HeapMeter;
+
 /// The native module `ddafs._ddafs`.
 #[pymodule]
 fn _ddafs(m: &Bound<'_, PyModule>) -> PyResult<()> {

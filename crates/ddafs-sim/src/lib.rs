@@ -8,6 +8,7 @@
 pub mod arm;
 pub mod batch;
 pub mod campaign;
+pub mod decoupling;
 pub mod episode;
 pub mod episode3;
 pub mod faults;

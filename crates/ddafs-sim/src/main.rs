@@ -12,6 +12,10 @@
 //!                [--policy open-loop|info] [--arm KEY=VALUE ...] [--faults harsh|KEY=VALUE ...]
 //! ddafs campaign --preset plate-6dof [--episodes N] [--seed S] [--task FILE]
 //!                [--sensor ideal|ideal-exact|arm|both] [--arm KEY=VALUE ...] [--faults ...]
+//! ddafs campaign --preset human-experiment [--episodes N] [--seed S] [--task FILE]
+//!                [--sensor ideal|ideal-exact|arm] [--arm KEY=VALUE ...] [--faults ...]
+//! ddafs campaign --preset decoupling [--episodes N] [--seed S] [--mode ROW]
+//!                [--sensor ideal|ideal-exact|arm] [--arm KEY=VALUE ...] [--faults ...]
 //! ddafs sensing-stats [--contacts N] [--seed S] [--json] [--arm KEY=VALUE ...] [--faults ...]
 //!            [--record OUT.mcap] [--plot DIR]
 //! ddafs replay LOG.mcap|BAG [--task FILE] [--rectangle L W | --polygon X,Y,...] [--table X0 Y0 X1 Y1]
@@ -30,6 +34,11 @@
 //! through a `Localizer3` (docs/recording.md).
 
 use std::process::ExitCode;
+
+/// The heap meter counts what the program holds live, for the decoupling preset's peak
+/// memory per row.
+#[global_allocator]
+static HEAP: ddafs_heap::HeapMeter = ddafs_heap::HeapMeter;
 
 use clap::{Parser, Subcommand};
 use ddafs_core::{Bounds, ConvexPolygon, Point2, Pose2, TaskSpec};
@@ -201,9 +210,13 @@ enum Command {
     Campaign {
         /// paper-fig8 (1 m table), paper-fig9 (1 m and 2 m), paper-robot (the robot trials:
         /// 9 poses × 3 runs on a 0.5 × 0.8 m table), paper-robot-random (the same box at
-        /// --episodes random poses), robot-heldout (other prisms) or plate-6dof (the 6-DOF
+        /// --episodes random poses), robot-heldout (other prisms), plate-6dof (the 6-DOF
         /// task on an off-centre V-block on a raised, tilted plate: z ±10 mm, roll and
-        /// pitch ±3°; the 3-D ideal sensor, the arm, or both).
+        /// pitch ±3°; the 3-D ideal sensor, the arm, or both), human-experiment (the
+        /// table's subtasks, then the V-block anywhere on a table placed within ±3 cm and
+        /// ±3°; the arm) or decoupling (the human experiment's chain against one 6-DOF
+        /// particle stage with its budget and ten times it, on the same scenes; --mode
+        /// picks one row: chain, single-6dof, single-6dof-10x).
         #[arg(long)]
         preset: String,
         /// Episodes per cell (paper-robot: ignored, 9 poses × --runs).
@@ -1146,6 +1159,13 @@ fn campaign(
                     println!("{sensor}:");
                     print_plate6(p);
                 }
+            }
+            CampaignOutcome::Decoupling(d) => {
+                println!(
+                    "preset {}: {} scenes of the human experiment, seed {}",
+                    d.preset, d.episodes, d.seed
+                );
+                print!("{}", ddafs_sim::decoupling::decoupling_table(d));
             }
         }
     }

@@ -5,13 +5,15 @@ use ddafs_core::{DdafsError, Result, TaskSpec};
 use serde::Serialize;
 
 use crate::campaign::{preset_cells, run_campaign, CampaignConfig, CampaignSummary};
+use crate::decoupling::DECOUPLING;
 use crate::trials::{is_trial_preset, run_trials, trial_cells, trial_sensor, TrialSummary};
 
 /// The arguments of one `ddafs campaign` run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CampaignRequest {
     /// The preset: `paper-fig8`, `paper-fig9`, `ablation`, `paper-robot`,
-    /// `paper-robot-random` or `robot-heldout`.
+    /// `paper-robot-random`, `robot-heldout`, `plate-6dof`, `human-experiment` or
+    /// `decoupling`.
     pub preset: String,
     /// Episodes per cell (`paper-robot`: ignored, 9 poses × `runs`).
     pub episodes: usize,
@@ -28,7 +30,8 @@ pub struct CampaignRequest {
     pub task: Option<(String, TaskSpec)>,
     /// Only the cells with these particle counts (simulation presets).
     pub particles: Vec<usize>,
-    /// Only the cells of this mode (`paper` or `ddafs`; the ablation's rows by name).
+    /// Only the cells of this mode (`paper` or `ddafs`; the ablation's and the
+    /// decoupling preset's rows by name).
     pub mode: Option<String>,
     /// The sensor (`ideal`, `ideal-exact`, `arm`, or `both` for the robot presets); the
     /// preset's default if `None`.
@@ -120,6 +123,9 @@ impl CampaignRequest {
             self.run_plate6(progress).map(CampaignOutcome::Plate6)
         } else if self.preset == HUMAN_EXPERIMENT {
             self.run_human(progress).map(CampaignOutcome::Plate6)
+        } else if self.preset == DECOUPLING {
+            self.run_decoupling(progress)
+                .map(CampaignOutcome::Decoupling)
         } else if is_trial_preset(&self.preset) {
             self.run_trials(progress).map(CampaignOutcome::Trials)
         } else {
@@ -131,6 +137,8 @@ impl CampaignRequest {
     pub fn total_episodes(&self) -> Result<usize> {
         if self.preset == HUMAN_EXPERIMENT {
             Ok(self.episodes)
+        } else if self.preset == DECOUPLING {
+            Ok(self.decoupling_rows()?.len() * self.episodes)
         } else if self.preset == PLATE_6DOF {
             Ok(if self.sensor.as_deref() == Some("both") {
                 2 * self.episodes
@@ -153,22 +161,7 @@ impl CampaignRequest {
     /// 6-DOF), the sensor (`ideal` by default, `ideal-exact`, or `arm` with its `--arm`
     /// settings and `--faults`; `both` is [`CampaignRequest::run`]'s) and the V-block.
     fn run_plate6(&self, progress: &(dyn Fn() + Sync)) -> Result<crate::episode3::Plate6Summary> {
-        for (name, set) in [
-            ("particles", !self.particles.is_empty()),
-            ("mode", self.mode.is_some()),
-            ("policy", self.policy.is_some()),
-        ] {
-            if set {
-                return Err(arg_error(
-                    match name {
-                        "particles" => "particles",
-                        "mode" => "mode",
-                        _ => "policy",
-                    },
-                    format!("preset {PLATE_6DOF} takes no --{name}: its task file sets it"),
-                ));
-            }
-        }
+        self.refuse_task_file_arguments(&[("mode", self.mode.is_some())])?;
         let name = self.sensor.as_deref().unwrap_or("ideal");
         if name != "arm" {
             for (flag, set) in [
@@ -206,31 +199,8 @@ impl CampaignRequest {
     /// `--arm` settings and `--faults`, or `ideal`, `ideal-exact`) and the human
     /// experiment's random scenes.
     fn run_human(&self, progress: &(dyn Fn() + Sync)) -> Result<crate::episode3::Plate6Summary> {
-        for (name, set) in [
-            ("particles", !self.particles.is_empty()),
-            ("mode", self.mode.is_some()),
-            ("policy", self.policy.is_some()),
-        ] {
-            if set {
-                return Err(arg_error(
-                    match name {
-                        "particles" => "particles",
-                        "mode" => "mode",
-                        _ => "policy",
-                    },
-                    format!("preset {HUMAN_EXPERIMENT} takes no --{name}: its task file sets it"),
-                ));
-            }
-        }
-        let name = self.sensor.as_deref().unwrap_or("arm");
-        if name != "arm" && (!self.arm.is_empty() || !self.faults.is_empty()) {
-            return Err(arg_error(
-                if self.arm.is_empty() { "faults" } else { "arm" },
-                format!("--arm and --faults need the arm on preset {HUMAN_EXPERIMENT} (its sensor is {name:?})"),
-            ));
-        }
-        let mut sensor = trial_sensor(name, &self.arm)?;
-        sensor.apply_faults(&self.faults)?;
+        self.refuse_task_file_arguments(&[("mode", self.mode.is_some())])?;
+        let sensor = self.arm_by_default()?;
         let task = match &self.task {
             Some((_, t)) => t.clone(),
             None => TaskSpec::builtin(HUMAN_EXPERIMENT)?,
@@ -243,6 +213,102 @@ impl CampaignRequest {
         }
         crate::human_experiment::run_human_experiment(
             &task,
+            Some(sensor),
+            self.episodes,
+            self.seed,
+            self.threads,
+            progress,
+        )
+    }
+
+    /// Refuses `--particles` and `--policy` (and the `extra` flags that are set) on a
+    /// 6-DOF preset, whose task files set them, naming the flag.
+    fn refuse_task_file_arguments(&self, extra: &[(&'static str, bool)]) -> Result<()> {
+        let base = [
+            ("particles", !self.particles.is_empty()),
+            ("policy", self.policy.is_some()),
+        ];
+        for (name, set) in base.iter().chain(extra) {
+            if *set {
+                return Err(arg_error(
+                    name,
+                    format!(
+                        "preset {} takes no --{name}: its task file sets it",
+                        self.preset
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The sensor of a preset whose default is the arm (`human-experiment`,
+    /// `decoupling`): `--sensor` (`arm`, `ideal` or `ideal-exact`) with the arm's `--arm`
+    /// settings and `--faults`, which need the arm.
+    fn arm_by_default(&self) -> Result<crate::SensorKind> {
+        let name = self.sensor.as_deref().unwrap_or("arm");
+        if name != "arm" && (!self.arm.is_empty() || !self.faults.is_empty()) {
+            return Err(arg_error(
+                if self.arm.is_empty() { "faults" } else { "arm" },
+                format!(
+                    "--arm and --faults need the arm on preset {} (its sensor is {name:?})",
+                    self.preset
+                ),
+            ));
+        }
+        let mut sensor = trial_sensor(name, &self.arm)?;
+        sensor.apply_faults(&self.faults)?;
+        Ok(sensor)
+    }
+
+    /// The `decoupling` preset's rows: all of [`crate::decoupling::DECOUPLING_ROWS`], or
+    /// the one `--mode` names. `--task` is refused (the rows are the comparison).
+    fn decoupling_rows(&self) -> Result<Vec<(String, TaskSpec)>> {
+        self.refuse_task_file_arguments(&[])?;
+        if self.task.is_some() {
+            return Err(arg_error(
+                "task",
+                format!("preset {DECOUPLING} runs its own rows' tasks (the chain and the single 6-DOF stage); run --preset human-experiment --task FILE for another task"),
+            ));
+        }
+        let mut rows = crate::decoupling::decoupling_rows()?;
+        retain_mode(&mut rows, self.mode.as_deref(), &self.preset, |r| &r.0)?;
+        Ok(rows)
+    }
+
+    /// The `decoupling` preset: its rows on the human experiment's scenes, with the arm
+    /// at its defaults unless `--sensor` says otherwise.
+    fn run_decoupling(
+        &self,
+        progress: &(dyn Fn() + Sync),
+    ) -> Result<crate::decoupling::DecouplingSummary> {
+        let rows = self.decoupling_rows()?;
+        self.decoupling_on(&rows, progress)
+    }
+
+    /// The `decoupling` preset's campaign on `rows` (name, 6-DOF task) instead of its own:
+    /// the same scenes, seeds and sensor arguments (Python's `ddafs.decoupling` runs a
+    /// study's own rows through it). Errors name the bad argument.
+    pub fn run_decoupling_rows(
+        &self,
+        rows: &[(String, TaskSpec)],
+        progress: &(dyn Fn() + Sync),
+    ) -> Result<crate::decoupling::DecouplingSummary> {
+        self.refuse_task_file_arguments(&[
+            ("mode", self.mode.is_some()),
+            ("task", self.task.is_some()),
+        ])?;
+        self.decoupling_on(rows, progress)
+    }
+
+    fn decoupling_on(
+        &self,
+        rows: &[(String, TaskSpec)],
+        progress: &(dyn Fn() + Sync),
+    ) -> Result<crate::decoupling::DecouplingSummary> {
+        let sensor = self.arm_by_default()?;
+        crate::decoupling::run_decoupling(
+            rows,
             Some(sensor),
             self.episodes,
             self.seed,
@@ -395,6 +461,8 @@ pub enum CampaignOutcome {
     /// The 6-DOF preset with `--sensor both`: the ideal sensor's summary and the arm's, on
     /// the same poses and seeds, with their sensor's name.
     Plate6Sensors(Vec<(String, crate::episode3::Plate6Summary)>),
+    /// The `decoupling` preset: the chain against the single 6-DOF stage.
+    Decoupling(crate::decoupling::DecouplingSummary),
 }
 
 /// The 6-DOF preset's name.
@@ -423,7 +491,9 @@ impl CampaignOutcome {
                 .iter()
                 .map(|c| (format!("{}, {}", c.label, c.sensor), &c.summary))
                 .collect(),
-            CampaignOutcome::Plate6(_) | CampaignOutcome::Plate6Sensors(_) => Vec::new(),
+            CampaignOutcome::Plate6(_)
+            | CampaignOutcome::Plate6Sensors(_)
+            | CampaignOutcome::Decoupling(_) => Vec::new(),
         }
     }
 }
