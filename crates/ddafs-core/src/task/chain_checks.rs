@@ -4,8 +4,8 @@
 //! fire. Errors name the field.
 
 use super::spec::{
-    spec_error, Dof, EstimatorSpec, GeometricModel, MotionSpec, PolicySpec, SubtaskSpec, TaskSpec,
-    Trigger,
+    spec_error, Dof, EstimatorSpec, GeometricModel, MotionSpec, PolicySpec, StopRule, SubtaskSpec,
+    TaskSpec, Trigger,
 };
 use crate::error::Result;
 use crate::math::Real;
@@ -64,13 +64,7 @@ fn validate_table_subtask(
     f: &dyn Fn(&str) -> String,
     not_last: bool,
 ) -> Result<()> {
-    let pos = |field: &str, v: Real| -> Result<()> {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
-            Err(spec_error(field, format!("must be positive, got {v}")))
-        }
-    };
+    let pos = positive;
     if s.target_dofs.is_empty() {
         return Err(spec_error(
             &f("target_dofs"),
@@ -254,25 +248,7 @@ fn validate_table_subtask(
         }
         (None, _) => {}
     }
-    if let Some(v) = s.stop.max_linear {
-        pos(&f("stop.max_linear"), v)?;
-    }
-    if let Some(v) = s.stop.max_angular {
-        pos(&f("stop.max_angular"), v)?;
-    }
-    pos(&f("stop.sigmas"), s.stop.sigmas)?;
-    if s.stop.max_sweeps == Some(0) {
-        return Err(spec_error(
-            &f("stop.max_sweeps"),
-            "must be at least 1".into(),
-        ));
-    }
-    if s.stop.max_contacts == Some(0) {
-        return Err(spec_error(
-            &f("stop.max_contacts"),
-            "must be at least 1".into(),
-        ));
-    }
+    check_stop_bounds(&s.stop, f)?;
     if s.trigger == Trigger::FirstContact {
         return Err(spec_error(
             &f("trigger"),
@@ -280,6 +256,36 @@ fn validate_table_subtask(
         ));
     }
     check_trigger_can_fire(s, not_last, f)
+}
+
+/// `Ok` for a finite positive `v`; else an error naming `field`.
+fn positive(field: &str, v: Real) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(spec_error(field, format!("must be positive, got {v}")))
+    }
+}
+
+/// Checks a stop rule's own fields, for any subtask: positive bounds and `sigmas`, and
+/// sweep and contact budgets of at least 1.
+pub(crate) fn check_stop_bounds(stop: &StopRule, f: &dyn Fn(&str) -> String) -> Result<()> {
+    if let Some(v) = stop.max_linear {
+        positive(&f("stop.max_linear"), v)?;
+    }
+    if let Some(v) = stop.max_angular {
+        positive(&f("stop.max_angular"), v)?;
+    }
+    positive(&f("stop.sigmas"), stop.sigmas)?;
+    for (name, budget) in [
+        ("stop.max_sweeps", stop.max_sweeps),
+        ("stop.max_contacts", stop.max_contacts),
+    ] {
+        if budget == Some(0) {
+            return Err(spec_error(&f(name), "must be at least 1".into()));
+        }
+    }
+    Ok(())
 }
 
 fn estimator_name(e: &EstimatorSpec) -> &'static str {

@@ -1807,25 +1807,7 @@ impl TaskSpec {
                 ));
             };
             pos(&f("motion.speed"), speed)?;
-            if let Some(v) = s.stop.max_linear {
-                pos(&f("stop.max_linear"), v)?;
-            }
-            if let Some(v) = s.stop.max_angular {
-                pos(&f("stop.max_angular"), v)?;
-            }
-            pos(&f("stop.sigmas"), s.stop.sigmas)?;
-            if s.stop.max_sweeps == Some(0) {
-                return Err(spec_error(
-                    &f("stop.max_sweeps"),
-                    "must be at least 1".into(),
-                ));
-            }
-            if s.stop.max_contacts == Some(0) {
-                return Err(spec_error(
-                    &f("stop.max_contacts"),
-                    "must be at least 1".into(),
-                ));
-            }
+            crate::task::chain_checks::check_stop_bounds(&s.stop, &f)?;
             if s.trigger == Trigger::Converged
                 && i + 1 < self.subtasks.len()
                 && s.stop.max_linear.is_none()
