@@ -176,6 +176,62 @@ impl<M: ScalarMeasurement + Clone> GaussianBelief<M> {
         m.sigma() * m.sigma() + (j.transpose() * &self.cov * &j)[(0, 0)]
     }
 
+    /// The expected information gain of `m` on the parameters `targets` (nats): the
+    /// mutual information between `m`'s outcome and their marginal, which for a
+    /// linear(ized)-Gaussian belief is the expected KL divergence of Eq. 2 and exact,
+    /// `I = ½ ln det Σ_TT − ½ ln det Σ'_TT`, the log-det reduction of the targets' block of
+    /// the covariance, with `Σ' = Σ − Σh hᵀΣ / (hᵀΣh + σ²)` (`h` the Jacobian of `m` at
+    /// the mean, `σ` its noise). Over every parameter it is `½ ln(1 + hᵀΣh / σ²)`. Only
+    /// `m`'s Jacobian and noise enter, not its value. Errors name a target the belief does
+    /// not hold (or no target), or a target block that is not positive definite.
+    pub fn information_gain(&self, m: &M, targets: &[Dof]) -> Result<Real> {
+        if targets.is_empty() {
+            return Err(DdafsError::InvalidArgument {
+                name: "targets",
+                reason: "name at least one of the belief's parameters".into(),
+            });
+        }
+        let idx = targets
+            .iter()
+            .map(|d| {
+                self.dofs
+                    .iter()
+                    .position(|e| e == d)
+                    .ok_or_else(|| DdafsError::InvalidArgument {
+                        name: "targets",
+                        reason: format!("{d:?} is not one of the belief's {:?}", self.dofs),
+                    })
+            })
+            .collect::<Result<Vec<usize>>>()?;
+        let h = self.jacobian(m, &self.mean);
+        let u = &self.cov * &h;
+        let var = m.sigma() * m.sigma() + h.dot(&u);
+        if !(var.is_finite() && var > 0.0) {
+            return Err(DdafsError::InvalidArgument {
+                name: "measurement",
+                reason: format!("its predictive variance is {var}"),
+            });
+        }
+        let k = idx.len();
+        let block = DMatrix::from_fn(k, k, |i, j| self.cov[(idx[i], idx[j])]);
+        let ut = DVector::from_fn(k, |i, _| u[idx[i]]);
+        let ch = block
+            .cholesky()
+            .ok_or_else(|| DdafsError::InvalidArgument {
+                name: "targets",
+                reason: format!("the covariance of {targets:?} is not positive definite"),
+            })?;
+        // det Σ'_TT / det Σ_TT = 1 − u_Tᵀ Σ_TT⁻¹ u_T / (hᵀΣh + σ²) (the determinant lemma).
+        let q = (ut.dot(&ch.solve(&ut)) / var).clamp(0.0, 1.0);
+        let gain = if k == self.dofs.len() {
+            // The same, without the cancellation of 1 − q: ½ ln(1 + hᵀΣh / σ²).
+            0.5 * (h.dot(&u) / (m.sigma() * m.sigma())).ln_1p()
+        } else {
+            -0.5 * (-q).ln_1p()
+        };
+        Ok(if gain.is_finite() { gain } else { Real::MAX })
+    }
+
     /// The normalised innovation of `m` under the current belief: its residual over the
     /// standard deviation of its prediction, `(value − predict(mean)) / √(σ² + J Σ Jᵀ)`.
     pub fn innovation(&self, m: &M) -> Real {
@@ -357,6 +413,44 @@ mod tests {
         assert!((b.mean()[1] - mean[1]).abs() < 1e-9);
         assert!((b.covariance() - &cov).amax() < 1e-9);
         assert!((b.std_of(Dof::Y).unwrap() - cov[(1, 1)].sqrt()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_gain_is_the_log_det_reduction_of_the_targets_block() {
+        // Prior N(0, diag(4, 1)); θ0 + θ1 measured with σ 0.5: hᵀΣh = 5.
+        let b = GaussianBelief::new(
+            vec![Dof::X, Dof::Y],
+            vec![0.0, 0.0],
+            DMatrix::from_diagonal(&DVector::from_vec(vec![4.0, 1.0])),
+            1,
+        )
+        .unwrap();
+        let m = Lin {
+            a: vec![1.0, 1.0],
+            v: 0.3,
+            s: 0.5,
+        };
+        let all = b.information_gain(&m, &[Dof::X, Dof::Y]).unwrap();
+        assert!((all - 0.5 * 21f64.ln()).abs() < 1e-9, "{all}");
+        // θ1 alone: Σh = (4, 1), so its variance falls from 1 to 1 − 1/5.25.
+        let y = b.information_gain(&m, &[Dof::Y]).unwrap();
+        assert!((y + 0.5 * (1.0 - 1.0 / 5.25f64).ln()).abs() < 1e-9, "{y}");
+        // ... which the update's posterior confirms.
+        let mut after = b.clone();
+        after.update(m.clone()).unwrap();
+        let want = 0.5 * (1.0 / after.covariance()[(1, 1)]).ln();
+        assert!((y - want).abs() < 1e-9, "{y} vs {want}");
+        let x = b.information_gain(&m, &[Dof::X]).unwrap();
+        assert!(x > y && x < all);
+        // A measurement of θ0 alone says nothing of θ1 (independent in the prior).
+        let only0 = Lin {
+            a: vec![1.0, 0.0],
+            v: 0.0,
+            s: 0.5,
+        };
+        assert!(b.information_gain(&only0, &[Dof::Y]).unwrap().abs() < 1e-12);
+        assert!(b.information_gain(&m, &[Dof::Z]).is_err());
+        assert!(b.information_gain(&m, &[]).is_err());
     }
 
     #[test]
