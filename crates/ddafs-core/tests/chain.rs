@@ -552,3 +552,332 @@ fn a_single_stage_after_the_table_subtasks_draws_its_prior_on_the_estimated_top(
     );
     assert!(s.y.abs() < 1e-9 && (e.y - 0.6).abs() < 1e-9);
 }
+
+// The information-driven choice of the table's touches (`choice = "info"`, Eq. 1–3).
+
+use ddafs_core::planning::RewardWeights;
+use ddafs_core::task::{TableAim, TableChain, TableChoice, TableEdge, HUMAN_EXPERIMENT_INFO_TOML};
+
+/// `human-experiment-info` with fewer particles, for the dev profile.
+fn small_info_text() -> String {
+    HUMAN_EXPERIMENT_INFO_TOML
+        .replacen("count = 16000,", "count = 1500,", 1)
+        .replacen(
+            "count = 4000, no_contact_scale",
+            "count = 600, no_contact_scale",
+            1,
+        )
+}
+
+const LONG_SIDE_INFO: &str = "policy = { kind = \"edge-touches\", edges = [\"y-min\"], touches = 3, standoff = 0.02, below_top = 0.06, margin = 0.1, choice = \"info\" }";
+
+/// The info task with the long side's policy replaced by `policy`.
+fn with_long_side(policy: &str) -> String {
+    let t = small_info_text();
+    assert!(t.contains(LONG_SIDE_INFO));
+    t.replacen(LONG_SIDE_INFO, policy, 1)
+}
+
+/// Runs the chain against `scene` until it leaves subtask `index` (at most `max` sweeps).
+fn run_chain(chain: &mut TableChain, scene: &Scene, index: usize, max: usize) -> usize {
+    let mut n = 0;
+    while n < max && !chain.is_done() && chain.index() == index {
+        let Some(a) = chain.next_action().unwrap() else {
+            break;
+        };
+        chain.observe(&scene.sense(&a.sweep)).unwrap();
+        n += 1;
+    }
+    n
+}
+
+#[test]
+fn uncertain_only_in_yaw_the_info_choice_touches_the_long_side_far_from_the_pivot() {
+    // The table's offsets known exactly, its yaw within ±3°; one subtask over both the
+    // long side (y-min, 0.8 m) and a short one (x-min, 0.6 m), pure information.
+    let sides = "policy = { kind = \"edge-touches\", edges = [\"y-min\", \"x-min\"], touches = 2, standoff = 0.02, below_top = 0.06, margin = 0.1, choice = \"info\", weights = { information = 1.0, motion = 0.0, computation = 0.0 } }";
+    let text = with_long_side(sides)
+        .replacen("x = [-0.03, 0.03]", "x = [0.0, 0.0]", 1)
+        .replacen("y = [-0.03, 0.03]", "y = [0.0, 0.0]", 1)
+        .replacen(
+            "target_dofs = [\"table_y\", \"table_yaw\"]",
+            "target_dofs = [\"table_yaw\"]",
+            1,
+        );
+    let spec = TaskSpec::from_toml_str(&text).unwrap();
+    assert_eq!(
+        spec.subtasks[0].policy.table_choice("p").unwrap(),
+        TableChoice::Info
+    );
+    let mut chain = TableChain::new(&spec, table()).unwrap().unwrap();
+    assert_eq!(chain.index(), 0);
+    chain.next_action().unwrap().unwrap();
+    let c = chain.last_choice().unwrap().clone();
+    // 9 candidates along each side, from 0.1 to 0.7 (y-min) and 0.1 to 0.5 (x-min).
+    assert_eq!(c.scored.len(), 18);
+    // By hand: the table turns about its frame's origin, the corner (0, 0), so a touch of
+    // y-min at x (the tip's centre r outside it) moves by −x per radian of yaw, one of
+    // x-min at y by y: I = ½ ln(1 + ℓ² σ_γ² / σ²), σ_γ² = (6°)² / 12 and σ = 2 mm.
+    let var_yaw = 6f64.to_radians().powi(2) / 12.0;
+    let gain = |lever: f64| 0.5 * (1.0 + lever * lever * var_yaw / (0.002f64 * 0.002)).ln();
+    for (aim, t) in &c.scored {
+        let lever = match aim {
+            TableAim::Edge { along, .. } => *along,
+            TableAim::Top { .. } => unreachable!("a side's subtask"),
+        };
+        assert!(
+            (t.information - gain(lever)).abs() < 1e-6,
+            "{aim:?}: {} vs {}",
+            t.information,
+            gain(lever)
+        );
+    }
+    // The best: the long side's far end, 0.7 m from the pivot (2.36 nats), before the
+    // short side's (0.5 m, 2.03 nats) and the long side's middle (0.4 m, 1.82 nats).
+    let (aim, t) = c.chosen();
+    let TableAim::Edge { edge, along } = aim else {
+        unreachable!("a side's subtask")
+    };
+    assert!(
+        edge == TableEdge::YMin && (along - 0.7).abs() < 1e-9,
+        "{c:?}"
+    );
+    assert!((t.information - gain(0.7)).abs() < 1e-6 && gain(0.7) > gain(0.5) + 0.3);
+    // The sweep goes there: square at y-min, 0.7 m along it.
+    let a = chain.pending().unwrap().sweep;
+    assert!((a.start().x - 0.7).abs() < 1e-9 && (a.end().x - 0.7).abs() < 1e-9);
+    assert!(a.direction().y > 0.999, "{a:?}");
+}
+
+#[test]
+fn the_first_probe_of_the_top_is_a_corner_with_the_gain_worked_by_hand() {
+    // The sides known: the top's subtask runs first.
+    let text = small_info_text()
+        .replacen("x = [-0.03, 0.03]", "x = [0.0, 0.0]", 1)
+        .replacen("y = [-0.03, 0.03]", "y = [0.0, 0.0]", 1)
+        .replacen("yaw_deg = [-3.0, 3.0]", "yaw_deg = [0.0, 0.0]", 1);
+    let spec = TaskSpec::from_toml_str(&text).unwrap();
+    let mut chain = TableChain::new(&spec, table()).unwrap().unwrap();
+    assert_eq!(chain.index(), 2);
+    chain.next_action().unwrap().unwrap();
+    let c = chain.last_choice().unwrap();
+    assert_eq!(c.scored.len(), 25);
+    // I = ½ ln(1 + hᵀΣh/σ²) with h = (1, y − cy, −(x − cx)) at a level top: the corners
+    // (0.35 m and 0.25 m from the centre) are the best, and the first of them is chosen.
+    let (vz, vt) = (0.02f64.powi(2) / 12.0, 4f64.to_radians().powi(2) / 12.0);
+    for (aim, t) in &c.scored {
+        let TableAim::Top { x, y } = *aim else {
+            unreachable!("the top's subtask")
+        };
+        let s = vz + ((x - 0.4).powi(2) + (y - 0.3).powi(2)) * vt;
+        let want = 0.5 * (1.0 + s / (0.002f64 * 0.002)).ln();
+        assert!((t.information - want).abs() < 1e-6, "{aim:?}");
+    }
+    assert_eq!(c.chosen().0, TableAim::Top { x: 0.05, y: 0.05 });
+}
+
+#[test]
+fn motion_cost_changes_the_choice_when_the_weights_say_so() {
+    // The long side's subtask (table_y and table_yaw), three touches among nine points,
+    // after its first touch: information alone sends the tip to the far end, a heavy
+    // motion weight keeps it near where it stopped.
+    let scene = Scene::new([0.01, -0.012, 1.5f64.to_radians()], pose(0.45, 0.3, 0.7));
+    let second = |weights: &str| {
+        let policy = LONG_SIDE_INFO.replacen(
+            "choice = \"info\"",
+            &format!("choice = \"info\", weights = {weights}"),
+            1,
+        );
+        let spec = TaskSpec::from_toml_str(&with_long_side(&policy)).unwrap();
+        let mut chain = TableChain::new(&spec, table()).unwrap().unwrap();
+        let a = chain.next_action().unwrap().unwrap();
+        let first = chain.last_choice().unwrap().chosen().0;
+        chain.observe(&scene.sense(&a.sweep)).unwrap();
+        chain.next_action().unwrap().unwrap();
+        (first, chain.last_choice().unwrap().clone())
+    };
+    let along = |a: TableAim| match a {
+        TableAim::Edge { along, .. } => along,
+        TableAim::Top { .. } => unreachable!("a side's subtask"),
+    };
+    let (first, info) = second("{ information = 1.0, motion = 0.0, computation = 0.0 }");
+    let (first_m, thrifty) = second("{ information = 1.0, motion = 5.0, computation = 0.0 }");
+    // Information alone starts at the far end (the most leverage on the yaw), then goes to
+    // the other end, 0.6 m away.
+    assert!((along(first) - 0.7).abs() < 1e-9, "{first:?}");
+    let (a, t) = info.chosen();
+    assert!((along(a) - 0.1).abs() < 1e-9, "{info:?}");
+    // Before any touch the tip is nowhere and the motion is the sweep alone, longer where
+    // the side's 3σ band is wider (far from the pivot): the heavy motion weight starts
+    // nearer the pivot, then stays next to where the tip stopped, for less information.
+    assert!(along(first_m) < along(first), "{first_m:?}");
+    let (b, u) = thrifty.chosen();
+    assert!(
+        (along(b) - along(first_m)).abs() < 0.1,
+        "{first_m:?} then {thrifty:?}"
+    );
+    let far = thrifty
+        .scored
+        .iter()
+        .map(|(a, _)| (along(*a) - along(first_m)).abs())
+        .fold(0.0, f64::max);
+    assert!(far > 0.3, "a candidate far from the tip was on offer");
+    assert!(u.motion_raw < t.motion_raw, "{u:?} vs {t:?}");
+    // Each reward is Eq. 1 with the motion normalised by the costliest candidate.
+    let max_m = thrifty
+        .scored
+        .iter()
+        .map(|(_, t)| t.motion_raw)
+        .fold(0.0, f64::max);
+    for (_, t) in &thrifty.scored {
+        assert!((t.motion - t.motion_raw / max_m).abs() < 1e-12);
+        assert!((t.reward - (t.information - 5.0 * t.motion)).abs() < 1e-12);
+    }
+    // The motion is the path over the subtask's speed (0.02 m/s): seconds, not metres.
+    assert!(t.motion_raw > 0.6 / 0.02, "{t:?}");
+}
+
+#[test]
+fn the_default_is_the_pattern_bit_for_bit() {
+    let spec = small();
+    for (i, s) in spec.subtasks[..3].iter().enumerate() {
+        assert_eq!(
+            s.policy
+                .table_choice(&format!("subtasks[{i}].policy"))
+                .unwrap(),
+            TableChoice::Pattern
+        );
+    }
+    assert!(!TaskSpec::builtin("human-experiment")
+        .unwrap()
+        .to_toml_string()
+        .contains("choice"));
+    // "pattern" written out is the same task and the same sweeps.
+    let explicit = small_text()
+        .replace("margin = 0.1 }", "margin = 0.1, choice = \"pattern\" }")
+        .replacen(
+            "standoff = 0.02 }",
+            "standoff = 0.02, choice = \"pattern\" }",
+            1,
+        );
+    let spec_p = TaskSpec::from_toml_str(&explicit).unwrap();
+    let scene = Scene::new([0.015, -0.02, 2f64.to_radians()], pose(0.4, 0.3, 0.5));
+    let mut a = TableChain::new(&spec, table()).unwrap().unwrap();
+    let mut b = TableChain::new(&spec_p, table()).unwrap().unwrap();
+    let mut n = 0;
+    while let Some(s) = a.next_action().unwrap() {
+        assert_eq!(b.next_action().unwrap(), Some(s));
+        let obs = scene.sense(&s.sweep);
+        a.observe(&obs).unwrap();
+        b.observe(&obs).unwrap();
+        n += 1;
+        assert!(n < 40);
+    }
+    assert!(b.next_action().unwrap().is_none());
+    assert_eq!(a.estimate(), b.estimate());
+    assert_eq!(a.events(), b.events());
+    assert!(a.last_choice().is_none());
+    // The info choice takes other touches, with the same number planned.
+    let info = TaskSpec::from_toml_str(&small_info_text()).unwrap();
+    let mut c = TableChain::new(&info, table()).unwrap().unwrap();
+    let first = c.next_action().unwrap().unwrap();
+    assert_ne!(
+        Some(first),
+        TableChain::new(&spec, table())
+            .unwrap()
+            .unwrap()
+            .next_action()
+            .unwrap()
+    );
+    assert!(c.events()[0]
+        .message
+        .contains("3 planned touches, each chosen by Eq. 1 among 9 candidates"));
+}
+
+#[test]
+fn the_info_chain_estimates_the_placed_table_and_the_built_in_is_the_file() {
+    let t = TaskSpec::builtin("human-experiment-info").unwrap();
+    assert_eq!(TaskSpec::from_toml_str(&t.to_toml_string()).unwrap(), t);
+    for s in &t.subtasks[..3] {
+        assert_eq!(s.policy.table_choice("p").unwrap(), TableChoice::Info);
+        assert_eq!(s.policy.table_weights(), RewardWeights::default());
+    }
+    // The object's subtasks are the pattern file's.
+    let p = TaskSpec::builtin("human-experiment").unwrap();
+    assert_eq!(t.object_part().subtasks, p.object_part().subtasks);
+    let spec = TaskSpec::from_toml_str(&small_info_text()).unwrap();
+    let truth = [0.021, -0.017, 2.2f64.to_radians()];
+    let scene = Scene::new(truth, pose(0.45, 0.3, 0.7));
+    let mut chain = TableChain::new(&spec, table()).unwrap().unwrap();
+    let n: Vec<usize> = (0..3)
+        .map(|i| run_chain(&mut chain, &scene, i, 30))
+        .collect();
+    assert!(chain.is_done(), "{:?}", chain.events());
+    // As many touches as planned (3, 2, 5) when each lands, within the caps.
+    assert_eq!(n, vec![3, 2, 5], "{:?}", chain.events());
+    let est = chain.estimate();
+    for (k, t) in truth.iter().enumerate() {
+        assert!((est.pose[k] - t).abs() < 3e-3, "{k}: {est:?}");
+    }
+    let top = est.top.unwrap();
+    let c = table().center();
+    assert!(
+        (top[0] - scene.top_height(c.x, c.y)).abs() < 2e-3,
+        "{top:?}"
+    );
+    let switches = chain
+        .events()
+        .iter()
+        .filter(|e| e.kind == EventKind::Switch)
+        .count();
+    assert_eq!(switches, 3, "{:?}", chain.events());
+    // Every choice is Eq. 1's best among the candidates.
+    let last = chain.last_choice().unwrap();
+    let best = last
+        .scored
+        .iter()
+        .map(|(_, t)| t.reward)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert_eq!(last.chosen().1.reward, best);
+}
+
+#[test]
+fn the_choice_fields_errors_name_them() {
+    let base = small_text();
+    let e = err(&base.replacen("margin = 0.1 }", "margin = 0.1, choice = \"greedy\" }", 1));
+    assert!(
+        e.contains("subtasks[0].policy.choice") && e.contains("\"pattern\" or \"info\""),
+        "{e}"
+    );
+    let e = err(&base.replacen(
+        "standoff = 0.02 }",
+        "standoff = 0.02, choice = \"best\" }",
+        1,
+    ));
+    assert!(e.contains("subtasks[2].policy.choice"), "{e}");
+    // Weights apply to the info choice only ...
+    let w = "weights = { information = 1.0, motion = 0.1, computation = 0.0 }";
+    let e = err(&base.replacen("margin = 0.1 }", &format!("margin = 0.1, {w} }}"), 1));
+    assert!(
+        e.contains("subtasks[0].policy.weights") && e.contains("\"info\" only"),
+        "{e}"
+    );
+    // ... and must be non-negative.
+    let info = small_info_text();
+    let e = err(&info.replacen(
+        "standoff = 0.02, choice = \"info\" }",
+        "standoff = 0.02, choice = \"info\", weights = { information = 1.0, motion = -1.0, computation = 0.0 } }",
+        1,
+    ));
+    assert!(
+        e.contains("subtasks[2].policy.weights") && e.contains("weights.motion"),
+        "{e}"
+    );
+    // An unknown field is still refused.
+    let e = err(&info.replacen(
+        "choice = \"info\" }",
+        "choice = \"info\", candidates = 4 }",
+        1,
+    ));
+    assert!(e.contains("candidates"), "{e}");
+}

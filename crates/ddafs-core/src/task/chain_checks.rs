@@ -4,8 +4,8 @@
 //! fire. Errors name the field.
 
 use super::spec::{
-    spec_error, Dof, EstimatorSpec, GeometricModel, MotionSpec, PolicySpec, SubtaskSpec, TaskSpec,
-    Trigger,
+    spec_error, Dof, EstimatorSpec, GeometricModel, MotionSpec, PolicySpec, SubtaskSpec,
+    TableChoice, TaskSpec, Trigger,
 };
 use crate::error::Result;
 use crate::math::Real;
@@ -149,6 +149,7 @@ fn validate_table_subtask(
                 standoff,
                 below_top,
                 margin,
+                ..
             },
             GeometricModel::TableEdges,
         ) => {
@@ -211,6 +212,7 @@ fn validate_table_subtask(
                 probes,
                 margin,
                 standoff,
+                ..
             },
             GeometricModel::SupportPlane,
         ) => {
@@ -238,6 +240,7 @@ fn validate_table_subtask(
             ))
         }
     }
+    check_table_choice(s, f)?;
     match (&s.prior, s.model) {
         (Some(p), GeometricModel::SupportPlane) => p.validate(&f("prior"))?,
         (None, GeometricModel::SupportPlane) => {
@@ -280,6 +283,26 @@ fn validate_table_subtask(
         ));
     }
     check_trigger_can_fire(s, not_last, f)
+}
+
+/// A table policy's `choice` and `weights`: a known choice, and weights (valid ones) with
+/// `choice = "info"` only.
+fn check_table_choice(s: &SubtaskSpec, f: &dyn Fn(&str) -> String) -> Result<()> {
+    let choice = s.policy.table_choice(&f("policy"))?;
+    let weights = match &s.policy {
+        PolicySpec::EdgeTouches { weights, .. } | PolicySpec::TopProbes { weights, .. } => weights,
+        _ => &None,
+    };
+    match (weights, choice) {
+        (Some(w), TableChoice::Info) => w
+            .validate()
+            .map_err(|e| spec_error(&f("policy.weights"), e.to_string())),
+        (Some(_), TableChoice::Pattern) => Err(spec_error(
+            &f("policy.weights"),
+            "apply to choice = \"info\" only; the pattern weighs nothing".into(),
+        )),
+        (None, _) => Ok(()),
+    }
 }
 
 fn estimator_name(e: &EstimatorSpec) -> &'static str {

@@ -818,6 +818,16 @@ pub enum PolicySpec {
         below_top: Real,
         /// Metres from a side's ends within which no touch is planned.
         margin: Real,
+        /// How the touches are chosen, as task files write it (see [`TableChoice`]):
+        /// `"pattern"` (absent, the default) the `touches` spread evenly along each side in
+        /// order; `"info"` each touch by Eq. 1 among [`TABLE_INFO_TOUCHES_PER_SIDE`]
+        /// candidates along each side.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        choice: Option<String>,
+        /// The weights of Eq. 1 for `choice = "info"` (default 1, 0.1, 0.05); refused with
+        /// the pattern.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        weights: Option<RewardWeights>,
     },
     /// A `support-plane` subtask's vertical probes: `probes` points on the table (its
     /// corners `margin` in, then the middles of its sides, then its centre), each probed
@@ -829,7 +839,72 @@ pub enum PolicySpec {
         margin: Real,
         /// Metres beyond the top's 3σ band where a probe starts and ends.
         standoff: Real,
+        /// How the probes are chosen, as task files write it (see [`TableChoice`]):
+        /// `"pattern"` (absent, the default) the corners, the middles of the sides and the
+        /// centre in order; `"info"` each probe by Eq. 1 among the nodes of a
+        /// [`TABLE_INFO_TOP_GRID`]² grid over the top, `margin` in.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        choice: Option<String>,
+        /// The weights of Eq. 1 for `choice = "info"` (default 1, 0.1, 0.05); refused with
+        /// the pattern.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        weights: Option<RewardWeights>,
     },
+}
+
+/// The candidate touches per side of an `edge-touches` policy with `choice = "info"`,
+/// spread evenly from `margin` to `margin` in from the side's ends.
+pub const TABLE_INFO_TOUCHES_PER_SIDE: usize = 9;
+
+/// The nodes per axis of the grid of candidate probes of a `top-probes` policy with
+/// `choice = "info"` (`margin` in from the table's sides).
+pub const TABLE_INFO_TOP_GRID: usize = 5;
+
+/// How a table subtask's policy (`edge-touches`, `top-probes`) chooses its touches: the
+/// `choice` field.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TableChoice {
+    /// `"pattern"` (the default): the fixed pattern, in order.
+    #[default]
+    Pattern,
+    /// `"info"`: the greedy choice of Eq. 1–3 among the candidates, the expected
+    /// information gain on the subtask's target DOFs against the motion cost
+    /// ([`TableChain`](crate::task::TableChain)).
+    Info,
+}
+
+impl TableChoice {
+    /// Every choice, in the order errors list them.
+    pub const ALL: [TableChoice; 2] = [TableChoice::Pattern, TableChoice::Info];
+
+    /// The name task files give it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TableChoice::Pattern => "pattern",
+            TableChoice::Info => "info",
+        }
+    }
+
+    /// The choice named `name`; an unknown name is an error naming `field` and the known
+    /// names.
+    pub fn parse(field: &str, name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|c| c.as_str() == name)
+            .ok_or_else(|| {
+                spec_error(
+                    field,
+                    format!(
+                        "unknown choice {name:?}; expected {}",
+                        Self::ALL
+                            .iter()
+                            .map(|c| format!("{:?}", c.as_str()))
+                            .collect::<Vec<_>>()
+                            .join(" or ")
+                    ),
+                )
+            })
+    }
 }
 
 /// S3's information-driven choice among its probes
@@ -897,6 +972,35 @@ impl Exploration {
 }
 
 impl PolicySpec {
+    /// A table policy's choice (`edge-touches`, `top-probes`; [`TableChoice::Pattern`] when
+    /// absent or for any other policy). Errors: an unknown `choice` name (`field` names
+    /// the policy, e.g. `subtasks[0].policy`).
+    pub fn table_choice(&self, field: &str) -> Result<TableChoice> {
+        match self {
+            PolicySpec::EdgeTouches {
+                choice: Some(name), ..
+            }
+            | PolicySpec::TopProbes {
+                choice: Some(name), ..
+            } => TableChoice::parse(&format!("{field}.choice"), name),
+            _ => Ok(TableChoice::Pattern),
+        }
+    }
+
+    /// A table policy's weights of Eq. 1 (the default ones when absent or for any other
+    /// policy).
+    pub fn table_weights(&self) -> RewardWeights {
+        match self {
+            PolicySpec::EdgeTouches {
+                weights: Some(w), ..
+            }
+            | PolicySpec::TopProbes {
+                weights: Some(w), ..
+            } => *w,
+            _ => RewardWeights::default(),
+        }
+    }
+
     /// A `features` policy's exploration before its first contact (`None`: none, or not a
     /// `features` policy). Errors: an unknown `explore` name (`field` names the policy,
     /// e.g. `subtasks[0].policy`).
@@ -1202,6 +1306,12 @@ pub const PLATE_6DOF_INFO_TOML: &str =
 pub const HUMAN_EXPERIMENT_TOML: &str =
     include_str!("../../../../examples/tasks/human-experiment.toml");
 
+/// [`HUMAN_EXPERIMENT_TOML`] with its table subtasks choosing each touch by Eq. 1
+/// (`choice = "info"`) instead of their fixed patterns (also
+/// `examples/tasks/human-experiment-info.toml`).
+pub const HUMAN_EXPERIMENT_INFO_TOML: &str =
+    include_str!("../../../../examples/tasks/human-experiment-info.toml");
+
 /// The decoupling study's baseline (issue 12; also `examples/tasks/single-6dof.toml`):
 /// `plate-6dof-arm`'s S3 alone, a single 6-DOF particle stage with S2's budget (16 000
 /// particles) over the whole table from the first sweep, exploring by S1's raster until
@@ -1219,7 +1329,7 @@ pub const SINGLE_6DOF_HUMAN_10X_TOML: &str =
     include_str!("../../../../examples/tasks/single-6dof-human-10x.toml");
 
 /// The built-in tasks: each shipped task file under its `name`.
-const BUILTINS: [(&str, &str); 13] = [
+const BUILTINS: [(&str, &str); 14] = [
     ("paper-rectangle", PAPER_RECTANGLE_TOML),
     ("paper-rectangle-info", PAPER_RECTANGLE_INFO_TOML),
     ("paper-rectangle-fixed", PAPER_RECTANGLE_FIXED_TOML),
@@ -1233,6 +1343,7 @@ const BUILTINS: [(&str, &str); 13] = [
     ("plate-6dof-arm", PLATE_6DOF_ARM_TOML),
     ("plate-6dof-info", PLATE_6DOF_INFO_TOML),
     ("human-experiment", HUMAN_EXPERIMENT_TOML),
+    ("human-experiment-info", HUMAN_EXPERIMENT_INFO_TOML),
     ("single-6dof", SINGLE_6DOF_TOML),
     ("single-6dof-human", SINGLE_6DOF_HUMAN_TOML),
     ("single-6dof-human-10x", SINGLE_6DOF_HUMAN_10X_TOML),

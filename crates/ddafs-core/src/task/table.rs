@@ -9,13 +9,31 @@
 //! parameters (the table's pose, or its top), the `[table]` prior or the subtask's `prior`
 //! before any, and hands its posterior on. A subtask whose target DOFs already meet its stop
 //! rule's bounds when it would start is skipped (a `skipped` event).
+//!
+//! A policy with `choice = "info"` ([`TableChoice::Info`]) picks each touch by the greedy
+//! reward of Eq. 1 (Eq. 3, a horizon of one): among candidate touches (points along each
+//! side listed, or the nodes of a grid over the top), the one whose expected information
+//! gain on the subtask's target DOFs, `I` of Eq. 2, is best against its motion cost `C_m`.
+//! For the linear(ized)-Gaussian belief the gain is exact
+//! ([`GaussianBelief::information_gain`]): `½ ln det Σ_TT − ½ ln det Σ'_TT` over the target
+//! block, `½ ln(1 + hᵀΣh/σ²)` when the targets are all of the model's parameters. `C_m` is
+//! the time of the path from where the tip stopped last to the sweep's start plus the sweep,
+//! at the subtask's motion speed; `C_c` (one Gauss–Newton solve over the few measurements,
+//! the same for every candidate) ranks nothing and is left at 0. Both are normalised by the
+//! costliest candidate ([`score`]), as in the other information-driven policies.
+//!
+//! Kinds stay per subtask: a `table-edges` belief holds the table's pose and a
+//! `support-plane` one its top, and a touch of a side says nothing of the top's height and
+//! tilt (nor a probe of the top of the table's pose), so the other kind's gain on a
+//! subtask's targets is zero and Eq. 1 would never pick it (docs/chains.md).
 
 use nalgebra::{DMatrix, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use super::localizer::{Event, EventKind};
 use super::spatial::{GuardedSweep3, Observation3};
 use super::spec::{
-    Dof, EstimatorSpec, GeometricModel, PolicySpec, SubtaskSpec, TableEdge, TaskSpec,
+    Dof, EstimatorSpec, GeometricModel, PolicySpec, SubtaskSpec, TableChoice, TableEdge, TaskSpec,
+    TABLE_INFO_TOP_GRID, TABLE_INFO_TOUCHES_PER_SIDE,
 };
 use crate::belief::GaussianBelief;
 use crate::error::{DdafsError, Result};
@@ -23,6 +41,7 @@ use crate::geometry::{Bounds, Sweep3};
 use crate::math::Real;
 use crate::models::table::{edge_outward, top_slopes, EdgeTouch, TableMeasurement, TopProbe};
 use crate::models::ScalarMeasurement;
+use crate::planning::reward::{score, RewardTerms};
 
 /// Normalised leave-one-out residual beyond which a probe of the top is taken for a touch
 /// of something on it (the object) and dropped.
@@ -68,13 +87,51 @@ fn to_array3(m: &DMatrix<Real>) -> [[Real; 3]; 3] {
     a
 }
 
+/// The length of the `top-probes` pattern (corners, middles of the sides, centre): the
+/// most probes a `support-plane` subtask sweeps, whatever its choice.
+const TOP_PATTERN_LEN: usize = 9;
+
+/// The probability that a table sweep ends in a contact, as the information-driven choice
+/// reports it: the Gaussian mass of the ±3σ band the sweep spans (plus its standoff).
+const BAND_MASS: Real = 0.9973;
+
 /// What a planned sweep of a table subtask aims at.
 #[derive(Clone, Copy, Debug, PartialEq)]
-enum Aim {
+pub enum TableAim {
     /// A side, at table-frame position `along` on it.
-    Edge { edge: TableEdge, along: Real },
+    Edge {
+        /// The side.
+        edge: TableEdge,
+        /// The table-frame coordinate along the side (x for `y-min`, `y-max`; y for the
+        /// others), metres.
+        along: Real,
+    },
     /// The top, at table-frame `(x, y)`.
-    Top { x: Real, y: Real },
+    Top {
+        /// Table-frame x, metres.
+        x: Real,
+        /// Table-frame y, metres.
+        y: Real,
+    },
+}
+
+/// The information-driven choice of a table subtask's sweep (`choice = "info"`; Eq. 1–3).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TableInfoChoice {
+    /// The chosen candidate's index in `scored`.
+    pub index: usize,
+    /// Every candidate, in order, with its terms of Eq. 1 (`information` in nats on the
+    /// subtask's target DOFs, `motion_raw` in seconds); a candidate whose sweep touched
+    /// nothing, was blocked at its start or landed on something on the table has a reward
+    /// of −∞.
+    pub scored: Vec<(TableAim, RewardTerms)>,
+}
+
+impl TableInfoChoice {
+    /// The chosen candidate and its terms.
+    pub fn chosen(&self) -> (TableAim, RewardTerms) {
+        self.scored[self.index]
+    }
 }
 
 /// The running subtask.
@@ -82,7 +139,13 @@ enum Aim {
 struct Running {
     index: usize,
     belief: GaussianBelief<TableMeasurement>,
-    aims: Vec<Aim>,
+    /// The pattern's touches in order, or the information-driven choice's candidates.
+    aims: Vec<TableAim>,
+    choice: TableChoice,
+    /// The candidates whose sweep gave nothing (info only).
+    spent: Vec<bool>,
+    /// The candidate behind each of the belief's measurements.
+    taken: Vec<usize>,
     next: usize,
     sweeps: usize,
     contacts: usize,
@@ -99,9 +162,14 @@ pub struct TableChain {
     top: Option<GaussianBelief<TableMeasurement>>,
     running: Option<Running>,
     started: usize,
-    pending: Option<(GuardedSweep3, Aim)>,
+    /// The pending sweep, its aim and the aim's index in the running subtask's.
+    pending: Option<(GuardedSweep3, TableAim, usize)>,
     events: Vec<Event>,
     observations: usize,
+    /// Where the tip stopped after the last observation (robot frame).
+    tip: Option<Point3<Real>>,
+    /// The last information-driven choice.
+    last_choice: Option<TableInfoChoice>,
 }
 
 impl TableChain {
@@ -132,6 +200,8 @@ impl TableChain {
             pending: None,
             events: Vec::new(),
             observations: 0,
+            tip: None,
+            last_choice: None,
         };
         chain.start_next()?;
         Ok(Some(chain))
@@ -164,7 +234,14 @@ impl TableChain {
 
     /// The sweep planned and not yet observed, robot frame.
     pub fn pending(&self) -> Option<GuardedSweep3> {
-        self.pending.map(|(a, _)| a)
+        self.pending.map(|(a, _, _)| a)
+    }
+
+    /// The last choice of a subtask whose policy has `choice = "info"` (the pending
+    /// sweep's while one is pending), with every candidate's terms of Eq. 1; `None` before
+    /// any.
+    pub fn last_choice(&self) -> Option<&TableInfoChoice> {
+        self.last_choice.as_ref()
     }
 
     /// The sweeps observed.
@@ -252,15 +329,27 @@ impl TableChain {
                 );
                 continue;
             }
-            let aims = self.aims(&sub);
-            self.event(
-                EventKind::Start,
-                format!("start {} ({} planned touches)", sub.name, aims.len()),
-            );
+            let choice = sub.policy.table_choice(&format!("subtasks[{i}].policy"))?;
+            let aims = self.aims(&sub, choice);
+            let message = match choice {
+                TableChoice::Pattern => {
+                    format!("start {} ({} planned touches)", sub.name, aims.len())
+                }
+                TableChoice::Info => format!(
+                    "start {} ({} planned touches, each chosen by Eq. 1 among {} candidates)",
+                    sub.name,
+                    planned_touches(&sub),
+                    aims.len()
+                ),
+            };
+            self.event(EventKind::Start, message);
             self.running = Some(Running {
                 index: i,
                 belief,
+                spent: vec![false; aims.len()],
                 aims,
+                choice,
+                taken: Vec::new(),
                 next: 0,
                 sweeps: 0,
                 contacts: 0,
@@ -271,16 +360,46 @@ impl TableChain {
         Ok(())
     }
 
-    /// The touches `sub`'s policy plans, in order.
-    fn aims(&self, sub: &SubtaskSpec) -> Vec<Aim> {
+    /// The touches `sub`'s policy plans, in order (the pattern), or its candidates (info).
+    fn aims(&self, sub: &SubtaskSpec, choice: TableChoice) -> Vec<TableAim> {
         let t = &self.table;
-        match &sub.policy {
-            PolicySpec::EdgeTouches {
-                edges,
-                touches,
-                margin,
-                ..
-            } => {
+        match (&sub.policy, choice) {
+            (PolicySpec::EdgeTouches { edges, margin, .. }, TableChoice::Info) => {
+                let mut v = Vec::new();
+                for e in edges {
+                    let (a, b) = self.side_span(*e, *margin);
+                    let n = TABLE_INFO_TOUCHES_PER_SIDE;
+                    for k in 0..n {
+                        let f = k as Real / (n - 1) as Real;
+                        let along = a * (1.0 - f) + b * f;
+                        v.push(TableAim::Edge { edge: *e, along });
+                    }
+                }
+                v
+            }
+            (PolicySpec::TopProbes { margin, .. }, TableChoice::Info) => {
+                let m = margin.min(0.5 * t.width()).min(0.5 * t.height());
+                let (x0, x1, y0, y1) = (t.x_min() + m, t.x_max() - m, t.y_min() + m, t.y_max() - m);
+                let n = TABLE_INFO_TOP_GRID;
+                let f = |k: usize| k as Real / (n - 1) as Real;
+                (0..n)
+                    .flat_map(|j| {
+                        (0..n).map(move |i| TableAim::Top {
+                            x: x0 * (1.0 - f(i)) + x1 * f(i),
+                            y: y0 * (1.0 - f(j)) + y1 * f(j),
+                        })
+                    })
+                    .collect()
+            }
+            (
+                PolicySpec::EdgeTouches {
+                    edges,
+                    touches,
+                    margin,
+                    ..
+                },
+                _,
+            ) => {
                 let mut v = Vec::new();
                 for e in edges {
                     let (lo, hi) = if e.along_x() {
@@ -298,12 +417,12 @@ impl TableChain {
                         } else {
                             a + (b - a) * k as Real / (*touches - 1) as Real
                         };
-                        v.push(Aim::Edge { edge: *e, along });
+                        v.push(TableAim::Edge { edge: *e, along });
                     }
                 }
                 v
             }
-            PolicySpec::TopProbes { probes, margin, .. } => {
+            (PolicySpec::TopProbes { probes, margin, .. }, _) => {
                 let m = margin.min(0.5 * t.width()).min(0.5 * t.height());
                 let (x0, x1, y0, y1) = (t.x_min() + m, t.x_max() - m, t.y_min() + m, t.y_max() - m);
                 let (xm, ym) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
@@ -320,10 +439,117 @@ impl TableChain {
                 ];
                 // The planned probes first, then the rest of the pattern for those dropped.
                 let _ = probes;
-                pattern.iter().map(|&(x, y)| Aim::Top { x, y }).collect()
+                pattern
+                    .iter()
+                    .map(|&(x, y)| TableAim::Top { x, y })
+                    .collect()
             }
             _ => Vec::new(),
         }
+    }
+
+    /// The span of side `edge` that touches may aim at, `margin` in from its ends (its
+    /// middle if it is shorter than twice that), table frame.
+    fn side_span(&self, edge: TableEdge, margin: Real) -> (Real, Real) {
+        let t = &self.table;
+        let (lo, hi) = if edge.along_x() {
+            (t.x_min(), t.x_max())
+        } else {
+            (t.y_min(), t.y_max())
+        };
+        let m = margin.min(0.5 * (hi - lo));
+        (lo + m, hi - m)
+    }
+
+    /// The measurement a touch of `aim` would give if the table stood where the running
+    /// belief's mean says (its value is immaterial to the gain: only its Jacobian and noise
+    /// enter), taken as [`observe`](Self::observe) takes it: the stop position with
+    /// `stop_sigma`, else the sensed point with σ_P.
+    fn expected_measurement(
+        &self,
+        aim: TableAim,
+        stop_sigma: Option<Real>,
+    ) -> Result<TableMeasurement> {
+        let r = self.tip_radius;
+        let (offset, sigma) = match stop_sigma {
+            Some(s) => (r, s),
+            None => (0.0, self.sigma_p),
+        };
+        let c = self.table.center();
+        match aim {
+            TableAim::Edge { edge, along } => {
+                let t = &self.table;
+                let (coord, p) = match edge {
+                    TableEdge::XMin => (t.x_min(), [t.x_min(), along]),
+                    TableEdge::XMax => (t.x_max(), [t.x_max(), along]),
+                    TableEdge::YMin => (t.y_min(), [along, t.y_min()]),
+                    TableEdge::YMax => (t.y_max(), [along, t.y_max()]),
+                };
+                let n = edge_outward(edge);
+                let q = self.estimate().frame()
+                    * Point3::new(p[0] + n[0] * offset, p[1] + n[1] * offset, 0.0);
+                Ok(TableMeasurement::Edge(EdgeTouch::new(
+                    [q.x, q.y],
+                    edge,
+                    coord,
+                    offset,
+                    sigma,
+                )?))
+            }
+            TableAim::Top { x, y } => Ok(TableMeasurement::Top(TopProbe::new(
+                [x, y, 0.0],
+                [c.x, c.y],
+                offset,
+                sigma,
+            )?)),
+        }
+    }
+
+    /// The information-driven choice (Eq. 1–3) of the running subtask's next touch among
+    /// its candidates not spent; `None` if every one is.
+    fn choose(&self, sub: &SubtaskSpec) -> Result<Option<TableInfoChoice>> {
+        let Some(run) = &self.running else {
+            return Ok(None);
+        };
+        let EstimatorSpec::LinearGaussian { stop_sigma, .. } = sub.estimator else {
+            return Err(DdafsError::InvalidArgument {
+                name: "task",
+                reason: format!("{}: a table subtask is linear-gaussian", sub.name),
+            });
+        };
+        let speed = sub.motion.speed();
+        let mut terms = Vec::with_capacity(run.aims.len());
+        for &aim in &run.aims {
+            let sweep = self.plan(sub, aim)?;
+            let m = self.expected_measurement(aim, stop_sigma)?;
+            let gain = run.belief.information_gain(&m, &sub.target_dofs)?;
+            let path = self.tip.map_or(0.0, |t| (sweep.start() - t).norm()) + sweep.length();
+            terms.push(RewardTerms {
+                information: gain,
+                motion: 0.0,
+                computation: 0.0,
+                motion_raw: path / speed,
+                computation_s: 0.0,
+                p_blocked: 0.0,
+                p_contact: BAND_MASS,
+                reward: 0.0,
+            });
+        }
+        let keep: Vec<usize> = (0..terms.len()).filter(|&k| !run.spent[k]).collect();
+        let mut kept: Vec<RewardTerms> = keep.iter().map(|&k| terms[k]).collect();
+        let Some(best) = score(&mut kept, &sub.policy.table_weights()) else {
+            return Ok(None);
+        };
+        for t in terms.iter_mut() {
+            t.reward = Real::NEG_INFINITY;
+        }
+        for (j, &k) in keep.iter().enumerate() {
+            terms[k] = kept[j];
+        }
+        Ok(Some(TableInfoChoice {
+            index: keep[best],
+            scored: run.aims.iter().copied().zip(terms).collect(),
+        }))
     }
 
     /// The top's height at table-frame `(x, y)` under the current estimate (0 before any
@@ -355,7 +581,7 @@ impl TableChain {
     /// The next sweep (robot frame), or `None` once every table subtask has ended.
     /// Calling it twice without an observation returns the same sweep.
     pub fn next_action(&mut self) -> Result<Option<GuardedSweep3>> {
-        if let Some((a, _)) = self.pending {
+        if let Some((a, _, _)) = self.pending {
             return Ok(Some(a));
         }
         loop {
@@ -363,8 +589,15 @@ impl TableChain {
                 return Ok(None);
             };
             let sub = self.subtasks[run.index].clone();
-            let exhausted = match &sub.policy {
-                PolicySpec::TopProbes { .. } => run.next >= run.aims.len(),
+            let exhausted = match (&sub.policy, run.choice) {
+                // As many sweeps as the pattern would make, or every candidate spent.
+                (PolicySpec::TopProbes { .. }, TableChoice::Info) => {
+                    run.sweeps >= TOP_PATTERN_LEN || run.spent.iter().all(|s| *s)
+                }
+                (_, TableChoice::Info) => {
+                    run.sweeps >= 2 * planned_touches(&sub) || run.spent.iter().all(|s| *s)
+                }
+                (PolicySpec::TopProbes { .. }, _) => run.next >= run.aims.len(),
                 // The sides' touches run twice at most.
                 _ => run.next >= 2 * run.aims.len(),
             };
@@ -382,25 +615,45 @@ impl TableChain {
                 self.finish_running()?;
                 continue;
             }
-            let aim = run.aims[run.next % run.aims.len()];
+            let picked = match run.choice {
+                TableChoice::Pattern => {
+                    let k = run.next % run.aims.len();
+                    Some((k, run.aims[k], None))
+                }
+                TableChoice::Info => self.choose(&sub)?.map(|c| (c.index, c.chosen().0, Some(c))),
+            };
+            let Some((k, aim, choice)) = picked else {
+                self.event(
+                    EventKind::BudgetSpent,
+                    format!(
+                        "{}: its touches are spent before its stop rule was met",
+                        sub.name
+                    ),
+                );
+                self.finish_running()?;
+                continue;
+            };
+            if choice.is_some() {
+                self.last_choice = choice;
+            }
             let sweep = self.plan(&sub, aim)?;
             let action = GuardedSweep3 {
                 sweep,
                 speed: sub.motion.speed(),
             };
-            self.pending = Some((action, aim));
+            self.pending = Some((action, aim, k));
             return Ok(Some(action));
         }
     }
 
     /// The sweep for `aim` under the current estimate, robot frame.
-    fn plan(&self, sub: &SubtaskSpec, aim: Aim) -> Result<Sweep3> {
+    fn plan(&self, sub: &SubtaskSpec, aim: TableAim) -> Result<Sweep3> {
         let r = self.tip_radius;
         let est = self.estimate();
         let frame = est.frame();
         match (aim, &sub.policy) {
             (
-                Aim::Edge { edge, along },
+                TableAim::Edge { edge, along },
                 PolicySpec::EdgeTouches {
                     standoff,
                     below_top,
@@ -435,7 +688,7 @@ impl TableChain {
                 let end = Point3::new(p[0] - n[0] * inside, p[1] - n[1] * inside, z);
                 Sweep3::new(frame * start, frame * end, r)
             }
-            (Aim::Top { x, y }, PolicySpec::TopProbes { standoff, .. }) => {
+            (TableAim::Top { x, y }, PolicySpec::TopProbes { standoff, .. }) => {
                 let (h, s) = self.top_height(x, y);
                 // Before any estimate of the top, its spread is the prior's.
                 let b = &self.running.as_ref().expect("running").belief;
@@ -470,7 +723,7 @@ impl TableChain {
     /// counted and logged, and the next touch is planned. Errors (nothing changes): no
     /// sweep pending, or a sweep that is not the pending one.
     pub fn observe(&mut self, obs: &Observation3) -> Result<()> {
-        let Some((action, aim)) = self.pending else {
+        let Some((action, aim, aim_index)) = self.pending else {
             return Err(DdafsError::InvalidArgument {
                 name: "observation",
                 reason: "no table sweep is pending: call next_action first".into(),
@@ -501,7 +754,7 @@ impl TableChain {
                     None => (c.point(), 0.0, self.sigma_p),
                 };
                 Some(match aim {
-                    Aim::Edge { edge, .. } => {
+                    TableAim::Edge { edge, .. } => {
                         let t = &self.table;
                         let coord = match edge {
                             TableEdge::XMin => t.x_min(),
@@ -517,7 +770,7 @@ impl TableChain {
                             sigma,
                         )?)
                     }
-                    Aim::Top { .. } => {
+                    TableAim::Top { .. } => {
                         let q = frame.inverse() * p;
                         let c = self.table.center();
                         TableMeasurement::Top(TopProbe::new(
@@ -534,8 +787,9 @@ impl TableChain {
         let mut notes = Vec::new();
         if let Some(m) = measurement {
             run.belief.update(m)?;
+            run.taken.push(aim_index);
             run.contacts += 1;
-            if let Aim::Top { .. } = aim {
+            if let TableAim::Top { .. } = aim {
                 // A probe that touched something on the top (the object) stands out once
                 // the others fix the plane.
                 if run.belief.evidence().len() >= 4 {
@@ -548,6 +802,11 @@ impl TableChain {
                     {
                         if v.abs() > TOP_OUTLIER_SIGMAS {
                             let dropped = run.belief.remove(k)?;
+                            let behind = run.taken.remove(k);
+                            if run.choice == TableChoice::Info {
+                                // Not chosen again: something stands there.
+                                run.spent[behind] = true;
+                            }
                             run.contacts -= 1;
                             notes.push(format!(
                                 "probe {k} of {} at {:.4} m is {v:.1}σ off the top the others fit: dropped (something on the table)",
@@ -559,6 +818,9 @@ impl TableChain {
                 }
             }
         } else {
+            if run.choice == TableChoice::Info {
+                run.spent[aim_index] = true;
+            }
             notes.push(format!(
                 "{}: the sweep {}; nothing taken",
                 sub.name,
@@ -573,11 +835,13 @@ impl TableChain {
         run.next += 1;
         self.observations += 1;
         self.pending = None;
-        let planned = match &sub.policy {
-            PolicySpec::TopProbes { probes, .. } => *probes,
-            PolicySpec::EdgeTouches { edges, touches, .. } => edges.len() * touches,
-            _ => 0,
-        };
+        // A blocked sweep never left its start.
+        self.tip = Some(if obs.blocked {
+            obs.travelled.start()
+        } else {
+            obs.travelled.end()
+        });
+        let planned = planned_touches(&sub);
         let done = run.contacts >= sub.stop.min_contacts.max(1)
             && Self::bounds_met(&sub, &run.belief)
             && run.contacts >= planned.min(run.aims.len());
@@ -601,6 +865,16 @@ impl TableChain {
             }
         }
         self.start_next()
+    }
+}
+
+/// The touches a table subtask plans: `touches` per side listed, or `probes`; the contacts
+/// it takes before its stop rule may end it, whatever its choice.
+fn planned_touches(sub: &SubtaskSpec) -> usize {
+    match &sub.policy {
+        PolicySpec::TopProbes { probes, .. } => *probes,
+        PolicySpec::EdgeTouches { edges, touches, .. } => edges.len() * touches,
+        _ => 0,
     }
 }
 
