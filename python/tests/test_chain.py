@@ -183,3 +183,44 @@ def test_an_inconsistent_chain_names_the_field():
     assert "yaw_deg" in text[start:end]
     with pytest.raises(ddafs.DdafsError, match=r"table.*prior"):
         ddafs.TaskSpec.from_toml(text[:start] + text[end:])
+
+
+def test_the_info_choice_of_the_table_touches_runs_from_python():
+    # human-experiment-info: the same chain with the table's touches chosen by Eq. 1.
+    assert "human-experiment-info" in ddafs.TaskSpec.builtin_names()
+    task = ddafs.TaskSpec.builtin("human-experiment-info")
+    assert task.subtasks == ["long-side", "short-side", "top", "S1", "S2", "S3"]
+    text = task.to_toml()
+    assert text.count('choice = "info"') == 3
+    text = text.replace("count = 16000", "count = 1500", 1).replace("count = 4000", "count = 600", 1)
+    mesh = vblock()
+    table_pose = (-0.021, 0.016, math.radians(-2.1))
+    pose = (0.38, 0.27, 0.003, math.radians(-1.0), math.radians(1.4), -0.6)
+    sensor = PlacedTable(table_pose, mesh, pose)
+    loc = ddafs.Localizer(ddafs.TaskSpec.from_toml(text), mesh, TABLE, 5)
+    table_sweeps = 0
+    first = None
+    for _ in range(200):
+        action = loc.next_action()
+        if action is None:
+            break
+        if loc.subtask() < 3:
+            table_sweeps += 1
+            if first is None:
+                first = np.array(action.sweep.start)
+        travelled, contact, blocked = sensor.execute(action)
+        loc.observe(travelled, contact, blocked=blocked)
+    # The first touch, planned on the prior's mean (the table where it was said to stand):
+    # the long side (y-min) at its far end from the table frame's origin, 0.7 m along it
+    # (the most leverage on the yaw), not the pattern's first (0.1 m).
+    assert abs(first[0] - 0.7) < 1e-9 and first[1] < 0.0, first
+    # Three, two and five touches, as planned.
+    assert table_sweeps == 10, table_sweeps
+    events = [m for _, m in loc.events]
+    assert any("each chosen by Eq. 1 among 9 candidates" in m for m in events), events
+    assert any("each chosen by Eq. 1 among 25 candidates" in m for m in events), events
+    est = loc.table_estimate()
+    assert np.allclose(est["pose"], table_pose, atol=0.003), est
+    assert loc.is_done()
+    t_true, _ = sensor.truth_robot()
+    assert math.dist(loc.estimate()[:3], t_true) < 0.01
