@@ -881,3 +881,61 @@ fn the_choice_fields_errors_name_them() {
     ));
     assert!(e.contains("candidates"), "{e}");
 }
+
+#[test]
+fn a_probe_of_the_info_choice_that_lands_on_the_object_is_not_chosen_again() {
+    // The object at the top's first corner (0.05, 0.05), where the sides leave the tip:
+    // the probe there starts inside it and is blocked.
+    let spec = TaskSpec::from_toml_str(&small_info_text()).unwrap();
+    let scene = Scene::new([0.0, 0.0, 0.0], pose(0.09, 0.09, 0.0));
+    let mut chain = TableChain::new(&spec, table()).unwrap().unwrap();
+    let mut spent_seen = Vec::new();
+    let mut n = 0;
+    while let Some(a) = chain.next_action().unwrap() {
+        if chain.index() == 2 {
+            let c = chain.last_choice().unwrap();
+            // A spent candidate is never the one chosen.
+            assert!(c.chosen().1.reward.is_finite(), "{c:?}");
+            spent_seen.push(
+                c.scored
+                    .iter()
+                    .filter(|(_, t)| t.reward == f64::NEG_INFINITY)
+                    .count(),
+            );
+        }
+        chain.observe(&scene.sense(&a.sweep)).unwrap();
+        n += 1;
+        assert!(n < 40);
+    }
+    assert!(
+        chain
+            .events()
+            .iter()
+            .any(|e| e.kind == EventKind::Ignored && e.message.contains("blocked")),
+        "{:?}",
+        chain.events()
+    );
+    // The corner under the object is spent once its probe gave nothing.
+    assert_eq!(spent_seen.first(), Some(&0), "{spent_seen:?}");
+    assert!(spent_seen.iter().skip(1).all(|&k| k == 1), "{spent_seen:?}");
+    let c = chain.last_choice().unwrap();
+    let spent: Vec<TableAim> = c
+        .scored
+        .iter()
+        .filter(|(_, t)| t.reward == f64::NEG_INFINITY)
+        .map(|(a, _)| *a)
+        .collect();
+    assert!(
+        matches!(spent[..], [TableAim::Top { x, y }] if (x - 0.05).abs() < 1e-9 && (y - 0.05).abs() < 1e-9),
+        "{spent:?}: {:?}",
+        chain.events()
+    );
+    // Five probes taken elsewhere after the blocked one: six sweeps, and the top right.
+    assert_eq!(spent_seen.len(), 6, "{:?}", chain.events());
+    let top = chain.estimate().top.unwrap();
+    let centre = table().center();
+    assert!(
+        (top[0] - scene.top_height(centre.x, centre.y)).abs() < 2e-3,
+        "{top:?}"
+    );
+}
