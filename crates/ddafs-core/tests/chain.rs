@@ -614,13 +614,13 @@ fn uncertain_only_in_yaw_the_info_choice_touches_the_long_side_far_from_the_pivo
     chain.next_action().unwrap().unwrap();
     let c = chain.last_choice().unwrap().clone();
     // 9 candidates along each side, from 0.1 to 0.7 (y-min) and 0.1 to 0.5 (x-min).
-    assert_eq!(c.scored.len(), 18);
+    assert_eq!(c.scored().len(), 18);
     // By hand: the table turns about its frame's origin, the corner (0, 0), so a touch of
     // y-min at x (the tip's centre r outside it) moves by −x per radian of yaw, one of
     // x-min at y by y: I = ½ ln(1 + ℓ² σ_γ² / σ²), σ_γ² = (6°)² / 12 and σ = 2 mm.
     let var_yaw = 6f64.to_radians().powi(2) / 12.0;
     let gain = |lever: f64| 0.5 * (1.0 + lever * lever * var_yaw / (0.002f64 * 0.002)).ln();
-    for (aim, t) in &c.scored {
+    for (aim, t) in c.scored() {
         let lever = match aim {
             TableAim::Edge { along, .. } => *along,
             TableAim::Top { .. } => unreachable!("a side's subtask"),
@@ -661,11 +661,11 @@ fn the_first_probe_of_the_top_is_a_corner_with_the_gain_worked_by_hand() {
     assert_eq!(chain.index(), 2);
     chain.next_action().unwrap().unwrap();
     let c = chain.last_choice().unwrap();
-    assert_eq!(c.scored.len(), 25);
+    assert_eq!(c.scored().len(), 25);
     // I = ½ ln(1 + hᵀΣh/σ²) with h = (1, y − cy, −(x − cx)) at a level top: the corners
     // (0.35 m and 0.25 m from the centre) are the best, and the first of them is chosen.
     let (vz, vt) = (0.02f64.powi(2) / 12.0, 4f64.to_radians().powi(2) / 12.0);
-    for (aim, t) in &c.scored {
+    for (aim, t) in c.scored() {
         let TableAim::Top { x, y } = *aim else {
             unreachable!("the top's subtask")
         };
@@ -717,7 +717,7 @@ fn motion_cost_changes_the_choice_when_the_weights_say_so() {
         "{first_m:?} then {thrifty:?}"
     );
     let far = thrifty
-        .scored
+        .scored()
         .iter()
         .map(|(a, _)| (along(*a) - along(first_m)).abs())
         .fold(0.0, f64::max);
@@ -725,11 +725,11 @@ fn motion_cost_changes_the_choice_when_the_weights_say_so() {
     assert!(u.motion_raw < t.motion_raw, "{u:?} vs {t:?}");
     // Each reward is Eq. 1 with the motion normalised by the costliest candidate.
     let max_m = thrifty
-        .scored
+        .scored()
         .iter()
         .map(|(_, t)| t.motion_raw)
         .fold(0.0, f64::max);
-    for (_, t) in &thrifty.scored {
+    for (_, t) in thrifty.scored() {
         assert!((t.motion - t.motion_raw / max_m).abs() < 1e-12);
         assert!((t.reward - (t.information - 5.0 * t.motion)).abs() < 1e-12);
     }
@@ -834,7 +834,7 @@ fn the_info_chain_estimates_the_placed_table_and_the_built_in_is_the_file() {
     // Every choice is Eq. 1's best among the candidates.
     let last = chain.last_choice().unwrap();
     let best = last
-        .scored
+        .scored()
         .iter()
         .map(|(_, t)| t.reward)
         .fold(f64::NEG_INFINITY, f64::max);
@@ -897,7 +897,7 @@ fn a_probe_of_the_info_choice_that_lands_on_the_object_is_not_chosen_again() {
             // A spent candidate is never the one chosen.
             assert!(c.chosen().1.reward.is_finite(), "{c:?}");
             spent_seen.push(
-                c.scored
+                c.scored()
                     .iter()
                     .filter(|(_, t)| t.reward == f64::NEG_INFINITY)
                     .count(),
@@ -920,7 +920,7 @@ fn a_probe_of_the_info_choice_that_lands_on_the_object_is_not_chosen_again() {
     assert!(spent_seen.iter().skip(1).all(|&k| k == 1), "{spent_seen:?}");
     let c = chain.last_choice().unwrap();
     let spent: Vec<TableAim> = c
-        .scored
+        .scored()
         .iter()
         .filter(|(_, t)| t.reward == f64::NEG_INFINITY)
         .map(|(a, _)| *a)

@@ -115,21 +115,31 @@ pub enum TableAim {
     },
 }
 
-/// The information-driven choice of a table subtask's sweep (`choice = "info"`; Eq. 1–3).
+/// The information-driven choice of a table subtask's sweep (`choice = "info"`; Eq. 1–3),
+/// as [`TableChain::last_choice`] reports it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TableInfoChoice {
-    /// The chosen candidate's index in `scored`.
-    pub index: usize,
-    /// Every candidate, in order, with its terms of Eq. 1 (`information` in nats on the
-    /// subtask's target DOFs, `motion_raw` in seconds); a candidate whose sweep touched
-    /// nothing, was blocked at its start or landed on something on the table has a reward
-    /// of −∞.
-    pub scored: Vec<(TableAim, RewardTerms)>,
+    index: usize,
+    scored: Vec<(TableAim, RewardTerms)>,
 }
 
 impl TableInfoChoice {
+    /// The chosen candidate's index in [`scored`](Self::scored).
+    pub fn index(&self) -> usize {
+        self.index
+    }
+
+    /// Every candidate, in order, with its terms of Eq. 1 (`information` in nats on the
+    /// subtask's target DOFs, `motion_raw` in seconds, `computation` 0); a candidate whose
+    /// sweep touched nothing, was blocked at its start or landed on something on the table
+    /// has a reward of −∞.
+    pub fn scored(&self) -> &[(TableAim, RewardTerms)] {
+        &self.scored
+    }
+
     /// The chosen candidate and its terms.
     pub fn chosen(&self) -> (TableAim, RewardTerms) {
+        // Built by `TableChain::choose` with `index` in range.
         self.scored[self.index]
     }
 }
