@@ -5,7 +5,7 @@
 
 use super::spec::{
     spec_error, Dof, EstimatorSpec, GeometricModel, MotionSpec, PolicySpec, StopRule, SubtaskSpec,
-    TaskSpec, Trigger,
+    TableChoice, TaskSpec, Trigger,
 };
 use crate::error::Result;
 use crate::math::Real;
@@ -143,6 +143,7 @@ fn validate_table_subtask(
                 standoff,
                 below_top,
                 margin,
+                ..
             },
             GeometricModel::TableEdges,
         ) => {
@@ -205,6 +206,7 @@ fn validate_table_subtask(
                 probes,
                 margin,
                 standoff,
+                ..
             },
             GeometricModel::SupportPlane,
         ) => {
@@ -232,6 +234,7 @@ fn validate_table_subtask(
             ))
         }
     }
+    check_table_choice(s, f)?;
     match (&s.prior, s.model) {
         (Some(p), GeometricModel::SupportPlane) => p.validate(&f("prior"))?,
         (None, GeometricModel::SupportPlane) => {
@@ -286,6 +289,26 @@ pub(crate) fn check_stop_bounds(stop: &StopRule, f: &dyn Fn(&str) -> String) -> 
         }
     }
     Ok(())
+}
+
+/// A table policy's `choice` and `weights`: a known choice, and weights (valid ones) with
+/// `choice = "info"` only.
+fn check_table_choice(s: &SubtaskSpec, f: &dyn Fn(&str) -> String) -> Result<()> {
+    let choice = s.policy.table_choice(&f("policy"))?;
+    let weights = match &s.policy {
+        PolicySpec::EdgeTouches { weights, .. } | PolicySpec::TopProbes { weights, .. } => weights,
+        _ => &None,
+    };
+    match (weights, choice) {
+        (Some(w), TableChoice::Info) => w
+            .validate()
+            .map_err(|e| spec_error(&f("policy.weights"), e.to_string())),
+        (Some(_), TableChoice::Pattern) => Err(spec_error(
+            &f("policy.weights"),
+            "apply to choice = \"info\" only; the pattern weighs nothing".into(),
+        )),
+        (None, _) => Ok(()),
+    }
 }
 
 fn estimator_name(e: &EstimatorSpec) -> &'static str {
