@@ -372,15 +372,15 @@ fn contents3<'py>(py: Python<'py>, log: &Log3Contents) -> PyRes<Bound<'py, PyDic
 #[pyo3(signature = (path, lenient=false))]
 fn read_episode<'py>(py: Python<'py>, path: PathBuf, lenient: bool) -> PyRes<Bound<'py, PyDict>> {
     enum Any {
-        Planar(LogContents),
-        Spatial(Log3Contents),
+        Planar(Box<LogContents>),
+        Spatial(Box<Log3Contents>),
     }
     let log = py
         .detach(|| match record::read_log(&path, lenient) {
             Err(RecordError::SpatialLog { .. }) => {
-                record::read_log3(&path, lenient).map(Any::Spatial)
+                record::read_log3(&path, lenient).map(|l| Any::Spatial(Box::new(l)))
             }
-            r => r.map(Any::Planar),
+            r => r.map(|l| Any::Planar(Box::new(l))),
         })
         .map_err(|e| invalid(e.to_string()))?;
     match log {
@@ -412,7 +412,10 @@ fn read_episode<'py>(py: Python<'py>, path: PathBuf, lenient: bool) -> PyRes<Bou
 /// a fresh Localizer3 built from its setup (task, mesh, table, seed; `task`, `table` and
 /// `seed` replace them; `shape`, `contacts_from_wrenches` and `arm` do not apply): the
 /// result has "dofs" 6, "estimate" (x, y, z, roll, pitch, yaw), "covariance" (6, 6, or None
-/// before S3), "subtask" and "finish_reason" instead of "state", and the same other keys.
+/// before S3), "subtask" and "finish_reason" instead of "state", and the same other keys;
+/// with table subtasks, "table_pose" (x, y, yaw, robot frame), "table_top" (z, roll, pitch,
+/// or None) and "table_matches_recording" (the recorded table beliefs reproduced bit for
+/// bit; None without them).
 #[pyfunction]
 #[pyo3(signature = (path, task=None, shape=None, table=None, seed=None, lenient=false, contacts_from_wrenches=false, arm=None, bag=None))]
 #[allow(clippy::too_many_arguments)]
@@ -515,6 +518,12 @@ fn replay3_dict(py: Python<'_>, r: record::Replay3Result) -> PyRes<Bound<'_, PyD
     d.set_item("observations_used", r.observations_used)?;
     d.set_item("observations_in_log", r.observations_in_log)?;
     d.set_item("matches_recording", r.matches_recording)?;
+    d.set_item(
+        "table_pose",
+        r.table_estimate.as_ref().map(|t| t.pose.to_vec()),
+    )?;
+    d.set_item("table_top", r.table_estimate.as_ref().and_then(|t| t.top))?;
+    d.set_item("table_matches_recording", r.table_matches_recording)?;
     d.set_item("plan_mismatches", r.plan_mismatches)?;
     d.set_item("log_exhausted", r.log_exhausted)?;
     d.set_item("lost", r.lost)?;

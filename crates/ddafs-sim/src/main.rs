@@ -614,6 +614,9 @@ fn replay3(log: &std::path::Path, opts: &ReplayOptions, json: bool) -> Result<()
             "lost": r.lost,
             "plan_mismatches": r.plan_mismatches,
             "matches_recording": r.matches_recording,
+            "table_pose": r.table_estimate.as_ref().map(|t| t.pose),
+            "table_top": r.table_estimate.as_ref().and_then(|t| t.top),
+            "table_matches_recording": r.table_matches_recording,
             "incomplete": contents.incomplete,
         });
         println!(
@@ -662,6 +665,27 @@ fn replay3(log: &std::path::Path, opts: &ReplayOptions, json: bool) -> Result<()
         Some(true) => println!("identical to the recorded estimate"),
         Some(false) => println!("differs from the recorded estimate"),
         None => {}
+    }
+    if let Some(t) = &r.table_estimate {
+        println!(
+            "table at ({:.4}, {:.4}, {:.2}°) in the robot frame{}{}",
+            t.pose[0],
+            t.pose[1],
+            t.pose[2].to_degrees(),
+            match t.top {
+                Some([z, roll, pitch]) => format!(
+                    ", its top at {z:.4} m, roll {:.2}°, pitch {:.2}°",
+                    roll.to_degrees(),
+                    pitch.to_degrees()
+                ),
+                None => String::new(),
+            },
+            match r.table_matches_recording {
+                Some(true) => " (identical to the recorded table beliefs)",
+                Some(false) => " (differs from the recorded table beliefs)",
+                None => "",
+            }
+        );
     }
     Ok(())
 }

@@ -580,36 +580,70 @@ fn an_episode_on_a_placed_table_scores_against_the_robot_frame_truth() {
 }
 
 #[test]
-fn recording_an_episode_on_a_placed_table_is_refused_before_any_file_is_made() {
-    let task = ddafs_core::TaskSpec::from_toml_str(ddafs_core::task::PLATE_6DOF_TOML).unwrap();
+fn an_episode_on_a_placed_table_records_its_frames_and_replays() {
+    // A task without table subtasks on a placed table: its estimator takes the table at
+    // the robot frame (`world`), where its beliefs are drawn; `/tf` has the true table.
+    let task = short_task();
+    let tp = Pose2::new(0.01, -0.02, 0.03).unwrap();
     let sc = Scenario3::new(
         part(),
         Pose3::new(0.26, 0.38, 0.006, 0.03, -0.04, 0.9).unwrap(),
         table(),
     )
     .unwrap()
-    .with_table_pose(Pose2::new(0.01, 0.0, 0.0).unwrap())
+    .with_table_pose(tp)
     .unwrap();
     let path = std::env::temp_dir().join(format!("ddafs-placed-{}.mcap", std::process::id()));
-    let e = ddafs_sim::record::record_episode3(
+    let rec = ddafs_sim::record::record_episode3(
         &task,
         &sc,
         1,
         &path,
         ddafs_sim::record::RecordOptions::default(),
     )
-    .unwrap_err();
-    assert!(
-        matches!(
-            &e,
-            ddafs_sim::record::RecordError::InvalidOption {
-                name: "table_pose",
-                ..
+    .unwrap();
+    let log = ddafs_sim::record::read_log3(&path, false).unwrap();
+    let setup = log.setup.as_ref().unwrap();
+    assert_eq!(setup.table_pose, Some([tp.x, tp.y, tp.yaw]));
+    assert_eq!(setup.truth_robot, Some(rec.truth));
+    assert!(log.table_beliefs.is_empty());
+    let buf = std::fs::read(&path).unwrap();
+    let mut frames = 0;
+    for m in mcap::MessageStream::new(&buf).unwrap() {
+        let m = m.unwrap();
+        match m.channel.topic.as_str() {
+            "/tf" => {
+                use foxglove::Decode;
+                let tf = foxglove::messages::FrameTransforms::decode(&m.data[..]).unwrap();
+                let t = tf
+                    .transforms
+                    .iter()
+                    .find(|f| f.child_frame_id == "table")
+                    .unwrap();
+                assert_eq!(t.parent_frame_id, "world");
+                let v = t.translation.unwrap();
+                assert_eq!([v.x, v.y], [tp.x, tp.y]);
+                assert!(!tf
+                    .transforms
+                    .iter()
+                    .any(|f| f.child_frame_id == "table_estimate"));
+                frames += 1;
             }
-        ),
-        "{e}"
-    );
-    assert!(!path.exists());
+            "/belief/particles" => {
+                use foxglove::Decode;
+                let pc = foxglove::messages::PointCloud::decode(&m.data[..]).unwrap();
+                assert_eq!(pc.frame_id, "world");
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(frames, rec.sweeps.len() + 1);
+    let (_, r) =
+        ddafs_sim::record::replay3_file(&path, &ddafs_sim::record::ReplayOptions::default())
+            .unwrap();
+    assert_eq!(r.matches_recording, Some(true), "{r:?}");
+    assert!(r.table_estimate.is_none() && r.table_matches_recording.is_none());
+    std::fs::remove_file(&path).ok();
 }
 
 #[test]

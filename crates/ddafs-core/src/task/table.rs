@@ -102,6 +102,8 @@ pub struct TableChain {
     pending: Option<(GuardedSweep3, Aim)>,
     events: Vec<Event>,
     observations: usize,
+    /// The subtask that took the last observation.
+    last_observed: Option<usize>,
 }
 
 impl TableChain {
@@ -132,6 +134,7 @@ impl TableChain {
             pending: None,
             events: Vec::new(),
             observations: 0,
+            last_observed: None,
         };
         chain.start_next()?;
         Ok(Some(chain))
@@ -170,6 +173,13 @@ impl TableChain {
     /// The sweeps observed.
     pub fn observations(&self) -> usize {
         self.observations
+    }
+
+    /// The index of the subtask that took the last observation (`None` before the first).
+    /// Its belief is now the [`estimate`](Self::estimate)'s over its model: the one it
+    /// still updates, or the posterior it handed on if that observation ended it.
+    pub fn last_observed(&self) -> Option<usize> {
+        self.last_observed
     }
 
     /// The current estimate: the running subtask's belief over its model, the others' as
@@ -572,6 +582,7 @@ impl TableChain {
         run.sweeps += 1;
         run.next += 1;
         self.observations += 1;
+        self.last_observed = Some(index);
         self.pending = None;
         let planned = match &sub.policy {
             PolicySpec::TopProbes { probes, .. } => *probes,

@@ -34,6 +34,25 @@
 //! [`ddafs_core::Localizer3`] from its setup through its observations, reproducing the
 //! recorded estimate bit for bit. Profile [`Profile::Foxglove`] only.
 //!
+//! Its frames: `world` is the robot frame, where the sweeps, the contacts, the tip
+//! (`world→tip`) and the estimate (`world→object_estimate`, `/estimate`) are drawn;
+//! `world→table` is the table's true pose (`Scenario3::table_pose`, the identity by
+//! default), under which the table, the plate and the true object (`table→object_true`)
+//! are; for a task with table subtasks, `world→table_estimate` is the table frame they
+//! estimate (their current estimate after each sweep), in which the grid and the particles
+//! are (in `world` without table subtasks, whose estimator takes the table at the robot's
+//! origin). A scenario on a placed table records as any other.
+//!
+//! Each subtask also has its own topics ([`topics3::subtask_topic`]):
+//! `/ddafs/subtask/<index>-<name>/belief`, a JSON [`topics3::TableBeliefMsg`] (mean and
+//! covariance) for a table subtask whenever its belief changes (its prior when it starts,
+//! the posterior it hands on with `running` false), a `foxglove.Grid` for a grid and a
+//! `foxglove.PointCloud` for particles (the `/belief/grid` and `/belief/particles` messages
+//! of the sweeps it runs); and for a table subtask `/ddafs/subtask/<index>-<name>/scene`, a
+//! `foxglove.SceneUpdate` of its estimate (the table's outline at the pose it estimates, or
+//! the top it estimates). [`replay3`] also compares the replayed table estimate with the
+//! last recorded table beliefs ([`Replay3Result::table_matches_recording`]).
+//!
 //! # Replay, and logs from a real robot
 //!
 //! [`replay_file`] (and `ddafs replay log.mcap`) reads the observations and runs a

@@ -1,5 +1,7 @@
 //! Reads 6-DOF recordings back ([`read_log3`]) and replays their observations through a
-//! [`Localizer3`] ([`replay3`]).
+//! [`Localizer3`] ([`replay3`]). A chain's recording (table subtasks first, on a placed
+//! table or not) replays as any other: the observations are in the robot frame, and the
+//! replayed `Localizer3` estimates the table from them again.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -8,6 +10,7 @@ use std::sync::Arc;
 use ddafs_core::geometry::pose3::{Point3, Pose3, Vector3};
 use ddafs_core::geometry::{Mesh, Sweep3};
 use ddafs_core::models::Contact3;
+use ddafs_core::task::{GeometricModel, TableEstimate};
 use ddafs_core::{Bounds, Localizer3, Observation3};
 use foxglove::messages::{Grid, Log, PointCloud};
 use nalgebra::Matrix6;
@@ -48,6 +51,9 @@ pub struct Log3Contents {
     pub grids: Vec<GridFrame>,
     /// `/events`, in order.
     pub events: Vec<LogEvent>,
+    /// The table subtasks' beliefs (`ddafs.TableBelief` on their
+    /// `/ddafs/subtask/<index>-<name>/belief` topics), in order, with their log times.
+    pub table_beliefs: Vec<(u64, TableBeliefMsg)>,
     /// The summary, if the recording finished.
     pub summary: Option<Summary3Msg>,
     /// Messages per topic, every topic.
@@ -212,6 +218,9 @@ fn log3_from_raw(
                     message: l.message,
                 });
             }
+            _ if topic.starts_with(SUBTASK_PREFIX) && schema == "ddafs.TableBelief" => {
+                log.table_beliefs.push((t, json!()));
+            }
             _ => {}
         }
     }
@@ -244,6 +253,13 @@ pub struct Replay3Result {
     /// Whether the replayed estimate equals the recorded one bit for bit (the six numbers
     /// and the covariance); `None` without a recorded estimate.
     pub matches_recording: Option<bool>,
+    /// The table's subtasks' estimate at the end ([`Localizer3::table_estimate`]), for a
+    /// task with table subtasks.
+    pub table_estimate: Option<TableEstimate>,
+    /// Whether it equals the recorded one bit for bit: the last recorded belief of each
+    /// table model (`table-edges`: the pose, `support-plane`: the top), mean and
+    /// covariance; `None` without recorded table beliefs or a table estimate.
+    pub table_matches_recording: Option<bool>,
     /// The seed the estimator ran with.
     pub seed: u64,
     /// The task's name.
@@ -398,6 +414,10 @@ pub fn replay3(log: &Log3Contents, opts: &ReplayOptions) -> Result<Replay3Result
     }
     let estimate = loc.estimate();
     let covariance = loc.covariance();
+    let table_estimate = loc.table_estimate();
+    let table_matches_recording = table_estimate
+        .as_ref()
+        .and_then(|e| table_matches(&log.table_beliefs, e));
     let recorded = log.recorded_estimate().cloned();
     let matches_recording = recorded.as_ref().map(|r| {
         r.pose()
@@ -424,9 +444,30 @@ pub fn replay3(log: &Log3Contents, opts: &ReplayOptions) -> Result<Replay3Result
         plan_mismatches: mismatches,
         recorded,
         matches_recording,
+        table_estimate,
+        table_matches_recording,
         seed,
         task_name: task.name.clone(),
     })
+}
+
+/// Whether `e` is, bit for bit, the last of `beliefs` for each table model recorded;
+/// `None` if none is.
+fn table_matches(beliefs: &[(u64, TableBeliefMsg)], e: &TableEstimate) -> Option<bool> {
+    let last = |model| beliefs.iter().rev().find(|(_, b)| b.model == model);
+    let bits = |m: &TableBeliefMsg, mean: &[f64; 3], cov: &[[f64; 3]; 3]| {
+        (0..3).all(|i| same(m.mean[i], mean[i]))
+            && (0..9).all(|k| same(m.covariance[k], cov[k / 3][k % 3]))
+    };
+    let pose = last(GeometricModel::TableEdges).map(|(_, m)| bits(m, &e.pose, &e.pose_cov));
+    let top = last(GeometricModel::SupportPlane).map(|(_, m)| match (&e.top, &e.top_cov) {
+        (Some(t), Some(c)) => bits(m, t, c),
+        _ => false,
+    });
+    match (pose, top) {
+        (None, None) => None,
+        (a, b) => Some(a.unwrap_or(true) && b.unwrap_or(true)),
+    }
 }
 
 /// [`read_log3`] (lenient with `opts.lenient`) then [`replay3`].

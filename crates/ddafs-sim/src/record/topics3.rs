@@ -1,10 +1,73 @@
 //! The JSON messages of a 6-DOF recording ([`super::record_episode3`]), with their JSON
-//! Schemas. The topics are the planar recording's ([`super::topics`]); the setup carries
-//! `"dofs": 6`, which is how a reader tells a 6-DOF log from a planar one.
+//! Schemas, and the names of its per-subtask topics ([`subtask_topic`]). The other topics
+//! are the planar recording's ([`super::topics`]); the setup carries `"dofs": 6`, which is
+//! how a reader tells a 6-DOF log from a planar one.
 
 use serde::{Deserialize, Serialize};
 
+use ddafs_core::task::{Dof, GeometricModel};
 use ddafs_core::TaskSpec;
+
+/// The prefix of the per-subtask topics: `/ddafs/subtask/<index>-<name>/<leaf>`.
+pub const SUBTASK_PREFIX: &str = "/ddafs/subtask/";
+
+/// The leaf of a subtask's belief topic ([`subtask_topic`]): a JSON [`TableBeliefMsg`]
+/// (`ddafs.TableBelief`) for a table subtask, a `foxglove.Grid` for a grid, a
+/// `foxglove.PointCloud` (float32 `x y z roll pitch yaw weight`) for particles.
+pub const BELIEF_LEAF: &str = "belief";
+
+/// The leaf of a table subtask's drawing ([`subtask_topic`]): a `foxglove.SceneUpdate` of
+/// the table as that subtask estimates it (its outline, or its top).
+pub const SCENE_LEAF: &str = "scene";
+
+/// The topic `/ddafs/subtask/<index>-<name>/<leaf>` of subtask `index` (of the whole task,
+/// from 0) named `name`, every character of the name other than an ASCII letter, digit,
+/// `-` or `_` replaced by `_` (the index keeps the topics apart).
+pub fn subtask_topic(index: usize, name: &str, leaf: &str) -> String {
+    let name: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    format!("{SUBTASK_PREFIX}{index}-{name}/{leaf}")
+}
+
+/// The Gaussian belief of a table subtask (`table-edges` or `support-plane`), on its
+/// belief topic ([`subtask_topic`] with [`BELIEF_LEAF`]) whenever it changes: its prior
+/// when the subtask starts, then after each sweep that changed it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TableBeliefMsg {
+    /// Sweeps of the episode taken when it was published (0: before the first).
+    pub sweeps: usize,
+    /// The subtask's index in the task, from 0.
+    pub subtask: usize,
+    /// Its name.
+    pub name: String,
+    /// Its model: `table-edges` or `support-plane`.
+    pub model: GeometricModel,
+    /// The DOFs of `mean`: `table_x`, `table_y`, `table_yaw` (the table frame in the robot
+    /// frame) for `table-edges`; `z`, `roll`, `pitch` (the top at the table's centre, in
+    /// the table frame) for `support-plane`.
+    pub dofs: Vec<Dof>,
+    /// The mean, metres and radians.
+    pub mean: [f64; 3],
+    /// The covariance of `mean`, row-major 3 × 3.
+    pub covariance: [f64; 9],
+    /// Whether the subtask is still running (false on the posterior it handed on).
+    pub running: bool,
+    /// The table-frame point (x, y) the top's height is given at (the table's centre), for
+    /// `support-plane`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub centre: Option<[f64; 2]>,
+}
+
+/// JSON Schema of [`TableBeliefMsg`].
+pub const TABLE_BELIEF_SCHEMA: &str = r#"{"title":"ddafs.TableBelief","type":"object","properties":{"sweeps":{"type":"integer"},"subtask":{"type":"integer"},"name":{"type":"string"},"model":{"enum":["table-edges","support-plane"]},"dofs":{"type":"array","items":{"type":"string"},"minItems":3,"maxItems":3},"mean":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3},"covariance":{"type":"array","items":{"type":"number"},"minItems":9,"maxItems":9},"running":{"type":"boolean"},"centre":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2}},"required":["subtask","name","model","dofs","mean","covariance"]}"#;
 
 /// The value of [`Setup3Msg::dofs`].
 pub const DOFS_6: u32 = 6;
@@ -128,9 +191,17 @@ pub struct Setup3Msg {
     pub tip_radius: f64,
     /// Seed of the estimator.
     pub seed: u64,
-    /// True pose (x, y, z, roll, pitch, yaw), simulation only.
+    /// True pose (x, y, z, roll, pitch, yaw) in the table frame, simulation only.
     #[serde(default)]
     pub truth: Option<[f64; 6]>,
+    /// The table's true pose (x, y, yaw) in the robot frame, simulation only (absent in
+    /// recordings made before it was written, whose table was the robot frame).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub table_pose: Option<[f64; 3]>,
+    /// True pose (x, y, z, roll, pitch, yaw) in the robot frame, which the summary's
+    /// errors compare with, simulation only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth_robot: Option<[f64; 6]>,
     /// The sensor model.
     #[serde(default)]
     pub sensor: Option<String>,
@@ -178,7 +249,7 @@ pub fn observation3_schema() -> String {
 pub const ESTIMATE3_SCHEMA: &str = r#"{"title":"ddafs.Estimate3","type":"object","properties":{"sweeps":{"type":"integer"},"subtask":{"type":"integer"},"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"roll":{"type":"number"},"pitch":{"type":"number"},"yaw":{"type":"number"},"yaw_known":{"type":"boolean"},"covariance":{"type":["array","null"],"items":{"type":"number"},"minItems":36,"maxItems":36},"planar_covariance":{"type":"array","items":{"type":"number"},"minItems":9,"maxItems":9}},"required":["x","y","z","roll","pitch","yaw"]}"#;
 
 /// JSON Schema of [`Setup3Msg`] (the task is left open: see `TaskSpec`).
-pub const SETUP3_SCHEMA: &str = r#"{"title":"ddafs.Setup3","type":"object","properties":{"format":{"type":"integer"},"dofs":{"const":6},"task":{"type":"object"},"task_toml":{"type":"string"},"mesh":{"type":"object","properties":{"vertices":{"type":"array","items":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3}},"triangles":{"type":"array","items":{"type":"array","items":{"type":"integer"},"minItems":3,"maxItems":3}}},"required":["vertices","triangles"]},"footprint":{"type":"array","items":{"type":"array","items":{"type":"number"}}},"table":{"type":"array","items":{"type":"number"},"minItems":4,"maxItems":4},"tip_radius":{"type":"number"},"seed":{"type":"integer"},"truth":{"type":["array","null"],"items":{"type":"number"},"minItems":6,"maxItems":6},"sensor":{"type":["string","null"]},"max_cloud_points":{"type":["integer","null"]}},"required":["dofs","task","mesh","table","tip_radius","seed"]}"#;
+pub const SETUP3_SCHEMA: &str = r#"{"title":"ddafs.Setup3","type":"object","properties":{"format":{"type":"integer"},"dofs":{"const":6},"task":{"type":"object"},"task_toml":{"type":"string"},"mesh":{"type":"object","properties":{"vertices":{"type":"array","items":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3}},"triangles":{"type":"array","items":{"type":"array","items":{"type":"integer"},"minItems":3,"maxItems":3}}},"required":["vertices","triangles"]},"footprint":{"type":"array","items":{"type":"array","items":{"type":"number"}}},"table":{"type":"array","items":{"type":"number"},"minItems":4,"maxItems":4},"tip_radius":{"type":"number"},"seed":{"type":"integer"},"truth":{"type":["array","null"],"items":{"type":"number"},"minItems":6,"maxItems":6},"table_pose":{"type":"array","items":{"type":"number"},"minItems":3,"maxItems":3},"truth_robot":{"type":"array","items":{"type":"number"},"minItems":6,"maxItems":6},"sensor":{"type":["string","null"]},"max_cloud_points":{"type":["integer","null"]}},"required":["dofs","task","mesh","table","tip_radius","seed"]}"#;
 
 /// JSON Schema of [`Summary3Msg`].
 pub const SUMMARY3_SCHEMA: &str = r#"{"title":"ddafs.Summary3","type":"object","properties":{"sweeps":{"type":"integer"},"estimate":{"type":"object"},"error_translation":{"type":"number"},"error_rotation":{"type":"number"},"success":{"type":"boolean"},"converged":{"type":"boolean"},"finish_reason":{"type":["string","null"]},"found":{"type":"boolean"},"lost":{"type":["string","null"]},"events":{"type":"integer"}}}"#;

@@ -1,14 +1,26 @@
 //! Writes a 6-DOF episode as it runs: one MCAP file, a chunk per sweep, in the planar
 //! recording's style ([`super::Recorder`]): Foxglove's protobuf schemas and ddafs's JSON
-//! topics, the JSON ones 3-D ([`super::topics3`]).
+//! topics, the JSON ones 3-D ([`super::topics3`]), and each subtask's belief on its own
+//! topic ([`super::topics3::subtask_topic`]).
+//!
+//! Frames: `world` is the robot frame, in which the sweeps, the contacts, the tip and the
+//! estimate are (they are the robot's); `table` is the table's true frame
+//! (`Scenario3::table_pose` in `world`), in which the table, the plate and the true object
+//! are drawn; `table_estimate` is the table frame the table's subtasks estimate (the
+//! chain's current estimate in `world`), in which the object's subtasks' grid and particles
+//! are, for a task with table subtasks. Without them the estimator takes the table at the
+//! robot frame, and its beliefs are in `world`.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use ddafs_core::geometry::pose3::Pose3;
 use ddafs_core::geometry::Mesh;
-use ddafs_core::task::{Event, Localizer3};
-use ddafs_core::{Contact, GridBelief, Point2, Sweep, TaskSpec, Vector2};
+use ddafs_core::models::table::top_slopes;
+use ddafs_core::task::{
+    Dof, EstimatorSpec, Event, GeometricModel, Localizer3, TableChain, TableEstimate,
+};
+use ddafs_core::{Bounds, Contact, GridBelief, Point2, Pose2, Sweep, TaskSpec, Vector2};
 use foxglove::bytes::Bytes;
 use foxglove::messages::{
     log, ArrowPrimitive, Color, CubePrimitive, FrameTransform, FrameTransforms, Grid,
@@ -55,6 +67,12 @@ pub(crate) fn setup3_msg(
         tip_radius: task.tip_radius,
         seed,
         truth: Some(scenario.pose.to_array()),
+        table_pose: Some([
+            scenario.table_pose.x,
+            scenario.table_pose.y,
+            scenario.table_pose.yaw,
+        ]),
+        truth_robot: Some(scenario.true_pose_robot().to_array()),
         sensor: Some(scenario.sensor.name().into()),
         max_cloud_points: Some(opts.max_cloud_points),
     }
@@ -124,6 +142,41 @@ fn mesh_points(mesh: &Mesh) -> Vec<Point3> {
         .collect()
 }
 
+/// The frame of the estimator's beliefs (see the module docs).
+const TABLE_ESTIMATE: &str = "table_estimate";
+
+/// The robot frame.
+const WORLD: &str = "world";
+
+/// A subtask's own topics, by the kind of its belief.
+enum SubtaskChannels {
+    /// A table subtask: its Gaussian belief (JSON) and its drawing.
+    Table {
+        belief: Arc<RawChannel>,
+        scene: Channel<SceneUpdate>,
+    },
+    /// A grid.
+    Grid(Channel<Grid>),
+    /// Particles, planar or 6-DOF.
+    Cloud(Channel<PointCloud>),
+}
+
+impl SubtaskChannels {
+    fn grid(&self) -> Option<&Channel<Grid>> {
+        match self {
+            SubtaskChannels::Grid(c) => Some(c),
+            _ => None,
+        }
+    }
+
+    fn cloud(&self) -> Option<&Channel<PointCloud>> {
+        match self {
+            SubtaskChannels::Cloud(c) => Some(c),
+            _ => None,
+        }
+    }
+}
+
 struct Channels3 {
     tf: Channel<FrameTransforms>,
     scene: Channel<SceneUpdate>,
@@ -135,6 +188,51 @@ struct Channels3 {
     observation: Arc<RawChannel>,
     estimate_json: Arc<RawChannel>,
     summary: Arc<RawChannel>,
+    /// One per subtask of the task, in its order.
+    subtasks: Vec<SubtaskChannels>,
+}
+
+/// Table subtask `index`'s belief in `chain`: the chain's estimate over its model (`None`
+/// for a subtask that is not a table one, or a top not estimated yet).
+fn table_belief_msg(
+    task: &TaskSpec,
+    chain: &TableChain,
+    table: &Bounds,
+    index: usize,
+    sweeps: usize,
+) -> Option<TableBeliefMsg> {
+    let sub = task.subtasks.get(index)?;
+    let e = chain.estimate();
+    let flat = |c: &[[f64; 3]; 3]| std::array::from_fn(|k| c[k / 3][k % 3]);
+    let (dofs, mean, covariance, centre) = match sub.model {
+        GeometricModel::SupportPlane => {
+            let c = table.center();
+            (
+                vec![Dof::Z, Dof::Roll, Dof::Pitch],
+                e.top?,
+                flat(&e.top_cov?),
+                Some([c.x, c.y]),
+            )
+        }
+        GeometricModel::TableEdges => (
+            vec![Dof::TableX, Dof::TableY, Dof::TableYaw],
+            e.pose,
+            flat(&e.pose_cov),
+            None,
+        ),
+        _ => return None,
+    };
+    Some(TableBeliefMsg {
+        sweeps,
+        subtask: index,
+        name: sub.name.clone(),
+        model: sub.model,
+        dofs,
+        mean,
+        covariance,
+        running: !chain.is_done() && chain.index() == index,
+        centre,
+    })
 }
 
 /// An MCAP recording of a 6-DOF episode in progress: create it before the episode, feed
@@ -164,6 +262,19 @@ pub struct Recorder3 {
     last_estimate: Option<Estimate3Msg>,
     final_estimate: Option<Estimate3Msg>,
     error: Option<RecordError>,
+    task: TaskSpec,
+    /// The frame of the estimator's beliefs: `table_estimate` with table subtasks, else
+    /// `world`.
+    belief_frame: &'static str,
+    /// The table's true pose in the robot frame.
+    table_pose: Pose2,
+    /// The table's subtasks' current estimate, if the task has them.
+    table_estimate: Option<TableEstimate>,
+    /// The last belief published on each subtask's topic (table subtasks only).
+    last_table: Vec<Option<TableBeliefMsg>>,
+    /// The table subtask running at the last step, and the chain's observations then.
+    table_running: Option<usize>,
+    table_observations: usize,
 }
 
 impl Recorder3 {
@@ -186,15 +297,17 @@ impl Recorder3 {
         if opts.profile != Profile::Foxglove {
             return Err(ros2_unsupported());
         }
-        placed_table_unsupported(scenario)?;
         let world = scenario.world().map_err(RecordError::Episode)?;
+        // The table's subtasks as they start: their prior, before the first sweep.
+        let chain = TableChain::new(task, scenario.table).map_err(RecordError::Episode)?;
         let write_err = |reason: String| RecordError::Write {
             path: path.to_path_buf(),
             reason,
         };
         let (ctx, handle) = open_mcap(path)?;
         let mk = |t: &str, n: &str, s: String| json_channel(&ctx, t, n, s).map_err(write_err);
-        let ch = Channels3 {
+        let mut ch = Channels3 {
+            subtasks: Vec::with_capacity(task.subtasks.len()),
             tf: ctx.channel_builder(TF).build(),
             scene: ctx.channel_builder(SCENE).build(),
             particles: ctx.channel_builder(PARTICLES).build(),
@@ -206,6 +319,25 @@ impl Recorder3 {
             estimate_json: mk(ESTIMATE_JSON, "ddafs.Estimate3", ESTIMATE3_SCHEMA.into())?,
             summary: mk(SUMMARY, "ddafs.Summary3", SUMMARY3_SCHEMA.into())?,
         };
+        for (i, sub) in task.subtasks.iter().enumerate() {
+            let topic = |leaf| subtask_topic(i, &sub.name, leaf);
+            ch.subtasks.push(match sub.estimator {
+                EstimatorSpec::LinearGaussian { .. } => SubtaskChannels::Table {
+                    belief: mk(
+                        &topic(BELIEF_LEAF),
+                        "ddafs.TableBelief",
+                        TABLE_BELIEF_SCHEMA.into(),
+                    )?,
+                    scene: ctx.channel_builder(topic(SCENE_LEAF)).build(),
+                },
+                EstimatorSpec::Grid { .. } => {
+                    SubtaskChannels::Grid(ctx.channel_builder(topic(BELIEF_LEAF)).build())
+                }
+                EstimatorSpec::Particles { .. } | EstimatorSpec::Particles6 { .. } => {
+                    SubtaskChannels::Cloud(ctx.channel_builder(topic(BELIEF_LEAF)).build())
+                }
+            });
+        }
         let mut r = Self {
             path: path.to_path_buf(),
             ch,
@@ -225,6 +357,17 @@ impl Recorder3 {
             last_estimate: None,
             final_estimate: None,
             error: None,
+            task: task.clone(),
+            belief_frame: if chain.is_some() {
+                TABLE_ESTIMATE
+            } else {
+                WORLD
+            },
+            table_pose: scenario.table_pose,
+            table_estimate: chain.as_ref().map(|c| c.estimate()),
+            last_table: vec![None; task.subtasks.len()],
+            table_running: None,
+            table_observations: 0,
         };
         let setup = setup3_msg(task, scenario, seed, opts);
         r.json(&r.ch.setup, &setup, 0);
@@ -238,6 +381,9 @@ impl Recorder3 {
         )?;
         r.ch.tf.log_with_meta(&r.frames(0, None, None), at(0));
         r.ch.scene.log_with_meta(&r.scene(0, None), at(0));
+        if let Some(c) = &chain {
+            r.table_beliefs(c, 0, 0);
+        }
         r.flush();
         if let Some(e) = r.error.take() {
             return Err(e);
@@ -268,8 +414,9 @@ impl Recorder3 {
                 rotation: Some(q),
             };
         let t = self.world.pose();
+        let tp = self.table_pose;
         let mut transforms = vec![
-            ft("world", "table", 0.0, 0.0, 0.0, identity_q()),
+            ft(WORLD, "table", tp.x, tp.y, 0.0, rpy_q(0.0, 0.0, tp.yaw)),
             ft(
                 "table",
                 "object_true",
@@ -279,12 +426,17 @@ impl Recorder3 {
                 rpy_q(t.roll, t.pitch, t.yaw),
             ),
         ];
+        if let Some(e) = &self.table_estimate {
+            let [x, y, yaw] = e.pose;
+            transforms.push(ft(WORLD, TABLE_ESTIMATE, x, y, 0.0, rpy_q(0.0, 0.0, yaw)));
+        }
+        // The tip and the estimate are the robot's: in its frame.
         if let Some(p) = tip {
-            transforms.push(ft("table", "tip", p.x, p.y, p.z, identity_q()));
+            transforms.push(ft(WORLD, "tip", p.x, p.y, p.z, identity_q()));
         }
         if let Some(e) = est {
             transforms.push(ft(
-                "table",
+                WORLD,
                 "object_estimate",
                 e.x,
                 e.y,
@@ -385,9 +537,10 @@ impl Recorder3 {
             };
             entities.push(e);
         }
+        // The sweeps and the contacts are the robot's: in its frame.
         let line = |id: &str, pts: &[Point3], th: f64, c: Option<Color>| SceneEntity {
             timestamp: t,
-            frame_id: "table".into(),
+            frame_id: WORLD.into(),
             id: id.into(),
             lines: vec![LinePrimitive {
                 r#type: foxglove::messages::line_primitive::Type::LineList as i32,
@@ -414,7 +567,7 @@ impl Recorder3 {
         ));
         entities.push(SceneEntity {
             timestamp: t,
-            frame_id: "table".into(),
+            frame_id: WORLD.into(),
             id: "contacts".into(),
             arrows: self.contacts.clone(),
             spheres: self.contact_points.clone(),
@@ -426,8 +579,9 @@ impl Recorder3 {
         }
     }
 
-    /// Records one sweep of the loop: its observation, the estimate, the belief, the scene,
-    /// the frames and its events; then ends the chunk and flushes.
+    /// Records one sweep of the loop: its observation, the estimate, the beliefs (on their
+    /// subtasks' topics too), the frames, the scene and its events; then ends the chunk and
+    /// flushes.
     pub fn on_step(&mut self, step: &Step3<'_>) {
         let t_end = step.t_start + step.duration_s;
         self.t_end = t_end;
@@ -484,11 +638,13 @@ impl Recorder3 {
         self.ch.estimate.log_with_meta(
             &PoseInFrame {
                 timestamp: stamp(ns),
-                frame_id: "table".into(),
+                frame_id: WORLD.into(),
                 pose: pose6(&est),
             },
             at(ns),
         );
+        // The beliefs first: the table's estimate in `/tf` is the one after this sweep.
+        self.beliefs(step, ns);
         self.ch
             .tf
             .log_with_meta(&self.frames(ns, Some(&e.end()), Some(&est)), at(ns));
@@ -496,29 +652,65 @@ impl Recorder3 {
             .scene
             .log_with_meta(&self.scene(ns, Some(em.yaw_known)), at(ns));
         self.last_estimate = Some(em);
+        for e in step.events {
+            let t = if e.sweep == 0 { 0 } else { ns };
+            self.ch.events.log_with_meta(&log_msg(e, t), at(t));
+        }
+        let table = loc.table_chain().map_or(0, |c| c.events().len());
+        let planar = loc.planar().map_or(0, |p| p.events().len());
+        self.seen_events = (table, planar, loc.events().len() - table - planar);
+        self.flush();
+    }
+
+    /// Publishes the beliefs after a sweep: the table's subtasks' (those that changed), S1's
+    /// grid (on the hand-off sweep, the posterior S1 handed over), S2's or S3's particles;
+    /// each on its subtask's topic, the grid and the particles also on `/belief/grid` and
+    /// `/belief/particles`.
+    fn beliefs(&mut self, step: &Step3<'_>, ns: u64) {
+        let loc = step.localizer;
+        let o = step.observation;
+        if let Some(chain) = loc.table_chain() {
+            self.table_beliefs(chain, step.index + 1, ns);
+        }
+        let frame = self.belief_frame;
         let planar = loc.planar();
-        if let Some(g) = planar.and_then(|p| p.grid()) {
-            self.ch.grid.log_with_meta(&grid_msg(g, ns), at(ns));
-            self.last_grid = Some(g.clone());
+        let running = loc.subtask_index();
+        // S1's grid while S1 runs (it is there, unchanged, while the table's subtasks run).
+        let grid = planar.and_then(|p| p.grid());
+        let s1 = self.ch.subtasks.get(running).and_then(|c| c.grid());
+        if let Some(g) = grid {
+            if let Some(c) = s1 {
+                let mut m = grid_msg(g, ns);
+                m.frame_id = frame.into();
+                self.ch.grid.log_with_meta(&m, at(ns));
+                c.log_with_meta(&m, at(ns));
+                self.last_grid = Some(g.clone());
+            }
         } else if let Some(mut g) = self.last_grid.take() {
             // S1 handed over on this sweep: record the posterior it handed over (the
-            // previous grid updated with this sweep seen on the table, as S1 saw it).
-            if step.subtask == 0 && !o.blocked && step.lost.is_none() {
-                if let Some((s, c)) = projected(o, &step.action.sweep) {
-                    if g.update(&s, c.as_ref()).is_ok() {
-                        self.ch.grid.log_with_meta(&grid_msg(&g, ns), at(ns));
+            // previous grid updated with this sweep seen on the table, as S1 saw it: in
+            // the table frame the table's subtasks estimated).
+            let s1 = self.ch.subtasks.get(step.subtask).and_then(|c| c.grid());
+            if let (Some(c), false, None) = (s1, o.blocked, step.lost) {
+                let inv = loc.table_estimate().map(|e| e.frame().inverse());
+                if let Some((s, c2)) = in_table(o, &step.action.sweep, inv.as_ref())
+                    .and_then(|(o, p)| projected(&o, &p))
+                {
+                    if g.update(&s, c2.as_ref()).is_ok() {
+                        let mut m = grid_msg(&g, ns);
+                        m.frame_id = frame.into();
+                        self.ch.grid.log_with_meta(&m, at(ns));
+                        c.log_with_meta(&m, at(ns));
                     }
                 }
             }
         }
-        if let Some(p) = loc.particles3() {
+        let max = self.opts.max_cloud_points;
+        let cloud = if let Some(p) = loc.particles3() {
             let poses = p.poses();
             let w = p.weights();
             let pts = (0..poses.len()).map(|i| (poses[i].to_array(), w[i]));
-            self.ch.particles.log_with_meta(
-                &cloud6_msg(pts, poses.len(), ns, self.opts.max_cloud_points),
-                at(ns),
-            );
+            Some(cloud6_msg(pts, poses.len(), ns, max, frame))
         } else if let Some(p) = planar.and_then(|p| p.particles()) {
             let w = p.weights();
             let (xs, ys, yaws) = (p.xs(), p.ys(), p.yaws());
@@ -527,19 +719,135 @@ impl Recorder3 {
                 let (x, y) = (xs[i], ys[i]);
                 ([x, y, plate.height(x, y), 0.0, 0.0, yaws[i]], w[i])
             });
-            self.ch.particles.log_with_meta(
-                &cloud6_msg(pts, p.len(), ns, self.opts.max_cloud_points),
-                at(ns),
-            );
+            Some(cloud6_msg(pts, p.len(), ns, max, frame))
+        } else {
+            None
+        };
+        if let Some(m) = cloud {
+            self.ch.particles.log_with_meta(&m, at(ns));
+            if let Some(c) = self.ch.subtasks.get(running).and_then(|c| c.cloud()) {
+                c.log_with_meta(&m, at(ns));
+            }
         }
-        for e in step.events {
-            let t = if e.sweep == 0 { 0 } else { ns };
-            self.ch.events.log_with_meta(&log_msg(e, t), at(t));
+    }
+
+    /// Publishes the table subtasks' beliefs that changed since the last call, `sweeps`
+    /// sweeps into the episode: the one that took the chain's last observation (if it took
+    /// one since), the one running now (its prior when it starts), and the one that ran
+    /// before if it ended without an observation (its last belief, no longer running).
+    /// Keeps the chain's estimate for `/tf`.
+    fn table_beliefs(&mut self, chain: &TableChain, sweeps: usize, ns: u64) {
+        let count = self.task.table_count();
+        let running = (!chain.is_done())
+            .then(|| chain.index())
+            .filter(|&i| i < count);
+        let observer = chain
+            .last_observed()
+            .filter(|_| chain.observations() > self.table_observations);
+        let mut fresh: Vec<TableBeliefMsg> = Vec::new();
+        if let Some(prev) = self
+            .table_running
+            .filter(|&p| Some(p) != running && Some(p) != observer)
+        {
+            if let Some(mut m) = self.last_table[prev].clone() {
+                m.running = false;
+                m.sweeps = sweeps;
+                fresh.push(m);
+            }
         }
-        let table = loc.table_chain().map_or(0, |c| c.events().len());
-        let planar = planar.map_or(0, |p| p.events().len());
-        self.seen_events = (table, planar, loc.events().len() - table - planar);
-        self.flush();
+        let mut which: Vec<usize> = observer.into_iter().chain(running).collect();
+        which.dedup();
+        for i in which {
+            if let Some(m) = table_belief_msg(&self.task, chain, &self.world.table(), i, sweeps) {
+                fresh.push(m);
+            }
+        }
+        fresh.sort_by_key(|m| m.subtask);
+        self.table_estimate = Some(chain.estimate());
+        self.table_running = running;
+        self.table_observations = chain.observations();
+        for m in fresh {
+            let i = m.subtask;
+            let changed = self.last_table[i].as_ref().is_none_or(|l| {
+                l.mean != m.mean || l.covariance != m.covariance || l.running != m.running
+            });
+            if !changed {
+                continue;
+            }
+            if let Some(SubtaskChannels::Table { belief, scene }) = self.ch.subtasks.get(i) {
+                log_json(belief, &m, ns);
+                scene.log_with_meta(&self.table_scene(&m, ns), at(ns));
+            }
+            self.last_table[i] = Some(m);
+        }
+    }
+
+    /// The drawing of a table subtask's belief, in the robot frame: for `table-edges`, the
+    /// table's outline where the belief's mean puts it (on the top as then estimated); for
+    /// `support-plane`, the top the belief's mean gives, over the table where the table's
+    /// subtasks estimate it stands.
+    fn table_scene(&self, m: &TableBeliefMsg, ns: u64) -> SceneUpdate {
+        let t = stamp(ns);
+        let b = self.world.table();
+        let a = b.to_array();
+        let corners = [(a[0], a[1]), (a[2], a[1]), (a[2], a[3]), (a[0], a[3])];
+        let est = self.table_estimate.as_ref();
+        let top_z = |top: [f64; 3], x: f64, y: f64| {
+            let c = b.center();
+            let (sb, sc) = top_slopes(top[1], top[2]);
+            top[0] + sb * (x - c.x) + sc * (y - c.y)
+        };
+        let id = format!("{}-{}", m.subtask, m.name);
+        let entity = match m.model {
+            GeometricModel::SupportPlane => {
+                let [x, y, yaw] = est.map_or([0.0; 3], |e| e.pose);
+                let p = corners.map(|(cx, cy)| Point3 {
+                    x: cx,
+                    y: cy,
+                    z: top_z(m.mean, cx, cy),
+                });
+                SceneEntity {
+                    timestamp: t,
+                    frame_id: WORLD.into(),
+                    id,
+                    triangles: vec![TriangleListPrimitive {
+                        pose: pose_q(x, y, 0.0, rpy_q(0.0, 0.0, yaw)),
+                        points: vec![p[0], p[1], p[2], p[0], p[2], p[3]],
+                        color: color(0.95, 0.5, 0.1, 0.35),
+                        ..Default::default()
+                    }],
+                    ..Default::default()
+                }
+            }
+            _ => {
+                let [x, y, yaw] = m.mean;
+                let top = est.and_then(|e| e.top);
+                let p = corners.map(|(cx, cy)| Point3 {
+                    x: cx,
+                    y: cy,
+                    z: top.map_or(0.0, |top| top_z(top, cx, cy)),
+                });
+                SceneEntity {
+                    timestamp: t,
+                    frame_id: WORLD.into(),
+                    id,
+                    lines: vec![LinePrimitive {
+                        r#type: foxglove::messages::line_primitive::Type::LineLoop as i32,
+                        pose: pose_q(x, y, 0.0, rpy_q(0.0, 0.0, yaw)),
+                        thickness: 0.004,
+                        scale_invariant: false,
+                        points: p.to_vec(),
+                        color: color(0.95, 0.5, 0.1, 0.9),
+                        ..Default::default()
+                    }],
+                    ..Default::default()
+                }
+            }
+        };
+        SceneUpdate {
+            entities: vec![entity],
+            ..Default::default()
+        }
     }
 
     /// Takes the estimator once the episode's loop has ended: the final estimate (its last
@@ -564,6 +872,10 @@ impl Recorder3 {
         }
         self.seen_events = (table.len(), planar.len(), own.len());
         let sweeps = self.last_estimate.as_ref().map_or(0, |e| e.sweeps);
+        // The last plan may have ended a table subtask (its budget spent).
+        if let Some(c) = loc.table_chain() {
+            self.table_beliefs(c, sweeps, ns);
+        }
         self.final_estimate = Some(estimate3_msg(loc, sweeps));
     }
 
@@ -637,22 +949,6 @@ impl Recorder3 {
     }
 }
 
-/// The recording draws the sweeps, contacts and estimates in the table's frame, which is
-/// the robot's only for the identity table pose: a placed table is refused for now.
-fn placed_table_unsupported(scenario: &Scenario3) -> Result<(), RecordError> {
-    let p = scenario.table_pose;
-    if p.x != 0.0 || p.y != 0.0 || p.yaw != 0.0 {
-        return Err(RecordError::InvalidOption {
-            name: "table_pose",
-            reason: format!(
-                "recording a 6-DOF episode on a table at a pose other than the identity is not supported yet, got ({}, {}, {})",
-                p.x, p.y, p.yaw
-            ),
-        });
-    }
-    Ok(())
-}
-
 fn ros2_unsupported() -> RecordError {
     RecordError::InvalidOption {
         name: "profile",
@@ -706,6 +1002,36 @@ fn projected(
     Some((s, c))
 }
 
+/// A robot-frame observation and its planned sweep in the table frame whose inverse is
+/// `inv` (as `Localizer3::observe` maps them for the object's subtasks); unchanged without.
+fn in_table(
+    o: &ddafs_core::Observation3,
+    planned: &ddafs_core::geometry::Sweep3,
+    inv: Option<&nalgebra::Isometry3<f64>>,
+) -> Option<(ddafs_core::Observation3, ddafs_core::geometry::Sweep3)> {
+    use ddafs_core::geometry::Sweep3;
+    let Some(inv) = inv else {
+        return Some((*o, *planned));
+    };
+    let t = &o.travelled;
+    let travelled = Sweep3::new(inv * t.start(), inv * t.end(), t.radius()).ok()?;
+    let contact = match o.contact {
+        None => None,
+        Some(c) => Some(
+            ddafs_core::models::Contact3::new(inv * c.point(), c.normal().map(|n| inv * n)).ok()?,
+        ),
+    };
+    let planned = Sweep3::new(inv * planned.start(), inv * planned.end(), planned.radius()).ok()?;
+    Some((
+        ddafs_core::Observation3 {
+            travelled,
+            contact,
+            blocked: o.blocked,
+        },
+        planned,
+    ))
+}
+
 /// A `/belief/particles` cloud of `n` 6-DOF points ((x, y, z, roll, pitch, yaw), weight),
 /// every `ceil(n / max_points)`-th kept: float32 fields `x y z roll pitch yaw weight`.
 fn cloud6_msg(
@@ -713,6 +1039,7 @@ fn cloud6_msg(
     n: usize,
     ns: u64,
     max_points: usize,
+    frame: &str,
 ) -> PointCloud {
     let stride = n.div_ceil(max_points).max(1);
     let mut data = Vec::with_capacity(28 * n.div_ceil(stride));
@@ -723,7 +1050,7 @@ fn cloud6_msg(
     }
     PointCloud {
         timestamp: stamp(ns),
-        frame_id: "table".into(),
+        frame_id: frame.into(),
         pose: pose_q(0.0, 0.0, 0.0, identity_q()),
         point_stride: 28,
         fields: ["x", "y", "z", "roll", "pitch", "yaw", "weight"]
@@ -761,7 +1088,6 @@ pub fn record_episode3_with(
         return Err(ros2_unsupported());
     }
     scenario.validate().map_err(RecordError::Episode)?;
-    placed_table_unsupported(scenario)?;
     task.validate().map_err(RecordError::Episode)?;
     if !task.is_spatial() {
         return Err(RecordError::Episode(
