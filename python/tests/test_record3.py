@@ -26,6 +26,12 @@ FOXGLOVE_TOPICS = {
     "/estimate": "foxglove.PoseInFrame",
     "/events": "foxglove.Log",
 }
+# Each subtask's own belief topic: /ddafs/subtask/<index>-<name>/belief.
+SUBTASK_TOPICS = {
+    "/ddafs/subtask/0-S1/belief": "foxglove.Grid",
+    "/ddafs/subtask/1-S2/belief": "foxglove.PointCloud",
+    "/ddafs/subtask/2-S3/belief": "foxglove.PointCloud",
+}
 JSON_TOPICS = {
     "/ddafs/setup": "ddafs.Setup3",
     "/ddafs/observation": "ddafs.Observation3",
@@ -108,8 +114,9 @@ def test_official_reader_decodes_every_topic_of_a_6dof_log(recorded, scenario):
     counts: dict[str, int] = {}
     for topic, schema, _, obj in msgs:
         counts[topic] = counts.get(topic, 0) + 1
-        if topic in FOXGLOVE_TOPICS:
-            assert schema.name == FOXGLOVE_TOPICS[topic] and schema.encoding == "protobuf"
+        if topic in FOXGLOVE_TOPICS or topic in SUBTASK_TOPICS:
+            want = FOXGLOVE_TOPICS.get(topic) or SUBTASK_TOPICS[topic]
+            assert schema.name == want and schema.encoding == "protobuf"
         else:
             assert schema.name == JSON_TOPICS[topic] and schema.encoding == "jsonschema"
             assert isinstance(obj, dict)
@@ -122,6 +129,12 @@ def test_official_reader_decodes_every_topic_of_a_6dof_log(recorded, scenario):
     assert counts["/scene"] == n + 1
     assert counts["/belief/grid"] == s1
     assert counts["/belief/particles"] == n - s1 + 1
+    # S1's grids on its own topic; S2's and S3's particles on theirs.
+    assert counts["/ddafs/subtask/0-S1/belief"] == s1
+    assert (
+        counts["/ddafs/subtask/1-S2/belief"] + counts["/ddafs/subtask/2-S3/belief"]
+        == counts["/belief/particles"]
+    )
     assert counts["/events"] == len(ep.events)
     assert counts["/ddafs/setup"] == counts["/ddafs/summary"] == 1
     assert "/wrench" not in counts

@@ -107,8 +107,11 @@ fn a_chain_episode_on_a_placed_table_records_each_subtask_and_the_table_frames()
     let path: PathBuf = dir.join("chain.mcap");
     // The table's estimate after every sweep, as the estimator itself gives it.
     let mut after: Vec<Option<TableEstimate>> = Vec::new();
+    // The subtask running after every sweep.
+    let mut running: Vec<usize> = Vec::new();
     let rec = record_episode3_with(&task, &sc, 2, &path, RecordOptions::default(), &mut |s| {
-        after.push(s.localizer.table_estimate())
+        after.push(s.localizer.table_estimate());
+        running.push(s.localizer.subtask_index());
     })
     .unwrap();
     let n = rec.sweeps.len();
@@ -256,7 +259,14 @@ fn a_chain_episode_on_a_placed_table_records_each_subtask_and_the_table_frames()
     let s2 = subtask_topic(4, "S2", BELIEF_LEAF);
     let s3 = subtask_topic(5, "S3", BELIEF_LEAF);
     assert_eq!(count(&s1), count(topics::GRID));
-    assert!(count(topics::GRID) > 0);
+    // After each sweep S1 ran (the last: the posterior it handed over, seen in the table
+    // frame the chain estimated) or that left it running (its prior, once the table's last
+    // sweep ended their subtasks), and not during the table's sweeps.
+    let s1_sweeps = (0..n)
+        .filter(|&k| rec.sweeps[k].subtask == 3 || running[k] == 3)
+        .count();
+    assert!(s1_sweeps > 1);
+    assert_eq!(count(topics::GRID), s1_sweeps);
     assert_eq!(count(&s2) + count(&s3), count(topics::PARTICLES));
     assert!(count(&s2) > 0 && count(&s3) > 0);
     let grids: Vec<_> = on(&msgs, topics::GRID).map(|m| &m.3).collect();

@@ -48,7 +48,8 @@
 //! covariance) for a table subtask whenever its belief changes (its prior when it starts,
 //! the posterior it hands on with `running` false), a `foxglove.Grid` for a grid and a
 //! `foxglove.PointCloud` for particles (the `/belief/grid` and `/belief/particles` messages
-//! of the sweeps it runs); and for a table subtask `/ddafs/subtask/<index>-<name>/scene`, a
+//! of the sweeps that leave it running, and S1's hand-off posterior); and for a table
+//! subtask `/ddafs/subtask/<index>-<name>/scene`, a
 //! `foxglove.SceneUpdate` of its estimate (the table's outline at the pose it estimates, or
 //! the top it estimates). [`replay3`] also compares the replayed table estimate with the
 //! last recorded table beliefs ([`Replay3Result::table_matches_recording`]).
