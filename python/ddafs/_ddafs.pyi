@@ -952,7 +952,8 @@ def replay_log(
     (an MCAP file of CDR messages or a bag directory; contacts from its WrenchStamped
     stream, `bag` options as in docs/ros2.md). A 6-DOF log replays through a Localizer3
     built from its setup (``dofs`` 6, a six-number ``estimate``, ``covariance`` (6, 6) or
-    None, ``finish_reason``)."""
+    None, ``finish_reason``; with table subtasks ``table_pose`` (x, y, yaw), ``table_top``
+    (z, roll, pitch) or None and ``table_matches_recording``)."""
 def plot_episode(
     path: Union[str, os.PathLike[str]], out_dir: Union[str, os.PathLike[str]]
 ) -> list[str]:
