@@ -180,6 +180,8 @@ pub struct TableChain {
     tip: Option<Point3<Real>>,
     /// The last information-driven choice.
     last_choice: Option<TableInfoChoice>,
+    /// The subtask that took the last observation.
+    last_observed: Option<usize>,
 }
 
 impl TableChain {
@@ -212,6 +214,7 @@ impl TableChain {
             observations: 0,
             tip: None,
             last_choice: None,
+            last_observed: None,
         };
         chain.start_next()?;
         Ok(Some(chain))
@@ -257,6 +260,13 @@ impl TableChain {
     /// The sweeps observed.
     pub fn observations(&self) -> usize {
         self.observations
+    }
+
+    /// The index of the subtask that took the last observation (`None` before the first).
+    /// Its belief is now the [`estimate`](Self::estimate)'s over its model: the one it
+    /// still updates, or the posterior it handed on if that observation ended it.
+    pub fn last_observed(&self) -> Option<usize> {
+        self.last_observed
     }
 
     /// The current estimate: the running subtask's belief over its model, the others' as
@@ -844,6 +854,7 @@ impl TableChain {
         run.sweeps += 1;
         run.next += 1;
         self.observations += 1;
+        self.last_observed = Some(index);
         self.pending = None;
         // A blocked sweep never left its start.
         self.tip = Some(if obs.blocked {
