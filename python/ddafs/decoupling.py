@@ -2,8 +2,8 @@
 
 :func:`decoupling` runs the paper's central comparison on the human experiment's scenes:
 the D-DAFS chain (the table's edges and top, then S1, S2 and S3) against one 6-DOF particle
-stage over the whole uncertainty from the first sweep, with the chain's particle budget and
-with ten times it. Every row runs the same scenes with the same episode seeds, so the rows
+stage over the whole uncertainty from the first sweep, with the chain's particle budget,
+with ten times it, and with annealed updates. Every row runs the same scenes with the same episode seeds, so the rows
 differ only in the task. A study may pass its own rows: ``(name, TaskSpec)`` pairs of 6-DOF
 tasks (a mesh subtask last), or names of the preset's rows (:func:`decoupling_rows`).
 
@@ -35,8 +35,9 @@ Row = Union[str, Tuple[str, TaskSpec]]
 
 
 def decoupling_rows() -> List[Tuple[str, TaskSpec]]:
-    """The preset's rows, in order: ``("chain", ...)``, ``("single-6dof", ...)`` and
-    ``("single-6dof-10x", ...)`` with their built-in tasks."""
+    """The preset's rows, in order: ``("chain", ...)``, ``("single-6dof", ...)``,
+    ``("single-6dof-10x", ...)`` and ``("single-6dof-annealed", ...)`` with their built-in
+    tasks."""
     return list(_ddafs._decoupling_rows())
 
 

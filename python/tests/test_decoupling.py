@@ -50,11 +50,17 @@ def reproducible(result: dict) -> list:
 
 def test_the_preset_rows_are_the_chain_and_the_single_stage():
     rows = ddafs.decoupling_rows()
-    assert [n for n, _ in rows] == ["chain", "single-6dof", "single-6dof-10x"]
+    assert [n for n, _ in rows] == [
+        "chain",
+        "single-6dof",
+        "single-6dof-10x",
+        "single-6dof-annealed",
+    ]
     assert [t.name for _, t in rows] == [
         "human-experiment",
         "single-6dof-human",
         "single-6dof-human-10x",
+        "single-6dof-human-annealed",
     ]
     assert all(isinstance(t, ddafs.TaskSpec) for _, t in rows)
 
@@ -91,7 +97,7 @@ def test_a_study_gets_every_record_field_on_the_same_scenes_and_seeds():
 @pytest.mark.parametrize(
     "rows, kwargs, message",
     [
-        (["annealed"], {}, "'annealed' is not a row"),
+        (["annealing"], {}, "'annealing' is not a row"),
         ([("a", "not a task")], {}, "(name, TaskSpec)"),
         ([("a", None), ("a", None)], {}, "must differ"),
         ([("flat", ddafs.TaskSpec.builtin("paper-rectangle"))], {}, "planar"),

@@ -29,6 +29,10 @@ pub const MAX_SWEEPS: usize = 1_000_000;
 /// re-weighs every particle against the whole history.
 pub const MAX_MOVE_STEPS: usize = 10_000;
 
+/// Most stages of an annealed 6-DOF update (`resampling.anneal.max_stages`): each stage
+/// past the last resamples and moves every particle against the whole history.
+pub const MAX_ANNEAL_STAGES: usize = 64;
+
 /// Most modes an info policy aims candidates at (`policy.modes`).
 pub const MAX_MODES: usize = 1024;
 

@@ -374,6 +374,54 @@ fn it_runs_to_its_end_reproducibly_on_one_and_two_threads() {
 }
 
 #[test]
+fn the_annealed_stage_runs_its_stages_reproducibly_on_one_and_two_threads() {
+    let text = edit(
+        &small_text(500),
+        "move_steps = 1 }",
+        "move_steps = 1, anneal = { ess = 0.5, max_stages = 8 } }",
+    );
+    let task = TaskSpec::from_toml_str(&text).unwrap();
+    let run = || {
+        let mut loc = Localizer3::new(&task, v_block(), table(), 11).unwrap();
+        let mut k = 0;
+        while step(&mut loc, &truth()) {
+            k += 1;
+            assert!(k <= 45, "past the sweep budget");
+        }
+        loc
+    };
+    let a = run();
+    let staged: Vec<String> = a
+        .events()
+        .iter()
+        .map(|e| e.message.clone())
+        .filter(|m| m.starts_with("annealed update in"))
+        .collect();
+    eprintln!("{:?}: {staged:?}", a.finish_reason());
+    assert!(
+        !staged.is_empty(),
+        "no sweep was annealed: {:?}",
+        a.events()
+    );
+    assert!(a.finish_reason().is_some());
+    // Annealing changes the run: the plain stage with the same seed differs.
+    let (plain, _) = run_plain();
+    assert_ne!(state(&plain), state(&a));
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let b = pool.install(run);
+        assert_eq!(state(&b), state(&a), "{threads} threads");
+    }
+}
+
+fn run_plain() -> (Localizer3, usize) {
+    run(500, 11)
+}
+
+#[test]
 fn a_checkpoint_restores_and_continues_identically() {
     let mut loc = Localizer3::new(&small(300), v_block(), table(), 7).unwrap();
     let resume = |loc: &Localizer3| {

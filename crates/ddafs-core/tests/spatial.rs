@@ -13,7 +13,7 @@ use ddafs_core::belief::{Evidence3, Models3, ParticleBelief3};
 use ddafs_core::geometry::pose3::{rotation_error, translation_error, Isometry3};
 use ddafs_core::geometry::{Mesh, Point3, Pose3, Sweep3, Vector3};
 use ddafs_core::models::{Contact3, ContactModel3, NoContactModel3};
-use ddafs_core::task::{FinishReason, Localizer3, Observation3, PLATE_6DOF_TOML};
+use ddafs_core::task::{EstimatorSpec, FinishReason, Localizer3, Observation3, PLATE_6DOF_TOML};
 use ddafs_core::{DdafsError, Localizer, TaskSpec};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -388,6 +388,62 @@ fn mesh_subtask_position_rules_name_the_field() {
     let header = head.split("[[subtasks]]").next().unwrap();
     let single = TaskSpec::from_toml_str(&format!("{header}{s3}{tail}")).unwrap();
     assert_eq!((single.subtasks.len(), single.planar_count()), (1, 0));
+}
+
+#[test]
+fn annealing_is_the_6dof_beliefs_and_its_settings_name_the_field() {
+    for (setting, field) in [
+        (
+            "anneal = { ess = 0.0 }",
+            "subtasks[2].estimator.resampling.anneal.ess",
+        ),
+        (
+            "anneal = { ess = 1.5 }",
+            "subtasks[2].estimator.resampling.anneal.ess",
+        ),
+        (
+            "anneal = { max_stages = 0 }",
+            "subtasks[2].estimator.resampling.anneal.max_stages",
+        ),
+        (
+            "anneal = { max_stages = 100000 }",
+            "subtasks[2].estimator.resampling.anneal.max_stages",
+        ),
+    ] {
+        assert_names(
+            &edit(
+                PLATE_6DOF_TOML,
+                S3_RESAMPLING,
+                &format!("resampling = {{ ess_threshold = 0.5, move_steps = 1, {setting} }}"),
+            ),
+            field,
+        );
+    }
+    // The planar particles take no annealing.
+    assert_names(
+        &edit(
+            PLATE_6DOF_TOML,
+            "move_steps = 5, kld",
+            "move_steps = 5, anneal = { ess = 0.5 }, kld",
+        ),
+        "subtasks[1].estimator.resampling.anneal",
+    );
+    // The defaults, and the round trip of a task that sets it.
+    let t = TaskSpec::from_toml_str(&edit(
+        PLATE_6DOF_TOML,
+        S3_RESAMPLING,
+        "resampling = { ess_threshold = 0.5, move_steps = 1, anneal = {} }",
+    ))
+    .unwrap();
+    let EstimatorSpec::Particles6 { resampling, .. } = &t.subtasks[2].estimator else {
+        panic!("S3 is particles-6dof")
+    };
+    let a = resampling.anneal.expect("anneal set");
+    assert_eq!((a.ess, a.max_stages), (0.5, 8));
+    assert_eq!(TaskSpec::from_toml_str(&t.to_toml_string()).unwrap(), t);
+    // A task without it serialises without it.
+    let plain = TaskSpec::from_toml_str(PLATE_6DOF_TOML).unwrap();
+    assert!(!plain.to_toml_string().contains("anneal"));
 }
 
 #[test]

@@ -1,8 +1,8 @@
 //! The `decoupling` preset: the paper's central claim measured (issue 12). Decoupling the
 //! DOFs (the D-DAFS chain: the table's edges and top, then S1, S2 and S3) against one
 //! 6-DOF particle stage over the whole uncertainty from the first sweep, with the chain's
-//! particle budget and with ten times it, on the same scenes of the human experiment
-//! ([`crate::human_experiment`]) and the same episode seeds for every row.
+//! particle budget, with ten times it and with annealed updates, on the same scenes of the
+//! human experiment ([`crate::human_experiment`]) and the same episode seeds for every row.
 //!
 //! Each row reports success at 5 mm and 5°, converged-wrong answers, sweeps, the tip's
 //! path, the estimator's compute per episode and per sweep (the [`Plate6Summary`]'s
@@ -26,11 +26,13 @@ pub const DECOUPLING: &str = "decoupling";
 /// The preset's rows: (row name, built-in task). `chain` is the D-DAFS chain of the human
 /// experiment; `single-6dof` one 6-DOF particle stage with the chain's budget (16 000
 /// particles, the chain's S2 count) over the whole uncertainty; `single-6dof-10x` the
-/// same with 160 000.
-pub const DECOUPLING_ROWS: [(&str, &str); 3] = [
+/// same with 160 000; `single-6dof-annealed` the 16 000-particle stage with annealed
+/// updates (`resampling.anneal`).
+pub const DECOUPLING_ROWS: [(&str, &str); 4] = [
     ("chain", "human-experiment"),
     ("single-6dof", "single-6dof-human"),
     ("single-6dof-10x", "single-6dof-human-10x"),
+    ("single-6dof-annealed", "single-6dof-human-annealed"),
 ];
 
 /// The rows of the preset, with their tasks, in order.
@@ -44,7 +46,7 @@ pub fn decoupling_rows() -> Result<Vec<(String, TaskSpec)>> {
 /// One row of the decoupling table.
 #[derive(Clone, Debug, Serialize)]
 pub struct DecouplingRow {
-    /// The row's name (`chain`, `single-6dof`, `single-6dof-10x`).
+    /// The row's name (`chain`, `single-6dof`, `single-6dof-10x`, `single-6dof-annealed`).
     pub row: String,
     /// Its task's name.
     pub task: String,
@@ -191,9 +193,30 @@ mod tests {
     fn the_rows_are_the_chain_and_the_single_stage_at_one_and_ten_times_its_budget() {
         let rows = decoupling_rows().unwrap();
         let names: Vec<&str> = rows.iter().map(|(n, _)| n.as_str()).collect();
-        assert_eq!(names, ["chain", "single-6dof", "single-6dof-10x"]);
+        assert_eq!(
+            names,
+            [
+                "chain",
+                "single-6dof",
+                "single-6dof-10x",
+                "single-6dof-annealed"
+            ]
+        );
         let budgets: Vec<usize> = rows.iter().map(|(_, t)| particle_budget(t)).collect();
-        assert_eq!(budgets, [16_000, 16_000, 160_000]);
+        assert_eq!(budgets, [16_000, 16_000, 160_000, 16_000]);
+        // The annealed row differs from the single stage only in its annealing.
+        let mut annealed = rows[3].1.clone();
+        let mut single = rows[1].1.clone();
+        let mut found = 0;
+        for s in &mut annealed.subtasks {
+            if let EstimatorSpec::Particles6 { resampling, .. } = &mut s.estimator {
+                found += usize::from(resampling.anneal.take().is_some());
+            }
+        }
+        assert_eq!(found, 1);
+        annealed.name.clear();
+        single.name.clear();
+        assert_eq!(annealed, single);
         // The chain decouples: the table's subtasks, then S1, S2 and S3; the single stage
         // is one particle subtask (after its raster).
         assert!(rows[0].1.table_count() >= 2, "{:?}", rows[0].1.name);

@@ -215,8 +215,9 @@ enum Command {
         /// pitch ±3°; the 3-D ideal sensor, the arm, or both), human-experiment (the
         /// table's subtasks, then the V-block anywhere on a table placed within ±3 cm and
         /// ±3°; the arm) or decoupling (the human experiment's chain against one 6-DOF
-        /// particle stage with its budget and ten times it, on the same scenes; --mode
-        /// picks one row: chain, single-6dof, single-6dof-10x).
+        /// particle stage with its budget, ten times it, and annealed, on the same scenes;
+        /// --mode picks one row: chain, single-6dof, single-6dof-10x,
+        /// single-6dof-annealed).
         #[arg(long)]
         preset: String,
         /// Episodes per cell (paper-robot: ignored, 9 poses × --runs).

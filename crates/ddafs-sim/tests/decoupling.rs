@@ -101,13 +101,13 @@ fn the_peak_heap_of_a_row_follows_its_particle_budget() {
 #[test]
 fn the_preset_refuses_what_it_cannot_use_by_name() {
     let mut r = CampaignRequest::new("decoupling");
-    assert_eq!(r.total_episodes().unwrap(), 300);
+    assert_eq!(r.total_episodes().unwrap(), 400);
     r.mode = Some("single-6dof".into());
     assert_eq!(r.total_episodes().unwrap(), 100);
-    r.mode = Some("annealed".into());
+    r.mode = Some("annealing".into());
     let e = r.total_episodes().unwrap_err().to_string();
     assert!(
-        e.contains("\"annealed\"") && e.contains("single-6dof-10x"),
+        e.contains("\"annealing\"") && e.contains("single-6dof-10x"),
         "{e}"
     );
     let mut r = CampaignRequest::new("decoupling");

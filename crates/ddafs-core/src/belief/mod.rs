@@ -18,6 +18,6 @@ pub mod weights;
 pub use gaussian::GaussianBelief;
 pub use grid::GridBelief;
 pub use particles::{Evidence, ParticleBelief, UpdateSummary};
-pub use particles3::{Evidence3, Models3, ParticleBelief3};
+pub use particles3::{AnnealConfig, AnnealSummary, Evidence3, Models3, ParticleBelief3};
 pub use proposal::GridPrior;
 pub use resample::{KldConfig, ResampleConfig};

@@ -785,6 +785,33 @@ impl ParticleBelief3 {
         if config.jitter_scale <= 0.0 {
             return Ok(());
         }
+        let l = self.move_kernel(config, &cov, n);
+        if config.move_steps > 0 {
+            for _ in 0..config.move_steps {
+                let seed = rng.random::<u64>();
+                self.move_step(&l, seed);
+            }
+            return Ok(());
+        }
+        let moved: Vec<Isometry3> = self
+            .poses
+            .iter()
+            .map(|iso| {
+                let z = Vector6::from_fn(|_, _| rng.sample::<Real, _>(StandardNormal));
+                perturb(iso, &(l * z))
+            })
+            .collect();
+        self.poses = moved;
+        self.refresh_log_likelihoods();
+        Ok(())
+    }
+
+    /// The Cholesky factor of the regularisation and move kernel for `n` particles of
+    /// covariance `cov`: the Gaussian-optimal bandwidth times `config.jitter_scale`, each
+    /// axis at least the configured floor and at most `max_std_noise_scale` times the
+    /// contact noise.
+    fn move_kernel(&self, config: &ResampleConfig, cov: &Matrix6<Real>, n: usize) -> Matrix6<Real> {
+        let cov = *cov;
         let d = 6.0;
         let h = config.jitter_scale * (4.0 / ((d + 2.0) * n as Real)).powf(1.0 / (d + 4.0));
         let mut c = cov;
@@ -813,24 +840,7 @@ impl ParticleBelief3 {
                 }
             }
         }
-        if config.move_steps > 0 {
-            for _ in 0..config.move_steps {
-                let seed = rng.random::<u64>();
-                self.move_step(&l, seed);
-            }
-            return Ok(());
-        }
-        let moved: Vec<Isometry3> = self
-            .poses
-            .iter()
-            .map(|iso| {
-                let z = Vector6::from_fn(|_, _| rng.sample::<Real, _>(StandardNormal));
-                perturb(iso, &(l * z))
-            })
-            .collect();
-        self.poses = moved;
-        self.refresh_log_likelihoods();
-        Ok(())
+        l
     }
 
     fn history_log_likelihood(&self, iso: &Isometry3) -> Real {
@@ -1070,6 +1080,9 @@ fn check_log_weights(n: usize, log_weights: &[Real]) -> Result<()> {
     }
     Ok(())
 }
+
+mod anneal;
+pub use anneal::{AnnealConfig, AnnealSummary};
 
 #[cfg(test)]
 mod tests {

@@ -24,9 +24,9 @@ pub use table::{TableAim, TableChain, TableEstimate, TableInfoChoice};
 pub use localizer::{Estimate, Event, Localizer, SubtaskState};
 pub use spatial::{GuardedSweep3, Localizer3, Observation3, PlateFit};
 pub use spec::{
-    DepthModelSpec, Dof, EstimatorSpec, GeometricModel, Handoff, HandoffPrior, KldSpec, Length,
-    MotionSpec, NoContactSpec, PolicySpec, RelativeLength, ResamplingSpec, StopRule, SubtaskSpec,
-    TaskSpec, Trigger, ARM_RECTANGLE_FRICTIONLESS_TOML, ARM_RECTANGLE_TOML,
+    AnnealSpec, DepthModelSpec, Dof, EstimatorSpec, GeometricModel, Handoff, HandoffPrior, KldSpec,
+    Length, MotionSpec, NoContactSpec, PolicySpec, RelativeLength, ResamplingSpec, StopRule,
+    SubtaskSpec, TaskSpec, Trigger, ARM_RECTANGLE_FRICTIONLESS_TOML, ARM_RECTANGLE_TOML,
     HUMAN_EXPERIMENT_INFO_TOML, HUMAN_EXPERIMENT_TOML, PAPER_RECTANGLE_FIXED_TOML,
     PAPER_RECTANGLE_INFO_TOML, PAPER_RECTANGLE_TOML, PLATE_6DOF_ARM_TOML, PLATE_6DOF_GRID_TOML,
     PLATE_6DOF_INFO_TOML, PLATE_6DOF_TOML, SINGLE_6DOF_TOML,

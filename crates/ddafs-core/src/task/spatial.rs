@@ -1050,11 +1050,32 @@ impl Localizer3 {
         };
         let backup = self.s3.clone();
         let pending = self.pending;
+        let rng_backup = self.rng.clone();
         let s3 = self.s3.as_mut().expect("S3 running");
-        if let Err(e) = s3.belief.update(obs.evidence()) {
-            self.s3 = backup;
-            return Err(e);
-        }
+        let updated = match &resampling.anneal {
+            None => s3.belief.update(obs.evidence()).map(|_| None),
+            Some(a) => s3
+                .belief
+                .update_annealed(
+                    obs.evidence(),
+                    &a.config(),
+                    &ResampleConfig {
+                        particles: Some(count),
+                        ..resample_config(&resampling)
+                    },
+                    &mut self.rng,
+                )
+                .map(|s| (s.betas.len() > 1).then_some(s.betas.len())),
+        };
+        let stages = match updated {
+            Ok(v) => v,
+            Err(e) => {
+                self.s3 = backup;
+                self.rng = rng_backup;
+                return Err(e);
+            }
+        };
+        let s3 = self.s3.as_mut().expect("S3 running");
         s3.sweeps += 1;
         if obs.contact.is_some() || obs.blocked {
             s3.contacts += usize::from(obs.contact.is_some());
@@ -1075,6 +1096,14 @@ impl Localizer3 {
                 return Err(e);
             }
         };
+        if let Some(k) = stages {
+            self.event(
+                EventKind::Resample,
+                format!(
+                    "annealed update in {k} stages, resampled to {count} particles between them"
+                ),
+            );
+        }
         if let Some(m) = msg {
             self.event(EventKind::Resample, m);
         }

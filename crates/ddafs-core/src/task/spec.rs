@@ -242,6 +242,63 @@ pub struct ResamplingSpec {
     /// With it, `ess_threshold` is a fraction of the particles held, not of `count`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kld: Option<KldSpec>,
+    /// Annealed (tempered) updates of the 6-DOF belief (`anneal = { ess = 0.5,
+    /// max_stages = 8 }`; [`AnnealConfig`](crate::belief::AnnealConfig)): each sweep's
+    /// likelihood enters in stages, with a resampling and moves between them. Absent (the
+    /// default): one Bayes update per sweep. `particles-6dof` only; not in the paper, and
+    /// it changes results (docs/chains.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anneal: Option<AnnealSpec>,
+}
+
+/// A 6-DOF particle subtask's annealed updates (`resampling.anneal = { ... }`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnnealSpec {
+    /// Each stage takes the largest share of the sweep's log-likelihood that keeps the
+    /// effective sample size at or above this fraction of the particles, in (0, 1).
+    #[serde(default = "default_ess")]
+    pub ess: Real,
+    /// The most stages per sweep (the last takes what is left), at least 1.
+    #[serde(default = "default_anneal_stages")]
+    pub max_stages: usize,
+}
+
+fn default_anneal_stages() -> usize {
+    8
+}
+
+impl AnnealSpec {
+    /// Checks `ess` (within (0, 1)) and `max_stages` (1 to
+    /// [`MAX_ANNEAL_STAGES`](crate::limits::MAX_ANNEAL_STAGES)); errors name the field
+    /// under `prefix`.
+    fn validate(&self, prefix: &str) -> Result<()> {
+        if !(self.ess.is_finite() && self.ess > 0.0 && self.ess < 1.0) {
+            return Err(spec_error(
+                &format!("{prefix}.ess"),
+                format!("must be within (0, 1), got {}", self.ess),
+            ));
+        }
+        if self.max_stages == 0 || self.max_stages > crate::limits::MAX_ANNEAL_STAGES {
+            return Err(spec_error(
+                &format!("{prefix}.max_stages"),
+                format!(
+                    "must be within 1..={}, got {}",
+                    crate::limits::MAX_ANNEAL_STAGES,
+                    self.max_stages
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The belief's settings.
+    pub fn config(&self) -> crate::belief::AnnealConfig {
+        crate::belief::AnnealConfig {
+            ess: self.ess,
+            max_stages: self.max_stages,
+        }
+    }
 }
 
 /// The KLD-adaptive particle count of a particle subtask (`resampling.kld = { ... }`).
@@ -356,6 +413,7 @@ impl Default for ResamplingSpec {
             jitter_scale: 1.0,
             max_std_noise_scale: 1.0,
             kld: None,
+            anneal: None,
         }
     }
 }
@@ -394,6 +452,7 @@ impl ResamplingSpec {
             jitter_scale: 0.0,
             max_std_noise_scale: 1.0,
             kld: None,
+            anneal: None,
         }
     }
 }
@@ -1328,8 +1387,13 @@ pub const SINGLE_6DOF_HUMAN_TOML: &str =
 pub const SINGLE_6DOF_HUMAN_10X_TOML: &str =
     include_str!("../../../../examples/tasks/single-6dof-human-10x.toml");
 
+/// [`SINGLE_6DOF_HUMAN_TOML`] with annealed updates (`resampling.anneal`; also
+/// `examples/tasks/single-6dof-human-annealed.toml`), the decoupling table's annealed row.
+pub const SINGLE_6DOF_HUMAN_ANNEALED_TOML: &str =
+    include_str!("../../../../examples/tasks/single-6dof-human-annealed.toml");
+
 /// The built-in tasks: each shipped task file under its `name`.
-const BUILTINS: [(&str, &str); 14] = [
+const BUILTINS: [(&str, &str); 15] = [
     ("paper-rectangle", PAPER_RECTANGLE_TOML),
     ("paper-rectangle-info", PAPER_RECTANGLE_INFO_TOML),
     ("paper-rectangle-fixed", PAPER_RECTANGLE_FIXED_TOML),
@@ -1347,6 +1411,10 @@ const BUILTINS: [(&str, &str); 14] = [
     ("single-6dof", SINGLE_6DOF_TOML),
     ("single-6dof-human", SINGLE_6DOF_HUMAN_TOML),
     ("single-6dof-human-10x", SINGLE_6DOF_HUMAN_10X_TOML),
+    (
+        "single-6dof-human-annealed",
+        SINGLE_6DOF_HUMAN_ANNEALED_TOML,
+    ),
 ];
 
 impl TaskSpec {
@@ -1704,6 +1772,12 @@ impl TaskSpec {
                     if let Some(k) = &r.kld {
                         k.validate(&f("estimator.resampling.kld"))?;
                     }
+                    if r.anneal.is_some() {
+                        return Err(spec_error(
+                            &f("estimator.resampling.anneal"),
+                            "annealed updates are the 6-DOF belief's (particles-6dof); remove `anneal`".into(),
+                        ));
+                    }
                     if i == 0 {
                         return Err(spec_error(
                             &f("estimator"),
@@ -1748,6 +1822,9 @@ impl TaskSpec {
                             &f("estimator.resampling.kld"),
                             "the 6-DOF belief keeps a fixed count; remove `kld`".into(),
                         ));
+                    }
+                    if let Some(a) = &r.anneal {
+                        a.validate(&f("estimator.resampling.anneal"))?;
                     }
                     // First, they are a single stage drawn from the whole search region.
                     if i > 0
