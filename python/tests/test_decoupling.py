@@ -113,3 +113,35 @@ def test_bad_arguments_are_refused_by_name(rows, kwargs, message):
         rows = [(n, task) for n, _ in rows]
     with pytest.raises(ddafs.DdafsError, match=re.escape(message)):
         ddafs.decoupling(rows, episodes=kwargs.pop("episodes", 1), **kwargs)
+
+
+def test_the_annealed_row_takes_its_sweeps_in_stages():
+    text = SINGLE.read_text().replace("count = 16000", "count = 300")
+    text = text.replace("max_sweeps = 45", "max_sweeps = 14")
+    old = "resampling = { ess_threshold = 0.5, move_steps = 1 }"
+    assert old in text
+    annealed = ddafs.TaskSpec.from_toml(
+        text.replace(
+            old,
+            "resampling = { ess_threshold = 0.5, move_steps = 1, anneal = { ess = 0.5, max_stages = 6 } }",
+        )
+    )
+    plain = ddafs.TaskSpec.from_toml(text)
+    out = ddafs.decoupling(
+        [("plain", plain), ("annealed", annealed)], episodes=2, seed=3, threads=1
+    )
+    logs = {
+        r["row"]: [m for e in r["summary"]["records"] for _, m in e["event_log"]]
+        for r in out["rows"]
+    }
+    staged = [m for m in logs["annealed"] if m.startswith("annealed update in")]
+    assert staged, logs["annealed"]
+    assert not any(m.startswith("annealed update in") for m in logs["plain"])
+    # The preset's own annealed row is the single stage with annealing on.
+    rows = dict(ddafs.decoupling_rows())
+    assert "anneal" in rows["single-6dof-annealed"].to_toml()
+    assert "anneal" not in rows["single-6dof"].to_toml()
+    with pytest.raises(ddafs.DdafsError, match=r"resampling\.anneal\.max_stages"):
+        ddafs.TaskSpec.from_toml(
+            text.replace(old, "resampling = { ess_threshold = 0.5, move_steps = 1, anneal = { max_stages = 0 } }")
+        )
