@@ -142,10 +142,12 @@ def test_package_exports_the_loop_names():
     for name in LOOP_NAMES:
         assert getattr(ddafs, name) is getattr(ddafs._ddafs, name), name
     # everything the native module exports is re-exported (but its private helpers for
-    # pickling and campaigns), with the campaign API of python/ddafs/campaign.py
+    # pickling and campaigns), with the campaign API of python/ddafs/campaign.py and the
+    # decoupling study's of python/ddafs/decoupling.py
     native = {n for n in ddafs._ddafs.__all__ if not n.startswith("_") or n == "__version__"}
     campaign = {"campaign", "CampaignCell", "CampaignResult", "CampaignError"}
-    assert set(ddafs.__all__) == native | campaign
+    decoupling = {"decoupling", "decoupling_rows"}
+    assert set(ddafs.__all__) == native | campaign | decoupling
     assert len(ddafs.__all__) == len(set(ddafs.__all__))
     assert issubclass(ddafs.DdafsError, ValueError)
 
