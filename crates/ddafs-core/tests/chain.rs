@@ -939,3 +939,456 @@ fn a_probe_of_the_info_choice_that_lands_on_the_object_is_not_chosen_again() {
         "{top:?}"
     );
 }
+
+// The joint table subtask (model `table`, policy `table-touches`): one Gaussian over the
+// table's pose and its top, whose touches of the sides and probes of the top Eq. 1 chooses
+// side by side.
+
+use ddafs_core::task::HUMAN_EXPERIMENT_JOINT_TOML;
+
+/// `human-experiment-joint` with fewer particles, for the dev profile.
+fn small_joint_text() -> String {
+    HUMAN_EXPERIMENT_JOINT_TOML
+        .replacen("count = 16000,", "count = 1500,", 1)
+        .replacen(
+            "count = 4000, no_contact_scale",
+            "count = 600, no_contact_scale",
+            1,
+        )
+}
+
+const JOINT_POLICY: &str = "policy = { kind = \"table-touches\", edges = [\"y-min\", \"x-min\"], touches = 5, probes = 5, standoff = 0.02, below_top = 0.06, margin = 0.1, top_margin = 0.05, probe_speed = 0.02 }";
+
+/// The joint task with its table's prior ranges `(x, y, yaw_deg)`, its top's `(z, roll_deg,
+/// pitch_deg)` (each a TOML range) and its policy `policy`.
+fn joint_with(table: [&str; 3], top: [&str; 3], policy: &str) -> String {
+    let t = small_joint_text();
+    assert!(t.contains(JOINT_POLICY));
+    let prior = "prior = { z = [-0.01, 0.01], roll_deg = [-2.0, 2.0], pitch_deg = [-2.0, 2.0] }";
+    let i = t.find("name = \"table\"").unwrap();
+    let (head, tail) = t.split_at(i);
+    let tail = tail
+        .replacen(
+            prior,
+            &format!(
+                "prior = {{ z = {}, roll_deg = {}, pitch_deg = {} }}",
+                top[0], top[1], top[2]
+            ),
+            1,
+        )
+        .replacen(JOINT_POLICY, policy, 1);
+    head.replacen("x = [-0.03, 0.03]", &format!("x = {}", table[0]), 1)
+        .replacen("y = [-0.03, 0.03]", &format!("y = {}", table[1]), 1)
+        .replacen(
+            "yaw_deg = [-3.0, 3.0]",
+            &format!("yaw_deg = {}", table[2]),
+            1,
+        )
+        + &tail
+}
+
+/// The first choice of the joint subtask of `text`.
+fn first_joint_choice(text: &str) -> ddafs_core::task::TableInfoChoice {
+    let spec = TaskSpec::from_toml_str(text).unwrap();
+    let mut chain = TableChain::new(&spec, table()).unwrap().unwrap();
+    assert_eq!(chain.index(), 0);
+    chain.next_action().unwrap().unwrap();
+    chain.last_choice().unwrap().clone()
+}
+
+const EXACT: &str = "[0.0, 0.0]";
+
+#[test]
+fn the_joint_choice_probes_the_top_when_it_is_the_uncertain_part_and_touches_a_side_for_the_yaw() {
+    let var = |deg: f64| deg.to_radians().powi(2) / 12.0;
+    let sigma2 = 0.002f64 * 0.002;
+    // (a) The table's pose known, the top within ±10 mm and ±2°: the gain over all six is
+    // the top's, I = ½ ln(1 + hᵀΣh/σ²) with h = (1, y − cy, −(x − cx)) on a level top (as in
+    // the top's own subtask), and a side's touch gains nothing (its h is the pose's).
+    let c = first_joint_choice(&joint_with(
+        [EXACT, EXACT, EXACT],
+        ["[-0.01, 0.01]", "[-2.0, 2.0]", "[-2.0, 2.0]"],
+        JOINT_POLICY,
+    ));
+    // 9 candidates along each of the two sides, then the 25 of the top's grid.
+    assert_eq!(c.scored().len(), 18 + 25);
+    let (vz, vt) = (0.02f64.powi(2) / 12.0, var(4.0));
+    for (aim, t) in c.scored() {
+        let want = match *aim {
+            TableAim::Top { x, y } => {
+                let s = vz + ((x - 0.4).powi(2) + (y - 0.3).powi(2)) * vt;
+                0.5 * (1.0 + s / sigma2).ln()
+            }
+            TableAim::Edge { .. } => 0.0,
+        };
+        assert!((t.information - want).abs() < 1e-6, "{aim:?}: {t:?}");
+    }
+    assert_eq!(c.chosen().0, TableAim::Top { x: 0.05, y: 0.05 });
+    // (b) The top known and the table's offsets too, its yaw within ±3°: a touch of y-min
+    // at x (the tip's centre r outside it) moves by −x per radian, one of x-min at y by y,
+    // I = ½ ln(1 + ℓ² σ_γ² / σ²); a probe of the level top gains nothing (its height does
+    // not change when the table turns under it). The far end of the long side is chosen.
+    let c = first_joint_choice(&joint_with(
+        [EXACT, EXACT, "[-3.0, 3.0]"],
+        [EXACT, EXACT, EXACT],
+        JOINT_POLICY,
+    ));
+    for (aim, t) in c.scored() {
+        let want = match *aim {
+            TableAim::Edge { along, .. } => 0.5 * (1.0 + along * along * var(6.0) / sigma2).ln(),
+            TableAim::Top { .. } => 0.0,
+        };
+        assert!((t.information - want).abs() < 1e-6, "{aim:?}: {t:?}");
+    }
+    let (aim, t) = c.chosen();
+    assert!(
+        matches!(aim, TableAim::Edge { edge: TableEdge::YMin, along } if (along - 0.7).abs() < 1e-9),
+        "{c:?}"
+    );
+    assert!((t.information - 0.5 * (1.0 + 0.49 * var(6.0) / sigma2).ln()).abs() < 1e-6);
+    // (c) Both uncertain, the yaw within ±3° and the top's height within ±10 mm (its tilt
+    // known): 2.36 nats at the long side's far end against 1.12 for any probe.
+    let c = first_joint_choice(&joint_with(
+        [EXACT, EXACT, "[-3.0, 3.0]"],
+        ["[-0.01, 0.01]", EXACT, EXACT],
+        JOINT_POLICY,
+    ));
+    let best = |top: bool| {
+        c.scored()
+            .iter()
+            .filter(|(a, _)| matches!(a, TableAim::Top { .. }) == top)
+            .map(|(_, t)| t.information)
+            .fold(f64::MIN, f64::max)
+    };
+    assert!((best(true) - 0.5 * (1.0 + vz / sigma2).ln()).abs() < 1e-6);
+    assert!((best(false) - 0.5 * (1.0 + 0.49 * var(6.0) / sigma2).ln()).abs() < 1e-6);
+    assert!(matches!(c.chosen().0, TableAim::Edge { .. }), "{c:?}");
+}
+
+#[test]
+fn a_slower_probe_or_a_motion_weight_changes_the_choice_when_the_gains_are_close() {
+    // The yaw within ±3° and the top's height within ±37 mm, the rest known: the long
+    // side's far end gains ½ ln(1 + 0.49 σ_γ²/σ²) = 2.364 nats, a probe anywhere
+    // ½ ln(1 + σ_z²/σ²) = 2.373, 0.01 more.
+    let run = |policy: &str| {
+        first_joint_choice(&joint_with(
+            [EXACT, EXACT, "[-3.0, 3.0]"],
+            ["[-0.037, 0.037]", EXACT, EXACT],
+            policy,
+        ))
+    };
+    let probe =
+        |c: &ddafs_core::task::TableInfoChoice| matches!(c.chosen().0, TableAim::Top { .. });
+    let var_yaw = 6f64.to_radians().powi(2) / 12.0;
+    let (edge_gain, probe_gain) = (
+        0.5 * (1.0 + 0.49 * var_yaw / 4e-6).ln(),
+        0.5 * (1.0 + 0.074f64.powi(2) / 12.0 / 4e-6).ln(),
+    );
+    assert!(probe_gain > edge_gain && probe_gain - edge_gain < 0.015);
+    // At the same speed the probe's sweep (its 3σ band and standoff, 0.17 m) is a little
+    // shorter than the far touch's (0.18 m): the probe wins.
+    let same = run(JOINT_POLICY);
+    assert!(probe(&same), "{same:?}");
+    assert!((same.chosen().1.information - probe_gain).abs() < 1e-6);
+    let far = same
+        .scored()
+        .iter()
+        .find(|(a, _)| matches!(a, TableAim::Edge { edge: TableEdge::YMin, along } if (along - 0.7).abs() < 1e-9))
+        .unwrap()
+        .1;
+    assert!((far.information - edge_gain).abs() < 1e-6);
+    // Half the probes' speed doubles their time, the sides' is unchanged: the far touch's
+    // normalised motion cost is then about half a probe's, which outweighs the 0.01 nats at
+    // w_m = 0.1, and the choice goes to the side.
+    let slow_policy = JOINT_POLICY.replacen("probe_speed = 0.02", "probe_speed = 0.01", 1);
+    let slow = run(&slow_policy);
+    assert!(!probe(&slow), "{slow:?}");
+    assert!(
+        matches!(slow.chosen().0, TableAim::Edge { edge: TableEdge::YMin, along } if (along - 0.7).abs() < 1e-9)
+    );
+    for ((aim, t), (_, u)) in slow.scored().iter().zip(same.scored()) {
+        // Before any touch the motion is the sweep alone, in seconds at its kind's speed.
+        let ratio = match aim {
+            TableAim::Top { .. } => 2.0,
+            TableAim::Edge { .. } => 1.0,
+        };
+        assert!(
+            (t.motion_raw - ratio * u.motion_raw).abs() < 1e-9,
+            "{aim:?}"
+        );
+        assert_eq!(t.information, u.information);
+        // Eq. 1 at the default weights, the motion normalised by the costliest candidate.
+        assert!((t.reward - (t.information - 0.1 * t.motion)).abs() < 1e-12);
+    }
+    // Without a motion weight the slow probe wins again on its gain.
+    let free = run(&slow_policy.replacen(
+        "probe_speed = 0.01 }",
+        "probe_speed = 0.01, weights = { information = 1.0, motion = 0.0, computation = 0.0 } }",
+        1,
+    ));
+    assert!(probe(&free), "{free:?}");
+    // The sweep planned is at the kind's speed.
+    let spec = TaskSpec::from_toml_str(&joint_with(
+        [EXACT, EXACT, "[-3.0, 3.0]"],
+        ["[-0.037, 0.037]", EXACT, EXACT],
+        &slow_policy,
+    ))
+    .unwrap();
+    let mut chain = TableChain::new(&spec, table()).unwrap().unwrap();
+    assert_eq!(chain.next_action().unwrap().unwrap().speed, 0.02);
+}
+
+#[test]
+fn the_joint_posterior_is_the_information_form_at_its_mode() {
+    use ddafs_core::models::{EdgeTouch, PlacedTopProbe, ScalarMeasurement, TableMeasurement};
+    use nalgebra::{DMatrix, DVector};
+    let spec = TaskSpec::from_toml_str(&small_joint_text()).unwrap();
+    let truth = [0.021, -0.017, 2.2f64.to_radians()];
+    let scene = Scene::new(truth, pose(0.45, 0.3, 0.7));
+    let mut chain = TableChain::new(&spec, table()).unwrap().unwrap();
+    // The measurements as the model takes them: the stop position (the tip's centre, r
+    // outside the side or above the top) with the stop's 2 mm.
+    let (r, sigma, c) = (0.0125, 0.002, table().center());
+    let mut evidence = Vec::new();
+    let mut kinds = Vec::new();
+    while let Some(a) = chain.next_action().unwrap() {
+        let aim = chain.last_choice().unwrap().chosen().0;
+        let obs = scene.sense(&a.sweep);
+        chain.observe(&obs).unwrap();
+        let p = obs.travelled.end();
+        assert!(obs.contact.is_some() && !obs.blocked, "{aim:?}");
+        evidence.push(match aim {
+            TableAim::Edge { edge, .. } => {
+                TableMeasurement::Edge(EdgeTouch::new([p.x, p.y], edge, 0.0, r, sigma).unwrap())
+            }
+            TableAim::Top { .. } => TableMeasurement::PlacedTop(
+                PlacedTopProbe::new([p.x, p.y, p.z], [c.x, c.y], r, sigma).unwrap(),
+            ),
+        });
+        kinds.push(matches!(aim, TableAim::Top { .. }));
+        assert!(evidence.len() < 30);
+    }
+    // Both kinds were taken, and nothing was dropped.
+    assert!(
+        kinds.iter().any(|k| *k) && kinds.iter().any(|k| !*k),
+        "{kinds:?}"
+    );
+    assert!(chain.events().iter().all(|e| e.kind != EventKind::Ignored));
+    let est = chain.estimate();
+    let top = est.top.unwrap();
+    let mu = DVector::from_vec(vec![
+        est.pose[0],
+        est.pose[1],
+        est.pose[2],
+        top[0],
+        top[1],
+        top[2],
+    ]);
+    // The prior: the [table] ranges and the top's, uniform taken as Gaussian.
+    let var = |w: f64| w * w / 12.0;
+    let prior_info = DMatrix::from_diagonal(&DVector::from_vec(vec![
+        1.0 / var(0.06),
+        1.0 / var(0.06),
+        1.0 / var(6f64.to_radians()),
+        1.0 / var(0.02),
+        1.0 / var(4f64.to_radians()),
+        1.0 / var(4f64.to_radians()),
+    ]));
+    // The information form at the mode: Λ = Λ₀ + Σ JᵢJᵢᵀ/σ², and the mode solves
+    // Λ₀ (μ₀ − μ) + Σ Jᵢ (vᵢ − hᵢ(μ))/σ² = 0 (μ₀ = 0), Jᵢ by central differences.
+    let mut info = prior_info.clone();
+    let mut g = -(&prior_info * &mu);
+    for m in &evidence {
+        let mut j = DVector::zeros(6);
+        for k in 0..6 {
+            let (mut up, mut down) = (mu.clone(), mu.clone());
+            up[k] += 1e-7;
+            down[k] -= 1e-7;
+            j[k] = (m.predict(up.as_slice()) - m.predict(down.as_slice())) / 2e-7;
+        }
+        info += &j * j.transpose() / (sigma * sigma);
+        g += &j * ((m.value() - m.predict(mu.as_slice())) / (sigma * sigma));
+    }
+    let cov = info.clone().try_inverse().unwrap();
+    // The Newton step from the chain's mean is nothing.
+    let step = &cov * &g;
+    assert!(step.amax() < 1e-9, "{step}");
+    for i in 0..3 {
+        for j in 0..3 {
+            let (p, t) = (cov[(i, j)], cov[(3 + i, 3 + j)]);
+            assert!(
+                (est.pose_cov[i][j] - p).abs() < 1e-6 * cov[(i, i)],
+                "{i} {j}"
+            );
+            assert!(
+                (est.top_cov.unwrap()[i][j] - t).abs() < 1e-6 * cov[(3 + i, 3 + i)],
+                "{i} {j}"
+            );
+        }
+    }
+    // The probes' placement couples the pose and the top: the joint covariance's
+    // off-diagonal block is not zero (the top is tilted), though small.
+    let cross = cov.view((0, 3), (3, 3)).amax();
+    assert!(cross > 0.0, "{cov}");
+    // And the answer is right: the table within 3 mm and 0.3°, the top's height within
+    // 2 mm, its tilt within 0.3°.
+    for (k, t) in truth.iter().enumerate() {
+        assert!((est.pose[k] - t).abs() < 3e-3, "{k}: {est:?}");
+    }
+    assert!(
+        (top[0] - scene.top_height(c.x, c.y)).abs() < 2e-3,
+        "{top:?}"
+    );
+    let n = scene.pose.to_isometry() * Vector3::z();
+    let (roll, pitch) = ((-n.y).asin(), n.x.atan2(n.z));
+    assert!((top[1] - roll).abs() < 0.3f64.to_radians(), "{top:?}");
+    assert!((top[2] - pitch).abs() < 0.3f64.to_radians(), "{top:?}");
+    // The stop rule met: 2σ within 5 mm and 1° on all six.
+    for k in 0..3 {
+        let bound = if k == 2 { 1f64.to_radians() } else { 0.005 };
+        assert!(2.0 * est.pose_cov[k][k].sqrt() <= bound);
+        let bound = if k == 0 { 0.005 } else { 1f64.to_radians() };
+        assert!(2.0 * est.top_cov.unwrap()[k][k].sqrt() <= bound);
+    }
+    assert_eq!(
+        chain.events().last().unwrap().message,
+        "table met its stop rule"
+    );
+}
+
+#[test]
+fn the_joint_subtask_hands_the_pose_and_the_top_on_to_the_object() {
+    let spec = TaskSpec::from_toml_str(&small_joint_text()).unwrap();
+    assert_eq!(spec.table_count(), 1);
+    let truth = [0.021, -0.017, 2.2f64.to_radians()];
+    let scene = Scene::new(truth, pose(0.45, 0.3, 0.7));
+    let mut loc = Localizer3::new(&spec, scene.mesh.clone(), table(), 3).unwrap();
+    let prior = loc.table_estimate().unwrap();
+    // The prior: the [table] ranges and the subtask's top prior.
+    assert!((prior.pose_cov[0][0] - 0.06f64.powi(2) / 12.0).abs() < 1e-15);
+    assert!((prior.top_cov.unwrap()[0][0] - 0.02f64.powi(2) / 12.0).abs() < 1e-15);
+    run(&mut loc, &scene, 30, |l| l.subtask_index() == 0);
+    assert_eq!(loc.subtask_index(), 1, "S1 runs next: {:?}", loc.events());
+    let est = loc.table_estimate().unwrap();
+    assert_eq!(Some(&est), loc.table_chain().map(|c| c.estimate()).as_ref());
+    for (k, t) in truth.iter().enumerate() {
+        assert!((est.pose[k] - t).abs() < 3e-3, "{k}: {est:?}");
+    }
+    let c = table().center();
+    assert!((est.top.unwrap()[0] - scene.top_height(c.x, c.y)).abs() < 2e-3);
+    // S1's first sweep is planned in the estimated table frame.
+    let a = loc.next_action().unwrap();
+    let inv = est.frame().inverse();
+    let s = inv * a.sweep.start();
+    assert!(s.x > 0.0 && s.x < 0.1 && s.y.abs() < 1e-9, "{s:?}");
+}
+
+#[test]
+fn the_joint_subtasks_errors_name_the_field() {
+    let base = small_joint_text();
+    let pattern = small_text();
+    let block = |name: &str| {
+        let i = pattern
+            .find(&format!("[[subtasks]]\nname = \"{name}\""))
+            .unwrap();
+        let j = i + pattern[i + 1..].find("[[subtasks]]").unwrap() + 1;
+        pattern[i..j].to_string()
+    };
+    let joint_at = base.find("[[subtasks]]\nname = \"table\"").unwrap();
+    let s1_at = base.find("[[subtasks]]\nname = \"S1\"").unwrap();
+    // A joint subtask after a table-edges one ...
+    let mut t = base.clone();
+    t.insert_str(joint_at, &block("long-side"));
+    let e = err(&t);
+    assert!(
+        e.contains("subtasks[1].model") && e.contains("comes first"),
+        "{e}"
+    );
+    // ... or before a support-plane one.
+    let mut t = base.clone();
+    t.insert_str(s1_at, &block("top"));
+    let e = err(&t);
+    assert!(
+        e.contains("subtasks[1].model") && e.contains("already estimates"),
+        "{e}"
+    );
+    // A stop rule bounding angles over lengths only.
+    let e = err(&base.replacen(
+        "target_dofs = [\"table_x\", \"table_y\", \"table_yaw\", \"z\", \"roll\", \"pitch\"]",
+        "target_dofs = [\"table_x\", \"table_y\", \"z\"]",
+        1,
+    ));
+    assert!(e.contains("subtasks[0].stop.max_angular"), "{e}");
+    // Bad weights, a probe speed, the motion, the prior, an unknown field.
+    let e = err(&base.replacen(
+        "probe_speed = 0.02 }",
+        "probe_speed = 0.02, weights = { information = 1.0, motion = -0.1, computation = 0.0 } }",
+        1,
+    ));
+    assert!(
+        e.contains("subtasks[0].policy.weights") && e.contains("weights.motion"),
+        "{e}"
+    );
+    let e = err(&base.replacen("probe_speed = 0.02", "probe_speed = 0.0", 1));
+    assert!(e.contains("subtasks[0].policy.probe_speed"), "{e}");
+    let e = err(&base.replacen("top_margin = 0.05", "top_margin = -0.05", 1));
+    assert!(e.contains("subtasks[0].policy.top_margin"), "{e}");
+    let e = err(&base.replacen(
+        "motion = { kind = \"guarded\", speed = 0.02 }\npolicy = { kind = \"table-touches\"",
+        "motion = { kind = \"probe\", speed = 0.02 }\npolicy = { kind = \"table-touches\"",
+        1,
+    ));
+    assert!(
+        e.contains("subtasks[0].motion") && e.contains("probe_speed"),
+        "{e}"
+    );
+    // (The joint subtask's prior comes before S3's.)
+    let e = err(&base.replacen(
+        "prior = { z = [-0.01, 0.01], roll_deg = [-2.0, 2.0], pitch_deg = [-2.0, 2.0] }\n",
+        "",
+        1,
+    ));
+    assert!(e.contains("subtasks[0].prior"), "{e}");
+    let e = err(&base.replacen(
+        "probe_speed = 0.02",
+        "probe_speed = 0.02, choice = \"info\"",
+        1,
+    ));
+    assert!(e.contains("choice"), "{e}");
+    let e = err(&base.replacen("probes = 5,", "probes = 2,", 1));
+    assert!(e.contains("subtasks[0].policy.probes"), "{e}");
+    let e = err(&base.replacen("edges = [\"y-min\", \"x-min\"]", "edges = [\"y-min\"]", 1));
+    assert!(
+        e.contains("subtasks[0].policy") && e.contains("TableX"),
+        "{e}"
+    );
+    // The policy and the model must fit.
+    let e = err(&base.replacen("model = \"table\"", "model = \"table-edges\"", 1));
+    assert!(e.contains("subtasks[0]"), "{e}");
+    let e = err(&base.replacen("kind = \"table-touches\", edges = [\"y-min\", \"x-min\"], touches = 5, probes = 5, standoff = 0.02, below_top = 0.06, margin = 0.1, top_margin = 0.05, probe_speed = 0.02", "kind = \"top-probes\", probes = 5, margin = 0.05, standoff = 0.02", 1));
+    assert!(
+        e.contains("subtasks[0].policy") && e.contains("table-touches"),
+        "{e}"
+    );
+}
+
+#[test]
+fn the_joint_built_in_is_the_shipped_file() {
+    let t = TaskSpec::builtin("human-experiment-joint").unwrap();
+    assert_eq!(TaskSpec::from_toml_str(&t.to_toml_string()).unwrap(), t);
+    assert_eq!(t.table_count(), 1);
+    assert_eq!(
+        t.subtasks[0].policy.table_choice("p").unwrap(),
+        TableChoice::Info
+    );
+    let p = TaskSpec::builtin("human-experiment").unwrap();
+    assert_eq!(t.object_part().subtasks, p.object_part().subtasks);
+    // The stop rule's bounds are the three separate subtasks'.
+    for s in &p.subtasks[..3] {
+        assert_eq!(s.stop.sigmas, t.subtasks[0].stop.sigmas);
+        assert!(s.stop.max_linear == t.subtasks[0].stop.max_linear);
+        assert!(
+            s.stop.max_angular.is_none() || s.stop.max_angular == t.subtasks[0].stop.max_angular
+        );
+    }
+}

@@ -157,6 +157,11 @@ impl<M: ScalarMeasurement + Clone> GaussianBelief<M> {
         j
     }
 
+    /// The Gauss–Newton iterations per update.
+    pub fn iterations(&self) -> usize {
+        self.iterations
+    }
+
     /// Sets the Gauss–Newton iterations per update (from 1 to 50).
     pub fn set_iterations(&mut self, iterations: usize) -> Result<()> {
         if !(1..=50).contains(&iterations) {

@@ -20,4 +20,4 @@ pub use contact::{Contact, ContactModel, Friction, ReportedPoint, Spurious};
 pub use contact3::{Contact3, ContactModel3};
 pub use no_contact3::NoContactModel3;
 pub use swept_area::{intersected_area, max_sweepable_area, NoContactModel, SweptAreaModel};
-pub use table::{EdgeTouch, ScalarMeasurement, TableMeasurement, TopProbe};
+pub use table::{EdgeTouch, PlacedTopProbe, ScalarMeasurement, TableMeasurement, TopProbe};

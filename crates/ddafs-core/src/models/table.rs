@@ -171,6 +171,74 @@ impl ScalarMeasurement for TopProbe {
     }
 }
 
+/// A vertical probe of the table top taken in the robot frame, for the joint `table`
+/// subtask, whose belief holds θ = (`table_x`, `table_y`, `table_yaw`, `z`, `roll`,
+/// `pitch`): the table's pose, then its top. The probe at robot-frame `(x, y)` lands at
+/// `q = R(−yaw) ((x, y) − t)` in the table frame (the table frame's heights are the robot
+/// frame's), where the top is [`TopProbe`]'s plane. Its prediction therefore depends on the
+/// top and, through `q`, on the pose: by the top's slopes, `∂z/∂t = −R(yaw) (b, c)`, which
+/// is small on a nearly level top but is carried exactly.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlacedTopProbe {
+    /// Robot-frame x of the probe, metres.
+    pub x: Real,
+    /// Robot-frame y of the probe, metres.
+    pub y: Real,
+    /// The height measured, metres.
+    pub z: Real,
+    /// The table's centre, table frame, where θ's height is taken.
+    pub centre: [Real; 2],
+    /// The tip's radius if `z` is its centre's, else 0.
+    pub offset: Real,
+    /// The height's noise, metres.
+    pub sigma: Real,
+}
+
+impl PlacedTopProbe {
+    /// A probe at robot-frame `point`; errors name a value that is not finite, or a noise
+    /// that is not positive.
+    pub fn new(point: [Real; 3], centre: [Real; 2], offset: Real, sigma: Real) -> Result<Self> {
+        let p = TopProbe::new(point, centre, offset, sigma)?;
+        Ok(Self {
+            x: p.x,
+            y: p.y,
+            z: p.z,
+            centre: p.centre,
+            offset: p.offset,
+            sigma: p.sigma,
+        })
+    }
+
+    /// The probe in the table frame placed at `pose` (`table_x`, `table_y`, `table_yaw`).
+    pub fn in_table_frame(&self, pose: [Real; 3]) -> TopProbe {
+        let (s, c) = pose[2].sin_cos();
+        let (dx, dy) = (self.x - pose[0], self.y - pose[1]);
+        TopProbe {
+            x: c * dx + s * dy,
+            y: -s * dx + c * dy,
+            z: self.z,
+            centre: self.centre,
+            offset: self.offset,
+            sigma: self.sigma,
+        }
+    }
+}
+
+impl ScalarMeasurement for PlacedTopProbe {
+    fn predict(&self, theta: &[Real]) -> Real {
+        self.in_table_frame([theta[0], theta[1], theta[2]])
+            .predict(&theta[3..6])
+    }
+
+    fn value(&self) -> Real {
+        self.z
+    }
+
+    fn sigma(&self) -> Real {
+        self.sigma
+    }
+}
+
 /// One of the table's measurements, as a table subtask holds them.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum TableMeasurement {
@@ -178,6 +246,9 @@ pub enum TableMeasurement {
     Edge(EdgeTouch),
     /// A probe of the top.
     Top(TopProbe),
+    /// A probe of the top in the robot frame, for the joint belief over the table's pose
+    /// and top (θ of six; [`Edge`](Self::Edge) reads its first three).
+    PlacedTop(PlacedTopProbe),
 }
 
 impl ScalarMeasurement for TableMeasurement {
@@ -185,6 +256,7 @@ impl ScalarMeasurement for TableMeasurement {
         match self {
             TableMeasurement::Edge(m) => m.predict(theta),
             TableMeasurement::Top(m) => m.predict(theta),
+            TableMeasurement::PlacedTop(m) => m.predict(theta),
         }
     }
 
@@ -192,6 +264,7 @@ impl ScalarMeasurement for TableMeasurement {
         match self {
             TableMeasurement::Edge(m) => m.value(),
             TableMeasurement::Top(m) => m.value(),
+            TableMeasurement::PlacedTop(m) => m.value(),
         }
     }
 
@@ -199,6 +272,7 @@ impl ScalarMeasurement for TableMeasurement {
         match self {
             TableMeasurement::Edge(m) => m.sigma(),
             TableMeasurement::Top(m) => m.sigma(),
+            TableMeasurement::PlacedTop(m) => m.sigma(),
         }
     }
 }
@@ -225,6 +299,33 @@ mod tests {
         assert!((x.predict(&[0.0, 0.0, 0.0]) - 1.0).abs() < 1e-15);
         assert!(EdgeTouch::new([Real::NAN, 0.0], TableEdge::XMin, 0.0, 0.0, 0.001).is_err());
         assert!(EdgeTouch::new([0.0, 0.0], TableEdge::XMin, 0.0, 0.0, 0.0).is_err());
+    }
+
+    #[test]
+    fn a_placed_probe_is_the_top_probe_in_the_table_frame() {
+        // A table shifted by (0.02, −0.01) and turned 2°; its top 3 mm up with roll 1° and
+        // pitch −1.5° about its centre (0.25, 0.4).
+        let pose = [0.02, -0.01, 2f64.to_radians()];
+        let top = [0.003, 1f64.to_radians(), -1.5f64.to_radians()];
+        let centre = [0.25, 0.4];
+        let q = [0.1, 0.7];
+        let (s, c) = pose[2].sin_cos();
+        let p = [pose[0] + c * q[0] - s * q[1], pose[1] + s * q[0] + c * q[1]];
+        let placed = PlacedTopProbe::new([p[0], p[1], 0.0], centre, 0.0125, 0.002).unwrap();
+        let local = TopProbe::new([q[0], q[1], 0.0], centre, 0.0125, 0.002).unwrap();
+        let theta = [pose[0], pose[1], pose[2], top[0], top[1], top[2]];
+        assert!((placed.predict(&theta) - local.predict(&top)).abs() < 1e-12);
+        let t = placed.in_table_frame(pose);
+        assert!((t.x - q[0]).abs() < 1e-12 && (t.y - q[1]).abs() < 1e-12);
+        // Moving the table by dx under a fixed probe moves the probe by −dx on the top:
+        // the height changes by −b dx.
+        let (b, _) = top_slopes(top[1], top[2]);
+        let mut moved = theta;
+        moved[0] += 1e-3;
+        let dz = placed.predict(&moved) - placed.predict(&theta);
+        let want = -1e-3 * (b * c - top_slopes(top[1], top[2]).1 * s);
+        assert!((dz - want).abs() < 1e-9, "{dz} vs {want}");
+        assert!(PlacedTopProbe::new([Real::NAN, 0.0, 0.0], centre, 0.0, 0.002).is_err());
     }
 
     #[test]

@@ -5,7 +5,7 @@
 
 use super::spec::{
     spec_error, Dof, EstimatorSpec, GeometricModel, MotionSpec, PolicySpec, StopRule, SubtaskSpec,
-    TableChoice, TaskSpec, Trigger,
+    TableChoice, TableEdge, TaskSpec, Trigger,
 };
 use crate::error::Result;
 use crate::math::Real;
@@ -24,6 +24,28 @@ pub(crate) fn validate_table_part(spec: &TaskSpec, tables: usize) -> Result<()> 
                 spec.subtasks[i - 1].name
             ),
         ));
+    }
+    // A joint `table` subtask estimates the table's pose and top together: it is the
+    // table's one subtask, first.
+    if let Some(i) = (0..tables).find(|&i| spec.subtasks[i].model == GeometricModel::Table) {
+        if i > 0 {
+            return Err(spec_error(
+                &format!("subtasks[{i}].model"),
+                format!(
+                    "Table: a joint table subtask comes first, and alone: it estimates the table's pose and top together ({:?} precedes it)",
+                    spec.subtasks[i - 1].name
+                ),
+            ));
+        }
+        if tables > 1 {
+            return Err(spec_error(
+                "subtasks[1].model",
+                format!(
+                    "{:?}: the joint table subtask before it already estimates the table's pose and top; it is the table's one subtask",
+                    spec.subtasks[1].model
+                ),
+            ));
+        }
     }
     let table_dofs = spec.dofs.iter().any(|d| d.is_table());
     match (&spec.table, table_dofs) {
@@ -126,6 +148,13 @@ fn validate_table_subtask(
                     .into(),
             ))
         }
+        (GeometricModel::Table, true) => {
+            return Err(spec_error(
+                &f("motion"),
+                "a joint table subtask's motion is its side touches' guarded sweeps (kind = \"guarded\"); its probes' speed is policy.probe_speed"
+                    .into(),
+            ))
+        }
         (GeometricModel::SupportPlane, false) => {
             return Err(spec_error(
                 &f("motion"),
@@ -147,18 +176,7 @@ fn validate_table_subtask(
             },
             GeometricModel::TableEdges,
         ) => {
-            if edges.is_empty() {
-                return Err(spec_error(
-                    &f("policy.edges"),
-                    "must name at least one side".into(),
-                ));
-            }
-            if let Some(k) = (1..edges.len()).find(|&k| edges[..k].contains(&edges[k])) {
-                return Err(spec_error(
-                    &f(&format!("policy.edges[{k}]")),
-                    format!("{:?} is named twice", edges[k]),
-                ));
-            }
+            check_edges(edges, f)?;
             if !(1..=MAX_TABLE_TOUCHES).contains(touches) {
                 return Err(spec_error(
                     &f("policy.touches"),
@@ -166,39 +184,10 @@ fn validate_table_subtask(
                 ));
             }
             pos(&f("policy.standoff"), *standoff)?;
-            pos(&f("policy.below_top"), *below_top)?;
-            if *below_top <= spec.tip_radius {
-                return Err(spec_error(
-                    &f("policy.below_top"),
-                    format!(
-                        "{below_top} m: the tip (radius {} m) would sweep over the top, not against the side; more than the radius expected",
-                        spec.tip_radius
-                    ),
-                ));
-            }
-            if !(margin.is_finite() && *margin >= 0.0) {
-                return Err(spec_error(
-                    &f("policy.margin"),
-                    format!("must be non-negative, got {margin}"),
-                ));
-            }
+            check_below_top(spec, *below_top, f)?;
+            check_margin(*margin, "policy.margin", f)?;
             for d in &s.target_dofs {
-                let seen = match d {
-                    Dof::TableX => edges.iter().any(|e| !e.along_x()),
-                    Dof::TableY => edges.iter().any(|e| e.along_x()),
-                    _ => *touches >= 2,
-                };
-                if !seen {
-                    let why = match d {
-                        Dof::TableX => "no touched side observes it (x-min or x-max)",
-                        Dof::TableY => "no touched side observes it (y-min or y-max)",
-                        _ => "it needs two or more touches of one side (touches >= 2)",
-                    };
-                    return Err(spec_error(
-                        &f("policy"),
-                        format!("{d:?} is targeted but {why}"),
-                    ));
-                }
+                check_side_observes(*d, edges, *touches, f)?;
             }
         }
         (
@@ -217,18 +206,73 @@ fn validate_table_subtask(
                 ));
             }
             pos(&f("policy.standoff"), *standoff)?;
-            if !(margin.is_finite() && *margin >= 0.0) {
+            check_margin(*margin, "policy.margin", f)?;
+        }
+        (
+            PolicySpec::TableTouches {
+                edges,
+                touches,
+                probes,
+                standoff,
+                below_top,
+                margin,
+                top_margin,
+                probe_speed,
+                weights,
+            },
+            GeometricModel::Table,
+        ) => {
+            check_edges(edges, f)?;
+            if !(1..=MAX_TABLE_TOUCHES).contains(touches) {
                 return Err(spec_error(
-                    &f("policy.margin"),
-                    format!("must be non-negative, got {margin}"),
+                    &f("policy.touches"),
+                    format!("must be from 1 to {MAX_TABLE_TOUCHES}, got {touches}"),
                 ));
+            }
+            if !(3..=9).contains(probes) {
+                return Err(spec_error(
+                    &f("policy.probes"),
+                    format!("must be from 3 to 9 (the height and two tilts), got {probes}"),
+                ));
+            }
+            pos(&f("policy.standoff"), *standoff)?;
+            check_below_top(spec, *below_top, f)?;
+            check_margin(*margin, "policy.margin", f)?;
+            if let Some(m) = top_margin {
+                check_margin(*m, "policy.top_margin", f)?;
+            }
+            pos(&f("policy.probe_speed"), *probe_speed)?;
+            if let Some(w) = weights {
+                w.validate()
+                    .map_err(|e| spec_error(&f("policy.weights"), e.to_string()))?;
+            }
+            for d in s.target_dofs.iter().filter(|d| d.is_table()) {
+                check_side_observes(*d, edges, *touches, f)?;
+            }
+            // A stop rule bounds lengths or angles: one over a kind of DOF the subtask
+            // does not target bounds nothing it estimates.
+            let linear = s.target_dofs.iter().any(|d| !d.is_angular());
+            let angular = s.target_dofs.iter().any(|d| d.is_angular());
+            for (name, bound, targeted, kind) in [
+                ("stop.max_linear", s.stop.max_linear, linear, "a length"),
+                ("stop.max_angular", s.stop.max_angular, angular, "an angle"),
+            ] {
+                if bound.is_some() && !targeted {
+                    return Err(spec_error(
+                        &f(name),
+                        format!(
+                            "bounds {kind}, but the subtask targets none: its target DOFs are {:?}",
+                            s.target_dofs
+                        ),
+                    ));
+                }
             }
         }
         (p, m) => {
             return Err(spec_error(
                 &f("policy"),
                 format!(
-                    "{} does not fit the {m:?} model (table-edges: edge-touches, support-plane: top-probes)",
+                    "{} does not fit the {m:?} model (table-edges: edge-touches, support-plane: top-probes, table: table-touches)",
                     p.name()
                 ),
             ))
@@ -236,11 +280,13 @@ fn validate_table_subtask(
     }
     check_table_choice(s, f)?;
     match (&s.prior, s.model) {
-        (Some(p), GeometricModel::SupportPlane) => p.validate(&f("prior"))?,
-        (None, GeometricModel::SupportPlane) => {
+        (Some(p), GeometricModel::SupportPlane | GeometricModel::Table) => {
+            p.validate(&f("prior"))?
+        }
+        (None, GeometricModel::SupportPlane | GeometricModel::Table) => {
             return Err(spec_error(
                 &f("prior"),
-                "a support-plane subtask needs the prior range of the top's height and tilt (z, roll_deg, pitch_deg)".into(),
+                format!("a {:?} subtask needs the prior range of the top's height and tilt (z, roll_deg, pitch_deg)", s.model),
             ))
         }
         (Some(_), m) => {
@@ -259,6 +305,77 @@ fn validate_table_subtask(
         ));
     }
     check_trigger_can_fire(s, not_last, f)
+}
+
+/// A table policy's `edges`: at least one, none named twice.
+fn check_edges(edges: &[TableEdge], f: &dyn Fn(&str) -> String) -> Result<()> {
+    if edges.is_empty() {
+        return Err(spec_error(
+            &f("policy.edges"),
+            "must name at least one side".into(),
+        ));
+    }
+    if let Some(k) = (1..edges.len()).find(|&k| edges[..k].contains(&edges[k])) {
+        return Err(spec_error(
+            &f(&format!("policy.edges[{k}]")),
+            format!("{:?} is named twice", edges[k]),
+        ));
+    }
+    Ok(())
+}
+
+/// A side touch's depth under the top: positive and more than the tip's radius.
+fn check_below_top(spec: &TaskSpec, below_top: Real, f: &dyn Fn(&str) -> String) -> Result<()> {
+    positive(&f("policy.below_top"), below_top)?;
+    if below_top <= spec.tip_radius {
+        return Err(spec_error(
+            &f("policy.below_top"),
+            format!(
+                "{below_top} m: the tip (radius {} m) would sweep over the top, not against the side; more than the radius expected",
+                spec.tip_radius
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A table policy's margin (field `name`): finite and non-negative.
+fn check_margin(margin: Real, name: &str, f: &dyn Fn(&str) -> String) -> Result<()> {
+    if !(margin.is_finite() && margin >= 0.0) {
+        return Err(spec_error(
+            &f(name),
+            format!("must be non-negative, got {margin}"),
+        ));
+    }
+    Ok(())
+}
+
+/// That the touches of `edges` (`touches` of them, per side or in all) can observe the
+/// table's DOF `d`: `table_x` needs an `x-min` or `x-max` side, `table_y` a `y-min` or
+/// `y-max` one, `table_yaw` two touches or more.
+fn check_side_observes(
+    d: Dof,
+    edges: &[TableEdge],
+    touches: usize,
+    f: &dyn Fn(&str) -> String,
+) -> Result<()> {
+    let seen = match d {
+        Dof::TableX => edges.iter().any(|e| !e.along_x()),
+        Dof::TableY => edges.iter().any(|e| e.along_x()),
+        _ => touches >= 2,
+    };
+    if seen {
+        return Ok(());
+    }
+    let why = match d {
+        Dof::TableX => "no touched side observes it (x-min or x-max)",
+        Dof::TableY => "no touched side observes it (y-min or y-max)",
+        _ => "it needs two or more touches of one side (touches >= 2)",
+    };
+    Err(spec_error(
+        &f("policy"),
+        format!("{d:?} is targeted but {why}"),
+    ))
 }
 
 /// `Ok` for a finite positive `v`; else an error naming `field`.

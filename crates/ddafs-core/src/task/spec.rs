@@ -142,6 +142,13 @@ pub enum GeometricModel {
     /// ([`TopProbe`](crate::models::TopProbe)); observes its height and tilt, which are the
     /// object's `z`, `roll` and `pitch`.
     SupportPlane,
+    /// The table whole: its sides touched by horizontal sweeps and its top by vertical
+    /// probes, in one subtask whose Gaussian belief holds the table's pose and its top
+    /// together ([`EdgeTouch`](crate::models::EdgeTouch) and
+    /// [`PlacedTopProbe`](crate::models::PlacedTopProbe)); observes `table_x`, `table_y`,
+    /// `table_yaw`, `z`, `roll` and `pitch`, so that Eq. 1 chooses between the two kinds of
+    /// touch (policy `table-touches`).
+    Table,
 }
 
 impl GeometricModel {
@@ -153,15 +160,23 @@ impl GeometricModel {
             GeometricModel::Mesh => &[Dof::X, Dof::Y, Dof::Z, Dof::Roll, Dof::Pitch, Dof::Yaw],
             GeometricModel::TableEdges => &[Dof::TableX, Dof::TableY, Dof::TableYaw],
             GeometricModel::SupportPlane => &[Dof::Z, Dof::Roll, Dof::Pitch],
+            GeometricModel::Table => &[
+                Dof::TableX,
+                Dof::TableY,
+                Dof::TableYaw,
+                Dof::Z,
+                Dof::Roll,
+                Dof::Pitch,
+            ],
         }
     }
 
-    /// Whether it is one of the table's models (`table-edges`, `support-plane`), whose
-    /// subtasks come before the object's.
+    /// Whether it is one of the table's models (`table-edges`, `support-plane`, `table`),
+    /// whose subtasks come before the object's.
     pub fn is_table(&self) -> bool {
         matches!(
             self,
-            GeometricModel::TableEdges | GeometricModel::SupportPlane
+            GeometricModel::TableEdges | GeometricModel::SupportPlane | GeometricModel::Table
         )
     }
 }
@@ -850,6 +865,39 @@ pub enum PolicySpec {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         weights: Option<RewardWeights>,
     },
+    /// A joint `table` subtask's touches, each chosen by Eq. 1 (Eq. 3, a horizon of one;
+    /// always the information-driven choice) among candidates of both kinds side by side:
+    /// [`TABLE_INFO_TOUCHES_PER_SIDE`] horizontal sweeps along each of `edges` (as
+    /// `edge-touches` plans them, at the subtask's guarded `motion`) and the nodes of a
+    /// [`TABLE_INFO_TOP_GRID`]² grid of vertical probes over the top (as `top-probes` plans
+    /// them, at `probe_speed`). The gain is on the subtask's target DOFs, the motion cost the
+    /// time at each kind's own speed.
+    TableTouches {
+        /// The sides that may be touched.
+        edges: Vec<TableEdge>,
+        /// Touches of the sides planned, in all (1 to 16): with `probes`, the number of
+        /// contacts taken before the stop rule may end the subtask (`touches + probes`, of
+        /// either kind as Eq. 1 chooses them).
+        touches: usize,
+        /// Probes of the top planned (3 to 9).
+        probes: usize,
+        /// Metres beyond a side's, or the top's, 3σ band where a sweep starts.
+        standoff: Real,
+        /// Metres under the top's estimated height that the tip's centre sweeps the sides at.
+        below_top: Real,
+        /// Metres from a side's ends within which no touch is planned.
+        margin: Real,
+        /// Metres from the table's sides within which no probe of the top is planned
+        /// (absent: `margin`).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        top_margin: Option<Real>,
+        /// The vertical probes' speed, metres per second (the sides' is the subtask's
+        /// guarded `motion`).
+        probe_speed: Real,
+        /// The weights of Eq. 1 (default 1, 0.1, 0.05).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        weights: Option<RewardWeights>,
+    },
 }
 
 /// The candidate touches per side of an `edge-touches` policy with `choice = "info"`,
@@ -983,6 +1031,7 @@ impl PolicySpec {
             | PolicySpec::TopProbes {
                 choice: Some(name), ..
             } => TableChoice::parse(&format!("{field}.choice"), name),
+            PolicySpec::TableTouches { .. } => Ok(TableChoice::Info),
             _ => Ok(TableChoice::Pattern),
         }
     }
@@ -995,6 +1044,9 @@ impl PolicySpec {
                 weights: Some(w), ..
             }
             | PolicySpec::TopProbes {
+                weights: Some(w), ..
+            }
+            | PolicySpec::TableTouches {
                 weights: Some(w), ..
             } => *w,
             _ => RewardWeights::default(),
@@ -1033,6 +1085,7 @@ impl PolicySpec {
             PolicySpec::Features { .. } => "features",
             PolicySpec::EdgeTouches { .. } => "edge-touches",
             PolicySpec::TopProbes { .. } => "top-probes",
+            PolicySpec::TableTouches { .. } => "table-touches",
         }
     }
 }
@@ -1312,6 +1365,13 @@ pub const HUMAN_EXPERIMENT_TOML: &str =
 pub const HUMAN_EXPERIMENT_INFO_TOML: &str =
     include_str!("../../../../examples/tasks/human-experiment-info.toml");
 
+/// [`HUMAN_EXPERIMENT_TOML`] with its three table subtasks replaced by one joint `table`
+/// subtask over the table's pose and top, whose touches of the sides and probes of the top
+/// Eq. 1 chooses side by side (policy `table-touches`; also
+/// `examples/tasks/human-experiment-joint.toml`).
+pub const HUMAN_EXPERIMENT_JOINT_TOML: &str =
+    include_str!("../../../../examples/tasks/human-experiment-joint.toml");
+
 /// The decoupling study's baseline (issue 12; also `examples/tasks/single-6dof.toml`):
 /// `plate-6dof-arm`'s S3 alone, a single 6-DOF particle stage with S2's budget (16 000
 /// particles) over the whole table from the first sweep, exploring by S1's raster until
@@ -1329,7 +1389,7 @@ pub const SINGLE_6DOF_HUMAN_10X_TOML: &str =
     include_str!("../../../../examples/tasks/single-6dof-human-10x.toml");
 
 /// The built-in tasks: each shipped task file under its `name`.
-const BUILTINS: [(&str, &str); 14] = [
+const BUILTINS: [(&str, &str); 15] = [
     ("paper-rectangle", PAPER_RECTANGLE_TOML),
     ("paper-rectangle-info", PAPER_RECTANGLE_INFO_TOML),
     ("paper-rectangle-fixed", PAPER_RECTANGLE_FIXED_TOML),
@@ -1344,6 +1404,7 @@ const BUILTINS: [(&str, &str); 14] = [
     ("plate-6dof-info", PLATE_6DOF_INFO_TOML),
     ("human-experiment", HUMAN_EXPERIMENT_TOML),
     ("human-experiment-info", HUMAN_EXPERIMENT_INFO_TOML),
+    ("human-experiment-joint", HUMAN_EXPERIMENT_JOINT_TOML),
     ("single-6dof", SINGLE_6DOF_TOML),
     ("single-6dof-human", SINGLE_6DOF_HUMAN_TOML),
     ("single-6dof-human-10x", SINGLE_6DOF_HUMAN_10X_TOML),
@@ -1419,7 +1480,8 @@ impl TaskSpec {
                 PolicySpec::Raster { .. }
                 | PolicySpec::Features { .. }
                 | PolicySpec::EdgeTouches { .. }
-                | PolicySpec::TopProbes { .. } => continue,
+                | PolicySpec::TopProbes { .. }
+                | PolicySpec::TableTouches { .. } => continue,
             };
             s.policy = match (policy, &s.policy) {
                 ("open-loop", PolicySpec::OpenLoop { .. }) | ("info", PolicySpec::Info(_)) => {

@@ -39,7 +39,9 @@ use crate::belief::GaussianBelief;
 use crate::error::{DdafsError, Result};
 use crate::geometry::{Bounds, Sweep3};
 use crate::math::Real;
-use crate::models::table::{edge_outward, top_slopes, EdgeTouch, TableMeasurement, TopProbe};
+use crate::models::table::{
+    edge_outward, top_slopes, EdgeTouch, PlacedTopProbe, TableMeasurement, TopProbe,
+};
 use crate::models::ScalarMeasurement;
 use crate::planning::reward::{score, RewardTerms};
 
@@ -76,6 +78,23 @@ pub fn planar_isometry(p: [Real; 3]) -> Isometry3<Real> {
         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), p[2]),
     )
 }
+
+/// The 3 × 3 block of `m` from row and column `k`.
+fn block3(m: &DMatrix<Real>, k: usize) -> [[Real; 3]; 3] {
+    let mut a = [[0.0; 3]; 3];
+    for (i, row) in a.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = m[(k + i, k + j)];
+        }
+    }
+    a
+}
+
+/// The table's pose DOFs, in the order of the beliefs over it.
+const POSE_DOFS: [Dof; 3] = [Dof::TableX, Dof::TableY, Dof::TableYaw];
+
+/// The top's DOFs, in the order of the beliefs over it.
+const TOP_DOFS: [Dof; 3] = [Dof::Z, Dof::Roll, Dof::Pitch];
 
 fn to_array3(m: &DMatrix<Real>) -> [[Real; 3]; 3] {
     let mut a = [[0.0; 3]; 3];
@@ -266,6 +285,16 @@ impl TableChain {
         if let Some(r) = &self.running {
             match self.subtasks[r.index].model {
                 GeometricModel::TableEdges => pose = &r.belief,
+                GeometricModel::Table => {
+                    // The joint belief's pose block and top block.
+                    let (m, c) = (r.belief.mean(), r.belief.covariance());
+                    return TableEstimate {
+                        pose: [m[0], m[1], m[2]],
+                        pose_cov: block3(c, 0),
+                        top: Some([m[3], m[4], m[5]]),
+                        top_cov: Some(block3(c, 3)),
+                    };
+                }
                 _ => top = Some(&r.belief),
             }
         }
@@ -278,31 +307,57 @@ impl TableChain {
         }
     }
 
+    /// The top's belief a subtask starts from: the one handed on, or `sub`'s `prior`.
+    fn top_belief(
+        &self,
+        sub: &SubtaskSpec,
+        iterations: usize,
+    ) -> Result<GaussianBelief<TableMeasurement>> {
+        match &self.top {
+            Some(t) => {
+                let mut b = t.clone();
+                b.set_iterations(iterations)?;
+                Ok(b)
+            }
+            None => {
+                let r = sub
+                    .prior
+                    .ok_or_else(|| DdafsError::InvalidArgument {
+                        name: "task",
+                        reason: format!(
+                            "{}: the top's prior range (prior) is needed and absent",
+                            sub.name
+                        ),
+                    })?
+                    .ranges();
+                GaussianBelief::from_ranges(TOP_DOFS.to_vec(), &r, iterations)
+            }
+        }
+    }
+
     /// The belief a subtask of `model` starts from.
     fn belief_for(&self, sub: &SubtaskSpec) -> Result<GaussianBelief<TableMeasurement>> {
         let EstimatorSpec::LinearGaussian { iterations, .. } = sub.estimator else {
             unreachable!("validated: a table subtask is linear-gaussian")
         };
+        if sub.model == GeometricModel::Table {
+            // One Gaussian over the pose and the top, independent before their touches.
+            let top = self.top_belief(sub, iterations)?;
+            let mean: Vec<Real> = self.pose.mean().iter().chain(top.mean()).copied().collect();
+            let mut cov = DMatrix::zeros(6, 6);
+            cov.view_mut((0, 0), (3, 3))
+                .copy_from(self.pose.covariance());
+            cov.view_mut((3, 3), (3, 3)).copy_from(top.covariance());
+            let dofs = POSE_DOFS.iter().chain(&TOP_DOFS).copied().collect();
+            return GaussianBelief::new(dofs, mean, cov, iterations);
+        }
         match sub.model {
             GeometricModel::TableEdges => {
                 let mut b = self.pose.clone();
                 b.set_iterations(iterations)?;
                 Ok(b)
             }
-            _ => match &self.top {
-                Some(t) => {
-                    let mut b = t.clone();
-                    b.set_iterations(iterations)?;
-                    Ok(b)
-                }
-                None => {
-                    let r = sub
-                        .prior
-                        .expect("validated: support-plane has a prior")
-                        .ranges();
-                    GaussianBelief::from_ranges(vec![Dof::Z, Dof::Roll, Dof::Pitch], &r, iterations)
-                }
-            },
+            _ => self.top_belief(sub, iterations),
         }
     }
 
@@ -375,31 +430,24 @@ impl TableChain {
         let t = &self.table;
         match (&sub.policy, choice) {
             (PolicySpec::EdgeTouches { edges, margin, .. }, TableChoice::Info) => {
-                let mut v = Vec::new();
-                for e in edges {
-                    let (a, b) = self.side_span(*e, *margin);
-                    let n = TABLE_INFO_TOUCHES_PER_SIDE;
-                    for k in 0..n {
-                        let f = k as Real / (n - 1) as Real;
-                        let along = a * (1.0 - f) + b * f;
-                        v.push(TableAim::Edge { edge: *e, along });
-                    }
-                }
-                v
+                self.side_candidates(edges, *margin)
             }
             (PolicySpec::TopProbes { margin, .. }, TableChoice::Info) => {
-                let m = margin.min(0.5 * t.width()).min(0.5 * t.height());
-                let (x0, x1, y0, y1) = (t.x_min() + m, t.x_max() - m, t.y_min() + m, t.y_max() - m);
-                let n = TABLE_INFO_TOP_GRID;
-                let f = |k: usize| k as Real / (n - 1) as Real;
-                (0..n)
-                    .flat_map(|j| {
-                        (0..n).map(move |i| TableAim::Top {
-                            x: x0 * (1.0 - f(i)) + x1 * f(i),
-                            y: y0 * (1.0 - f(j)) + y1 * f(j),
-                        })
-                    })
-                    .collect()
+                self.top_candidates(*margin)
+            }
+            // Both kinds side by side: the sides' candidates, then the top's.
+            (
+                PolicySpec::TableTouches {
+                    edges,
+                    margin,
+                    top_margin,
+                    ..
+                },
+                _,
+            ) => {
+                let mut v = self.side_candidates(edges, *margin);
+                v.extend(self.top_candidates(top_margin.unwrap_or(*margin)));
+                v
             }
             (
                 PolicySpec::EdgeTouches {
@@ -458,6 +506,58 @@ impl TableChain {
         }
     }
 
+    /// The information-driven choice's candidates along `edges`:
+    /// [`TABLE_INFO_TOUCHES_PER_SIDE`] per side, evenly from `margin` to `margin` in from
+    /// its ends.
+    fn side_candidates(&self, edges: &[TableEdge], margin: Real) -> Vec<TableAim> {
+        let mut v = Vec::new();
+        for e in edges {
+            let (a, b) = self.side_span(*e, margin);
+            let n = TABLE_INFO_TOUCHES_PER_SIDE;
+            for k in 0..n {
+                let f = k as Real / (n - 1) as Real;
+                let along = a * (1.0 - f) + b * f;
+                v.push(TableAim::Edge { edge: *e, along });
+            }
+        }
+        v
+    }
+
+    /// The information-driven choice's candidates on the top: the nodes of a
+    /// [`TABLE_INFO_TOP_GRID`]² grid, `margin` in from the table's sides, row by row.
+    fn top_candidates(&self, margin: Real) -> Vec<TableAim> {
+        let t = &self.table;
+        let m = margin.min(0.5 * t.width()).min(0.5 * t.height());
+        let (x0, x1, y0, y1) = (t.x_min() + m, t.x_max() - m, t.y_min() + m, t.y_max() - m);
+        let n = TABLE_INFO_TOP_GRID;
+        let f = |k: usize| k as Real / (n - 1) as Real;
+        (0..n)
+            .flat_map(|j| {
+                (0..n).map(move |i| TableAim::Top {
+                    x: x0 * (1.0 - f(i)) + x1 * f(i),
+                    y: y0 * (1.0 - f(j)) + y1 * f(j),
+                })
+            })
+            .collect()
+    }
+
+    /// Whether the running subtask is a joint `table` one (its belief over the pose and
+    /// the top).
+    fn running_joint(&self) -> bool {
+        self.running
+            .as_ref()
+            .is_some_and(|r| self.subtasks[r.index].model == GeometricModel::Table)
+    }
+
+    /// The speed a touch of `aim` sweeps at: a joint subtask's probes at its policy's
+    /// `probe_speed`, anything else at the subtask's motion's.
+    fn speed_of(sub: &SubtaskSpec, aim: TableAim) -> Real {
+        match (aim, &sub.policy) {
+            (TableAim::Top { .. }, PolicySpec::TableTouches { probe_speed, .. }) => *probe_speed,
+            _ => sub.motion.speed(),
+        }
+    }
+
     /// The span of side `edge` that touches may aim at, `margin` in from its ends (its
     /// middle if it is shorter than twice that), table frame.
     fn side_span(&self, edge: TableEdge, margin: Real) -> (Real, Real) {
@@ -506,6 +606,17 @@ impl TableChain {
                     sigma,
                 )?))
             }
+            TableAim::Top { x, y } if self.running_joint() => {
+                // Where the probe lands in the robot frame under the estimate; the joint
+                // belief places it on the top through the pose.
+                let q = self.estimate().frame() * Point3::new(x, y, 0.0);
+                Ok(TableMeasurement::PlacedTop(PlacedTopProbe::new(
+                    [q.x, q.y, 0.0],
+                    [c.x, c.y],
+                    offset,
+                    sigma,
+                )?))
+            }
             TableAim::Top { x, y } => Ok(TableMeasurement::Top(TopProbe::new(
                 [x, y, 0.0],
                 [c.x, c.y],
@@ -527,9 +638,9 @@ impl TableChain {
                 reason: format!("{}: a table subtask is linear-gaussian", sub.name),
             });
         };
-        let speed = sub.motion.speed();
         let mut terms = Vec::with_capacity(run.aims.len());
         for &aim in &run.aims {
+            let speed = Self::speed_of(sub, aim);
             let sweep = self.plan(sub, aim)?;
             let m = self.expected_measurement(aim, stop_sigma)?;
             let gain = run.belief.information_gain(&m, &sub.target_dofs)?;
@@ -565,6 +676,21 @@ impl TableChain {
     /// The top's height at table-frame `(x, y)` under the current estimate (0 before any
     /// support-plane subtask), and its standard deviation.
     fn top_height(&self, x: Real, y: Real) -> (Real, Real) {
+        if let Some(r) = self.running.as_ref().filter(|_| self.running_joint()) {
+            // The joint belief: the probe placed through the pose's estimate, its spread
+            // the top's and the pose's together.
+            let c = self.table.center();
+            let q = self.estimate().frame() * Point3::new(x, y, 0.0);
+            let m = TableMeasurement::PlacedTop(PlacedTopProbe {
+                x: q.x,
+                y: q.y,
+                z: 0.0,
+                centre: [c.x, c.y],
+                offset: 0.0,
+                sigma: 1.0,
+            });
+            return (m.predict(r.belief.mean()), r.belief.predictive_std(&m));
+        }
         let top = match &self.running {
             Some(r) if self.subtasks[r.index].model == GeometricModel::SupportPlane => {
                 Some(&r.belief)
@@ -603,6 +729,10 @@ impl TableChain {
                 // As many sweeps as the pattern would make, or every candidate spent.
                 (PolicySpec::TopProbes { .. }, TableChoice::Info) => {
                     run.sweeps >= TOP_PATTERN_LEN || run.spent.iter().all(|s| *s)
+                }
+                // The sides' cap and the top's together.
+                (PolicySpec::TableTouches { touches, .. }, _) => {
+                    run.sweeps >= 2 * touches + TOP_PATTERN_LEN || run.spent.iter().all(|s| *s)
                 }
                 (_, TableChoice::Info) => {
                     run.sweeps >= 2 * planned_touches(&sub) || run.spent.iter().all(|s| *s)
@@ -649,7 +779,7 @@ impl TableChain {
             let sweep = self.plan(&sub, aim)?;
             let action = GuardedSweep3 {
                 sweep,
-                speed: sub.motion.speed(),
+                speed: Self::speed_of(&sub, aim),
             };
             self.pending = Some((action, aim, k));
             return Ok(Some(action));
@@ -665,6 +795,11 @@ impl TableChain {
             (
                 TableAim::Edge { edge, along },
                 PolicySpec::EdgeTouches {
+                    standoff,
+                    below_top,
+                    ..
+                }
+                | PolicySpec::TableTouches {
                     standoff,
                     below_top,
                     ..
@@ -698,7 +833,10 @@ impl TableChain {
                 let end = Point3::new(p[0] - n[0] * inside, p[1] - n[1] * inside, z);
                 Sweep3::new(frame * start, frame * end, r)
             }
-            (TableAim::Top { x, y }, PolicySpec::TopProbes { standoff, .. }) => {
+            (
+                TableAim::Top { x, y },
+                PolicySpec::TopProbes { standoff, .. } | PolicySpec::TableTouches { standoff, .. },
+            ) => {
                 let (h, s) = self.top_height(x, y);
                 // Before any estimate of the top, its spread is the prior's.
                 let b = &self.running.as_ref().expect("running").belief;
@@ -780,6 +918,16 @@ impl TableChain {
                             sigma,
                         )?)
                     }
+                    TableAim::Top { .. } if sub.model == GeometricModel::Table => {
+                        // The joint belief places the robot-frame probe on the top itself.
+                        let c = self.table.center();
+                        TableMeasurement::PlacedTop(PlacedTopProbe::new(
+                            [p.x, p.y, p.z],
+                            [c.x, c.y],
+                            offset,
+                            sigma,
+                        )?)
+                    }
                     TableAim::Top { .. } => {
                         let q = frame.inverse() * p;
                         let c = self.table.center();
@@ -802,12 +950,19 @@ impl TableChain {
             if let TableAim::Top { .. } = aim {
                 // A probe that touched something on the top (the object) stands out once
                 // the others fix the plane.
-                if run.belief.evidence().len() >= 4 {
+                // Only probes are candidates (a joint belief holds the sides' touches too).
+                let is_probe: Vec<bool> = run
+                    .belief
+                    .evidence()
+                    .iter()
+                    .map(|m| !matches!(m, TableMeasurement::Edge(_)))
+                    .collect();
+                if is_probe.iter().filter(|p| **p).count() >= 4 {
                     let loo = run.belief.leave_one_out();
                     if let Some((k, v)) = loo
                         .iter()
                         .enumerate()
-                        .filter(|(_, v)| v.is_finite())
+                        .filter(|(k, v)| is_probe[*k] && v.is_finite())
                         .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
                     {
                         if v.abs() > TOP_OUTLIER_SIGMAS {
@@ -871,6 +1026,25 @@ impl TableChain {
         if let Some(run) = self.running.take() {
             match self.subtasks[run.index].model {
                 GeometricModel::TableEdges => self.pose = run.belief,
+                GeometricModel::Table => {
+                    // The joint posterior's pose block and top block, handed on as the
+                    // separate subtasks' posteriors are (their cross-covariance, second
+                    // order through the probes' placement, is not carried on).
+                    let (m, c) = (run.belief.mean(), run.belief.covariance());
+                    let iterations = run.belief.iterations();
+                    self.pose = GaussianBelief::new(
+                        POSE_DOFS.to_vec(),
+                        m[..3].to_vec(),
+                        c.view((0, 0), (3, 3)).into_owned(),
+                        iterations,
+                    )?;
+                    self.top = Some(GaussianBelief::new(
+                        TOP_DOFS.to_vec(),
+                        m[3..].to_vec(),
+                        c.view((3, 3), (3, 3)).into_owned(),
+                        iterations,
+                    )?);
+                }
                 _ => self.top = Some(run.belief),
             }
         }
@@ -884,6 +1058,9 @@ fn planned_touches(sub: &SubtaskSpec) -> usize {
     match &sub.policy {
         PolicySpec::TopProbes { probes, .. } => *probes,
         PolicySpec::EdgeTouches { edges, touches, .. } => edges.len() * touches,
+        PolicySpec::TableTouches {
+            touches, probes, ..
+        } => touches + probes,
         _ => 0,
     }
 }
