@@ -224,3 +224,47 @@ def test_the_info_choice_of_the_table_touches_runs_from_python():
     assert loc.is_done()
     t_true, _ = sensor.truth_robot()
     assert math.dist(loc.estimate()[:3], t_true) < 0.01
+
+
+def test_the_joint_table_subtask_runs_from_python():
+    # human-experiment-joint: the three table subtasks replaced by one joint subtask over
+    # the table's pose and top, each touch a side's or a probe of the top as Eq. 1 chooses.
+    assert "human-experiment-joint" in ddafs.TaskSpec.builtin_names()
+    task = ddafs.TaskSpec.builtin("human-experiment-joint")
+    assert task.subtasks == ["table", "S1", "S2", "S3"]
+    text = task.to_toml()
+    assert 'kind = "table-touches"' in text and 'model = "table"' in text
+    text = text.replace("count = 16000", "count = 1500", 1).replace("count = 4000", "count = 600", 1)
+    mesh = vblock()
+    table_pose = (-0.021, 0.016, math.radians(-2.1))
+    pose = (0.38, 0.27, 0.003, math.radians(-1.0), math.radians(1.4), -0.6)
+    sensor = PlacedTable(table_pose, mesh, pose)
+    loc = ddafs.Localizer(ddafs.TaskSpec.from_toml(text), mesh, TABLE, 5)
+    table_sweeps, vertical, horizontal = 0, 0, 0
+    for _ in range(200):
+        action = loc.next_action()
+        if action is None:
+            break
+        if loc.subtask() < 1:
+            table_sweeps += 1
+            d = np.array(action.sweep.end) - np.array(action.sweep.start)
+            if abs(d[2]) > 0.99 * np.linalg.norm(d):
+                vertical += 1
+            else:
+                horizontal += 1
+        travelled, contact, blocked = sensor.execute(action)
+        loc.observe(travelled, contact, blocked=blocked)
+    # Both kinds of touch, ten planned (five of the sides, five of the top) before the
+    # stop rule may end the subtask, and no more than its caps.
+    assert vertical >= 3 and horizontal >= 3, (vertical, horizontal)
+    assert 10 <= table_sweeps <= 19, table_sweeps
+    events = [m for _, m in loc.events]
+    assert any("each chosen by Eq. 1 among 43 candidates" in m for m in events), events
+    assert any("table met its stop rule" in m for m in events), events
+    # The pose block and the top block handed on, as the separate subtasks' are.
+    est = loc.table_estimate()
+    assert np.allclose(est["pose"], table_pose, atol=0.003), est
+    assert est["top"] is not None and np.asarray(est["top_covariance"]).shape == (3, 3)
+    assert loc.is_done()
+    t_true, _ = sensor.truth_robot()
+    assert math.dist(loc.estimate()[:3], t_true) < 0.01

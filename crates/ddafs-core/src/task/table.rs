@@ -1,7 +1,8 @@
 //! The table's subtasks (the human subjects' first steps, paper Section III, Table II):
 //! the table's pose in the robot frame from touches of its sides (`table-edges`), then the
 //! top's height and tilt from vertical probes (`support-plane`), each a
-//! [`GaussianBelief`] with its own policy and stop rule. [`TableChain`] runs them in the
+//! [`GaussianBelief`] with its own policy and stop rule; or both in one joint `table`
+//! subtask. [`TableChain`] runs them in the
 //! task's order; [`Localizer3`](crate::task::Localizer3) runs it before the object's
 //! subtasks and then places them in the table frame it estimated.
 //!
@@ -22,10 +23,17 @@
 //! the same for every candidate) ranks nothing and is left at 0. Both are normalised by the
 //! costliest candidate ([`score`]), as in the other information-driven policies.
 //!
-//! Kinds stay per subtask: a `table-edges` belief holds the table's pose and a
-//! `support-plane` one its top, and a touch of a side says nothing of the top's height and
-//! tilt (nor a probe of the top of the table's pose), so the other kind's gain on a
-//! subtask's targets is zero and Eq. 1 would never pick it (docs/chains.md).
+//! In `edge-touches` and `top-probes` subtasks the kinds stay apart: a `table-edges` belief
+//! holds the table's pose and a `support-plane` one its top, and a touch of a side says
+//! nothing of the top's height and tilt (nor a probe of the top of the table's pose), so the
+//! other kind's gain on a subtask's targets would be zero. A joint `table` subtask (policy
+//! `table-touches`) holds all six in one belief: its candidates are the sides' touches and
+//! the top's probes side by side, each scored by Eq. 1 with the exact gain on its target
+//! DOFs and the motion cost at its kind's speed (the sides' guarded `motion`, the probes'
+//! `probe_speed`), "decisions about different forms of sensing". A probe's measurement is
+//! its robot-frame point ([`PlacedTopProbe`]), so its Jacobian carries the pose through
+//! where it lands on the tilted top. When it ends, its pose block and top block are handed
+//! on as the separate subtasks' posteriors are (docs/chains.md).
 
 use nalgebra::{DMatrix, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
