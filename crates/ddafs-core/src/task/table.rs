@@ -857,7 +857,8 @@ impl TableChain {
                     offset: 0.0,
                     sigma: 1.0,
                 });
-                let (h, s) = if s > 0.0 {
+                // (A joint belief's is always its own: the fallback reads the top's model.)
+                let (h, s) = if s > 0.0 || self.running_joint() {
                     (h, s)
                 } else {
                     (m.predict(b.mean()), b.predictive_std(&m))
