@@ -1392,3 +1392,67 @@ fn the_joint_built_in_is_the_shipped_file() {
         );
     }
 }
+
+#[test]
+fn a_joint_subtask_skips_when_met_and_spends_a_probe_on_the_object() {
+    // The table's pose and its top known well within the bounds: the joint subtask is
+    // skipped and S1 runs first.
+    let text = joint_with(
+        ["[-0.001, 0.001]", "[-0.001, 0.001]", "[-0.05, 0.05]"],
+        ["[-0.001, 0.001]", "[-0.05, 0.05]", "[-0.05, 0.05]"],
+        JOINT_POLICY,
+    );
+    let spec = TaskSpec::from_toml_str(&text).unwrap();
+    let scene = Scene::new([0.0, 0.0, 0.0], pose(0.4, 0.3, 0.2));
+    let loc = Localizer3::new(&spec, scene.mesh.clone(), table(), 1).unwrap();
+    assert_eq!(loc.subtask_index(), 1, "S1 runs first");
+    let skipped: Vec<_> = loc
+        .events()
+        .into_iter()
+        .filter(|e| e.kind == EventKind::Skipped)
+        .collect();
+    assert!(
+        skipped.len() == 1 && skipped[0].message.contains("table"),
+        "{skipped:?}"
+    );
+    // The object at the top's first corner: the probe there is blocked (it starts inside
+    // the object), its candidate is spent and never chosen again, and the top is found
+    // from the other probes.
+    let spec = TaskSpec::from_toml_str(&small_joint_text()).unwrap();
+    let scene = Scene::new([0.0, 0.0, 0.0], pose(0.09, 0.09, 0.0));
+    let mut chain = TableChain::new(&spec, table()).unwrap().unwrap();
+    let corner = TableAim::Top { x: 0.05, y: 0.05 };
+    let mut spent_after = None;
+    let mut n = 0;
+    while let Some(a) = chain.next_action().unwrap() {
+        let c = chain.last_choice().unwrap();
+        assert!(c.chosen().1.reward.is_finite(), "{c:?}");
+        if let Some(k) = spent_after {
+            assert!(n > k && c.chosen().0 != corner);
+            let (_, t) = c.scored().iter().find(|(a, _)| *a == corner).unwrap();
+            assert_eq!(t.reward, f64::NEG_INFINITY);
+        }
+        let chosen = c.chosen().0;
+        let obs = scene.sense(&a.sweep);
+        if chosen == corner {
+            assert!(obs.blocked || obs.contact.is_some());
+            spent_after = Some(n);
+        }
+        chain.observe(&obs).unwrap();
+        n += 1;
+        assert!(n < 30);
+    }
+    assert!(spent_after.is_some(), "{:?}", chain.events());
+    assert!(
+        chain.events().iter().any(|e| e.kind == EventKind::Ignored
+            && (e.message.contains("dropped") || e.message.contains("blocked"))),
+        "{:?}",
+        chain.events()
+    );
+    let top = chain.estimate().top.unwrap();
+    let c = table().center();
+    assert!(
+        (top[0] - scene.top_height(c.x, c.y)).abs() < 2e-3,
+        "{top:?}"
+    );
+}
