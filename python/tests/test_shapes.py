@@ -55,6 +55,9 @@ def test_package_exports_exactly_the_documented_names():
         "CampaignCell",
         "CampaignResult",
         "CampaignError",
+        # python/ddafs/decoupling.py
+        "decoupling",
+        "decoupling_rows",
     }
     assert set(ddafs.__all__) == expected
     assert len(ddafs.__all__) == len(expected)
