@@ -10,6 +10,7 @@
 //! Release-only (`cargo test --release -p ddafs-sim --test accuracy`, run by
 //! `scripts/test-all.sh`): 300 episodes take about 10 s there and minutes in the dev profile.
 
+use ddafs_core::TaskSpec;
 use ddafs_sim::campaign::CellSummary;
 use ddafs_sim::request::{CampaignOutcome, CampaignRequest};
 
@@ -119,7 +120,6 @@ fn ddafs_keeps_its_accuracy_and_each_departure_matters() {
     ignore = "release only: cargo test --release -p ddafs-sim --test accuracy"
 )]
 fn the_plate_task_keeps_its_6dof_accuracy() {
-    use ddafs_core::TaskSpec;
     let run = |task: TaskSpec| {
         let mut req = CampaignRequest::new("plate-6dof");
         req.episodes = 40;
@@ -237,4 +237,31 @@ fn the_human_experiment_chain_keeps_its_accuracy() {
         assert!(switches >= 2, "seed {}: {:?}", r.seed, r.event_log);
         assert_ne!(r.truth[..2], [0.0, 0.0]);
     }
+}
+
+#[test]
+fn the_table_choices_and_the_annealed_single_stage_keep_their_accuracy() {
+    // 20 human-experiment scenes (seed 1) for each: the table's information-driven touches,
+    // the joint table subtask, and the annealed single 6-DOF stage of the decoupling study.
+    let rows: Vec<(String, TaskSpec)> = [
+        "human-experiment-info",
+        "human-experiment-joint",
+        "single-6dof-human-annealed",
+    ]
+    .iter()
+    .map(|n| (n.to_string(), TaskSpec::builtin(n).unwrap()))
+    .collect();
+    let mut req = CampaignRequest::new("decoupling");
+    req.episodes = 20;
+    let d = req.run_decoupling_rows(&rows, &|| {}).unwrap();
+    let got: Vec<(usize, usize)> = d
+        .rows
+        .iter()
+        .map(|r| (r.summary.successes, r.summary.converged_wrong))
+        .collect();
+    eprintln!("info, joint, annealed: (successes, converged wrong) of 20: {got:?}");
+    let (info, joint, annealed) = (got[0], got[1], got[2]);
+    assert!(info.0 >= 19 && info.1 <= 1, "info {info:?}");
+    assert!(joint.0 >= 19 && joint.1 <= 1, "joint {joint:?}");
+    assert!(annealed.0 >= 18 && annealed.1 <= 2, "annealed {annealed:?}");
 }
