@@ -240,6 +240,10 @@ fn the_human_experiment_chain_keeps_its_accuracy() {
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "release only: cargo test --release -p ddafs-sim --test accuracy"
+)]
 fn the_table_choices_and_the_annealed_single_stage_keep_their_accuracy() {
     // 20 human-experiment scenes (seed 1) for each: the table's information-driven touches,
     // the joint table subtask, and the annealed single 6-DOF stage of the decoupling study.
