@@ -16,7 +16,7 @@ use rand_distr::StandardNormal;
 use rayon::prelude::*;
 
 // S2's counter-based generator: each particle's stream is fixed by its index.
-use crate::belief::resample::CounterRng;
+use crate::belief::resample::{systematic, CounterRng};
 
 use crate::belief::weights::{deterministic_sum, max_value, normalized, CHUNK};
 use crate::belief::{ResampleConfig, UpdateSummary};
@@ -575,19 +575,25 @@ impl ParticleBelief3 {
         }
     }
 
+    /// Refuses evidence whose sweep radius is not the belief's.
+    fn check_radius(&self, evidence: &Evidence3) -> Result<()> {
+        match evidence.radius() {
+            Some(r) if (r - self.radius).abs() > 1e-9 * self.radius => {
+                Err(DdafsError::RadiusMismatch {
+                    sweep: r,
+                    belief: self.radius,
+                })
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// Bayes update with one sweep's evidence: each particle's log weight gains the
     /// evidence's log-likelihood; particles of zero probability are pruned. Errors (the
     /// belief unchanged): a sweep whose radius is not the belief's, or every weight
     /// vanishing ([`DdafsError::WeightsVanished`]).
     pub fn update(&mut self, evidence: Evidence3) -> Result<UpdateSummary> {
-        if let Some(r) = evidence.radius() {
-            if (r - self.radius).abs() > 1e-9 * self.radius {
-                return Err(DdafsError::RadiusMismatch {
-                    sweep: r,
-                    belief: self.radius,
-                });
-            }
-        }
+        self.check_radius(&evidence)?;
         let ll = self.evaluate(&evidence, &self.poses);
         let mut lw: Vec<Real> = self.log_w.iter().zip(&ll).map(|(a, b)| a + b).collect();
         let m = max_value(&lw);
@@ -627,14 +633,7 @@ impl ParticleBelief3 {
     /// history log-likelihood gains the evidence's, and no particle is pruned. Errors (the
     /// belief unchanged): a radius that is not the belief's.
     pub fn extend_history(&mut self, evidence: Evidence3) -> Result<()> {
-        if let Some(r) = evidence.radius() {
-            if (r - self.radius).abs() > 1e-9 * self.radius {
-                return Err(DdafsError::RadiusMismatch {
-                    sweep: r,
-                    belief: self.radius,
-                });
-            }
-        }
+        self.check_radius(&evidence)?;
         let ll = self.evaluate(&evidence, &self.poses);
         self.log_lik.iter_mut().zip(&ll).for_each(|(a, b)| *a += b);
         self.history.push(evidence);
@@ -766,19 +765,7 @@ impl ParticleBelief3 {
         let n = config.particles.unwrap_or(len);
         let w = self.weights();
         let cov = self.covariance();
-        let step = 1.0 / n as Real;
-        let u0 = rng.random::<Real>() * step;
-        let mut idx = Vec::with_capacity(n);
-        let mut acc = w[0];
-        let mut i = 0;
-        for k in 0..n {
-            let u = u0 + k as Real * step;
-            while u > acc && i + 1 < len {
-                i += 1;
-                acc += w[i];
-            }
-            idx.push(i);
-        }
+        let idx = systematic(&w, n, rng.random::<Real>());
         self.poses = idx.iter().map(|&i| self.poses[i]).collect();
         self.log_lik = idx.iter().map(|&i| self.log_lik[i]).collect();
         self.log_w = vec![0.0; n];

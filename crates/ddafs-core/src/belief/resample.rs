@@ -120,7 +120,7 @@ impl KldConfig {
 
 /// Systematic (low-variance) selection of `n` indices by the normalised weights `w`, with
 /// the offset `u01 · (1 / n)`; non-decreasing.
-fn systematic(w: &[Real], n: usize, u01: Real) -> Vec<usize> {
+pub(crate) fn systematic(w: &[Real], n: usize, u01: Real) -> Vec<usize> {
     let len = w.len();
     let step = 1.0 / n as Real;
     let u0 = u01 * step;

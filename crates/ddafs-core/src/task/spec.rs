@@ -288,23 +288,13 @@ impl AnnealSpec {
     /// [`MAX_ANNEAL_STAGES`](crate::limits::MAX_ANNEAL_STAGES)); errors name the field
     /// under `prefix`.
     fn validate(&self, prefix: &str) -> Result<()> {
-        if !(self.ess.is_finite() && self.ess > 0.0 && self.ess < 1.0) {
-            return Err(spec_error(
-                &format!("{prefix}.ess"),
-                format!("must be within (0, 1), got {}", self.ess),
-            ));
+        match self.config().validate() {
+            Err(DdafsError::InvalidArgument { name, reason }) => Err(spec_error(
+                &format!("{prefix}.{}", name.trim_start_matches("anneal.")),
+                reason,
+            )),
+            other => other,
         }
-        if self.max_stages == 0 || self.max_stages > crate::limits::MAX_ANNEAL_STAGES {
-            return Err(spec_error(
-                &format!("{prefix}.max_stages"),
-                format!(
-                    "must be within 1..={}, got {}",
-                    crate::limits::MAX_ANNEAL_STAGES,
-                    self.max_stages
-                ),
-            ));
-        }
-        Ok(())
     }
 
     /// The belief's settings.

@@ -23,7 +23,7 @@ use rand::Rng;
 use rayon::prelude::*;
 
 use super::{perturb, ParticleBelief3};
-use crate::belief::resample::CounterRng;
+use crate::belief::resample::{systematic, CounterRng};
 use crate::belief::weights::{deterministic_sum, max_value, normalized, CHUNK};
 use crate::belief::{Evidence3, ResampleConfig, UpdateSummary};
 use crate::error::{DdafsError, Result};
@@ -42,6 +42,31 @@ pub struct AnnealConfig {
     pub ess: Real,
     /// The most stages (the last takes what is left), at least 1.
     pub max_stages: usize,
+}
+
+impl AnnealConfig {
+    /// Checks `ess` (within (0, 1)) and `max_stages` (1 to
+    /// [`MAX_ANNEAL_STAGES`](crate::limits::MAX_ANNEAL_STAGES)); errors name
+    /// `anneal.ess` or `anneal.max_stages`.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.ess.is_finite() && self.ess > 0.0 && self.ess < 1.0) {
+            return Err(DdafsError::InvalidArgument {
+                name: "anneal.ess",
+                reason: format!("must be within (0, 1), got {}", self.ess),
+            });
+        }
+        if self.max_stages == 0 || self.max_stages > crate::limits::MAX_ANNEAL_STAGES {
+            return Err(DdafsError::InvalidArgument {
+                name: "anneal.max_stages",
+                reason: format!(
+                    "must be within 1..={}, got {}",
+                    crate::limits::MAX_ANNEAL_STAGES,
+                    self.max_stages
+                ),
+            });
+        }
+        Ok(())
+    }
 }
 
 /// What an annealed update did.
@@ -93,22 +118,7 @@ impl ParticleBelief3 {
         config: &ResampleConfig,
         rng: &mut R,
     ) -> Result<AnnealSummary> {
-        if !(anneal.ess.is_finite() && anneal.ess > 0.0 && anneal.ess < 1.0) {
-            return Err(DdafsError::InvalidArgument {
-                name: "anneal.ess",
-                reason: format!("must be within (0, 1), got {}", anneal.ess),
-            });
-        }
-        if anneal.max_stages == 0 || anneal.max_stages > crate::limits::MAX_ANNEAL_STAGES {
-            return Err(DdafsError::InvalidArgument {
-                name: "anneal.max_stages",
-                reason: format!(
-                    "must be within 1..={}, got {}",
-                    crate::limits::MAX_ANNEAL_STAGES,
-                    anneal.max_stages
-                ),
-            });
-        }
+        anneal.validate()?;
         let mut work = self.clone();
         let summary = work.anneal_in_place(evidence, anneal, config, rng)?;
         *self = work;
@@ -122,14 +132,7 @@ impl ParticleBelief3 {
         config: &ResampleConfig,
         rng: &mut R,
     ) -> Result<AnnealSummary> {
-        if let Some(r) = evidence.radius() {
-            if (r - self.radius).abs() > 1e-9 * self.radius {
-                return Err(DdafsError::RadiusMismatch {
-                    sweep: r,
-                    belief: self.radius,
-                });
-            }
-        }
+        self.check_radius(&evidence)?;
         let mut ll = self.evaluate(&evidence, &self.poses);
         let (mut betas, mut esses, mut acceptance) = (Vec::new(), Vec::new(), Vec::new());
         let mut beta: Real = 0.0;
@@ -218,18 +221,7 @@ impl ParticleBelief3 {
         }
         let w = self.weights();
         let cov = self.covariance();
-        let step = 1.0 / n as Real;
-        let u0 = rng.random::<Real>() * step;
-        let mut idx = Vec::with_capacity(n);
-        let (mut acc, mut i) = (w[0], 0);
-        for k in 0..n {
-            let u = u0 + k as Real * step;
-            while u > acc && i + 1 < len {
-                i += 1;
-                acc += w[i];
-            }
-            idx.push(i);
-        }
+        let idx = systematic(&w, n, rng.random::<Real>());
         self.poses = idx.iter().map(|&i| self.poses[i]).collect();
         self.log_lik = idx.iter().map(|&i| self.log_lik[i]).collect();
         *ll = idx.iter().map(|&i| ll[i]).collect();
