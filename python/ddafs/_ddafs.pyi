@@ -333,10 +333,15 @@ class ParticleBelief:
         particles: Optional[int] = None,
         move_steps: int = 0,
         kld: Optional[dict[str, float]] = None,
+        move_particles: Literal["all", "copies"] = "all",
+        move_until_accepted: Optional[float] = None,
     ) -> None:
         """Systematic resampling, then jitter or `move_steps` Metropolis–Hastings moves.
         `kld` (the task file's `resampling.kld` fields; `{}` for the defaults) makes the
-        count adaptive (KLD-sampling, Fox 2003), at most `particles`."""
+        count adaptive (KLD-sampling, Fox 2003), at most `particles`. `move_particles`
+        ("copies": only the later copies of a particle selected more than once) and
+        `move_until_accepted` (stop once that many proposals per moving particle were
+        accepted) schedule the moves, as the task file's fields of the same names."""
     def add_evidence(self, sweep: Sweep, contact: Optional[Contact] = None) -> None: ...
     def update_blocked(self, start: _ArrayLike) -> dict[str, int]: ...
     @property

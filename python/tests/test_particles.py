@@ -627,3 +627,49 @@ def test_stop_sigma_weighs_how_far_the_stopped_tip_is_from_touching(ref, rng, re
     assert with_stop.effective_sample_size() < plain.effective_sample_size()
     with pytest.raises(ddafs.DdafsError, match="stop_sigma"):
         ddafs.ParticleBelief(rect, poses, R, stop_sigma=-1.0)
+
+
+def test_resample_move_schedule_copies_and_budget(rng, rect):
+    # 200 heavy particles hold almost all the weight: a resampling to 2000 selects each
+    # about ten times. Without evidence every proposal is accepted.
+    poses = np.column_stack([0.3 + 0.01 * rng.random(2000), 0.4 + 0.01 * rng.random(2000), rng.random(2000)])
+    weights = np.where(np.arange(2000) < 200, 1.0, 1e-9)
+    base = ddafs.ParticleBelief(rect, poses, R, weights=weights)
+    copies = copy.deepcopy(base)
+    copies.resample(7, move_steps=3, move_particles="copies")
+    fixed = copy.deepcopy(base)
+    fixed.resample(7, move_steps=3, jitter_scale=0.0)  # the same selection, no moves
+    p, q = np.asarray(copies.poses), np.asarray(fixed.poses)
+    first = np.r_[True, np.any(q[1:] != q[:-1], axis=1)]
+    # The first copy of each selected particle keeps its pose; the later copies moved.
+    np.testing.assert_array_equal(p[first], q[first])
+    assert np.all(np.any(p[~first] != q[~first], axis=1))
+    assert 150 < first.sum() <= 200
+    # Every proposal accepted: a budget of one accepted move each stops after one step.
+    one = copy.deepcopy(base)
+    one.resample(7, move_steps=1)
+    budget = copy.deepcopy(base)
+    budget.resample(7, move_steps=5, move_until_accepted=1.0)
+    five = copy.deepcopy(base)
+    five.resample(7, move_steps=5)
+    np.testing.assert_array_equal(np.asarray(budget.poses), np.asarray(one.poses))
+    assert not np.array_equal(np.asarray(budget.poses), np.asarray(five.poses))
+    # Bad settings are named and leave the belief as it was.
+    before = np.asarray(base.poses).copy()
+    with pytest.raises(ddafs.DdafsError, match="move_particles"):
+        base.resample(7, move_steps=2, move_particles="some")
+    with pytest.raises(ddafs.DdafsError, match="move_until_accepted"):
+        base.resample(7, move_steps=2, move_until_accepted=0.0)
+    with pytest.raises(ddafs.DdafsError, match="move_until_accepted"):
+        base.resample(7, move_steps=2, move_until_accepted=float("nan"))
+    np.testing.assert_array_equal(np.asarray(base.poses), before)
+
+
+def test_the_paper_task_schedules_its_moves():
+    t = ddafs.TaskSpec.from_toml(open(os.path.join(os.path.dirname(__file__), "..", "..", "examples", "tasks", "rectangle.toml")).read())
+    text = t.to_toml()
+    assert 'move_particles = "copies"' in text and "move_until_accepted = 1.5" in text
+    fixed = ddafs.TaskSpec.builtin("paper-rectangle-arm").to_toml()
+    assert "move_particles" not in fixed and "move_until_accepted" not in fixed
+    with pytest.raises(ddafs.DdafsError, match="move_until_accepted"):
+        ddafs.TaskSpec.from_toml(text.replace("move_until_accepted = 1.5", "move_until_accepted = -1.5"))

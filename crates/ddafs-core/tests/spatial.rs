@@ -1307,3 +1307,69 @@ fn localizer3_is_identical_on_one_and_two_threads_at_full_counts() {
     // that every update runs in parallel too.
     assert_thread_count_independent(&TaskSpec::builtin("plate-6dof").unwrap(), 200);
 }
+
+#[test]
+fn the_move_schedule_parses_round_trips_and_names_its_fields() {
+    use ddafs_core::belief::MoveParticles;
+    // The paper task sets it; the round trip keeps it.
+    let t = TaskSpec::from_toml_str(ddafs_core::task::PAPER_RECTANGLE_TOML).unwrap();
+    let EstimatorSpec::Particles { resampling, .. } = &t.subtasks[1].estimator else {
+        panic!("S2 is particles")
+    };
+    assert_eq!(resampling.move_particles, MoveParticles::Copies);
+    assert_eq!(resampling.move_until_accepted, Some(1.5));
+    assert_eq!(TaskSpec::from_toml_str(&t.to_toml_string()).unwrap(), t);
+    // A task without it is the previous schedule and serialises without it.
+    let plain = TaskSpec::from_toml_str(PLATE_6DOF_TOML).unwrap();
+    let EstimatorSpec::Particles { resampling, .. } = &plain.subtasks[1].estimator else {
+        panic!("S2 is particles")
+    };
+    assert!(resampling.default_move_schedule());
+    let text = plain.to_toml_string();
+    assert!(!text.contains("move_particles") && !text.contains("move_until_accepted"));
+    // Bad values name the field, for the planar and the 6-DOF particles.
+    for (setting, field) in [
+        (
+            "move_until_accepted = 0.0",
+            "subtasks[1].estimator.resampling.move_until_accepted",
+        ),
+        (
+            "move_until_accepted = -2.0",
+            "subtasks[1].estimator.resampling.move_until_accepted",
+        ),
+        ("move_particles = \"some\"", "move_particles"),
+    ] {
+        assert_names(
+            &edit(
+                PLATE_6DOF_TOML,
+                "move_steps = 5, kld",
+                &format!("move_steps = 5, {setting}, kld"),
+            ),
+            field,
+        );
+    }
+    assert_names(
+        &edit(
+            PLATE_6DOF_TOML,
+            S3_RESAMPLING,
+            "resampling = { ess_threshold = 0.5, move_steps = 1, move_until_accepted = inf }",
+        ),
+        "subtasks[2].estimator.resampling.move_until_accepted",
+    );
+    // The 6-DOF particles take it, but not with annealing, whose stages move every particle.
+    let s3 = TaskSpec::from_toml_str(&edit(
+        PLATE_6DOF_TOML,
+        S3_RESAMPLING,
+        "resampling = { ess_threshold = 0.5, move_steps = 2, move_particles = \"copies\" }",
+    ))
+    .unwrap();
+    assert_eq!(TaskSpec::from_toml_str(&s3.to_toml_string()).unwrap(), s3);
+    assert_names(
+        &edit(
+            PLATE_6DOF_TOML,
+            S3_RESAMPLING,
+            "resampling = { ess_threshold = 0.5, move_steps = 1, move_particles = \"copies\", anneal = {} }",
+        ),
+        "subtasks[2].estimator.resampling.anneal",
+    );
+}

@@ -267,8 +267,8 @@ fn the_info_task_file_spells_out_the_defaults() {
 /// The paper's fixed-count task with `kld` set on S2's resampling.
 fn kld_task(kld: &str) -> String {
     PAPER_RECTANGLE_FIXED_TOML.replace(
-        "resampling = { ess_threshold = 0.5, move_steps = 5 }",
-        &format!("resampling = {{ ess_threshold = 0.5, move_steps = 5, kld = {kld} }}"),
+        "move_until_accepted = 1.5 }",
+        &format!("move_until_accepted = 1.5, kld = {kld} }}"),
     )
 }
 

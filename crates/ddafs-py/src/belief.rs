@@ -400,8 +400,12 @@ impl PyParticleBelief {
     /// move_steps > 0, that many Metropolis–Hastings moves against the whole history.
     /// `kld`, a dict of the task file's `resampling.kld` fields (`{}` for the defaults:
     /// epsilon, z, bin_linear, bin_angular_deg, min_count), makes the count adaptive
-    /// (KLD-sampling, Fox 2003), at most `particles`.
-    #[pyo3(signature = (seed, jitter_scale=1.0, particles=None, move_steps=0, kld=None))]
+    /// (KLD-sampling, Fox 2003), at most `particles`. `move_particles` ("all" or "copies":
+    /// only the later copies of a particle selected more than once) and
+    /// `move_until_accepted` (stop the moves once that many proposals per moving particle
+    /// were accepted) schedule the moves, as the task file's fields of the same names.
+    #[pyo3(signature = (seed, jitter_scale=1.0, particles=None, move_steps=0, kld=None, move_particles="all", move_until_accepted=None))]
+    #[allow(clippy::too_many_arguments)]
     fn resample(
         &mut self,
         py: Python<'_>,
@@ -410,8 +414,21 @@ impl PyParticleBelief {
         particles: Option<usize>,
         move_steps: usize,
         kld: Option<&Bound<'_, pyo3::types::PyDict>>,
+        move_particles: &str,
+        move_until_accepted: Option<f64>,
     ) -> PyRes<()> {
+        use ddafs_core::belief::MoveParticles;
         use ddafs_core::limits::{MAX_MOVE_STEPS, MAX_PARTICLES};
+        let move_particles = match move_particles {
+            "all" => MoveParticles::All,
+            "copies" => MoveParticles::Copies,
+            other => {
+                return Err(to_py(ddafs_core::DdafsError::InvalidArgument {
+                    name: "move_particles",
+                    reason: format!("expected \"all\" or \"copies\", got {other:?}"),
+                }))
+            }
+        };
         if let Some(p) = particles {
             convert::count(p, "particles", "MAX_PARTICLES", MAX_PARTICLES)?;
         }
@@ -434,6 +451,8 @@ impl PyParticleBelief {
             particles,
             move_steps,
             kld,
+            move_particles,
+            move_until_accepted,
             ..ResampleConfig::default()
         };
         let inner = &mut self.inner;

@@ -351,7 +351,7 @@ pub fn ablations(base: &TaskSpec) -> Result<Vec<Ablation>> {
             }
         }
     }
-    let rows: [(&'static str, &'static str, Edit); 11] = [
+    let rows: [(&'static str, &'static str, Edit); 12] = [
         ("ddafs", "(all of ddafs's departures)", |_| {}),
         ("no-contact-handoff", "handoff = \"grid\"", |t| {
             particles(t, |e| {
@@ -406,6 +406,18 @@ pub fn ablations(base: &TaskSpec) -> Result<Vec<Ablation>> {
                 }
             })
         }),
+        (
+            "every-particle-moves",
+            "resampling.move_particles = \"all\", move_until_accepted absent (five moves of every particle)",
+            |t| {
+                particles(t, |e| {
+                    if let EstimatorSpec::Particles { resampling, .. } = e {
+                        resampling.move_particles = ddafs_core::belief::MoveParticles::All;
+                        resampling.move_until_accepted = None;
+                    }
+                })
+            },
+        ),
         ("fixed-count", "resampling.kld absent (the paper's fixed count)", |t| {
             particles(t, |e| {
                 if let EstimatorSpec::Particles { resampling, .. } = e {

@@ -9,6 +9,7 @@
 
 pub mod gaussian;
 pub mod grid;
+pub mod moves;
 pub mod particles;
 pub mod particles3;
 pub mod proposal;
@@ -17,6 +18,7 @@ pub mod weights;
 
 pub use gaussian::GaussianBelief;
 pub use grid::GridBelief;
+pub use moves::MoveParticles;
 pub use particles::{Evidence, ParticleBelief, UpdateSummary};
 pub use particles3::{AnnealConfig, AnnealSummary, Evidence3, Models3, ParticleBelief3};
 pub use proposal::GridPrior;

@@ -774,10 +774,9 @@ impl ParticleBelief3 {
         }
         let l = self.move_kernel(config, &cov, n);
         if config.move_steps > 0 {
-            for _ in 0..config.move_steps {
-                let seed = rng.random::<u64>();
-                self.move_step(&l, seed);
-            }
+            crate::belief::moves::run_moves(config, &idx, rng, |seed, mask| {
+                self.move_step(&l, seed, mask)
+            });
             return Ok(());
         }
         let moved: Vec<Isometry3> = self
@@ -851,17 +850,21 @@ impl ParticleBelief3 {
         self.log_lik = ll;
     }
 
-    /// One Metropolis–Hastings random-walk step per particle; returns the acceptance rate.
+    /// One Metropolis–Hastings random-walk step per particle (those whose `mask` entry is
+    /// false stay); returns the number of proposals accepted.
     ///
     /// Each proposal is judged by [`accept_move`], which gives the decision of summing the
     /// whole history ([`history_log_likelihood`](Self::history_log_likelihood)) bit for bit,
     /// but rejects early once an upper bound of the sum fails the test.
-    fn move_step(&mut self, l: &Matrix6<Real>, seed: u64) -> Real {
+    fn move_step(&mut self, l: &Matrix6<Real>, seed: u64, mask: Option<&[bool]>) -> usize {
         let plan = MovePlan::new(&self.history, &self.models);
         let moved: Vec<Option<(Isometry3, Real)>> = (0..self.len())
             .into_par_iter()
             .with_min_len(CHUNK / 8)
             .map_init(Vec::new, |parts, i| {
+                if mask.is_some_and(|m| !m[i]) {
+                    return None;
+                }
                 let mut r = CounterRng::new(seed, i as u64);
                 let z = Vector6::from_fn(|_, _| r.normal());
                 let cand = perturb(&self.poses[i], &(l * z));
@@ -888,7 +891,7 @@ impl ParticleBelief3 {
                 accepted += 1;
             }
         }
-        accepted as Real / self.len().max(1) as Real
+        accepted
     }
 }
 
@@ -1041,7 +1044,7 @@ fn validate_config(c: &ResampleConfig) -> Result<()> {
         "MAX_MOVE_STEPS",
         MAX_MOVE_STEPS,
     )?;
-    Ok(())
+    crate::belief::moves::validate(c)
 }
 
 /// Checks log weights for `n` poses: one each, finite or `−∞`, at least one finite.

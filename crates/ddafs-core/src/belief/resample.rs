@@ -5,6 +5,7 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
+use crate::belief::moves::{run_moves, MoveParticles};
 use crate::belief::particles::{
     accept_move, history_log_likelihood, move_evaluation_order, prepare_mu_grid, Evidence,
     MoveScratch, ParticleBelief,
@@ -55,6 +56,15 @@ pub struct ResampleConfig {
     /// count) resamples to [`particles`](Self::particles).
     #[serde(default)]
     pub kld: Option<KldConfig>,
+    /// Which resampled particles make the moves ([`MoveParticles`]): all of them (the
+    /// default) or only the later copies of a particle selected more than once.
+    #[serde(default)]
+    pub move_particles: MoveParticles,
+    /// Stop the moves once the accepted proposals, summed over the steps, reach this many
+    /// per moving particle (at most [`move_steps`](Self::move_steps) steps); `None` (the
+    /// default): always `move_steps`.
+    #[serde(default)]
+    pub move_until_accepted: Option<Real>,
 }
 
 /// KLD-sampling (Fox, "Adapting the sample size in particle filters through KLD-sampling",
@@ -148,6 +158,8 @@ impl Default for ResampleConfig {
             move_steps: 0,
             particles: None,
             kld: None,
+            move_particles: MoveParticles::All,
+            move_until_accepted: None,
         }
     }
 }
@@ -163,6 +175,8 @@ impl ResampleConfig {
             move_steps: 0,
             particles: None,
             kld: None,
+            move_particles: MoveParticles::All,
+            move_until_accepted: None,
         }
     }
 
@@ -195,7 +209,7 @@ impl ResampleConfig {
         if let Some(k) = &self.kld {
             k.validate()?;
         }
-        Ok(())
+        crate::belief::moves::validate(self)
     }
 }
 
@@ -262,10 +276,9 @@ impl ParticleBelief {
             }
             if config.move_steps > 0 {
                 self.set_particles(x, y, yaw, log_lik);
-                for _ in 0..config.move_steps {
-                    let seed = rng.random::<u64>();
-                    self.move_step(&l, seed);
-                }
+                run_moves(config, &idx, rng, |seed, mask| {
+                    self.move_step(&l, seed, mask)
+                });
                 return Ok(());
             }
             for k in 0..n {
@@ -348,8 +361,9 @@ impl ParticleBelief {
     /// One Metropolis–Hastings random-walk step per particle with proposal `L z`, z standard
     /// normal, targeting the likelihood of the history (flat prior). Per-particle random
     /// numbers come from `seed` and the particle's index, so the result does not depend on
-    /// the number of threads. Returns the acceptance rate.
-    fn move_step(&mut self, l: &Matrix3<Real>, seed: u64) -> Real {
+    /// the number of threads. Particles whose `mask` entry is false stay. Returns the number
+    /// of proposals accepted.
+    fn move_step(&mut self, l: &Matrix3<Real>, seed: u64, mask: Option<&[bool]>) -> usize {
         let shape = self.shape().clone();
         let nc = self.no_contact_model();
         let support = self.support();
@@ -363,6 +377,9 @@ impl ParticleBelief {
             .into_par_iter()
             .with_min_len(CHUNK / 4)
             .map_init(MoveScratch::default, |scr, i| {
+                if mask.is_some_and(|m| !m[i]) {
+                    return None;
+                }
                 let mut r = CounterRng::new(seed, i as u64);
                 let z = Vector3::new(r.fast_normal(), r.fast_normal(), r.fast_normal());
                 let d = l * z;
@@ -414,7 +431,7 @@ impl ParticleBelief {
                 accepted += 1;
             }
         }
-        accepted as Real / self.len().max(1) as Real
+        accepted
     }
 }
 
@@ -617,6 +634,159 @@ mod tests {
         let q = b.pose(7);
         let direct = history_log_likelihood(&b, &q);
         assert!((b.log_likelihoods()[7] - direct).abs() < 1e-9);
+    }
+
+    /// A belief of 2000 distinct poses around `depleted`'s, half of the weight on the first
+    /// ten: a resampling selects those many times and the rest at most once.
+    fn skewed() -> ParticleBelief {
+        use crate::geometry::Sweep;
+        use crate::math::{Point2, Vector2};
+        use crate::models::Contact;
+        let s = ConvexPolygon::rectangle(0.2, 0.1).unwrap();
+        let poses: Vec<Pose2> = (0..2000)
+            .map(|i| {
+                let (x, y) = ((i % 40) as f64 * 1e-4, (i / 40) as f64 * 1e-4);
+                Pose2::new(0.5 + x, 0.5 + y, 0.01).unwrap()
+            })
+            .collect();
+        let w: Vec<f64> = (0..2000)
+            .map(|i| if i < 10 { 100.0 } else { 1.0 })
+            .collect();
+        let mut c = ParticleBelief::new(&s, &poses, 0.01, Some(&w), ContactModel::PAPER).unwrap();
+        let (p, n) = (Point2::new(0.6, 0.5), Vector2::new(1.0, 0.0));
+        let f = p + n * 0.01;
+        let sweep = Sweep::new(f + n * 0.1, f, 0.01).unwrap();
+        c.add_evidence(&sweep, Some(&Contact::new(p, Some(n)).unwrap()))
+            .unwrap();
+        c
+    }
+
+    fn moving(extra: impl Fn(&mut ResampleConfig)) -> ResampleConfig {
+        let mut cfg = ResampleConfig {
+            move_steps: 5,
+            max_std_noise_scale: Some(1.0),
+            min_std_linear: 0.002,
+            min_std_angular: 0.02,
+            ..ResampleConfig::default()
+        };
+        extra(&mut cfg);
+        cfg
+    }
+
+    #[test]
+    fn copies_only_moves_the_later_copies() {
+        let b = skewed();
+        let mut all = b.clone();
+        all.resample_with(&moving(|_| {}), &mut ChaCha8Rng::seed_from_u64(4))
+            .unwrap();
+        let mut copies = b.clone();
+        copies
+            .resample_with(
+                &moving(|c| c.move_particles = MoveParticles::Copies),
+                &mut ChaCha8Rng::seed_from_u64(4),
+            )
+            .unwrap();
+        // The same selection: replay it without moves.
+        let w = b.weights();
+        let mut r = ChaCha8Rng::seed_from_u64(4);
+        let idx = systematic(&w, b.len(), r.random::<Real>());
+        let (mut stayed, mut moved_copies, mut moved_all) = (0, 0, 0);
+        for (k, &i) in idx.iter().enumerate() {
+            let first = k == 0 || idx[k - 1] != i;
+            let same = copies.xs()[k] == b.xs()[i] && copies.ys()[k] == b.ys()[i];
+            if first {
+                assert!(same, "the first copy of {i} moved");
+                stayed += 1;
+            } else if !same {
+                moved_copies += 1;
+            }
+            if all.xs()[k] != b.xs()[i] {
+                moved_all += 1;
+            }
+        }
+        assert!(
+            stayed > 1000 && moved_copies > 200,
+            "{stayed} {moved_copies}"
+        );
+        assert!(
+            moved_all > stayed,
+            "every particle moves by default: {moved_all}"
+        );
+        // Every particle's stored likelihood is still its pose's.
+        for k in [0, 5, 999] {
+            let direct = history_log_likelihood(&copies, &copies.pose(k));
+            assert!((copies.log_likelihoods()[k] - direct).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn moves_stop_once_enough_proposals_are_accepted() {
+        let b = skewed();
+        // Five steps with the budget already met after the first: the result is the one
+        // of a single step, and differs from five.
+        let mut budget = b.clone();
+        budget
+            .resample_with(
+                &moving(|c| c.move_until_accepted = Some(1e-9)),
+                &mut ChaCha8Rng::seed_from_u64(6),
+            )
+            .unwrap();
+        let mut one = b.clone();
+        one.resample_with(
+            &moving(|c| c.move_steps = 1),
+            &mut ChaCha8Rng::seed_from_u64(6),
+        )
+        .unwrap();
+        let mut five = b.clone();
+        five.resample_with(&moving(|_| {}), &mut ChaCha8Rng::seed_from_u64(6))
+            .unwrap();
+        assert_eq!(budget.xs(), one.xs());
+        assert_eq!(budget.yaws(), one.yaws());
+        assert_ne!(budget.xs(), five.xs());
+        // A budget never met: every step.
+        let mut never = b.clone();
+        never
+            .resample_with(
+                &moving(|c| c.move_until_accepted = Some(1e9)),
+                &mut ChaCha8Rng::seed_from_u64(6),
+            )
+            .unwrap();
+        assert_eq!(never.xs(), five.xs());
+        // Invalid budgets are named, and leave the belief as it was.
+        let mut bad = b.clone();
+        let e = bad
+            .resample_with(
+                &moving(|c| c.move_until_accepted = Some(-1.0)),
+                &mut ChaCha8Rng::seed_from_u64(6),
+            )
+            .unwrap_err();
+        assert!(e.to_string().contains("move_until_accepted"), "{e}");
+        assert_eq!(bad.xs(), b.xs());
+    }
+
+    #[test]
+    fn the_schedule_does_not_depend_on_the_thread_count() {
+        let b = skewed();
+        let cfg = moving(|c| {
+            c.move_particles = MoveParticles::Copies;
+            c.move_until_accepted = Some(1.5);
+        });
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut c = b.clone();
+            pool.install(|| c.resample_with(&cfg, &mut ChaCha8Rng::seed_from_u64(8)))
+                .unwrap();
+            (
+                c.xs().to_vec(),
+                c.ys().to_vec(),
+                c.yaws().to_vec(),
+                c.log_likelihoods().to_vec(),
+            )
+        };
+        assert_eq!(run(1), run(2));
     }
 
     #[test]

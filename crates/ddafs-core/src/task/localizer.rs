@@ -1134,6 +1134,8 @@ impl Localizer {
                 jitter_scale: rs.jitter_scale,
                 max_std_noise_scale: Some(rs.max_std_noise_scale),
                 move_steps: rs.move_steps,
+                move_particles: rs.move_particles,
+                move_until_accepted: rs.move_until_accepted,
                 particles: Some(count),
                 kld: kld.map(|k| k.config()),
                 ..ResampleConfig::default()

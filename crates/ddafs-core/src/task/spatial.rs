@@ -1329,6 +1329,8 @@ fn resample_config(rs: &crate::task::spec::ResamplingSpec) -> ResampleConfig {
         jitter_scale: rs.jitter_scale,
         max_std_noise_scale: Some(rs.max_std_noise_scale),
         move_steps: rs.move_steps,
+        move_particles: rs.move_particles,
+        move_until_accepted: rs.move_until_accepted,
         ..ResampleConfig::default()
     }
 }

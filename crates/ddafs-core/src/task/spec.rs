@@ -264,6 +264,17 @@ pub struct ResamplingSpec {
     /// it changes results (docs/chains.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub anneal: Option<AnnealSpec>,
+    /// Which resampled particles make the moves: `"all"` (the default) or `"copies"`, only
+    /// the later copies of a particle the resampling selected more than once
+    /// ([`MoveParticles`](crate::belief::MoveParticles)). Not in the paper; `"copies"`
+    /// changes results (docs/speed.md).
+    #[serde(default, skip_serializing_if = "crate::belief::MoveParticles::is_all")]
+    pub move_particles: crate::belief::MoveParticles,
+    /// Stop the moves once the accepted proposals reach this many per moving particle,
+    /// summed over the steps (at most `move_steps`). Absent (the default): always
+    /// `move_steps`. Not in the paper; it changes results (docs/speed.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub move_until_accepted: Option<Real>,
 }
 
 /// A 6-DOF particle subtask's annealed updates (`resampling.anneal = { ... }`).
@@ -419,6 +430,8 @@ impl Default for ResamplingSpec {
             max_std_noise_scale: 1.0,
             kld: None,
             anneal: None,
+            move_particles: crate::belief::MoveParticles::All,
+            move_until_accepted: None,
         }
     }
 }
@@ -446,7 +459,20 @@ impl ResamplingSpec {
                 format!("must be positive, got {}", self.max_std_noise_scale),
             ));
         }
+        if let Some(a) = self.move_until_accepted {
+            if !(a.is_finite() && a > 0.0) {
+                return Err(spec_error(
+                    &format!("{prefix}.move_until_accepted"),
+                    format!("must be positive and finite, got {a}"),
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// Whether the moves follow the default schedule (every particle, `move_steps` times).
+    pub fn default_move_schedule(&self) -> bool {
+        self.move_particles.is_all() && self.move_until_accepted.is_none()
     }
 
     /// The paper's particle filter: prune zero-probability particles, never resample.
@@ -458,6 +484,8 @@ impl ResamplingSpec {
             max_std_noise_scale: 1.0,
             kld: None,
             anneal: None,
+            move_particles: crate::belief::MoveParticles::All,
+            move_until_accepted: None,
         }
     }
 }
@@ -1877,6 +1905,12 @@ impl TaskSpec {
                     }
                     if let Some(a) = &r.anneal {
                         a.validate(&f("estimator.resampling.anneal"))?;
+                        if !r.default_move_schedule() {
+                            return Err(spec_error(
+                                &f("estimator.resampling.anneal"),
+                                "annealed stages move every particle `move_steps` times; remove `move_particles` and `move_until_accepted`, or `anneal`".into(),
+                            ));
+                        }
                     }
                     // First, they are a single stage drawn from the whole search region.
                     if i > 0
