@@ -148,7 +148,7 @@ def test_task_fields_from_toml():
     assert "spurious_contact = 0.01" in text
     assert "min = 0.05" in text and "max = 0.6" in text
     base = (ROOT / "examples" / "tasks" / "rectangle-fixed.toml").read_text()
-    old = "move_steps = 5 } }"
+    old = "move_until_accepted = 1.5 } }"
     assert old in base
     for extra, match in [
         ("friction = { mu = 0.5, min = 0.1 }", "give either mu, or both min and max"),
@@ -156,10 +156,10 @@ def test_task_fields_from_toml():
         ("friction = { mu = 0.5, point = \"sphere\" }", "unknown variant"),
         ("spurious_contact = 1.0", r"spurious_contact: must be within \[0, 1\)"),
     ]:
-        bad = base.replace(old, "move_steps = 5 }, " + extra + " }")
+        bad = base.replace(old, "move_until_accepted = 1.5 }, " + extra + " }")
         with pytest.raises(ddafs.DdafsError, match=match):
             ddafs.TaskSpec.from_toml(bad)
-    ok = ddafs.TaskSpec.from_toml(base.replace(old, "move_steps = 5 }, friction = { mu = 0.5, point = \"line\" } }"))
+    ok = ddafs.TaskSpec.from_toml(base.replace(old, "move_until_accepted = 1.5 }, friction = { mu = 0.5, point = \"line\" } }"))
     assert 'point = "line"' in ok.to_toml()
 
 

@@ -424,11 +424,11 @@ def test_the_kld_count_round_trips_and_is_validated_by_name():
     fixed_path = ROOT / "examples" / "tasks" / "rectangle-fixed.toml"
     assert "kld" not in ddafs.TaskSpec.from_toml(fixed_path).to_toml()
     text = fixed_path.read_text()
-    bad = text.replace("move_steps = 5 }", "move_steps = 5, kld = { min_count = 0 } }")
+    bad = text.replace("move_until_accepted = 1.5 }", "move_until_accepted = 1.5, kld = { min_count = 0 } }")
     assert bad != text
     with pytest.raises(DdafsError, match=r"subtasks\[1\]\.estimator\.resampling\.kld\.min_count"):
         ddafs.TaskSpec.from_toml(bad)
-    bad = text.replace("move_steps = 5 }", "move_steps = 5, kld = { epsilon = -1.0 } }")
+    bad = text.replace("move_until_accepted = 1.5 }", "move_until_accepted = 1.5, kld = { epsilon = -1.0 } }")
     with pytest.raises(DdafsError, match=r"resampling\.kld\.epsilon"):
         ddafs.TaskSpec.from_toml(bad)
 

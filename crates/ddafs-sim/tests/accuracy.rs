@@ -34,7 +34,8 @@ struct Bounds {
 }
 
 const DDAFS: Bounds = Bounds {
-    // Today: 29/30, median 1.90 mm, p90 3.27 mm, max 5.04 mm, yaw p90 1.81°.
+    // Today: 30/30, median 2.08 mm, p90 2.74 mm, max 4.34 mm, yaw p90 1.83° (with every
+    // particle moving five times, `every-particle-moves`: 30/30, 2.03 / 2.81 / 4.32 mm).
     min_successes: 28,
     max_median_mm: 2.3,
     max_p90_mm: 4.0,
@@ -86,13 +87,13 @@ fn ddafs_keeps_its_accuracy_and_each_departure_matters() {
     // exponential no-contact model is not in the list: its gain (see the ablation table,
     // 100 episodes) is below what 30 episodes resolve.
     for mode in [
-        "no-contact-handoff", // today 25/30, p90 5.27 mm, max 70.8 mm
-        "no-region-prior",    // 29/30, max 15.6 mm
-        "no-resampling",      // 27/30, p90 5.0 mm
+        "no-contact-handoff", // today 24/30, p90 5.93 mm, max 70.2 mm
+        "no-region-prior",    // 29/30, max 70.2 mm
+        "no-resampling",      // 27/30, p90 4.72 mm
         "no-moves",           // 26/30, yaw p90 3.85°
-        "no-vertex-normals",  // 29/30, yaw p90 2.97°
-        "no-stop-evidence",   // 27/30, median 2.94 mm
-        "paper-stop-rule",    // 25/30, p90 5.70 mm
+        "no-vertex-normals",  // 27/30, yaw p90 3.16°
+        "no-stop-evidence",   // 27/30, median 3.46 mm
+        "paper-stop-rule",    // 25/30, p90 5.15 mm
         "paper",              // 4/30
     ] {
         let c = get(mode);

@@ -173,7 +173,12 @@ fn kernel(
 ///
 /// Green's theorem, `area = ∮ x dy`: the boundary of the clipped polygon is the polygon's
 /// edges with y clamped to `[-r, r]` (moving along each edge's line) plus horizontal pieces
-/// on `y = ±r`, which contribute nothing since `dy = 0`. Branch-light and exact.
+/// on `y = ±r`, which contribute nothing since `dy = 0`. Exact, and without a
+/// data-dependent branch: which case an edge is in (beyond the strip, inside it, or
+/// crossing it) changes from particle to particle, so each edge computes both terms and
+/// selects one by bit masks. The selected term is the one the branching form computes,
+/// operation for operation ([`strip_area_branching`], kept for the tests), so the result
+/// is the same bit for bit.
 #[inline(always)]
 fn strip_area(vs: &[[Real; 2]], r: Real) -> Real {
     let n = vs.len();
@@ -187,21 +192,48 @@ fn strip_area(vs: &[[Real; 2]], r: Real) -> Real {
         let ya = p[1].clamp(-r, r);
         let yb = q[1].clamp(-r, r);
         // An edge wholly beyond one side of the strip is clamped to a horizontal piece
-        // (`dy = 0` after clamping): it adds nothing. An edge wholly inside needs no
-        // clamping: its term is the trapezoid's, with no division.
-        if ya != yb {
-            if ya == p[1] && yb == q[1] {
-                s += 0.5 * (p[0] + q[0]) * dy;
-            } else {
-                let k = (q[0] - p[0]) / dy;
-                let xa = p[0] + (ya - p[1]) * k;
-                let xb = p[0] + (yb - p[1]) * k;
-                s += 0.5 * (xa + xb) * (yb - ya);
-            }
-        }
+        // (`ya == yb`): it adds nothing. An edge wholly inside needs no clamping: its term
+        // is the trapezoid's. A crossing edge moves its clamped ends along its line (the
+        // division is computed for every edge, and discarded where it is not needed).
+        let inside = ya == p[1] && yb == q[1];
+        let k = (q[0] - p[0]) / dy;
+        let xa = select(inside, p[0], p[0] + (ya - p[1]) * k);
+        let xb = select(inside, q[0], p[0] + (yb - p[1]) * k);
+        let h = select(inside, dy, yb - ya);
+        s += select(ya != yb, 0.5 * (xa + xb) * h, 0.0);
         p = q;
     }
     s
+}
+
+/// `if c { a } else { b }` by bit masks, so that the compiler emits no branch.
+#[inline(always)]
+fn select(c: bool, a: Real, b: Real) -> Real {
+    let m = (c as u64).wrapping_neg();
+    Real::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
+}
+
+/// The branching form of [`strip_area`] (what it was before it selected by masks), which
+/// the tests hold it to bit for bit.
+#[cfg(test)]
+fn strip_area_branching(vs: &[[Real; 2]], r: Real) -> Real {
+    let n = vs.len();
+    if n < 3 {
+        return 0.0;
+    }
+    (0..n)
+        .map(|i| (vs[(i + n - 1) % n], vs[i]))
+        .fold(0.0, |s, (p, q)| {
+            let (ya, yb) = (p[1].clamp(-r, r), q[1].clamp(-r, r));
+            match (ya != yb, ya == p[1] && yb == q[1]) {
+                (false, _) => s,
+                (true, true) => s + 0.5 * (p[0] + q[0]) * (q[1] - p[1]),
+                (true, false) => {
+                    let k = (q[0] - p[0]) / (q[1] - p[1]);
+                    s + 0.5 * ((p[0] + (ya - p[1]) * k) + (p[0] + (yb - p[1]) * k)) * (yb - ya)
+                }
+            }
+        })
 }
 
 /// Sutherland–Hodgman against one axis-aligned half-plane:
@@ -462,6 +494,40 @@ mod tests {
             let m = clip(&a[..m], &mut b, 1, true, r);
             let reference = shoelace(&b[..m]);
             assert!((strip_area(&poly, r) - reference).abs() < 1e-15, "case {k}");
+        }
+    }
+
+    #[test]
+    fn branchless_strip_is_the_branching_one_bit_for_bit() {
+        // Random polygons across, inside and beyond strips, with vertices on the strip's
+        // lines and edges parallel to them, as posed rectangles produce.
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut u = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for k in 0..20_000 {
+            let r = 0.0125;
+            let (cx, cy) = (u() * 0.3 - 0.15, u() * 0.3 - 0.15);
+            let (w, h) = (0.01 + 0.2 * u(), 0.01 + 0.2 * u());
+            let yaw = if k % 7 == 0 {
+                0.0
+            } else {
+                u() * std::f64::consts::TAU
+            };
+            let (c, s) = (yaw.cos(), yaw.sin());
+            let mut poly: Vec<[f64; 2]> = [(-w, -h), (w, -h), (w, h), (-w, h)]
+                .iter()
+                .map(|&(x, y)| [cx + c * x - s * y, cy + s * x + c * y])
+                .collect();
+            if k % 11 == 0 {
+                poly[1][1] = r;
+                poly[2][1] = r;
+            }
+            let (a, b) = (strip_area(&poly, r), strip_area_branching(&poly, r));
+            assert_eq!(a.to_bits(), b.to_bits(), "case {k}: {a} against {b}");
         }
     }
 
