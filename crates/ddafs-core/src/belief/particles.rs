@@ -389,6 +389,10 @@ pub struct ParticleBelief {
     scratch: Vec<Real>,
     scratch_ll: Vec<Real>,
     a_max_cache: Option<(Real, Real, Real)>,
+    /// The normalised weights of `log_w`, computed on first use after each change of the
+    /// log weights (the ESS, the mean, the covariance and the resampling all read them;
+    /// each normalisation is an `exp` per particle). Every write of `log_w` clears it.
+    normalized_w: std::sync::OnceLock<Vec<Real>>,
 }
 
 impl ParticleBelief {
@@ -450,6 +454,7 @@ impl ParticleBelief {
             log_w,
             scratch: Vec::new(),
             a_max_cache: None,
+            normalized_w: std::sync::OnceLock::new(),
             log_lik: vec![0.0; poses.len()],
             history: Vec::new(),
             scratch_ll: Vec::new(),
@@ -597,12 +602,22 @@ impl ParticleBelief {
 
     /// Normalised weights, summing to 1.
     pub fn weights(&self) -> Vec<Real> {
-        normalized(&self.log_w)
+        self.normalized_weights().to_vec()
+    }
+
+    /// The normalised weights, computed once per change of the log weights.
+    pub(crate) fn normalized_weights(&self) -> &[Real] {
+        self.normalized_w.get_or_init(|| normalized(&self.log_w))
+    }
+
+    /// Forgets the normalised weights: called by every write of `log_w`.
+    fn log_weights_changed(&mut self) {
+        self.normalized_w.take();
     }
 
     /// Effective sample size `1 / Σ w_i²`, between 1 and `len()`.
     pub fn effective_sample_size(&self) -> Real {
-        let w = self.weights();
+        let w = self.normalized_weights();
         let sq: Vec<Real> = w.iter().map(|v| v * v).collect();
         1.0 / deterministic_sum(&sq)
     }
@@ -708,6 +723,7 @@ impl ParticleBelief {
         }
         let in_reach = out.iter().filter(|o| o.1).count();
         self.log_w = new_w.into_iter().map(|v| v - m).collect();
+        self.log_weights_changed();
         self.log_lik = out.into_iter().map(|o| o.0).collect();
         self.history = history;
         let pruned = self.prune();
@@ -790,6 +806,7 @@ impl ParticleBelief {
         // Cheap passes on this thread: waking the pool would cost more than the work.
         out.iter_mut().for_each(|v| *v -= m);
         std::mem::swap(&mut self.log_w, &mut out);
+        self.log_weights_changed();
         self.scratch = out;
         self.log_lik
             .iter_mut()
@@ -971,6 +988,7 @@ impl ParticleBelief {
 
     /// Removes particles whose probability is zero in double precision; returns how many.
     fn prune(&mut self) -> usize {
+        self.log_weights_changed();
         let m = max_value(&self.log_w);
         let keep = |l: Real| l - m >= -PRUNE_LOG_GAP;
         if self.log_w.iter().all(|&l| keep(l)) {
@@ -1021,6 +1039,7 @@ impl ParticleBelief {
         self.y = y;
         self.yaw = yaw.into_iter().map(|a| wrap_positive(a, TAU)).collect();
         self.log_w = vec![0.0; n];
+        self.log_weights_changed();
         self.refresh_trig();
     }
 
@@ -1045,7 +1064,7 @@ impl ParticleBelief {
     /// The weighted mean pose, the yaw mean taken modulo the shape's rotational symmetry
     /// (a rectangle's yaw and yaw + π are the same object); yaw in `[0, 2π / k)`.
     pub fn mean(&self) -> Pose2 {
-        let w = self.weights();
+        let w = self.normalized_weights();
         let (mut mx, mut my) = (0.0, 0.0);
         for ((&wi, &x), &y) in w.iter().zip(&self.x).zip(&self.y) {
             mx += wi * x;
@@ -1054,7 +1073,7 @@ impl ParticleBelief {
         Pose2 {
             x: mx,
             y: my,
-            yaw: self.yaw_mean(&w),
+            yaw: self.yaw_mean(w),
         }
     }
 
@@ -1072,7 +1091,7 @@ impl ParticleBelief {
     /// Weighted covariance of (x, y, yaw), yaw deviations wrapped to the symmetry period
     /// around the circular mean.
     pub fn covariance(&self) -> Matrix3<Real> {
-        let w = self.weights();
+        let w = self.normalized_weights();
         let m = self.mean();
         let period = self.shape.yaw_period();
         let mut c = Matrix3::zeros();
@@ -1266,6 +1285,7 @@ impl ParticleBelief {
             scratch: Vec::new(),
             scratch_ll: Vec::new(),
             a_max_cache: None,
+            normalized_w: std::sync::OnceLock::new(),
         };
         b.refresh_trig();
         Ok(b)
@@ -1282,6 +1302,61 @@ mod tests {
 
     fn rect() -> ConvexPolygon {
         ConvexPolygon::rectangle(0.25, 0.15).unwrap()
+    }
+
+    #[test]
+    fn cached_weights_follow_every_change_of_the_log_weights() {
+        use crate::geometry::Sweep;
+        use crate::models::Contact;
+        let s = rect();
+        let poses: Vec<Pose2> = (0..3000)
+            .map(|i| {
+                let t = i as f64 / 3000.0;
+                Pose2::new(0.3 + 0.4 * t, 0.5 + 0.05 * (t * 40.0).sin(), t * 6.0).unwrap()
+            })
+            .collect();
+        let mut b = ParticleBelief::new(&s, &poses, 0.0125, None, ContactModel::PAPER).unwrap();
+        let fresh = |b: &ParticleBelief| normalized(b.log_weights());
+        let check = |b: &ParticleBelief, what: &str| {
+            // Read the cache first, then compare with a fresh normalisation, bit for bit.
+            let (ess, mean) = (b.effective_sample_size(), b.mean());
+            assert_eq!(b.weights(), fresh(b), "{what}");
+            let w = fresh(b);
+            let sq: Vec<Real> = w.iter().map(|v| v * v).collect();
+            assert_eq!(ess, 1.0 / deterministic_sum(&sq), "{what}");
+            assert_eq!(mean, b.mean(), "{what}");
+        };
+        check(&b, "new");
+        // A free sweep through part of the cloud (reweights, prunes nothing).
+        let free = Sweep::new(Point2::new(0.2, 0.45), Point2::new(0.5, 0.45), 0.0125).unwrap();
+        b.update(&free, None).unwrap();
+        check(&b, "no-contact update");
+        // A contact (reweights and prunes).
+        let p = Point2::new(0.45, 0.5);
+        let sweep = Sweep::new(
+            Point2::new(0.45, 0.8),
+            p + Vector2::new(0.0, 0.0125),
+            0.0125,
+        )
+        .unwrap();
+        b.update(
+            &sweep,
+            Some(&Contact::new(p, Some(Vector2::new(0.0, 1.0))).unwrap()),
+        )
+        .unwrap();
+        assert!(b.effective_sample_size() < 2000.0, "the contact reweighted");
+        check(&b, "contact update");
+        b.resample(&mut ChaCha8Rng::seed_from_u64(3));
+        check(&b, "resampling");
+        assert!(b.weights().iter().all(|&w| w == 1.0 / b.len() as Real));
+        b.update(&free, None).unwrap();
+        check(&b, "an update after a resampling");
+        // A refused update (the tip's radius differs) leaves the cached weights as they were.
+        let before = b.weights();
+        let wide = Sweep::new(Point2::new(0.2, 0.45), Point2::new(0.5, 0.45), 0.02).unwrap();
+        assert!(b.update(&wide, None).is_err());
+        assert_eq!(b.weights(), before);
+        check(&b, "a refused update");
     }
 
     #[test]
