@@ -34,14 +34,6 @@ impl MoveParticles {
         *self == MoveParticles::All
     }
 
-    /// The task file's name: `"all"` or `"copies"`.
-    pub fn name(self) -> &'static str {
-        match self {
-            MoveParticles::All => "all",
-            MoveParticles::Copies => "copies",
-        }
-    }
-
     /// The particles that move after a systematic resampling that selected the ancestors
     /// `idx` (non-decreasing): `None` when all of them do.
     pub(crate) fn mask(self, idx: &[usize]) -> Option<Vec<bool>> {
