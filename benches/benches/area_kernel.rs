@@ -3,6 +3,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use ddafs_benches::{paper_rectangle, TIP_RADIUS};
+use ddafs_core::geometry::area_lanes::{capsule_area_posed_lanes, Lanes, LANES};
 use ddafs_core::geometry::AreaScratch;
 use ddafs_core::models::batch;
 use ddafs_core::models::{max_sweepable_area, SweptAreaModel};
@@ -35,6 +36,40 @@ fn area_kernel(c: &mut Criterion) {
             let mut acc = 0.0;
             for (q, &(c, s)) in poses.iter().zip(&trig) {
                 acc += model.area(q.x, q.y, c, s, &mut scr);
+            }
+            acc
+        })
+    });
+    // The same poses four at a time by the lane kernel, as a free sweep's update runs it
+    // (a lane whose polygon reaches past an end of the sweep by the scalar kernel).
+    g.bench_function(BenchmarkId::new("lanes-1-core", "in-reach-16k"), |b| {
+        let mut scr = AreaScratch::new();
+        let (sx, sy) = (sweep.start().x, sweep.start().y);
+        b.iter(|| {
+            let mut acc = 0.0;
+            for (qs, ts) in poses.chunks_exact(LANES).zip(trig.chunks_exact(LANES)) {
+                // The sweep runs along +x, so the sweep frame is a translation.
+                let c: Lanes = std::array::from_fn(|l| ts[l].0);
+                let s: Lanes = std::array::from_fn(|l| ts[l].1);
+                let tx: Lanes = std::array::from_fn(|l| qs[l].x - sx);
+                let ty: Lanes = std::array::from_fn(|l| qs[l].y - sy);
+                let (a, flag) = capsule_area_posed_lanes(
+                    shape.vertices(),
+                    &c,
+                    &s,
+                    &tx,
+                    &ty,
+                    shape.area(),
+                    sweep.length(),
+                    TIP_RADIUS,
+                );
+                for l in 0..LANES {
+                    acc += if flag[l] {
+                        model.area(qs[l].x, qs[l].y, c[l], s[l], &mut scr)
+                    } else {
+                        a[l]
+                    };
+                }
             }
             acc
         })

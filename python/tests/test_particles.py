@@ -94,6 +94,22 @@ def test_update_without_contact_matches_kernel_composition(ref, rng, rect):
     assert pb.effective_sample_size() < 0.99 * len(pb)  # the sweep carried information
 
 
+@pytest.mark.parametrize("n", [4001, 7])
+def test_free_sweep_log_likelihoods_equal_the_scalar_model_bit_for_bit(rng, rect, n):
+    # The update evaluates a free sweep four particles at a time (the lanes whose object
+    # reaches past an end of the sweep, and the tail, one at a time); the batch model is
+    # the scalar kernel. They agree bit for bit, near the ends and along the middle.
+    poses = np.column_stack([rng.uniform(0.0, 1.0, n), rng.uniform(0.25, 0.45, n), rng.uniform(0.0, TAU, n)])
+    sweep = ddafs.Sweep((0.2, 0.35), (0.8, 0.3), R)
+    pb = ddafs.ParticleBelief(rect, poses, R)
+    pb.update(sweep)
+    want = ddafs.no_contact_likelihood(rect, sweep, poses, log=True)
+    assert np.all(np.isfinite(want)) and len(pb) == n
+    got = np.asarray(pb.log_likelihoods)
+    assert np.count_nonzero(want < 0.0) > n // 4
+    np.testing.assert_array_equal(got.view(np.uint64), (want + 0.0).view(np.uint64))
+
+
 @pytest.mark.parametrize("with_normal", [True, False])
 def test_update_with_contact_matches_kernel_composition(ref, rng, rect, with_normal):
     sigma_p, sigma_n = 0.02, 0.3

@@ -764,7 +764,29 @@ impl ParticleBelief {
          -> usize {
             let base = ci * CHUNK;
             let mut reach = 0;
-            for (k, (o, oll)) in chunk.iter_mut().zip(chunk_ll.iter_mut()).enumerate() {
+            // A free sweep: four particles at a time through the lane kernel, the same values bit for
+            // bit (`free_sweep_lanes`); the rest one at a time below.
+            let done = if e.prepared.is_none() && !e.blocked {
+                let q = (&xs[..], &ys[..], &cs[..], &ss[..]);
+                let (r, done) = free_sweep_lanes(&model, nc, q, base, chunk_ll, scr);
+                for (o, (oll, w)) in chunk
+                    .iter_mut()
+                    .zip(chunk_ll.iter().zip(&lw[base..]))
+                    .take(done)
+                {
+                    *o = w + oll;
+                }
+                reach += r;
+                done
+            } else {
+                0
+            };
+            for (k, (o, oll)) in chunk
+                .iter_mut()
+                .zip(chunk_ll.iter_mut())
+                .enumerate()
+                .skip(done)
+            {
                 let i = base + k;
                 let (x, y, c, s) = (xs[i], ys[i], cs[i], ss[i]);
                 let in_reach = model.in_reach(x, y);
@@ -1292,6 +1314,55 @@ impl ParticleBelief {
     }
 }
 
+/// The log-likelihoods `ln P(NC | q_i)` of a free sweep (no contact, not blocked) for the
+/// particles `base..base + out.len()`, four at a time by the lane kernel
+/// ([`SweptAreaModel::area_in_reach_lanes`]), a flagged lane by the scalar kernel: the
+/// values of [`Evidence::log_likelihood_reach`] bit for bit, and 0 out of reach. Fills the
+/// whole groups of four of `out` and returns how many particles were in reach and how many
+/// it filled. A sweep shorter than the object's extent fills none: almost every lane would
+/// reach past an end and fall to the scalar kernel.
+#[inline]
+fn free_sweep_lanes(
+    model: &SweptAreaModel<'_>,
+    nc: &NoContactModel,
+    (xs, ys, cs, ss): (&[Real], &[Real], &[Real], &[Real]),
+    base: usize,
+    out: &mut [Real],
+    scr: &mut AreaScratch,
+) -> (usize, usize) {
+    use crate::geometry::area_lanes::{Lanes, LANES};
+    if !model.spans_the_object() {
+        return (0, 0);
+    }
+    let lanes = |v: &[Real], i: usize| -> Lanes { std::array::from_fn(|l| v[i + l]) };
+    let mut reach = 0;
+    let groups = out.len() / LANES;
+    for (g, o) in out.chunks_exact_mut(LANES).enumerate() {
+        let i = base + g * LANES;
+        let (x, y, c, s) = (lanes(xs, i), lanes(ys, i), lanes(cs, i), lanes(ss, i));
+        let in_reach: [bool; LANES] = std::array::from_fn(|l| model.in_reach(x[l], y[l]));
+        reach += in_reach.iter().filter(|&&b| b).count();
+        if !in_reach.iter().any(|&b| b) {
+            o.fill(0.0);
+            continue;
+        }
+        let (area, scalar) = model.area_in_reach_lanes(&x, &y, &c, &s);
+        for l in 0..LANES {
+            let mut v = 0.0;
+            if in_reach[l] {
+                let a = if scalar[l] {
+                    model.area_in_reach(x[l], y[l], c[l], s[l], scr)
+                } else {
+                    area[l]
+                };
+                v += nc.log_likelihood(a, model.a_max());
+            }
+            o[l] = v;
+        }
+    }
+    (reach, groups * LANES)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1302,6 +1373,146 @@ mod tests {
 
     fn rect() -> ConvexPolygon {
         ConvexPolygon::rectangle(0.25, 0.15).unwrap()
+    }
+
+    /// A free sweep's update (four particles at a time by the lane kernel, the lanes whose
+    /// polygon reaches past an end of the sweep by the scalar kernel, the tail one at a
+    /// time) gives every particle the scalar model's `ln P(NC | q)` bit for bit, on one
+    /// and on two threads, for counts that leave a tail.
+    #[test]
+    fn free_sweep_updates_equal_the_scalar_model_bit_for_bit() {
+        let shape = rect();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for &n in &[4099usize, 10] {
+            let poses: Vec<Pose2> = (0..n)
+                .map(|_| {
+                    Pose2::new(
+                        rng.random_range(0.0..1.0),
+                        rng.random_range(0.2..0.5),
+                        rng.random_range(0.0..TAU),
+                    )
+                    .unwrap()
+                })
+                .collect();
+            let sweep = Sweep::new(Point2::new(0.2, 0.35), Point2::new(0.8, 0.3), 0.01).unwrap();
+            let model = SweptAreaModel::new(&shape, &sweep);
+            let nc = NoContactModel::Linear;
+            let mut scr = AreaScratch::new();
+            let want: Vec<Real> = poses
+                .iter()
+                .map(|q| {
+                    let (s, c) = q.yaw.sin_cos();
+                    if model.in_reach(q.x, q.y) {
+                        0.0 + model
+                            .no_contact_log_likelihood_in_reach(&nc, q.x, q.y, c, s, &mut scr)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            assert!(want.iter().all(|v| v.is_finite()), "no particle is pruned");
+            let (mut caps, mut strip) = (0, 0);
+            for q in &poses {
+                let local = (q.x - 0.2, q.y);
+                caps += usize::from(local.0 < 0.15 || local.0 > 0.45);
+                strip += usize::from(local.0 > 0.2 && local.0 < 0.4);
+            }
+            assert!(n < 100 || (caps > 500 && strip > 500));
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let mut b =
+                    ParticleBelief::new(&shape, &poses, 0.01, None, ContactModel::PAPER).unwrap();
+                pool.install(|| b.update(&sweep, None)).unwrap();
+                assert_eq!(b.len(), n);
+                for (i, (got, w)) in b.log_likelihoods().iter().zip(&want).enumerate() {
+                    assert_eq!(
+                        got.to_bits(),
+                        w.to_bits(),
+                        "particle {i} on {threads} threads"
+                    );
+                }
+            }
+        }
+    }
+
+    /// A contact update (one particle at a time: the lanes are for free sweeps) gives every
+    /// particle the scalar models' sum bit for bit, for the options of the contact model,
+    /// on one and two threads.
+    #[test]
+    fn contact_updates_equal_the_scalar_models_bit_for_bit() {
+        let shape = rect();
+        let base = ContactModel::new(0.005, 0.1).unwrap();
+        let models = [
+            ContactModel::PAPER,
+            base.with_vertex_normals(true)
+                .with_stop_sigma(Some(0.002))
+                .unwrap(),
+            base.with_vertex_normals(true)
+                .with_spurious(0.05, 0.5)
+                .unwrap(),
+        ];
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let n = 2051;
+        let poses: Vec<Pose2> = (0..n)
+            .map(|_| {
+                let yaw = rng.random_range(-TAU..2.0 * TAU);
+                Pose2::new(rng.random_range(0.3..0.7), rng.random_range(0.3..0.7), yaw).unwrap()
+            })
+            .collect();
+        // The poses as the belief stores them (its yaws wrapped), for the reference.
+        let poses = ParticleBelief::new(&shape, &poses, 0.0125, None, ContactModel::PAPER)
+            .unwrap()
+            .poses();
+        let sweep = Sweep::new(Point2::new(0.2, 0.5), Point2::new(0.37, 0.52), 0.0125).unwrap();
+        let contact =
+            Contact::new(Point2::new(0.3825, 0.52), Some(Vector2::new(-1.0, 0.05))).unwrap();
+        let area = SweptAreaModel::new(&shape, &sweep);
+        let nc = NoContactModel::Exponential { area: 1.0 };
+        let mut scr = AreaScratch::new();
+        for model in models {
+            let pc = model.prepare_for_sweep(&contact, &sweep);
+            let want: Vec<Real> = poses
+                .iter()
+                .map(|q| {
+                    let (s, c) = q.yaw.sin_cos();
+                    let mut v = 0.0;
+                    if area.in_reach(q.x, q.y) {
+                        v += area.no_contact_log_likelihood_in_reach(&nc, q.x, q.y, c, s, &mut scr);
+                    }
+                    v + ContactModel::log_likelihood_prepared(&shape, &pc, q.x, q.y, q.yaw, c, s)
+                })
+                .collect();
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let mut b = ParticleBelief::new(&shape, &poses, 0.0125, None, model)
+                    .unwrap()
+                    .with_no_contact_model(nc)
+                    .unwrap();
+                pool.install(|| b.update(&sweep, Some(&contact))).unwrap();
+                // Pruning keeps the survivors in order: match them to the poses.
+                let kept = b.poses();
+                assert!(kept.len() > 200, "{} kept", kept.len());
+                let mut j = 0;
+                for (i, (q, w)) in poses.iter().zip(&want).enumerate() {
+                    if j < kept.len() && (kept[j].x, kept[j].y) == (q.x, q.y) {
+                        let got = b.log_likelihoods()[j];
+                        assert_eq!(
+                            got.to_bits(),
+                            w.to_bits(),
+                            "particle {i} on {threads} threads"
+                        );
+                        j += 1;
+                    }
+                }
+                assert_eq!(j, kept.len());
+            }
+        }
     }
 
     #[test]

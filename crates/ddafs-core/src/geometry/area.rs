@@ -208,7 +208,7 @@ fn strip_area(vs: &[[Real; 2]], r: Real) -> Real {
 
 /// `if c { a } else { b }` by bit masks, so that the compiler emits no branch.
 #[inline(always)]
-fn select(c: bool, a: Real, b: Real) -> Real {
+pub(crate) fn select(c: bool, a: Real, b: Real) -> Real {
     let m = (c as u64).wrapping_neg();
     Real::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
 }

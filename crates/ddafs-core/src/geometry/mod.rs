@@ -2,6 +2,7 @@
 //! their spatial twins: triangle meshes, 6-DOF poses and the 3-D sweep.
 
 pub mod area;
+pub mod area_lanes;
 pub mod bounds;
 pub mod distance_grid;
 pub mod mesh;

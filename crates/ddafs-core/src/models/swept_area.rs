@@ -3,6 +3,7 @@
 use std::f64::consts::PI;
 
 use crate::geometry::area::{capsule_area_posed, AreaScratch};
+use crate::geometry::area_lanes::{capsule_area_posed_lanes, Lanes, LANES};
 use crate::geometry::{ConvexPolygon, Sweep};
 use crate::math::{Pose2, Real};
 
@@ -86,7 +87,14 @@ impl<'a> SweptAreaModel<'a> {
     }
 
     #[inline]
-    fn area_in_reach(&self, x: Real, y: Real, cy: Real, sy: Real, scr: &mut AreaScratch) -> Real {
+    pub(crate) fn area_in_reach(
+        &self,
+        x: Real,
+        y: Real,
+        cy: Real,
+        sy: Real,
+        scr: &mut AreaScratch,
+    ) -> Real {
         // Rotation of the object frame relative to the sweep frame, and its origin there.
         let cp = cy * self.c + sy * self.s;
         let sp = sy * self.c - cy * self.s;
@@ -99,6 +107,45 @@ impl<'a> SweptAreaModel<'a> {
             self.length,
             self.radius,
             scr,
+        )
+    }
+
+    /// Whether the sweep is at least as long as the object's extent (twice its bounding
+    /// radius), so that a placed polygon can lie between its ends.
+    pub(crate) fn spans_the_object(&self) -> bool {
+        self.length >= 2.0 * self.shape.bounding_radius()
+    }
+
+    /// `A_int` for four poses at once, each known to be in reach, by the lane kernel
+    /// ([`capsule_area_posed_lanes`]): the areas and, per lane, whether the lane needs
+    /// [`area_in_reach`](Self::area_in_reach) instead (its polygon reaches past an end of
+    /// the sweep). Every other lane's area is `area_in_reach`'s bit for bit.
+    #[inline]
+    pub(crate) fn area_in_reach_lanes(
+        &self,
+        x: &Lanes,
+        y: &Lanes,
+        cy: &Lanes,
+        sy: &Lanes,
+    ) -> (Lanes, [bool; LANES]) {
+        let mut cp = [0.0; LANES];
+        let mut sp = [0.0; LANES];
+        let mut tx = [0.0; LANES];
+        let mut ty = [0.0; LANES];
+        for l in 0..LANES {
+            cp[l] = cy[l] * self.c + sy[l] * self.s;
+            sp[l] = sy[l] * self.c - cy[l] * self.s;
+            (tx[l], ty[l]) = self.local(x[l], y[l]);
+        }
+        capsule_area_posed_lanes(
+            self.shape.vertices(),
+            &cp,
+            &sp,
+            &tx,
+            &ty,
+            self.shape.area(),
+            self.length,
+            self.radius,
         )
     }
 
