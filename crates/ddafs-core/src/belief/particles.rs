@@ -1048,21 +1048,51 @@ impl ParticleBelief {
     }
 
     /// Replaces the particles (used by resampling); weights become uniform.
+    ///
+    /// `from`, if given, names for each new particle the current particle whose yaw it
+    /// copies: its cached cosine and sine are copied with it (the cache always holds
+    /// `yaw.cos()` and `yaw.sin()` of the stored yaw, so the copy is what `refresh_trig`
+    /// would compute, bit for bit), except where wrapping changed the yaw.
     pub(crate) fn set_particles(
         &mut self,
         x: Vec<Real>,
         y: Vec<Real>,
         yaw: Vec<Real>,
         log_lik: Vec<Real>,
+        from: Option<&[usize]>,
     ) {
         let n = x.len();
         self.log_lik = log_lik;
         self.x = x;
         self.y = y;
-        self.yaw = yaw.into_iter().map(|a| wrap_positive(a, TAU)).collect();
+        let wrapped: Vec<Real> = yaw.iter().map(|&a| wrap_positive(a, TAU)).collect();
+        match from {
+            Some(idx) if idx.len() == n => {
+                let (c, s): (Vec<Real>, Vec<Real>) = idx
+                    .par_iter()
+                    .zip(&yaw)
+                    .zip(&wrapped)
+                    .map(|((&i, &a), &w)| {
+                        let same =
+                            a.to_bits() == w.to_bits() && self.yaw[i].to_bits() == a.to_bits();
+                        if same {
+                            (self.cos[i], self.sin[i])
+                        } else {
+                            (w.cos(), w.sin())
+                        }
+                    })
+                    .unzip();
+                self.yaw = wrapped;
+                self.cos = c;
+                self.sin = s;
+            }
+            _ => {
+                self.yaw = wrapped;
+                self.refresh_trig();
+            }
+        }
         self.log_w = vec![0.0; n];
         self.log_weights_changed();
-        self.refresh_trig();
     }
 
     /// The weighted circular mean of yaw modulo the shape's symmetry period `2π / k`,

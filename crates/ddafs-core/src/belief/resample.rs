@@ -275,7 +275,7 @@ impl ParticleBelief {
                 }
             }
             if config.move_steps > 0 {
-                self.set_particles(x, y, yaw, log_lik);
+                self.set_particles(x, y, yaw, log_lik, Some(&idx));
                 run_moves(config, &idx, rng, |seed, mask| {
                     self.move_step(&l, seed, mask)
                 });
@@ -299,7 +299,8 @@ impl ParticleBelief {
         }
         // Plain jitter moved the particles away from where their likelihoods were
         // evaluated: recompute them against the history.
-        self.set_particles(x, y, yaw, log_lik);
+        // A jittered yaw is not its source's: `set_particles` recomputes its trig.
+        self.set_particles(x, y, yaw, log_lik, Some(&idx));
         if config.jitter_scale > 0.0 && !self.history.is_empty() {
             self.refresh_log_likelihoods();
         }
@@ -971,18 +972,39 @@ mod tests {
 
     #[test]
     fn moved_yaws_are_wrapped_and_their_trig_cached() {
-        let (mut b, _) = depleted();
-        let cfg = ResampleConfig {
-            move_steps: 3,
-            ..ResampleConfig::default()
-        };
-        b.resample_with(&cfg, &mut ChaCha8Rng::seed_from_u64(9))
-            .unwrap();
-        for i in 0..b.len() {
-            let yaw = b.yaws()[i];
-            assert!((0.0..TAU).contains(&yaw), "{yaw}");
-            assert_eq!(b.cos[i], yaw.cos());
-            assert_eq!(b.sin[i], yaw.sin());
+        // Resampled copies take their source's cached trig, jittered and moved particles
+        // compute theirs: every cache is `yaw.cos()`, `yaw.sin()` of the stored yaw, with
+        // moves, with plain jitter, without jitter, and from yaws given unwrapped.
+        for (steps, jitter) in [(3, 1.0), (0, 1.0), (0, 0.0), (3, 0.0)] {
+            let (mut b, _) = depleted();
+            // Unwrapped yaws: the belief stores them wrapped, so copies keep the cache.
+            let yaws: Vec<Real> = b.yaws().iter().map(|y| y + 3.0 * TAU).collect();
+            let poses: Vec<Pose2> = b
+                .poses()
+                .iter()
+                .zip(&yaws)
+                .map(|(q, &yaw)| Pose2 { yaw, ..*q })
+                .collect();
+            b.set_particles(
+                poses.iter().map(|q| q.x).collect(),
+                poses.iter().map(|q| q.y).collect(),
+                yaws,
+                b.log_likelihoods().to_vec(),
+                None,
+            );
+            let cfg = ResampleConfig {
+                move_steps: steps,
+                jitter_scale: jitter,
+                ..ResampleConfig::default()
+            };
+            b.resample_with(&cfg, &mut ChaCha8Rng::seed_from_u64(9))
+                .unwrap();
+            for i in 0..b.len() {
+                let yaw = b.yaws()[i];
+                assert!((0.0..TAU).contains(&yaw), "{yaw}");
+                assert_eq!(b.cos[i].to_bits(), yaw.cos().to_bits(), "{steps} {jitter}");
+                assert_eq!(b.sin[i].to_bits(), yaw.sin().to_bits(), "{steps} {jitter}");
+            }
         }
     }
 }
