@@ -764,8 +764,8 @@ impl ParticleBelief {
          -> usize {
             let base = ci * CHUNK;
             let mut reach = 0;
-            // A free sweep: four particles at a time through the lane kernel, the same values bit for
-            // bit (`free_sweep_lanes`); the rest one at a time below.
+            // A free sweep: four particles at a time through the lane kernel, the same
+            // values bit for bit (`free_sweep_lanes`); the rest one at a time below.
             let done = if e.prepared.is_none() && !e.blocked {
                 let q = (&xs[..], &ys[..], &cs[..], &ss[..]);
                 let (r, done) = free_sweep_lanes(&model, nc, q, base, chunk_ll, scr);
