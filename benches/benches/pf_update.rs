@@ -4,6 +4,7 @@
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
 use ddafs_benches::{approach_sweep, post_contact_particles, TIP_RADIUS};
 use ddafs_core::prelude::*;
+use rand::SeedableRng;
 
 fn pf_update(c: &mut Criterion) {
     let mut g = c.benchmark_group("pf-update");
@@ -42,6 +43,21 @@ fn pf_update(c: &mut Criterion) {
             )
         });
     }
+    // The hand-off: 16 000 particles drawn from S1's grid and the first contact (the
+    // importance draw of `from_grid_and_contact`, the contact's likelihood included).
+    let shape = ddafs_benches::paper_rectangle();
+    let bounds = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
+    let mut grid = GridBelief::new(bounds, 0.149, &shape, TIP_RADIUS).unwrap();
+    let (sweep, contact) = approach_sweep(center);
+    grid.update(&sweep, Some(&contact)).unwrap();
+    g.throughput(Throughput::Elements(16_000));
+    g.bench_with_input(BenchmarkId::new("handoff", 16_000), &16_000, |b, &n| {
+        b.iter(|| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+            ParticleBelief::from_grid_and_contact(&grid, &contact, n, ContactModel::PAPER, &mut rng)
+                .unwrap()
+        })
+    });
     g.finish();
 }
 

@@ -12,9 +12,11 @@ use std::f64::consts::TAU;
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
 
 use crate::belief::grid::GridBelief;
 use crate::belief::particles::ParticleBelief;
+use crate::belief::weights::CHUNK;
 use crate::error::{DdafsError, Result};
 use crate::math::{wrap_angle, Point2, Pose2, Real};
 use crate::models::contact::ContactModel;
@@ -141,24 +143,24 @@ impl ParticleBelief {
         let bounds = grid.bounds();
         let uniform_mix = model.spurious().map_or(0.0, |sp| sp.epsilon);
         let ln_q_uniform = -(bounds.width() * bounds.height() * TAU).ln();
-        let mut poses = Vec::with_capacity(n);
-        let mut log_w = Vec::with_capacity(n);
         // Draws whose centre falls where the grid rules the object out are rejected and
         // drawn again (the proposal restricted to the prior's support); bounded, so that a
         // contact the grid cannot explain ends in an error rather than a long loop.
         let max_draws = 64 * n;
-        let mut draws = 0;
-        while poses.len() < n && draws < max_draws {
-            draws += 1;
+        // One candidate from the proposal: every random number is drawn here, in order.
+        // The candidate's yaw's sine and cosine, where its draw computed them.
+        type Candidate = (Real, Real, Real, Option<(Real, Real)>);
+        let candidate = |rng: &mut R| -> Candidate {
             // A vertex (when vertex normals are on and a normal was measured), or a face
             // and an offset along it, uniform on the perimeter.
             let use_uniform = uniform_mix > 0.0 && rng.random::<Real>() < uniform_mix;
             let use_vertex = !use_uniform && vertex_mix > 0.0 && rng.random::<Real>() < vertex_mix;
-            let (cx, cy, yaw) = if use_uniform {
+            let (cx, cy, yaw, sc) = if use_uniform {
                 (
                     bounds.x_min() + rng.random::<Real>() * bounds.width(),
                     bounds.y_min() + rng.random::<Real>() * bounds.height(),
                     rng.random::<Real>() * TAU,
+                    None,
                 )
             } else if use_vertex {
                 let i = ((rng.random::<Real>() * nv as Real) as usize).min(nv - 1);
@@ -170,7 +172,12 @@ impl ParticleBelief {
                 let (s, c) = yaw.sin_cos();
                 let px = pc.x + nd.sample(rng);
                 let py = pc.y + nd.sample(rng);
-                (px - (c * v.x - s * v.y), py - (s * v.x + c * v.y), yaw)
+                (
+                    px - (c * v.x - s * v.y),
+                    py - (s * v.x + c * v.y),
+                    yaw,
+                    Some((s, c)),
+                )
             } else {
                 let mut u = rng.random::<Real>() * perimeter;
                 let mut k = 0;
@@ -196,9 +203,20 @@ impl ParticleBelief {
                 );
                 let px = pc.x + delta * nw.0;
                 let py = pc.y + delta * nw.1;
-                (px - (c * q.x - s * q.y), py - (s * q.x + c * q.y), yaw)
+                (
+                    px - (c * q.x - s * q.y),
+                    py - (s * q.x + c * q.y),
+                    yaw,
+                    Some((s, c)),
+                )
             };
-            let (s, c) = yaw.sin_cos();
+            (cx, cy, yaw, sc)
+        };
+        // The contact prepared once (as `ContactModel::log_likelihood` prepares it per call).
+        let prepared = model.prepare(contact);
+        // A candidate's log weight (−∞ rejects it): no random number.
+        let weigh = |(cx, cy, yaw, sc): Candidate| -> (Pose2, Real) {
+            let (s, c) = sc.unwrap_or_else(|| yaw.sin_cos());
             let pose = Pose2 {
                 x: cx,
                 y: cy,
@@ -252,7 +270,11 @@ impl ParticleBelief {
                     g += vertex_mix * gv / nv as Real;
                 }
                 let ll = if weigh_contact {
-                    model.log_likelihood(shape, &pose, contact)
+                    // `model.log_likelihood(shape, &pose, contact)`, bit for bit.
+                    let (ws, wc) = pose.yaw.sin_cos();
+                    ContactModel::log_likelihood_prepared(
+                        shape, &prepared, pose.x, pose.y, pose.yaw, wc, ws,
+                    )
                 } else {
                     0.0
                 };
@@ -269,11 +291,9 @@ impl ParticleBelief {
             } else {
                 Real::NEG_INFINITY
             };
-            if lw.is_finite() {
-                poses.push(pose);
-                log_w.push(lw);
-            }
-        }
+            (pose, lw)
+        };
+        let (poses, log_w, _) = draw_rounds(n, max_draws, || candidate(rng), weigh);
         let m = log_w.iter().copied().fold(Real::NEG_INFINITY, Real::max);
         if poses.len() < n || !m.is_finite() {
             return Err(DdafsError::WeightsVanished {
@@ -286,12 +306,60 @@ impl ParticleBelief {
     }
 }
 
+/// Draws candidates in order with `candidate` until `n` of them have a finite weight under
+/// `weigh`, or `max` have been drawn; returns the kept ones and their weights in order, and
+/// how many were drawn.
+///
+/// It draws in rounds of exactly as many candidates as are still missing (never past
+/// `max`), weighs each round in parallel and keeps in order. A sequential loop that stops
+/// at the `n`-th kept candidate draws the same candidates: each round's are all needed,
+/// and a round that completes the count ends on the `n`-th kept one. So the result, and
+/// the state `candidate`'s random numbers are left in, depend neither on the rounds nor on
+/// the thread count.
+fn draw_rounds<C, T>(
+    n: usize,
+    max: usize,
+    mut candidate: impl FnMut() -> C,
+    weigh: impl Fn(C) -> (T, Real) + Sync + Send,
+) -> (Vec<T>, Vec<Real>, usize)
+where
+    C: Send,
+    T: Send,
+{
+    let mut kept = Vec::with_capacity(n);
+    let mut weights = Vec::with_capacity(n);
+    let mut drawn = 0;
+    while kept.len() < n && drawn < max {
+        let m = (n - kept.len()).min(max - drawn);
+        drawn += m;
+        let cands: Vec<C> = (0..m).map(|_| candidate()).collect();
+        // A short round stays on this thread: waking the pool costs more than the work
+        // (the rounds shrink with the remainder, so most are short).
+        let weighed: Vec<(T, Real)> = if m <= CHUNK {
+            cands.into_iter().map(&weigh).collect()
+        } else {
+            cands
+                .into_par_iter()
+                .with_min_len(CHUNK / 8)
+                .map(&weigh)
+                .collect()
+        };
+        for (t, w) in weighed {
+            if w.is_finite() {
+                kept.push(t);
+                weights.push(w);
+            }
+        }
+    }
+    (kept, weights, drawn)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::geometry::{Bounds, ConvexPolygon, Sweep};
     use crate::math::{wrap_to_period, Vector2};
-    use rand::SeedableRng;
+    use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
     #[test]
@@ -335,6 +403,79 @@ mod tests {
         let again =
             ParticleBelief::from_grid_and_contact(&g, &contact, 4000, model, &mut rng2).unwrap();
         assert_eq!(again.poses(), belief.poses());
+    }
+
+    /// The rounds keep exactly what a sequential loop keeps, and draw exactly as many
+    /// candidates, whatever the pattern of rejections, the count and the cap.
+    #[test]
+    fn rounds_draw_what_a_sequential_loop_draws() {
+        let sequential = |n: usize, max: usize, keep: &(dyn Fn(usize) -> bool + Sync)| {
+            let (mut kept, mut drawn) = (Vec::new(), 0);
+            while kept.len() < n && drawn < max {
+                if keep(drawn) {
+                    kept.push(drawn);
+                }
+                drawn += 1;
+            }
+            (kept, drawn)
+        };
+        let patterns: [&(dyn Fn(usize) -> bool + Sync); 4] =
+            [&|k| k % 3 != 0, &|k| k % 97 == 5, &|_| true, &|k| {
+                (k * 2_654_435_761) % 1000 < 37
+            }];
+        for keep in patterns {
+            for (n, max) in [(1, 64), (10, 640), (5000, 320_000), (3000, 3100), (7, 3)] {
+                let mut next = 0usize;
+                let (got, w, drawn) = draw_rounds(
+                    n,
+                    max,
+                    || {
+                        next += 1;
+                        next - 1
+                    },
+                    |k| (k, if keep(k) { 0.0 } else { Real::NEG_INFINITY }),
+                );
+                let (want, want_drawn) = sequential(n, max, keep);
+                assert_eq!(got, want, "n {n} max {max}");
+                assert_eq!(drawn, want_drawn, "n {n} max {max}");
+                assert_eq!(next, want_drawn, "candidates consumed, n {n} max {max}");
+                assert_eq!(w.len(), got.len());
+            }
+        }
+    }
+
+    /// The hand-off's draw gives the same particles and leaves the generator in the same
+    /// state on one and on two threads.
+    #[test]
+    fn the_draw_does_not_depend_on_the_thread_count() {
+        let shape = ConvexPolygon::rectangle(0.25, 0.15).unwrap();
+        let b = Bounds::new(0.0, 0.0, 1.0, 1.0).unwrap();
+        let mut g = GridBelief::new(b, 0.1, &shape, 0.0125).unwrap();
+        let p = Point2::new(0.625, 0.5);
+        let sweep = Sweep::new(Point2::new(0.75, 0.5), Point2::new(0.6375, 0.5), 0.0125).unwrap();
+        let contact = Contact::new(p, Some(Vector2::new(1.0, 0.0))).unwrap();
+        g.update(&sweep, Some(&contact)).unwrap();
+        let model = ContactModel::PAPER.with_vertex_normals(true);
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut rng = ChaCha8Rng::seed_from_u64(5);
+                let b = ParticleBelief::from_grid_and_contact(&g, &contact, 9000, model, &mut rng)
+                    .unwrap();
+                (b.poses(), b.weights(), rng.random::<u64>())
+            })
+        };
+        let (p1, w1, r1) = run(1);
+        let (p2, w2, r2) = run(2);
+        assert_eq!(p1, p2);
+        assert_eq!(
+            w1.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            w2.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        assert_eq!(r1, r2);
     }
 
     #[test]
