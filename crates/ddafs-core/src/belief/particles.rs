@@ -1052,7 +1052,8 @@ impl ParticleBelief {
     /// `from`, if given, names for each new particle the current particle whose yaw it
     /// copies: its cached cosine and sine are copied with it (the cache always holds
     /// `yaw.cos()` and `yaw.sin()` of the stored yaw, so the copy is what `refresh_trig`
-    /// would compute, bit for bit), except where wrapping changed the yaw.
+    /// would compute, bit for bit), unless the new yaw, wrapped, is not the source's stored
+    /// yaw (a jittered or moved particle, or a yaw given unwrapped).
     pub(crate) fn set_particles(
         &mut self,
         x: Vec<Real>,
@@ -1065,17 +1066,15 @@ impl ParticleBelief {
         self.log_lik = log_lik;
         self.x = x;
         self.y = y;
-        let wrapped: Vec<Real> = yaw.iter().map(|&a| wrap_positive(a, TAU)).collect();
+        let wrapped: Vec<Real> = yaw.into_iter().map(|a| wrap_positive(a, TAU)).collect();
         match from {
             Some(idx) if idx.len() == n => {
                 let (c, s): (Vec<Real>, Vec<Real>) = idx
                     .par_iter()
-                    .zip(&yaw)
                     .zip(&wrapped)
-                    .map(|((&i, &a), &w)| {
-                        let same =
-                            a.to_bits() == w.to_bits() && self.yaw[i].to_bits() == a.to_bits();
-                        if same {
+                    .map(|(&i, &w)| {
+                        // The source's cache is the trig of its stored yaw.
+                        if self.yaw[i].to_bits() == w.to_bits() {
                             (self.cos[i], self.sin[i])
                         } else {
                             (w.cos(), w.sin())
@@ -1441,13 +1440,26 @@ mod tests {
                 })
                 .collect();
             assert!(want.iter().all(|v| v.is_finite()), "no particle is pruned");
-            let (mut caps, mut strip) = (0, 0);
-            for q in &poses {
-                let local = (q.x - 0.2, q.y);
-                caps += usize::from(local.0 < 0.15 || local.0 > 0.45);
-                strip += usize::from(local.0 > 0.2 && local.0 < 0.4);
+            // Both kinds of lane occur: ones the lane kernel computes, and ones it leaves
+            // to the scalar kernel (the polygon reaching past an end of the sweep).
+            let (mut laned, mut flagged) = (0, 0);
+            for g in poses.chunks_exact(4) {
+                let x: [Real; 4] = std::array::from_fn(|l| g[l].x);
+                let y: [Real; 4] = std::array::from_fn(|l| g[l].y);
+                let c: [Real; 4] = std::array::from_fn(|l| g[l].yaw.cos());
+                let s: [Real; 4] = std::array::from_fn(|l| g[l].yaw.sin());
+                let (_, scalar) = model.area_in_reach_lanes(&x, &y, &c, &s);
+                for (l, q) in g.iter().enumerate() {
+                    if model.in_reach(q.x, q.y) {
+                        flagged += usize::from(scalar[l]);
+                        laned += usize::from(!scalar[l]);
+                    }
+                }
             }
-            assert!(n < 100 || (caps > 500 && strip > 500));
+            assert!(
+                n < 100 || (laned > 500 && flagged > 500),
+                "{laned} {flagged}"
+            );
             for threads in [1, 2] {
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)

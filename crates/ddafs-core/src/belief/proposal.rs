@@ -147,8 +147,8 @@ impl ParticleBelief {
         // drawn again (the proposal restricted to the prior's support); bounded, so that a
         // contact the grid cannot explain ends in an error rather than a long loop.
         let max_draws = 64 * n;
-        // One candidate from the proposal: every random number is drawn here, in order.
-        // The candidate's yaw's sine and cosine, where its draw computed them.
+        // A candidate: its centre, its yaw, and the yaw's sine and cosine where its draw
+        // computed them. Every random number is drawn by `candidate`, in order.
         type Candidate = (Real, Real, Real, Option<(Real, Real)>);
         let candidate = |rng: &mut R| -> Candidate {
             // A vertex (when vertex normals are on and a normal was measured), or a face
